@@ -1,0 +1,149 @@
+//! The partitioner's parameters (SPEC.md section 2) and their validation.
+
+use thiserror::Error;
+
+/// A parameter that breaks its rule; the message names the parameter and the rule.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{name} {rule}, got {value}")]
+pub struct ConfigError {
+    /// The parameter's name as the Python API spells it.
+    pub name: &'static str,
+    /// What the value must be, phrased to complete "NAME must ...".
+    pub rule: String,
+    /// The offending value, formatted.
+    pub value: String,
+}
+
+fn invalid(name: &'static str, rule: impl Into<String>, value: impl ToString) -> ConfigError {
+    ConfigError { name, rule: rule.into(), value: value.to_string() }
+}
+
+/// ASTW parameters. Build with [`Config::new`] so that every rule is checked.
+///
+/// ```
+/// let cfg = astw_core::Config::new(640, 480).unwrap();
+/// assert_eq!(cfg.grid_shape(), (120, 160));
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    pub width: u32,
+    pub height: u32,
+    pub patch_size: u32,
+    pub gamma: f64,
+    pub t_ref: i64,
+    pub dt_min: i64,
+    pub dt_max: i64,
+    pub alpha: f64,
+    pub kernel: u32,
+}
+
+/// `t_ref * (kernel * patch_size)^2` must stay below this so that `R * A` is an exact double.
+const EXACT_PRODUCT_LIMIT: u128 = 1 << 53;
+
+impl Config {
+    /// The defaults of SPEC.md section 2 for a `width` x `height` sensor.
+    pub fn new(width: u32, height: u32) -> Result<Self, ConfigError> {
+        let cfg = Config {
+            width,
+            height,
+            patch_size: 4,
+            gamma: 1.7,
+            t_ref: 250_000,
+            dt_min: 1_000,
+            dt_max: 250_000,
+            alpha: 0.5,
+            kernel: 3,
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks every rule of SPEC.md section 2; the first broken one is reported.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for (name, value) in [("width", self.width), ("height", self.height)] {
+            if !(1..=65535).contains(&value) {
+                return Err(invalid(name, "must be between 1 and 65535 pixels", value));
+            }
+        }
+        if self.patch_size < 1 {
+            return Err(invalid("patch_size", "must be >= 1", self.patch_size));
+        }
+        if !(self.gamma.is_finite() && self.gamma > 0.0) {
+            return Err(invalid("gamma", "must be finite and > 0", self.gamma));
+        }
+        if self.t_ref < 1 {
+            return Err(invalid("t_ref", "must be >= 1 (time units)", self.t_ref));
+        }
+        if self.dt_min < 1 {
+            return Err(invalid("dt_min", "must be >= 1 (time units)", self.dt_min));
+        }
+        if self.dt_max < self.dt_min {
+            return Err(invalid(
+                "dt_max",
+                format!("must be >= dt_min ({})", self.dt_min),
+                self.dt_max,
+            ));
+        }
+        // `alpha > 0.0` is false for NaN, so NaN is refused here too.
+        if !(self.alpha > 0.0 && self.alpha <= 1.0) {
+            return Err(invalid("alpha", "must satisfy 0 < alpha <= 1", self.alpha));
+        }
+        if self.kernel < 1 || self.kernel % 2 == 0 {
+            return Err(invalid("kernel", "must be odd and >= 1 (1 = no spatial smoothing)", self.kernel));
+        }
+        let side = u128::from(self.kernel) * u128::from(self.patch_size);
+        if self.t_ref as u128 * side * side > EXACT_PRODUCT_LIMIT {
+            return Err(invalid(
+                "t_ref",
+                format!(
+                    "must satisfy t_ref * (kernel * patch_size)^2 <= 2^53 so densities stay exact \
+                     (kernel {}, patch_size {}); lower t_ref, kernel or patch_size",
+                    self.kernel, self.patch_size
+                ),
+                self.t_ref,
+            ));
+        }
+        Ok(())
+    }
+
+    /// `(gy, gx)`: patch rows and columns, `ceil(height / s)` by `ceil(width / s)`.
+    pub fn grid_shape(&self) -> (usize, usize) {
+        let s = self.patch_size;
+        (self.height.div_ceil(s) as usize, self.width.div_ceil(s) as usize)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_grid_rounds_up() {
+        let cfg = Config::new(30, 22).unwrap();
+        assert_eq!(cfg.grid_shape(), (6, 8));
+    }
+
+    #[test]
+    fn each_rule_names_its_parameter() {
+        let base = Config::new(64, 48).unwrap();
+        let cases: Vec<(Config, &str)> = vec![
+            (Config { width: 0, ..base.clone() }, "width"),
+            (Config { height: 70_000, ..base.clone() }, "height"),
+            (Config { patch_size: 0, ..base.clone() }, "patch_size"),
+            (Config { gamma: f64::NAN, ..base.clone() }, "gamma"),
+            (Config { gamma: 0.0, ..base.clone() }, "gamma"),
+            (Config { t_ref: 0, ..base.clone() }, "t_ref"),
+            (Config { dt_min: 0, ..base.clone() }, "dt_min"),
+            (Config { dt_max: 999, ..base.clone() }, "dt_max"),
+            (Config { alpha: 0.0, ..base.clone() }, "alpha"),
+            (Config { alpha: 1.5, ..base.clone() }, "alpha"),
+            (Config { kernel: 2, ..base.clone() }, "kernel"),
+            (Config { t_ref: 1 << 50, ..base.clone() }, "t_ref"),
+        ];
+        for (cfg, name) in cases {
+            let err = cfg.validate().unwrap_err();
+            assert_eq!(err.name, name);
+            assert!(err.to_string().starts_with(name));
+        }
+    }
+}

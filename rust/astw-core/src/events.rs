@@ -1,0 +1,167 @@
+//! Event input: borrowed column views and the checks every chunk passes before it is accepted.
+
+use ndarray::ArrayView1;
+use thiserror::Error;
+
+/// Timestamps beyond ±2^62 are refused so that tick arithmetic (`T + dt`, `T - t_start`)
+/// can never overflow an i64.
+pub const TIME_LIMIT: i64 = 1 << 62;
+
+/// One chunk of events as four borrowed columns (strided views are fine, e.g. the fields of
+/// a structured NumPy array). `p > 0` is ON.
+#[derive(Debug, Clone, Copy)]
+pub struct EventsView<'a> {
+    pub x: ArrayView1<'a, u16>,
+    pub y: ArrayView1<'a, u16>,
+    pub t: ArrayView1<'a, i64>,
+    pub p: ArrayView1<'a, u8>,
+}
+
+impl<'a> EventsView<'a> {
+    /// Views four slices; handy in Rust code and tests.
+    pub fn from_slices(x: &'a [u16], y: &'a [u16], t: &'a [i64], p: &'a [u8]) -> Self {
+        EventsView { x: x.into(), y: y.into(), t: t.into(), p: p.into() }
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+}
+
+/// Why a chunk was refused. Indices are positions inside the refused chunk; nothing of the
+/// chunk was accepted, so it can be fixed and pushed again.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum InputError {
+    #[error("x, y, t and p must have the same length, got {x}, {y}, {t} and {p} events")]
+    LengthMismatch { x: usize, y: usize, t: usize, p: usize },
+    #[error(
+        "{field}[{index}] = {value} is outside the sensor: {field} must satisfy \
+         0 <= {field} < {limit} (the Config's {dimension}); fix the Config or drop such events"
+    )]
+    OutOfSensor { field: &'static str, index: usize, value: i64, limit: u32, dimension: &'static str },
+    #[error(
+        "t[{index}] = {t} is below t[{previous_index}] = {previous}: timestamps must be \
+         non-decreasing; sort the chunk by t (np.argsort(t, kind='stable'))"
+    )]
+    Decreasing { index: usize, t: i64, previous_index: usize, previous: i64 },
+    #[error(
+        "t[{index}] = {t} is below the last accepted timestamp {last}: each chunk must \
+         continue the stream in time order"
+    )]
+    BeforeLast { index: usize, t: i64, last: i64 },
+    #[error(
+        "t[{index}] = {t} is below the watermark {watermark} given to advance(): no event \
+         earlier than a watermark can be placed any more"
+    )]
+    BeforeWatermark { index: usize, t: i64, watermark: i64 },
+    #[error("t[{index}] = {t} is below t0 = {t0}: t0 must be <= the first event's timestamp")]
+    BeforeStart { index: usize, t: i64, t0: i64 },
+    #[error("t[{index}] = {t} is outside the supported range -2^62 <= t <= 2^62")]
+    TimeRange { index: usize, t: i64 },
+    #[error(
+        "this Partitioner is finished (flush() was called); create a new Partitioner for \
+         another stream"
+    )]
+    Finished,
+}
+
+/// Checks a chunk against the sensor and against what the stream already holds: the
+/// previous timestamp `floor` (with the reason it is a floor). Pure: changes nothing.
+pub(crate) fn check_chunk(
+    events: &EventsView<'_>,
+    width: u32,
+    height: u32,
+    floor: Option<Floor>,
+) -> Result<(), InputError> {
+    let (x, y, t, p) = (events.x.len(), events.y.len(), events.t.len(), events.p.len());
+    if x != t || y != t || p != t {
+        return Err(InputError::LengthMismatch { x, y, t, p });
+    }
+    let columns = [("x", &events.x, width, "width"), ("y", &events.y, height, "height")];
+    for (field, values, limit, dimension) in columns {
+        if let Some(index) = values.iter().position(|&v| u32::from(v) >= limit) {
+            let value = i64::from(values[index]);
+            return Err(InputError::OutOfSensor { field, index, value, limit, dimension });
+        }
+    }
+    let mut previous: Option<i64> = None;
+    for (index, &t) in events.t.iter().enumerate() {
+        if !(-TIME_LIMIT..=TIME_LIMIT).contains(&t) {
+            return Err(InputError::TimeRange { index, t });
+        }
+        match previous {
+            Some(prev) if t < prev => {
+                return Err(InputError::Decreasing {
+                    index,
+                    t,
+                    previous_index: index - 1,
+                    previous: prev,
+                })
+            }
+            None => {
+                if let Some(floor) = floor {
+                    floor.check(index, t)?;
+                }
+            }
+            _ => {}
+        }
+        previous = Some(t);
+    }
+    Ok(())
+}
+
+/// The lowest timestamp the next event may carry, and why.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Floor {
+    LastEvent(i64),
+    Watermark(i64),
+    Start(i64),
+}
+
+impl Floor {
+    fn check(self, index: usize, t: i64) -> Result<(), InputError> {
+        match self {
+            Floor::LastEvent(last) if t < last => Err(InputError::BeforeLast { index, t, last }),
+            Floor::Watermark(watermark) if t < watermark => {
+                Err(InputError::BeforeWatermark { index, t, watermark })
+            }
+            Floor::Start(t0) if t < t0 => Err(InputError::BeforeStart { index, t, t0 }),
+            _ => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refusals_name_field_and_index() {
+        let (x, y, t, p) = ([1u16, 9], [0u16, 0], [5i64, 6], [1u8, 0]);
+        let view = EventsView::from_slices(&x, &y, &t, &p);
+        let err = check_chunk(&view, 8, 8, None).unwrap_err();
+        assert_eq!(
+            err,
+            InputError::OutOfSensor { field: "x", index: 1, value: 9, limit: 8, dimension: "width" }
+        );
+        assert!(err.to_string().starts_with("x[1] = 9 is outside the sensor"));
+
+        let t = [5i64, 4];
+        let view = EventsView::from_slices(&x, &y, &t, &p);
+        assert!(matches!(
+            check_chunk(&view, 16, 8, None),
+            Err(InputError::Decreasing { index: 1, t: 4, previous_index: 0, previous: 5 })
+        ));
+        let t = [5i64, 6];
+        let view = EventsView::from_slices(&x, &y, &t, &p);
+        assert!(matches!(
+            check_chunk(&view, 16, 8, Some(Floor::Watermark(6))),
+            Err(InputError::BeforeWatermark { index: 0, t: 5, watermark: 6 })
+        ));
+        assert!(check_chunk(&view, 16, 8, Some(Floor::LastEvent(5))).is_ok());
+    }
+}

@@ -1,0 +1,132 @@
+//! Patch geometry: which patch a pixel falls in, patch areas, and exact neighbourhood sums.
+
+use crate::Config;
+
+/// The patch grid of a sensor: `rows` x `cols` square patches of side `patch_size`, the last
+/// row and column smaller when the side does not divide the sensor.
+#[derive(Debug, Clone)]
+pub struct Grid {
+    pub rows: usize,
+    pub cols: usize,
+    patch_size: u32,
+    radius: usize,
+    /// `A[i,j]`: sensor pixels in the clipped neighbourhood of each patch (constant, so computed once).
+    neighbourhood_area: Vec<i64>,
+    /// Scratch summed-area table, `(rows + 1) * (cols + 1)`, reused every tick.
+    table: Vec<i64>,
+}
+
+impl Grid {
+    pub fn new(config: &Config) -> Self {
+        let (rows, cols) = config.grid_shape();
+        let s = config.patch_size as usize;
+        let mut grid = Grid {
+            rows,
+            cols,
+            patch_size: config.patch_size,
+            radius: (config.kernel as usize - 1) / 2,
+            neighbourhood_area: vec![0; rows * cols],
+            table: vec![0; (rows + 1) * (cols + 1)],
+        };
+        let side = |index: usize, extent: usize| (extent - index * s).min(s) as i64;
+        let area: Vec<i64> = (0..rows)
+            .flat_map(|i| (0..cols).map(move |j| (i, j)))
+            .map(|(i, j)| side(i, config.height as usize) * side(j, config.width as usize))
+            .collect();
+        let mut neighbourhood_area = vec![0; rows * cols];
+        grid.neighbourhood_sums(&area, &mut neighbourhood_area);
+        grid.neighbourhood_area = neighbourhood_area;
+        grid
+    }
+
+    pub fn patches(&self) -> usize {
+        self.rows * self.cols
+    }
+
+    /// Row-major patch index of pixel (x, y): `(y // s) * gx + x // s`.
+    #[inline]
+    pub fn patch_of(&self, x: u16, y: u16) -> u32 {
+        let s = self.patch_size;
+        (u32::from(y) / s) * self.cols as u32 + u32::from(x) / s
+    }
+
+    pub fn neighbourhood_area(&self) -> &[i64] {
+        &self.neighbourhood_area
+    }
+
+    /// `out[i,j] = sum of values over the patches (a,b) with |a-i| <= r, |b-j| <= r inside
+    /// the grid` (clipped, not padded), through an integer summed-area table: exact and
+    /// O(patches) whatever the kernel.
+    pub fn neighbourhood_sums(&mut self, values: &[i64], out: &mut [i64]) {
+        let (rows, cols, r) = (self.rows, self.cols, self.radius);
+        let stride = cols + 1;
+        let table = &mut self.table;
+        // table[(i+1)*stride + (j+1)] = sum of values[..=i, ..=j]
+        for i in 0..rows {
+            let mut row_sum = 0i64;
+            for j in 0..cols {
+                row_sum += values[i * cols + j];
+                table[(i + 1) * stride + j + 1] = table[i * stride + j + 1] + row_sum;
+            }
+        }
+        for i in 0..rows {
+            let (top, bottom) = (i.saturating_sub(r), (i + r + 1).min(rows));
+            for j in 0..cols {
+                let (left, right) = (j.saturating_sub(r), (j + r + 1).min(cols));
+                out[i * cols + j] = table[bottom * stride + right] - table[top * stride + right]
+                    - table[bottom * stride + left]
+                    + table[top * stride + left];
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(width: u32, height: u32, patch_size: u32, kernel: u32) -> Config {
+        Config { patch_size, kernel, ..Config::new(width, height).unwrap() }
+    }
+
+    #[test]
+    fn edge_patches_are_smaller() {
+        // 30 x 22 with s = 4: the last column is 2 px wide, the last row 2 px high.
+        let grid = Grid::new(&config(30, 22, 4, 1));
+        assert_eq!((grid.rows, grid.cols), (6, 8));
+        let area = grid.neighbourhood_area();
+        assert_eq!(area[0], 16);
+        assert_eq!(area[7], 8);
+        assert_eq!(area[5 * 8], 8);
+        assert_eq!(area[5 * 8 + 7], 4);
+        assert_eq!(area.iter().sum::<i64>(), 30 * 22);
+    }
+
+    #[test]
+    fn sums_match_brute_force_with_clipping() {
+        let mut grid = Grid::new(&config(37, 23, 3, 5));
+        let values: Vec<i64> = (0..grid.patches() as i64).map(|v| (v * 7919) % 13).collect();
+        let mut out = vec![0; grid.patches()];
+        grid.neighbourhood_sums(&values, &mut out);
+        let (rows, cols) = (grid.rows as i64, grid.cols as i64);
+        for i in 0..rows {
+            for j in 0..cols {
+                let mut expected = 0;
+                for a in (i - 2).max(0)..=(i + 2).min(rows - 1) {
+                    for b in (j - 2).max(0)..=(j + 2).min(cols - 1) {
+                        expected += values[(a * cols + b) as usize];
+                    }
+                }
+                assert_eq!(out[(i * cols + j) as usize], expected);
+            }
+        }
+    }
+
+    #[test]
+    fn patch_of_is_row_major() {
+        let grid = Grid::new(&config(30, 22, 4, 3));
+        assert_eq!(grid.patch_of(0, 0), 0);
+        assert_eq!(grid.patch_of(29, 0), 7);
+        assert_eq!(grid.patch_of(5, 9), 2 * 8 + 1);
+    }
+}

@@ -1,0 +1,26 @@
+//! # astw-core
+//!
+//! The exact engine of Adaptive Spatial-Temporal Windows (ASTW, CVPR 2026) for event cameras:
+//! every patch of the pixel plane gets its own window `Δt = γ / D` from its smoothed event
+//! density `D`, and one shared clock advances by the smallest window. `SPEC.md` fixes the
+//! arithmetic; this crate follows it to the bit. No Python here: the `astw-py` crate binds it.
+
+mod clock;
+mod config;
+mod density;
+mod events;
+mod grid;
+mod partition;
+mod select;
+mod store;
+mod window;
+
+pub use clock::Clock;
+pub use config::{Config, ConfigError};
+pub use density::Density;
+pub use events::{EventsView, InputError, TIME_LIMIT};
+pub use grid::Grid;
+pub use partition::Partitioner;
+pub use select::{Selection, EVENT_RECORD_SIZE};
+pub use store::{Block, BLOCK_CAPACITY};
+pub use window::{Tick, Window};

@@ -1,0 +1,257 @@
+//! The streaming partitioner: buffers, the tick loop, and what may be forgotten.
+
+use crate::clock::Clock;
+use crate::density::Density;
+use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
+use crate::select::Selection;
+use crate::store::{EventLog, NONE};
+use crate::window::{Tick, Window};
+use crate::{Config, ConfigError, EventsView, Grid};
+
+/// ASTW over a stream pushed in chunks of any size. Every tick is emitted once all events
+/// before it are known, and the windows are the same however the stream is split.
+///
+/// ```
+/// use astw_core::{Config, EventsView, Partitioner};
+/// let mut partitioner = Partitioner::new(Config::new(8, 8).unwrap(), None).unwrap();
+/// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+/// let windows = partitioner.push(EventsView::from_slices(&x, &y, &t, &p)).unwrap();
+/// // T_0 = t_start + dt_min = 1000 is known complete once t = 5000 has arrived.
+/// assert_eq!(windows.iter().map(|w| w.t_end).collect::<Vec<_>>(), vec![1000]);
+/// // So little happens that every patch asks for dt_max: the next tick is far away.
+/// let last = partitioner.flush().unwrap();
+/// assert_eq!(last[0].t_end, 1000 + 250_000);
+/// assert_eq!(last[0].selection().indices(), vec![0, 1]);
+/// ```
+#[derive(Debug)]
+pub struct Partitioner {
+    config: Config,
+    grid: Grid,
+    density: Density,
+    log: EventLog,
+    clock: Option<Clock>,
+    t0: Option<i64>,
+    last_t: Option<i64>,
+    watermark: Option<i64>,
+    /// Events with `t < T_k` already counted (and made chain heads): a global index.
+    entered: u64,
+    /// Events with `t < T_k - R` already subtracted again.
+    left: u64,
+    heads: Vec<u64>,
+    lookback: Vec<i64>,
+    finished: bool,
+}
+
+/// How far the tick loop may run.
+#[derive(Clone, Copy)]
+enum Until {
+    /// Every event before this time is known: emit the ticks `T_k <= time`.
+    Known(i64),
+    /// End of stream: emit until a tick passes the last event.
+    End,
+}
+
+impl Partitioner {
+    /// A partitioner for `config`; with `t0` the clock starts there (else at the first event).
+    pub fn new(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
+        config.validate()?;
+        if let Some(t0) = t0 {
+            if !(-TIME_LIMIT..=TIME_LIMIT).contains(&t0) {
+                return Err(ConfigError {
+                    name: "t0",
+                    rule: "must lie in -2^62 ..= 2^62".into(),
+                    value: t0.to_string(),
+                });
+            }
+        }
+        let grid = Grid::new(&config);
+        let patches = grid.patches();
+        Ok(Partitioner {
+            clock: t0.map(|t0| Clock::new(t0, config.dt_min)),
+            density: Density::new(patches),
+            log: EventLog::new(patches),
+            heads: vec![NONE; patches],
+            lookback: vec![0; patches],
+            config,
+            grid,
+            t0,
+            last_t: None,
+            watermark: None,
+            entered: 0,
+            left: 0,
+            finished: false,
+        })
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// `(gy, gx)`
+    pub fn grid_shape(&self) -> (usize, usize) {
+        (self.grid.rows, self.grid.cols)
+    }
+
+    /// Events held in the buffer now: those the clock may still need (the last
+    /// `max(t_ref, dt_max)` plus one step) rounded up to whole blocks.
+    pub fn buffered(&self) -> u64 {
+        self.log.held()
+    }
+
+    /// Events accepted so far.
+    pub fn pushed(&self) -> u64 {
+        self.log.total()
+    }
+
+    pub fn is_finished(&self) -> bool {
+        self.finished
+    }
+
+    /// `T_k` of the next window to be emitted, once the clock has started.
+    pub fn next_tick(&self) -> Option<i64> {
+        self.clock.map(|clock| clock.next)
+    }
+
+    /// Appends a chunk and returns the windows it completes. A refused chunk changes nothing.
+    pub fn push(&mut self, events: EventsView<'_>) -> Result<Vec<Window>, InputError> {
+        let mut windows = Vec::new();
+        self.push_with(events, |tick| windows.push(tick.to_window()))?;
+        Ok(windows)
+    }
+
+    /// Declares that no event earlier than `t` will come; returns the windows that completes.
+    pub fn advance(&mut self, t: i64) -> Result<Vec<Window>, InputError> {
+        let mut windows = Vec::new();
+        self.advance_with(t, |tick| windows.push(tick.to_window()))?;
+        Ok(windows)
+    }
+
+    /// Ends the stream: returns the remaining windows, up to the first tick past the last event.
+    pub fn flush(&mut self) -> Result<Vec<Window>, InputError> {
+        let mut windows = Vec::new();
+        self.flush_with(|tick| windows.push(tick.to_window()))?;
+        Ok(windows)
+    }
+
+    /// [`Partitioner::push`] that hands each completed tick to `visit` instead of copying it.
+    pub fn push_with(&mut self, events: EventsView<'_>, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
+        if self.finished {
+            return Err(InputError::Finished);
+        }
+        check_chunk(&events, self.config.width, self.config.height, self.floor())?;
+        let (Some(&first), Some(&last)) = (events.t.first(), events.t.last()) else {
+            return Ok(());
+        };
+        self.clock.get_or_insert_with(|| Clock::new(first, self.config.dt_min));
+        self.log.append(&events, &self.grid);
+        self.last_t = Some(last);
+        self.run(Until::Known(last.max(self.watermark.unwrap_or(last))), visit);
+        Ok(())
+    }
+
+    /// [`Partitioner::advance`] with a visitor.
+    pub fn advance_with(&mut self, t: i64, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
+        if self.finished {
+            return Err(InputError::Finished);
+        }
+        if !(-TIME_LIMIT..=TIME_LIMIT).contains(&t) {
+            return Err(InputError::TimeRange { index: 0, t });
+        }
+        // A watermark below what is known already says nothing new.
+        let watermark = self.watermark.map_or(t, |w| w.max(t));
+        self.watermark = Some(watermark);
+        self.run(Until::Known(watermark.max(self.last_t.unwrap_or(watermark))), visit);
+        Ok(())
+    }
+
+    /// [`Partitioner::flush`] with a visitor.
+    pub fn flush_with(&mut self, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
+        if self.finished {
+            return Err(InputError::Finished);
+        }
+        self.run(Until::End, visit);
+        self.finished = true;
+        Ok(())
+    }
+
+    /// The lowest timestamp the next chunk may start with, and why.
+    fn floor(&self) -> Option<Floor> {
+        let candidates = [
+            self.last_t.map(Floor::LastEvent),
+            self.watermark.map(Floor::Watermark),
+            self.t0.map(Floor::Start),
+        ];
+        let value = |floor: &Floor| match *floor {
+            Floor::LastEvent(t) | Floor::Watermark(t) | Floor::Start(t) => t,
+        };
+        // The highest floor binds; on a tie the earlier reason (the last event) is named.
+        candidates.into_iter().flatten().reduce(|best, next| if value(&next) > value(&best) { next } else { best })
+    }
+
+    fn run(&mut self, until: Until, mut visit: impl FnMut(&Tick<'_>)) {
+        let Some(mut clock) = self.clock else { return };
+        loop {
+            match until {
+                Until::Known(known) if clock.next > known => break,
+                Until::End => match self.last_t {
+                    None => break,
+                    // A tick past the last event was already emitted (after advance()).
+                    Some(last) if clock.index > 0 && clock.previous > last => break,
+                    _ => {}
+                },
+                _ => {}
+            }
+            let t_end = clock.next;
+            let reference = clock.reference_span(self.config.t_ref);
+            let (density, heads) = (&mut self.density, &mut self.heads);
+            self.entered = self.log.scan_below(self.entered, t_end, |global, block, offset| {
+                let patch = block.patch[offset];
+                density.enter(patch);
+                heads[patch as usize] = global;
+            });
+            self.left = self.log.scan_below(self.left, t_end - reference, |_, block, offset| {
+                density.leave(block.patch[offset]);
+            });
+            let min_step = self.density.update(&mut self.grid, &self.config, reference);
+            // L = max(G, T_k - T_prev): a patch never looks back less than the clock moved.
+            let moved = t_end - clock.previous;
+            let mut longest = 0;
+            for (lookback, &step) in self.lookback.iter_mut().zip(self.density.steps()) {
+                *lookback = step.max(moved);
+                longest = longest.max(*lookback);
+            }
+            let tick = Tick {
+                index: clock.index,
+                t_end,
+                t_prev: clock.previous,
+                lookback: &self.lookback,
+                density: self.density.smoothed(),
+                selection: Selection {
+                    blocks: self.log.blocks(),
+                    heads: &self.heads,
+                    lookback: &self.lookback,
+                    t_end,
+                    lo: self.log.lower_bound(t_end - longest),
+                    hi: self.entered,
+                },
+                rows: self.grid.rows,
+                cols: self.grid.cols,
+            };
+            visit(&tick);
+            clock.advance(min_step);
+            self.forget(&clock);
+            if matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last) {
+                break;
+            }
+        }
+        self.clock = Some(clock);
+    }
+
+    /// Drops the blocks no future tick can read: a future window looks back at most `dt_max`
+    /// (both G and the clock's step are <= dt_max) and the counts still have to subtract the
+    /// events from `left` on.
+    fn forget(&mut self, clock: &Clock) {
+        let keep = self.left.min(self.log.lower_bound(clock.next - self.config.dt_max));
+        self.log.drop_before(keep);
+    }
+}

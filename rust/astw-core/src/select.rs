@@ -1,0 +1,105 @@
+//! Retrieval: the events a window selects, found output-sensitively.
+//!
+//! Window k selects, per patch, the events with `T_k - L[patch] <= t < T_k`. Each patch's
+//! events form a backward chain (newest first), so a patch costs one step per selected event
+//! plus one to stop: a tick costs O(patches + selected), whatever the longest lookback holds.
+
+use std::sync::Arc;
+
+use crate::store::{block_of, Block, NONE};
+
+/// Bytes of one event in the `EVENT_DTYPE` layout: x u16, y u16, t i64, p u8, packed, little-endian.
+pub const EVENT_RECORD_SIZE: usize = 13;
+
+/// What one window selects, over blocks that hold at least the global range `[lo, hi)`.
+#[derive(Debug, Clone, Copy)]
+pub struct Selection<'a> {
+    pub(crate) blocks: &'a [Arc<Block>],
+    /// Newest event with `t < t_end` of each patch, or [`NONE`].
+    pub(crate) heads: &'a [u64],
+    pub(crate) lookback: &'a [i64],
+    pub(crate) t_end: i64,
+    /// No selected event lies below global index `lo`; all lie below `hi`.
+    pub(crate) lo: u64,
+    pub(crate) hi: u64,
+}
+
+impl Selection<'_> {
+    /// Calls `visit(patch, block, offset, global)` for every selected event, patch by patch in
+    /// row-major order, each patch's events newest first.
+    pub fn for_each(&self, mut visit: impl FnMut(usize, &Block, usize, u64)) {
+        if self.lo >= self.hi {
+            return;
+        }
+        let mut position = 0;
+        for (patch, (&head, &lookback)) in self.heads.iter().zip(self.lookback).enumerate() {
+            let since = self.t_end - lookback;
+            let mut global = head;
+            while global != NONE && global >= self.lo {
+                let block = &self.blocks[position.min(self.blocks.len() - 1)];
+                if global < block.base || global >= block.end() {
+                    position = block_of(self.blocks, global);
+                }
+                let block = &self.blocks[position];
+                let offset = (global - block.base) as usize;
+                if block.t[offset] < since {
+                    break;
+                }
+                visit(patch, block, offset, global);
+                global = block.previous_in_patch[offset];
+            }
+        }
+    }
+
+    /// Number of selected events.
+    pub fn count(&self) -> usize {
+        let mut count = 0;
+        self.for_each(|_, _, _, _| count += 1);
+        count
+    }
+
+    /// Global indices of the selected events, ascending. The chains give them patch by patch;
+    /// a bitmap over `[lo, hi)` puts them in stream order without a comparison sort, in
+    /// O(selected + (hi - lo) / 64).
+    pub fn indices(&self) -> Vec<i64> {
+        let span = self.hi.saturating_sub(self.lo) as usize;
+        let mut bits = vec![0u64; span.div_ceil(64)];
+        let mut count = 0;
+        self.for_each(|_, _, _, global| {
+            let bit = (global - self.lo) as usize;
+            bits[bit / 64] |= 1 << (bit % 64);
+            count += 1;
+        });
+        let mut indices = Vec::with_capacity(count);
+        for (word_index, &word) in bits.iter().enumerate() {
+            let mut word = word;
+            while word != 0 {
+                let bit = word.trailing_zeros() as u64;
+                indices.push((self.lo + word_index as u64 * 64 + bit) as i64);
+                word &= word - 1;
+            }
+        }
+        indices
+    }
+
+    /// The selected events in stream order as packed `EVENT_DTYPE` records
+    /// ([`EVENT_RECORD_SIZE`] bytes each), with their global indices.
+    pub fn records(&self) -> (Vec<i64>, Vec<u8>) {
+        let indices = self.indices();
+        let mut records = Vec::with_capacity(indices.len() * EVENT_RECORD_SIZE);
+        let mut position = 0;
+        for &global in &indices {
+            let global = global as u64;
+            while self.blocks[position].end() <= global {
+                position += 1;
+            }
+            let block = &self.blocks[position];
+            let offset = (global - block.base) as usize;
+            records.extend_from_slice(&block.x[offset].to_le_bytes());
+            records.extend_from_slice(&block.y[offset].to_le_bytes());
+            records.extend_from_slice(&block.t[offset].to_le_bytes());
+            records.push(u8::from(block.p[offset] > 0));
+        }
+        (indices, records)
+    }
+}

@@ -1,0 +1,92 @@
+//! Windows: one tick's result, either borrowed from the partitioner ([`Tick`]) or owned
+//! ([`Window`]) with lazily materialized events.
+
+use std::sync::Arc;
+
+use crate::select::Selection;
+use crate::store::{block_of, Block};
+
+/// A tick as the partitioner computes it, borrowed: valid during the visit only. Frames and
+/// statistics are computed straight from it, without copying events.
+#[derive(Debug, Clone, Copy)]
+pub struct Tick<'a> {
+    /// `k`
+    pub index: u64,
+    /// `T_k`: exclusive end shared by all patches.
+    pub t_end: i64,
+    /// `T_{k-1}` (`t_start` for k = 0).
+    pub t_prev: i64,
+    /// `L`, row-major `(gy, gx)`.
+    pub lookback: &'a [i64],
+    /// `Db_k`, row-major `(gy, gx)`.
+    pub density: &'a [f64],
+    pub selection: Selection<'a>,
+    pub(crate) rows: usize,
+    pub(crate) cols: usize,
+}
+
+impl Tick<'_> {
+    /// An owned copy that keeps the blocks it selects from alive.
+    pub fn to_window(&self) -> Window {
+        let selection = &self.selection;
+        let blocks = if selection.lo < selection.hi {
+            let first = block_of(selection.blocks, selection.lo);
+            let last = block_of(selection.blocks, selection.hi - 1);
+            selection.blocks[first..=last].to_vec()
+        } else {
+            Vec::new()
+        };
+        Window {
+            index: self.index,
+            t_end: self.t_end,
+            t_prev: self.t_prev,
+            rows: self.rows,
+            cols: self.cols,
+            lookback: self.lookback.to_vec(),
+            density: self.density.to_vec(),
+            heads: selection.heads.to_vec(),
+            lo: selection.lo,
+            hi: selection.hi,
+            blocks,
+        }
+    }
+}
+
+/// One ASTW window, owned. Its selected events are found when asked for.
+#[derive(Debug, Clone)]
+pub struct Window {
+    pub index: u64,
+    pub t_end: i64,
+    pub t_prev: i64,
+    pub rows: usize,
+    pub cols: usize,
+    lookback: Vec<i64>,
+    density: Vec<f64>,
+    heads: Vec<u64>,
+    lo: u64,
+    hi: u64,
+    blocks: Vec<Arc<Block>>,
+}
+
+impl Window {
+    /// `L`, row-major `(rows, cols)`.
+    pub fn lookback(&self) -> &[i64] {
+        &self.lookback
+    }
+
+    /// `Db_k`, row-major `(rows, cols)`.
+    pub fn density(&self) -> &[f64] {
+        &self.density
+    }
+
+    pub fn selection(&self) -> Selection<'_> {
+        Selection {
+            blocks: &self.blocks,
+            heads: &self.heads,
+            lookback: &self.lookback,
+            t_end: self.t_end,
+            lo: self.lo,
+            hi: self.hi,
+        }
+    }
+}
