@@ -18,9 +18,10 @@ use crate::{Config, ConfigError, EventsView, Grid};
 /// let windows = partitioner.push(EventsView::from_slices(&x, &y, &t, &p)).unwrap();
 /// // T_0 = t_start + dt_min = 1000 is known complete once t = 5000 has arrived.
 /// assert_eq!(windows.iter().map(|w| w.t_end).collect::<Vec<_>>(), vec![1000]);
-/// // So little happens that every patch asks for dt_max: the next tick is far away.
+/// // One event in R = 1000 over the 64 px the 3 x 3 kernel covers: D = 1 / 64000, so the
+/// // next tick comes a window of γ / D = 108800 later.
 /// let last = partitioner.flush().unwrap();
-/// assert_eq!(last[0].t_end, 1000 + 250_000);
+/// assert_eq!(last[0].t_end, 1000 + 108_800);
 /// assert_eq!(last[0].selection().indices(), vec![0, 1]);
 /// ```
 #[derive(Debug)]
