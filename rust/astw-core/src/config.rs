@@ -58,6 +58,48 @@ impl Config {
         Ok(cfg)
     }
 
+    /// A config from unchecked integers (as a binding receives them): each rule of SPEC.md
+    /// section 2 is checked before any value is narrowed.
+    ///
+    /// ```
+    /// let err = astw_core::Config::from_raw(-5, 480, 4, 1.7, 250_000, 1_000, 250_000, 0.5, 3);
+    /// assert_eq!(err.unwrap_err().to_string(), "width must be between 1 and 65535 pixels, got -5");
+    /// ```
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_raw(
+        width: i64,
+        height: i64,
+        patch_size: i64,
+        gamma: f64,
+        t_ref: i64,
+        dt_min: i64,
+        dt_max: i64,
+        alpha: f64,
+        kernel: i64,
+    ) -> Result<Self, ConfigError> {
+        for (name, value) in [("width", width), ("height", height)] {
+            if !(1..=65535).contains(&value) {
+                return Err(invalid(name, "must be between 1 and 65535 pixels", value));
+            }
+        }
+        let narrow = |name: &'static str, value: i64, rule: &str| {
+            u32::try_from(value).ok().filter(|&v| v >= 1).ok_or_else(|| invalid(name, rule, value))
+        };
+        let config = Config {
+            width: width as u32,
+            height: height as u32,
+            patch_size: narrow("patch_size", patch_size, "must be >= 1 (and below 2^32)")?,
+            gamma,
+            t_ref,
+            dt_min,
+            dt_max,
+            alpha,
+            kernel: narrow("kernel", kernel, "must be odd and >= 1 (1 = no spatial smoothing)")?,
+        };
+        config.validate()?;
+        Ok(config)
+    }
+
     /// Checks every rule of SPEC.md section 2; the first broken one is reported.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for (name, value) in [("width", self.width), ("height", self.height)] {

@@ -3,6 +3,8 @@
 use ndarray::ArrayView1;
 use thiserror::Error;
 
+use crate::select::EVENT_RECORD_SIZE;
+
 /// Timestamps beyond ±2^62 are refused so that tick arithmetic (`T + dt`, `T - t_start`)
 /// can never overflow an i64.
 pub const TIME_LIMIT: i64 = 1 << 62;
@@ -22,13 +24,98 @@ impl<'a> EventsView<'a> {
     pub fn from_slices(x: &'a [u16], y: &'a [u16], t: &'a [i64], p: &'a [u8]) -> Self {
         EventsView { x: x.into(), y: y.into(), t: t.into(), p: p.into() }
     }
+}
 
-    pub fn len(&self) -> usize {
-        self.t.len()
+/// A chunk of events the engine can read, whatever its memory layout.
+pub trait EventSource: Sync {
+    fn len(&self) -> usize;
+    fn x(&self, index: usize) -> u16;
+    fn y(&self, index: usize) -> u16;
+    fn t(&self, index: usize) -> i64;
+    fn p(&self, index: usize) -> u8;
+
+    fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 
-    pub fn is_empty(&self) -> bool {
-        self.t.is_empty()
+    /// Layout errors found before any value is read (e.g. columns of unequal length).
+    fn check_layout(&self) -> Result<(), InputError> {
+        Ok(())
+    }
+}
+
+impl EventSource for EventsView<'_> {
+    fn len(&self) -> usize {
+        self.t.len()
+    }
+    #[inline]
+    fn x(&self, index: usize) -> u16 {
+        self.x[index]
+    }
+    #[inline]
+    fn y(&self, index: usize) -> u16 {
+        self.y[index]
+    }
+    #[inline]
+    fn t(&self, index: usize) -> i64 {
+        self.t[index]
+    }
+    #[inline]
+    fn p(&self, index: usize) -> u8 {
+        self.p[index]
+    }
+    fn check_layout(&self) -> Result<(), InputError> {
+        let (x, y, t, p) = (self.x.len(), self.y.len(), self.t.len(), self.p.len());
+        if x != t || y != t || p != t {
+            return Err(InputError::LengthMismatch { x, y, t, p });
+        }
+        Ok(())
+    }
+}
+
+/// Events as packed `EVENT_DTYPE` records (x u16, y u16, t i64, p u8, little-endian, 13 bytes
+/// each): read in place from a structured array, whose fields NumPy cannot hand over as
+/// aligned views.
+#[derive(Debug, Clone, Copy)]
+pub struct RecordsView<'a> {
+    bytes: &'a [u8],
+}
+
+impl<'a> RecordsView<'a> {
+    /// `bytes` must hold whole records.
+    pub fn new(bytes: &'a [u8]) -> Result<Self, InputError> {
+        if bytes.len() % EVENT_RECORD_SIZE != 0 {
+            return Err(InputError::PartialRecord { bytes: bytes.len() });
+        }
+        Ok(RecordsView { bytes })
+    }
+
+    #[inline]
+    fn field<const N: usize>(&self, index: usize, offset: usize) -> [u8; N] {
+        let start = index * EVENT_RECORD_SIZE + offset;
+        self.bytes[start..start + N].try_into().expect("field width")
+    }
+}
+
+impl EventSource for RecordsView<'_> {
+    fn len(&self) -> usize {
+        self.bytes.len() / EVENT_RECORD_SIZE
+    }
+    #[inline]
+    fn x(&self, index: usize) -> u16 {
+        u16::from_le_bytes(self.field(index, 0))
+    }
+    #[inline]
+    fn y(&self, index: usize) -> u16 {
+        u16::from_le_bytes(self.field(index, 2))
+    }
+    #[inline]
+    fn t(&self, index: usize) -> i64 {
+        i64::from_le_bytes(self.field(index, 4))
+    }
+    #[inline]
+    fn p(&self, index: usize) -> u8 {
+        self.bytes[index * EVENT_RECORD_SIZE + 12]
     }
 }
 
@@ -60,6 +147,8 @@ pub enum InputError {
     BeforeWatermark { index: usize, t: i64, watermark: i64 },
     #[error("t[{index}] = {t} is below t0 = {t0}: t0 must be <= the first event's timestamp")]
     BeforeStart { index: usize, t: i64, t0: i64 },
+    #[error("{bytes} bytes are not a whole number of {EVENT_RECORD_SIZE}-byte EVENT_DTYPE records")]
+    PartialRecord { bytes: usize },
     #[error("t[{index}] = {t} is outside the supported range -2^62 <= t <= 2^62")]
     TimeRange { index: usize, t: i64 },
     #[error(
@@ -72,24 +161,24 @@ pub enum InputError {
 /// Checks a chunk against the sensor and against what the stream already holds: the
 /// previous timestamp `floor` (with the reason it is a floor). Pure: changes nothing.
 pub(crate) fn check_chunk(
-    events: &EventsView<'_>,
+    events: &impl EventSource,
     width: u32,
     height: u32,
     floor: Option<Floor>,
 ) -> Result<(), InputError> {
-    let (x, y, t, p) = (events.x.len(), events.y.len(), events.t.len(), events.p.len());
-    if x != t || y != t || p != t {
-        return Err(InputError::LengthMismatch { x, y, t, p });
-    }
-    let columns = [("x", &events.x, width, "width"), ("y", &events.y, height, "height")];
-    for (field, values, limit, dimension) in columns {
-        if let Some(index) = values.iter().position(|&v| u32::from(v) >= limit) {
-            let value = i64::from(values[index]);
+    events.check_layout()?;
+    let n = events.len();
+    let columns: [(&'static str, fn(&_, usize) -> u16, u32, &'static str); 2] =
+        [("x", |e, i| EventSource::x(e, i), width, "width"), ("y", |e, i| EventSource::y(e, i), height, "height")];
+    for (field, read, limit, dimension) in columns {
+        if let Some(index) = (0..n).position(|i| u32::from(read(events, i)) >= limit) {
+            let value = i64::from(read(events, index));
             return Err(InputError::OutOfSensor { field, index, value, limit, dimension });
         }
     }
     let mut previous: Option<i64> = None;
-    for (index, &t) in events.t.iter().enumerate() {
+    for index in 0..n {
+        let t = events.t(index);
         if !(-TIME_LIMIT..=TIME_LIMIT).contains(&t) {
             return Err(InputError::TimeRange { index, t });
         }
@@ -163,5 +252,13 @@ mod tests {
             Err(InputError::BeforeWatermark { index: 0, t: 5, watermark: 6 })
         ));
         assert!(check_chunk(&view, 16, 8, Some(Floor::LastEvent(5))).is_ok());
+
+        let mut record = vec![0u8; EVENT_RECORD_SIZE];
+        record[0..2].copy_from_slice(&3u16.to_le_bytes());
+        record[4..12].copy_from_slice(&(-7i64).to_le_bytes());
+        record[12] = 1;
+        let records = RecordsView::new(&record).unwrap();
+        assert_eq!((records.x(0), records.y(0), records.t(0), records.p(0)), (3, 0, -7, 1));
+        assert!(RecordsView::new(&record[..5]).is_err());
     }
 }

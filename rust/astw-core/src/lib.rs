@@ -18,7 +18,7 @@ mod window;
 pub use clock::Clock;
 pub use config::{Config, ConfigError};
 pub use density::Density;
-pub use events::{EventsView, InputError, TIME_LIMIT};
+pub use events::{EventSource, EventsView, InputError, RecordsView, TIME_LIMIT};
 pub use grid::Grid;
 pub use partition::Partitioner;
 pub use select::{Selection, EVENT_RECORD_SIZE};

@@ -6,7 +6,7 @@ use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
 use crate::select::Selection;
 use crate::store::{EventLog, NONE};
 use crate::window::{Tick, Window};
-use crate::{Config, ConfigError, EventsView, Grid};
+use crate::{Config, ConfigError, EventSource, Grid};
 
 /// ASTW over a stream pushed in chunks of any size. Every tick is emitted once all events
 /// before it are known, and the windows are the same however the stream is split.
@@ -15,7 +15,7 @@ use crate::{Config, ConfigError, EventsView, Grid};
 /// use astw_core::{Config, EventsView, Partitioner};
 /// let mut partitioner = Partitioner::new(Config::new(8, 8).unwrap(), None).unwrap();
 /// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
-/// let windows = partitioner.push(EventsView::from_slices(&x, &y, &t, &p)).unwrap();
+/// let windows = partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
 /// // T_0 = t_start + dt_min = 1000 is known complete once t = 5000 has arrived.
 /// assert_eq!(windows.iter().map(|w| w.t_end).collect::<Vec<_>>(), vec![1000]);
 /// // One event in R = 1000 over the 64 px the 3 x 3 kernel covers: D = 1 / 64000, so the
@@ -114,7 +114,7 @@ impl Partitioner {
     }
 
     /// Appends a chunk and returns the windows it completes. A refused chunk changes nothing.
-    pub fn push(&mut self, events: EventsView<'_>) -> Result<Vec<Window>, InputError> {
+    pub fn push(&mut self, events: &impl EventSource) -> Result<Vec<Window>, InputError> {
         let mut windows = Vec::new();
         self.push_with(events, |tick| windows.push(tick.to_window()))?;
         Ok(windows)
@@ -134,17 +134,23 @@ impl Partitioner {
         Ok(windows)
     }
 
-    /// [`Partitioner::push`] that hands each completed tick to `visit` instead of copying it.
-    pub fn push_with(&mut self, events: EventsView<'_>, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
+    /// Checks a chunk as [`Partitioner::push`] would, without accepting it.
+    pub fn check(&self, events: &impl EventSource) -> Result<(), InputError> {
         if self.finished {
             return Err(InputError::Finished);
         }
-        check_chunk(&events, self.config.width, self.config.height, self.floor())?;
-        let (Some(&first), Some(&last)) = (events.t.first(), events.t.last()) else {
+        check_chunk(events, self.config.width, self.config.height, self.floor())
+    }
+
+    /// [`Partitioner::push`] that hands each completed tick to `visit` instead of copying it.
+    pub fn push_with(&mut self, events: &impl EventSource, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
+        self.check(events)?;
+        if events.is_empty() {
             return Ok(());
-        };
+        }
+        let (first, last) = (events.t(0), events.t(events.len() - 1));
         self.clock.get_or_insert_with(|| Clock::new(first, self.config.dt_min));
-        self.log.append(&events, &self.grid);
+        self.log.append(events, &self.grid);
         self.last_t = Some(last);
         self.run(Until::Known(last.max(self.watermark.unwrap_or(last))), visit);
         Ok(())

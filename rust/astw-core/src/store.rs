@@ -7,7 +7,9 @@
 
 use std::sync::Arc;
 
-use crate::{EventsView, Grid};
+use crate::{EventSource, Grid};
+#[cfg(test)]
+use crate::EventsView;
 
 /// Events per block: large enough that block bookkeeping is noise, small enough that the
 /// buffer's bound (whole blocks are dropped) stays close to the events the clock still needs.
@@ -81,18 +83,19 @@ impl EventLog {
     }
 
     /// Appends a checked chunk in stream order.
-    pub fn append(&mut self, events: &EventsView<'_>, grid: &Grid) {
+    pub fn append(&mut self, events: &impl EventSource, grid: &Grid) {
         let mut next = 0;
         while next < events.len() {
             let block = writable_tail(&mut self.blocks, self.total, events.len() - next);
             let take = (BLOCK_CAPACITY - block.len()).min(events.len() - next);
             for i in next..next + take {
-                let patch = grid.patch_of(events.x[i], events.y[i]);
+                let (x, y) = (events.x(i), events.y(i));
+                let patch = grid.patch_of(x, y);
                 let global = self.total;
-                block.x.push(events.x[i]);
-                block.y.push(events.y[i]);
-                block.t.push(events.t[i]);
-                block.p.push(u8::from(events.p[i] > 0));
+                block.x.push(x);
+                block.y.push(y);
+                block.t.push(events.t(i));
+                block.p.push(u8::from(events.p(i) > 0));
                 block.patch.push(patch);
                 let newest = &mut self.newest_in_patch[patch as usize];
                 block.previous_in_patch.push(*newest);

@@ -49,7 +49,7 @@ fn run(vector: &Value, chunk: usize) -> Vec<Window> {
     for start in (0..t.len()).step_by(chunk) {
         let end = (start + chunk).min(t.len());
         let view = EventsView::from_slices(&x[start..end], &y[start..end], &t[start..end], &p[start..end]);
-        windows.extend(partitioner.push(view).unwrap());
+        windows.extend(partitioner.push(&view).unwrap());
     }
     windows.extend(partitioner.flush().unwrap());
     windows

@@ -1,1 +1,257 @@
+//! PyO3 layer of astw: NumPy arrays in, an `astw-core` call with the GIL released, arrays out,
+//! core errors mapped to the Python exceptions SPEC.md names. No algorithm lives here.
 
+use astw_core::{Config, ConfigError, EventsView, InputError, RecordsView, EVENT_RECORD_SIZE};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+
+fn config_error(error: ConfigError) -> PyErr {
+    PyValueError::new_err(error.to_string())
+}
+
+fn input_error(error: InputError) -> PyErr {
+    match error {
+        InputError::Finished => PyRuntimeError::new_err(error.to_string()),
+        _ => PyValueError::new_err(error.to_string()),
+    }
+}
+
+/// Checks the parameters of `astw.Config` and returns the patch grid `(gy, gx)`.
+///
+/// >>> _astw.check_config(640, 480, 4, 1.7, 250_000, 1_000, 250_000, 0.5, 3)
+/// (120, 160)
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn check_config(
+    width: i64,
+    height: i64,
+    patch_size: i64,
+    gamma: f64,
+    t_ref: i64,
+    dt_min: i64,
+    dt_max: i64,
+    alpha: f64,
+    kernel: i64,
+) -> PyResult<(usize, usize)> {
+    let config = Config::from_raw(width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel)
+        .map_err(config_error)?;
+    Ok(config.grid_shape())
+}
+
+/// The streaming engine behind `astw.Partitioner`; takes canonical columns only
+/// (x, y uint16, t int64, p uint8, any strides). Use `astw.Partitioner`, which accepts
+/// every event layout SPEC.md lists.
+#[pyclass(module = "astw._astw")]
+struct Engine {
+    inner: astw_core::Partitioner,
+}
+
+#[pymethods]
+impl Engine {
+    #[new]
+    #[pyo3(signature = (width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel, t0=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        width: i64,
+        height: i64,
+        patch_size: i64,
+        gamma: f64,
+        t_ref: i64,
+        dt_min: i64,
+        dt_max: i64,
+        alpha: f64,
+        kernel: i64,
+        t0: Option<i64>,
+    ) -> PyResult<Self> {
+        let config = Config::from_raw(width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel)
+            .map_err(config_error)?;
+        let inner = astw_core::Partitioner::new(config, t0).map_err(config_error)?;
+        Ok(Engine { inner })
+    }
+
+    /// Appends one chunk of columns (read in place, GIL released); returns the completed windows.
+    fn push(
+        &mut self,
+        py: Python<'_>,
+        x: PyReadonlyArray1<'_, u16>,
+        y: PyReadonlyArray1<'_, u16>,
+        t: PyReadonlyArray1<'_, i64>,
+        p: PyReadonlyArray1<'_, u8>,
+    ) -> PyResult<Vec<Window>> {
+        let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
+        let inner = &mut self.inner;
+        let windows = py.detach(|| inner.push(&events)).map_err(input_error)?;
+        Ok(windows.into_iter().map(Window::from).collect())
+    }
+
+    /// Appends one chunk of packed `EVENT_DTYPE` records given as contiguous bytes.
+    fn push_records(&mut self, py: Python<'_>, records: PyReadonlyArray1<'_, u8>) -> PyResult<Vec<Window>> {
+        let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
+        let inner = &mut self.inner;
+        let windows = py.detach(|| inner.push(&events)).map_err(input_error)?;
+        Ok(windows.into_iter().map(Window::from).collect())
+    }
+
+    /// Checks a chunk of columns as `push` would, without accepting it.
+    fn check(
+        &self,
+        py: Python<'_>,
+        x: PyReadonlyArray1<'_, u16>,
+        y: PyReadonlyArray1<'_, u16>,
+        t: PyReadonlyArray1<'_, i64>,
+        p: PyReadonlyArray1<'_, u8>,
+    ) -> PyResult<()> {
+        let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
+        let inner = &self.inner;
+        py.detach(|| inner.check(&events)).map_err(input_error)
+    }
+
+    /// Checks a chunk of records as `push_records` would, without accepting it.
+    fn check_records(&self, py: Python<'_>, records: PyReadonlyArray1<'_, u8>) -> PyResult<()> {
+        let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
+        let inner = &self.inner;
+        py.detach(|| inner.check(&events)).map_err(input_error)
+    }
+
+    fn advance(&mut self, py: Python<'_>, t: i64) -> PyResult<Vec<Window>> {
+        let inner = &mut self.inner;
+        let windows = py.detach(|| inner.advance(t)).map_err(input_error)?;
+        Ok(windows.into_iter().map(Window::from).collect())
+    }
+
+    fn flush(&mut self, py: Python<'_>) -> PyResult<Vec<Window>> {
+        let inner = &mut self.inner;
+        let windows = py.detach(|| inner.flush()).map_err(input_error)?;
+        Ok(windows.into_iter().map(Window::from).collect())
+    }
+
+    #[getter]
+    fn buffered(&self) -> u64 {
+        self.inner.buffered()
+    }
+
+    #[getter]
+    fn pushed(&self) -> u64 {
+        self.inner.pushed()
+    }
+
+    #[getter]
+    fn finished(&self) -> bool {
+        self.inner.is_finished()
+    }
+
+    #[getter]
+    fn next_tick(&self) -> Option<i64> {
+        self.inner.next_tick()
+    }
+}
+
+static EVENT_DTYPE: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+
+/// One ASTW window: the tick `t_end` shared by all patches, each patch's `lookback`, the
+/// smoothed `density`, and the selected events (found on first access, not before).
+///
+/// >>> w = next(astw.partition(events, cfg))
+/// >>> w.t_end, w.lookback.shape, len(w.indices) == len(w)
+#[pyclass(module = "astw", frozen, name = "Window")]
+struct Window {
+    inner: astw_core::Window,
+    selected: std::sync::OnceLock<(Vec<i64>, Vec<u8>)>,
+}
+
+impl From<astw_core::Window> for Window {
+    fn from(inner: astw_core::Window) -> Self {
+        Window { inner, selected: std::sync::OnceLock::new() }
+    }
+}
+
+impl Window {
+    fn selected(&self, py: Python<'_>) -> &(Vec<i64>, Vec<u8>) {
+        if let Some(selected) = self.selected.get() {
+            return selected;
+        }
+        let records = py.detach(|| self.inner.selection().records());
+        self.selected.get_or_init(|| records)
+    }
+
+    fn grid<'py, T: numpy::Element + Copy>(&self, py: Python<'py>, values: &[T]) -> Bound<'py, PyArray2<T>> {
+        let shape = (self.inner.rows, self.inner.cols);
+        Array2::from_shape_vec(shape, values.to_vec()).expect("grid shape matches").into_pyarray(py)
+    }
+}
+
+#[pymethods]
+impl Window {
+    /// `k`, counted from 0.
+    #[getter]
+    fn index(&self) -> u64 {
+        self.inner.index
+    }
+
+    /// `T_k`: exclusive end of the window, shared by all patches.
+    #[getter]
+    fn t_end(&self) -> i64 {
+        self.inner.t_end
+    }
+
+    /// `T_{k-1}` (`t_start` for the first window).
+    #[getter]
+    fn t_prev(&self) -> i64 {
+        self.inner.t_prev
+    }
+
+    /// int64 `(gy, gx)`: each patch selects its events with `t_end - lookback <= t < t_end`.
+    #[getter]
+    fn lookback<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<i64>> {
+        self.grid(py, self.inner.lookback())
+    }
+
+    /// float64 `(gy, gx)`: the smoothed event density `Db_k` (events per pixel per time unit).
+    #[getter]
+    fn density<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        self.grid(py, self.inner.density())
+    }
+
+    /// int64 `(S,)`: stream positions of the selected events (0 = first event pushed), ascending.
+    #[getter]
+    fn indices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        PyArray1::from_slice(py, &self.selected(py).0)
+    }
+
+    /// `EVENT_DTYPE` `(S,)`: the selected events in stream order (polarity as 0/1).
+    #[getter]
+    fn events<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let dtype = EVENT_DTYPE.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+            Ok(py.import("astw._events")?.getattr("EVENT_DTYPE")?.unbind())
+        })?;
+        let records = &self.selected(py).1;
+        debug_assert_eq!(records.len() % EVENT_RECORD_SIZE, 0);
+        PyArray1::from_slice(py, records).call_method1("view", (dtype.bind(py),))
+    }
+
+    /// Number of selected events.
+    fn __len__(&self, py: Python<'_>) -> usize {
+        self.selected(py).0.len()
+    }
+
+    fn __repr__(&self) -> String {
+        let lookback = self.inner.lookback();
+        let (min, max) = lookback.iter().fold((i64::MAX, i64::MIN), |(lo, hi), &l| (lo.min(l), hi.max(l)));
+        format!(
+            "Window(index={}, t_prev={}, t_end={}, grid={}x{}, lookback={}..{})",
+            self.inner.index, self.inner.t_prev, self.inner.t_end, self.inner.rows, self.inner.cols, min, max
+        )
+    }
+}
+
+#[pymodule]
+fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
+    module.add_function(wrap_pyfunction!(check_config, module)?)?;
+    module.add_class::<Engine>()?;
+    module.add_class::<Window>()?;
+    module.add("EVENT_RECORD_SIZE", EVENT_RECORD_SIZE)?;
+    Ok(())
+}

@@ -1,0 +1,128 @@
+"""Partitioning: the streaming ``Partitioner`` and the one-shot ``partition``."""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Iterator
+from typing import Optional
+
+from . import _astw
+from ._astw import Window
+from ._config import Config
+from ._events import Events, prepare
+
+#: Events handed to the engine per call by ``partition``: windows come out as they complete,
+#: so the iterator's memory stays bounded whatever the recording's length.
+PARTITION_CHUNK = 1 << 16
+
+
+def _time(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(
+            f"{name} must be an integer timestamp, got {value!r}; for seconds use int(t * 1e6)"
+        )
+    return int(value)
+
+
+class Partitioner:
+    """ASTW over a live stream: push chunks of any size, get each window as soon as every event
+    before its tick is known. The windows are the same however the stream is split, and equal
+    to ``astw.partition`` of the whole. Memory stays bounded by the events of the last
+    ``max(t_ref, dt_max)`` plus one step.
+
+    A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again.
+
+    >>> p = Partitioner(Config(width=640, height=480))
+    >>> windows = p.push(chunk)        # windows completed by this chunk
+    >>> windows += p.advance(t_now)    # no event earlier than t_now will come
+    >>> windows += p.flush()           # end of stream
+    """
+
+    def __init__(self, config: Config, t0: Optional[int] = None) -> None:
+        if not isinstance(config, Config):
+            raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
+        self.config = config
+        self.t0 = None if t0 is None else _time("t0", t0)
+        self._engine = _astw.Engine(*config._engine_arguments(), t0=self.t0)
+
+    def push(self, events: Events) -> list[Window]:
+        """Appends a chunk of events and returns the windows it completes.
+
+        ``events``: a structured array with fields x, y, t, p (any order, integer dtypes, p as
+        0/1, -1/+1 or bool) or a tuple/mapping of four 1-D arrays. Columns of the engine's
+        dtypes (x, y uint16, t int64, p uint8/bool) are read in place; others are converted once.
+
+        >>> p = Partitioner(Config(width=8, height=8))
+        >>> [w.t_end for w in p.push((x, y, t, pol))]
+        [1000]
+        """
+        return prepare(events, self.config.width, self.config.height).push(self._engine)
+
+    def advance(self, t: int) -> list[Window]:
+        """Declares that no event earlier than ``t`` will come (a watermark, for live cameras in
+        quiet scenes) and returns the windows that completes. Later chunks must not go below ``t``.
+
+        >>> p = Partitioner(Config(width=8, height=8), t0=0)
+        >>> [w.t_end for w in p.advance(1000)]
+        [1000]
+        """
+        return self._engine.advance(_time("t", t))
+
+    def flush(self) -> list[Window]:
+        """Ends the stream: returns the remaining windows, up to and including the first tick
+        past the last event. The partitioner is finished afterwards (push raises RuntimeError).
+
+        >>> p = Partitioner(Config(width=8, height=8))
+        >>> _ = p.push(chunk); last = p.flush()
+        """
+        return self._engine.flush()
+
+    @property
+    def buffered(self) -> int:
+        """Events held in the buffer now (bounded by the clock's needs, in whole blocks)."""
+        return int(self._engine.buffered)
+
+    @property
+    def pushed(self) -> int:
+        """Events accepted so far; the next event's stream index."""
+        return int(self._engine.pushed)
+
+    @property
+    def finished(self) -> bool:
+        """True after ``flush()``."""
+        return bool(self._engine.finished)
+
+    @property
+    def next_tick(self) -> Optional[int]:
+        """``T_k`` of the next window to come, once the clock has started (else None)."""
+        tick: Optional[int] = self._engine.next_tick
+        return tick
+
+    def __repr__(self) -> str:
+        return (
+            f"Partitioner({self.config!r}, t0={self.t0!r}, pushed={self.pushed}, "
+            f"next_tick={self.next_tick!r}, finished={self.finished})"
+        )
+
+
+def partition(events: Events, config: Config, *, t0: Optional[int] = None) -> Iterator[Window]:
+    """ASTW windows of a whole recording, as an iterator (memory bounded, GIL released).
+
+    The input is checked completely before the first window is produced, so a bad recording
+    fails at once rather than half-way.
+
+    >>> cfg = Config(width=640, height=480)
+    >>> for w in partition(events, cfg):
+    ...     w.t_end, w.lookback, w.indices, w.events
+    """
+    partitioner = Partitioner(config, t0=t0)
+    chunk = prepare(events, config.width, config.height)
+    chunk.check(partitioner._engine)  # the whole stream, before any window
+
+    def windows() -> Iterator[Window]:
+        for start in range(0, len(chunk), PARTITION_CHUNK):
+            yield from chunk.slice(start, start + PARTITION_CHUNK).push(partitioner._engine)
+        yield from partitioner.flush()
+
+    return windows()
+
