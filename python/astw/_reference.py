@@ -1,0 +1,100 @@
+"""The slow oracle: SPEC.md section 3 as plain Python loops, for checking the engine only.
+
+Nothing here is clever on purpose: counts are recounted every tick, neighbourhoods are summed
+cell by cell, and each window's events are found by testing every candidate event. It is
+O(ticks x events) and meant for short streams.
+
+>>> from astw import Config
+>>> windows = reference_windows([5], [3], [123456], [1], Config(width=16, height=12))
+>>> windows[0]["t_end"], windows[0]["indices"]
+(124456, [0])
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_left
+from collections.abc import Sequence
+from typing import Any, Optional
+
+from ._config import Config
+
+
+def reference_windows(
+    x: Sequence[int],
+    y: Sequence[int],
+    t: Sequence[int],
+    p: Sequence[int],
+    config: Config,
+    t0: Optional[int] = None,
+) -> list[dict[str, Any]]:
+    """Every window of the stream as a dict: ``index``, ``t_end``, ``t_prev``, ``lookback``
+    and ``density`` (lists of rows), ``indices`` (ascending)."""
+    x, y, t = [int(v) for v in x], [int(v) for v in y], [int(v) for v in t]
+    if not t:
+        return []
+    s = config.patch_size
+    rows, cols = -(-config.height // s), -(-config.width // s)
+    area = [
+        [min(s, config.height - i * s) * min(s, config.width - j * s) for j in range(cols)]
+        for i in range(rows)
+    ]
+    r = (config.kernel - 1) // 2
+
+    def neighbourhood_sum(grid: list[list[int]], i: int, j: int) -> int:
+        total = 0
+        for a in range(max(0, i - r), min(rows, i + r + 1)):
+            for b in range(max(0, j - r), min(cols, j + r + 1)):
+                total += grid[a][b]
+        return total
+
+    area_sum = [[neighbourhood_sum(area, i, j) for j in range(cols)] for i in range(rows)]
+    patch_of = [(y[e] // s, x[e] // s) for e in range(len(t))]
+    t_start = t[0] if t0 is None else t0
+    t_prev, t_end, k = t_start, t_start + config.dt_min, 0
+    smoothed: list[list[float]] = []
+    windows = []
+    while True:
+        reference = min(config.t_ref, t_end - t_start)
+        counts = [[0] * cols for _ in range(rows)]
+        for e in range(bisect_left(t, t_end - reference), bisect_left(t, t_end)):
+            i, j = patch_of[e]
+            counts[i][j] += 1
+        density = [[0.0] * cols for _ in range(rows)]
+        steps = [[0] * cols for _ in range(rows)]
+        for i in range(rows):
+            for j in range(cols):
+                c = neighbourhood_sum(counts, i, j)
+                a = area_sum[i][j]
+                instant = float(c) / float(reference * a)
+                if k == 0:
+                    d = instant
+                else:
+                    d = config.alpha * instant + (1.0 - config.alpha) * smoothed[i][j]
+                density[i][j] = d
+                if d * float(config.dt_max) <= config.gamma:
+                    steps[i][j] = config.dt_max
+                else:
+                    window = min(max(config.gamma / d, float(config.dt_min)), float(config.dt_max))
+                    steps[i][j] = int(math.floor(window))
+        lookback = [[max(g, t_end - t_prev) for g in row] for row in steps]
+        longest = max(max(row) for row in lookback)
+        indices = []
+        for e in range(bisect_left(t, t_end - longest), bisect_left(t, t_end)):
+            i, j = patch_of[e]
+            if t[e] >= t_end - lookback[i][j]:
+                indices.append(e)
+        windows.append(
+            {
+                "index": k,
+                "t_end": t_end,
+                "t_prev": t_prev,
+                "lookback": lookback,
+                "density": density,
+                "indices": indices,
+            }
+        )
+        if t_end > t[-1]:
+            return windows
+        smoothed = density
+        t_prev, t_end, k = t_end, t_end + min(min(row) for row in steps), k + 1

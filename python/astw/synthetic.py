@@ -1,0 +1,132 @@
+"""Synthetic event scenes with ground truth: bars moving at chosen speeds, for demos, tests
+and benchmarks.
+
+A bar is a vertical strip sweeping horizontally through its own lane of rows. Whenever one of
+its two edges crosses a pixel column, each pixel of that column inside the lane fires once:
+ON at the leading edge, OFF at the trailing edge. So a bar's event rate is
+``2 x speed x lane height`` (events per second), growing with speed and edge length as a real
+sensor's does. Optional uniform noise adds background activity.
+
+>>> scene = bars(128, 96, speeds=(200, 4000), duration=100_000, seed=1)
+>>> scene.events.dtype == EVENT_DTYPE, scene.object.shape == scene.events.shape
+(True, True)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Optional
+
+import numpy as np
+import numpy.typing as npt
+
+from ._events import EVENT_DTYPE
+
+
+@dataclasses.dataclass(frozen=True)
+class Lane:
+    """Rows ``[top, bottom)`` where one bar moves at ``speed`` px/s."""
+
+    top: int
+    bottom: int
+    speed: float
+    bar_width: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """Events in time order with per-event ground truth.
+
+    ``object``: index of the lane's bar that made the event, -1 for noise.
+    ``speed``: that bar's speed in px/s (0 for noise).
+    """
+
+    width: int
+    height: int
+    events: np.ndarray
+    object: npt.NDArray[np.int16]
+    speed: npt.NDArray[np.float64]
+    lanes: tuple[Lane, ...]
+
+    def rows_of(self, lane: int) -> slice:
+        """The rows of a lane, for slicing frames or masks."""
+        return slice(self.lanes[lane].top, self.lanes[lane].bottom)
+
+
+def bars(
+    width: int,
+    height: int,
+    speeds: Sequence[float] = (200.0, 4000.0),
+    *,
+    duration: int = 100_000,
+    bar_width: int = 4,
+    noise_rate: float = 0.0,
+    jitter: int = 50,
+    t_start: int = 0,
+    seed: Optional[int] = 0,
+) -> Scene:
+    """Bars at ``speeds`` (px/s), one per horizontal lane of equal height, for ``duration``
+    microseconds. ``noise_rate`` is in events per pixel per second; ``jitter`` (µs) spreads the
+    events of one edge crossing, as a sensor's latency does. Seeded: same arguments, same events.
+
+    >>> scene = bars(64, 48, speeds=(100, 1000), duration=50_000, noise_rate=5.0, seed=3)
+    >>> int((scene.object == 1).sum()) > int((scene.object == 0).sum())
+    True
+    """
+    if width < 1 or height < len(speeds) or not speeds:
+        raise ValueError(f"need a sensor of at least 1 x {len(speeds)} px for {len(speeds)} lanes")
+    if any(speed <= 0 for speed in speeds):
+        raise ValueError(f"speeds must be > 0 px/s, got {list(speeds)}")
+    if duration < 1 or bar_width < 1 or noise_rate < 0 or jitter < 0:
+        raise ValueError("duration and bar_width must be >= 1, noise_rate and jitter >= 0")
+    rng = np.random.default_rng(seed)
+    edges = np.linspace(0, height, len(speeds) + 1).astype(int)
+    lanes = tuple(
+        Lane(int(edges[i]), int(edges[i + 1]), float(speed), bar_width) for i, speed in enumerate(speeds)
+    )
+    parts: list[tuple[np.ndarray, ...]] = []
+    for index, lane in enumerate(lanes):
+        crossings = int(lane.speed * duration / 1e6)
+        if crossings == 0:
+            continue
+        start = int(rng.integers(0, width))
+        step = np.arange(crossings)
+        # Crossing m happens when the leading edge reaches column start + m.
+        times = t_start + np.floor(step * 1e6 / lane.speed).astype(np.int64)
+        lead = (start + step) % width
+        trail = (start + step - lane.bar_width) % width
+        rows = np.arange(lane.top, lane.bottom)
+        for columns, polarity in ((lead, 1), (trail, 0)):
+            x = np.repeat(columns, len(rows))
+            y = np.tile(rows, crossings)
+            t = np.repeat(times, len(rows)) + rng.integers(0, jitter + 1, size=len(x))
+            p = np.full(len(x), polarity)
+            parts.append((x, y, t, p, np.full(len(x), index), np.full(len(x), lane.speed)))
+    noise = int(rng.poisson(noise_rate * width * height * duration / 1e6)) if noise_rate else 0
+    if noise:
+        parts.append(
+            (
+                rng.integers(0, width, noise),
+                rng.integers(0, height, noise),
+                t_start + rng.integers(0, duration, noise),
+                rng.integers(0, 2, noise),
+                np.full(noise, -1),
+                np.zeros(noise),
+            )
+        )
+    if parts:
+        x, y, t, p, obj, speed = (np.concatenate(column) for column in zip(*parts))
+    else:
+        x = y = t = p = obj = speed = np.zeros(0, dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    events = np.empty(len(order), dtype=EVENT_DTYPE)
+    events["x"], events["y"], events["t"], events["p"] = x[order], y[order], t[order], p[order]
+    return Scene(
+        width=width,
+        height=height,
+        events=events,
+        object=obj[order].astype(np.int16),
+        speed=speed[order].astype(np.float64),
+        lanes=lanes,
+    )

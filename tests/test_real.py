@@ -1,0 +1,66 @@
+"""The engine equals the pure-Python oracle on real sensor recordings.
+
+The oracle is O(ticks x events), so the larger recordings are decimated (every n-th event,
+still spanning the whole recording; set ASTW_FULL=1 for every event, which takes minutes)."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import assert_same_as_reference, real_events
+
+import astw
+from astw._reference import reference_windows
+
+FULL = os.environ.get("ASTW_FULL") == "1"
+
+CASES: list[tuple[str, int, int, int, dict[str, Any]]] = [
+    # recording, width, height, decimation (every n-th event, to keep the oracle quick while
+    # spanning the whole recording), config changes
+    ("ncars_sample", 120, 100, 1, {"dt_min": 200, "dt_max": 20_000, "t_ref": 20_000, "gamma": 0.01}),
+    ("ncars_sample", 120, 100, 1, {"patch_size": 2, "dt_min": 200, "dt_max": 20_000, "gamma": 0.3}),
+    ("ncars_sample", 120, 100, 1, {"patch_size": 16, "kernel": 7, "t_ref": 20_000, "dt_min": 300, "gamma": 0.004}),
+    ("ncars_sample", 120, 100, 1, {"kernel": 1, "alpha": 1.0, "dt_min": 100, "gamma": 0.2}),
+    ("sparklers_evt2", 640, 480, 20, {"patch_size": 16, "kernel": 7, "dt_min": 250, "gamma": 0.08, "dt_max": 20_000}),
+    ("sparklers_evt2", 640, 480, 20, {"kernel": 1, "dt_min": 500, "dt_max": 8_000, "t_ref": 10_000, "gamma": 0.1}),
+    ("sparklers_evt2", 640, 480, 40, {"patch_size": 2, "kernel": 1, "dt_min": 2_000, "gamma": 0.05}),
+    ("driving_evt3", 1280, 720, 8, {"patch_size": 16, "dt_min": 100, "gamma": 0.003, "t_ref": 2_000, "dt_max": 3_000}),
+    ("driving_evt3", 1280, 720, 8, {"patch_size": 32, "kernel": 7, "alpha": 0.2, "dt_min": 100, "dt_max": 3_000, "gamma": 0.004}),
+]
+
+
+@pytest.mark.parametrize(("name", "width", "height", "every", "changes"), CASES)
+def test_engine_equals_oracle_on_recording(
+    name: str, width: int, height: int, every: int, changes: dict[str, Any]
+) -> None:
+    events = real_events(name)
+    if not FULL:
+        events = events[::every]
+    config = astw.Config(width=width, height=height, **changes)
+    reference = reference_windows(events["x"], events["y"], events["t"], events["p"], config)
+    windows = list(astw.partition(events, config))
+    assert_same_as_reference(windows, reference)
+    # Coverage on real data: every event lies in the window whose tick first exceeds it.
+    covered = np.zeros(len(events), dtype=bool)
+    for window in windows:
+        covered[window.indices] = True
+    assert covered.all()
+    assert len(windows) >= 10, "a case should exercise many ticks"
+
+
+def test_whole_recording_streams_like_one_shot() -> None:
+    events = real_events("sparklers_evt2")
+    config = astw.Config(width=640, height=480, dt_min=500)
+    whole = [w.t_end for w in astw.partition(events, config)]
+    partitioner = astw.Partitioner(config)
+    streamed = []
+    rng = np.random.default_rng(5)
+    cuts = np.sort(rng.integers(0, len(events), 40))
+    for start, stop in zip(np.r_[0, cuts], np.r_[cuts, len(events)]):
+        streamed += [w.t_end for w in partitioner.push(events[start:stop])]
+    streamed += [w.t_end for w in partitioner.flush()]
+    assert streamed == whole
+    assert len(whole) > 20
