@@ -1,0 +1,254 @@
+"""SPEC.md sections 1, 2 and 4: accepted layouts, refused input, config rules, lifecycle."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+import pytest
+from conftest import window_record
+
+import astw
+from astw.synthetic import bars
+
+BLOCK_CAPACITY = 1 << 15  # events per buffer block (astw-core store.rs)
+
+CONFIG = astw.Config(width=32, height=24, dt_min=200, dt_max=5_000, t_ref=5_000)
+
+
+def scene_events() -> np.ndarray:
+    return bars(32, 24, speeds=(300, 3000), duration=30_000, noise_rate=20.0, seed=2).events
+
+
+def records(events: np.ndarray) -> list[tuple[Any, ...]]:
+    return [window_record(w) for w in astw.partition(events, CONFIG)]
+
+
+# --- accepted layouts ---------------------------------------------------------------------
+
+def test_every_layout_gives_the_same_windows() -> None:
+    events = scene_events()
+    expected = records(events)
+    assert len(expected) > 5
+    x, y, t, p = (events[name] for name in "xytp")
+    tonic = np.zeros(len(events), dtype=[("x", "<i8"), ("y", "<i8"), ("t", "<i8"), ("p", "<i8")])
+    metavision = np.zeros(
+        len(events),
+        dtype={"names": ["x", "y", "p", "t"], "formats": ["<u2", "<u2", "<i2", "<i8"],
+               "offsets": [0, 2, 4, 8], "itemsize": 16},
+    )
+    expelliarmus = np.zeros(len(events), dtype=[("t", "<i8"), ("x", "<i2"), ("y", "<i2"), ("p", "u1")])
+    faery = np.zeros(len(events), dtype=[("t", "<u8"), ("x", "<u2"), ("y", "<u2"), (("p", "on"), "?")])
+    for layout in (tonic, metavision, expelliarmus):
+        for name in "xytp":
+            layout[name] = events[name]
+    faery["t"], faery["x"], faery["y"], faery["on"] = t, x, y, p.astype(bool)
+    signed = np.where(p > 0, 1, -1).astype(np.int8)
+    big_endian = events.astype([("x", ">u2"), ("y", ">u2"), ("t", ">i8"), ("p", "u1")])
+    layouts: list[Any] = [
+        tonic, metavision, expelliarmus, faery, big_endian,
+        (x, y, t, p),
+        (x.copy(), y.copy(), t.copy(), p.copy()),
+        {"x": x.astype(np.int32), "y": y.astype(np.uint32), "t": t.astype(np.uint64), "p": signed},
+        (x.astype(np.int64), y.astype(np.int16), t, p.astype(bool)),
+    ]
+    for layout in layouts:
+        assert records(layout) == expected
+    # The caller's arrays are never modified (no in-place polarity mapping).
+    assert np.array_equal(signed, np.where(p > 0, 1, -1))
+
+
+def test_strided_and_reversed_views() -> None:
+    events = scene_events()
+    wide = np.zeros((len(events), 2), dtype=np.int64)
+    wide[:, 0] = events["x"]
+    every_other = (wide[:, 0], events["y"].copy(), events["t"].copy(), events["p"].copy())
+    assert records(every_other) == records(events)
+
+
+# --- refused input -------------------------------------------------------------------------
+
+def bad_chunks() -> list[tuple[str, Callable[[np.ndarray], Any], type[Exception], str]]:
+    def with_value(field: str, index: int, value: Any, dtype: Any = None) -> Callable[[np.ndarray], Any]:
+        def make(chunk: np.ndarray) -> Any:
+            columns = {name: chunk[name].astype(dtype or chunk[name].dtype) for name in "xytp"}
+            columns[field][index] = value
+            return columns
+        return make
+
+    return [
+        ("x too large", with_value("x", 3, 32), ValueError, r"x\[3\] = 32 is outside the sensor"),
+        ("y too large", with_value("y", 2, 24), ValueError, r"y\[2\] = 24 is outside"),
+        ("negative x", with_value("x", 1, -1, np.int32), ValueError, r"x\[1\] = -1 is outside"),
+        ("huge y", with_value("y", 4, 70_000, np.int64), ValueError, r"y\[4\] = 70000 is outside"),
+        ("decreasing t", with_value("t", 5, -10**9), ValueError, r"t\[5\] = -1000000000 is below t\[4\]"),
+        ("uint64 t", with_value("t", 0, 2**63, np.uint64), ValueError, r"t\[0\] = 9223372036854775808 is above the int64"),
+        ("float t", lambda c: {**{n: c[n] for n in "xyp"}, "t": c["t"].astype(float)}, TypeError,
+         r"t must be an integer array.*\(t \* 1e6\)\.astype\('int64'\)"),
+        ("object t", lambda c: {**{n: c[n] for n in "xyp"}, "t": c["t"].astype(object)}, TypeError, "t must be an integer"),
+        ("float x", lambda c: {**{n: c[n] for n in "ytp"}, "x": c["x"].astype(float)}, TypeError, "x must be an integer"),
+        ("unequal lengths", lambda c: (c["x"], c["y"][:-1], c["t"], c["p"]), ValueError, "same length"),
+        ("missing field", lambda c: c[["x", "y", "t"]], ValueError, "no field 'p'"),
+        ("missing key", lambda c: {n: c[n] for n in "xyt"}, ValueError, "no key 'p'"),
+        ("list input", lambda c: [list(c[n]) for n in "xytp"], TypeError, "structured NumPy array"),
+        ("list column", lambda c: (list(c["x"]), c["y"], c["t"], c["p"]), TypeError, "x must be a NumPy array"),
+        ("plain array", lambda c: np.zeros((len(c), 4)), TypeError, "structured NumPy array"),
+        ("2-D column", lambda c: (c["x"][:, None], c["y"], c["t"], c["p"]), ValueError, "x must be 1-D"),
+    ]
+
+
+@pytest.mark.parametrize(("name", "make", "error", "message"), bad_chunks(), ids=[c[0] for c in bad_chunks()])
+def test_bad_chunk_is_refused_and_changes_nothing(
+    name: str, make: Callable[[np.ndarray], Any], error: type[Exception], message: str
+) -> None:
+    events = scene_events()
+    half = len(events) // 2
+    partitioner = astw.Partitioner(CONFIG)
+    windows = [window_record(w) for w in partitioner.push(events[:half])]
+    state = (partitioner.pushed, partitioner.buffered, partitioner.next_tick)
+    with pytest.raises(error, match=message):
+        partitioner.push(make(events[half : half + 10]))
+    assert (partitioner.pushed, partitioner.buffered, partitioner.next_tick) == state
+    windows += [window_record(w) for w in partitioner.push(events[half:])]
+    windows += [window_record(w) for w in partitioner.flush()]
+    assert windows == records(events)
+
+
+def test_chunk_before_last_timestamp_names_both() -> None:
+    events = scene_events()
+    partitioner = astw.Partitioner(CONFIG)
+    partitioner.push(events[:100])
+    last = int(events["t"][99])
+    with pytest.raises(ValueError, match=rf"t\[0\] = {last - 1} is below the last accepted timestamp {last}"):
+        partitioner.push({"x": events["x"][:1], "y": events["y"][:1], "t": np.array([last - 1]), "p": events["p"][:1]})
+
+
+def test_watermark_refuses_earlier_events() -> None:
+    partitioner = astw.Partitioner(CONFIG, t0=0)
+    partitioner.advance(1_000)
+    chunk = np.zeros(2, dtype=astw.EVENT_DTYPE)
+    chunk["t"] = [999, 1_000]
+    with pytest.raises(ValueError, match=r"t\[0\] = 999 is below the watermark 1000"):
+        partitioner.push(chunk)
+    chunk["t"] = [1_000, 1_001]
+    partitioner.push(chunk)
+    assert partitioner.pushed == 2
+
+
+def test_t0_after_first_event_is_refused() -> None:
+    partitioner = astw.Partitioner(CONFIG, t0=500)
+    chunk = np.zeros(1, dtype=astw.EVENT_DTYPE)
+    chunk["t"] = 499
+    with pytest.raises(ValueError, match=r"t\[0\] = 499 is below t0 = 500"):
+        partitioner.push(chunk)
+    with pytest.raises(ValueError, match="t0"):
+        list(astw.partition(chunk, CONFIG, t0=500))
+
+
+def test_time_arguments_must_be_integers() -> None:
+    with pytest.raises(TypeError, match="t must be an integer timestamp"):
+        astw.Partitioner(CONFIG).advance(1.5)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="t0 must be an integer"):
+        astw.Partitioner(CONFIG, t0=0.5)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="astw.Config"):
+        astw.Partitioner({"width": 3})  # type: ignore[arg-type]
+
+
+def test_partition_checks_the_whole_stream_first() -> None:
+    events = scene_events()
+    events["t"][-1] = events["t"][0] - 1
+    with pytest.raises(ValueError, match=rf"t\[{len(events) - 1}\]"):
+        astw.partition(events, CONFIG)  # raises before the first window, not when iterated
+
+
+# --- lifecycle -----------------------------------------------------------------------------
+
+def test_finished_partitioner_refuses_more() -> None:
+    partitioner = astw.Partitioner(CONFIG)
+    partitioner.push(scene_events()[:50])
+    partitioner.flush()
+    assert partitioner.finished
+    for call in (lambda: partitioner.push(np.zeros(1, astw.EVENT_DTYPE)), lambda: partitioner.advance(10**9),
+                 partitioner.flush):
+        with pytest.raises(RuntimeError, match="finished"):
+            call()
+
+
+def test_t0_runs_the_clock_before_events() -> None:
+    partitioner = astw.Partitioner(CONFIG, t0=0)
+    windows = partitioner.advance(1_000)
+    # T_0 = t0 + dt_min; with no event the density is 0, so every patch asks for dt_max.
+    assert [(w.t_prev, w.t_end, len(w)) for w in windows] == [(0, 200, 0)]
+    assert np.all(windows[0].density == 0.0) and np.all(windows[0].lookback == CONFIG.dt_max)
+    assert partitioner.next_tick == 200 + CONFIG.dt_max
+    assert [w.t_end for w in partitioner.advance(10_200)] == [5_200, 10_200]
+    chunk = np.zeros(1, dtype=astw.EVENT_DTYPE)
+    chunk["t"] = 12_000
+    partitioner.push(chunk)
+    last = partitioner.flush()
+    assert [w.t_end for w in last] == [15_200]
+    assert last[0].indices.tolist() == [0]
+
+
+def test_empty_stream_has_no_windows() -> None:
+    empty = np.zeros(0, dtype=astw.EVENT_DTYPE)
+    assert list(astw.partition(empty, CONFIG)) == []
+    partitioner = astw.Partitioner(CONFIG)
+    assert partitioner.push(empty) == []
+    assert partitioner.advance(10**6) == []
+    assert partitioner.flush() == []
+
+
+def test_buffer_stays_bounded_on_a_long_stream() -> None:
+    """400 copies of a 30 ms scene (1.1 M events): the buffer holds what max(t_ref, dt_max)
+    plus one step needs, rounded up to whole blocks, and does not grow with the stream."""
+    scene = scene_events()
+    span = int(scene["t"][-1] - scene["t"][0]) + 1
+    partitioner = astw.Partitioner(CONFIG)
+    horizon = max(CONFIG.t_ref, CONFIG.dt_max) + CONFIG.dt_max
+    rate = len(scene) / span
+    peaks = []
+    for copy in range(400):
+        chunk = scene.copy()
+        chunk["t"] += copy * span
+        peak = 0
+        for part in np.array_split(chunk, 7):
+            partitioner.push(part)
+            peak = max(peak, partitioner.buffered)
+        peaks.append(peak)
+    assert partitioner.pushed == 400 * len(scene)
+    bound = rate * horizon * 1.2 + BLOCK_CAPACITY + len(scene) / 7
+    assert max(peaks) <= bound
+    assert max(peaks[300:]) <= max(peaks[:100])  # flat: no growth with the stream's length
+    assert max(peaks) < partitioner.pushed / 10
+
+
+# --- config rules --------------------------------------------------------------------------
+
+@pytest.mark.parametrize(
+    ("changes", "name"),
+    [
+        ({"width": 0}, "width"), ({"width": 65536}, "width"), ({"height": -3}, "height"),
+        ({"patch_size": 0}, "patch_size"), ({"gamma": 0.0}, "gamma"), ({"gamma": float("inf")}, "gamma"),
+        ({"gamma": float("nan")}, "gamma"), ({"t_ref": 0}, "t_ref"), ({"dt_min": 0}, "dt_min"),
+        ({"dt_max": 10, "dt_min": 11}, "dt_max"), ({"alpha": 0.0}, "alpha"), ({"alpha": 1.01}, "alpha"),
+        ({"kernel": 4}, "kernel"), ({"kernel": -1}, "kernel"),
+        ({"t_ref": 2**40, "kernel": 9, "patch_size": 64}, "t_ref"),
+    ],
+)
+def test_config_rules(changes: dict[str, Any], name: str) -> None:
+    with pytest.raises(ValueError, match=rf"^{name} "):
+        astw.Config(**{"width": 64, "height": 48, **changes})
+
+
+def test_config_types_repr_equality() -> None:
+    with pytest.raises(TypeError, match="width must be an integer"):
+        astw.Config(width=64.0, height=48)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="gamma must be a real number"):
+        astw.Config(width=64, height=48, gamma="1")  # type: ignore[arg-type]
+    a, b = astw.Config(width=64, height=48), astw.Config(width=64, height=48, gamma=1.7)
+    assert a == b and hash(a) == hash(b) and a != a.replace(kernel=1)
+    assert repr(a).startswith("Config(width=64, height=48, patch_size=4")
+    assert astw.Config(width=30, height=22).grid == (6, 8)
+    with pytest.raises(AttributeError):
+        a.width = 3  # type: ignore[misc]

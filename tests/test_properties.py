@@ -1,0 +1,172 @@
+"""Hypothesis properties over random streams, configs and chunkings (SPEC.md section 3)."""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import numpy as np
+from conftest import assert_same_as_reference, window_record
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import astw
+from astw._reference import reference_windows
+
+settings.register_profile("astw", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("astw")
+
+
+@st.composite
+def configs(draw: st.DrawFn) -> astw.Config:
+    dt_min = draw(st.integers(1, 40))
+    return astw.Config(
+        width=draw(st.integers(1, 24)),
+        height=draw(st.integers(1, 20)),
+        patch_size=draw(st.integers(1, 6)),
+        gamma=draw(st.sampled_from([0.05, 0.3, 1.0, 1.7, 4.0])),
+        t_ref=draw(st.integers(1, 400)),
+        dt_min=dt_min,
+        dt_max=draw(st.integers(dt_min, dt_min * 30)),
+        alpha=draw(st.sampled_from([0.2, 0.5, 0.9, 1.0])),
+        kernel=draw(st.sampled_from([1, 3, 5])),
+    )
+
+
+@st.composite
+def streams(draw: st.DrawFn, config: astw.Config, max_events: int = 150) -> np.ndarray:
+    n = draw(st.integers(0, max_events))
+    # Steps: mostly small, many ties, a few gaps longer than t_ref.
+    step = st.one_of(
+        st.just(0), st.integers(0, 5), st.integers(0, 60), st.integers(config.t_ref, 3 * config.t_ref)
+    )
+    steps = draw(st.lists(step, min_size=n, max_size=n))
+    events = np.zeros(n, dtype=astw.EVENT_DTYPE)
+    events["t"] = draw(st.integers(-1000, 1000)) + np.cumsum(np.array(steps, dtype=np.int64))
+    events["x"] = draw(st.lists(st.integers(0, config.width - 1), min_size=n, max_size=n))
+    events["y"] = draw(st.lists(st.integers(0, config.height - 1), min_size=n, max_size=n))
+    events["p"] = draw(st.lists(st.integers(0, 1), min_size=n, max_size=n))
+    return events
+
+
+def oracle(events: np.ndarray, config: astw.Config, t0: Optional[int] = None) -> list[dict[str, Any]]:
+    return reference_windows(events["x"], events["y"], events["t"], events["p"], config, t0=t0)
+
+
+@given(st.data())
+def test_engine_equals_oracle(data: st.DataObject) -> None:
+    config = data.draw(configs())
+    events = data.draw(streams(config))
+    t0 = None
+    if len(events) and data.draw(st.booleans()):
+        t0 = int(events["t"][0]) - data.draw(st.integers(0, 3 * config.dt_max))
+    assert_same_as_reference(list(astw.partition(events, config, t0=t0)), oracle(events, config, t0))
+
+
+@given(st.data())
+def test_chunking_invariance(data: st.DataObject) -> None:
+    """Any split into pushes (empty and one-event chunks, watermarks between them, ticks
+    falling inside chunks) gives the one-shot windows bit for bit."""
+    config = data.draw(configs())
+    events = data.draw(streams(config))
+    whole = [window_record(w) for w in astw.partition(events, config)]
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(events)), max_size=12)))
+    partitioner = astw.Partitioner(config)
+    streamed = []
+    for start, stop in zip([0, *cuts], [*cuts, len(events)]):
+        chunk = events[start:stop]
+        streamed += [window_record(w) for w in partitioner.push(chunk)]
+        if stop < len(events) and data.draw(st.booleans()):
+            # A watermark no later than the next event keeps the stream the same.
+            low = int(events["t"][stop - 1]) if stop else int(events["t"][0]) - 50
+            watermark = data.draw(st.integers(low, int(events["t"][stop])))
+            streamed += [window_record(w) for w in partitioner.advance(watermark)]
+    streamed += [window_record(w) for w in partitioner.flush()]
+    assert streamed == whole
+
+
+@given(st.data())
+def test_coverage_and_determinism(data: st.DataObject) -> None:
+    config = data.draw(configs())
+    events = data.draw(streams(config))
+    windows = list(astw.partition(events, config))
+    again = list(astw.partition(events, config))
+    assert [window_record(w) for w in windows] == [window_record(w) for w in again]
+    ticks = np.array([w.t_end for w in windows], dtype=np.int64)
+    for e, t in enumerate(events["t"]):
+        first = int(np.searchsorted(ticks, t, side="right"))  # first tick exceeding t
+        assert e in windows[first].indices
+        assert windows[first].t_prev <= t < windows[first].t_end
+    for window in windows:
+        assert np.all(np.diff(window.indices) > 0)
+        assert np.all(window.lookback >= window.t_end - window.t_prev)
+        assert np.all((window.lookback >= config.dt_min) & (window.lookback <= config.dt_max))
+
+
+@given(st.data())
+def test_causality(data: st.DataObject) -> None:
+    """Window k depends only on events with t < T_k: rewrite everything from T_k on."""
+    config = data.draw(configs())
+    events = data.draw(streams(config))
+    windows = list(astw.partition(events, config))
+    if not windows:
+        return
+    k = data.draw(st.integers(0, len(windows) - 1))
+    t_end = windows[k].t_end
+    changed = events.copy()
+    later = changed["t"] >= t_end
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    changed["x"][later] = rng.integers(0, config.width, later.sum())
+    changed["y"][later] = rng.integers(0, config.height, later.sum())
+    changed["t"][later] += np.sort(rng.integers(0, 500, later.sum()))
+    changed = changed[: len(changed) - int(rng.integers(0, later.sum() + 1))]
+    rewritten = list(astw.partition(changed, config))
+    assert window_record(rewritten[k]) == window_record(windows[k])
+
+
+@given(st.data())
+def test_fixed_windows_are_fixed_slices(data: st.DataObject) -> None:
+    """dt_min = dt_max = w: window k is exactly [t_start + k w, t_start + (k + 1) w)."""
+    base = data.draw(configs())
+    w = data.draw(st.integers(1, 200))
+    config = base.replace(dt_min=w, dt_max=w)
+    events = data.draw(streams(config))
+    windows = list(astw.partition(events, config))
+    if not len(events):
+        assert windows == []
+        return
+    t = events["t"]
+    t_start = int(t[0])
+    assert len(windows) == (int(t[-1]) - t_start) // w + 1
+    for k, window in enumerate(windows):
+        lo, hi = t_start + k * w, t_start + (k + 1) * w
+        assert (window.t_prev, window.t_end) == (lo, hi)
+        assert np.all(window.lookback == w)
+        expected = np.arange(np.searchsorted(t, lo), np.searchsorted(t, hi))
+        np.testing.assert_array_equal(window.indices, expected)
+
+
+@given(st.data())
+def test_refused_chunk_changes_nothing(data: st.DataObject) -> None:
+    config = data.draw(configs())
+    events = data.draw(streams(config))
+    whole = [window_record(w) for w in astw.partition(events, config)]
+    cut = data.draw(st.integers(0, len(events)))
+    partitioner = astw.Partitioner(config)
+    streamed = [window_record(w) for w in partitioner.push(events[:cut])]
+    bad = events[cut:].copy()
+    if len(bad):
+        bad["x"][data.draw(st.integers(0, len(bad) - 1))] = config.width  # off the sensor
+    else:
+        bad = np.zeros(1, dtype=astw.EVENT_DTYPE)
+        bad["y"] = config.height
+    before = (partitioner.pushed, partitioner.buffered, partitioner.next_tick)
+    try:
+        partitioner.push(bad)
+    except ValueError:
+        pass
+    else:
+        raise AssertionError("an event off the sensor was accepted")
+    assert (partitioner.pushed, partitioner.buffered, partitioner.next_tick) == before
+    streamed += [window_record(w) for w in partitioner.push(events[cut:])]
+    streamed += [window_record(w) for w in partitioner.flush()]
+    assert streamed == whole
