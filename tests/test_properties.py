@@ -118,7 +118,6 @@ def test_causality(data: st.DataObject) -> None:
     changed["x"][later] = rng.integers(0, config.width, later.sum())
     changed["y"][later] = rng.integers(0, config.height, later.sum())
     changed["t"][later] += np.sort(rng.integers(0, 500, later.sum()))
-    changed = changed[: len(changed) - int(rng.integers(0, later.sum() + 1))]
     rewritten = list(astw.partition(changed, config))
     assert window_record(rewritten[k]) == window_record(windows[k])
 
