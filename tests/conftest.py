@@ -6,10 +6,9 @@ import json
 from pathlib import Path
 from typing import Any
 
+import astw
 import numpy as np
 import pytest
-
-import astw
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 VECTORS = DATA / "vectors"
@@ -60,7 +59,7 @@ def window_record(window: astw.Window) -> tuple[Any, ...]:
 
 def assert_same_as_reference(windows: list[astw.Window], reference: list[dict[str, Any]]) -> None:
     assert len(windows) == len(reference)
-    for window, want in zip(windows, reference):
+    for window, want in zip(windows, reference, strict=False):
         assert window.index == want["index"]
         assert window.t_end == want["t_end"], window.index
         assert window.t_prev == want["t_prev"], window.index

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable
-
-import numpy as np
-import pytest
-from conftest import window_record
+from collections.abc import Callable
+from typing import Any
 
 import astw
+import numpy as np
+import pytest
 from astw.synthetic import bars
+from conftest import window_record
 
 BLOCK_CAPACITY = 1 << 15  # events per buffer block (astw-core store.rs)
 
@@ -20,11 +20,12 @@ def scene_events() -> np.ndarray:
     return bars(32, 24, speeds=(300, 3000), duration=30_000, noise_rate=20.0, seed=2).events
 
 
-def records(events: np.ndarray) -> list[tuple[Any, ...]]:
+def records(events: Any) -> list[tuple[Any, ...]]:
     return [window_record(w) for w in astw.partition(events, CONFIG)]
 
 
 # --- accepted layouts ---------------------------------------------------------------------
+
 
 def test_every_layout_gives_the_same_windows() -> None:
     events = scene_events()
@@ -34,11 +35,19 @@ def test_every_layout_gives_the_same_windows() -> None:
     tonic = np.zeros(len(events), dtype=[("x", "<i8"), ("y", "<i8"), ("t", "<i8"), ("p", "<i8")])
     metavision = np.zeros(
         len(events),
-        dtype={"names": ["x", "y", "p", "t"], "formats": ["<u2", "<u2", "<i2", "<i8"],
-               "offsets": [0, 2, 4, 8], "itemsize": 16},
+        dtype={
+            "names": ["x", "y", "p", "t"],
+            "formats": ["<u2", "<u2", "<i2", "<i8"],
+            "offsets": [0, 2, 4, 8],
+            "itemsize": 16,
+        },
     )
-    expelliarmus = np.zeros(len(events), dtype=[("t", "<i8"), ("x", "<i2"), ("y", "<i2"), ("p", "u1")])
-    faery = np.zeros(len(events), dtype=[("t", "<u8"), ("x", "<u2"), ("y", "<u2"), (("p", "on"), "?")])
+    expelliarmus = np.zeros(
+        len(events), dtype=[("t", "<i8"), ("x", "<i2"), ("y", "<i2"), ("p", "u1")]
+    )
+    faery = np.zeros(
+        len(events), dtype=[("t", "<u8"), ("x", "<u2"), ("y", "<u2"), (("p", "on"), "?")]
+    )
     for layout in (tonic, metavision, expelliarmus):
         for name in "xytp":
             layout[name] = events[name]
@@ -46,7 +55,11 @@ def test_every_layout_gives_the_same_windows() -> None:
     signed = np.where(p > 0, 1, -1).astype(np.int8)
     big_endian = events.astype([("x", ">u2"), ("y", ">u2"), ("t", ">i8"), ("p", "u1")])
     layouts: list[Any] = [
-        tonic, metavision, expelliarmus, faery, big_endian,
+        tonic,
+        metavision,
+        expelliarmus,
+        faery,
+        big_endian,
         (x, y, t, p),
         (x.copy(), y.copy(), t.copy(), p.copy()),
         {"x": x.astype(np.int32), "y": y.astype(np.uint32), "t": t.astype(np.uint64), "p": signed},
@@ -68,12 +81,16 @@ def test_strided_and_reversed_views() -> None:
 
 # --- refused input -------------------------------------------------------------------------
 
+
 def bad_chunks() -> list[tuple[str, Callable[[np.ndarray], Any], type[Exception], str]]:
-    def with_value(field: str, index: int, value: Any, dtype: Any = None) -> Callable[[np.ndarray], Any]:
+    def with_value(
+        field: str, index: int, value: Any, dtype: Any = None
+    ) -> Callable[[np.ndarray], Any]:
         def make(chunk: np.ndarray) -> Any:
             columns = {name: chunk[name].astype(dtype or chunk[name].dtype) for name in "xytp"}
             columns[field][index] = value
             return columns
+
         return make
 
     return [
@@ -81,23 +98,64 @@ def bad_chunks() -> list[tuple[str, Callable[[np.ndarray], Any], type[Exception]
         ("y too large", with_value("y", 2, 24), ValueError, r"y\[2\] = 24 is outside"),
         ("negative x", with_value("x", 1, -1, np.int32), ValueError, r"x\[1\] = -1 is outside"),
         ("huge y", with_value("y", 4, 70_000, np.int64), ValueError, r"y\[4\] = 70000 is outside"),
-        ("decreasing t", with_value("t", 5, -10**9), ValueError, r"t\[5\] = -1000000000 is below t\[4\]"),
-        ("uint64 t", with_value("t", 0, 2**63, np.uint64), ValueError, r"t\[0\] = 9223372036854775808 is above the int64"),
-        ("float t", lambda c: {**{n: c[n] for n in "xyp"}, "t": c["t"].astype(float)}, TypeError,
-         r"t must be an integer array.*\(t \* 1e6\)\.astype\('int64'\)"),
-        ("object t", lambda c: {**{n: c[n] for n in "xyp"}, "t": c["t"].astype(object)}, TypeError, "t must be an integer"),
-        ("float x", lambda c: {**{n: c[n] for n in "ytp"}, "x": c["x"].astype(float)}, TypeError, "x must be an integer"),
-        ("unequal lengths", lambda c: (c["x"], c["y"][:-1], c["t"], c["p"]), ValueError, "same length"),
+        (
+            "decreasing t",
+            with_value("t", 5, -(10**9)),
+            ValueError,
+            r"t\[5\] = -1000000000 is below t\[4\]",
+        ),
+        (
+            "uint64 t",
+            with_value("t", 0, 2**63, np.uint64),
+            ValueError,
+            r"t\[0\] = 9223372036854775808 is above the int64",
+        ),
+        (
+            "float t",
+            lambda c: {**{n: c[n] for n in "xyp"}, "t": c["t"].astype(float)},
+            TypeError,
+            r"t must be an integer array.*\(t \* 1e6\)\.astype\('int64'\)",
+        ),
+        (
+            "object t",
+            lambda c: {**{n: c[n] for n in "xyp"}, "t": c["t"].astype(object)},
+            TypeError,
+            "t must be an integer",
+        ),
+        (
+            "float x",
+            lambda c: {**{n: c[n] for n in "ytp"}, "x": c["x"].astype(float)},
+            TypeError,
+            "x must be an integer",
+        ),
+        (
+            "unequal lengths",
+            lambda c: (c["x"], c["y"][:-1], c["t"], c["p"]),
+            ValueError,
+            "same length",
+        ),
         ("missing field", lambda c: c[["x", "y", "t"]], ValueError, "no field 'p'"),
         ("missing key", lambda c: {n: c[n] for n in "xyt"}, ValueError, "no key 'p'"),
         ("list input", lambda c: [list(c[n]) for n in "xytp"], TypeError, "structured NumPy array"),
-        ("list column", lambda c: (list(c["x"]), c["y"], c["t"], c["p"]), TypeError, "x must be a NumPy array"),
+        (
+            "list column",
+            lambda c: (list(c["x"]), c["y"], c["t"], c["p"]),
+            TypeError,
+            "x must be a NumPy array",
+        ),
         ("plain array", lambda c: np.zeros((len(c), 4)), TypeError, "structured NumPy array"),
-        ("2-D column", lambda c: (c["x"][:, None], c["y"], c["t"], c["p"]), ValueError, "x must be 1-D"),
+        (
+            "2-D column",
+            lambda c: (c["x"][:, None], c["y"], c["t"], c["p"]),
+            ValueError,
+            "x must be 1-D",
+        ),
     ]
 
 
-@pytest.mark.parametrize(("name", "make", "error", "message"), bad_chunks(), ids=[c[0] for c in bad_chunks()])
+@pytest.mark.parametrize(
+    ("name", "make", "error", "message"), bad_chunks(), ids=[c[0] for c in bad_chunks()]
+)
 def test_bad_chunk_is_refused_and_changes_nothing(
     name: str, make: Callable[[np.ndarray], Any], error: type[Exception], message: str
 ) -> None:
@@ -119,8 +177,17 @@ def test_chunk_before_last_timestamp_names_both() -> None:
     partitioner = astw.Partitioner(CONFIG)
     partitioner.push(events[:100])
     last = int(events["t"][99])
-    with pytest.raises(ValueError, match=rf"t\[0\] = {last - 1} is below the last accepted timestamp {last}"):
-        partitioner.push({"x": events["x"][:1], "y": events["y"][:1], "t": np.array([last - 1]), "p": events["p"][:1]})
+    with pytest.raises(
+        ValueError, match=rf"t\[0\] = {last - 1} is below the last accepted timestamp {last}"
+    ):
+        partitioner.push(
+            {
+                "x": events["x"][:1],
+                "y": events["y"][:1],
+                "t": np.array([last - 1]),
+                "p": events["p"][:1],
+            }
+        )
 
 
 def test_watermark_refuses_earlier_events() -> None:
@@ -163,13 +230,18 @@ def test_partition_checks_the_whole_stream_first() -> None:
 
 # --- lifecycle -----------------------------------------------------------------------------
 
+
 def test_finished_partitioner_refuses_more() -> None:
     partitioner = astw.Partitioner(CONFIG)
     partitioner.push(scene_events()[:50])
     partitioner.flush()
     assert partitioner.finished
-    for call in (lambda: partitioner.push(np.zeros(1, astw.EVENT_DTYPE)), lambda: partitioner.advance(10**9),
-                 partitioner.flush):
+    calls: list[Callable[[], Any]] = [
+        lambda: partitioner.push(np.zeros(1, astw.EVENT_DTYPE)),
+        lambda: partitioner.advance(10**9),
+        partitioner.flush,
+    ]
+    for call in calls:
         with pytest.raises(RuntimeError, match="finished"):
             call()
 
@@ -225,14 +297,24 @@ def test_buffer_stays_bounded_on_a_long_stream() -> None:
 
 # --- config rules --------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize(
     ("changes", "name"),
     [
-        ({"width": 0}, "width"), ({"width": 65536}, "width"), ({"height": -3}, "height"),
-        ({"patch_size": 0}, "patch_size"), ({"gamma": 0.0}, "gamma"), ({"gamma": float("inf")}, "gamma"),
-        ({"gamma": float("nan")}, "gamma"), ({"t_ref": 0}, "t_ref"), ({"dt_min": 0}, "dt_min"),
-        ({"dt_max": 10, "dt_min": 11}, "dt_max"), ({"alpha": 0.0}, "alpha"), ({"alpha": 1.01}, "alpha"),
-        ({"kernel": 4}, "kernel"), ({"kernel": -1}, "kernel"),
+        ({"width": 0}, "width"),
+        ({"width": 65536}, "width"),
+        ({"height": -3}, "height"),
+        ({"patch_size": 0}, "patch_size"),
+        ({"gamma": 0.0}, "gamma"),
+        ({"gamma": float("inf")}, "gamma"),
+        ({"gamma": float("nan")}, "gamma"),
+        ({"t_ref": 0}, "t_ref"),
+        ({"dt_min": 0}, "dt_min"),
+        ({"dt_max": 10, "dt_min": 11}, "dt_max"),
+        ({"alpha": 0.0}, "alpha"),
+        ({"alpha": 1.01}, "alpha"),
+        ({"kernel": 4}, "kernel"),
+        ({"kernel": -1}, "kernel"),
         ({"t_ref": 2**40, "kernel": 9, "patch_size": 64}, "t_ref"),
     ],
 )

@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any
 
+import astw
 import numpy as np
+from astw._reference import reference_windows
 from conftest import assert_same_as_reference, window_record
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-import astw
-from astw._reference import reference_windows
 
 settings.register_profile("astw", deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("astw")
@@ -37,7 +36,10 @@ def streams(draw: st.DrawFn, config: astw.Config, max_events: int = 150) -> np.n
     n = draw(st.integers(0, max_events))
     # Steps: mostly small, many ties, a few gaps longer than t_ref.
     step = st.one_of(
-        st.just(0), st.integers(0, 5), st.integers(0, 60), st.integers(config.t_ref, 3 * config.t_ref)
+        st.just(0),
+        st.integers(0, 5),
+        st.integers(0, 60),
+        st.integers(config.t_ref, 3 * config.t_ref),
     )
     steps = draw(st.lists(step, min_size=n, max_size=n))
     events = np.zeros(n, dtype=astw.EVENT_DTYPE)
@@ -48,7 +50,9 @@ def streams(draw: st.DrawFn, config: astw.Config, max_events: int = 150) -> np.n
     return events
 
 
-def oracle(events: np.ndarray, config: astw.Config, t0: Optional[int] = None) -> list[dict[str, Any]]:
+def oracle(
+    events: np.ndarray, config: astw.Config, t0: int | None = None
+) -> list[dict[str, Any]]:
     return reference_windows(events["x"], events["y"], events["t"], events["p"], config, t0=t0)
 
 
@@ -59,7 +63,9 @@ def test_engine_equals_oracle(data: st.DataObject) -> None:
     t0 = None
     if len(events) and data.draw(st.booleans()):
         t0 = int(events["t"][0]) - data.draw(st.integers(0, 3 * config.dt_max))
-    assert_same_as_reference(list(astw.partition(events, config, t0=t0)), oracle(events, config, t0))
+    assert_same_as_reference(
+        list(astw.partition(events, config, t0=t0)), oracle(events, config, t0)
+    )
 
 
 @given(st.data())
@@ -72,7 +78,7 @@ def test_chunking_invariance(data: st.DataObject) -> None:
     cuts = sorted(data.draw(st.lists(st.integers(0, len(events)), max_size=12)))
     partitioner = astw.Partitioner(config)
     streamed = []
-    for start, stop in zip([0, *cuts], [*cuts, len(events)]):
+    for start, stop in zip([0, *cuts], [*cuts, len(events)], strict=False):
         chunk = events[start:stop]
         streamed += [window_record(w) for w in partitioner.push(chunk)]
         if stop < len(events) and data.draw(st.booleans()):

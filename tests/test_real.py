@@ -8,27 +8,75 @@ from __future__ import annotations
 import os
 from typing import Any
 
+import astw
 import numpy as np
 import pytest
-from conftest import assert_same_as_reference, real_events
-
-import astw
 from astw._reference import reference_windows
+from conftest import assert_same_as_reference, real_events
 
 FULL = os.environ.get("ASTW_FULL") == "1"
 
 CASES: list[tuple[str, int, int, int, dict[str, Any]]] = [
     # recording, width, height, decimation (every n-th event, to keep the oracle quick while
     # spanning the whole recording), config changes
-    ("ncars_sample", 120, 100, 1, {"dt_min": 200, "dt_max": 20_000, "t_ref": 20_000, "gamma": 0.01}),
+    (
+        "ncars_sample",
+        120,
+        100,
+        1,
+        {"dt_min": 200, "dt_max": 20_000, "t_ref": 20_000, "gamma": 0.01},
+    ),
     ("ncars_sample", 120, 100, 1, {"patch_size": 2, "dt_min": 200, "dt_max": 20_000, "gamma": 0.3}),
-    ("ncars_sample", 120, 100, 1, {"patch_size": 16, "kernel": 7, "t_ref": 20_000, "dt_min": 300, "gamma": 0.004}),
+    (
+        "ncars_sample",
+        120,
+        100,
+        1,
+        {"patch_size": 16, "kernel": 7, "t_ref": 20_000, "dt_min": 300, "gamma": 0.004},
+    ),
     ("ncars_sample", 120, 100, 1, {"kernel": 1, "alpha": 1.0, "dt_min": 100, "gamma": 0.2}),
-    ("sparklers_evt2", 640, 480, 20, {"patch_size": 16, "kernel": 7, "dt_min": 250, "gamma": 0.08, "dt_max": 20_000}),
-    ("sparklers_evt2", 640, 480, 20, {"kernel": 1, "dt_min": 500, "dt_max": 8_000, "t_ref": 10_000, "gamma": 0.1}),
-    ("sparklers_evt2", 640, 480, 40, {"patch_size": 2, "kernel": 1, "dt_min": 2_000, "gamma": 0.05}),
-    ("driving_evt3", 1280, 720, 8, {"patch_size": 16, "dt_min": 100, "gamma": 0.003, "t_ref": 2_000, "dt_max": 3_000}),
-    ("driving_evt3", 1280, 720, 8, {"patch_size": 32, "kernel": 7, "alpha": 0.2, "dt_min": 100, "dt_max": 3_000, "gamma": 0.004}),
+    (
+        "sparklers_evt2",
+        640,
+        480,
+        20,
+        {"patch_size": 16, "kernel": 7, "dt_min": 250, "gamma": 0.08, "dt_max": 20_000},
+    ),
+    (
+        "sparklers_evt2",
+        640,
+        480,
+        20,
+        {"kernel": 1, "dt_min": 500, "dt_max": 8_000, "t_ref": 10_000, "gamma": 0.1},
+    ),
+    (
+        "sparklers_evt2",
+        640,
+        480,
+        40,
+        {"patch_size": 2, "kernel": 1, "dt_min": 2_000, "gamma": 0.05},
+    ),
+    (
+        "driving_evt3",
+        1280,
+        720,
+        8,
+        {"patch_size": 16, "dt_min": 100, "gamma": 0.003, "t_ref": 2_000, "dt_max": 3_000},
+    ),
+    (
+        "driving_evt3",
+        1280,
+        720,
+        8,
+        {
+            "patch_size": 32,
+            "kernel": 7,
+            "alpha": 0.2,
+            "dt_min": 100,
+            "dt_max": 3_000,
+            "gamma": 0.004,
+        },
+    ),
 ]
 
 
@@ -59,7 +107,7 @@ def test_whole_recording_streams_like_one_shot() -> None:
     streamed = []
     rng = np.random.default_rng(5)
     cuts = np.sort(rng.integers(0, len(events), 40))
-    for start, stop in zip(np.r_[0, cuts], np.r_[cuts, len(events)]):
+    for start, stop in zip(np.r_[0, cuts], np.r_[cuts, len(events)], strict=False):
         streamed += [w.t_end for w in partitioner.push(events[start:stop])]
     streamed += [w.t_end for w in partitioner.flush()]
     assert streamed == whole

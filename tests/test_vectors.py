@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import astw
 import numpy as np
 import pytest
+from astw._reference import reference_windows
 from conftest import (
     assert_same_as_reference,
     load_vector,
@@ -13,9 +15,6 @@ from conftest import (
     vector_events,
     vector_paths,
 )
-
-import astw
-from astw._reference import reference_windows
 
 PATHS = vector_paths() or [Path("absent")]
 
@@ -57,5 +56,5 @@ def test_oracle_reproduces_vector(path: Path) -> None:
     )
     keys = ("index", "t_end", "t_prev", "lookback", "density", "indices")
     assert len(reference) == len(vector["windows"])
-    for mine, theirs in zip(reference, vector["windows"]):
+    for mine, theirs in zip(reference, vector["windows"], strict=False):
         assert {k: mine[k] for k in keys} == {k: theirs[k] for k in keys}

@@ -36,6 +36,7 @@ class Config:
     dt_max: int = 250_000
     alpha: float = 0.5
     kernel: int = 3
+    _grid: tuple[int, int] = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in _INTEGER_FIELDS:
@@ -51,7 +52,7 @@ class Config:
         grid = _astw.check_config(*self._engine_arguments())
         object.__setattr__(self, "_grid", grid)
 
-    def _engine_arguments(self) -> tuple[Any, ...]:
+    def _engine_arguments(self) -> tuple[int, int, int, float, int, int, int, float, int]:
         return (
             self.width,
             self.height,
@@ -72,8 +73,7 @@ class Config:
         >>> Config(width=30, height=22).grid
         (6, 8)
         """
-        grid: tuple[int, int] = getattr(self, "_grid")
-        return grid
+        return self._grid
 
     def replace(self, **changes: Any) -> Config:
         """A copy with some parameters changed (and checked again).

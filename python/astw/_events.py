@@ -4,7 +4,7 @@ brought to the engine's columns (x, y uint16, t int64, p uint8)."""
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Optional, Union
+from typing import Any, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -14,7 +14,9 @@ EVENT_DTYPE = np.dtype([("x", "<u2"), ("y", "<u2"), ("t", "<i8"), ("p", "u1")])
 
 #: What ``push``/``partition`` accept: a structured array with fields x, y, t, p (any order,
 #: any integer dtypes; faery's polarity field ``on`` titled ``p`` too), or four 1-D arrays.
-Events = Union[np.ndarray, Mapping[str, np.ndarray], "tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]"]
+Events = Union[
+    np.ndarray, Mapping[str, np.ndarray], "tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]"
+]
 
 Columns = tuple[
     npt.NDArray[np.uint16], npt.NDArray[np.uint16], npt.NDArray[np.int64], npt.NDArray[np.uint8]
@@ -66,11 +68,15 @@ def _out_of_range(name: str, values: np.ndarray, limit: int, dimension: str) -> 
     )
 
 
-def _coordinate(name: str, values: np.ndarray, limit: int, dimension: str) -> npt.NDArray[np.uint16]:
+def _coordinate(
+    name: str, values: np.ndarray, limit: int, dimension: str
+) -> npt.NDArray[np.uint16]:
     if values.dtype == np.uint16:
         return values  # read in place; the engine checks the range
     if values.dtype.kind not in "iu":
-        raise TypeError(f"{name} must be an integer array (pixel {dimension} index), got {values.dtype}")
+        raise TypeError(
+            f"{name} must be an integer array (pixel {dimension} index), got {values.dtype}"
+        )
     if values.size and (values.min() < 0 or values.max() >= limit):
         raise _out_of_range(name, values, limit, dimension)
     return values.astype(np.uint16)
@@ -85,7 +91,9 @@ def _timestamps(values: np.ndarray) -> npt.NDArray[np.int64]:
             "(t * 1e6).astype('int64')"
         )
     if values.dtype.kind not in "iu":
-        raise TypeError(f"t must be an integer array (microseconds by convention), got {values.dtype}")
+        raise TypeError(
+            f"t must be an integer array (microseconds by convention), got {values.dtype}"
+        )
     if values.dtype.kind == "u" and values.dtype.itemsize == 8 and values.size:
         if values.max() > _INT64_MAX:
             index = int(np.argmax(values > _INT64_MAX))
@@ -119,7 +127,7 @@ class Chunk:
 
     __slots__ = ("_columns", "_records")
 
-    def __init__(self, records: Optional[np.ndarray] = None, columns: Optional[Columns] = None):
+    def __init__(self, records: np.ndarray | None = None, columns: Columns | None = None):
         self._records = records
         self._columns = columns
 
@@ -141,12 +149,14 @@ class Chunk:
     def push(self, engine: Any) -> list[Any]:
         if self._records is not None:
             return list(engine.push_records(self._records))
+        assert self._columns is not None
         return list(engine.push(*self._columns))
 
     def check(self, engine: Any) -> None:
         if self._records is not None:
             engine.check_records(self._records)
         else:
+            assert self._columns is not None
             engine.check(*self._columns)
 
 
@@ -168,10 +178,11 @@ def prepare(events: Events, width: int, height: int) -> Chunk:
     ):
         return Chunk(records=events.view(np.uint8))
     columns = _fields(events)
-    for name, column in zip(_FIELDS, columns):
+    for name, column in zip(_FIELDS, columns, strict=False):
         if not isinstance(column, np.ndarray):
             raise TypeError(
-                f"{name} must be a NumPy array, got {type(column).__name__}; wrap it with numpy.asarray"
+                f"{name} must be a NumPy array, got {type(column).__name__}; "
+                "wrap it with numpy.asarray"
             )
         if column.ndim != 1:
             raise ValueError(f"{name} must be 1-D, got shape {column.shape}")

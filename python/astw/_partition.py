@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Iterator
-from typing import Optional
 
 from . import _astw
 from ._astw import Window
@@ -38,7 +37,7 @@ class Partitioner:
     >>> windows += p.flush()           # end of stream
     """
 
-    def __init__(self, config: Config, t0: Optional[int] = None) -> None:
+    def __init__(self, config: Config, t0: int | None = None) -> None:
         if not isinstance(config, Config):
             raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
         self.config = config
@@ -93,9 +92,9 @@ class Partitioner:
         return bool(self._engine.finished)
 
     @property
-    def next_tick(self) -> Optional[int]:
+    def next_tick(self) -> int | None:
         """``T_k`` of the next window to come, once the clock has started (else None)."""
-        tick: Optional[int] = self._engine.next_tick
+        tick: int | None = self._engine.next_tick
         return tick
 
     def __repr__(self) -> str:
@@ -105,7 +104,7 @@ class Partitioner:
         )
 
 
-def partition(events: Events, config: Config, *, t0: Optional[int] = None) -> Iterator[Window]:
+def partition(events: Events, config: Config, *, t0: int | None = None) -> Iterator[Window]:
     """ASTW windows of a whole recording, as an iterator (memory bounded, GIL released).
 
     The input is checked completely before the first window is produced, so a bad recording
@@ -125,4 +124,3 @@ def partition(events: Events, config: Config, *, t0: Optional[int] = None) -> It
         yield from partitioner.flush()
 
     return windows()
-

@@ -14,19 +14,19 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_left
-from collections.abc import Sequence
-from typing import Any, Optional
+from collections.abc import Iterable
+from typing import Any
 
 from ._config import Config
 
 
 def reference_windows(
-    x: Sequence[int],
-    y: Sequence[int],
-    t: Sequence[int],
-    p: Sequence[int],
+    x: Iterable[Any],
+    y: Iterable[Any],
+    t: Iterable[Any],
+    p: Iterable[Any],
     config: Config,
-    t0: Optional[int] = None,
+    t0: int | None = None,
 ) -> list[dict[str, Any]]:
     """Every window of the stream as a dict: ``index``, ``t_end``, ``t_prev``, ``lookback``
     and ``density`` (lists of rows), ``indices`` (ascending)."""

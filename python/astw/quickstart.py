@@ -25,9 +25,14 @@ def summarize(seed: int = 7) -> str:
     True
     """
     scene = bars(128, 96, speeds=(4000, 200), duration=200_000, noise_rate=1.0, seed=seed)
-    config = Config(width=scene.width, height=scene.height, dt_min=1_000, dt_max=100_000, t_ref=50_000)
+    config = Config(
+        width=scene.width, height=scene.height, dt_min=1_000, dt_max=100_000, t_ref=50_000
+    )
     s = config.patch_size
-    lane_rows = [slice(lane.top // s + 1, max(lane.top // s + 2, lane.bottom // s - 1)) for lane in scene.lanes]
+    lane_rows = [
+        slice(lane.top // s + 1, max(lane.top // s + 2, lane.bottom // s - 1))
+        for lane in scene.lanes
+    ]
     lookbacks: list[list[float]] = [[] for _ in scene.lanes]
     counts = []
     for window in partition(scene.events, config):
@@ -40,8 +45,8 @@ def summarize(seed: int = 7) -> str:
         "",
         f"{'region':<22}{'median lookback (ms)':>22}",
     ]
-    for lane, values in zip(scene.lanes, lookbacks):
-        lines.append(f"{f'bar at {lane.speed:.0f} px/s':<22}{np.median(values) / 1000:>22.1f}")
+    for bar, values in zip(scene.lanes, lookbacks, strict=False):
+        lines.append(f"{f'bar at {bar.speed:.0f} px/s':<22}{np.median(values) / 1000:>22.1f}")
     lines += [
         "",
         f"ticks: {len(counts)}   events per window: median {int(np.median(counts)):,}, "

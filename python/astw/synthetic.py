@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Optional
 
 import numpy as np
 import numpy.typing as npt
@@ -64,7 +63,7 @@ def bars(
     noise_rate: float = 0.0,
     jitter: int = 50,
     t_start: int = 0,
-    seed: Optional[int] = 0,
+    seed: int | None = 0,
 ) -> Scene:
     """Bars at ``speeds`` (px/s), one per horizontal lane of equal height, for ``duration``
     microseconds. ``noise_rate`` is in events per pixel per second; ``jitter`` (µs) spreads the
@@ -83,7 +82,8 @@ def bars(
     rng = np.random.default_rng(seed)
     edges = np.linspace(0, height, len(speeds) + 1).astype(int)
     lanes = tuple(
-        Lane(int(edges[i]), int(edges[i + 1]), float(speed), bar_width) for i, speed in enumerate(speeds)
+        Lane(int(edges[i]), int(edges[i + 1]), float(speed), bar_width)
+        for i, speed in enumerate(speeds)
     )
     parts: list[tuple[np.ndarray, ...]] = []
     for index, lane in enumerate(lanes):
@@ -116,7 +116,7 @@ def bars(
             )
         )
     if parts:
-        x, y, t, p, obj, speed = (np.concatenate(column) for column in zip(*parts))
+        x, y, t, p, obj, speed = (np.concatenate(column) for column in zip(*parts, strict=False))
     else:
         x = y = t = p = obj = speed = np.zeros(0, dtype=np.int64)
     order = np.argsort(t, kind="stable")

@@ -56,7 +56,11 @@ impl Density {
             .zip(self.smoothed.iter_mut().zip(self.steps.iter_mut()));
         for ((&count, &area), (smoothed, step)) in cells {
             let instant = count as f64 / (reference * area) as f64;
-            *smoothed = if first { instant } else { alpha * instant + (1.0 - alpha) * *smoothed };
+            *smoothed = if first {
+                instant
+            } else {
+                alpha * instant + (1.0 - alpha) * *smoothed
+            };
             // Δt = γ / D, clamped to [dt_min, dt_max]; the first branch also covers D = 0.
             *step = if *smoothed * dt_max <= gamma {
                 config.dt_max
@@ -96,7 +100,10 @@ mod tests {
     #[test]
     fn window_is_gamma_over_density_clamped() {
         // One patch of 16 px, kernel 1: D = N / (R * 16).
-        let config = Config { kernel: 1, ..Config::new(4, 4).unwrap() };
+        let config = Config {
+            kernel: 1,
+            ..Config::new(4, 4).unwrap()
+        };
         let mut grid = Grid::new(&config);
         let mut density = Density::new(1);
         for _ in 0..100 {

@@ -73,7 +73,8 @@ impl Grid {
             let (top, bottom) = (i.saturating_sub(r), (i + r + 1).min(rows));
             for j in 0..cols {
                 let (left, right) = (j.saturating_sub(r), (j + r + 1).min(cols));
-                out[i * cols + j] = table[bottom * stride + right] - table[top * stride + right]
+                out[i * cols + j] = table[bottom * stride + right]
+                    - table[top * stride + right]
                     - table[bottom * stride + left]
                     + table[top * stride + left];
             }
@@ -86,7 +87,11 @@ mod tests {
     use super::*;
 
     fn config(width: u32, height: u32, patch_size: u32, kernel: u32) -> Config {
-        Config { patch_size, kernel, ..Config::new(width, height).unwrap() }
+        Config {
+            patch_size,
+            kernel,
+            ..Config::new(width, height).unwrap()
+        }
     }
 
     #[test]
@@ -105,7 +110,9 @@ mod tests {
     #[test]
     fn sums_match_brute_force_with_clipping() {
         let mut grid = Grid::new(&config(37, 23, 3, 5));
-        let values: Vec<i64> = (0..grid.patches() as i64).map(|v| (v * 7919) % 13).collect();
+        let values: Vec<i64> = (0..grid.patches() as i64)
+            .map(|v| (v * 7919) % 13)
+            .collect();
         let mut out = vec![0; grid.patches()];
         grid.neighbourhood_sums(&values, &mut out);
         let (rows, cols) = (grid.rows as i64, grid.cols as i64);

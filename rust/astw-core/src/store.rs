@@ -7,9 +7,9 @@
 
 use std::sync::Arc;
 
-use crate::{EventSource, Grid};
 #[cfg(test)]
 use crate::EventsView;
+use crate::{EventSource, Grid};
 
 /// Events per block: large enough that block bookkeeping is noise, small enough that the
 /// buffer's bound (whole blocks are dropped) stays close to the events the clock still needs.
@@ -66,7 +66,11 @@ pub struct EventLog {
 
 impl EventLog {
     pub fn new(patches: usize) -> Self {
-        EventLog { blocks: Vec::new(), total: 0, newest_in_patch: vec![NONE; patches] }
+        EventLog {
+            blocks: Vec::new(),
+            total: 0,
+            newest_in_patch: vec![NONE; patches],
+        }
     }
 
     pub fn blocks(&self) -> &[Arc<Block>] {
@@ -108,7 +112,12 @@ impl EventLog {
 
     /// Calls `visit(global, block, offset)` for the events from global index `from` on while
     /// their timestamp is below `limit`; returns the index of the first event not visited.
-    pub fn scan_below(&self, from: u64, limit: i64, mut visit: impl FnMut(u64, &Block, usize)) -> u64 {
+    pub fn scan_below(
+        &self,
+        from: u64,
+        limit: i64,
+        mut visit: impl FnMut(u64, &Block, usize),
+    ) -> u64 {
         let mut global = from;
         for block in &self.blocks[block_of(&self.blocks, from)..] {
             let start = (global - block.base) as usize;
@@ -125,7 +134,9 @@ impl EventLog {
 
     /// Global index of the first held event with `t >= value` (`total` if none).
     pub fn lower_bound(&self, value: i64) -> u64 {
-        let position = self.blocks.partition_point(|block| block.t.last().is_some_and(|&t| t < value));
+        let position = self
+            .blocks
+            .partition_point(|block| block.t.last().is_some_and(|&t| t < value));
         match self.blocks.get(position) {
             Some(block) => block.base + block.t.partition_point(|&t| t < value) as u64,
             None => self.total,
@@ -181,7 +192,10 @@ mod tests {
         let last = log.blocks().last().unwrap();
         // The last event (odd index, patch 1) links back two places.
         assert_eq!(*last.previous_in_patch.last().unwrap(), n as u64 - 3);
-        assert_eq!(log.lower_bound(BLOCK_CAPACITY as i64 + 3), BLOCK_CAPACITY as u64 + 3);
+        assert_eq!(
+            log.lower_bound(BLOCK_CAPACITY as i64 + 3),
+            BLOCK_CAPACITY as u64 + 3
+        );
         assert_eq!(log.lower_bound(i64::MAX), n as u64);
         let mut seen = 0;
         let stop = log.scan_below(5, 20, |_, _, _| seen += 1);

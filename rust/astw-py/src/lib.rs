@@ -36,8 +36,10 @@ fn check_config(
     alpha: f64,
     kernel: i64,
 ) -> PyResult<(usize, usize)> {
-    let config = Config::from_raw(width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel)
-        .map_err(config_error)?;
+    let config = Config::from_raw(
+        width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel,
+    )
+    .map_err(config_error)?;
     Ok(config.grid_shape())
 }
 
@@ -66,8 +68,10 @@ impl Engine {
         kernel: i64,
         t0: Option<i64>,
     ) -> PyResult<Self> {
-        let config = Config::from_raw(width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel)
-            .map_err(config_error)?;
+        let config = Config::from_raw(
+            width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel,
+        )
+        .map_err(config_error)?;
         let inner = astw_core::Partitioner::new(config, t0).map_err(config_error)?;
         Ok(Engine { inner })
     }
@@ -81,14 +85,23 @@ impl Engine {
         t: PyReadonlyArray1<'_, i64>,
         p: PyReadonlyArray1<'_, u8>,
     ) -> PyResult<Vec<Window>> {
-        let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
+        let events = EventsView {
+            x: x.as_array(),
+            y: y.as_array(),
+            t: t.as_array(),
+            p: p.as_array(),
+        };
         let inner = &mut self.inner;
         let windows = py.detach(|| inner.push(&events)).map_err(input_error)?;
         Ok(windows.into_iter().map(Window::from).collect())
     }
 
     /// Appends one chunk of packed `EVENT_DTYPE` records given as contiguous bytes.
-    fn push_records(&mut self, py: Python<'_>, records: PyReadonlyArray1<'_, u8>) -> PyResult<Vec<Window>> {
+    fn push_records(
+        &mut self,
+        py: Python<'_>,
+        records: PyReadonlyArray1<'_, u8>,
+    ) -> PyResult<Vec<Window>> {
         let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
         let inner = &mut self.inner;
         let windows = py.detach(|| inner.push(&events)).map_err(input_error)?;
@@ -104,7 +117,12 @@ impl Engine {
         t: PyReadonlyArray1<'_, i64>,
         p: PyReadonlyArray1<'_, u8>,
     ) -> PyResult<()> {
-        let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
+        let events = EventsView {
+            x: x.as_array(),
+            y: y.as_array(),
+            t: t.as_array(),
+            p: p.as_array(),
+        };
         let inner = &self.inner;
         py.detach(|| inner.check(&events)).map_err(input_error)
     }
@@ -164,7 +182,10 @@ struct Window {
 
 impl From<astw_core::Window> for Window {
     fn from(inner: astw_core::Window) -> Self {
-        Window { inner, selected: std::sync::OnceLock::new() }
+        Window {
+            inner,
+            selected: std::sync::OnceLock::new(),
+        }
     }
 }
 
@@ -177,9 +198,15 @@ impl Window {
         self.selected.get_or_init(|| records)
     }
 
-    fn grid<'py, T: numpy::Element + Copy>(&self, py: Python<'py>, values: &[T]) -> Bound<'py, PyArray2<T>> {
+    fn grid<'py, T: numpy::Element + Copy>(
+        &self,
+        py: Python<'py>,
+        values: &[T],
+    ) -> Bound<'py, PyArray2<T>> {
         let shape = (self.inner.rows, self.inner.cols);
-        Array2::from_shape_vec(shape, values.to_vec()).expect("grid shape matches").into_pyarray(py)
+        Array2::from_shape_vec(shape, values.to_vec())
+            .expect("grid shape matches")
+            .into_pyarray(py)
     }
 }
 
@@ -239,10 +266,18 @@ impl Window {
 
     fn __repr__(&self) -> String {
         let lookback = self.inner.lookback();
-        let (min, max) = lookback.iter().fold((i64::MAX, i64::MIN), |(lo, hi), &l| (lo.min(l), hi.max(l)));
+        let (min, max) = lookback
+            .iter()
+            .fold((i64::MAX, i64::MIN), |(lo, hi), &l| (lo.min(l), hi.max(l)));
         format!(
             "Window(index={}, t_prev={}, t_end={}, grid={}x{}, lookback={}..{})",
-            self.inner.index, self.inner.t_prev, self.inner.t_end, self.inner.rows, self.inner.cols, min, max
+            self.inner.index,
+            self.inner.t_prev,
+            self.inner.t_end,
+            self.inner.rows,
+            self.inner.cols,
+            min,
+            max
         )
     }
 }

@@ -1,0 +1,81 @@
+"""Type stubs of the Rust extension (rust/astw-py)."""
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+EVENT_RECORD_SIZE: int
+
+def check_config(
+    width: int,
+    height: int,
+    patch_size: int,
+    gamma: float,
+    t_ref: int,
+    dt_min: int,
+    dt_max: int,
+    alpha: float,
+    kernel: int,
+) -> tuple[int, int]: ...
+
+class Window:
+    """One ASTW window: tick ``t_end`` shared by all patches, per-patch ``lookback`` and
+    ``density``, and the selected events (found on first access)."""
+
+    @property
+    def index(self) -> int: ...
+    @property
+    def t_end(self) -> int: ...
+    @property
+    def t_prev(self) -> int: ...
+    @property
+    def lookback(self) -> npt.NDArray[np.int64]: ...
+    @property
+    def density(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def indices(self) -> npt.NDArray[np.int64]: ...
+    @property
+    def events(self) -> np.ndarray[Any, np.dtype[np.void]]: ...
+    def __len__(self) -> int: ...
+
+class Engine:
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        patch_size: int,
+        gamma: float,
+        t_ref: int,
+        dt_min: int,
+        dt_max: int,
+        alpha: float,
+        kernel: int,
+        t0: int | None = None,
+    ) -> None: ...
+    def push(
+        self,
+        x: npt.NDArray[np.uint16],
+        y: npt.NDArray[np.uint16],
+        t: npt.NDArray[np.int64],
+        p: npt.NDArray[np.uint8],
+    ) -> list[Window]: ...
+    def push_records(self, records: npt.NDArray[np.uint8]) -> list[Window]: ...
+    def check(
+        self,
+        x: npt.NDArray[np.uint16],
+        y: npt.NDArray[np.uint16],
+        t: npt.NDArray[np.int64],
+        p: npt.NDArray[np.uint8],
+    ) -> None: ...
+    def check_records(self, records: npt.NDArray[np.uint8]) -> None: ...
+    def advance(self, t: int) -> list[Window]: ...
+    def flush(self) -> list[Window]: ...
+    @property
+    def buffered(self) -> int: ...
+    @property
+    def pushed(self) -> int: ...
+    @property
+    def finished(self) -> bool: ...
+    @property
+    def next_tick(self) -> int | None: ...

@@ -1,0 +1,67 @@
+"""The synthetic scene generator and the quickstart built on it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import astw
+from astw.quickstart import summarize
+from astw.synthetic import bars
+
+
+def test_bars_are_seeded_sorted_and_on_the_sensor() -> None:
+    a = bars(64, 48, speeds=(100, 1000), duration=50_000, noise_rate=5.0, seed=3)
+    b = bars(64, 48, speeds=(100, 1000), duration=50_000, noise_rate=5.0, seed=3)
+    c = bars(64, 48, speeds=(100, 1000), duration=50_000, noise_rate=5.0, seed=4)
+    assert a.events.tobytes() == b.events.tobytes()
+    assert a.events.tobytes() != c.events.tobytes()
+    assert a.events.dtype == astw.EVENT_DTYPE
+    assert np.all(np.diff(a.events["t"]) >= 0)
+    assert a.events["x"].max() < 64 and a.events["y"].max() < 48
+
+
+def test_event_rate_is_two_edges_times_speed_times_edge_length() -> None:
+    scene = bars(100, 40, speeds=(250, 2500), duration=200_000, jitter=0, seed=1)
+    for index, lane in enumerate(scene.lanes):
+        crossings = int(lane.speed * 0.2)
+        expected = 2 * crossings * (lane.bottom - lane.top)
+        mine = scene.object == index
+        assert mine.sum() == expected
+        assert np.all(scene.speed[mine] == lane.speed)
+        rows = scene.events["y"][mine]
+        assert rows.min() == lane.top and rows.max() == lane.bottom - 1
+        # Leading edge ON, trailing edge OFF, in equal numbers.
+        assert (scene.events["p"][mine] == 1).sum() == expected // 2
+
+
+def test_bars_move_at_their_speed() -> None:
+    scene = bars(400, 10, speeds=(1000,), duration=100_000, jitter=0, bar_width=3, seed=0)
+    on = scene.events[(scene.events["p"] == 1) & (scene.events["y"] == 0)]
+    # One column per millisecond at 1000 px/s: x advances by one (mod width) each 1000 µs.
+    steps = np.diff(on["x"].astype(int)) % 400
+    assert np.all(steps == 1)
+    assert np.all(np.diff(on["t"]) == 1000)
+
+
+def test_noise_is_labelled_and_near_its_rate() -> None:
+    scene = bars(50, 50, speeds=(10,), duration=1_000_000, noise_rate=2.0, seed=5)
+    noise = (scene.object == -1).sum()
+    assert abs(noise - 2.0 * 50 * 50) < 5 * np.sqrt(5000)
+    assert np.all(scene.speed[scene.object == -1] == 0)
+
+
+def test_bad_scene_arguments_are_refused() -> None:
+    with pytest.raises(ValueError, match="speeds must be > 0"):
+        bars(10, 10, speeds=(0,))
+    with pytest.raises(ValueError, match="at least 1 x 3 px"):
+        bars(10, 2, speeds=(1, 2, 3))
+
+
+def test_quickstart_shows_short_windows_for_the_fast_bar() -> None:
+    text = summarize()
+    lines = {line.split("  ")[0]: line for line in text.splitlines()}
+    fast = float(lines["bar at 4000 px/s"].split()[-1])
+    slow = float(lines["bar at 200 px/s"].split()[-1])
+    assert fast < slow
+    assert "ticks:" in text
