@@ -248,10 +248,13 @@ impl Partitioner {
                 *lookback = step.max(moved);
                 longest = longest.max(*lookback);
             }
+            let last = matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last);
             let tick = Tick {
                 index: clock.index,
                 t_end,
                 t_prev: clock.previous,
+                t_next: t_end + min_step,
+                last,
                 lookback: &self.lookback,
                 density: self.density.smoothed(),
                 selection: Selection {
@@ -268,7 +271,7 @@ impl Partitioner {
             visit(&tick);
             clock.advance(min_step);
             self.forget(&clock);
-            if matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last) {
+            if last {
                 break;
             }
         }

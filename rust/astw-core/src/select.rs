@@ -32,23 +32,48 @@ impl Selection<'_> {
             return;
         }
         let mut position = 0;
-        for (patch, (&head, &lookback)) in self.heads.iter().zip(self.lookback).enumerate() {
-            let since = self.t_end - lookback;
-            let mut global = head;
-            while global != NONE && global >= self.lo {
-                let block = &self.blocks[position.min(self.blocks.len() - 1)];
-                if global < block.base || global >= block.end() {
-                    position = block_of(self.blocks, global);
-                }
-                let block = &self.blocks[position];
-                let offset = (global - block.base) as usize;
-                if block.t[offset] < since {
-                    break;
-                }
-                visit(patch, block, offset, global);
-                global = block.previous_in_patch[offset];
-            }
+        for patch in 0..self.heads.len() {
+            position = self.patch_events(patch, position, |block, offset, global| visit(patch, block, offset, global));
         }
+    }
+
+    /// Window start `T_k - L` of a patch.
+    #[inline]
+    pub fn since(&self, patch: usize) -> i64 {
+        self.t_end - self.lookback[patch]
+    }
+
+    pub fn t_end(&self) -> i64 {
+        self.t_end
+    }
+
+    pub fn lookback(&self) -> &[i64] {
+        self.lookback
+    }
+
+    /// Walks one patch's selected events, newest first; `position` is a hint of the block to
+    /// look in first, and the block of the last event visited is returned as the next hint.
+    #[inline]
+    pub fn patch_events(&self, patch: usize, mut position: usize, mut visit: impl FnMut(&Block, usize, u64)) -> usize {
+        if self.lo >= self.hi {
+            return position;
+        }
+        let since = self.since(patch);
+        let mut global = self.heads[patch];
+        while global != NONE && global >= self.lo {
+            let hint = &self.blocks[position.min(self.blocks.len() - 1)];
+            if global < hint.base || global >= hint.end() {
+                position = block_of(self.blocks, global);
+            }
+            let block = &self.blocks[position];
+            let offset = (global - block.base) as usize;
+            if block.t[offset] < since {
+                break;
+            }
+            visit(block, offset, global);
+            global = block.previous_in_patch[offset];
+        }
+        position
     }
 
     /// Number of selected events.

@@ -16,6 +16,10 @@ pub struct Tick<'a> {
     pub t_end: i64,
     /// `T_{k-1}` (`t_start` for k = 0).
     pub t_prev: i64,
+    /// `T_{k+1}`: the next tick, already fixed by this tick's minimum step.
+    pub t_next: i64,
+    /// True for the stream's final window (emitted by flush, past the last event).
+    pub last: bool,
     /// `L`, row-major `(gy, gx)`.
     pub lookback: &'a [i64],
     /// `Db_k`, row-major `(gy, gx)`.

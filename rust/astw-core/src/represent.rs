@@ -1,0 +1,211 @@
+//! Representations: the frames networks take, computed straight from a window's per-patch
+//! retrieval (no event arrays are materialized), each patch over its own window `[T - L, T)`.
+
+use thiserror::Error;
+
+use crate::select::Selection;
+
+/// A frame kind of SPEC.md section 5. Output is `(channels, height, width)` float32.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Representation {
+    /// 2 channels (OFF, ON): events per pixel.
+    Count,
+    /// 1 channel: 1 where a pixel has an event (the frame whose patch entropy ASTW maximizes).
+    Binary,
+    /// 2 channels (OFF, ON): `(t_last - (T - L) + 1) / L` of the pixel's latest event.
+    TimeSurface,
+    /// `bins` channels: signed events split linearly between two time bins (float64 sums).
+    Voxel { bins: u32 },
+    /// `2 * bins` channels (RVT's input): channel `p * bins + b`, counts clipped at `cutoff`.
+    StackedHistogram { bins: u32, cutoff: u32 },
+}
+
+/// A representation request that cannot be met; the message says what is accepted.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum RepresentationError {
+    #[error(
+        "unknown frame kind {0:?}; choose one of \"count\", \"binary\", \"time_surface\", \
+         \"voxel\", \"stacked_histogram\""
+    )]
+    UnknownKind(String),
+    #[error("bins applies to \"voxel\" and \"stacked_histogram\" only, not to {0:?}")]
+    BinsNotApplicable(String),
+    #[error("bins must be between 1 and 1024, got {0}")]
+    Bins(i64),
+    #[error("cutoff must be >= 1, got {0}")]
+    Cutoff(i64),
+}
+
+impl Representation {
+    /// Parses the Python API's `kind`, `bins` (None = the kind's default) and `cutoff`.
+    ///
+    /// ```
+    /// use astw_core::Representation;
+    /// assert_eq!(Representation::parse("voxel", None, 10).unwrap(), Representation::Voxel { bins: 5 });
+    /// assert_eq!(Representation::parse("stacked_histogram", Some(3), 4).unwrap().channels(), 6);
+    /// ```
+    pub fn parse(kind: &str, bins: Option<i64>, cutoff: i64) -> Result<Self, RepresentationError> {
+        let check_bins = |default: i64| {
+            let bins = bins.unwrap_or(default);
+            if (1..=1024).contains(&bins) {
+                Ok(bins as u32)
+            } else {
+                Err(RepresentationError::Bins(bins))
+            }
+        };
+        let no_bins = |kind: Representation| match bins {
+            Some(_) => Err(RepresentationError::BinsNotApplicable(format!("{kind:?}").to_lowercase())),
+            None => Ok(kind),
+        };
+        if cutoff < 1 {
+            return Err(RepresentationError::Cutoff(cutoff));
+        }
+        match kind {
+            "count" => no_bins(Representation::Count),
+            "binary" => no_bins(Representation::Binary),
+            "time_surface" => no_bins(Representation::TimeSurface),
+            "voxel" => Ok(Representation::Voxel { bins: check_bins(5)? }),
+            "stacked_histogram" => Ok(Representation::StackedHistogram {
+                bins: check_bins(10)?,
+                cutoff: u32::try_from(cutoff).unwrap_or(u32::MAX),
+            }),
+            other => Err(RepresentationError::UnknownKind(other.to_string())),
+        }
+    }
+
+    pub fn channels(&self) -> usize {
+        match *self {
+            Representation::Count | Representation::TimeSurface => 2,
+            Representation::Binary => 1,
+            Representation::Voxel { bins } => bins as usize,
+            Representation::StackedHistogram { bins, .. } => 2 * bins as usize,
+        }
+    }
+}
+
+/// Renders windows of one sensor; holds the per-patch float64 scratch that voxel grids sum in,
+/// so rendering allocates nothing per window.
+#[derive(Debug, Clone)]
+pub struct Renderer {
+    pub representation: Representation,
+    pub width: usize,
+    pub height: usize,
+    patch_size: usize,
+    cols: usize,
+    /// Voxel sums of one patch, `bins x patch_height x patch_width` (patches are clipped to
+    /// the sensor, so a global patch needs no more than the sensor's size).
+    scratch: Vec<f64>,
+    scratch_height: usize,
+    scratch_width: usize,
+}
+
+impl Renderer {
+    pub fn new(representation: Representation, width: u32, height: u32, patch_size: u32) -> Self {
+        let patch_size = patch_size.min(width.max(height)) as usize;
+        let bins = match representation {
+            Representation::Voxel { bins } => bins as usize,
+            _ => 0,
+        };
+        let (scratch_height, scratch_width) = (patch_size.min(height as usize), patch_size.min(width as usize));
+        Renderer {
+            representation,
+            width: width as usize,
+            height: height as usize,
+            patch_size,
+            cols: (width as usize).div_ceil(patch_size),
+            scratch: vec![0.0; bins * scratch_height * scratch_width],
+            scratch_height,
+            scratch_width,
+        }
+    }
+
+    /// Floats in one frame: `channels * height * width`.
+    pub fn frame_len(&self) -> usize {
+        self.representation.channels() * self.height * self.width
+    }
+
+    /// Adds the window's events to `out`, which must be zeroed and [`Renderer::frame_len`] long.
+    pub fn render(&mut self, selection: &Selection<'_>, out: &mut [f32]) {
+        assert_eq!(out.len(), self.frame_len(), "frame buffer of the wrong size");
+        let plane = self.height * self.width;
+        let width = self.width;
+        let pixel = |x: u16, y: u16| usize::from(y) * width + usize::from(x);
+        let mut position = 0;
+        for patch in 0..selection.lookback().len() {
+            let since = selection.since(patch);
+            let lookback = selection.lookback()[patch];
+            match self.representation {
+                Representation::Count => {
+                    position = selection.patch_events(patch, position, |block, i, _| {
+                        out[usize::from(block.p[i]) * plane + pixel(block.x[i], block.y[i])] += 1.0;
+                    });
+                }
+                Representation::Binary => {
+                    position = selection.patch_events(patch, position, |block, i, _| {
+                        out[pixel(block.x[i], block.y[i])] = 1.0;
+                    });
+                }
+                Representation::TimeSurface => {
+                    // Newest first: the first event seen at a pixel is its latest, and every
+                    // value is >= 1 / L > 0, so 0 still means "not seen yet".
+                    position = selection.patch_events(patch, position, |block, i, _| {
+                        let cell = &mut out[usize::from(block.p[i]) * plane + pixel(block.x[i], block.y[i])];
+                        if *cell == 0.0 {
+                            *cell = ((block.t[i] - since + 1) as f64 / lookback as f64) as f32;
+                        }
+                    });
+                }
+                Representation::Voxel { bins } => {
+                    position = self.voxel_patch(selection, patch, position, bins as usize, out);
+                }
+                Representation::StackedHistogram { bins, cutoff } => {
+                    let (bins, cutoff) = (i128::from(bins), cutoff as f32);
+                    position = selection.patch_events(patch, position, |block, i, _| {
+                        // b = (bins * (t - (T - L))) // L in integers (i128: no overflow).
+                        let b = (bins * i128::from(block.t[i] - since) / i128::from(lookback)) as usize;
+                        let channel = usize::from(block.p[i]) * bins as usize + b;
+                        let cell = &mut out[channel * plane + pixel(block.x[i], block.y[i])];
+                        *cell = (*cell + 1.0).min(cutoff);
+                    });
+                }
+            }
+        }
+    }
+
+    /// One patch of a voxel grid: sums in float64 over the patch's pixels, then stores float32.
+    fn voxel_patch(&mut self, selection: &Selection<'_>, patch: usize, position: usize, bins: usize, out: &mut [f32]) -> usize {
+        let (s, plane, width) = (self.patch_size, self.height * self.width, self.width);
+        let (left, top) = ((patch % self.cols) * s, (patch / self.cols) * s);
+        let (sw, area) = (self.scratch_width, self.scratch_height * self.scratch_width);
+        let since = selection.since(patch);
+        let lookback = selection.lookback()[patch] as f64;
+        let scratch = &mut self.scratch;
+        let mut touched = false;
+        let position = selection.patch_events(patch, position, |block, i, _| {
+            touched = true;
+            let local = (usize::from(block.y[i]) - top) * sw + (usize::from(block.x[i]) - left);
+            let sign = if block.p[i] > 0 { 1.0 } else { -1.0 };
+            let tau = (bins - 1) as f64 * (block.t[i] - since) as f64 / lookback;
+            let b = tau.floor();
+            let weight = tau - b;
+            let b = b as usize;
+            scratch[b * area + local] += sign * (1.0 - weight);
+            if b + 1 < bins {
+                scratch[(b + 1) * area + local] += sign * weight;
+            }
+        });
+        if touched {
+            let (rows, cols) = ((self.height - top).min(s), (width - left).min(s));
+            for b in 0..bins {
+                for row in 0..rows {
+                    for col in 0..cols {
+                        let cell = &mut scratch[b * area + row * sw + col];
+                        out[b * plane + (top + row) * width + left + col] = *cell as f32;
+                        *cell = 0.0;
+                    }
+                }
+            }
+        }
+        position
+    }
+}
