@@ -13,6 +13,17 @@ The engine is Rust, exact to the formula of SPEC.md, and streams with bounded me
 from ._astw import Window
 from ._config import Config
 from ._events import EVENT_DTYPE, Events
+from ._frames import KINDS, frames
 from ._partition import Partitioner, partition
+from . import synthetic
 
-__all__ = ["EVENT_DTYPE", "Config", "Events", "Partitioner", "Window", "partition"]
+__all__ = [
+    "EVENT_DTYPE",
+    "KINDS",
+    "Config",
+    "Events",
+    "Partitioner",
+    "Window",
+    "frames",
+    "partition",
+]

@@ -19,6 +19,20 @@ def check_config(
     kernel: int,
 ) -> tuple[int, int]: ...
 
+def frames(
+    config: tuple[int, int, int, float, int, int, int, float, int],
+    kind: str,
+    bins: Optional[int],
+    cutoff: int,
+    t0: Optional[int],
+    at: Optional[npt.NDArray[np.int64]],
+    threads: int,
+    records: Optional[npt.NDArray[np.uint8]] = None,
+    columns: Optional[
+        tuple[npt.NDArray[np.uint16], npt.NDArray[np.uint16], npt.NDArray[np.int64], npt.NDArray[np.uint8]]
+    ] = None,
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]: ...
+
 class Window:
     """One ASTW window: tick ``t_end`` shared by all patches, per-patch ``lookback`` and
     ``density``, and the selected events (found on first access)."""
@@ -37,6 +51,7 @@ class Window:
     def indices(self) -> npt.NDArray[np.int64]: ...
     @property
     def events(self) -> np.ndarray[Any, np.dtype[np.void]]: ...
+    def to_frame(self, kind: str, *, bins: Optional[int] = None, cutoff: int = 10) -> npt.NDArray[np.float32]: ...
     def __len__(self) -> int: ...
 
 class Engine:

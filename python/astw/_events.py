@@ -131,6 +131,16 @@ class Chunk:
         self._records = records
         self._columns = columns
 
+    @property
+    def records(self) -> np.ndarray | None:
+        """Packed ``EVENT_DTYPE`` records as bytes, when the input was such an array."""
+        return self._records
+
+    @property
+    def columns(self) -> Columns | None:
+        """The four engine columns, when the input was not packed records."""
+        return self._columns
+
     def __len__(self) -> int:
         if self._records is not None:
             return len(self._records) // EVENT_DTYPE.itemsize

@@ -5,7 +5,7 @@ use crate::density::Density;
 use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
 use crate::select::Selection;
 use crate::store::{EventLog, NONE};
-use crate::window::{Tick, Window};
+use crate::window::{Sensor, Tick, Window};
 use crate::{Config, ConfigError, EventSource, Grid};
 
 /// ASTW over a stream pushed in chunks of any size. Every tick is emitted once all events
@@ -267,6 +267,11 @@ impl Partitioner {
                 },
                 rows: self.grid.rows,
                 cols: self.grid.cols,
+                sensor: Sensor {
+                    width: self.config.width,
+                    height: self.config.height,
+                    patch_size: self.config.patch_size,
+                },
             };
             visit(&tick);
             clock.advance(min_step);

@@ -3,6 +3,7 @@
 
 use std::sync::Arc;
 
+use crate::represent::{Renderer, Representation};
 use crate::select::Selection;
 use crate::store::{block_of, Block};
 
@@ -27,6 +28,15 @@ pub struct Tick<'a> {
     pub selection: Selection<'a>,
     pub(crate) rows: usize,
     pub(crate) cols: usize,
+    pub(crate) sensor: Sensor,
+}
+
+/// Sensor size and patch side, so a window can render itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sensor {
+    pub width: u32,
+    pub height: u32,
+    pub patch_size: u32,
 }
 
 impl Tick<'_> {
@@ -46,6 +56,7 @@ impl Tick<'_> {
             t_prev: self.t_prev,
             rows: self.rows,
             cols: self.cols,
+            sensor: self.sensor,
             lookback: self.lookback.to_vec(),
             density: self.density.to_vec(),
             heads: selection.heads.to_vec(),
@@ -64,6 +75,7 @@ pub struct Window {
     pub t_prev: i64,
     pub rows: usize,
     pub cols: usize,
+    pub sensor: Sensor,
     lookback: Vec<i64>,
     density: Vec<f64>,
     heads: Vec<u64>,
@@ -81,6 +93,15 @@ impl Window {
     /// `Db_k`, row-major `(rows, cols)`.
     pub fn density(&self) -> &[f64] {
         &self.density
+    }
+
+    /// The window as a frame of `representation`, `(channels, height, width)` row-major.
+    pub fn to_frame(&self, representation: Representation) -> Vec<f32> {
+        let Sensor { width, height, patch_size } = self.sensor;
+        let mut renderer = Renderer::new(representation, width, height, patch_size);
+        let mut frame = vec![0.0; renderer.frame_len()];
+        renderer.render(&self.selection(), &mut frame);
+        frame
     }
 
     pub fn selection(&self) -> Selection<'_> {

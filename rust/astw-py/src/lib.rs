@@ -1,9 +1,12 @@
 //! PyO3 layer of astw: NumPy arrays in, an `astw-core` call with the GIL released, arrays out,
 //! core errors mapped to the Python exceptions SPEC.md names. No algorithm lives here.
 
-use astw_core::{Config, ConfigError, EventsView, InputError, RecordsView, EVENT_RECORD_SIZE};
-use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use astw_core::{
+    Config, ConfigError, EventsView, FramesError, InputError, RecordsView, Representation, RepresentationError,
+    EVENT_RECORD_SIZE,
+};
+use numpy::ndarray::{Array2, Array3, Array4};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray1};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -17,6 +20,64 @@ fn input_error(error: InputError) -> PyErr {
         InputError::Finished => PyRuntimeError::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),
     }
+}
+
+fn representation_error(error: RepresentationError) -> PyErr {
+    PyValueError::new_err(error.to_string())
+}
+
+fn frames_error(error: FramesError) -> PyErr {
+    match error {
+        FramesError::Input(error) => input_error(error),
+        FramesError::Threads { .. } => PyRuntimeError::new_err(error.to_string()),
+        _ => PyValueError::new_err(error.to_string()),
+    }
+}
+
+type ConfigArguments = (i64, i64, i64, f64, i64, i64, i64, f64, i64);
+
+fn config_of(arguments: ConfigArguments) -> PyResult<Config> {
+    let (width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel) = arguments;
+    Config::from_raw(width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel).map_err(config_error)
+}
+
+type Columns<'py> =
+    (PyReadonlyArray1<'py, u16>, PyReadonlyArray1<'py, u16>, PyReadonlyArray1<'py, i64>, PyReadonlyArray1<'py, u8>);
+
+/// Frames of a whole stream given as packed records or as columns; see `astw.frames`.
+#[pyfunction]
+#[pyo3(signature = (config, kind, bins, cutoff, t0, at, threads, records=None, columns=None))]
+#[allow(clippy::too_many_arguments)]
+fn frames<'py>(
+    py: Python<'py>,
+    config: ConfigArguments,
+    kind: &str,
+    bins: Option<i64>,
+    cutoff: i64,
+    t0: Option<i64>,
+    at: Option<PyReadonlyArray1<'py, i64>>,
+    threads: usize,
+    records: Option<PyReadonlyArray1<'py, u8>>,
+    columns: Option<Columns<'py>>,
+) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>)> {
+    let config = config_of(config)?;
+    let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
+    let at: Option<Vec<i64>> = at.as_ref().map(|times| times.as_array().to_vec());
+    let frames = match (&records, &columns) {
+        (Some(records), None) => {
+            let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
+            py.detach(|| astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads))
+        }
+        (None, Some((x, y, t, p))) => {
+            let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
+            py.detach(|| astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads))
+        }
+        _ => return Err(PyValueError::new_err("give either records or columns")),
+    }
+    .map_err(frames_error)?;
+    let shape = (frames.t_end.len(), representation.channels(), config.height as usize, config.width as usize);
+    let data = Array4::from_shape_vec(shape, frames.data).expect("frames fill (K, C, H, W)");
+    Ok((frames.t_end.into_pyarray(py), data.into_pyarray(py)))
 }
 
 /// Checks the parameters of `astw.Config` and returns the patch grid `(gy, gx)`.
@@ -259,6 +320,27 @@ impl Window {
         PyArray1::from_slice(py, records).call_method1("view", (dtype.bind(py),))
     }
 
+    /// float32 `(C, height, width)`: this window as a frame, each patch over its own window
+    /// `[t_end - lookback, t_end)`. `kind`: "count", "binary", "time_surface", "voxel" (bins,
+    /// default 5) or "stacked_histogram" (bins, default 10; counts clipped at `cutoff`).
+    ///
+    /// >>> w.to_frame("voxel", bins=5).shape
+    /// (5, 480, 640)
+    #[pyo3(signature = (kind, *, bins=None, cutoff=10))]
+    fn to_frame<'py>(
+        &self,
+        py: Python<'py>,
+        kind: &str,
+        bins: Option<i64>,
+        cutoff: i64,
+    ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
+        let frame = py.detach(|| self.inner.to_frame(representation));
+        let sensor = self.inner.sensor;
+        let shape = (representation.channels(), sensor.height as usize, sensor.width as usize);
+        Ok(Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py))
+    }
+
     /// Number of selected events.
     fn __len__(&self, py: Python<'_>) -> usize {
         self.selected(py).0.len()
@@ -285,6 +367,7 @@ impl Window {
 #[pymodule]
 fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(check_config, module)?)?;
+    module.add_function(wrap_pyfunction!(frames, module)?)?;
     module.add_class::<Engine>()?;
     module.add_class::<Window>()?;
     module.add("EVENT_RECORD_SIZE", EVENT_RECORD_SIZE)?;

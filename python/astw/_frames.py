@@ -1,0 +1,90 @@
+"""Frames: ASTW windows as the tensors detection and tracking networks take."""
+
+from __future__ import annotations
+
+import numbers
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _astw
+from ._config import Config
+from ._events import Events, prepare
+
+#: The representations of SPEC.md section 5.
+KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
+
+
+def _times(at: Any) -> npt.NDArray[np.int64]:
+    times = np.asarray(at)
+    if times.ndim == 0:
+        times = times.reshape(1)
+    if times.ndim != 1:
+        raise ValueError(f"at must be a 1-D array of times, got shape {times.shape}")
+    if times.size and times.dtype.kind not in "iu":
+        raise TypeError(
+            f"at must be integer timestamps, got {times.dtype}; for seconds use (at * 1e6).astype('int64')"
+        )
+    if times.dtype.kind == "u" and times.size and times.max() > np.iinfo(np.int64).max:
+        raise ValueError("at holds times above the int64 range")
+    return np.ascontiguousarray(times, dtype=np.int64)
+
+
+def _threads(threads: int | None) -> int:
+    if threads is None:
+        return 0  # rayon's default: one per core
+    if isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1:
+        raise ValueError(f"threads must be a whole number >= 1 (or None for one per core), got {threads!r}")
+    return int(threads)
+
+
+def frames(
+    events: Events,
+    config: Config,
+    kind: str = "count",
+    *,
+    bins: int | None = None,
+    cutoff: int = 10,
+    t0: int | None = None,
+    at: Any = None,
+    threads: int | None = None,
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
+    """Frames of a whole recording: ``(t_end (K,), frames (K, C, height, width))``.
+
+    Each patch of each window is rendered over its own window ``[t_end - lookback, t_end)``:
+    ``kind`` is "count" (C = 2, per polarity), "binary" (C = 1), "time_surface" (C = 2),
+    "voxel" (C = bins, default 5) or "stacked_histogram" (C = 2 * bins, default 10, counts
+    clipped at ``cutoff``). Windows render in parallel on ``threads`` threads (None = one per
+    core) with the GIL released; the result is one C-contiguous float32 array that
+    ``torch.from_numpy`` takes without a copy.
+
+    ``at``: times (int64) to sample at, e.g. a detection dataset's label timestamps. Then frame
+    ``i`` is the latest window with ``t_end <= at[i]``, and ``t_end[i]`` says which; memory is
+    proportional to ``len(at)``, not to the number of windows. A time before the first tick
+    raises ``ValueError``.
+
+    >>> t_end, x = frames(events, Config(width=640, height=480), "voxel", bins=5)
+    >>> x.shape                                     # (K, 5, 480, 640)
+    >>> _, x = frames(events, cfg, "stacked_histogram", at=labels["t"])
+    """
+    if not isinstance(config, Config):
+        raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
+    if not isinstance(kind, str):
+        raise TypeError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
+    for name, value in (("bins", bins), ("cutoff", cutoff), ("t0", t0)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+            raise TypeError(f"{name} must be an integer, got {value!r}")
+    chunk = prepare(events, config.width, config.height)
+    times = None if at is None else _times(at)
+    return _astw.frames(
+        config._engine_arguments(),
+        kind,
+        None if bins is None else int(bins),
+        int(cutoff),
+        None if t0 is None else int(t0),
+        times,
+        _threads(threads),
+        records=chunk.records,
+        columns=chunk.columns,
+    )

@@ -1,0 +1,213 @@
+//! Frames of a whole recording: the partitioner runs on the calling thread while the windows
+//! it completes are rendered in parallel (rayon) straight into one preallocated output.
+
+use std::sync::mpsc::sync_channel;
+
+use thiserror::Error;
+
+use crate::represent::{Renderer, Representation};
+use crate::window::{Tick, Window};
+use crate::{Config, ConfigError, EventSource, InputError, Partitioner};
+
+/// Events handed to the partitioner per call: bounds the windows completed at once.
+const CHUNK: usize = 1 << 16;
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum FramesError {
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(
+        "requested time {time} (at[{position}]) is before the first tick {first}: no window \
+         has ended yet; drop earlier times or pass an earlier t0"
+    )]
+    BeforeFirstTick { time: i64, position: usize, first: i64 },
+    #[error("requested time {time} (at[{position}]) has no window: the stream is empty")]
+    NoWindows { time: i64, position: usize },
+    #[error("could not start {threads} rendering threads: {reason}")]
+    Threads { threads: usize, reason: String },
+}
+
+/// Frames `(K, C, H, W)` row-major in `data`, and the `t_end` of the window behind each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frames {
+    pub t_end: Vec<i64>,
+    pub data: Vec<f32>,
+    pub frame_len: usize,
+}
+
+/// `T_k` of every window of the stream (runs the clock without rendering).
+pub fn ticks(config: &Config, t0: Option<i64>, events: &impl EventSource) -> Result<Vec<i64>, FramesError> {
+    let mut partitioner = Partitioner::new(config.clone(), t0)?;
+    partitioner.check(events)?;
+    let mut ticks = Vec::new();
+    feed(&mut partitioner, events, |tick| ticks.push(tick.t_end))?;
+    Ok(ticks)
+}
+
+/// Pushes `events` in chunks, then flushes, handing every tick to `visit`.
+fn feed(partitioner: &mut Partitioner, events: &impl EventSource, mut visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
+    let mut start = 0;
+    while start < events.len() {
+        let stop = (start + CHUNK).min(events.len());
+        partitioner.push_with(&Range { events, start, stop }, &mut visit)?;
+        start = stop;
+    }
+    partitioner.flush_with(&mut visit)
+}
+
+/// Events `start..stop` of another source.
+struct Range<'a, S> {
+    events: &'a S,
+    start: usize,
+    stop: usize,
+}
+
+impl<S: EventSource> EventSource for Range<'_, S> {
+    fn len(&self) -> usize {
+        self.stop - self.start
+    }
+    fn x(&self, index: usize) -> u16 {
+        self.events.x(self.start + index)
+    }
+    fn y(&self, index: usize) -> u16 {
+        self.events.y(self.start + index)
+    }
+    fn t(&self, index: usize) -> i64 {
+        self.events.t(self.start + index)
+    }
+    fn p(&self, index: usize) -> u8 {
+        self.events.p(self.start + index)
+    }
+}
+
+/// One window to render into its first slot, then copied into the slots of repeated times.
+struct Job<'a> {
+    window: Window,
+    target: &'a mut [f32],
+    copies: Vec<&'a mut [f32]>,
+}
+
+impl Job<'_> {
+    fn run(self, renderer: &mut Renderer) {
+        renderer.render(&self.window.selection(), self.target);
+        for copy in self.copies {
+            copy.copy_from_slice(self.target);
+        }
+    }
+}
+
+/// The frames of a whole recording, or (`at`) for each requested time the frame of the latest
+/// window with `t_end <= time`. `threads`: 1 renders on the calling thread; n > 1 renders on n
+/// rayon workers while the calling thread partitions; 0 takes rayon's default.
+///
+/// ```
+/// use astw_core::{frames, Config, EventsView, Representation};
+/// let config = Config::new(8, 8).unwrap();
+/// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+/// let events = EventsView::from_slices(&x, &y, &t, &p);
+/// let out = frames(&config, None, &events, Representation::Count, None, 1).unwrap();
+/// assert_eq!(out.t_end, vec![1_000, 109_800]);
+/// assert_eq!(out.data.len(), 2 * 2 * 8 * 8);
+/// ```
+pub fn frames(
+    config: &Config,
+    t0: Option<i64>,
+    events: &impl EventSource,
+    representation: Representation,
+    at: Option<&[i64]>,
+    threads: usize,
+) -> Result<Frames, FramesError> {
+    let mut partitioner = Partitioner::new(config.clone(), t0)?;
+    partitioner.check(events)?;
+    let times = match at {
+        Some(times) => times.to_vec(),
+        None => ticks(config, t0, events)?,
+    };
+    let mut order: Vec<usize> = (0..times.len()).collect();
+    order.sort_by_key(|&position| times[position]);
+    if let Some(&position) = order.first() {
+        let time = times[position];
+        let start = t0.or_else(|| (!events.is_empty()).then(|| events.t(0)));
+        match start {
+            None => return Err(FramesError::NoWindows { time, position }),
+            Some(start) if time < start + config.dt_min => {
+                return Err(FramesError::BeforeFirstTick { time, position, first: start + config.dt_min })
+            }
+            _ => {}
+        }
+    }
+    let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
+    let frame_len = renderer.frame_len();
+    // vec![0.0; n] is calloc: pages are zeroed by the OS when the rendering threads first touch them.
+    let mut data = vec![0.0f32; times.len() * frame_len];
+    let mut t_end = vec![0i64; times.len()];
+    let mut slots: Vec<Option<&mut [f32]>> = data.chunks_mut(frame_len).map(Some).collect();
+    render_all(&mut partitioner, events, renderer, threads, &times, &order, &mut slots, &mut t_end)?;
+    Ok(Frames { t_end, data, frame_len })
+}
+
+/// Runs the partitioner and renders the windows behind the requested times into `slots`.
+#[allow(clippy::too_many_arguments)]
+fn render_all<'a>(
+    partitioner: &mut Partitioner,
+    events: &impl EventSource,
+    mut renderer: Renderer,
+    threads: usize,
+    times: &[i64],
+    order: &[usize],
+    slots: &mut [Option<&'a mut [f32]>],
+    t_end: &mut [i64],
+) -> Result<(), FramesError> {
+    let mut next = 0; // into `order`
+    // The job of a tick: the requested times it answers (t_end <= time < t_next, or all the
+    // rest for the final window), rendered once into the first of their slots.
+    let mut job_of = |tick: &Tick<'_>| -> Option<Job<'a>> {
+        let first = next;
+        while next < order.len() && (tick.last || times[order[next]] < tick.t_next) {
+            t_end[order[next]] = tick.t_end;
+            next += 1;
+        }
+        if first == next {
+            return None;
+        }
+        let mut targets = order[first..next].iter().map(|&position| slots[position].take().expect("each slot once"));
+        let target = targets.next()?;
+        Some(Job { window: tick.to_window(), target, copies: targets.collect() })
+    };
+    if threads == 1 {
+        return Ok(feed(partitioner, events, |tick| {
+            if let Some(job) = job_of(tick) {
+                job.run(&mut renderer);
+            }
+        })?);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
+    let workers = pool.current_num_threads();
+    // At most a few windows per worker wait for rendering, so memory stays bounded even
+    // when partitioning outruns rendering.
+    let limit = 4 * workers;
+    let (done, finished) = sync_channel::<()>(limit);
+    let mut in_flight = 0;
+    pool.in_place_scope(|scope| {
+        feed(partitioner, events, |tick| {
+            if let Some(job) = job_of(tick) {
+                if in_flight == limit {
+                    let _ = finished.recv();
+                    in_flight -= 1;
+                }
+                in_flight += 1;
+                let (done, mut renderer) = (done.clone(), renderer.clone());
+                scope.spawn(move |_| {
+                    job.run(&mut renderer);
+                    let _ = done.send(());
+                });
+            }
+        })
+    })?;
+    Ok(())
+}
