@@ -98,3 +98,48 @@ def reference_windows(
             return windows
         smoothed = density
         t_prev, t_end, k = t_end, t_end + min(min(row) for row in steps), k + 1
+
+
+def reference_frame(
+    window: dict[str, Any],
+    x: Iterable[Any],
+    y: Iterable[Any],
+    t: Iterable[Any],
+    p: Iterable[Any],
+    config: Config,
+    kind: str,
+    bins: Optional[int] = None,
+    cutoff: int = 10,
+) -> list[list[list[float]]]:
+    """SPEC.md section 5 for one window of :func:`reference_windows`: ``(C, height, width)``
+    as nested lists, each event placed by plain loops over the window's ``indices``."""
+    x, y, t = [int(v) for v in x], [int(v) for v in y], [int(v) for v in t]
+    on = [1 if int(v) > 0 else 0 for v in p]
+    s, t_end = config.patch_size, window["t_end"]
+    bins = bins if bins is not None else {"voxel": 5, "stacked_histogram": 10}.get(kind, 0)
+    channels = {"count": 2, "binary": 1, "time_surface": 2, "voxel": bins}.get(kind, 2 * bins)
+    frame = [[[0.0] * config.width for _ in range(config.height)] for _ in range(channels)]
+    for e in window["indices"]:
+        lookback = window["lookback"][y[e] // s][x[e] // s]
+        start = t_end - lookback
+        if kind == "count":
+            frame[on[e]][y[e]][x[e]] += 1.0
+        elif kind == "binary":
+            frame[0][y[e]][x[e]] = 1.0
+        elif kind == "time_surface":
+            value = (t[e] - start + 1) / lookback
+            frame[on[e]][y[e]][x[e]] = max(frame[on[e]][y[e]][x[e]], value)
+        elif kind == "voxel":
+            sign = 1.0 if on[e] else -1.0
+            tau = (bins - 1) * (t[e] - start) / lookback
+            b = math.floor(tau)
+            frame[b][y[e]][x[e]] += sign * (1.0 - (tau - b))
+            if b + 1 < bins:
+                frame[b + 1][y[e]][x[e]] += sign * (tau - b)
+        elif kind == "stacked_histogram":
+            b = (bins * (t[e] - start)) // lookback
+            cell = frame[on[e] * bins + b][y[e]]
+            cell[x[e]] = min(cell[x[e]] + 1.0, float(cutoff))
+        else:
+            raise ValueError(f"unknown kind {kind!r}")
+    return frame

@@ -53,9 +53,9 @@ impl Representation {
                 Err(RepresentationError::Bins(bins))
             }
         };
-        let no_bins = |kind: Representation| match bins {
-            Some(_) => Err(RepresentationError::BinsNotApplicable(format!("{kind:?}").to_lowercase())),
-            None => Ok(kind),
+        let no_bins = |representation: Representation| match bins {
+            Some(_) => Err(RepresentationError::BinsNotApplicable(kind.to_string())),
+            None => Ok(representation),
         };
         if cutoff < 1 {
             return Err(RepresentationError::Cutoff(cutoff));

@@ -1,0 +1,182 @@
+"""Representations (SPEC.md section 5): vectors, oracle, frames vs to_frame, label times."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import load_vector, needs_vectors, real_events, vector_events, vector_paths
+
+import astw
+from astw._reference import reference_frame, reference_windows
+from astw.synthetic import bars
+
+FRAME_VECTORS = [p for p in vector_paths() if p.stem in ("hvs", "edges")] or [Path("absent")]
+SCENE = bars(48, 32, speeds=(300, 3000), duration=40_000, noise_rate=30.0, seed=11).events
+CONFIG = astw.Config(width=48, height=32, dt_min=300, dt_max=8_000, t_ref=8_000)
+
+
+@pytest.mark.parametrize("path", FRAME_VECTORS, ids=[p.stem for p in FRAME_VECTORS])
+@pytest.mark.parametrize("kind", astw.KINDS)
+def test_vector_frames(path: Path, kind: str) -> None:
+    needs_vectors()
+    vector = load_vector(path)
+    events = vector_events(vector)
+    config = astw.Config(**vector["config"])
+    windows = list(astw.partition(events, config))
+    t_end, frames = astw.frames(events, config, kind)
+    checked = 0
+    for index, want in enumerate(vector["windows"]):
+        if "frames" not in want:
+            continue
+        expected = np.array(want["frames"][kind], dtype=np.float32)
+        np.testing.assert_allclose(windows[index].to_frame(kind), expected, atol=1e-6, rtol=0)
+        np.testing.assert_allclose(frames[index], expected, atol=1e-6, rtol=0)
+        assert t_end[index] == want["t_end"]
+        checked += 1
+    assert checked >= 2
+
+
+REAL = [
+    ("ncars_sample", 120, 100, 1, {"dt_min": 500, "dt_max": 20_000, "gamma": 0.01}),
+    ("sparklers_evt2", 640, 480, 20, {"patch_size": 8, "dt_min": 1_000, "dt_max": 20_000, "gamma": 0.1}),
+    ("driving_evt3", 1280, 720, 8, {"patch_size": 16, "dt_min": 500, "dt_max": 3_000, "gamma": 0.003}),
+]
+
+
+@pytest.mark.parametrize(("name", "width", "height", "every", "changes"), REAL)
+@pytest.mark.parametrize("kind", astw.KINDS)
+def test_real_frames_equal_oracle(
+    name: str, width: int, height: int, every: int, changes: dict[str, Any], kind: str
+) -> None:
+    events = real_events(name)[::every]
+    config = astw.Config(width=width, height=height, **changes)
+    reference = reference_windows(events["x"], events["y"], events["t"], events["p"], config)
+    t_end, frames = astw.frames(events, config, kind)
+    assert len(frames) == len(reference)
+    # A few windows spread over the recording, including the first and the last.
+    picks = sorted({0, len(reference) // 3, (2 * len(reference)) // 3, len(reference) - 1})
+    for index in picks:
+        expected = reference_frame(
+            reference[index], events["x"], events["y"], events["t"], events["p"], config, kind
+        )
+        np.testing.assert_allclose(frames[index], np.array(expected, dtype=np.float32), atol=1e-6, rtol=0)
+        assert t_end[index] == reference[index]["t_end"]
+
+
+@pytest.mark.parametrize("kind", astw.KINDS)
+def test_frames_stack_to_frame(kind: str) -> None:
+    windows = list(astw.partition(SCENE, CONFIG))
+    t_end, frames = astw.frames(SCENE, CONFIG, kind, threads=2)
+    assert frames.dtype == np.float32 and frames.flags.c_contiguous
+    assert frames.shape[0] == len(windows) and frames.shape[2:] == (32, 48)
+    np.testing.assert_array_equal(t_end, [w.t_end for w in windows])
+    np.testing.assert_array_equal(frames, np.stack([w.to_frame(kind) for w in windows]))
+
+
+@pytest.mark.parametrize(("kind", "bins", "channels"), [("count", None, 2), ("binary", None, 1),
+                         ("time_surface", None, 2), ("voxel", None, 5), ("voxel", 3, 3),
+                         ("stacked_histogram", None, 20), ("stacked_histogram", 4, 8)])
+def test_channels(kind: str, bins: int | None, channels: int) -> None:
+    _, frames = astw.frames(SCENE, CONFIG, kind, bins=bins)
+    assert frames.shape[1:] == (channels, 32, 48)
+
+
+def test_threads_give_identical_output() -> None:
+    for kind in astw.KINDS:
+        one = astw.frames(SCENE, CONFIG, kind, threads=1)
+        two = astw.frames(SCENE, CONFIG, kind, threads=2)
+        np.testing.assert_array_equal(one[0], two[0])
+        assert one[1].tobytes() == two[1].tobytes()
+
+
+def test_values_are_in_range() -> None:
+    _, surface = astw.frames(SCENE, CONFIG, "time_surface")
+    assert surface.max() <= 1.0 and surface.min() >= 0.0 and (surface > 0).any()
+    _, count = astw.frames(SCENE, CONFIG, "count")
+    # One bin spans the whole window: the histogram is the count clipped at the cutoff.
+    _, histogram = astw.frames(SCENE, CONFIG, "stacked_histogram", bins=1, cutoff=2)
+    assert count.max() > 2
+    np.testing.assert_array_equal(histogram, np.minimum(count, 2.0))
+    _, binary = astw.frames(SCENE, CONFIG, "binary")
+    np.testing.assert_array_equal(binary[:, 0], (count.sum(axis=1) > 0).astype(np.float32))
+    _, voxel = astw.frames(SCENE, CONFIG, "voxel")
+    # Each event adds its sign split between bins: the bins sum to ON minus OFF counts.
+    np.testing.assert_allclose(voxel.sum(axis=1), count[:, 1] - count[:, 0], atol=1e-4)
+
+
+def test_label_times() -> None:
+    windows = list(astw.partition(SCENE, CONFIG))
+    ticks = np.array([w.t_end for w in windows])
+    k = len(ticks) // 2
+    at = np.array([ticks[k], ticks[k] - 1, ticks[k] + 1, ticks[0], ticks[-1] + 10**6, ticks[k]])
+    t_end, frames = astw.frames(SCENE, CONFIG, "count", at=at)
+    # The latest window with t_end <= time; ties take the window ending exactly there.
+    np.testing.assert_array_equal(t_end, [ticks[k], ticks[k - 1], ticks[k], ticks[0], ticks[-1], ticks[k]])
+    assert frames.shape == (6, 2, 32, 48)
+    for row, time in enumerate(t_end):
+        np.testing.assert_array_equal(frames[row], windows[int(np.searchsorted(ticks, time))].to_frame("count"))
+    with pytest.raises(ValueError, match=rf"requested time {ticks[0] - 1} \(at\[1\]\) is before the first tick"):
+        astw.frames(SCENE, CONFIG, "count", at=[ticks[0], ticks[0] - 1])
+    empty_t, empty = astw.frames(SCENE, CONFIG, "count", at=np.array([], dtype=np.int64))
+    assert empty.shape == (0, 2, 32, 48) and empty_t.shape == (0,)
+    with pytest.raises(TypeError, match="at must be integer timestamps"):
+        astw.frames(SCENE, CONFIG, at=[0.5])
+
+
+def test_empty_windows_are_zero_frames() -> None:
+    events = np.zeros(2, dtype=astw.EVENT_DTYPE)
+    events["t"] = [0, 100_000]
+    config = astw.Config(width=20, height=10, dt_min=1_000, dt_max=1_000)
+    t_end, frames = astw.frames(events, config, "voxel")
+    assert frames.shape == (101, 5, 10, 20)
+    assert np.count_nonzero(frames[1:-1]) == 0
+    t_end, frames = astw.frames(np.zeros(0, dtype=astw.EVENT_DTYPE), config, "count")
+    assert frames.shape == (0, 2, 10, 20)  # (K, C, H, W): never swapped, even when empty
+    with pytest.raises(ValueError, match="the stream is empty"):
+        astw.frames(np.zeros(0, dtype=astw.EVENT_DTYPE), config, "count", at=[5])
+
+
+def test_last_event_is_kept() -> None:
+    """An event exactly on the last boundary is in the final window (Tonic drops it)."""
+    events = np.zeros(3, dtype=astw.EVENT_DTYPE)
+    events["t"] = [0, 500, 1_000]
+    config = astw.Config(width=4, height=4, dt_min=1_000, dt_max=1_000)
+    t_end, frames = astw.frames(events, config, "count")
+    assert list(t_end) == [1_000, 2_000]
+    assert frames.sum() == 3
+
+
+def test_polarity_by_value_leaves_input_alone() -> None:
+    events = np.zeros(4, dtype=[("x", "<i8"), ("y", "<i8"), ("t", "<i8"), ("p", "?")])
+    events["t"] = [0, 1, 2, 3]
+    events["p"] = [True, False, True, True]
+    before = events.copy()
+    _, voxel = astw.frames(events, astw.Config(width=4, height=4), "voxel", bins=1)
+    assert voxel.sum() == 2.0  # three ON (+1) and one OFF (-1)
+    assert events.tobytes() == before.tobytes()
+
+
+def test_bad_representation_arguments() -> None:
+    with pytest.raises(ValueError, match='unknown frame kind "histogram"'):
+        astw.frames(SCENE, CONFIG, "histogram")
+    with pytest.raises(ValueError, match='bins applies to .* not to "time_surface"'):
+        astw.frames(SCENE, CONFIG, "time_surface", bins=3)
+    with pytest.raises(ValueError, match="bins must be between 1 and 1024"):
+        astw.frames(SCENE, CONFIG, "voxel", bins=0)
+    with pytest.raises(ValueError, match="cutoff must be >= 1"):
+        astw.frames(SCENE, CONFIG, "stacked_histogram", cutoff=0)
+    with pytest.raises(ValueError, match="threads must be"):
+        astw.frames(SCENE, CONFIG, threads=0)
+    window = next(iter(astw.partition(SCENE, CONFIG)))
+    with pytest.raises(ValueError, match="unknown frame kind"):
+        window.to_frame("nope")
+
+
+def test_torch_takes_frames_without_copy() -> None:
+    torch = pytest.importorskip("torch")
+    _, frames = astw.frames(SCENE, CONFIG, "count")
+    tensor = torch.from_numpy(frames)
+    assert tensor.data_ptr() == frames.ctypes.data
