@@ -5,13 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import astw
 import numpy as np
 import pytest
-from conftest import load_vector, needs_vectors, real_events, vector_events, vector_paths
-
-import astw
 from astw._reference import reference_frame, reference_windows
 from astw.synthetic import bars
+from conftest import load_vector, needs_vectors, real_events, vector_events, vector_paths
 
 FRAME_VECTORS = [p for p in vector_paths() if p.stem in ("hvs", "edges")] or [Path("absent")]
 SCENE = bars(48, 32, speeds=(300, 3000), duration=40_000, noise_rate=30.0, seed=11).events
@@ -41,8 +40,20 @@ def test_vector_frames(path: Path, kind: str) -> None:
 
 REAL = [
     ("ncars_sample", 120, 100, 1, {"dt_min": 500, "dt_max": 20_000, "gamma": 0.01}),
-    ("sparklers_evt2", 640, 480, 20, {"patch_size": 8, "dt_min": 1_000, "dt_max": 20_000, "gamma": 0.1}),
-    ("driving_evt3", 1280, 720, 8, {"patch_size": 16, "dt_min": 500, "dt_max": 3_000, "gamma": 0.003}),
+    (
+        "sparklers_evt2",
+        640,
+        480,
+        20,
+        {"patch_size": 8, "dt_min": 1_000, "dt_max": 20_000, "gamma": 0.1},
+    ),
+    (
+        "driving_evt3",
+        1280,
+        720,
+        8,
+        {"patch_size": 16, "dt_min": 500, "dt_max": 3_000, "gamma": 0.003},
+    ),
 ]
 
 
@@ -62,7 +73,9 @@ def test_real_frames_equal_oracle(
         expected = reference_frame(
             reference[index], events["x"], events["y"], events["t"], events["p"], config, kind
         )
-        np.testing.assert_allclose(frames[index], np.array(expected, dtype=np.float32), atol=1e-6, rtol=0)
+        np.testing.assert_allclose(
+            frames[index], np.array(expected, dtype=np.float32), atol=1e-6, rtol=0
+        )
         assert t_end[index] == reference[index]["t_end"]
 
 
@@ -76,9 +89,18 @@ def test_frames_stack_to_frame(kind: str) -> None:
     np.testing.assert_array_equal(frames, np.stack([w.to_frame(kind) for w in windows]))
 
 
-@pytest.mark.parametrize(("kind", "bins", "channels"), [("count", None, 2), ("binary", None, 1),
-                         ("time_surface", None, 2), ("voxel", None, 5), ("voxel", 3, 3),
-                         ("stacked_histogram", None, 20), ("stacked_histogram", 4, 8)])
+@pytest.mark.parametrize(
+    ("kind", "bins", "channels"),
+    [
+        ("count", None, 2),
+        ("binary", None, 1),
+        ("time_surface", None, 2),
+        ("voxel", None, 5),
+        ("voxel", 3, 3),
+        ("stacked_histogram", None, 20),
+        ("stacked_histogram", 4, 8),
+    ],
+)
 def test_channels(kind: str, bins: int | None, channels: int) -> None:
     _, frames = astw.frames(SCENE, CONFIG, kind, bins=bins)
     assert frames.shape[1:] == (channels, 32, 48)
@@ -114,11 +136,17 @@ def test_label_times() -> None:
     at = np.array([ticks[k], ticks[k] - 1, ticks[k] + 1, ticks[0], ticks[-1] + 10**6, ticks[k]])
     t_end, frames = astw.frames(SCENE, CONFIG, "count", at=at)
     # The latest window with t_end <= time; ties take the window ending exactly there.
-    np.testing.assert_array_equal(t_end, [ticks[k], ticks[k - 1], ticks[k], ticks[0], ticks[-1], ticks[k]])
+    np.testing.assert_array_equal(
+        t_end, [ticks[k], ticks[k - 1], ticks[k], ticks[0], ticks[-1], ticks[k]]
+    )
     assert frames.shape == (6, 2, 32, 48)
     for row, time in enumerate(t_end):
-        np.testing.assert_array_equal(frames[row], windows[int(np.searchsorted(ticks, time))].to_frame("count"))
-    with pytest.raises(ValueError, match=rf"requested time {ticks[0] - 1} \(at\[1\]\) is before the first tick"):
+        np.testing.assert_array_equal(
+            frames[row], windows[int(np.searchsorted(ticks, time))].to_frame("count")
+        )
+    with pytest.raises(
+        ValueError, match=rf"requested time {ticks[0] - 1} \(at\[1\]\) is before the first tick"
+    ):
         astw.frames(SCENE, CONFIG, "count", at=[ticks[0], ticks[0] - 1])
     empty_t, empty = astw.frames(SCENE, CONFIG, "count", at=np.array([], dtype=np.int64))
     assert empty.shape == (0, 2, 32, 48) and empty_t.shape == (0,)

@@ -50,9 +50,7 @@ def streams(draw: st.DrawFn, config: astw.Config, max_events: int = 150) -> np.n
     return events
 
 
-def oracle(
-    events: np.ndarray, config: astw.Config, t0: int | None = None
-) -> list[dict[str, Any]]:
+def oracle(events: np.ndarray, config: astw.Config, t0: int | None = None) -> list[dict[str, Any]]:
     return reference_windows(events["x"], events["y"], events["t"], events["p"], config, t0=t0)
 
 

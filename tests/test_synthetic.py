@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import astw
 import numpy as np
 import pytest
-
-import astw
 from astw.quickstart import summarize
 from astw.synthetic import bars
 

@@ -10,12 +10,12 @@ The engine is Rust, exact to the formula of SPEC.md, and streams with bounded me
 ...     w.t_end, w.lookback, w.indices, w.events
 """
 
+from . import synthetic
 from ._astw import Window
 from ._config import Config
 from ._events import EVENT_DTYPE, Events
 from ._frames import KINDS, frames
 from ._partition import Partitioner, partition
-from . import synthetic
 
 __all__ = [
     "EVENT_DTYPE",
@@ -26,4 +26,5 @@ __all__ = [
     "Window",
     "frames",
     "partition",
+    "synthetic",
 ]

@@ -18,19 +18,22 @@ def check_config(
     alpha: float,
     kernel: int,
 ) -> tuple[int, int]: ...
-
 def frames(
     config: tuple[int, int, int, float, int, int, int, float, int],
     kind: str,
-    bins: Optional[int],
+    bins: int | None,
     cutoff: int,
-    t0: Optional[int],
-    at: Optional[npt.NDArray[np.int64]],
+    t0: int | None,
+    at: npt.NDArray[np.int64] | None,
     threads: int,
-    records: Optional[npt.NDArray[np.uint8]] = None,
-    columns: Optional[
-        tuple[npt.NDArray[np.uint16], npt.NDArray[np.uint16], npt.NDArray[np.int64], npt.NDArray[np.uint8]]
-    ] = None,
+    records: npt.NDArray[np.uint8] | None = None,
+    columns: tuple[
+        npt.NDArray[np.uint16],
+        npt.NDArray[np.uint16],
+        npt.NDArray[np.int64],
+        npt.NDArray[np.uint8],
+    ]
+    | None = None,
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]: ...
 
 class Window:
@@ -51,7 +54,9 @@ class Window:
     def indices(self) -> npt.NDArray[np.int64]: ...
     @property
     def events(self) -> np.ndarray[Any, np.dtype[np.void]]: ...
-    def to_frame(self, kind: str, *, bins: Optional[int] = None, cutoff: int = 10) -> npt.NDArray[np.float32]: ...
+    def to_frame(
+        self, kind: str, *, bins: int | None = None, cutoff: int = 10
+    ) -> npt.NDArray[np.float32]: ...
     def __len__(self) -> int: ...
 
 class Engine:

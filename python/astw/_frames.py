@@ -24,7 +24,8 @@ def _times(at: Any) -> npt.NDArray[np.int64]:
         raise ValueError(f"at must be a 1-D array of times, got shape {times.shape}")
     if times.size and times.dtype.kind not in "iu":
         raise TypeError(
-            f"at must be integer timestamps, got {times.dtype}; for seconds use (at * 1e6).astype('int64')"
+            f"at must be integer timestamps, got {times.dtype}; "
+            "for seconds use (at * 1e6).astype('int64')"
         )
     if times.dtype.kind == "u" and times.size and times.max() > np.iinfo(np.int64).max:
         raise ValueError("at holds times above the int64 range")
@@ -35,7 +36,9 @@ def _threads(threads: int | None) -> int:
     if threads is None:
         return 0  # rayon's default: one per core
     if isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1:
-        raise ValueError(f"threads must be a whole number >= 1 (or None for one per core), got {threads!r}")
+        raise ValueError(
+            f"threads must be a whole number >= 1 (or None for one per core), got {threads!r}"
+        )
     return int(threads)
 
 
@@ -73,7 +76,9 @@ def frames(
     if not isinstance(kind, str):
         raise TypeError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
     for name, value in (("bins", bins), ("cutoff", cutoff), ("t0", t0)):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, numbers.Integral)
+        ):
             raise TypeError(f"{name} must be an integer, got {value!r}")
     chunk = prepare(events, config.width, config.height)
     times = None if at is None else _times(at)

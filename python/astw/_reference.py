@@ -108,7 +108,7 @@ def reference_frame(
     p: Iterable[Any],
     config: Config,
     kind: str,
-    bins: Optional[int] = None,
+    bins: int | None = None,
     cutoff: int = 10,
 ) -> list[list[list[float]]]:
     """SPEC.md section 5 for one window of :func:`reference_windows`: ``(C, height, width)``
