@@ -208,3 +208,39 @@ def test_torch_takes_frames_without_copy() -> None:
     _, frames = astw.frames(SCENE, CONFIG, "count")
     tensor = torch.from_numpy(frames)
     assert tensor.data_ptr() == frames.ctypes.data
+
+
+@pytest.mark.parametrize("kind", ["count", "voxel", "stacked_histogram"])
+def test_frame_stream_equals_frames_however_split(kind: str) -> None:
+    t_end, frames = astw.frames(SCENE, CONFIG, kind)
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        stream = astw.FrameStream(CONFIG, kind)
+        cuts = np.sort(rng.integers(0, len(SCENE), 9))
+        parts = [stream.push(SCENE[a:b]) for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(SCENE)])]
+        parts.append(stream.flush())
+        np.testing.assert_array_equal(np.concatenate([p[0] for p in parts]), t_end)
+        assert np.concatenate([p[1] for p in parts]).tobytes() == frames.tobytes()
+        assert all(p[1].shape[1:] == frames.shape[1:] for p in parts)
+
+
+def test_frame_stream_answers_label_times_on_the_fly() -> None:
+    windows = list(astw.partition(SCENE, CONFIG))
+    ticks = np.array([w.t_end for w in windows])
+    at = np.sort(np.r_[ticks[[1, 3, 3]], ticks[4] + 7, ticks[-1] + 50])
+    expected_t, expected = astw.frames(SCENE, CONFIG, "binary", at=at)
+    stream = astw.FrameStream(CONFIG, "binary", at=at)
+    half = len(SCENE) // 2
+    first = stream.push(SCENE[:half])
+    rest = stream.push(SCENE[half:])
+    last = stream.flush()
+    got_t = np.concatenate([first[0], rest[0], last[0]])
+    np.testing.assert_array_equal(got_t, expected_t)
+    assert np.concatenate([first[1], rest[1], last[1]]).tobytes() == expected.tobytes()
+    assert len(first[0]) > 0  # answered before the stream ended
+    with pytest.raises(ValueError, match="non-decreasing"):
+        astw.FrameStream(CONFIG, at=[5, 3])
+    early = astw.FrameStream(CONFIG, at=[int(SCENE["t"][0])])
+    with pytest.raises(ValueError, match="before the first tick"):
+        early.push(SCENE[:10])
+    assert early.pushed == 0

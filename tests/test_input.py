@@ -334,3 +334,15 @@ def test_config_types_repr_equality() -> None:
     assert astw.Config(width=30, height=22).grid == (6, 8)
     with pytest.raises(AttributeError):
         a.width = 3  # type: ignore[misc]
+
+
+def test_baseline_constructors() -> None:
+    fixed = astw.Config.fixed(32, 24, 2_000)
+    assert (fixed.dt_min, fixed.dt_max) == (2_000, 2_000)
+    windows = list(astw.partition(scene_events(), fixed))
+    assert all(np.all(w.lookback == 2_000) for w in windows)
+    assert np.all(np.diff([w.t_end for w in windows]) == 2_000)
+    global_ = astw.Config.global_adaptive(32, 24, gamma=0.5)
+    assert global_.grid == (1, 1) and global_.gamma == 0.5
+    windows = list(astw.partition(scene_events(), global_))
+    assert all(w.lookback.shape == (1, 1) for w in windows)

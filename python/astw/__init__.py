@@ -14,7 +14,7 @@ from . import synthetic
 from ._astw import Window
 from ._config import Config
 from ._events import EVENT_DTYPE, Events
-from ._frames import KINDS, frames
+from ._frames import KINDS, FrameStream, frames
 from ._partition import Partitioner, partition
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "KINDS",
     "Config",
     "Events",
+    "FrameStream",
     "Partitioner",
     "Window",
     "frames",

@@ -75,6 +75,31 @@ class Config:
         """
         return self._grid
 
+    @classmethod
+    def fixed(cls, width: int, height: int, window: int, **changes: Any) -> Config:
+        """The fixed-window baseline (the paper's comparison): ``dt_min = dt_max = window``, so
+        every window is ``[t_start + k * window, t_start + (k + 1) * window)``, as Tonic's
+        ``SliceByTime(time_window=window, include_incomplete=True)`` (which, unlike this, drops an
+        event lying exactly on the last boundary).
+
+        >>> Config.fixed(640, 480, 10_000).dt_max
+        10000
+        """
+        return cls(width=width, height=height, dt_min=window, dt_max=window, **changes)
+
+    @classmethod
+    def global_adaptive(cls, width: int, height: int, **changes: Any) -> Config:
+        """The global adaptive window (the paper's "w/o patching" ablation): one patch covers
+        the whole sensor, so all pixels share one window ``γ / D`` of the mean density.
+
+        The other ablations are plain parameters: ``kernel=1`` (no spatial smoothing) and
+        ``alpha=1.0`` (no temporal smoothing).
+
+        >>> Config.global_adaptive(640, 480).grid
+        (1, 1)
+        """
+        return cls(width=width, height=height, patch_size=max(width, height), kernel=1, **changes)
+
     def replace(self, **changes: Any) -> Config:
         """A copy with some parameters changed (and checked again).
 

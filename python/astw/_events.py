@@ -156,11 +156,12 @@ class Chunk:
         x, y, t, p = self._columns
         return Chunk(columns=(x[start:stop], y[start:stop], t[start:stop], p[start:stop]))
 
-    def push(self, engine: Any) -> list[Any]:
+    def push(self, engine: Any) -> Any:
+        """``engine.push`` (or ``push_records``) of this chunk; returns what the engine returns."""
         if self._records is not None:
-            return list(engine.push_records(self._records))
+            return engine.push_records(self._records)
         assert self._columns is not None
-        return list(engine.push(*self._columns))
+        return engine.push(*self._columns)
 
     def check(self, engine: Any) -> None:
         if self._records is not None:

@@ -11,6 +11,7 @@ import numpy.typing as npt
 from . import _astw
 from ._config import Config
 from ._events import Events, prepare
+from ._partition import time_argument
 
 #: The representations of SPEC.md section 5.
 KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
@@ -93,3 +94,81 @@ def frames(
         records=chunk.records,
         columns=chunk.columns,
     )
+
+
+FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]
+
+
+class FrameStream:
+    """Frames of a live stream, for camera loops: push chunks and get ``(t_end (k,), frames
+    (k, C, height, width))`` for the windows each chunk completes, with no Python object per
+    window or event. With ``at`` (non-decreasing times), each requested time's frame comes out
+    as soon as its window is settled, so a stream of label times is answered on the fly.
+
+    The frames equal those of :func:`frames` on the whole stream, however it is split.
+
+    >>> stream = FrameStream(Config(width=640, height=480), "stacked_histogram")
+    >>> t_end, x = stream.push(chunk)      # frames completed by this chunk (maybe none)
+    >>> t_end, x = stream.flush()          # the rest, at end of stream
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        kind: str = "count",
+        *,
+        bins: int | None = None,
+        cutoff: int = 10,
+        t0: int | None = None,
+        at: Any = None,
+    ) -> None:
+        if not isinstance(config, Config):
+            raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
+        if not isinstance(kind, str):
+            raise TypeError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
+        self.config, self.kind = config, kind
+        times = None if at is None else _times(at)
+        start = None if t0 is None else time_argument("t0", t0)
+        self._engine = _astw.FrameEngine(
+            config._engine_arguments(), kind, bins, int(cutoff), start, times
+        )
+
+    def push(self, events: Events) -> FrameBatch:
+        """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes.
+        A refused chunk changes nothing.
+
+        >>> t_end, x = FrameStream(Config(width=8, height=8)).push(chunk)
+        """
+        batch: FrameBatch = prepare(events, self.config.width, self.config.height).push(
+            self._engine
+        )
+        return batch
+
+    def advance(self, t: int) -> FrameBatch:
+        """Declares that no event earlier than ``t`` will come; returns the frames that completes.
+
+        >>> t_end, x = FrameStream(Config(width=8, height=8), t0=0).advance(1_000)
+        """
+        return self._engine.advance(time_argument("t", t))
+
+    def flush(self) -> FrameBatch:
+        """Ends the stream and returns the remaining frames.
+
+        >>> t_end, x = stream.flush()
+        """
+        return self._engine.flush()
+
+    @property
+    def buffered(self) -> int:
+        """Events held in the buffer now."""
+        return int(self._engine.buffered)
+
+    @property
+    def pushed(self) -> int:
+        """Events accepted so far."""
+        return int(self._engine.pushed)
+
+    @property
+    def finished(self) -> bool:
+        """True after ``flush()``."""
+        return bool(self._engine.finished)

@@ -15,7 +15,7 @@ from ._events import Events, prepare
 PARTITION_CHUNK = 1 << 16
 
 
-def _time(name: str, value: object) -> int:
+def time_argument(name: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise TypeError(
             f"{name} must be an integer timestamp, got {value!r}; for seconds use int(t * 1e6)"
@@ -41,7 +41,7 @@ class Partitioner:
         if not isinstance(config, Config):
             raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
         self.config = config
-        self.t0 = None if t0 is None else _time("t0", t0)
+        self.t0 = None if t0 is None else time_argument("t0", t0)
         self._engine = _astw.Engine(*config._engine_arguments(), t0=self.t0)
 
     def push(self, events: Events) -> list[Window]:
@@ -55,7 +55,10 @@ class Partitioner:
         >>> [w.t_end for w in p.push((x, y, t, pol))]
         [1000]
         """
-        return prepare(events, self.config.width, self.config.height).push(self._engine)
+        windows: list[Window] = prepare(events, self.config.width, self.config.height).push(
+            self._engine
+        )
+        return windows
 
     def advance(self, t: int) -> list[Window]:
         """Declares that no event earlier than ``t`` will come (a watermark, for live cameras in
@@ -65,7 +68,7 @@ class Partitioner:
         >>> [w.t_end for w in p.advance(1000)]
         [1000]
         """
-        return self._engine.advance(_time("t", t))
+        return self._engine.advance(time_argument("t", t))
 
     def flush(self) -> list[Window]:
         """Ends the stream: returns the remaining windows, up to and including the first tick

@@ -22,9 +22,15 @@ pub enum FramesError {
         "requested time {time} (at[{position}]) is before the first tick {first}: no window \
          has ended yet; drop earlier times or pass an earlier t0"
     )]
-    BeforeFirstTick { time: i64, position: usize, first: i64 },
+    BeforeFirstTick {
+        time: i64,
+        position: usize,
+        first: i64,
+    },
     #[error("requested time {time} (at[{position}]) has no window: the stream is empty")]
     NoWindows { time: i64, position: usize },
+    #[error("at must be non-decreasing for a stream: at[{position}] = {time} is below the time before it")]
+    Unsorted { position: usize, time: i64 },
     #[error("could not start {threads} rendering threads: {reason}")]
     Threads { threads: usize, reason: String },
 }
@@ -38,7 +44,11 @@ pub struct Frames {
 }
 
 /// `T_k` of every window of the stream (runs the clock without rendering).
-pub fn ticks(config: &Config, t0: Option<i64>, events: &impl EventSource) -> Result<Vec<i64>, FramesError> {
+pub fn ticks(
+    config: &Config,
+    t0: Option<i64>,
+    events: &impl EventSource,
+) -> Result<Vec<i64>, FramesError> {
     let mut partitioner = Partitioner::new(config.clone(), t0)?;
     partitioner.check(events)?;
     let mut ticks = Vec::new();
@@ -47,11 +57,22 @@ pub fn ticks(config: &Config, t0: Option<i64>, events: &impl EventSource) -> Res
 }
 
 /// Pushes `events` in chunks, then flushes, handing every tick to `visit`.
-fn feed(partitioner: &mut Partitioner, events: &impl EventSource, mut visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
+fn feed(
+    partitioner: &mut Partitioner,
+    events: &impl EventSource,
+    mut visit: impl FnMut(&Tick<'_>),
+) -> Result<(), InputError> {
     let mut start = 0;
     while start < events.len() {
         let stop = (start + CHUNK).min(events.len());
-        partitioner.push_with(&Range { events, start, stop }, &mut visit)?;
+        partitioner.push_with(
+            &Range {
+                events,
+                start,
+                stop,
+            },
+            &mut visit,
+        )?;
         start = stop;
     }
     partitioner.flush_with(&mut visit)
@@ -133,19 +154,41 @@ pub fn frames(
         match start {
             None => return Err(FramesError::NoWindows { time, position }),
             Some(start) if time < start + config.dt_min => {
-                return Err(FramesError::BeforeFirstTick { time, position, first: start + config.dt_min })
+                return Err(FramesError::BeforeFirstTick {
+                    time,
+                    position,
+                    first: start + config.dt_min,
+                })
             }
             _ => {}
         }
     }
-    let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
+    let renderer = Renderer::new(
+        representation,
+        config.width,
+        config.height,
+        config.patch_size,
+    );
     let frame_len = renderer.frame_len();
     // vec![0.0; n] is calloc: pages are zeroed by the OS when the rendering threads first touch them.
     let mut data = vec![0.0f32; times.len() * frame_len];
     let mut t_end = vec![0i64; times.len()];
     let mut slots: Vec<Option<&mut [f32]>> = data.chunks_mut(frame_len).map(Some).collect();
-    render_all(&mut partitioner, events, renderer, threads, &times, &order, &mut slots, &mut t_end)?;
-    Ok(Frames { t_end, data, frame_len })
+    render_all(
+        &mut partitioner,
+        events,
+        renderer,
+        threads,
+        &times,
+        &order,
+        &mut slots,
+        &mut t_end,
+    )?;
+    Ok(Frames {
+        t_end,
+        data,
+        frame_len,
+    })
 }
 
 /// Runs the partitioner and renders the windows behind the requested times into `slots`.
@@ -161,8 +204,8 @@ fn render_all<'a>(
     t_end: &mut [i64],
 ) -> Result<(), FramesError> {
     let mut next = 0; // into `order`
-    // The job of a tick: the requested times it answers (t_end <= time < t_next, or all the
-    // rest for the final window), rendered once into the first of their slots.
+                      // The job of a tick: the requested times it answers (t_end <= time < t_next, or all the
+                      // rest for the final window), rendered once into the first of their slots.
     let mut job_of = |tick: &Tick<'_>| -> Option<Job<'a>> {
         let first = next;
         while next < order.len() && (tick.last || times[order[next]] < tick.t_next) {
@@ -172,9 +215,15 @@ fn render_all<'a>(
         if first == next {
             return None;
         }
-        let mut targets = order[first..next].iter().map(|&position| slots[position].take().expect("each slot once"));
+        let mut targets = order[first..next]
+            .iter()
+            .map(|&position| slots[position].take().expect("each slot once"));
         let target = targets.next()?;
-        Some(Job { window: tick.to_window(), target, copies: targets.collect() })
+        Some(Job {
+            window: tick.to_window(),
+            target,
+            copies: targets.collect(),
+        })
     };
     if threads == 1 {
         return Ok(feed(partitioner, events, |tick| {
@@ -186,7 +235,10 @@ fn render_all<'a>(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
+        .map_err(|error| FramesError::Threads {
+            threads,
+            reason: error.to_string(),
+        })?;
     let workers = pool.current_num_threads();
     // At most a few windows per worker wait for rendering, so memory stays bounded even
     // when partitioning outruns rendering.
@@ -210,4 +262,158 @@ fn render_all<'a>(
         })
     })?;
     Ok(())
+}
+
+/// Frames of a live stream: push chunks of events, get the frames of the windows they
+/// complete (or, with `at`, of the requested times they settle), with no per-window objects.
+///
+/// ```
+/// use astw_core::{Config, EventsView, FrameStream, Representation};
+/// let mut stream = FrameStream::new(Config::new(8, 8).unwrap(), None, Representation::Binary, None).unwrap();
+/// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+/// let frames = stream.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
+/// assert_eq!(frames.t_end, vec![1_000]);
+/// assert_eq!(frames.data.iter().sum::<f32>(), 1.0); // the event at t = 0, at pixel (1, 1)
+/// ```
+#[derive(Debug)]
+pub struct FrameStream {
+    partitioner: Partitioner,
+    renderer: Renderer,
+    /// Requested times, non-decreasing, and how many are answered.
+    at: Option<Vec<i64>>,
+    answered: usize,
+    dt_min: i64,
+}
+
+/// What a stream call returns: frames in order, `frame_len` floats each.
+impl Frames {
+    fn empty(frame_len: usize) -> Self {
+        Frames {
+            t_end: Vec::new(),
+            data: Vec::new(),
+            frame_len,
+        }
+    }
+}
+
+impl FrameStream {
+    pub fn new(
+        config: Config,
+        t0: Option<i64>,
+        representation: Representation,
+        at: Option<Vec<i64>>,
+    ) -> Result<Self, FramesError> {
+        if let Some(times) = &at {
+            if let Some(position) = times.windows(2).position(|pair| pair[1] < pair[0]) {
+                return Err(FramesError::Unsorted {
+                    position: position + 1,
+                    time: times[position + 1],
+                });
+            }
+        }
+        let renderer = Renderer::new(
+            representation,
+            config.width,
+            config.height,
+            config.patch_size,
+        );
+        let dt_min = config.dt_min;
+        let stream = FrameStream {
+            partitioner: Partitioner::new(config, t0)?,
+            renderer,
+            at,
+            answered: 0,
+            dt_min,
+        };
+        if let Some(start) = t0 {
+            stream.check_first_tick(start)?;
+        }
+        Ok(stream)
+    }
+
+    pub fn partitioner(&self) -> &Partitioner {
+        &self.partitioner
+    }
+
+    /// Floats in one frame.
+    pub fn frame_len(&self) -> usize {
+        self.renderer.frame_len()
+    }
+
+    /// A requested time before the first tick can never be answered.
+    fn check_first_tick(&self, start: i64) -> Result<(), FramesError> {
+        let first = start + self.dt_min;
+        match self.at.as_deref().and_then(|times| times.first()) {
+            Some(&time) if time < first => Err(FramesError::BeforeFirstTick {
+                time,
+                position: 0,
+                first,
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// Appends a chunk; returns the frames it completes. A refused chunk changes nothing.
+    pub fn push(&mut self, events: &impl EventSource) -> Result<Frames, FramesError> {
+        self.partitioner.check(events)?;
+        if self.partitioner.next_tick().is_none() && !events.is_empty() {
+            self.check_first_tick(events.t(0))?;
+        }
+        let mut out = Frames::empty(self.frame_len());
+        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
+        self.partitioner.push_with(events, |tick| {
+            collect(renderer, at.as_deref(), answered, tick, &mut out)
+        })?;
+        Ok(out)
+    }
+
+    /// Declares that no event earlier than `t` will come; returns the frames that completes.
+    pub fn advance(&mut self, t: i64) -> Result<Frames, FramesError> {
+        let mut out = Frames::empty(self.frame_len());
+        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
+        self.partitioner.advance_with(t, |tick| {
+            collect(renderer, at.as_deref(), answered, tick, &mut out)
+        })?;
+        Ok(out)
+    }
+
+    /// Ends the stream: the remaining frames (every requested time left takes the last window).
+    pub fn flush(&mut self) -> Result<Frames, FramesError> {
+        let mut out = Frames::empty(self.frame_len());
+        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
+        self.partitioner
+            .flush_with(|tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
+        Ok(out)
+    }
+}
+
+/// Renders `tick` into `out` once for every requested time it answers (once, without `at`).
+fn collect(
+    renderer: &mut Renderer,
+    at: Option<&[i64]>,
+    answered: &mut usize,
+    tick: &Tick<'_>,
+    out: &mut Frames,
+) {
+    let repeats = match at {
+        None => 1,
+        Some(times) => {
+            let first = *answered;
+            while *answered < times.len() && (tick.last || times[*answered] < tick.t_next) {
+                *answered += 1;
+            }
+            *answered - first
+        }
+    };
+    if repeats == 0 {
+        return;
+    }
+    let len = out.frame_len;
+    let start = out.data.len();
+    out.data.resize(start + len, 0.0);
+    renderer.render(&tick.selection, &mut out.data[start..]);
+    for _ in 1..repeats {
+        out.data.extend_from_within(start..start + len);
+    }
+    out.t_end.extend(std::iter::repeat_n(tick.t_end, repeats));
 }

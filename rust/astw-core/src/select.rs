@@ -33,7 +33,9 @@ impl Selection<'_> {
         }
         let mut position = 0;
         for patch in 0..self.heads.len() {
-            position = self.patch_events(patch, position, |block, offset, global| visit(patch, block, offset, global));
+            position = self.patch_events(patch, position, |block, offset, global| {
+                visit(patch, block, offset, global)
+            });
         }
     }
 
@@ -54,7 +56,12 @@ impl Selection<'_> {
     /// Walks one patch's selected events, newest first; `position` is a hint of the block to
     /// look in first, and the block of the last event visited is returned as the next hint.
     #[inline]
-    pub fn patch_events(&self, patch: usize, mut position: usize, mut visit: impl FnMut(&Block, usize, u64)) -> usize {
+    pub fn patch_events(
+        &self,
+        patch: usize,
+        mut position: usize,
+        mut visit: impl FnMut(&Block, usize, u64),
+    ) -> usize {
         if self.lo >= self.hi {
             return position;
         }

@@ -97,7 +97,11 @@ impl Window {
 
     /// The window as a frame of `representation`, `(channels, height, width)` row-major.
     pub fn to_frame(&self, representation: Representation) -> Vec<f32> {
-        let Sensor { width, height, patch_size } = self.sensor;
+        let Sensor {
+            width,
+            height,
+            patch_size,
+        } = self.sensor;
         let mut renderer = Renderer::new(representation, width, height, patch_size);
         let mut frame = vec![0.0; renderer.frame_len()];
         renderer.render(&self.selection(), &mut frame);

@@ -2,8 +2,8 @@
 //! core errors mapped to the Python exceptions SPEC.md names. No algorithm lives here.
 
 use astw_core::{
-    Config, ConfigError, EventsView, FramesError, InputError, RecordsView, Representation, RepresentationError,
-    EVENT_RECORD_SIZE,
+    Config, ConfigError, EventsView, FramesError, InputError, RecordsView, Representation,
+    RepresentationError, EVENT_RECORD_SIZE,
 };
 use numpy::ndarray::{Array2, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray1};
@@ -38,11 +38,18 @@ type ConfigArguments = (i64, i64, i64, f64, i64, i64, i64, f64, i64);
 
 fn config_of(arguments: ConfigArguments) -> PyResult<Config> {
     let (width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel) = arguments;
-    Config::from_raw(width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel).map_err(config_error)
+    Config::from_raw(
+        width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel,
+    )
+    .map_err(config_error)
 }
 
-type Columns<'py> =
-    (PyReadonlyArray1<'py, u16>, PyReadonlyArray1<'py, u16>, PyReadonlyArray1<'py, i64>, PyReadonlyArray1<'py, u8>);
+type Columns<'py> = (
+    PyReadonlyArray1<'py, u16>,
+    PyReadonlyArray1<'py, u16>,
+    PyReadonlyArray1<'py, i64>,
+    PyReadonlyArray1<'py, u8>,
+);
 
 /// Frames of a whole stream given as packed records or as columns; see `astw.frames`.
 #[pyfunction]
@@ -59,25 +66,143 @@ fn frames<'py>(
     threads: usize,
     records: Option<PyReadonlyArray1<'py, u8>>,
     columns: Option<Columns<'py>>,
-) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>)> {
+) -> PyResult<FramesOut<'py>> {
     let config = config_of(config)?;
     let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
     let at: Option<Vec<i64>> = at.as_ref().map(|times| times.as_array().to_vec());
     let frames = match (&records, &columns) {
         (Some(records), None) => {
             let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
-            py.detach(|| astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads))
+            py.detach(|| {
+                astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads)
+            })
         }
         (None, Some((x, y, t, p))) => {
-            let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
-            py.detach(|| astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads))
+            let events = EventsView {
+                x: x.as_array(),
+                y: y.as_array(),
+                t: t.as_array(),
+                p: p.as_array(),
+            };
+            py.detach(|| {
+                astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads)
+            })
         }
         _ => return Err(PyValueError::new_err("give either records or columns")),
     }
     .map_err(frames_error)?;
-    let shape = (frames.t_end.len(), representation.channels(), config.height as usize, config.width as usize);
+    Ok(frames_out(
+        py,
+        frames,
+        (
+            representation.channels(),
+            config.height as usize,
+            config.width as usize,
+        ),
+    ))
+}
+
+fn frames_out<'py>(
+    py: Python<'py>,
+    frames: astw_core::Frames,
+    shape: (usize, usize, usize),
+) -> (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>) {
+    let shape = (frames.t_end.len(), shape.0, shape.1, shape.2);
     let data = Array4::from_shape_vec(shape, frames.data).expect("frames fill (K, C, H, W)");
-    Ok((frames.t_end.into_pyarray(py), data.into_pyarray(py)))
+    (frames.t_end.into_pyarray(py), data.into_pyarray(py))
+}
+
+type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>);
+
+/// The streaming frame engine behind `astw.FrameStream`.
+#[pyclass(module = "astw._astw")]
+struct FrameEngine {
+    inner: astw_core::FrameStream,
+    shape: (usize, usize, usize),
+}
+
+#[pymethods]
+impl FrameEngine {
+    #[new]
+    #[pyo3(signature = (config, kind, bins, cutoff, t0, at))]
+    fn new(
+        config: ConfigArguments,
+        kind: &str,
+        bins: Option<i64>,
+        cutoff: i64,
+        t0: Option<i64>,
+        at: Option<PyReadonlyArray1<'_, i64>>,
+    ) -> PyResult<Self> {
+        let config = config_of(config)?;
+        let representation =
+            Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
+        let shape = (
+            representation.channels(),
+            config.height as usize,
+            config.width as usize,
+        );
+        let at = at.map(|times| times.as_array().to_vec());
+        let inner =
+            astw_core::FrameStream::new(config, t0, representation, at).map_err(frames_error)?;
+        Ok(FrameEngine { inner, shape })
+    }
+
+    fn push<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, u16>,
+        y: PyReadonlyArray1<'py, u16>,
+        t: PyReadonlyArray1<'py, i64>,
+        p: PyReadonlyArray1<'py, u8>,
+    ) -> PyResult<FramesOut<'py>> {
+        let events = EventsView {
+            x: x.as_array(),
+            y: y.as_array(),
+            t: t.as_array(),
+            p: p.as_array(),
+        };
+        let inner = &mut self.inner;
+        let frames = py.detach(|| inner.push(&events)).map_err(frames_error)?;
+        Ok(frames_out(py, frames, self.shape))
+    }
+
+    fn push_records<'py>(
+        &mut self,
+        py: Python<'py>,
+        records: PyReadonlyArray1<'py, u8>,
+    ) -> PyResult<FramesOut<'py>> {
+        let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
+        let inner = &mut self.inner;
+        let frames = py.detach(|| inner.push(&events)).map_err(frames_error)?;
+        Ok(frames_out(py, frames, self.shape))
+    }
+
+    fn advance<'py>(&mut self, py: Python<'py>, t: i64) -> PyResult<FramesOut<'py>> {
+        let inner = &mut self.inner;
+        let frames = py.detach(|| inner.advance(t)).map_err(frames_error)?;
+        Ok(frames_out(py, frames, self.shape))
+    }
+
+    fn flush<'py>(&mut self, py: Python<'py>) -> PyResult<FramesOut<'py>> {
+        let inner = &mut self.inner;
+        let frames = py.detach(|| inner.flush()).map_err(frames_error)?;
+        Ok(frames_out(py, frames, self.shape))
+    }
+
+    #[getter]
+    fn buffered(&self) -> u64 {
+        self.inner.partitioner().buffered()
+    }
+
+    #[getter]
+    fn pushed(&self) -> u64 {
+        self.inner.partitioner().pushed()
+    }
+
+    #[getter]
+    fn finished(&self) -> bool {
+        self.inner.partitioner().is_finished()
+    }
 }
 
 /// Checks the parameters of `astw.Config` and returns the patch grid `(gy, gx)`.
@@ -334,11 +459,18 @@ impl Window {
         bins: Option<i64>,
         cutoff: i64,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
-        let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
+        let representation =
+            Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
         let frame = py.detach(|| self.inner.to_frame(representation));
         let sensor = self.inner.sensor;
-        let shape = (representation.channels(), sensor.height as usize, sensor.width as usize);
-        Ok(Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py))
+        let shape = (
+            representation.channels(),
+            sensor.height as usize,
+            sensor.width as usize,
+        );
+        Ok(Array3::from_shape_vec(shape, frame)
+            .expect("frame is (C, H, W)")
+            .into_pyarray(py))
     }
 
     /// Number of selected events.
@@ -369,6 +501,7 @@ fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(check_config, module)?)?;
     module.add_function(wrap_pyfunction!(frames, module)?)?;
     module.add_class::<Engine>()?;
+    module.add_class::<FrameEngine>()?;
     module.add_class::<Window>()?;
     module.add("EVENT_RECORD_SIZE", EVENT_RECORD_SIZE)?;
     Ok(())
