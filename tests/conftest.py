@@ -59,7 +59,7 @@ def window_record(window: astw.Window) -> tuple[Any, ...]:
 
 def assert_same_as_reference(windows: list[astw.Window], reference: list[dict[str, Any]]) -> None:
     assert len(windows) == len(reference)
-    for window, want in zip(windows, reference, strict=False):
+    for window, want in zip(windows, reference):
         assert window.index == want["index"]
         assert window.t_end == want["t_end"], window.index
         assert window.t_prev == want["t_prev"], window.index

@@ -76,7 +76,7 @@ def test_chunking_invariance(data: st.DataObject) -> None:
     cuts = sorted(data.draw(st.lists(st.integers(0, len(events)), max_size=12)))
     partitioner = astw.Partitioner(config)
     streamed = []
-    for start, stop in zip([0, *cuts], [*cuts, len(events)], strict=False):
+    for start, stop in zip([0, *cuts], [*cuts, len(events)]):
         chunk = events[start:stop]
         streamed += [window_record(w) for w in partitioner.push(chunk)]
         if stop < len(events) and data.draw(st.booleans()):

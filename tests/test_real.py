@@ -107,7 +107,7 @@ def test_whole_recording_streams_like_one_shot() -> None:
     streamed = []
     rng = np.random.default_rng(5)
     cuts = np.sort(rng.integers(0, len(events), 40))
-    for start, stop in zip(np.r_[0, cuts], np.r_[cuts, len(events)], strict=False):
+    for start, stop in zip(np.r_[0, cuts], np.r_[cuts, len(events)]):
         streamed += [w.t_end for w in partitioner.push(events[start:stop])]
     streamed += [w.t_end for w in partitioner.flush()]
     assert streamed == whole

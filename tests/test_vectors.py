@@ -56,5 +56,5 @@ def test_oracle_reproduces_vector(path: Path) -> None:
     )
     keys = ("index", "t_end", "t_prev", "lookback", "density", "indices")
     assert len(reference) == len(vector["windows"])
-    for mine, theirs in zip(reference, vector["windows"], strict=False):
+    for mine, theirs in zip(reference, vector["windows"]):
         assert {k: mine[k] for k in keys} == {k: theirs[k] for k in keys}

@@ -189,7 +189,7 @@ def prepare(events: Events, width: int, height: int) -> Chunk:
     ):
         return Chunk(records=events.view(np.uint8))
     columns = _fields(events)
-    for name, column in zip(_FIELDS, columns, strict=False):
+    for name, column in zip(_FIELDS, columns):
         if not isinstance(column, np.ndarray):
             raise TypeError(
                 f"{name} must be a NumPy array, got {type(column).__name__}; "

@@ -45,7 +45,7 @@ def summarize(seed: int = 7) -> str:
         "",
         f"{'region':<22}{'median lookback (ms)':>22}",
     ]
-    for bar, values in zip(scene.lanes, lookbacks, strict=False):
+    for bar, values in zip(scene.lanes, lookbacks):
         lines.append(f"{f'bar at {bar.speed:.0f} px/s':<22}{np.median(values) / 1000:>22.1f}")
     lines += [
         "",

@@ -116,7 +116,7 @@ def bars(
             )
         )
     if parts:
-        x, y, t, p, obj, speed = (np.concatenate(column) for column in zip(*parts, strict=False))
+        x, y, t, p, obj, speed = (np.concatenate(column) for column in zip(*parts))
     else:
         x = y = t = p = obj = speed = np.zeros(0, dtype=np.int64)
     order = np.argsort(t, kind="stable")
