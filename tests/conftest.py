@@ -6,9 +6,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-import astw
 import numpy as np
 import pytest
+
+import astw
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 VECTORS = DATA / "vectors"

@@ -5,12 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import astw
 import numpy as np
 import pytest
+from conftest import load_vector, needs_vectors, real_events, vector_events, vector_paths
+
+import astw
 from astw._reference import reference_frame, reference_windows
 from astw.synthetic import bars
-from conftest import load_vector, needs_vectors, real_events, vector_events, vector_paths
 
 FRAME_VECTORS = [p for p in vector_paths() if p.stem in ("hvs", "edges")] or [Path("absent")]
 SCENE = bars(48, 32, speeds=(300, 3000), duration=40_000, noise_rate=30.0, seed=11).events

@@ -5,11 +5,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import astw
 import numpy as np
 import pytest
-from astw.synthetic import bars
 from conftest import window_record
+
+import astw
+from astw.synthetic import bars
 
 BLOCK_CAPACITY = 1 << 15  # events per buffer block (astw-core store.rs)
 

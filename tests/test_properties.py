@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import astw
 import numpy as np
-from astw._reference import reference_windows
 from conftest import assert_same_as_reference, window_record
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+import astw
+from astw._reference import reference_windows
 
 settings.register_profile("astw", deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("astw")

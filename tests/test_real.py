@@ -8,11 +8,12 @@ from __future__ import annotations
 import os
 from typing import Any
 
-import astw
 import numpy as np
 import pytest
-from astw._reference import reference_windows
 from conftest import assert_same_as_reference, real_events
+
+import astw
+from astw._reference import reference_windows
 
 FULL = os.environ.get("ASTW_FULL") == "1"
 

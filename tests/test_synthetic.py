@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import astw
 import numpy as np
 import pytest
+
+import astw
 from astw.quickstart import summarize
 from astw.synthetic import bars
 

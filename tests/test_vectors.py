@@ -4,10 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import astw
 import numpy as np
 import pytest
-from astw._reference import reference_windows
 from conftest import (
     assert_same_as_reference,
     load_vector,
@@ -15,6 +13,9 @@ from conftest import (
     vector_events,
     vector_paths,
 )
+
+import astw
+from astw._reference import reference_windows
 
 PATHS = vector_paths() or [Path("absent")]
 

@@ -1,0 +1,145 @@
+"""Tonic interop: ASTW windows as a Tonic slicer, ASTW frames as a Tonic transform.
+
+Neither needs Tonic to be imported; they follow its protocols (install the ``tonic`` extra to
+use them with Tonic datasets). Both take Tonic's ``sensor_size`` order, ``(W, H, P)``.
+
+>>> import tonic
+>>> slicer = SliceByASTW(sensor_size=(34, 34, 2), dt_min=1_000)
+>>> sliced = tonic.SlicedDataset(dataset, slicer=slicer)          # one sample per ASTW window
+>>> transform = ToASTWFrames(sensor_size=(34, 34, 2), kind="voxel")  # events -> (K, 5, H, W)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ._config import Config
+from ._frames import frames
+from ._partition import partition
+
+
+def _config(
+    config: Config | None, sensor_size: Sequence[int] | None, params: dict[str, Any]
+) -> Config:
+    if config is not None:
+        if sensor_size is not None or params:
+            raise ValueError(
+                "give either config=astw.Config(...) or sensor_size with parameters, not both"
+            )
+        if not isinstance(config, Config):
+            raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
+        return config
+    if sensor_size is None:
+        raise ValueError("give sensor_size=(W, H, P) as Tonic does, or config=astw.Config(...)")
+    if len(sensor_size) not in (2, 3):
+        raise ValueError(
+            f"sensor_size must be (W, H) or (W, H, P) as in Tonic, got {tuple(sensor_size)}"
+        )
+    return Config(width=int(sensor_size[0]), height=int(sensor_size[1]), **params)
+
+
+class SliceByASTW:
+    """A Tonic slicer (``get_slice_metadata``, ``slice_with_metadata``, ``slice``): one slice per
+    ASTW window, holding each patch's events of ``[t_end - lookback, t_end)`` in stream order and
+    in the sample's own dtype. Slices overlap where lookbacks exceed the clock's step.
+
+    Metadata per sample is one int64 row per window, ``[start, stop, t_end, lookback...]``, a
+    rectangular array so ``SlicedDataset(metadata_path=...)`` can store it.
+
+    >>> slices, targets = SliceByASTW(sensor_size=(34, 34, 2)).slice(events, target)
+    """
+
+    def __init__(
+        self,
+        config: Config | None = None,
+        *,
+        sensor_size: Sequence[int] | None = None,
+        t0: int | None = None,
+        **params: Any,
+    ) -> None:
+        self.config = _config(config, sensor_size, params)
+        self.t0 = t0
+
+    def get_slice_metadata(self, data: np.ndarray, targets: Any) -> npt.NDArray[np.int64]:
+        """One row per window: candidate range ``[start, stop)`` of the sample, ``t_end``, and
+        the lookback grid flattened.
+
+        >>> SliceByASTW(sensor_size=(34, 34, 2)).get_slice_metadata(events, target).shape
+        (K, 3 + gy * gx)
+        """
+        t = np.asarray(data["t"])
+        gy, gx = self.config.grid
+        rows = []
+        for window in partition(data, self.config, t0=self.t0):
+            lookback = window.lookback
+            start = np.searchsorted(t, window.t_end - lookback.max(), side="left")
+            stop = np.searchsorted(t, window.t_end, side="left")
+            rows.append(np.r_[start, stop, window.t_end, lookback.ravel()])
+        if not rows:
+            return np.zeros((0, 3 + gy * gx), dtype=np.int64)
+        return np.asarray(rows, dtype=np.int64)
+
+    def slice_with_metadata(
+        self, data: np.ndarray, targets: Any, metadata: Any
+    ) -> tuple[list[np.ndarray], Any]:
+        """The events of the windows described by ``metadata`` rows.
+
+        >>> slicer.slice_with_metadata(events, target, metadata[:1])
+        ([array([...])], target)
+        """
+        s = self.config.patch_size
+        gy, gx = self.config.grid
+        slices = []
+        for row in np.asarray(metadata, dtype=np.int64).reshape(-1, 3 + gy * gx):
+            start, stop, t_end = int(row[0]), int(row[1]), int(row[2])
+            lookback = row[3:].reshape(gy, gx)
+            part = data[start:stop]
+            since = t_end - lookback[np.asarray(part["y"]) // s, np.asarray(part["x"]) // s]
+            slices.append(part[np.asarray(part["t"]) >= since])
+        return slices, targets
+
+    def slice(self, data: np.ndarray, targets: Any) -> tuple[list[np.ndarray], Any]:
+        """All windows' slices at once.
+
+        >>> slices, _ = SliceByASTW(sensor_size=(34, 34, 2)).slice(events, None)
+        """
+        return self.slice_with_metadata(data, targets, self.get_slice_metadata(data, targets))
+
+
+class ToASTWFrames:
+    """A Tonic-style transform: a structured event array in, ASTW frames
+    ``(K, C, H, W)`` float32 out (``at=`` for frames at given times instead of every window).
+
+    >>> ToASTWFrames(sensor_size=(34, 34, 2), kind="count")(events).shape
+    (K, 2, 34, 34)
+    """
+
+    def __init__(
+        self,
+        sensor_size: Sequence[int] | None = None,
+        kind: str = "count",
+        *,
+        config: Config | None = None,
+        bins: int | None = None,
+        cutoff: int = 10,
+        threads: int | None = None,
+        **params: Any,
+    ) -> None:
+        self.config = _config(config, sensor_size, params)
+        self.kind, self.bins, self.cutoff, self.threads = kind, bins, cutoff, threads
+
+    def __call__(self, events: np.ndarray, at: Any = None) -> npt.NDArray[np.float32]:
+        _, result = frames(
+            events,
+            self.config,
+            self.kind,
+            bins=self.bins,
+            cutoff=self.cutoff,
+            at=at,
+            threads=self.threads,
+        )
+        return result
