@@ -20,16 +20,14 @@ struct Stream {
 }
 
 fn load() -> Stream {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/real/sparklers_evt2.npy");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/real/sparklers_evt2.npy");
     let (mut x, mut y, mut t, mut p) = (vec![], vec![], vec![], vec![]);
     if let Ok(bytes) = std::fs::read(&path) {
         // .npy v1: magic (6), version (2), header length (u16), header, then packed records.
         let header = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
         let data = &bytes[10 + header..];
         let n = data.len() / EVENT_RECORD_SIZE;
-        let field =
-            |i: usize, at: usize, width: usize| &data[i * EVENT_RECORD_SIZE + at..][..width];
+        let field = |i: usize, at: usize, width: usize| &data[i * EVENT_RECORD_SIZE + at..][..width];
         let (first, last) = (
             i64::from_le_bytes(field(0, 4, 8).try_into().unwrap()),
             i64::from_le_bytes(field(n - 1, 4, 8).try_into().unwrap()),
@@ -43,19 +41,9 @@ fn load() -> Stream {
                 p.push(field(i, 12, 1)[0]);
             }
         }
-        return Stream {
-            x,
-            y,
-            t,
-            p,
-            width: 640,
-            height: 480,
-        };
+        return Stream { x, y, t, p, width: 640, height: 480 };
     }
-    eprintln!(
-        "{} is absent: benchmarking a synthetic stream",
-        path.display()
-    );
+    eprintln!("{} is absent: benchmarking a synthetic stream", path.display());
     let mut state = 0x2545_f491_4f6c_dd1du64;
     let mut next = move || {
         state ^= state << 13;
@@ -70,14 +58,7 @@ fn load() -> Stream {
         t.push(i / 5);
         p.push((r >> 40) as u8 & 1);
     }
-    Stream {
-        x,
-        y,
-        t,
-        p,
-        width: 640,
-        height: 480,
-    }
+    Stream { x, y, t, p, width: 640, height: 480 }
 }
 
 fn partition(c: &mut Criterion) {
@@ -121,13 +102,9 @@ fn partition(c: &mut Criterion) {
                         &stream.t[start..end],
                         &stream.p[start..end],
                     );
-                    partitioner
-                        .push_with(&part, |tick| selected += tick.selection.indices().len())
-                        .unwrap();
+                    partitioner.push_with(&part, |tick| selected += tick.selection.indices().len()).unwrap();
                 }
-                partitioner
-                    .flush_with(|tick| selected += tick.selection.indices().len())
-                    .unwrap();
+                partitioner.flush_with(|tick| selected += tick.selection.indices().len()).unwrap();
                 selected
             },
             BatchSize::LargeInput,

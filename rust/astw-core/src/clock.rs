@@ -16,12 +16,7 @@ pub struct Clock {
 impl Clock {
     /// `T_prev = t_start`, `T_0 = t_start + dt_min`.
     pub fn new(start: i64, dt_min: i64) -> Self {
-        Clock {
-            start,
-            index: 0,
-            next: start + dt_min,
-            previous: start,
-        }
+        Clock { start, index: 0, next: start + dt_min, previous: start }
     }
 
     /// `R = min(t_ref, T_k - t_start)`: the reference span of the pending tick.

@@ -15,11 +15,7 @@ pub struct ConfigError {
 }
 
 fn invalid(name: &'static str, rule: impl Into<String>, value: impl ToString) -> ConfigError {
-    ConfigError {
-        name,
-        rule: rule.into(),
-        value: value.to_string(),
-    }
+    ConfigError { name, rule: rule.into(), value: value.to_string() }
 }
 
 /// ASTW parameters. Build with [`Config::new`] so that every rule is checked.
@@ -87,10 +83,7 @@ impl Config {
             }
         }
         let narrow = |name: &'static str, value: i64, rule: &str| {
-            u32::try_from(value)
-                .ok()
-                .filter(|&v| v >= 1)
-                .ok_or_else(|| invalid(name, rule, value))
+            u32::try_from(value).ok().filter(|&v| v >= 1).ok_or_else(|| invalid(name, rule, value))
         };
         let config = Config {
             width: width as u32,
@@ -101,11 +94,7 @@ impl Config {
             dt_min,
             dt_max,
             alpha,
-            kernel: narrow(
-                "kernel",
-                kernel,
-                "must be odd and >= 1 (1 = no spatial smoothing)",
-            )?,
+            kernel: narrow("kernel", kernel, "must be odd and >= 1 (1 = no spatial smoothing)")?,
         };
         config.validate()?;
         Ok(config)
@@ -131,22 +120,14 @@ impl Config {
             return Err(invalid("dt_min", "must be >= 1 (time units)", self.dt_min));
         }
         if self.dt_max < self.dt_min {
-            return Err(invalid(
-                "dt_max",
-                format!("must be >= dt_min ({})", self.dt_min),
-                self.dt_max,
-            ));
+            return Err(invalid("dt_max", format!("must be >= dt_min ({})", self.dt_min), self.dt_max));
         }
         // `alpha > 0.0` is false for NaN, so NaN is refused here too.
         if !(self.alpha > 0.0 && self.alpha <= 1.0) {
             return Err(invalid("alpha", "must satisfy 0 < alpha <= 1", self.alpha));
         }
         if self.kernel < 1 || self.kernel % 2 == 0 {
-            return Err(invalid(
-                "kernel",
-                "must be odd and >= 1 (1 = no spatial smoothing)",
-                self.kernel,
-            ));
+            return Err(invalid("kernel", "must be odd and >= 1 (1 = no spatial smoothing)", self.kernel));
         }
         let side = u128::from(self.kernel) * u128::from(self.patch_size);
         if self.t_ref as u128 * side * side > EXACT_PRODUCT_LIMIT {
@@ -166,10 +147,7 @@ impl Config {
     /// `(gy, gx)`: patch rows and columns, `ceil(height / s)` by `ceil(width / s)`.
     pub fn grid_shape(&self) -> (usize, usize) {
         let s = self.patch_size;
-        (
-            self.height.div_ceil(s) as usize,
-            self.width.div_ceil(s) as usize,
-        )
+        (self.height.div_ceil(s) as usize, self.width.div_ceil(s) as usize)
     }
 }
 
@@ -187,90 +165,18 @@ mod tests {
     fn each_rule_names_its_parameter() {
         let base = Config::new(64, 48).unwrap();
         let cases: Vec<(Config, &str)> = vec![
-            (
-                Config {
-                    width: 0,
-                    ..base.clone()
-                },
-                "width",
-            ),
-            (
-                Config {
-                    height: 70_000,
-                    ..base.clone()
-                },
-                "height",
-            ),
-            (
-                Config {
-                    patch_size: 0,
-                    ..base.clone()
-                },
-                "patch_size",
-            ),
-            (
-                Config {
-                    gamma: f64::NAN,
-                    ..base.clone()
-                },
-                "gamma",
-            ),
-            (
-                Config {
-                    gamma: 0.0,
-                    ..base.clone()
-                },
-                "gamma",
-            ),
-            (
-                Config {
-                    t_ref: 0,
-                    ..base.clone()
-                },
-                "t_ref",
-            ),
-            (
-                Config {
-                    dt_min: 0,
-                    ..base.clone()
-                },
-                "dt_min",
-            ),
-            (
-                Config {
-                    dt_max: 999,
-                    ..base.clone()
-                },
-                "dt_max",
-            ),
-            (
-                Config {
-                    alpha: 0.0,
-                    ..base.clone()
-                },
-                "alpha",
-            ),
-            (
-                Config {
-                    alpha: 1.5,
-                    ..base.clone()
-                },
-                "alpha",
-            ),
-            (
-                Config {
-                    kernel: 2,
-                    ..base.clone()
-                },
-                "kernel",
-            ),
-            (
-                Config {
-                    t_ref: 1 << 50,
-                    ..base.clone()
-                },
-                "t_ref",
-            ),
+            (Config { width: 0, ..base.clone() }, "width"),
+            (Config { height: 70_000, ..base.clone() }, "height"),
+            (Config { patch_size: 0, ..base.clone() }, "patch_size"),
+            (Config { gamma: f64::NAN, ..base.clone() }, "gamma"),
+            (Config { gamma: 0.0, ..base.clone() }, "gamma"),
+            (Config { t_ref: 0, ..base.clone() }, "t_ref"),
+            (Config { dt_min: 0, ..base.clone() }, "dt_min"),
+            (Config { dt_max: 999, ..base.clone() }, "dt_max"),
+            (Config { alpha: 0.0, ..base.clone() }, "alpha"),
+            (Config { alpha: 1.5, ..base.clone() }, "alpha"),
+            (Config { kernel: 2, ..base.clone() }, "kernel"),
+            (Config { t_ref: 1 << 50, ..base.clone() }, "t_ref"),
         ];
         for (cfg, name) in cases {
             let err = cfg.validate().unwrap_err();

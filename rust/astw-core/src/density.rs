@@ -47,26 +47,21 @@ impl Density {
         grid.neighbourhood_sums(&self.counts, &mut self.neighbourhood);
         let (alpha, gamma) = (config.alpha, config.gamma);
         let (dt_min, dt_max) = (config.dt_min as f64, config.dt_max as f64);
+        let keep = 1.0 - alpha;
         let first = self.ticks == 0;
-        let mut min_step = config.dt_max;
-        let cells = self
-            .neighbourhood
-            .iter()
-            .zip(grid.neighbourhood_area())
-            .zip(self.smoothed.iter_mut().zip(self.steps.iter_mut()));
-        for ((&count, &area), (smoothed, step)) in cells {
+        let cells = self.neighbourhood.iter().zip(grid.neighbourhood_area()).zip(self.smoothed.iter_mut());
+        for ((&count, &area), smoothed) in cells {
             let instant = count as f64 / (reference * area) as f64;
-            *smoothed = if first {
-                instant
-            } else {
-                alpha * instant + (1.0 - alpha) * *smoothed
-            };
-            // Δt = γ / D, clamped to [dt_min, dt_max]; the first branch also covers D = 0.
-            *step = if *smoothed * dt_max <= gamma {
-                config.dt_max
-            } else {
-                (gamma / *smoothed).max(dt_min).min(dt_max).floor() as i64
-            };
+            *smoothed = if first { instant } else { alpha * instant + keep * *smoothed };
+        }
+        // Δt = γ / D clamped to [dt_min, dt_max]; D * dt_max <= γ (D = 0 included) means dt_max.
+        // Both sides are computed and one selected, so the loop has no branch to mispredict.
+        let mut min_step = config.dt_max;
+        for (step, &smoothed) in self.steps.iter_mut().zip(&self.smoothed) {
+            // floor(): the clamped value is in [dt_min, dt_max] with dt_min >= 1, and for a
+            // positive double truncation toward zero (`as`) is floor, without a libm call.
+            let window = (gamma / smoothed).max(dt_min).min(dt_max) as i64;
+            *step = if smoothed * dt_max <= gamma { config.dt_max } else { window };
             min_step = min_step.min(*step);
         }
         self.ticks += 1;
@@ -100,10 +95,7 @@ mod tests {
     #[test]
     fn window_is_gamma_over_density_clamped() {
         // One patch of 16 px, kernel 1: D = N / (R * 16).
-        let config = Config {
-            kernel: 1,
-            ..Config::new(4, 4).unwrap()
-        };
+        let config = Config { kernel: 1, ..Config::new(4, 4).unwrap() };
         let mut grid = Grid::new(&config);
         let mut density = Density::new(1);
         for _ in 0..100 {

@@ -22,12 +22,7 @@ pub struct EventsView<'a> {
 impl<'a> EventsView<'a> {
     /// Views four slices; handy in Rust code and tests.
     pub fn from_slices(x: &'a [u16], y: &'a [u16], t: &'a [i64], p: &'a [u8]) -> Self {
-        EventsView {
-            x: x.into(),
-            y: y.into(),
-            t: t.into(),
-            p: p.into(),
-        }
+        EventsView { x: x.into(), y: y.into(), t: t.into(), p: p.into() }
     }
 }
 
@@ -98,9 +93,7 @@ impl<'a> RecordsView<'a> {
     #[inline]
     fn field<const N: usize>(&self, index: usize, offset: usize) -> [u8; N] {
         let start = index * EVENT_RECORD_SIZE + offset;
-        self.bytes[start..start + N]
-            .try_into()
-            .expect("field width")
+        self.bytes[start..start + N].try_into().expect("field width")
     }
 }
 
@@ -131,33 +124,17 @@ impl EventSource for RecordsView<'_> {
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum InputError {
     #[error("x, y, t and p must have the same length, got {x}, {y}, {t} and {p} events")]
-    LengthMismatch {
-        x: usize,
-        y: usize,
-        t: usize,
-        p: usize,
-    },
+    LengthMismatch { x: usize, y: usize, t: usize, p: usize },
     #[error(
         "{field}[{index}] = {value} is outside the sensor: {field} must satisfy \
          0 <= {field} < {limit} (the Config's {dimension}); fix the Config or drop such events"
     )]
-    OutOfSensor {
-        field: &'static str,
-        index: usize,
-        value: i64,
-        limit: u32,
-        dimension: &'static str,
-    },
+    OutOfSensor { field: &'static str, index: usize, value: i64, limit: u32, dimension: &'static str },
     #[error(
         "t[{index}] = {t} is below t[{previous_index}] = {previous}: timestamps must be \
          non-decreasing; sort the chunk by t (np.argsort(t, kind='stable'))"
     )]
-    Decreasing {
-        index: usize,
-        t: i64,
-        previous_index: usize,
-        previous: i64,
-    },
+    Decreasing { index: usize, t: i64, previous_index: usize, previous: i64 },
     #[error(
         "t[{index}] = {t} is below the last accepted timestamp {last}: each chunk must \
          continue the stream in time order"
@@ -167,16 +144,10 @@ pub enum InputError {
         "t[{index}] = {t} is below the watermark {watermark} given to advance(): no event \
          earlier than a watermark can be placed any more"
     )]
-    BeforeWatermark {
-        index: usize,
-        t: i64,
-        watermark: i64,
-    },
+    BeforeWatermark { index: usize, t: i64, watermark: i64 },
     #[error("t[{index}] = {t} is below t0 = {t0}: t0 must be <= the first event's timestamp")]
     BeforeStart { index: usize, t: i64, t0: i64 },
-    #[error(
-        "{bytes} bytes are not a whole number of {EVENT_RECORD_SIZE}-byte EVENT_DTYPE records"
-    )]
+    #[error("{bytes} bytes are not a whole number of {EVENT_RECORD_SIZE}-byte EVENT_DTYPE records")]
     PartialRecord { bytes: usize },
     #[error("t[{index}] = {t} is outside the supported range -2^62 <= t <= 2^62")]
     TimeRange { index: usize, t: i64 },
@@ -197,18 +168,15 @@ pub(crate) fn check_chunk(
 ) -> Result<(), InputError> {
     events.check_layout()?;
     let n = events.len();
-    let outside =
-        |field: &'static str, limit: u32, dimension: &'static str, read: &dyn Fn(usize) -> u16| {
-            (0..n)
-                .find(|&i| u32::from(read(i)) >= limit)
-                .map(|index| InputError::OutOfSensor {
-                    field,
-                    index,
-                    value: i64::from(read(index)),
-                    limit,
-                    dimension,
-                })
-        };
+    let outside = |field: &'static str, limit: u32, dimension: &'static str, read: &dyn Fn(usize) -> u16| {
+        (0..n).find(|&i| u32::from(read(i)) >= limit).map(|index| InputError::OutOfSensor {
+            field,
+            index,
+            value: i64::from(read(index)),
+            limit,
+            dimension,
+        })
+    };
     if let Some(error) = outside("x", width, "width", &|i| events.x(i)) {
         return Err(error);
     }
@@ -223,12 +191,7 @@ pub(crate) fn check_chunk(
         }
         match previous {
             Some(prev) if t < prev => {
-                return Err(InputError::Decreasing {
-                    index,
-                    t,
-                    previous_index: index - 1,
-                    previous: prev,
-                })
+                return Err(InputError::Decreasing { index, t, previous_index: index - 1, previous: prev })
             }
             None => {
                 if let Some(floor) = floor {
@@ -254,11 +217,7 @@ impl Floor {
     fn check(self, index: usize, t: i64) -> Result<(), InputError> {
         match self {
             Floor::LastEvent(last) if t < last => Err(InputError::BeforeLast { index, t, last }),
-            Floor::Watermark(watermark) if t < watermark => Err(InputError::BeforeWatermark {
-                index,
-                t,
-                watermark,
-            }),
+            Floor::Watermark(watermark) if t < watermark => Err(InputError::BeforeWatermark { index, t, watermark }),
             Floor::Start(t0) if t < t0 => Err(InputError::BeforeStart { index, t, t0 }),
             _ => Ok(()),
         }
@@ -274,40 +233,20 @@ mod tests {
         let (x, y, t, p) = ([1u16, 9], [0u16, 0], [5i64, 6], [1u8, 0]);
         let view = EventsView::from_slices(&x, &y, &t, &p);
         let err = check_chunk(&view, 8, 8, None).unwrap_err();
-        assert_eq!(
-            err,
-            InputError::OutOfSensor {
-                field: "x",
-                index: 1,
-                value: 9,
-                limit: 8,
-                dimension: "width"
-            }
-        );
-        assert!(err
-            .to_string()
-            .starts_with("x[1] = 9 is outside the sensor"));
+        assert_eq!(err, InputError::OutOfSensor { field: "x", index: 1, value: 9, limit: 8, dimension: "width" });
+        assert!(err.to_string().starts_with("x[1] = 9 is outside the sensor"));
 
         let t = [5i64, 4];
         let view = EventsView::from_slices(&x, &y, &t, &p);
         assert!(matches!(
             check_chunk(&view, 16, 8, None),
-            Err(InputError::Decreasing {
-                index: 1,
-                t: 4,
-                previous_index: 0,
-                previous: 5
-            })
+            Err(InputError::Decreasing { index: 1, t: 4, previous_index: 0, previous: 5 })
         ));
         let t = [5i64, 6];
         let view = EventsView::from_slices(&x, &y, &t, &p);
         assert!(matches!(
             check_chunk(&view, 16, 8, Some(Floor::Watermark(6))),
-            Err(InputError::BeforeWatermark {
-                index: 0,
-                t: 5,
-                watermark: 6
-            })
+            Err(InputError::BeforeWatermark { index: 0, t: 5, watermark: 6 })
         ));
         assert!(check_chunk(&view, 16, 8, Some(Floor::LastEvent(5))).is_ok());
 
@@ -316,10 +255,7 @@ mod tests {
         record[4..12].copy_from_slice(&(-7i64).to_le_bytes());
         record[12] = 1;
         let records = RecordsView::new(&record).unwrap();
-        assert_eq!(
-            (records.x(0), records.y(0), records.t(0), records.p(0)),
-            (3, 0, -7, 1)
-        );
+        assert_eq!((records.x(0), records.y(0), records.t(0), records.p(0)), (3, 0, -7, 1));
         assert!(RecordsView::new(&record[..5]).is_err());
     }
 }

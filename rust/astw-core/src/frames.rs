@@ -6,7 +6,8 @@ use std::sync::mpsc::sync_channel;
 use thiserror::Error;
 
 use crate::represent::{Renderer, Representation};
-use crate::window::{Tick, Window};
+use crate::select::Selection;
+use crate::window::Tick;
 use crate::{Config, ConfigError, EventSource, InputError, Partitioner};
 
 /// Events handed to the partitioner per call: bounds the windows completed at once.
@@ -22,11 +23,7 @@ pub enum FramesError {
         "requested time {time} (at[{position}]) is before the first tick {first}: no window \
          has ended yet; drop earlier times or pass an earlier t0"
     )]
-    BeforeFirstTick {
-        time: i64,
-        position: usize,
-        first: i64,
-    },
+    BeforeFirstTick { time: i64, position: usize, first: i64 },
     #[error("requested time {time} (at[{position}]) has no window: the stream is empty")]
     NoWindows { time: i64, position: usize },
     #[error("at must be non-decreasing for a stream: at[{position}] = {time} is below the time before it")]
@@ -44,38 +41,28 @@ pub struct Frames {
 }
 
 /// `T_k` of every window of the stream (runs the clock without rendering).
-pub fn ticks(
-    config: &Config,
-    t0: Option<i64>,
-    events: &impl EventSource,
-) -> Result<Vec<i64>, FramesError> {
-    let mut partitioner = Partitioner::new(config.clone(), t0)?;
+pub fn ticks(config: &Config, t0: Option<i64>, events: &impl EventSource) -> Result<Vec<i64>, FramesError> {
+    let partitioner = Partitioner::new(config.clone(), t0)?;
     partitioner.check(events)?;
-    let mut ticks = Vec::new();
-    feed(&mut partitioner, events, |tick| ticks.push(tick.t_end))?;
-    Ok(ticks)
+    Ok(checked_ticks(partitioner, events))
 }
 
-/// Pushes `events` in chunks, then flushes, handing every tick to `visit`.
-fn feed(
-    partitioner: &mut Partitioner,
-    events: &impl EventSource,
-    mut visit: impl FnMut(&Tick<'_>),
-) -> Result<(), InputError> {
+/// [`ticks`] of a stream `partitioner` has checked.
+fn checked_ticks(mut partitioner: Partitioner, events: &impl EventSource) -> Vec<i64> {
+    let mut ticks = Vec::new();
+    feed(&mut partitioner, events, |tick| ticks.push(tick.t_end));
+    ticks
+}
+
+/// Pushes checked `events` in chunks, then flushes, handing every tick to `visit`.
+fn feed(partitioner: &mut Partitioner, events: &impl EventSource, mut visit: impl FnMut(&Tick<'_>)) {
     let mut start = 0;
     while start < events.len() {
         let stop = (start + CHUNK).min(events.len());
-        partitioner.push_with(
-            &Range {
-                events,
-                start,
-                stop,
-            },
-            &mut visit,
-        )?;
+        partitioner.accept(&Range { events, start, stop }, &mut visit);
         start = stop;
     }
-    partitioner.flush_with(&mut visit)
+    partitioner.flush_with(&mut visit).expect("a fresh partitioner is not finished");
 }
 
 /// Events `start..stop` of another source.
@@ -103,18 +90,25 @@ impl<S: EventSource> EventSource for Range<'_, S> {
     }
 }
 
-/// One window to render into its first slot, then copied into the slots of repeated times.
-struct Job<'a> {
-    window: Window,
-    target: &'a mut [f32],
+/// The slots a window's frame goes to: rendered into the first, copied into the others
+/// (repeated requested times).
+struct Targets<'a> {
+    first: &'a mut [f32],
     copies: Vec<&'a mut [f32]>,
 }
 
-impl Job<'_> {
-    fn run(self, renderer: &mut Renderer) {
-        renderer.render(&self.window.selection(), self.target);
+impl Targets<'_> {
+    /// `prefault`: write the (calloc-zeroed, untouched) slot before rendering. With several
+    /// rendering threads, a first read (`+= 1`) maps the shared zero page and the write after
+    /// it copies the page and shoots down every thread's TLB entry; writing first maps each
+    /// page once, without the shootdown. Alone, reading lazily touches fewer pages.
+    fn render(self, renderer: &mut Renderer, selection: &Selection<'_>, prefault: bool) {
+        if prefault {
+            self.first.fill(0.0);
+        }
+        renderer.render(selection, self.first);
         for copy in self.copies {
-            copy.copy_from_slice(self.target);
+            copy.copy_from_slice(self.first);
         }
     }
 }
@@ -144,7 +138,8 @@ pub fn frames(
     partitioner.check(events)?;
     let times = match at {
         Some(times) => times.to_vec(),
-        None => ticks(config, t0, events)?,
+        // Every window: one clock-only pass first, so the output is allocated once, exactly.
+        None => checked_ticks(Partitioner::new(config.clone(), t0)?, events),
     };
     let mut order: Vec<usize> = (0..times.len()).collect();
     order.sort_by_key(|&position| times[position]);
@@ -154,44 +149,23 @@ pub fn frames(
         match start {
             None => return Err(FramesError::NoWindows { time, position }),
             Some(start) if time < start + config.dt_min => {
-                return Err(FramesError::BeforeFirstTick {
-                    time,
-                    position,
-                    first: start + config.dt_min,
-                })
+                return Err(FramesError::BeforeFirstTick { time, position, first: start + config.dt_min })
             }
             _ => {}
         }
     }
-    let renderer = Renderer::new(
-        representation,
-        config.width,
-        config.height,
-        config.patch_size,
-    );
+    let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
     let frame_len = renderer.frame_len();
     // vec![0.0; n] is calloc: pages are zeroed by the OS when the rendering threads first touch them.
     let mut data = vec![0.0f32; times.len() * frame_len];
     let mut t_end = vec![0i64; times.len()];
     let mut slots: Vec<Option<&mut [f32]>> = data.chunks_mut(frame_len).map(Some).collect();
-    render_all(
-        &mut partitioner,
-        events,
-        renderer,
-        threads,
-        &times,
-        &order,
-        &mut slots,
-        &mut t_end,
-    )?;
-    Ok(Frames {
-        t_end,
-        data,
-        frame_len,
-    })
+    render_all(&mut partitioner, events, renderer, threads, &times, &order, &mut slots, &mut t_end)?;
+    Ok(Frames { t_end, data, frame_len })
 }
 
-/// Runs the partitioner and renders the windows behind the requested times into `slots`.
+/// Runs the partitioner over checked `events` and renders the windows behind the requested
+/// times into `slots`.
 #[allow(clippy::too_many_arguments)]
 fn render_all<'a>(
     partitioner: &mut Partitioner,
@@ -204,63 +178,51 @@ fn render_all<'a>(
     t_end: &mut [i64],
 ) -> Result<(), FramesError> {
     let mut next = 0; // into `order`
-                      // The job of a tick: the requested times it answers (t_end <= time < t_next, or all the
-                      // rest for the final window), rendered once into the first of their slots.
-    let mut job_of = |tick: &Tick<'_>| -> Option<Job<'a>> {
+                      // The slots of a tick: the requested times it answers (t_end <= time < t_next, or all the
+                      // rest for the final window).
+    let mut targets_of = |tick: &Tick<'_>| -> Option<Targets<'a>> {
         let first = next;
         while next < order.len() && (tick.last || times[order[next]] < tick.t_next) {
             t_end[order[next]] = tick.t_end;
             next += 1;
         }
-        if first == next {
-            return None;
-        }
-        let mut targets = order[first..next]
-            .iter()
-            .map(|&position| slots[position].take().expect("each slot once"));
-        let target = targets.next()?;
-        Some(Job {
-            window: tick.to_window(),
-            target,
-            copies: targets.collect(),
-        })
+        let mut slots = order[first..next].iter().map(|&position| slots[position].take().expect("each slot once"));
+        let first = slots.next()?;
+        Some(Targets { first, copies: slots.collect() })
     };
     if threads == 1 {
-        return Ok(feed(partitioner, events, |tick| {
-            if let Some(job) = job_of(tick) {
-                job.run(&mut renderer);
+        // Straight from the tick: nothing is copied.
+        feed(partitioner, events, |tick| {
+            if let Some(targets) = targets_of(tick) {
+                targets.render(&mut renderer, &tick.selection, false);
             }
-        })?);
+        });
+        return Ok(());
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .map_err(|error| FramesError::Threads {
-            threads,
-            reason: error.to_string(),
-        })?;
-    let workers = pool.current_num_threads();
+        .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
     // At most a few windows per worker wait for rendering, so memory stays bounded even
     // when partitioning outruns rendering.
-    let limit = 4 * workers;
+    let limit = 4 * pool.current_num_threads();
     let (done, finished) = sync_channel::<()>(limit);
     let mut in_flight = 0;
     pool.in_place_scope(|scope| {
         feed(partitioner, events, |tick| {
-            if let Some(job) = job_of(tick) {
-                if in_flight == limit {
-                    let _ = finished.recv();
-                    in_flight -= 1;
-                }
-                in_flight += 1;
-                let (done, mut renderer) = (done.clone(), renderer.clone());
-                scope.spawn(move |_| {
-                    job.run(&mut renderer);
-                    let _ = done.send(());
-                });
+            let Some(targets) = targets_of(tick) else { return };
+            if in_flight == limit {
+                let _ = finished.recv();
+                in_flight -= 1;
             }
+            in_flight += 1;
+            let (done, mut renderer, selection) = (done.clone(), renderer.clone(), tick.selection.to_owned());
+            scope.spawn(move |_| {
+                targets.render(&mut renderer, &selection.view(), true);
+                let _ = done.send(());
+            });
         })
-    })?;
+    });
     Ok(())
 }
 
@@ -288,11 +250,7 @@ pub struct FrameStream {
 /// What a stream call returns: frames in order, `frame_len` floats each.
 impl Frames {
     fn empty(frame_len: usize) -> Self {
-        Frames {
-            t_end: Vec::new(),
-            data: Vec::new(),
-            frame_len,
-        }
+        Frames { t_end: Vec::new(), data: Vec::new(), frame_len }
     }
 }
 
@@ -305,26 +263,12 @@ impl FrameStream {
     ) -> Result<Self, FramesError> {
         if let Some(times) = &at {
             if let Some(position) = times.windows(2).position(|pair| pair[1] < pair[0]) {
-                return Err(FramesError::Unsorted {
-                    position: position + 1,
-                    time: times[position + 1],
-                });
+                return Err(FramesError::Unsorted { position: position + 1, time: times[position + 1] });
             }
         }
-        let renderer = Renderer::new(
-            representation,
-            config.width,
-            config.height,
-            config.patch_size,
-        );
+        let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
         let dt_min = config.dt_min;
-        let stream = FrameStream {
-            partitioner: Partitioner::new(config, t0)?,
-            renderer,
-            at,
-            answered: 0,
-            dt_min,
-        };
+        let stream = FrameStream { partitioner: Partitioner::new(config, t0)?, renderer, at, answered: 0, dt_min };
         if let Some(start) = t0 {
             stream.check_first_tick(start)?;
         }
@@ -344,11 +288,7 @@ impl FrameStream {
     fn check_first_tick(&self, start: i64) -> Result<(), FramesError> {
         let first = start + self.dt_min;
         match self.at.as_deref().and_then(|times| times.first()) {
-            Some(&time) if time < first => Err(FramesError::BeforeFirstTick {
-                time,
-                position: 0,
-                first,
-            }),
+            Some(&time) if time < first => Err(FramesError::BeforeFirstTick { time, position: 0, first }),
             _ => Ok(()),
         }
     }
@@ -361,9 +301,7 @@ impl FrameStream {
         }
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
-        self.partitioner.push_with(events, |tick| {
-            collect(renderer, at.as_deref(), answered, tick, &mut out)
-        })?;
+        self.partitioner.push_with(events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)
     }
 
@@ -371,9 +309,7 @@ impl FrameStream {
     pub fn advance(&mut self, t: i64) -> Result<Frames, FramesError> {
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
-        self.partitioner.advance_with(t, |tick| {
-            collect(renderer, at.as_deref(), answered, tick, &mut out)
-        })?;
+        self.partitioner.advance_with(t, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)
     }
 
@@ -381,20 +317,13 @@ impl FrameStream {
     pub fn flush(&mut self) -> Result<Frames, FramesError> {
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
-        self.partitioner
-            .flush_with(|tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
+        self.partitioner.flush_with(|tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)
     }
 }
 
 /// Renders `tick` into `out` once for every requested time it answers (once, without `at`).
-fn collect(
-    renderer: &mut Renderer,
-    at: Option<&[i64]>,
-    answered: &mut usize,
-    tick: &Tick<'_>,
-    out: &mut Frames,
-) {
+fn collect(renderer: &mut Renderer, at: Option<&[i64]>, answered: &mut usize, tick: &Tick<'_>, out: &mut Frames) {
     let repeats = match at {
         None => 1,
         Some(times) => {

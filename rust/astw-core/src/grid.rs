@@ -12,8 +12,10 @@ pub struct Grid {
     radius: usize,
     /// `A[i,j]`: sensor pixels in the clipped neighbourhood of each patch (constant, so computed once).
     neighbourhood_area: Vec<i64>,
-    /// Scratch summed-area table, `(rows + 1) * (cols + 1)`, reused every tick.
-    table: Vec<i64>,
+    /// Scratch for the row-wise sums, `rows * cols`, reused every tick.
+    horizontal: Vec<i64>,
+    /// Scratch for the column-wise sliding sum, `cols`.
+    column_window: Vec<i64>,
 }
 
 impl Grid {
@@ -26,7 +28,8 @@ impl Grid {
             patch_size: config.patch_size,
             radius: (config.kernel as usize - 1) / 2,
             neighbourhood_area: vec![0; rows * cols],
-            table: vec![0; (rows + 1) * (cols + 1)],
+            horizontal: vec![0; rows * cols],
+            column_window: vec![0; cols],
         };
         let side = |index: usize, extent: usize| (extent - index * s).min(s) as i64;
         let area: Vec<i64> = (0..rows)
@@ -55,28 +58,43 @@ impl Grid {
     }
 
     /// `out[i,j] = sum of values over the patches (a,b) with |a-i| <= r, |b-j| <= r inside
-    /// the grid` (clipped, not padded), through an integer summed-area table: exact and
-    /// O(patches) whatever the kernel.
+    /// the grid` (clipped, not padded). Separable sliding sums in integers: exact, O(patches)
+    /// whatever the kernel, and whole-row operations the compiler vectorizes.
     pub fn neighbourhood_sums(&mut self, values: &[i64], out: &mut [i64]) {
         let (rows, cols, r) = (self.rows, self.cols, self.radius);
-        let stride = cols + 1;
-        let table = &mut self.table;
-        // table[(i+1)*stride + (j+1)] = sum of values[..=i, ..=j]
-        for i in 0..rows {
-            let mut row_sum = 0i64;
+        if r == 0 {
+            out.copy_from_slice(values);
+            return;
+        }
+        // Along each row: the window [j - r, j + r] slides by one column per step.
+        let horizontal = &mut self.horizontal;
+        for (row, sums) in values.chunks_exact(cols).zip(horizontal.chunks_exact_mut(cols)) {
+            let mut window: i64 = row[..r.min(cols)].iter().sum();
             for j in 0..cols {
-                row_sum += values[i * cols + j];
-                table[(i + 1) * stride + j + 1] = table[i * stride + j + 1] + row_sum;
+                if j + r < cols {
+                    window += row[j + r];
+                }
+                sums[j] = window;
+                if j >= r {
+                    window -= row[j - r];
+                }
             }
         }
+        // Down the columns: the same slide, one whole row of sums at a time.
+        let window = &mut self.column_window;
+        window.fill(0);
+        for row in horizontal.chunks_exact(cols).take(r.min(rows)) {
+            window.iter_mut().zip(row).for_each(|(w, &v)| *w += v);
+        }
         for i in 0..rows {
-            let (top, bottom) = (i.saturating_sub(r), (i + r + 1).min(rows));
-            for j in 0..cols {
-                let (left, right) = (j.saturating_sub(r), (j + r + 1).min(cols));
-                out[i * cols + j] = table[bottom * stride + right]
-                    - table[top * stride + right]
-                    - table[bottom * stride + left]
-                    + table[top * stride + left];
+            if i + r < rows {
+                let entering = &horizontal[(i + r) * cols..(i + r + 1) * cols];
+                window.iter_mut().zip(entering).for_each(|(w, &v)| *w += v);
+            }
+            out[i * cols..(i + 1) * cols].copy_from_slice(window);
+            if i >= r {
+                let leaving = &horizontal[(i - r) * cols..(i - r + 1) * cols];
+                window.iter_mut().zip(leaving).for_each(|(w, &v)| *w -= v);
             }
         }
     }
@@ -87,11 +105,7 @@ mod tests {
     use super::*;
 
     fn config(width: u32, height: u32, patch_size: u32, kernel: u32) -> Config {
-        Config {
-            patch_size,
-            kernel,
-            ..Config::new(width, height).unwrap()
-        }
+        Config { patch_size, kernel, ..Config::new(width, height).unwrap() }
     }
 
     #[test]
@@ -110,9 +124,7 @@ mod tests {
     #[test]
     fn sums_match_brute_force_with_clipping() {
         let mut grid = Grid::new(&config(37, 23, 3, 5));
-        let values: Vec<i64> = (0..grid.patches() as i64)
-            .map(|v| (v * 7919) % 13)
-            .collect();
+        let values: Vec<i64> = (0..grid.patches() as i64).map(|v| (v * 7919) % 13).collect();
         let mut out = vec![0; grid.patches()];
         grid.neighbourhood_sums(&values, &mut out);
         let (rows, cols) = (grid.rows as i64, grid.cols as i64);

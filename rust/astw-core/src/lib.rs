@@ -25,6 +25,6 @@ pub use frames::{frames, ticks, FrameStream, Frames, FramesError};
 pub use grid::Grid;
 pub use partition::Partitioner;
 pub use represent::{Renderer, Representation, RepresentationError};
-pub use select::{Selection, EVENT_RECORD_SIZE};
+pub use select::{OwnedSelection, Selection, EVENT_RECORD_SIZE};
 pub use store::{Block, BLOCK_CAPACITY};
 pub use window::{Sensor, Tick, Window};

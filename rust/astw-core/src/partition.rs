@@ -143,25 +143,23 @@ impl Partitioner {
     }
 
     /// [`Partitioner::push`] that hands each completed tick to `visit` instead of copying it.
-    pub fn push_with(
-        &mut self,
-        events: &impl EventSource,
-        visit: impl FnMut(&Tick<'_>),
-    ) -> Result<(), InputError> {
+    pub fn push_with(&mut self, events: &impl EventSource, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
         self.check(events)?;
+        self.accept(events, visit);
+        Ok(())
+    }
+
+    /// Appends a chunk that [`Partitioner::check`] accepted (here or as part of a larger
+    /// checked stream), without checking it again.
+    pub(crate) fn accept(&mut self, events: &impl EventSource, visit: impl FnMut(&Tick<'_>)) {
         if events.is_empty() {
-            return Ok(());
+            return;
         }
         let (first, last) = (events.t(0), events.t(events.len() - 1));
-        self.clock
-            .get_or_insert_with(|| Clock::new(first, self.config.dt_min));
+        self.clock.get_or_insert_with(|| Clock::new(first, self.config.dt_min));
         self.log.append(events, &self.grid);
         self.last_t = Some(last);
-        self.run(
-            Until::Known(last.max(self.watermark.unwrap_or(last))),
-            visit,
-        );
-        Ok(())
+        self.run(Until::Known(last.max(self.watermark.unwrap_or(last))), visit);
     }
 
     /// [`Partitioner::advance`] with a visitor.
@@ -175,10 +173,7 @@ impl Partitioner {
         // A watermark below what is known already says nothing new.
         let watermark = self.watermark.map_or(t, |w| w.max(t));
         self.watermark = Some(watermark);
-        self.run(
-            Until::Known(watermark.max(self.last_t.unwrap_or(watermark))),
-            visit,
-        );
+        self.run(Until::Known(watermark.max(self.last_t.unwrap_or(watermark))), visit);
         Ok(())
     }
 
@@ -194,22 +189,13 @@ impl Partitioner {
 
     /// The lowest timestamp the next chunk may start with, and why.
     fn floor(&self) -> Option<Floor> {
-        let candidates = [
-            self.last_t.map(Floor::LastEvent),
-            self.watermark.map(Floor::Watermark),
-            self.t0.map(Floor::Start),
-        ];
+        let candidates =
+            [self.last_t.map(Floor::LastEvent), self.watermark.map(Floor::Watermark), self.t0.map(Floor::Start)];
         let value = |floor: &Floor| match *floor {
             Floor::LastEvent(t) | Floor::Watermark(t) | Floor::Start(t) => t,
         };
         // The highest floor binds; on a tie the earlier reason (the last event) is named.
-        candidates.into_iter().flatten().reduce(|best, next| {
-            if value(&next) > value(&best) {
-                next
-            } else {
-                best
-            }
-        })
+        candidates.into_iter().flatten().reduce(|best, next| if value(&next) > value(&best) { next } else { best })
     }
 
     fn run(&mut self, until: Until, mut visit: impl FnMut(&Tick<'_>)) {
@@ -228,18 +214,14 @@ impl Partitioner {
             let t_end = clock.next;
             let reference = clock.reference_span(self.config.t_ref);
             let (density, heads) = (&mut self.density, &mut self.heads);
-            self.entered = self
-                .log
-                .scan_below(self.entered, t_end, |global, block, offset| {
-                    let patch = block.patch[offset];
-                    density.enter(patch);
-                    heads[patch as usize] = global;
-                });
-            self.left = self
-                .log
-                .scan_below(self.left, t_end - reference, |_, block, offset| {
-                    density.leave(block.patch[offset]);
-                });
+            self.entered = self.log.scan_below(self.entered, t_end, |global, block, offset| {
+                let patch = block.patch[offset];
+                density.enter(patch);
+                heads[patch as usize] = global;
+            });
+            self.left = self.log.scan_below(self.left, t_end - reference, |_, block, offset| {
+                density.leave(block.patch[offset]);
+            });
             let min_step = self.density.update(&mut self.grid, &self.config, reference);
             // L = max(G, T_k - T_prev): a patch never looks back less than the clock moved.
             let moved = t_end - clock.previous;
@@ -287,9 +269,7 @@ impl Partitioner {
     /// (both G and the clock's step are <= dt_max) and the counts still have to subtract the
     /// events from `left` on.
     fn forget(&mut self, clock: &Clock) {
-        let keep = self
-            .left
-            .min(self.log.lower_bound(clock.next - self.config.dt_max));
+        let keep = self.left.min(self.log.lower_bound(clock.next - self.config.dt_max));
         self.log.drop_before(keep);
     }
 }

@@ -64,9 +64,7 @@ impl Representation {
             "count" => no_bins(Representation::Count),
             "binary" => no_bins(Representation::Binary),
             "time_surface" => no_bins(Representation::TimeSurface),
-            "voxel" => Ok(Representation::Voxel {
-                bins: check_bins(5)?,
-            }),
+            "voxel" => Ok(Representation::Voxel { bins: check_bins(5)? }),
             "stacked_histogram" => Ok(Representation::StackedHistogram {
                 bins: check_bins(10)?,
                 cutoff: u32::try_from(cutoff).unwrap_or(u32::MAX),
@@ -108,10 +106,7 @@ impl Renderer {
             Representation::Voxel { bins } => bins as usize,
             _ => 0,
         };
-        let (scratch_height, scratch_width) = (
-            patch_size.min(height as usize),
-            patch_size.min(width as usize),
-        );
+        let (scratch_height, scratch_width) = (patch_size.min(height as usize), patch_size.min(width as usize));
         Renderer {
             representation,
             width: width as usize,
@@ -131,11 +126,7 @@ impl Renderer {
 
     /// Adds the window's events to `out`, which must be zeroed and [`Renderer::frame_len`] long.
     pub fn render(&mut self, selection: &Selection<'_>, out: &mut [f32]) {
-        assert_eq!(
-            out.len(),
-            self.frame_len(),
-            "frame buffer of the wrong size"
-        );
+        assert_eq!(out.len(), self.frame_len(), "frame buffer of the wrong size");
         let plane = self.height * self.width;
         let width = self.width;
         let pixel = |x: u16, y: u16| usize::from(y) * width + usize::from(x);
@@ -158,8 +149,7 @@ impl Renderer {
                     // Newest first: the first event seen at a pixel is its latest, and every
                     // value is >= 1 / L > 0, so 0 still means "not seen yet".
                     position = selection.patch_events(patch, position, |block, i, _| {
-                        let cell = &mut out
-                            [usize::from(block.p[i]) * plane + pixel(block.x[i], block.y[i])];
+                        let cell = &mut out[usize::from(block.p[i]) * plane + pixel(block.x[i], block.y[i])];
                         if *cell == 0.0 {
                             *cell = ((block.t[i] - since + 1) as f64 / lookback as f64) as f32;
                         }
@@ -172,8 +162,7 @@ impl Renderer {
                     let (bins, cutoff) = (i128::from(bins), cutoff as f32);
                     position = selection.patch_events(patch, position, |block, i, _| {
                         // b = (bins * (t - (T - L))) // L in integers (i128: no overflow).
-                        let b =
-                            (bins * i128::from(block.t[i] - since) / i128::from(lookback)) as usize;
+                        let b = (bins * i128::from(block.t[i] - since) / i128::from(lookback)) as usize;
                         let channel = usize::from(block.p[i]) * bins as usize + b;
                         let cell = &mut out[channel * plane + pixel(block.x[i], block.y[i])];
                         *cell = (*cell + 1.0).min(cutoff);

@@ -24,7 +24,50 @@ pub struct Selection<'a> {
     pub(crate) hi: u64,
 }
 
-impl Selection<'_> {
+/// A [`Selection`] that owns its grids and shares the blocks it reads, so it outlives the tick.
+#[derive(Debug, Clone)]
+pub struct OwnedSelection {
+    blocks: Vec<Arc<Block>>,
+    heads: Vec<u64>,
+    lookback: Vec<i64>,
+    t_end: i64,
+    lo: u64,
+    hi: u64,
+}
+
+impl OwnedSelection {
+    pub fn view(&self) -> Selection<'_> {
+        Selection {
+            blocks: &self.blocks,
+            heads: &self.heads,
+            lookback: &self.lookback,
+            t_end: self.t_end,
+            lo: self.lo,
+            hi: self.hi,
+        }
+    }
+}
+
+impl<'a> Selection<'a> {
+    /// Copies the grids and shares only the blocks holding `[lo, hi)`.
+    pub fn to_owned(&self) -> OwnedSelection {
+        let blocks = if self.lo < self.hi {
+            let first = block_of(self.blocks, self.lo);
+            let last = block_of(self.blocks, self.hi - 1);
+            self.blocks[first..=last].to_vec()
+        } else {
+            Vec::new()
+        };
+        OwnedSelection {
+            blocks,
+            heads: self.heads.to_vec(),
+            lookback: self.lookback.to_vec(),
+            t_end: self.t_end,
+            lo: self.lo,
+            hi: self.hi,
+        }
+    }
+
     /// Calls `visit(patch, block, offset, global)` for every selected event, patch by patch in
     /// row-major order, each patch's events newest first.
     pub fn for_each(&self, mut visit: impl FnMut(usize, &Block, usize, u64)) {
@@ -33,9 +76,7 @@ impl Selection<'_> {
         }
         let mut position = 0;
         for patch in 0..self.heads.len() {
-            position = self.patch_events(patch, position, |block, offset, global| {
-                visit(patch, block, offset, global)
-            });
+            position = self.patch_events(patch, position, |block, offset, global| visit(patch, block, offset, global));
         }
     }
 
@@ -49,19 +90,14 @@ impl Selection<'_> {
         self.t_end
     }
 
-    pub fn lookback(&self) -> &[i64] {
+    pub fn lookback(&self) -> &'a [i64] {
         self.lookback
     }
 
     /// Walks one patch's selected events, newest first; `position` is a hint of the block to
     /// look in first, and the block of the last event visited is returned as the next hint.
     #[inline]
-    pub fn patch_events(
-        &self,
-        patch: usize,
-        mut position: usize,
-        mut visit: impl FnMut(&Block, usize, u64),
-    ) -> usize {
+    pub fn patch_events(&self, patch: usize, mut position: usize, mut visit: impl FnMut(&Block, usize, u64)) -> usize {
         if self.lo >= self.hi {
             return position;
         }

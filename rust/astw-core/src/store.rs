@@ -66,11 +66,7 @@ pub struct EventLog {
 
 impl EventLog {
     pub fn new(patches: usize) -> Self {
-        EventLog {
-            blocks: Vec::new(),
-            total: 0,
-            newest_in_patch: vec![NONE; patches],
-        }
+        EventLog { blocks: Vec::new(), total: 0, newest_in_patch: vec![NONE; patches] }
     }
 
     pub fn blocks(&self) -> &[Arc<Block>] {
@@ -92,32 +88,28 @@ impl EventLog {
         while next < events.len() {
             let block = writable_tail(&mut self.blocks, self.total, events.len() - next);
             let take = (BLOCK_CAPACITY - block.len()).min(events.len() - next);
-            for i in next..next + take {
-                let (x, y) = (events.x(i), events.y(i));
-                let patch = grid.patch_of(x, y);
-                let global = self.total;
-                block.x.push(x);
-                block.y.push(y);
-                block.t.push(events.t(i));
-                block.p.push(u8::from(events.p(i) > 0));
-                block.patch.push(patch);
+            let range = next..next + take;
+            block.x.extend(range.clone().map(|i| events.x(i)));
+            block.y.extend(range.clone().map(|i| events.y(i)));
+            block.t.extend(range.clone().map(|i| events.t(i)));
+            block.p.extend(range.map(|i| u8::from(events.p(i) > 0)));
+            let start = block.patch.len();
+            let coordinates = block.x[start..].iter().zip(&block.y[start..]);
+            block.patch.extend(coordinates.map(|(&x, &y)| grid.patch_of(x, y)));
+            // Link each event to the previous one of its patch (the chains retrieval walks).
+            for (offset, &patch) in block.patch[start..].iter().enumerate() {
                 let newest = &mut self.newest_in_patch[patch as usize];
                 block.previous_in_patch.push(*newest);
-                *newest = global;
-                self.total += 1;
+                *newest = self.total + offset as u64;
             }
+            self.total += take as u64;
             next += take;
         }
     }
 
     /// Calls `visit(global, block, offset)` for the events from global index `from` on while
     /// their timestamp is below `limit`; returns the index of the first event not visited.
-    pub fn scan_below(
-        &self,
-        from: u64,
-        limit: i64,
-        mut visit: impl FnMut(u64, &Block, usize),
-    ) -> u64 {
+    pub fn scan_below(&self, from: u64, limit: i64, mut visit: impl FnMut(u64, &Block, usize)) -> u64 {
         let mut global = from;
         for block in &self.blocks[block_of(&self.blocks, from)..] {
             let start = (global - block.base) as usize;
@@ -134,9 +126,7 @@ impl EventLog {
 
     /// Global index of the first held event with `t >= value` (`total` if none).
     pub fn lower_bound(&self, value: i64) -> u64 {
-        let position = self
-            .blocks
-            .partition_point(|block| block.t.last().is_some_and(|&t| t < value));
+        let position = self.blocks.partition_point(|block| block.t.last().is_some_and(|&t| t < value));
         match self.blocks.get(position) {
             Some(block) => block.base + block.t.partition_point(|&t| t < value) as u64,
             None => self.total,
@@ -192,10 +182,7 @@ mod tests {
         let last = log.blocks().last().unwrap();
         // The last event (odd index, patch 1) links back two places.
         assert_eq!(*last.previous_in_patch.last().unwrap(), n as u64 - 3);
-        assert_eq!(
-            log.lower_bound(BLOCK_CAPACITY as i64 + 3),
-            BLOCK_CAPACITY as u64 + 3
-        );
+        assert_eq!(log.lower_bound(BLOCK_CAPACITY as i64 + 3), BLOCK_CAPACITY as u64 + 3);
         assert_eq!(log.lower_bound(i64::MAX), n as u64);
         let mut seen = 0;
         let stop = log.scan_below(5, 20, |_, _, _| seen += 1);

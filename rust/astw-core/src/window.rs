@@ -1,11 +1,8 @@
 //! Windows: one tick's result, either borrowed from the partitioner ([`Tick`]) or owned
 //! ([`Window`]) with lazily materialized events.
 
-use std::sync::Arc;
-
 use crate::represent::{Renderer, Representation};
-use crate::select::Selection;
-use crate::store::{block_of, Block};
+use crate::select::{OwnedSelection, Selection};
 
 /// A tick as the partitioner computes it, borrowed: valid during the visit only. Frames and
 /// statistics are computed straight from it, without copying events.
@@ -42,14 +39,6 @@ pub struct Sensor {
 impl Tick<'_> {
     /// An owned copy that keeps the blocks it selects from alive.
     pub fn to_window(&self) -> Window {
-        let selection = &self.selection;
-        let blocks = if selection.lo < selection.hi {
-            let first = block_of(selection.blocks, selection.lo);
-            let last = block_of(selection.blocks, selection.hi - 1);
-            selection.blocks[first..=last].to_vec()
-        } else {
-            Vec::new()
-        };
         Window {
             index: self.index,
             t_end: self.t_end,
@@ -57,12 +46,8 @@ impl Tick<'_> {
             rows: self.rows,
             cols: self.cols,
             sensor: self.sensor,
-            lookback: self.lookback.to_vec(),
             density: self.density.to_vec(),
-            heads: selection.heads.to_vec(),
-            lo: selection.lo,
-            hi: selection.hi,
-            blocks,
+            selection: self.selection.to_owned(),
         }
     }
 }
@@ -76,18 +61,14 @@ pub struct Window {
     pub rows: usize,
     pub cols: usize,
     pub sensor: Sensor,
-    lookback: Vec<i64>,
     density: Vec<f64>,
-    heads: Vec<u64>,
-    lo: u64,
-    hi: u64,
-    blocks: Vec<Arc<Block>>,
+    selection: OwnedSelection,
 }
 
 impl Window {
     /// `L`, row-major `(rows, cols)`.
     pub fn lookback(&self) -> &[i64] {
-        &self.lookback
+        self.selection.view().lookback()
     }
 
     /// `Db_k`, row-major `(rows, cols)`.
@@ -97,11 +78,7 @@ impl Window {
 
     /// The window as a frame of `representation`, `(channels, height, width)` row-major.
     pub fn to_frame(&self, representation: Representation) -> Vec<f32> {
-        let Sensor {
-            width,
-            height,
-            patch_size,
-        } = self.sensor;
+        let Sensor { width, height, patch_size } = self.sensor;
         let mut renderer = Renderer::new(representation, width, height, patch_size);
         let mut frame = vec![0.0; renderer.frame_len()];
         renderer.render(&self.selection(), &mut frame);
@@ -109,13 +86,6 @@ impl Window {
     }
 
     pub fn selection(&self) -> Selection<'_> {
-        Selection {
-            blocks: &self.blocks,
-            heads: &self.heads,
-            lookback: &self.lookback,
-            t_end: self.t_end,
-            lo: self.lo,
-            hi: self.hi,
-        }
+        self.selection.view()
     }
 }

@@ -29,12 +29,7 @@ fn column<T: TryFrom<i64>>(events: &Value, key: &str) -> Vec<T>
 where
     T::Error: std::fmt::Debug,
 {
-    events[key]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| T::try_from(v.as_i64().unwrap()).unwrap())
-        .collect()
+    events[key].as_array().unwrap().iter().map(|v| T::try_from(v.as_i64().unwrap()).unwrap()).collect()
 }
 
 fn flat_i64(grid: &Value) -> Vec<i64> {
@@ -55,22 +50,13 @@ fn flat_f64(grid: &Value) -> Vec<f64> {
 
 fn run(vector: &Value, chunk: usize) -> Vec<Window> {
     let events = &vector["events"];
-    let (x, y, t, p): (Vec<u16>, Vec<u16>, Vec<i64>, Vec<u8>) = (
-        column(events, "x"),
-        column(events, "y"),
-        column(events, "t"),
-        column(events, "p"),
-    );
+    let (x, y, t, p): (Vec<u16>, Vec<u16>, Vec<i64>, Vec<u8>) =
+        (column(events, "x"), column(events, "y"), column(events, "t"), column(events, "p"));
     let mut partitioner = Partitioner::new(config_of(&vector["config"]), None).unwrap();
     let mut windows = Vec::new();
     for start in (0..t.len()).step_by(chunk) {
         let end = (start + chunk).min(t.len());
-        let view = EventsView::from_slices(
-            &x[start..end],
-            &y[start..end],
-            &t[start..end],
-            &p[start..end],
-        );
+        let view = EventsView::from_slices(&x[start..end], &y[start..end], &t[start..end], &p[start..end]);
         windows.extend(partitioner.push(&view).unwrap());
     }
     windows.extend(partitioner.flush().unwrap());
@@ -90,31 +76,18 @@ fn every_vector_is_reproduced_bit_for_bit() {
         let expected = vector["windows"].as_array().unwrap();
         for chunk in [1, 7, 1 << 20] {
             let windows = run(&vector, chunk);
-            assert_eq!(
-                windows.len(),
-                expected.len(),
-                "{}: window count",
-                path.display()
-            );
+            assert_eq!(windows.len(), expected.len(), "{}: window count", path.display());
             for (window, want) in windows.iter().zip(expected) {
                 let name = format!("{} window {}", path.display(), window.index);
                 assert_eq!(window.index, want["index"].as_u64().unwrap(), "{name}");
                 assert_eq!(window.t_end, want["t_end"].as_i64().unwrap(), "{name}");
                 assert_eq!(window.t_prev, want["t_prev"].as_i64().unwrap(), "{name}");
-                assert_eq!(
-                    window.lookback(),
-                    flat_i64(&want["lookback"]).as_slice(),
-                    "{name}"
-                );
+                assert_eq!(window.lookback(), flat_i64(&want["lookback"]).as_slice(), "{name}");
                 let density = flat_f64(&want["density"]);
                 let bits = |v: &[f64]| v.iter().map(|d| d.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(window.density()), bits(&density), "{name}");
-                let indices: Vec<i64> = want["indices"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|v| v.as_i64().unwrap())
-                    .collect();
+                let indices: Vec<i64> =
+                    want["indices"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect();
                 assert_eq!(window.selection().indices(), indices, "{name}");
             }
         }

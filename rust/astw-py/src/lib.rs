@@ -2,8 +2,8 @@
 //! core errors mapped to the Python exceptions SPEC.md names. No algorithm lives here.
 
 use astw_core::{
-    Config, ConfigError, EventsView, FramesError, InputError, RecordsView, Representation,
-    RepresentationError, EVENT_RECORD_SIZE,
+    Config, ConfigError, EventsView, FramesError, InputError, RecordsView, Representation, RepresentationError,
+    EVENT_RECORD_SIZE,
 };
 use numpy::ndarray::{Array2, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray1};
@@ -38,18 +38,11 @@ type ConfigArguments = (i64, i64, i64, f64, i64, i64, i64, f64, i64);
 
 fn config_of(arguments: ConfigArguments) -> PyResult<Config> {
     let (width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel) = arguments;
-    Config::from_raw(
-        width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel,
-    )
-    .map_err(config_error)
+    Config::from_raw(width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel).map_err(config_error)
 }
 
-type Columns<'py> = (
-    PyReadonlyArray1<'py, u16>,
-    PyReadonlyArray1<'py, u16>,
-    PyReadonlyArray1<'py, i64>,
-    PyReadonlyArray1<'py, u8>,
-);
+type Columns<'py> =
+    (PyReadonlyArray1<'py, u16>, PyReadonlyArray1<'py, u16>, PyReadonlyArray1<'py, i64>, PyReadonlyArray1<'py, u8>);
 
 /// Frames of a whole stream given as packed records or as columns; see `astw.frames`.
 #[pyfunction]
@@ -73,33 +66,16 @@ fn frames<'py>(
     let frames = match (&records, &columns) {
         (Some(records), None) => {
             let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
-            py.detach(|| {
-                astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads)
-            })
+            py.detach(|| astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads))
         }
         (None, Some((x, y, t, p))) => {
-            let events = EventsView {
-                x: x.as_array(),
-                y: y.as_array(),
-                t: t.as_array(),
-                p: p.as_array(),
-            };
-            py.detach(|| {
-                astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads)
-            })
+            let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
+            py.detach(|| astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads))
         }
         _ => return Err(PyValueError::new_err("give either records or columns")),
     }
     .map_err(frames_error)?;
-    Ok(frames_out(
-        py,
-        frames,
-        (
-            representation.channels(),
-            config.height as usize,
-            config.width as usize,
-        ),
-    ))
+    Ok(frames_out(py, frames, (representation.channels(), config.height as usize, config.width as usize)))
 }
 
 fn frames_out<'py>(
@@ -134,16 +110,10 @@ impl FrameEngine {
         at: Option<PyReadonlyArray1<'_, i64>>,
     ) -> PyResult<Self> {
         let config = config_of(config)?;
-        let representation =
-            Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
-        let shape = (
-            representation.channels(),
-            config.height as usize,
-            config.width as usize,
-        );
+        let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
+        let shape = (representation.channels(), config.height as usize, config.width as usize);
         let at = at.map(|times| times.as_array().to_vec());
-        let inner =
-            astw_core::FrameStream::new(config, t0, representation, at).map_err(frames_error)?;
+        let inner = astw_core::FrameStream::new(config, t0, representation, at).map_err(frames_error)?;
         Ok(FrameEngine { inner, shape })
     }
 
@@ -155,22 +125,13 @@ impl FrameEngine {
         t: PyReadonlyArray1<'py, i64>,
         p: PyReadonlyArray1<'py, u8>,
     ) -> PyResult<FramesOut<'py>> {
-        let events = EventsView {
-            x: x.as_array(),
-            y: y.as_array(),
-            t: t.as_array(),
-            p: p.as_array(),
-        };
+        let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
         let inner = &mut self.inner;
         let frames = py.detach(|| inner.push(&events)).map_err(frames_error)?;
         Ok(frames_out(py, frames, self.shape))
     }
 
-    fn push_records<'py>(
-        &mut self,
-        py: Python<'py>,
-        records: PyReadonlyArray1<'py, u8>,
-    ) -> PyResult<FramesOut<'py>> {
+    fn push_records<'py>(&mut self, py: Python<'py>, records: PyReadonlyArray1<'py, u8>) -> PyResult<FramesOut<'py>> {
         let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
         let inner = &mut self.inner;
         let frames = py.detach(|| inner.push(&events)).map_err(frames_error)?;
@@ -222,10 +183,8 @@ fn check_config(
     alpha: f64,
     kernel: i64,
 ) -> PyResult<(usize, usize)> {
-    let config = Config::from_raw(
-        width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel,
-    )
-    .map_err(config_error)?;
+    let config = Config::from_raw(width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel)
+        .map_err(config_error)?;
     Ok(config.grid_shape())
 }
 
@@ -254,10 +213,8 @@ impl Engine {
         kernel: i64,
         t0: Option<i64>,
     ) -> PyResult<Self> {
-        let config = Config::from_raw(
-            width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel,
-        )
-        .map_err(config_error)?;
+        let config = Config::from_raw(width, height, patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel)
+            .map_err(config_error)?;
         let inner = astw_core::Partitioner::new(config, t0).map_err(config_error)?;
         Ok(Engine { inner })
     }
@@ -271,23 +228,14 @@ impl Engine {
         t: PyReadonlyArray1<'_, i64>,
         p: PyReadonlyArray1<'_, u8>,
     ) -> PyResult<Vec<Window>> {
-        let events = EventsView {
-            x: x.as_array(),
-            y: y.as_array(),
-            t: t.as_array(),
-            p: p.as_array(),
-        };
+        let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
         let inner = &mut self.inner;
         let windows = py.detach(|| inner.push(&events)).map_err(input_error)?;
         Ok(windows.into_iter().map(Window::from).collect())
     }
 
     /// Appends one chunk of packed `EVENT_DTYPE` records given as contiguous bytes.
-    fn push_records(
-        &mut self,
-        py: Python<'_>,
-        records: PyReadonlyArray1<'_, u8>,
-    ) -> PyResult<Vec<Window>> {
+    fn push_records(&mut self, py: Python<'_>, records: PyReadonlyArray1<'_, u8>) -> PyResult<Vec<Window>> {
         let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
         let inner = &mut self.inner;
         let windows = py.detach(|| inner.push(&events)).map_err(input_error)?;
@@ -303,12 +251,7 @@ impl Engine {
         t: PyReadonlyArray1<'_, i64>,
         p: PyReadonlyArray1<'_, u8>,
     ) -> PyResult<()> {
-        let events = EventsView {
-            x: x.as_array(),
-            y: y.as_array(),
-            t: t.as_array(),
-            p: p.as_array(),
-        };
+        let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
         let inner = &self.inner;
         py.detach(|| inner.check(&events)).map_err(input_error)
     }
@@ -368,10 +311,7 @@ struct Window {
 
 impl From<astw_core::Window> for Window {
     fn from(inner: astw_core::Window) -> Self {
-        Window {
-            inner,
-            selected: std::sync::OnceLock::new(),
-        }
+        Window { inner, selected: std::sync::OnceLock::new() }
     }
 }
 
@@ -384,15 +324,9 @@ impl Window {
         self.selected.get_or_init(|| records)
     }
 
-    fn grid<'py, T: numpy::Element + Copy>(
-        &self,
-        py: Python<'py>,
-        values: &[T],
-    ) -> Bound<'py, PyArray2<T>> {
+    fn grid<'py, T: numpy::Element + Copy>(&self, py: Python<'py>, values: &[T]) -> Bound<'py, PyArray2<T>> {
         let shape = (self.inner.rows, self.inner.cols);
-        Array2::from_shape_vec(shape, values.to_vec())
-            .expect("grid shape matches")
-            .into_pyarray(py)
+        Array2::from_shape_vec(shape, values.to_vec()).expect("grid shape matches").into_pyarray(py)
     }
 }
 
@@ -459,18 +393,11 @@ impl Window {
         bins: Option<i64>,
         cutoff: i64,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
-        let representation =
-            Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
+        let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
         let frame = py.detach(|| self.inner.to_frame(representation));
         let sensor = self.inner.sensor;
-        let shape = (
-            representation.channels(),
-            sensor.height as usize,
-            sensor.width as usize,
-        );
-        Ok(Array3::from_shape_vec(shape, frame)
-            .expect("frame is (C, H, W)")
-            .into_pyarray(py))
+        let shape = (representation.channels(), sensor.height as usize, sensor.width as usize);
+        Ok(Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py))
     }
 
     /// Number of selected events.
@@ -480,18 +407,10 @@ impl Window {
 
     fn __repr__(&self) -> String {
         let lookback = self.inner.lookback();
-        let (min, max) = lookback
-            .iter()
-            .fold((i64::MAX, i64::MIN), |(lo, hi), &l| (lo.min(l), hi.max(l)));
+        let (min, max) = lookback.iter().fold((i64::MAX, i64::MIN), |(lo, hi), &l| (lo.min(l), hi.max(l)));
         format!(
             "Window(index={}, t_prev={}, t_end={}, grid={}x{}, lookback={}..{})",
-            self.inner.index,
-            self.inner.t_prev,
-            self.inner.t_end,
-            self.inner.rows,
-            self.inner.cols,
-            min,
-            max
+            self.inner.index, self.inner.t_prev, self.inner.t_end, self.inner.rows, self.inner.cols, min, max
         )
     }
 }
