@@ -12,6 +12,7 @@ same frame count as Tonic, and adaptive), Tonic ``ToFrame(time_window=1000)`` wh
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -111,7 +112,8 @@ def main() -> None:
 
     print(
         f"\n{name}: {n:,} events; {platform.processor() or platform.machine()}, "
-        f"{__import__('os').cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}\n"
+        f"{os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"numpy {np.__version__}\n"
     )
     print("| what | time (ms) | ns / event | note |")
     print("|---|---:|---:|---|")
