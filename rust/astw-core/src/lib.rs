@@ -11,6 +11,7 @@ mod density;
 mod events;
 mod frames;
 mod grid;
+pub mod io;
 mod partition;
 mod represent;
 mod select;

@@ -1,0 +1,40 @@
+//! Prophesee DAT "2D" events (Gen1 automotive, N-CARS): 8-byte records, a little-endian u32
+//! timestamp (µs) then a u32 with x in bits 0-13, y in bits 14-27, polarity in bits 28-31.
+
+use super::{Decode, EmitError, Sink};
+
+/// Bytes per DAT event record.
+pub const RECORD: usize = 8;
+
+#[derive(Debug, Default)]
+pub struct Dat {
+    /// Timestamps are 32-bit: each time one drops by more than half the range, 2^32 more.
+    wraps: i64,
+    last_raw: Option<u32>,
+}
+
+impl Decode for Dat {
+    fn decode(&mut self, bytes: &[u8], offset: u64, sink: &mut Sink<'_>, wanted: usize) -> Result<usize, (u64, EmitError)> {
+        let mut used = 0;
+        for record in bytes.chunks_exact(RECORD) {
+            let raw = u32::from_le_bytes([record[0], record[1], record[2], record[3]]);
+            let data = u32::from_le_bytes([record[4], record[5], record[6], record[7]]);
+            if self.last_raw.is_some_and(|last| last > raw && last - raw > 1 << 31) {
+                self.wraps += 1;
+            }
+            self.last_raw = Some(raw);
+            let t = (self.wraps << 32) + i64::from(raw);
+            let (x, y, p) = (data & 0x3FFF, (data >> 14) & 0x3FFF, u8::from((data >> 28) > 0));
+            sink.emit(x, y, t, p).map_err(|error| (offset + used as u64, error))?;
+            used += RECORD;
+            if sink.emitted >= wanted || sink.past_end {
+                break;
+            }
+        }
+        Ok(used)
+    }
+
+    fn word(&self) -> usize {
+        RECORD
+    }
+}

@@ -1,0 +1,155 @@
+//! The `%` text header of DAT and RAW files: format, sensor geometry, where the data starts.
+
+use super::DecodeError;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Dat,
+    Evt2,
+    Evt3,
+}
+
+impl Format {
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Dat => "dat",
+            Format::Evt2 => "evt2",
+            Format::Evt3 => "evt3",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Format> {
+        match name.to_ascii_lowercase().replace(['.', ' ', '_'], "").as_str() {
+            "dat" => Some(Format::Dat),
+            "evt2" | "evt20" => Some(Format::Evt2),
+            "evt3" | "evt30" => Some(Format::Evt3),
+            _ => None,
+        }
+    }
+}
+
+/// What a file's header says.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Header {
+    pub format: Option<Format>,
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    /// Byte position of the first event word.
+    pub data_offset: u64,
+    /// The header's lines, without the leading `% `.
+    pub lines: Vec<String>,
+}
+
+/// Sensors known by their plugin or integrator names, for headers without a geometry line
+/// (the Metavision SDK's own table of camera generations).
+const KNOWN_SENSORS: &[(&str, u32, u32)] = &[
+    ("gen41", 1280, 720),
+    ("gen4", 1280, 720),
+    ("imx636", 1280, 720),
+    ("imx646", 1280, 720),
+    ("genx320", 320, 320),
+    ("gen31", 640, 480),
+    ("gen3", 640, 480),
+    ("atis", 304, 240),
+];
+
+fn number(text: &str) -> Option<u32> {
+    text.trim().parse().ok()
+}
+
+/// Parses the `%` lines at the start of `bytes` (the header must fit in them); for DAT files
+/// also the two bytes (event type, event size) that follow.
+pub fn parse_header(bytes: &[u8], path: &str) -> Result<Header, DecodeError> {
+    let mut offset = 0usize;
+    let mut lines = Vec::new();
+    while offset < bytes.len() && bytes[offset] == b'%' {
+        let end = match bytes[offset..].iter().position(|&b| b == b'\n') {
+            Some(end) => offset + end,
+            None => {
+                return Err(DecodeError::Corrupt {
+                    path: path.to_string(),
+                    offset: offset as u64,
+                    message: "header line without an end".into(),
+                })
+            }
+        };
+        let line = String::from_utf8_lossy(&bytes[offset + 1..end]).trim().to_string();
+        offset = end + 1;
+        let done = line == "end";
+        lines.push(line);
+        if done {
+            break;
+        }
+    }
+    let mut header = Header { format: None, width: None, height: None, data_offset: offset as u64, lines };
+    for line in header.lines.clone() {
+        let lower = line.to_ascii_lowercase();
+        let mut words = lower.split_whitespace();
+        let (key, rest) = (words.next().unwrap_or(""), lower.splitn(2, char::is_whitespace).nth(1).unwrap_or(""));
+        match key {
+            "evt" => header.format = Format::parse(&format!("evt{}", rest.trim())),
+            "width" => header.width = number(rest),
+            "height" => header.height = number(rest),
+            "geometry" => {
+                if let Some((w, h)) = rest.trim().split_once('x') {
+                    header.width = number(w);
+                    header.height = number(h);
+                }
+            }
+            // "% format EVT3;height=720;width=1280"
+            "format" => {
+                for part in rest.split(';') {
+                    let part = part.trim();
+                    if let Some(value) = part.strip_prefix("width=") {
+                        header.width = number(value);
+                    } else if let Some(value) = part.strip_prefix("height=") {
+                        header.height = number(value);
+                    } else if let Some(format) = Format::parse(part) {
+                        header.format = Some(format);
+                    }
+                }
+            }
+            _ => {}
+        }
+        if lower.contains("event2d") || lower.contains("eventcd") || lower.starts_with("data file containing") {
+            header.format.get_or_insert(Format::Dat);
+        }
+    }
+    if header.width.is_none() || header.height.is_none() {
+        let names = header.lines.iter().filter(|line| {
+            let lower = line.to_ascii_lowercase();
+            lower.starts_with("plugin_name") || lower.starts_with("integrator_name") || lower.starts_with("camera")
+        });
+        'found: for line in names {
+            let lower = line.to_ascii_lowercase().replace('.', "");
+            for &(name, width, height) in KNOWN_SENSORS {
+                if lower.contains(name) {
+                    header.width.get_or_insert(width);
+                    header.height.get_or_insert(height);
+                    break 'found;
+                }
+            }
+        }
+    }
+    Ok(header)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn geometry_from_lines_and_plugins() {
+        let raw = b"% evt 3.0\n% plugin_name hal_plugin_gen41_evk3\n\x00\x01";
+        let header = parse_header(raw, "x.raw").unwrap();
+        assert_eq!((header.format, header.width, header.height), (Some(Format::Evt3), Some(1280), Some(720)));
+        assert_eq!(header.data_offset, 45);
+        let raw = b"% format EVT2;height=480;width=640\n% geometry 320x240\n";
+        let header = parse_header(raw, "x.raw").unwrap();
+        assert_eq!((header.format, header.width, header.height), (Some(Format::Evt2), Some(320), Some(240)));
+        let dat = b"% Data file containing N9Chronocam7Event2dE events.\n% Height 100\n% Width 120\n\x00\x08";
+        let header = parse_header(dat, "x.dat").unwrap();
+        assert_eq!((header.format, header.width, header.height), (Some(Format::Dat), Some(120), Some(100)));
+        assert!(parse_header(b"% unterminated", "x").is_err());
+    }
+}
