@@ -15,10 +15,16 @@ from ._astw import Window
 from ._config import Config
 from ._events import EVENT_DTYPE, Events
 from ._frames import KINDS, FrameStream, frames
+from ._io import FORMATS, EventStream, Recording, read, stream
 from ._partition import Partitioner, partition
 
 __all__ = [
     "EVENT_DTYPE",
+    "FORMATS",
+    "EventStream",
+    "Recording",
+    "read",
+    "stream",
     "KINDS",
     "Config",
     "Events",

@@ -7,7 +7,8 @@ use astw_core::{
 };
 use numpy::ndarray::{Array2, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray1};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use astw_core::io::{DecodeError, Format, Monotonic, Reader, ReaderOptions};
+use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 
@@ -163,6 +164,88 @@ impl FrameEngine {
     #[getter]
     fn finished(&self) -> bool {
         self.inner.partitioner().is_finished()
+    }
+}
+
+fn decode_error(error: DecodeError) -> PyErr {
+    match error {
+        DecodeError::Io { .. } => PyOSError::new_err(error.to_string()),
+        _ => PyValueError::new_err(error.to_string()),
+    }
+}
+
+fn records_array<'py>(py: Python<'py>, records: Vec<u8>) -> PyResult<Bound<'py, PyAny>> {
+    let dtype = EVENT_DTYPE.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+        Ok(py.import("astw._events")?.getattr("EVENT_DTYPE")?.unbind())
+    })?;
+    records.into_pyarray(py).call_method1("view", (dtype.bind(py),))
+}
+
+/// A DAT / EVT 2.0 / EVT 3.0 file decoded in bounded chunks (behind `astw.read`/`astw.stream`).
+#[pyclass(module = "astw._astw")]
+struct FileReader {
+    inner: Reader,
+}
+
+#[pymethods]
+impl FileReader {
+    #[new]
+    #[pyo3(signature = (path, format=None, width=None, height=None, monotonic="error", t_start=None, t_end=None))]
+    fn new(
+        py: Python<'_>,
+        path: &str,
+        format: Option<&str>,
+        width: Option<u32>,
+        height: Option<u32>,
+        monotonic: &str,
+        t_start: Option<i64>,
+        t_end: Option<i64>,
+    ) -> PyResult<Self> {
+        let format = match format {
+            None => None,
+            Some(name) => Some(Format::parse(name).ok_or_else(|| {
+                PyValueError::new_err(format!("unknown format {name:?}; the Rust decoders read \"dat\", \"evt2\", \"evt3\""))
+            })?),
+        };
+        let monotonic = match monotonic {
+            "error" => Monotonic::Error,
+            "clamp" => Monotonic::Clamp,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "monotonic must be \"error\" or \"clamp\", got {other:?}"
+                )))
+            }
+        };
+        let options = ReaderOptions { format, width, height, monotonic, t_start, t_end };
+        let inner = py.detach(|| Reader::open(path, options)).map_err(decode_error)?;
+        Ok(FileReader { inner })
+    }
+
+    /// The next chunk of about `max_events` events (`EVENT_DTYPE`); empty at the end.
+    fn next_chunk<'py>(&mut self, py: Python<'py>, max_events: usize) -> PyResult<Bound<'py, PyAny>> {
+        let inner = &mut self.inner;
+        let records = py.detach(|| inner.next_chunk(max_events.max(1))).map_err(decode_error)?;
+        records_array(py, records)
+    }
+
+    #[getter]
+    fn width(&self) -> u32 {
+        self.inner.width()
+    }
+
+    #[getter]
+    fn height(&self) -> u32 {
+        self.inner.height()
+    }
+
+    #[getter]
+    fn format(&self) -> &'static str {
+        self.inner.format().name()
+    }
+
+    #[getter]
+    fn header(&self) -> Vec<String> {
+        self.inner.header().lines.clone()
     }
 }
 
@@ -371,12 +454,9 @@ impl Window {
     /// `EVENT_DTYPE` `(S,)`: the selected events in stream order (polarity as 0/1).
     #[getter]
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let dtype = EVENT_DTYPE.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
-            Ok(py.import("astw._events")?.getattr("EVENT_DTYPE")?.unbind())
-        })?;
         let records = &self.selected(py).1;
         debug_assert_eq!(records.len() % EVENT_RECORD_SIZE, 0);
-        PyArray1::from_slice(py, records).call_method1("view", (dtype.bind(py),))
+        records_array(py, records.clone())
     }
 
     /// float32 `(C, height, width)`: this window as a frame, each patch over its own window
@@ -421,6 +501,7 @@ fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(frames, module)?)?;
     module.add_class::<Engine>()?;
     module.add_class::<FrameEngine>()?;
+    module.add_class::<FileReader>()?;
     module.add_class::<Window>()?;
     module.add("EVENT_RECORD_SIZE", EVENT_RECORD_SIZE)?;
     Ok(())

@@ -43,7 +43,7 @@ pub struct Reader {
     width: u32,
     height: u32,
     options: ReaderOptions,
-    decoder: Box<dyn Decode + Send>,
+    decoder: Box<dyn Decode + Send + Sync>,
     buffer: Vec<u8>,
     /// File position of `buffer[0]`.
     start: u64,
@@ -94,7 +94,7 @@ impl Reader {
             header.data_offset += 2;
         }
         let (width, height) = geometry(path, &header, &options)?;
-        let decoder: Box<dyn Decode + Send> = match format {
+        let decoder: Box<dyn Decode + Send + Sync> = match format {
             Format::Dat => Box::<Dat>::default(),
             Format::Evt2 => Box::<Evt2>::default(),
             Format::Evt3 => Box::<Evt3>::default(),
