@@ -23,9 +23,7 @@ import numpy as np
 
 import astw
 
-SPARKLERS = (
-    Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real" / "sparklers_evt2.npy"
-)
+SPARKLERS = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real" / "sparklers_evt2.npy"
 
 
 def looped(copies: int) -> tuple[np.ndarray, int, int, str]:
@@ -33,9 +31,7 @@ def looped(copies: int) -> tuple[np.ndarray, int, int, str]:
         base = np.load(SPARKLERS)
         width, height, name = 640, 480, f"sparklers_evt2 x {copies}"
     else:
-        base = astw.synthetic.bars(
-            640, 480, speeds=(200, 4000), duration=100_000, noise_rate=5.0
-        ).events
+        base = astw.synthetic.bars(640, 480, speeds=(200, 4000), duration=100_000, noise_rate=5.0).events
         width, height, name = 640, 480, f"synthetic bars x {copies}"
     span = int(base["t"][-1] - base["t"][0]) + 1
     parts = []
@@ -84,17 +80,13 @@ def main() -> None:
     for threads in (1, 2):
         add(
             f"astw count frames, fixed 1 ms, {threads} thread(s)",
-            lambda threads=threads: astw.frames(events, fixed, "count", threads=threads)[1].shape[
-                0
-            ],
+            lambda threads=threads: astw.frames(events, fixed, "count", threads=threads)[1].shape[0],
             lambda k: f"{k} frames",
         )
     for threads in (1, 2):
         add(
             f"astw count frames, adaptive, {threads} thread(s)",
-            lambda threads=threads: astw.frames(events, adaptive, "count", threads=threads)[
-                1
-            ].shape[0],
+            lambda threads=threads: astw.frames(events, adaptive, "count", threads=threads)[1].shape[0],
             lambda k: f"{k} frames",
         )
     try:

@@ -74,9 +74,7 @@ def test_real_frames_equal_oracle(
         expected = reference_frame(
             reference[index], events["x"], events["y"], events["t"], events["p"], config, kind
         )
-        np.testing.assert_allclose(
-            frames[index], np.array(expected, dtype=np.float32), atol=1e-6, rtol=0
-        )
+        np.testing.assert_allclose(frames[index], np.array(expected, dtype=np.float32), atol=1e-6, rtol=0)
         assert t_end[index] == reference[index]["t_end"]
 
 
@@ -137,9 +135,7 @@ def test_label_times() -> None:
     at = np.array([ticks[k], ticks[k] - 1, ticks[k] + 1, ticks[0], ticks[-1] + 10**6, ticks[k]])
     t_end, frames = astw.frames(SCENE, CONFIG, "count", at=at)
     # The latest window with t_end <= time; ties take the window ending exactly there.
-    np.testing.assert_array_equal(
-        t_end, [ticks[k], ticks[k - 1], ticks[k], ticks[0], ticks[-1], ticks[k]]
-    )
+    np.testing.assert_array_equal(t_end, [ticks[k], ticks[k - 1], ticks[k], ticks[0], ticks[-1], ticks[k]])
     assert frames.shape == (6, 2, 32, 48)
     for row, time in enumerate(t_end):
         np.testing.assert_array_equal(

@@ -43,12 +43,8 @@ def test_every_layout_gives_the_same_windows() -> None:
             "itemsize": 16,
         },
     )
-    expelliarmus = np.zeros(
-        len(events), dtype=[("t", "<i8"), ("x", "<i2"), ("y", "<i2"), ("p", "u1")]
-    )
-    faery = np.zeros(
-        len(events), dtype=[("t", "<u8"), ("x", "<u2"), ("y", "<u2"), (("p", "on"), "?")]
-    )
+    expelliarmus = np.zeros(len(events), dtype=[("t", "<i8"), ("x", "<i2"), ("y", "<i2"), ("p", "u1")])
+    faery = np.zeros(len(events), dtype=[("t", "<u8"), ("x", "<u2"), ("y", "<u2"), (("p", "on"), "?")])
     for layout in (tonic, metavision, expelliarmus):
         for name in "xytp":
             layout[name] = events[name]
@@ -84,9 +80,7 @@ def test_strided_and_reversed_views() -> None:
 
 
 def bad_chunks() -> list[tuple[str, Callable[[np.ndarray], Any], type[Exception], str]]:
-    def with_value(
-        field: str, index: int, value: Any, dtype: Any = None
-    ) -> Callable[[np.ndarray], Any]:
+    def with_value(field: str, index: int, value: Any, dtype: Any = None) -> Callable[[np.ndarray], Any]:
         def make(chunk: np.ndarray) -> Any:
             columns = {name: chunk[name].astype(dtype or chunk[name].dtype) for name in "xytp"}
             columns[field][index] = value
@@ -154,9 +148,7 @@ def bad_chunks() -> list[tuple[str, Callable[[np.ndarray], Any], type[Exception]
     ]
 
 
-@pytest.mark.parametrize(
-    ("name", "make", "error", "message"), bad_chunks(), ids=[c[0] for c in bad_chunks()]
-)
+@pytest.mark.parametrize(("name", "make", "error", "message"), bad_chunks(), ids=[c[0] for c in bad_chunks()])
 def test_bad_chunk_is_refused_and_changes_nothing(
     name: str, make: Callable[[np.ndarray], Any], error: type[Exception], message: str
 ) -> None:
@@ -178,9 +170,7 @@ def test_chunk_before_last_timestamp_names_both() -> None:
     partitioner = astw.Partitioner(CONFIG)
     partitioner.push(events[:100])
     last = int(events["t"][99])
-    with pytest.raises(
-        ValueError, match=rf"t\[0\] = {last - 1} is below the last accepted timestamp {last}"
-    ):
+    with pytest.raises(ValueError, match=rf"t\[0\] = {last - 1} is below the last accepted timestamp {last}"):
         partitioner.push(
             {
                 "x": events["x"][:1],

@@ -62,9 +62,7 @@ def test_engine_equals_oracle(data: st.DataObject) -> None:
     t0 = None
     if len(events) and data.draw(st.booleans()):
         t0 = int(events["t"][0]) - data.draw(st.integers(0, 3 * config.dt_max))
-    assert_same_as_reference(
-        list(astw.partition(events, config, t0=t0)), oracle(events, config, t0)
-    )
+    assert_same_as_reference(list(astw.partition(events, config, t0=t0)), oracle(events, config, t0))
 
 
 @given(st.data())

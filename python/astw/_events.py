@@ -14,13 +14,9 @@ EVENT_DTYPE = np.dtype([("x", "<u2"), ("y", "<u2"), ("t", "<i8"), ("p", "u1")])
 
 #: What ``push``/``partition`` accept: a structured array with fields x, y, t, p (any order,
 #: any integer dtypes; faery's polarity field ``on`` titled ``p`` too), or four 1-D arrays.
-Events = Union[
-    np.ndarray, Mapping[str, np.ndarray], "tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]"
-]
+Events = Union[np.ndarray, Mapping[str, np.ndarray], "tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]"]
 
-Columns = tuple[
-    npt.NDArray[np.uint16], npt.NDArray[np.uint16], npt.NDArray[np.int64], npt.NDArray[np.uint8]
-]
+Columns = tuple[npt.NDArray[np.uint16], npt.NDArray[np.uint16], npt.NDArray[np.int64], npt.NDArray[np.uint8]]
 
 _FIELDS = ("x", "y", "t", "p")
 _ACCEPTED = (
@@ -68,15 +64,11 @@ def _out_of_range(name: str, values: np.ndarray, limit: int, dimension: str) -> 
     )
 
 
-def _coordinate(
-    name: str, values: np.ndarray, limit: int, dimension: str
-) -> npt.NDArray[np.uint16]:
+def _coordinate(name: str, values: np.ndarray, limit: int, dimension: str) -> npt.NDArray[np.uint16]:
     if values.dtype == np.uint16:
         return values  # read in place; the engine checks the range
     if values.dtype.kind not in "iu":
-        raise TypeError(
-            f"{name} must be an integer array (pixel {dimension} index), got {values.dtype}"
-        )
+        raise TypeError(f"{name} must be an integer array (pixel {dimension} index), got {values.dtype}")
     if values.size and (values.min() < 0 or values.max() >= limit):
         raise _out_of_range(name, values, limit, dimension)
     return values.astype(np.uint16)
@@ -87,13 +79,10 @@ def _timestamps(values: np.ndarray) -> npt.NDArray[np.int64]:
         return values
     if values.dtype.kind == "f":
         raise TypeError(
-            f"t must be an integer array, got {values.dtype}; for seconds use "
-            "(t * 1e6).astype('int64')"
+            f"t must be an integer array, got {values.dtype}; for seconds use (t * 1e6).astype('int64')"
         )
     if values.dtype.kind not in "iu":
-        raise TypeError(
-            f"t must be an integer array (microseconds by convention), got {values.dtype}"
-        )
+        raise TypeError(f"t must be an integer array (microseconds by convention), got {values.dtype}")
     if values.dtype.kind == "u" and values.dtype.itemsize == 8 and values.size:
         if values.max() > _INT64_MAX:
             index = int(np.argmax(values > _INT64_MAX))
@@ -192,8 +181,7 @@ def prepare(events: Events, width: int, height: int) -> Chunk:
     for name, column in zip(_FIELDS, columns):
         if not isinstance(column, np.ndarray):
             raise TypeError(
-                f"{name} must be a NumPy array, got {type(column).__name__}; "
-                "wrap it with numpy.asarray"
+                f"{name} must be a NumPy array, got {type(column).__name__}; wrap it with numpy.asarray"
             )
         if column.ndim != 1:
             raise ValueError(f"{name} must be 1-D, got shape {column.shape}")

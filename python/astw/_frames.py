@@ -25,8 +25,7 @@ def _times(at: Any) -> npt.NDArray[np.int64]:
         raise ValueError(f"at must be a 1-D array of times, got shape {times.shape}")
     if times.size and times.dtype.kind not in "iu":
         raise TypeError(
-            f"at must be integer timestamps, got {times.dtype}; "
-            "for seconds use (at * 1e6).astype('int64')"
+            f"at must be integer timestamps, got {times.dtype}; for seconds use (at * 1e6).astype('int64')"
         )
     if times.dtype.kind == "u" and times.size and times.max() > np.iinfo(np.int64).max:
         raise ValueError("at holds times above the int64 range")
@@ -37,9 +36,7 @@ def _threads(threads: int | None) -> int:
     if threads is None:
         return 0  # rayon's default: one per core
     if isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1:
-        raise ValueError(
-            f"threads must be a whole number >= 1 (or None for one per core), got {threads!r}"
-        )
+        raise ValueError(f"threads must be a whole number >= 1 (or None for one per core), got {threads!r}")
     return int(threads)
 
 
@@ -77,9 +74,7 @@ def frames(
     if not isinstance(kind, str):
         raise TypeError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
     for name, value in (("bins", bins), ("cutoff", cutoff), ("t0", t0)):
-        if value is not None and (
-            isinstance(value, bool) or not isinstance(value, numbers.Integral)
-        ):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
             raise TypeError(f"{name} must be an integer, got {value!r}")
     chunk = prepare(events, config.width, config.height)
     times = None if at is None else _times(at)
@@ -129,9 +124,7 @@ class FrameStream:
         self.config, self.kind = config, kind
         times = None if at is None else _times(at)
         start = None if t0 is None else time_argument("t0", t0)
-        self._engine = _astw.FrameEngine(
-            config._engine_arguments(), kind, bins, int(cutoff), start, times
-        )
+        self._engine = _astw.FrameEngine(config._engine_arguments(), kind, bins, int(cutoff), start, times)
 
     def push(self, events: Events) -> FrameBatch:
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes.
@@ -139,9 +132,7 @@ class FrameStream:
 
         >>> t_end, x = FrameStream(Config(width=8, height=8)).push(chunk)
         """
-        batch: FrameBatch = prepare(events, self.config.width, self.config.height).push(
-            self._engine
-        )
+        batch: FrameBatch = prepare(events, self.config.width, self.config.height).push(self._engine)
         return batch
 
     def advance(self, t: int) -> FrameBatch:

@@ -49,9 +49,7 @@ def _geometry(
     if found is not None:
         return found
     if width is None or height is None:
-        missing = " and ".join(
-            name for name, v in (("width=", width), ("height=", height)) if v is None
-        )
+        missing = " and ".join(name for name, v in (("width=", width), ("height=", height)) if v is None)
         raise ValueError(f"{path}: the file does not give the sensor size; pass {missing}")
     return int(width), int(height)
 
@@ -76,9 +74,7 @@ class _Policy:
         self.seen = 0
         self.done = False
 
-    def apply(
-        self, x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, where: str
-    ) -> np.ndarray:
+    def apply(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, where: str) -> np.ndarray:
         """One chunk in; the wanted events out as ``EVENT_DTYPE``. ``where`` names the unit of
         positions in messages (e.g. "event")."""
         t = np.asarray(t).astype(np.int64)
@@ -153,9 +149,7 @@ class EventStream:
         self._options = (width, height, t_start, t_end, monotonic)
         kind = format if format is not None else _detect(self.path)
         if kind is None or kind in _RUST:
-            self._reader = _astw.FileReader(
-                self.path, kind, width, height, monotonic, t_start, t_end
-            )
+            self._reader = _astw.FileReader(self.path, kind, width, height, monotonic, t_start, t_end)
             self.format: str = self._reader.format
             self.width: int = self._reader.width
             self.height: int = self._reader.height
@@ -205,7 +199,8 @@ class EventStream:
 
     def _slices(self, policy: _Policy, n: int, read: Any, start: int = 0) -> Iterator[np.ndarray]:
         for a in range(start, n, self.chunk_events):
-            chunk = policy.apply(*read(a, min(a + self.chunk_events, n)), where="event")
+            x, y, t, p = read(a, min(a + self.chunk_events, n))
+            chunk = policy.apply(x, y, t, p, where="event")
             if len(chunk):
                 yield chunk
             if policy.done:
@@ -259,9 +254,7 @@ class EventStream:
         try:
             import aedat
         except ImportError:
-            raise ImportError(
-                'reading AEDAT4 needs the aedat package: pip install "astw[aedat]"'
-            ) from None
+            raise ImportError('reading AEDAT4 needs the aedat package: pip install "astw[aedat]"') from None
         try:
             decoder = aedat.Decoder(self.path)
         except Exception as error:  # the decoder raises its own error types

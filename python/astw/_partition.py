@@ -17,9 +17,7 @@ PARTITION_CHUNK = 1 << 16
 
 def time_argument(name: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise TypeError(
-            f"{name} must be an integer timestamp, got {value!r}; for seconds use int(t * 1e6)"
-        )
+        raise TypeError(f"{name} must be an integer timestamp, got {value!r}; for seconds use int(t * 1e6)")
     return int(value)
 
 
@@ -55,9 +53,7 @@ class Partitioner:
         >>> [w.t_end for w in p.push((x, y, t, pol))]
         [1000]
         """
-        windows: list[Window] = prepare(events, self.config.width, self.config.height).push(
-            self._engine
-        )
+        windows: list[Window] = prepare(events, self.config.width, self.config.height).push(self._engine)
         return windows
 
     def advance(self, t: int) -> list[Window]:

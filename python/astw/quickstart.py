@@ -25,13 +25,10 @@ def summarize(seed: int = 7) -> str:
     True
     """
     scene = bars(128, 96, speeds=(4000, 200), duration=200_000, noise_rate=1.0, seed=seed)
-    config = Config(
-        width=scene.width, height=scene.height, dt_min=1_000, dt_max=100_000, t_ref=50_000
-    )
+    config = Config(width=scene.width, height=scene.height, dt_min=1_000, dt_max=100_000, t_ref=50_000)
     s = config.patch_size
     lane_rows = [
-        slice(lane.top // s + 1, max(lane.top // s + 2, lane.bottom // s - 1))
-        for lane in scene.lanes
+        slice(lane.top // s + 1, max(lane.top // s + 2, lane.bottom // s - 1)) for lane in scene.lanes
     ]
     lookbacks: list[list[float]] = [[] for _ in scene.lanes]
     counts = []
@@ -49,8 +46,7 @@ def summarize(seed: int = 7) -> str:
         lines.append(f"{f'bar at {bar.speed:.0f} px/s':<22}{np.median(values) / 1000:>22.1f}")
     lines += [
         "",
-        f"ticks: {len(counts)}   events per window: median {int(np.median(counts)):,}, "
-        f"max {max(counts):,}",
+        f"ticks: {len(counts)}   events per window: median {int(np.median(counts)):,}, max {max(counts):,}",
     ]
     return "\n".join(lines)
 

@@ -82,8 +82,7 @@ def bars(
     rng = np.random.default_rng(seed)
     edges = np.linspace(0, height, len(speeds) + 1).astype(int)
     lanes = tuple(
-        Lane(int(edges[i]), int(edges[i + 1]), float(speed), bar_width)
-        for i, speed in enumerate(speeds)
+        Lane(int(edges[i]), int(edges[i + 1]), float(speed), bar_width) for i, speed in enumerate(speeds)
     )
     parts: list[tuple[np.ndarray, ...]] = []
     for index, lane in enumerate(lanes):

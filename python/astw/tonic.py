@@ -22,23 +22,17 @@ from ._frames import frames
 from ._partition import partition
 
 
-def _config(
-    config: Config | None, sensor_size: Sequence[int] | None, params: dict[str, Any]
-) -> Config:
+def _config(config: Config | None, sensor_size: Sequence[int] | None, params: dict[str, Any]) -> Config:
     if config is not None:
         if sensor_size is not None or params:
-            raise ValueError(
-                "give either config=astw.Config(...) or sensor_size with parameters, not both"
-            )
+            raise ValueError("give either config=astw.Config(...) or sensor_size with parameters, not both")
         if not isinstance(config, Config):
             raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
         return config
     if sensor_size is None:
         raise ValueError("give sensor_size=(W, H, P) as Tonic does, or config=astw.Config(...)")
     if len(sensor_size) not in (2, 3):
-        raise ValueError(
-            f"sensor_size must be (W, H) or (W, H, P) as in Tonic, got {tuple(sensor_size)}"
-        )
+        raise ValueError(f"sensor_size must be (W, H) or (W, H, P) as in Tonic, got {tuple(sensor_size)}")
     return Config(width=int(sensor_size[0]), height=int(sensor_size[1]), **params)
 
 

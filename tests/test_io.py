@@ -1,0 +1,193 @@
+"""Event files (SPEC.md section 7): decoders equal the references, chunking, time ranges,
+geometry, time policy, HDF5/AEDAT4/npy backends, and corrupt input refused cleanly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import REAL
+
+import astw
+
+FILES = [
+    ("sparklers_evt2.raw", "sparklers_evt2.npy", "evt2", {}, (640, 480)),
+    ("driving_evt3.raw", "driving_evt3.npy", "evt3", {}, (1280, 720)),
+    ("ncars_sample.dat", "ncars_sample.npy", "dat", {"width": 120, "height": 100}, (120, 100)),
+]
+
+
+def real_path(name: str) -> Path:
+    path = REAL / name
+    if not path.is_file():
+        pytest.skip(f"{path} is absent (the shared test data is not checked out here)")
+    return path
+
+
+@pytest.mark.parametrize(("raw", "npy", "format", "size", "geometry"), FILES)
+def test_decoder_equals_reference(raw: str, npy: str, format: str, size: dict[str, int], geometry: tuple[int, int]) -> None:
+    reference = np.load(real_path(npy))
+    recording = astw.read(real_path(raw), **size)
+    assert (recording.format, recording.width, recording.height) == (format, *geometry)
+    assert recording.events.dtype == astw.EVENT_DTYPE
+    assert recording.events.tobytes() == reference.tobytes()
+    for chunk_events in (1_000, 77_777):
+        events = astw.stream(real_path(raw), chunk_events=chunk_events, **size)
+        chunks = list(events)
+        assert all(len(c) <= chunk_events + 11 for c in chunks)
+        assert np.concatenate(chunks).tobytes() == reference.tobytes()
+
+
+@pytest.mark.parametrize(("raw", "npy", "format", "size", "geometry"), FILES)
+def test_time_range_equals_slicing(raw: str, npy: str, format: str, size: dict[str, int], geometry: tuple[int, int]) -> None:
+    reference = np.load(real_path(npy))
+    t = reference["t"]
+    for lo, hi in [(0.25, 0.5), (0.0, 0.1), (0.9, 1.0)]:
+        t_start = int(t[0] + lo * (t[-1] - t[0]))
+        t_end = int(t[0] + hi * (t[-1] - t[0]))
+        expected = reference[(t >= t_start) & (t < t_end)]
+        got = astw.read(real_path(raw), t_start=t_start, t_end=t_end, **size).events
+        assert got.tobytes() == expected.tobytes()
+        streamed = list(astw.stream(real_path(raw), chunk_events=5_000, t_start=t_start, **size))
+        assert np.concatenate(streamed).tobytes() == reference[t >= t_start].tobytes()
+
+
+def test_geometry_errors_say_what_to_give(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="give width= and height="):
+        astw.read(real_path("ncars_sample.dat"))
+    np.save(tmp_path / "e.npy", np.zeros(3, dtype=astw.EVENT_DTYPE))
+    with pytest.raises(ValueError, match="pass width= and height="):
+        astw.read(tmp_path / "e.npy")
+    with pytest.raises(ValueError, match="pass height="):
+        astw.read(tmp_path / "e.npy", width=10)
+    with pytest.raises(FileNotFoundError):
+        astw.read(tmp_path / "missing.raw")
+    (tmp_path / "x.bin").write_bytes(b"\x01\x02\x03")
+    with pytest.raises(ValueError, match="unknown event file format"):
+        astw.read(tmp_path / "x.bin")
+
+
+def dat_file(path: Path, times: list[int], width: int = 64, height: int = 48) -> Path:
+    header = f"% Data file containing Event2D events.\n% Width {width}\n% Height {height}\n".encode()
+    records = b"".join(
+        int(t).to_bytes(4, "little") + ((i % width) | ((i % height) << 14) | ((i % 2) << 28)).to_bytes(4, "little")
+        for i, t in enumerate(times)
+    )
+    path.write_bytes(header + b"\x00\x08" + records)
+    return path
+
+
+def test_out_of_order_timestamps(tmp_path: Path) -> None:
+    path = dat_file(tmp_path / "back.dat", [10, 20, 15, 30])
+    with pytest.raises(ValueError, match=r"timestamp 15 of event 2 \(byte \d+\) is below the previous 20"):
+        astw.read(path)
+    clamped = astw.read(path, monotonic="clamp")
+    assert clamped.events["t"].tolist() == [10, 20, 20, 30]
+    assert (clamped.width, clamped.height) == (64, 48)
+    np.save(tmp_path / "back.npy", astw.read(path, monotonic="clamp").events[[0, 3, 1]])
+    with pytest.raises(ValueError, match="timestamp 20 of event 2 is below the previous 30"):
+        astw.read(tmp_path / "back.npy", width=64, height=48)
+    with pytest.raises(ValueError, match='monotonic must be "error" or "clamp"'):
+        astw.read(path, monotonic="sort")
+
+
+def test_truncated_files_name_the_byte_offset(tmp_path: Path) -> None:
+    for name in ("sparklers_evt2.raw", "driving_evt3.raw", "ncars_sample.dat"):
+        data = real_path(name).read_bytes()
+        cut = tmp_path / name
+        cut.write_bytes(data[: len(data) // 2 + 1])  # mid-word for every word size
+        with pytest.raises(ValueError, match=rf"{cut}: file truncated: .* at byte \d+"):
+            astw.read(cut, width=120, height=100)
+
+
+def test_fuzzed_files_decode_or_raise_value_error(tmp_path: Path) -> None:
+    """Thousands of truncated and byte-mutated sample prefixes: never a crash or a hang."""
+    rng = np.random.default_rng(1234)
+    outcomes = {"decoded": 0, "refused": 0}
+    for name in ("sparklers_evt2.raw", "driving_evt3.raw", "ncars_sample.dat"):
+        data = real_path(name).read_bytes()[:6_000]
+        for trial in range(700):
+            mutated = bytearray(data[: int(rng.integers(1, len(data)))])
+            for _ in range(int(rng.integers(0, 8))):
+                mutated[int(rng.integers(0, len(mutated)))] = int(rng.integers(0, 256))
+            path = tmp_path / f"{trial}{Path(name).suffix}"
+            path.write_bytes(bytes(mutated))
+            try:
+                astw.read(path, width=120, height=100, monotonic="clamp" if trial % 2 else "error")
+                outcomes["decoded"] += 1
+            except ValueError as error:
+                assert str(path) in str(error)
+                outcomes["refused"] += 1
+    assert outcomes["decoded"] > 100 and outcomes["refused"] > 100
+
+
+def test_npy_layouts(tmp_path: Path) -> None:
+    events = astw.read(real_path("ncars_sample.dat"), width=120, height=100).events
+    tonic_like = np.zeros(len(events), dtype=[("x", "<i8"), ("y", "<i8"), ("t", "<i8"), ("p", "<i8")])
+    for name in "xytp":
+        tonic_like[name] = events[name]
+    np.save(tmp_path / "tonic.npy", tonic_like)
+    got = astw.read(tmp_path / "tonic.npy", width=120, height=100)
+    assert got.format == "npy" and got.events.tobytes() == events.tobytes()
+    t = events["t"]
+    ranged = astw.read(tmp_path / "tonic.npy", width=120, height=100, t_start=int(t[100]), t_end=int(t[900]))
+    assert ranged.events.tobytes() == events[(t >= t[100]) & (t < t[900])].tobytes()
+
+
+def dsec_file(path: Path, events: np.ndarray, t_offset: int, compression: Any) -> None:
+    h5py = pytest.importorskip("h5py")
+    relative = events["t"] - t_offset
+    with h5py.File(path, "w") as file:
+        group = file.create_group("events")
+        for name, dtype in (("x", "u2"), ("y", "u2"), ("t", "u4"), ("p", "u1")):
+            values = relative if name == "t" else events[name]
+            group.create_dataset(name, data=values.astype(dtype), chunks=True, **compression)
+        file.create_dataset("t_offset", data=np.int64(t_offset))
+        ms = np.arange(0, int(relative[-1]) // 1000 + 2) * 1000
+        file.create_dataset("ms_to_idx", data=np.searchsorted(relative, ms, side="left").astype("u8"))
+
+
+def test_dsec_hdf5_round_trip(tmp_path: Path) -> None:
+    hdf5plugin = pytest.importorskip("hdf5plugin")
+    events = np.load(real_path("sparklers_evt2.npy"))[:200_000]
+    t_offset = int(events["t"][0]) - 500
+    dsec_file(tmp_path / "events.h5", events, t_offset, dict(hdf5plugin.Zstd()))
+    recording = astw.read(tmp_path / "events.h5", width=640, height=480)
+    assert recording.format == "hdf5"
+    assert recording.events.tobytes() == events.tobytes()
+    t = events["t"]
+    t_start, t_end = int(t[50_000]) + 3, int(t[150_000])
+    ranged = astw.read(tmp_path / "events.h5", width=640, height=480, t_start=t_start, t_end=t_end)
+    assert ranged.events.tobytes() == events[(t >= t_start) & (t < t_end)].tobytes()
+    chunks = list(astw.stream(tmp_path / "events.h5", chunk_events=30_000, width=640, height=480))
+    assert max(len(c) for c in chunks) <= 30_000
+    assert np.concatenate(chunks).tobytes() == events.tobytes()
+
+
+def test_aedat4_through_aedat(tmp_path: Path) -> None:
+    pytest.importorskip("aedat")
+    dv = pytest.importorskip("dv_processing")
+    source = astw.read(real_path("ncars_sample.dat"), width=120, height=100).events
+    writer = dv.io.MonoCameraWriter(str(tmp_path / "n.aedat4"), dv.io.MonoCameraWriter.EventOnlyConfig("test", (120, 100)))
+    store = dv.EventStore()
+    for event in source:
+        store.push_back(int(event["t"]), int(event["x"]), int(event["y"]), bool(event["p"]))
+    writer.writeEvents(store)
+    del writer
+    recording = astw.read(tmp_path / "n.aedat4")
+    assert (recording.format, recording.width, recording.height) == ("aedat4", 120, 100)
+    assert recording.events.tobytes() == source.tobytes()
+
+
+def test_stream_feeds_a_partitioner_with_flat_memory() -> None:
+    events = astw.stream(real_path("sparklers_evt2.raw"), chunk_events=50_000)
+    config = astw.Config(width=events.width, height=events.height, dt_max=20_000, t_ref=20_000)
+    partitioner = astw.Partitioner(config)
+    windows = []
+    for chunk in events:
+        windows += [w.t_end for w in partitioner.push(chunk)]
+    windows += [w.t_end for w in partitioner.flush()]
+    whole = [w.t_end for w in astw.partition(np.load(real_path("sparklers_evt2.npy")), config)]
+    assert windows == whole
