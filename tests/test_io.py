@@ -12,7 +12,7 @@ from conftest import REAL
 
 import astw
 
-FILES = [
+FILES: list[tuple[str, str, str, dict[str, Any], tuple[int, int]]] = [
     ("sparklers_evt2.raw", "sparklers_evt2.npy", "evt2", {}, (640, 480)),
     ("driving_evt3.raw", "driving_evt3.npy", "evt3", {}, (1280, 720)),
     ("ncars_sample.dat", "ncars_sample.npy", "dat", {"width": 120, "height": 100}, (120, 100)),
@@ -27,7 +27,9 @@ def real_path(name: str) -> Path:
 
 
 @pytest.mark.parametrize(("raw", "npy", "format", "size", "geometry"), FILES)
-def test_decoder_equals_reference(raw: str, npy: str, format: str, size: dict[str, int], geometry: tuple[int, int]) -> None:
+def test_decoder_equals_reference(
+    raw: str, npy: str, format: str, size: dict[str, Any], geometry: tuple[int, int]
+) -> None:
     reference = np.load(real_path(npy))
     recording = astw.read(real_path(raw), **size)
     assert (recording.format, recording.width, recording.height) == (format, *geometry)
@@ -41,7 +43,9 @@ def test_decoder_equals_reference(raw: str, npy: str, format: str, size: dict[st
 
 
 @pytest.mark.parametrize(("raw", "npy", "format", "size", "geometry"), FILES)
-def test_time_range_equals_slicing(raw: str, npy: str, format: str, size: dict[str, int], geometry: tuple[int, int]) -> None:
+def test_time_range_equals_slicing(
+    raw: str, npy: str, format: str, size: dict[str, Any], geometry: tuple[int, int]
+) -> None:
     reference = np.load(real_path(npy))
     t = reference["t"]
     for lo, hi in [(0.25, 0.5), (0.0, 0.1), (0.9, 1.0)]:
@@ -72,7 +76,8 @@ def test_geometry_errors_say_what_to_give(tmp_path: Path) -> None:
 def dat_file(path: Path, times: list[int], width: int = 64, height: int = 48) -> Path:
     header = f"% Data file containing Event2D events.\n% Width {width}\n% Height {height}\n".encode()
     records = b"".join(
-        int(t).to_bytes(4, "little") + ((i % width) | ((i % height) << 14) | ((i % 2) << 28)).to_bytes(4, "little")
+        int(t).to_bytes(4, "little")
+        + ((i % width) | ((i % height) << 14) | ((i % 2) << 28)).to_bytes(4, "little")
         for i, t in enumerate(times)
     )
     path.write_bytes(header + b"\x00\x08" + records)
@@ -170,7 +175,9 @@ def test_aedat4_through_aedat(tmp_path: Path) -> None:
     pytest.importorskip("aedat")
     dv = pytest.importorskip("dv_processing")
     source = astw.read(real_path("ncars_sample.dat"), width=120, height=100).events
-    writer = dv.io.MonoCameraWriter(str(tmp_path / "n.aedat4"), dv.io.MonoCameraWriter.EventOnlyConfig("test", (120, 100)))
+    writer = dv.io.MonoCameraWriter(
+        str(tmp_path / "n.aedat4"), dv.io.MonoCameraWriter.EventOnlyConfig("test", (120, 100))
+    )
     store = dv.EventStore()
     for event in source:
         store.push_back(int(event["t"]), int(event["x"]), int(event["y"]), bool(event["p"]))

@@ -125,6 +125,9 @@ class FrameStream:
         times = None if at is None else _times(at)
         start = None if t0 is None else time_argument("t0", t0)
         self._engine = _astw.FrameEngine(config._engine_arguments(), kind, bins, int(cutoff), start, times)
+        gy, gx = config.grid
+        #: Lookback grids ``(k, gy, gx)`` of the frames the last call returned.
+        self.lookback: npt.NDArray[np.int64] = np.zeros((0, gy, gx), dtype=np.int64)
 
     def push(self, events: Events) -> FrameBatch:
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes.
@@ -132,22 +135,25 @@ class FrameStream:
 
         >>> t_end, x = FrameStream(Config(width=8, height=8)).push(chunk)
         """
-        batch: FrameBatch = prepare(events, self.config.width, self.config.height).push(self._engine)
-        return batch
+        return self._keep(prepare(events, self.config.width, self.config.height).push(self._engine))
 
     def advance(self, t: int) -> FrameBatch:
         """Declares that no event earlier than ``t`` will come; returns the frames that completes.
 
         >>> t_end, x = FrameStream(Config(width=8, height=8), t0=0).advance(1_000)
         """
-        return self._engine.advance(time_argument("t", t))
+        return self._keep(self._engine.advance(time_argument("t", t)))
 
     def flush(self) -> FrameBatch:
         """Ends the stream and returns the remaining frames.
 
         >>> t_end, x = stream.flush()
         """
-        return self._engine.flush()
+        return self._keep(self._engine.flush())
+
+    def _keep(self, out: tuple[Any, Any, Any]) -> FrameBatch:
+        t_end, data, self.lookback = out
+        return t_end, data
 
     @property
     def buffered(self) -> int:

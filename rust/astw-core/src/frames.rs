@@ -38,6 +38,8 @@ pub struct Frames {
     pub t_end: Vec<i64>,
     pub data: Vec<f32>,
     pub frame_len: usize,
+    /// Each frame's lookback grid `(gy, gx)`, row-major (filled by [`FrameStream`] only).
+    pub lookback: Vec<i64>,
 }
 
 /// `T_k` of every window of the stream (runs the clock without rendering).
@@ -161,7 +163,7 @@ pub fn frames(
     let mut t_end = vec![0i64; times.len()];
     let mut slots: Vec<Option<&mut [f32]>> = data.chunks_mut(frame_len).map(Some).collect();
     render_all(&mut partitioner, events, renderer, threads, &times, &order, &mut slots, &mut t_end)?;
-    Ok(Frames { t_end, data, frame_len })
+    Ok(Frames { t_end, data, frame_len, lookback: Vec::new() })
 }
 
 /// Runs the partitioner over checked `events` and renders the windows behind the requested
@@ -250,7 +252,7 @@ pub struct FrameStream {
 /// What a stream call returns: frames in order, `frame_len` floats each.
 impl Frames {
     fn empty(frame_len: usize) -> Self {
-        Frames { t_end: Vec::new(), data: Vec::new(), frame_len }
+        Frames { t_end: Vec::new(), data: Vec::new(), frame_len, lookback: Vec::new() }
     }
 }
 
@@ -345,4 +347,7 @@ fn collect(renderer: &mut Renderer, at: Option<&[i64]>, answered: &mut usize, ti
         out.data.extend_from_within(start..start + len);
     }
     out.t_end.extend(std::iter::repeat_n(tick.t_end, repeats));
+    for _ in 0..repeats {
+        out.lookback.extend_from_slice(tick.lookback);
+    }
 }

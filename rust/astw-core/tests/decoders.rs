@@ -1,6 +1,6 @@
 //! Each decoder equals the decoded references of shared/data/real exactly, whole and chunked.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use astw_core::io::{Monotonic, Reader, ReaderOptions};
 
@@ -10,13 +10,13 @@ fn real(name: &str) -> Option<PathBuf> {
 }
 
 /// The packed records of a reference `.npy` (v1 header, then 13-byte records).
-fn reference(path: &PathBuf) -> Vec<u8> {
+fn reference(path: &Path) -> Vec<u8> {
     let bytes = std::fs::read(path).unwrap();
     let header = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
     bytes[10 + header..].to_vec()
 }
 
-fn decode(path: &PathBuf, chunk: usize, options: ReaderOptions) -> Vec<u8> {
+fn decode(path: &Path, chunk: usize, options: ReaderOptions) -> Vec<u8> {
     let mut reader = Reader::open(path.to_str().unwrap(), options).unwrap();
     let mut all = Vec::new();
     loop {

@@ -1,13 +1,13 @@
 //! PyO3 layer of astw: NumPy arrays in, an `astw-core` call with the GIL released, arrays out,
 //! core errors mapped to the Python exceptions SPEC.md names. No algorithm lives here.
 
+use astw_core::io::{DecodeError, Format, Monotonic, Reader, ReaderOptions};
 use astw_core::{
     Config, ConfigError, EventsView, FramesError, InputError, RecordsView, Representation, RepresentationError,
     EVENT_RECORD_SIZE,
 };
 use numpy::ndarray::{Array2, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray1};
-use astw_core::io::{DecodeError, Format, Monotonic, Reader, ReaderOptions};
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -90,12 +90,25 @@ fn frames_out<'py>(
 }
 
 type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>);
+type StreamOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>, Bound<'py, PyArray3<i64>>);
 
 /// The streaming frame engine behind `astw.FrameStream`.
 #[pyclass(module = "astw._astw")]
 struct FrameEngine {
     inner: astw_core::FrameStream,
     shape: (usize, usize, usize),
+    grid: (usize, usize),
+}
+
+impl FrameEngine {
+    /// Frames, their `t_end` and their lookback grids `(k, gy, gx)`.
+    fn out<'py>(&self, py: Python<'py>, mut frames: astw_core::Frames) -> StreamOut<'py> {
+        let lookback = std::mem::take(&mut frames.lookback);
+        let grids = (frames.t_end.len(), self.grid.0, self.grid.1);
+        let lookback = Array3::from_shape_vec(grids, lookback).expect("one grid per frame").into_pyarray(py);
+        let (t_end, data) = frames_out(py, frames, self.shape);
+        (t_end, data, lookback)
+    }
 }
 
 #[pymethods]
@@ -113,9 +126,10 @@ impl FrameEngine {
         let config = config_of(config)?;
         let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
         let shape = (representation.channels(), config.height as usize, config.width as usize);
+        let grid = config.grid_shape();
         let at = at.map(|times| times.as_array().to_vec());
         let inner = astw_core::FrameStream::new(config, t0, representation, at).map_err(frames_error)?;
-        Ok(FrameEngine { inner, shape })
+        Ok(FrameEngine { inner, shape, grid })
     }
 
     fn push<'py>(
@@ -125,30 +139,30 @@ impl FrameEngine {
         y: PyReadonlyArray1<'py, u16>,
         t: PyReadonlyArray1<'py, i64>,
         p: PyReadonlyArray1<'py, u8>,
-    ) -> PyResult<FramesOut<'py>> {
+    ) -> PyResult<StreamOut<'py>> {
         let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
         let inner = &mut self.inner;
         let frames = py.detach(|| inner.push(&events)).map_err(frames_error)?;
-        Ok(frames_out(py, frames, self.shape))
+        Ok(self.out(py, frames))
     }
 
-    fn push_records<'py>(&mut self, py: Python<'py>, records: PyReadonlyArray1<'py, u8>) -> PyResult<FramesOut<'py>> {
+    fn push_records<'py>(&mut self, py: Python<'py>, records: PyReadonlyArray1<'py, u8>) -> PyResult<StreamOut<'py>> {
         let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
         let inner = &mut self.inner;
         let frames = py.detach(|| inner.push(&events)).map_err(frames_error)?;
-        Ok(frames_out(py, frames, self.shape))
+        Ok(self.out(py, frames))
     }
 
-    fn advance<'py>(&mut self, py: Python<'py>, t: i64) -> PyResult<FramesOut<'py>> {
+    fn advance<'py>(&mut self, py: Python<'py>, t: i64) -> PyResult<StreamOut<'py>> {
         let inner = &mut self.inner;
         let frames = py.detach(|| inner.advance(t)).map_err(frames_error)?;
-        Ok(frames_out(py, frames, self.shape))
+        Ok(self.out(py, frames))
     }
 
-    fn flush<'py>(&mut self, py: Python<'py>) -> PyResult<FramesOut<'py>> {
+    fn flush<'py>(&mut self, py: Python<'py>) -> PyResult<StreamOut<'py>> {
         let inner = &mut self.inner;
         let frames = py.detach(|| inner.flush()).map_err(frames_error)?;
-        Ok(frames_out(py, frames, self.shape))
+        Ok(self.out(py, frames))
     }
 
     #[getter]
@@ -191,6 +205,7 @@ struct FileReader {
 impl FileReader {
     #[new]
     #[pyo3(signature = (path, format=None, width=None, height=None, monotonic="error", t_start=None, t_end=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         path: &str,
@@ -204,16 +219,16 @@ impl FileReader {
         let format = match format {
             None => None,
             Some(name) => Some(Format::parse(name).ok_or_else(|| {
-                PyValueError::new_err(format!("unknown format {name:?}; the Rust decoders read \"dat\", \"evt2\", \"evt3\""))
+                PyValueError::new_err(format!(
+                    "unknown format {name:?}; the Rust decoders read \"dat\", \"evt2\", \"evt3\""
+                ))
             })?),
         };
         let monotonic = match monotonic {
             "error" => Monotonic::Error,
             "clamp" => Monotonic::Clamp,
             other => {
-                return Err(PyValueError::new_err(format!(
-                    "monotonic must be \"error\" or \"clamp\", got {other:?}"
-                )))
+                return Err(PyValueError::new_err(format!("monotonic must be \"error\" or \"clamp\", got {other:?}")))
             }
         };
         let options = ReaderOptions { format, width, height, monotonic, t_start, t_end };

@@ -14,7 +14,13 @@ pub struct Dat {
 }
 
 impl Decode for Dat {
-    fn decode(&mut self, bytes: &[u8], offset: u64, sink: &mut Sink<'_>, wanted: usize) -> Result<usize, (u64, EmitError)> {
+    fn decode(
+        &mut self,
+        bytes: &[u8],
+        offset: u64,
+        sink: &mut Sink<'_>,
+        wanted: usize,
+    ) -> Result<usize, (u64, EmitError)> {
         let mut used = 0;
         for record in bytes.chunks_exact(RECORD) {
             let raw = u32::from_le_bytes([record[0], record[1], record[2], record[3]]);

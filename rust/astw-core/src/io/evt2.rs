@@ -13,7 +13,13 @@ pub struct Evt2 {
 }
 
 impl Decode for Evt2 {
-    fn decode(&mut self, bytes: &[u8], offset: u64, sink: &mut Sink<'_>, wanted: usize) -> Result<usize, (u64, EmitError)> {
+    fn decode(
+        &mut self,
+        bytes: &[u8],
+        offset: u64,
+        sink: &mut Sink<'_>,
+        wanted: usize,
+    ) -> Result<usize, (u64, EmitError)> {
         let mut used = 0;
         for word in bytes.chunks_exact(4) {
             let word = u32::from_le_bytes([word[0], word[1], word[2], word[3]]);

@@ -41,7 +41,13 @@ impl Evt3 {
 }
 
 impl Decode for Evt3 {
-    fn decode(&mut self, bytes: &[u8], offset: u64, sink: &mut Sink<'_>, wanted: usize) -> Result<usize, (u64, EmitError)> {
+    fn decode(
+        &mut self,
+        bytes: &[u8],
+        offset: u64,
+        sink: &mut Sink<'_>,
+        wanted: usize,
+    ) -> Result<usize, (u64, EmitError)> {
         let mut used = 0;
         for word in bytes.chunks_exact(2) {
             let word = u32::from(u16::from_le_bytes([word[0], word[1]]));

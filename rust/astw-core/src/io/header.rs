@@ -84,8 +84,7 @@ pub fn parse_header(bytes: &[u8], path: &str) -> Result<Header, DecodeError> {
     let mut header = Header { format: None, width: None, height: None, data_offset: offset as u64, lines };
     for line in header.lines.clone() {
         let lower = line.to_ascii_lowercase();
-        let mut words = lower.split_whitespace();
-        let (key, rest) = (words.next().unwrap_or(""), lower.splitn(2, char::is_whitespace).nth(1).unwrap_or(""));
+        let (key, rest) = lower.split_once(char::is_whitespace).unwrap_or((lower.as_str(), ""));
         match key {
             "evt" => header.format = Format::parse(&format!("evt{}", rest.trim())),
             "width" => header.width = number(rest),

@@ -25,9 +25,7 @@ pub enum DecodeError {
          the file is out of order: pass monotonic=\"clamp\" to clamp to the running maximum"
     )]
     OutOfOrder { path: String, index: u64, offset: u64, t: i64, previous: i64 },
-    #[error(
-        "{path}: the sensor size is not in the file; give width= and height= (the header says: {hint})"
-    )]
+    #[error("{path}: the sensor size is not in the file; give width= and height= (the header says: {hint})")]
     UnknownGeometry { path: String, hint: String },
     #[error("{path}: unknown format: {reason}; pass format=\"dat\", \"evt2\" or \"evt3\"")]
     UnknownFormat { path: String, reason: String },
@@ -109,7 +107,13 @@ impl EmitError {
 /// first byte is at file position `offset`) and returns how many bytes it used. It stops early
 /// once `sink` has `wanted` events or is past the time range.
 pub(crate) trait Decode {
-    fn decode(&mut self, bytes: &[u8], offset: u64, sink: &mut Sink<'_>, wanted: usize) -> Result<usize, (u64, EmitError)>;
+    fn decode(
+        &mut self,
+        bytes: &[u8],
+        offset: u64,
+        sink: &mut Sink<'_>,
+        wanted: usize,
+    ) -> Result<usize, (u64, EmitError)>;
     /// Bytes per word: a file must end on a word boundary.
     fn word(&self) -> usize;
 }

@@ -68,7 +68,8 @@ impl Reader {
         let mut head = Vec::new();
         (&mut file).take(MAX_HEADER as u64).read_to_end(&mut head).map_err(io)?;
         let mut header = parse_header(&head, path)?;
-        let extension = std::path::Path::new(path).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        let extension =
+            std::path::Path::new(path).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
         let format = match (options.format, header.format) {
             (Some(format), _) | (None, Some(format)) => format,
             (None, None) if extension == "dat" => Format::Dat,

@@ -1,0 +1,282 @@
+"""The ``astw`` command: ``info``, ``partition``, ``render``, ``demo``.
+
+Errors print one line on stderr and exit with status 2.
+
+>>> main(["info", "drive.raw"])
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._config import Config
+from ._frames import KINDS, FrameStream
+from ._io import FORMATS, stream
+
+#: Files a folder given to ``partition`` is searched for.
+RECORDING_SUFFIXES = (".raw", ".dat", ".h5", ".hdf5", ".aedat4", ".npy")
+
+
+def _reader_options(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "format": args.format,
+        "width": args.width,
+        "height": args.height,
+        "t_start": args.t_start,
+        "t_end": args.t_end,
+        "monotonic": args.monotonic,
+    }
+
+
+def _add_reader_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--format", choices=FORMATS, help="file format (default: from content and extension)")
+    parser.add_argument("--width", type=int, help="sensor width, when the file does not say")
+    parser.add_argument("--height", type=int, help="sensor height, when the file does not say")
+    parser.add_argument("--t-start", type=int, help="keep events with t >= T_START")
+    parser.add_argument("--t-end", type=int, help="keep events with t < T_END")
+    parser.add_argument(
+        "--monotonic", choices=("error", "clamp"), default="error", help="out-of-order timestamps"
+    )
+    parser.add_argument("--chunk-events", type=int, default=1_000_000, help="events read at a time")
+
+
+def _add_config_options(parser: argparse.ArgumentParser) -> None:
+    defaults = Config(width=1, height=1)
+    for name in ("patch_size", "t_ref", "dt_min", "dt_max", "kernel"):
+        parser.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(defaults, name))
+    for name in ("gamma", "alpha"):
+        parser.add_argument(f"--{name}", type=float, default=getattr(defaults, name))
+    parser.add_argument("--fixed", type=int, metavar="WINDOW", help="fixed windows of WINDOW (the baseline)")
+    parser.add_argument("--kind", choices=KINDS, default="count", help="frame representation")
+    parser.add_argument("--bins", type=int, help="time bins (voxel: 5, stacked_histogram: 10)")
+    parser.add_argument("--cutoff", type=int, default=10, help="stacked_histogram clip")
+
+
+def _config(args: argparse.Namespace, width: int, height: int) -> Config:
+    values = {name: getattr(args, name) for name in ("patch_size", "t_ref", "kernel", "gamma", "alpha")}
+    if args.fixed is not None:
+        return Config.fixed(width, height, args.fixed, **values)
+    return Config(width=width, height=height, dt_min=args.dt_min, dt_max=args.dt_max, **values)
+
+
+def info(path: str, options: dict[str, Any], chunk_events: int) -> str:
+    """One paragraph about an event file: format, geometry, events, span, mean and peak rate.
+
+    >>> print(info("drive.raw", {}, 1_000_000))
+    """
+    events = stream(path, chunk_events, **options)
+    count, first, last = 0, None, None
+    per_ms: dict[int, int] = {}
+    for chunk in events:
+        t = chunk["t"]
+        count += len(chunk)
+        first = int(t[0]) if first is None else first
+        last = int(t[-1])
+        bins, counts = np.unique(t // 1000, return_counts=True)
+        for b, c in zip(bins.tolist(), counts.tolist()):
+            per_ms[b] = per_ms.get(b, 0) + c
+    span = (last - first) if count and first is not None and last is not None else 0
+    mean = count / span if span else 0.0
+    peak = max(per_ms.values(), default=0) / 1000
+    return (
+        f"{path}\n  format {events.format}, {events.width} x {events.height}\n"
+        f"  {count:,} events over {span / 1e3:,.1f} ms\n"
+        f"  mean rate {mean:.3f} Mev/s, peak {peak:.3f} Mev/s (1 ms bins)"
+    )
+
+
+def _labels(path: str) -> np.ndarray:
+    data = np.load(path)
+    if data.dtype.names:
+        field = "t" if "t" in data.dtype.names else "ts" if "ts" in data.dtype.names else None
+        if field is None:
+            raise ValueError(f"{path}: labels need a 't' (or 'ts') field, e.g. a Gen1 _bbox.npy file")
+        data = data[field]
+    if data.dtype.kind not in "iu":
+        raise ValueError(f"{path}: label times must be integers (µs), got {data.dtype}")
+    return np.unique(data.astype(np.int64))
+
+
+def partition_file(source: str, target: str, args: argparse.Namespace, progress: Any = None) -> int:
+    """Frames of ``source`` written to HDF5 ``target`` laid out like RVT's preprocessed data:
+    ``data`` (K, C, H, W) float32, one frame per chunk, compressed; ``t_end`` (K,); ``lookback``
+    (K, gy, gx); the config and the representation as attributes. Returns K.
+    """
+    import h5py
+
+    try:
+        import hdf5plugin
+
+        compression: dict[str, Any] = dict(hdf5plugin.Blosc(cname="zstd", clevel=5))
+    except ImportError:
+        compression = {"compression": "gzip", "compression_opts": 4}
+    events = stream(source, args.chunk_events, **_reader_options(args))
+    config = _config(args, events.width, events.height)
+    at = _labels(args.at) if args.at else None
+    frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff, at=at)
+    partial = f"{target}.partial"
+    written = 0
+    with h5py.File(partial, "w") as out:
+        gy, gx = config.grid
+        channels = {"count": 2, "binary": 1, "time_surface": 2}.get(
+            args.kind, args.bins or (5 if args.kind == "voxel" else 10)
+        )
+        if args.kind == "stacked_histogram":
+            channels = 2 * (args.bins or 10)
+        shape = (channels, config.height, config.width)
+        data = out.create_dataset(
+            "data", shape=(0, *shape), maxshape=(None, *shape), chunks=(1, *shape), dtype="f4", **compression
+        )
+        t_end = out.create_dataset("t_end", shape=(0,), maxshape=(None,), dtype="i8", chunks=(4096,))
+        lookback = out.create_dataset(
+            "lookback", shape=(0, gy, gx), maxshape=(None, gy, gx), dtype="i8", chunks=True
+        )
+
+        def append(batch: tuple[np.ndarray, np.ndarray]) -> None:
+            nonlocal written
+            times, frame = batch
+            if not len(times):
+                return
+            for dataset, values in ((data, frame), (t_end, times), (lookback, frames.lookback)):
+                dataset.resize(written + len(times), axis=0)
+                dataset[written:] = values
+            written += len(times)
+
+        for chunk in events:
+            append(frames.push(chunk))
+            if progress is not None:
+                progress.update(len(chunk))
+        append(frames.flush())
+        if at is not None:
+            out.create_dataset("at", data=at)
+        for name, value in vars(config).items():
+            if not name.startswith("_"):
+                out.attrs[name] = value
+        out.attrs.update(
+            {"kind": args.kind, "cutoff": args.cutoff, "source": source, "format": events.format}
+        )
+        if args.bins is not None:
+            out.attrs["bins"] = args.bins
+        out.attrs["complete"] = True
+    os.replace(partial, target)
+    return written
+
+
+def _complete(target: Path) -> bool:
+    if not target.is_file():
+        return False
+    try:
+        import h5py
+
+        with h5py.File(target, "r") as out:
+            return bool(out.attrs.get("complete", False))
+    except OSError:
+        return False
+
+
+def _partition_job(job: tuple[str, str, argparse.Namespace]) -> tuple[str, int]:
+    source, target, args = job
+    return source, partition_file(source, target, args)
+
+
+def partition(args: argparse.Namespace) -> str:
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        raise ImportError('the partition command needs tqdm and h5py: pip install "astw[cli]"') from None
+    source = Path(args.input)
+    if source.is_dir():
+        out_dir = Path(args.output)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        files = sorted(p for p in source.iterdir() if p.suffix.lower() in RECORDING_SUFFIXES)
+        if not files:
+            raise ValueError(f"{source}: no recordings ({', '.join(RECORDING_SUFFIXES)}) in this folder")
+        jobs = [(str(f), str(out_dir / f"{f.stem}.h5"), args) for f in files]
+        todo = [job for job in jobs if not _complete(Path(job[1]))]
+        skipped = len(jobs) - len(todo)
+        done = 0
+        with tqdm(total=len(jobs), initial=skipped, unit="file", disable=args.quiet) as bar:
+            with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
+                for _, frames in pool.map(_partition_job, todo):
+                    done += frames
+                    bar.update(1)
+        return (
+            f"{len(todo)} recordings partitioned ({done:,} frames), {skipped} already complete, "
+            f"into {out_dir}"
+        )
+    with tqdm(unit="ev", unit_scale=True, disable=args.quiet) as bar:
+        frames = partition_file(str(source), args.output, args, bar)
+    return f"{frames:,} frames of {args.kind} written to {args.output}"
+
+
+def render(args: argparse.Namespace) -> str:
+    from .render import render_file
+
+    count = render_file(args.input, args.output, args, _config, _reader_options(args))
+    return f"{count} frames rendered to {args.output}"
+
+
+def demo(args: argparse.Namespace) -> str:
+    from .quickstart import summarize
+    from .render import render_scene
+
+    path = render_scene(args.output)
+    return f"{summarize()}\n\nrendered the windows to {path}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="astw", description="Adaptive Spatial-Temporal Windows for event cameras."
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    p = commands.add_parser("info", help="format, geometry, events, span and rates of event files")
+    p.add_argument("files", nargs="+")
+    _add_reader_options(p)
+    p = commands.add_parser("partition", help="frames of a recording (or a folder of them) into HDF5")
+    p.add_argument("input")
+    p.add_argument("-o", "--output", required=True, help="OUT.h5, or a folder when INPUT is a folder")
+    p.add_argument("--at", help="label times: a .npy with a 't' field (e.g. a Gen1 _bbox.npy) or of ints")
+    p.add_argument("--workers", type=int, default=1, help="processes for a folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_reader_options(p)
+    _add_config_options(p)
+    p = commands.add_parser("render", help="frames with the per-patch lookback as a colour overlay")
+    p.add_argument("input")
+    p.add_argument("-o", "--output", required=True, help="OUT.mp4, OUT.gif or FOLDER/ (PNG files)")
+    p.add_argument("--max-frames", type=int, default=120)
+    p.add_argument("--fps", type=float, default=10.0)
+    _add_reader_options(p)
+    _add_config_options(p)
+    p = commands.add_parser("demo", help="the README's main job on a generated scene: a GIF and a summary")
+    p.add_argument("-o", "--output", default="astw-demo.gif")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``astw`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "info":
+            print("\n".join(info(path, _reader_options(args), args.chunk_events) for path in args.files))
+        elif args.command == "partition":
+            print(partition(args))
+        elif args.command == "render":
+            print(render(args))
+        else:
+            print(demo(args))
+    except (ValueError, TypeError, OSError, ImportError, RuntimeError) as error:
+        print(f"astw: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,144 @@
+"""Pictures of ASTW windows: each window's frame with the per-patch lookback as a colour
+overlay and a colour bar in milliseconds, written as MP4, GIF or PNG files.
+
+Needs the ``viz`` extra (matplotlib, imageio, imageio-ffmpeg for MP4).
+
+>>> render_scene("astw-demo.gif")
+'astw-demo.gif'
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._config import Config
+from ._frames import FrameStream
+from ._io import stream
+from .synthetic import bars
+
+
+def _imports() -> tuple[Any, Any]:
+    try:
+        import imageio.v2 as imageio
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise ImportError('rendering needs matplotlib and imageio: pip install "astw[viz]"') from None
+    return plt, imageio
+
+
+class Painter:
+    """Draws frames on one reused matplotlib figure (so a long video costs no new figures)."""
+
+    def __init__(self, config: Config, title: str):
+        plt, _ = _imports()
+        self.config = config
+        height, width = config.height, config.width
+        scale = 6.0 / max(width, height)
+        self.figure, self.axes = plt.subplots(figsize=(width * scale + 1.6, height * scale + 0.6), dpi=100)
+        self.events = self.axes.imshow(
+            np.zeros((height, width)), cmap="gray", vmin=0, vmax=1, interpolation="nearest"
+        )
+        low, high = config.dt_min / 1000, config.dt_max / 1000
+        self.overlay = self.axes.imshow(
+            np.zeros((height, width)), cmap="turbo", vmin=low, vmax=high, alpha=0.35, interpolation="nearest"
+        )
+        bar = self.figure.colorbar(self.overlay, ax=self.axes, fraction=0.046, pad=0.03)
+        bar.set_label("lookback (ms)")
+        self.axes.set_axis_off()
+        self.title = title
+        self.figure.tight_layout()
+
+    def paint(self, frame: np.ndarray, lookback: np.ndarray, t_end: int) -> np.ndarray:
+        s = self.config.patch_size
+        activity = np.abs(frame).sum(axis=0)
+        # Scaled to the 95th percentile of active pixels, so a few hot pixels do not dim the rest.
+        active = activity[activity > 0]
+        scale = float(np.percentile(active, 95)) if active.size else 1.0
+        self.events.set_data(np.clip(activity / max(scale, 1e-9), 0, 1))
+        pixels = np.kron(lookback, np.ones((s, s)))[: self.config.height, : self.config.width]
+        self.overlay.set_data(pixels / 1000)
+        self.axes.set_title(f"{self.title}   t_end = {t_end / 1000:.1f} ms", fontsize=9)
+        self.figure.canvas.draw()
+        image: np.ndarray = np.asarray(self.figure.canvas.buffer_rgba())[..., :3].copy()
+        return image
+
+
+def write_images(images: Iterator[np.ndarray], output: str, fps: float) -> int:
+    """Writes RGB images to ``output``: a .mp4, a .gif, or a folder of PNG files."""
+    _, imageio = _imports()
+    count = 0
+    if output.endswith(("/", os.sep)) or Path(output).is_dir():
+        Path(output).mkdir(parents=True, exist_ok=True)
+        for image in images:
+            imageio.imwrite(Path(output) / f"window_{count:05d}.png", image)
+            count += 1
+        return count
+    suffix = Path(output).suffix.lower()
+    if suffix == ".gif":
+        writer = imageio.get_writer(output, mode="I", duration=1000 / fps, loop=0)
+    elif suffix == ".mp4":
+        writer = imageio.get_writer(output, fps=fps, macro_block_size=1)
+    else:
+        raise ValueError(f"{output}: render writes .mp4, .gif or a folder/ of PNG files")
+    with writer:
+        for image in images:
+            writer.append_data(image)
+            count += 1
+    return count
+
+
+def _windows(
+    frames: FrameStream, chunks: Iterator[np.ndarray], limit: int
+) -> Iterator[tuple[np.ndarray, np.ndarray, int]]:
+    """(frame, lookback, t_end) of the first ``limit`` windows, read lazily."""
+
+    def batches() -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        for chunk in chunks:
+            t_end, data = frames.push(chunk)
+            yield t_end, data, frames.lookback
+        t_end, data = frames.flush()
+        yield t_end, data, frames.lookback
+
+    produced = 0
+    for t_end, data, lookback in batches():
+        for index in range(len(t_end)):
+            if produced == limit:
+                return
+            yield data[index], lookback[index], int(t_end[index])
+            produced += 1
+
+
+def render_file(
+    source: str,
+    output: str,
+    args: Any,
+    make_config: Callable[[Any, int, int], Config],
+    options: dict[str, Any],
+) -> int:
+    """Renders the first ``args.max_frames`` windows of an event file; returns how many."""
+    events = stream(source, args.chunk_events, **options)
+    config = make_config(args, events.width, events.height)
+    frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff)
+    painter = Painter(config, Path(source).name)
+    images = (painter.paint(*window) for window in _windows(frames, iter(events), args.max_frames))
+    return write_images(images, output, args.fps)
+
+
+def render_scene(output: str, frames: int = 40) -> str:
+    """The demo: the quickstart's two-speed scene rendered window by window to ``output``."""
+    scene = bars(128, 96, speeds=(4000, 200), duration=200_000, noise_rate=1.0, seed=7)
+    config = Config(width=128, height=96, dt_min=1_000, dt_max=100_000, t_ref=50_000)
+    stream_ = FrameStream(config, "count")
+    painter = Painter(config, "fast bar 4000 px/s above, slow bar 200 px/s below")
+    chunks = iter(np.array_split(scene.events, 20))
+    images = (painter.paint(*window) for window in _windows(stream_, chunks, frames))
+    write_images(images, output, fps=8.0)
+    return output

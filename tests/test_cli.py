@@ -1,0 +1,165 @@
+"""The astw command through subprocess: info, partition (file, --at, folder with workers and
+resume), render, demo, and one-line errors with exit status 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REAL
+
+import astw
+
+h5py = pytest.importorskip("h5py")
+hdf5plugin = pytest.importorskip("hdf5plugin")  # registers the Blosc filter the outputs use
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "astw.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def real_path(name: str) -> Path:
+    path = REAL / name
+    if not path.is_file():
+        pytest.skip(f"{path} is absent (the shared test data is not checked out here)")
+    return path
+
+
+def file_frames(path: Path) -> int:
+    with h5py.File(path, "r") as file:
+        return int(file["data"].shape[0])
+
+
+def test_info() -> None:
+    result = run("info", str(real_path("sparklers_evt2.raw")), str(real_path("driving_evt3.raw")))
+    assert result.returncode == 0, result.stderr
+    assert "format evt2, 640 x 480" in result.stdout and "521,252 events over 95.9 ms" in result.stdout
+    assert "format evt3, 1280 x 720" in result.stdout and "219,596 events" in result.stdout
+    assert "mean rate 5.437 Mev/s" in result.stdout
+
+
+def test_partition_equals_frames(tmp_path: Path) -> None:
+    out = tmp_path / "d.h5"
+    args = ["--dt-min", "200", "--dt-max", "20000", "--gamma", "0.01", "--kind", "voxel", "--quiet"]
+    size = ["--width", "120", "--height", "100"]
+    result = run("partition", str(real_path("ncars_sample.dat")), "-o", str(out), *args, *size)
+    assert result.returncode == 0, result.stderr
+    assert file_frames(out) > 10
+    events = astw.read(real_path("ncars_sample.dat"), width=120, height=100).events
+    config = astw.Config(width=120, height=100, dt_min=200, dt_max=20000, gamma=0.01)
+    t_end, frames = astw.frames(events, config, "voxel")
+    windows = list(astw.partition(events, config))
+    with h5py.File(out, "r") as file:
+        assert file["data"].shape == frames.shape and file["data"].chunks == (1, *frames.shape[1:])
+        assert file["data"].compression is not None or file["data"]._filters
+        np.testing.assert_array_equal(file["data"][:], frames)
+        np.testing.assert_array_equal(file["t_end"][:], t_end)
+        np.testing.assert_array_equal(file["lookback"][:], np.stack([w.lookback for w in windows]))
+        assert file.attrs["kind"] == "voxel" and file.attrs["dt_min"] == 200 and file.attrs["complete"]
+
+
+def test_partition_at_label_times_and_fixed(tmp_path: Path) -> None:
+    events = astw.read(real_path("sparklers_evt2.raw")).events
+    labels = np.zeros(4, dtype=[("t", "<u8"), ("x", "<f4"), ("class_id", "u1")])
+    labels["t"] = events["t"][[100_000, 100_000, 300_000, -1]]
+    np.save(tmp_path / "x_bbox.npy", labels)
+    out = tmp_path / "at.h5"
+    result = run(
+        "partition",
+        str(real_path("sparklers_evt2.raw")),
+        "-o",
+        str(out),
+        "--fixed",
+        "5000",
+        "--kind",
+        "count",
+        "--at",
+        str(tmp_path / "x_bbox.npy"),
+        "--quiet",
+    )
+    assert result.returncode == 0, result.stderr
+    times = np.unique(labels["t"].astype(np.int64))
+    t_end, frames = astw.frames(events, astw.Config.fixed(640, 480, 5000), "count", at=times)
+    with h5py.File(out, "r") as file:
+        np.testing.assert_array_equal(file["data"][:], frames)
+        np.testing.assert_array_equal(file["t_end"][:], t_end)
+        np.testing.assert_array_equal(file["at"][:], times)
+
+
+def test_partition_folder_with_workers_and_resume(tmp_path: Path) -> None:
+    folder = tmp_path / "in"
+    folder.mkdir()
+    events = np.load(real_path("ncars_sample.npy"))
+    for i in range(3):
+        np.save(folder / f"rec{i}.npy", events[i * 300 :])
+    out = tmp_path / "out"
+    args = [
+        "partition",
+        str(folder),
+        "-o",
+        str(out),
+        "--workers",
+        "2",
+        "--width",
+        "120",
+        "--height",
+        "100",
+        "--quiet",
+    ]
+    result = run(*args)
+    assert result.returncode == 0, result.stderr
+    assert "3 recordings partitioned" in result.stdout
+    for i in range(3):
+        with h5py.File(out / f"rec{i}.h5", "r") as file:
+            _, frames = astw.frames(events[i * 300 :], astw.Config(width=120, height=100), "count")
+            np.testing.assert_array_equal(file["data"][:], frames)
+    (out / "rec1.h5").unlink()
+    again = run(*args)
+    assert (
+        again.returncode == 0
+        and "1 recordings partitioned" in again.stdout
+        and "2 already complete" in again.stdout
+    )
+
+
+def test_render_gif_and_demo(tmp_path: Path) -> None:
+    imageio = pytest.importorskip("imageio.v2")
+    pytest.importorskip("matplotlib")
+    gif = tmp_path / "w.gif"
+    result = run(
+        "render",
+        str(real_path("sparklers_evt2.raw")),
+        "-o",
+        str(gif),
+        "--max-frames",
+        "5",
+        "--dt-max",
+        "20000",
+    )
+    assert result.returncode == 0, result.stderr
+    images = imageio.mimread(gif)
+    assert len(images) == 5 and images[0].ndim == 3
+    pngs = tmp_path / "pngs"
+    result = run("render", str(real_path("sparklers_evt2.raw")), "-o", f"{pngs}/", "--max-frames", "3")
+    assert result.returncode == 0, result.stderr
+    assert len(list(pngs.glob("*.png"))) == 3
+    demo = run("demo", "-o", str(tmp_path / "demo.gif"))
+    assert demo.returncode == 0, demo.stderr
+    assert "median lookback" in demo.stdout and len(imageio.mimread(tmp_path / "demo.gif")) > 5
+
+
+def test_errors_are_one_line_with_status_2(tmp_path: Path) -> None:
+    missing = run("info", str(tmp_path / "nope.raw"))
+    assert missing.returncode == 2 and missing.stderr.count("\n") == 1 and "nope.raw" in missing.stderr
+    corrupt = tmp_path / "bad.raw"
+    corrupt.write_bytes(real_path("driving_evt3.raw").read_bytes()[:10_001])
+    result = run("info", str(corrupt))
+    assert result.returncode == 2 and "truncated" in result.stderr and result.stderr.count("\n") == 1
+    geometry = run("partition", str(real_path("ncars_sample.dat")), "-o", str(tmp_path / "n.h5"), "--quiet")
+    assert geometry.returncode == 2 and "give width= and height=" in geometry.stderr
+    assert "Traceback" not in missing.stderr + result.stderr + geometry.stderr
