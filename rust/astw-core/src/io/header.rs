@@ -142,7 +142,7 @@ mod tests {
         let raw = b"% evt 3.0\n% plugin_name hal_plugin_gen41_evk3\n\x00\x01";
         let header = parse_header(raw, "x.raw").unwrap();
         assert_eq!((header.format, header.width, header.height), (Some(Format::Evt3), Some(1280), Some(720)));
-        assert_eq!(header.data_offset, 45);
+        assert_eq!(header.data_offset, 46);
         let raw = b"% format EVT2;height=480;width=640\n% geometry 320x240\n";
         let header = parse_header(raw, "x.raw").unwrap();
         assert_eq!((header.format, header.width, header.height), (Some(Format::Evt2), Some(320), Some(240)));
