@@ -147,7 +147,9 @@ class EventStream:
             raise ValueError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
         self.chunk_events = chunk_events
         self._options = (width, height, t_start, t_end, monotonic)
-        kind = format if format is not None else _detect(self.path)
+        # Prophesee files are recognized by the Rust reader from their header itself.
+        suffix = os.path.splitext(self.path)[1].lower()
+        kind = format if format is not None else None if suffix in (".raw", ".dat") else _detect(self.path)
         if kind is None or kind in _RUST:
             self._reader = _astw.FileReader(self.path, kind, width, height, monotonic, t_start, t_end)
             self.format: str = self._reader.format
@@ -364,10 +366,19 @@ def read(
     >>> rec = astw.read("drive.raw")
     >>> rec.events, rec.width, rec.height, rec.format
     """
+    path = os.fspath(path)
+    suffix = os.path.splitext(path)[1].lower()
+    kind = format if format is not None else None if suffix in (".raw", ".dat") else _detect(path)
+    if kind is None or kind in _RUST:
+        # Straight to the Rust reader: one output sized for the file, no chunks to join.
+        if format is not None and format not in FORMATS:
+            raise ValueError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
+        reader = _astw.FileReader(path, kind, width, height, monotonic, t_start, t_end)
+        return Recording(reader.read_all(), reader.width, reader.height, reader.format, path)
     events = stream(
         path,
         1 << 22,
-        format=format,
+        format=kind,
         width=width,
         height=height,
         t_start=t_start,

@@ -7,8 +7,8 @@ use astw_core::{
     EVENT_RECORD_SIZE,
 };
 use numpy::ndarray::{Array2, Array3, Array4};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray1};
-use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 
@@ -182,8 +182,12 @@ impl FrameEngine {
 }
 
 fn decode_error(error: DecodeError) -> PyErr {
-    match error {
-        DecodeError::Io { .. } => PyOSError::new_err(error.to_string()),
+    match &error {
+        DecodeError::Io { source, .. } => match source.kind() {
+            std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(error.to_string()),
+            std::io::ErrorKind::PermissionDenied => PyPermissionError::new_err(error.to_string()),
+            _ => PyOSError::new_err(error.to_string()),
+        },
         _ => PyValueError::new_err(error.to_string()),
     }
 }
@@ -241,6 +245,33 @@ impl FileReader {
         let inner = &mut self.inner;
         let records = py.detach(|| inner.next_chunk(max_events.max(1))).map_err(decode_error)?;
         records_array(py, records)
+    }
+
+    /// Every remaining event in one array. The output is allocated by NumPy (whose large
+    /// allocations ask for huge pages: far fewer first-touch faults than 4 KiB pages), sized
+    /// for the most events the rest of the file can hold, and returned as a view of the part
+    /// written; pages never written are never touched.
+    fn read_all<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        /// Above this, sizing for the worst case could exceed what the OS lends: grow instead.
+        const MAX_RESERVE: u64 = 1 << 33;
+        let bound = self.inner.max_remaining_events().saturating_mul(EVENT_RECORD_SIZE as u64);
+        if bound > MAX_RESERVE {
+            let inner = &mut self.inner;
+            let records = py.detach(|| inner.read_to_end()).map_err(decode_error)?;
+            return records_array(py, records);
+        }
+        let out = PyArray1::<u8>::zeros(py, bound as usize, false);
+        let written = {
+            let mut view = out.readwrite();
+            let slice = view.as_slice_mut()?;
+            let inner = &mut self.inner;
+            py.detach(|| inner.read_into(slice)).map_err(decode_error)?
+        };
+        let dtype = EVENT_DTYPE.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+            Ok(py.import("astw._events")?.getattr("EVENT_DTYPE")?.unbind())
+        })?;
+        let part = out.call_method1("__getitem__", (pyo3::types::PySlice::new(py, 0, written as isize, 1),))?;
+        part.call_method1("view", (dtype.bind(py),))
     }
 
     #[getter]

@@ -35,19 +35,30 @@ pub enum DecodeError {
 /// time range, appended as packed records.
 #[derive(Debug)]
 pub(crate) struct Sink<'a> {
-    pub records: &'a mut Vec<u8>,
+    pub records: reader::Output<'a>,
     pub width: u32,
     pub height: u32,
-    pub last_t: &'a mut Option<i64>,
+    /// The previous event's timestamp (`i64::MIN` before the first).
+    pub last_t: i64,
     pub monotonic: Monotonic,
-    pub t_start: Option<i64>,
-    pub t_end: Option<i64>,
+    /// Keep `t_lo <= t < t_hi` (the whole `i64` range when no time range is asked for).
+    pub t_lo: i64,
+    pub t_hi: i64,
     /// Events decoded so far in the file (before range filtering), for error messages.
-    pub decoded: &'a mut u64,
-    /// Set once an event at or past `t_end` was seen: nothing more is wanted.
+    pub decoded: u64,
+    /// Set once an event at or past `t_hi` was seen: nothing more is wanted.
     pub past_end: bool,
     pub emitted: usize,
+    /// Records staged on the stack and appended 256 at a time: one `memcpy` per 256 events
+    /// instead of one call per event.
+    pub staged: [u8; STAGE],
+    pub staged_len: usize,
+    /// A fixed output ran full (it cannot, being sized for the most events a file can hold).
+    pub overflow: bool,
 }
+
+/// Bytes staged in a [`Sink`] before they are appended.
+pub(crate) const STAGE: usize = 256 * crate::EVENT_RECORD_SIZE;
 
 /// A problem found while emitting one event; the decoder adds the path and the offset.
 #[derive(Debug)]
@@ -62,29 +73,46 @@ impl Sink<'_> {
         if x >= self.width || y >= self.height {
             return Err(EmitError::Outside { x, y });
         }
-        let index = *self.decoded;
-        *self.decoded += 1;
-        let t = match *self.last_t {
-            Some(previous) if t < previous => match self.monotonic {
-                Monotonic::Error => return Err(EmitError::OutOfOrder { index, t, previous }),
-                Monotonic::Clamp => previous,
-            },
-            _ => t,
+        let index = self.decoded;
+        self.decoded += 1;
+        let t = if t < self.last_t {
+            match self.monotonic {
+                Monotonic::Error => return Err(EmitError::OutOfOrder { index, t, previous: self.last_t }),
+                Monotonic::Clamp => self.last_t,
+            }
+        } else {
+            t
         };
-        *self.last_t = Some(t);
-        if self.t_start.is_some_and(|start| t < start) {
+        self.last_t = t;
+        if t < self.t_lo {
             return Ok(());
         }
-        if self.t_end.is_some_and(|end| t >= end) {
+        if t >= self.t_hi {
             self.past_end = true;
             return Ok(());
         }
-        self.records.extend_from_slice(&(x as u16).to_le_bytes());
-        self.records.extend_from_slice(&(y as u16).to_le_bytes());
-        self.records.extend_from_slice(&t.to_le_bytes());
-        self.records.push(p);
+        if self.staged_len == STAGE && self.flush().is_err() {
+            self.overflow = true;
+        }
+        let record = &mut self.staged[self.staged_len..self.staged_len + crate::EVENT_RECORD_SIZE];
+        record[0..2].copy_from_slice(&(x as u16).to_le_bytes());
+        record[2..4].copy_from_slice(&(y as u16).to_le_bytes());
+        record[4..12].copy_from_slice(&t.to_le_bytes());
+        record[12] = p;
+        self.staged_len += crate::EVENT_RECORD_SIZE;
         self.emitted += 1;
         Ok(())
+    }
+
+    /// Appends the staged records; call once decoding stops. `Err`: a fixed output is full.
+    pub fn flush(&mut self) -> Result<(), ()> {
+        let staged = self.staged_len;
+        self.staged_len = 0;
+        let appended = self.records.append(&self.staged[..staged]);
+        if self.overflow {
+            return Err(());
+        }
+        appended
     }
 }
 

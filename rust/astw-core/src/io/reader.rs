@@ -7,7 +7,7 @@ use std::io::{Read, Seek, SeekFrom};
 use super::dat::{Dat, RECORD};
 use super::evt2::Evt2;
 use super::evt3::Evt3;
-use super::{parse_header, Decode, DecodeError, Format, Header, Sink};
+use super::{parse_header, Decode, DecodeError, Format, Header, Sink, STAGE};
 
 /// What to do with a timestamp below the one before it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -44,11 +44,14 @@ pub struct Reader {
     height: u32,
     options: ReaderOptions,
     decoder: Box<dyn Decode + Send + Sync>,
+    /// Bytes read from the file; `buffer[pos..end]` are not decoded yet.
     buffer: Vec<u8>,
-    /// File position of `buffer[0]`.
+    pos: usize,
+    end: usize,
+    /// File position of `buffer[pos]`.
     start: u64,
     eof: bool,
-    last_t: Option<i64>,
+    last_t: i64,
     decoded: u64,
     done: bool,
 }
@@ -117,9 +120,11 @@ impl Reader {
             options,
             decoder,
             buffer: Vec::new(),
+            pos: 0,
+            end: 0,
             start,
             eof: false,
-            last_t: None,
+            last_t: i64::MIN,
             decoded: 0,
             done: false,
         })
@@ -145,21 +150,28 @@ impl Reader {
     /// add up to 11 more), fewer at the end, none once the file (or the time range) is done.
     pub fn next_chunk(&mut self, max_events: usize) -> Result<Vec<u8>, DecodeError> {
         let mut records = Vec::with_capacity(max_events.min(1 << 22) * crate::EVENT_RECORD_SIZE);
+        self.decode_into(&mut records, max_events)?;
+        Ok(records)
+    }
+
+    /// Appends about `max_events` more events to `records`.
+    fn decode_into(&mut self, records: &mut impl Records, max_events: usize) -> Result<(), DecodeError> {
+        let first = records.byte_len();
         let word = self.decoder.word();
         while !self.done {
-            if self.buffer.len() < word && !self.eof {
+            if self.end - self.pos < word && !self.eof {
                 self.fill()?;
                 continue;
             }
-            let whole = self.buffer.len() / word * word;
+            let whole = (self.end - self.pos) / word * word;
             if whole == 0 {
-                if !self.buffer.is_empty() {
+                if self.end > self.pos {
                     return Err(DecodeError::Corrupt {
                         path: self.path.clone(),
                         offset: self.start,
                         message: format!(
                             "file truncated: {} trailing bytes do not make a {word}-byte {} word",
-                            self.buffer.len(),
+                            self.end - self.pos,
                             self.format.name()
                         ),
                     });
@@ -167,52 +179,162 @@ impl Reader {
                 self.done = true;
                 break;
             }
+            let wanted = max_events.saturating_sub(records.len_records_from(first));
             let mut sink = Sink {
-                records: &mut records,
+                records: Output::from(&mut *records),
                 width: self.width,
                 height: self.height,
-                last_t: &mut self.last_t,
+                last_t: self.last_t,
                 monotonic: self.options.monotonic,
-                t_start: self.options.t_start,
-                t_end: self.options.t_end,
-                decoded: &mut self.decoded,
+                t_lo: self.options.t_start.unwrap_or(i64::MIN),
+                t_hi: self.options.t_end.unwrap_or(i64::MAX),
+                decoded: self.decoded,
                 past_end: false,
                 emitted: 0,
+                staged: [0; STAGE],
+                staged_len: 0,
+                overflow: false,
             };
-            let wanted = max_events.saturating_sub(records_len(sink.records));
-            let used = self
-                .decoder
-                .decode(&self.buffer[..whole], self.start, &mut sink, wanted.max(1))
-                .map_err(|(offset, error)| error.into_decode(&self.path, offset, self.width, self.height))?;
+            let bytes = &self.buffer[self.pos..self.pos + whole];
+            let decoded = self.decoder.decode(bytes, self.start, &mut sink, wanted.max(1));
+            let flushed = sink.flush();
             let past_end = sink.past_end;
-            self.buffer.drain(..used);
+            (self.last_t, self.decoded) = (sink.last_t, sink.decoded);
+            let used =
+                decoded.map_err(|(offset, error)| error.into_decode(&self.path, offset, self.width, self.height))?;
+            flushed.map_err(|()| DecodeError::Corrupt {
+                path: self.path.clone(),
+                offset: self.start,
+                message: "more events than the output was sized for".into(),
+            })?;
+            self.pos += used;
             self.start += used as u64;
             if past_end {
                 self.done = true;
             }
-            if records.len() / crate::EVENT_RECORD_SIZE >= max_events {
+            if records.len_records_from(first) >= max_events {
                 break;
             }
         }
-        Ok(records)
+        Ok(())
     }
 
-    /// Reads the next piece of the file behind what is buffered.
+    /// Every remaining event in one buffer, sized once from the file's length (so a whole
+    /// recording costs one allocation, not one per chunk plus a concatenation).
+    pub fn read_to_end(&mut self) -> Result<Vec<u8>, DecodeError> {
+        let remaining = self.file.metadata().map(|m| m.len().saturating_sub(self.start)).unwrap_or(0) as usize;
+        // Events per byte: DAT 1/8, EVT 2.0 at most 1/4, EVT 3.0 typically about 1/2.
+        let per_byte = match self.format {
+            Format::Dat => 1.0 / 8.0,
+            Format::Evt2 => 1.0 / 4.0,
+            Format::Evt3 => 0.5,
+        };
+        let estimate = ((remaining as f64 * per_byte) as usize).min(1 << 28);
+        let mut all: Vec<u8> = Vec::with_capacity(estimate * crate::EVENT_RECORD_SIZE);
+        while !self.done {
+            self.decode_into(&mut all, usize::MAX)?;
+        }
+        Ok(all)
+    }
+
+    /// Moves the undecoded tail (less than a word) to the front and reads behind it; the
+    /// buffer is allocated once.
     fn fill(&mut self) -> Result<(), DecodeError> {
-        let old = self.buffer.len();
-        self.buffer.resize(old + READ, 0);
+        if self.buffer.is_empty() {
+            self.buffer = vec![0; READ];
+        }
+        self.buffer.copy_within(self.pos..self.end, 0);
+        self.end -= self.pos;
+        self.pos = 0;
         let read = self
             .file
-            .read(&mut self.buffer[old..])
+            .read(&mut self.buffer[self.end..])
             .map_err(|source| DecodeError::Io { path: self.path.clone(), source })?;
-        self.buffer.truncate(old + read);
+        self.end += read;
         self.eof = read == 0;
         Ok(())
     }
+
+    /// At most this many events remain: one per DAT record or EVT 2.0 word, twelve per EVT 3.0
+    /// word (a full VECT_12). Sizes an output that can never overflow.
+    pub fn max_remaining_events(&self) -> u64 {
+        let remaining = self.file.metadata().map(|m| m.len()).unwrap_or(0).saturating_sub(self.start);
+        match self.format {
+            Format::Dat => remaining / RECORD as u64,
+            Format::Evt2 => remaining / 4,
+            Format::Evt3 => remaining / 2 * 12,
+        }
+    }
+
+    /// Decodes every remaining event into `out` (sized from [`Reader::max_remaining_events`])
+    /// and returns the bytes written.
+    pub fn read_into(&mut self, out: &mut [u8]) -> Result<usize, DecodeError> {
+        let mut fixed = Fixed { buffer: out, len: 0 };
+        while !self.done {
+            self.decode_into(&mut fixed, usize::MAX)?;
+        }
+        Ok(fixed.len)
+    }
 }
 
-fn records_len(records: &[u8]) -> usize {
-    records.len() / crate::EVENT_RECORD_SIZE
+/// Where decoded records accumulate: a growing vector or a buffer sized in advance.
+pub(crate) trait Records {
+    /// Appends `bytes`; `Err` when a fixed buffer is full.
+    fn append(&mut self, bytes: &[u8]) -> Result<(), ()>;
+    fn byte_len(&self) -> usize;
+    fn len_records_from(&self, first: usize) -> usize {
+        (self.byte_len() - first) / crate::EVENT_RECORD_SIZE
+    }
+}
+
+impl Records for Vec<u8> {
+    fn append(&mut self, bytes: &[u8]) -> Result<(), ()> {
+        self.extend_from_slice(bytes);
+        Ok(())
+    }
+    fn byte_len(&self) -> usize {
+        self.len()
+    }
+}
+
+struct Fixed<'a> {
+    buffer: &'a mut [u8],
+    len: usize,
+}
+
+impl Records for Fixed<'_> {
+    fn append(&mut self, bytes: &[u8]) -> Result<(), ()> {
+        let target = self.buffer.get_mut(self.len..self.len + bytes.len()).ok_or(())?;
+        target.copy_from_slice(bytes);
+        self.len += bytes.len();
+        Ok(())
+    }
+    fn byte_len(&self) -> usize {
+        self.len
+    }
+}
+
+/// A `Sink`'s view of its [`Records`].
+pub(crate) struct Output<'a> {
+    records: &'a mut dyn Records,
+}
+
+impl<'a, R: Records> From<&'a mut R> for Output<'a> {
+    fn from(records: &'a mut R) -> Self {
+        Output { records }
+    }
+}
+
+impl Output<'_> {
+    pub(crate) fn append(&mut self, bytes: &[u8]) -> Result<(), ()> {
+        self.records.append(bytes)
+    }
+}
+
+impl std::fmt::Debug for Output<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Output({} bytes)", self.records.byte_len())
+    }
 }
 
 /// Sensor size: from the file when it says so, else from the options, else an error.
