@@ -20,6 +20,9 @@ from ._events import EVENT_DTYPE
 #: Formats ``read``/``stream`` know, for ``format=``.
 FORMATS = ("dat", "evt2", "evt3", "hdf5", "aedat4", "npy")
 _RUST = ("dat", "evt2", "evt3")
+#: Above this many bytes, sizing a whole file's output for its worst case could ask the OS for
+#: more than it lends; such files are read into a growing buffer instead.
+_MAX_RESERVE = 1 << 33
 _EXTENSIONS = {".dat": "dat", ".h5": "hdf5", ".hdf5": "hdf5", ".aedat4": "aedat4", ".npy": "npy"}
 
 
@@ -374,7 +377,15 @@ def read(
         if format is not None and format not in FORMATS:
             raise ValueError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
         reader = _astw.FileReader(path, kind, width, height, monotonic, t_start, t_end)
-        return Recording(reader.read_all(), reader.width, reader.height, reader.format, path)
+        bound = reader.max_remaining_bytes
+        if bound > _MAX_RESERVE:
+            events = reader.read_all()
+        else:
+            # np.empty: NumPy's allocator (huge pages for large arrays) and no zeroing; the
+            # pages past what is written are never touched.
+            buffer = np.empty(bound, dtype=np.uint8)
+            events = buffer[: reader.read_into(buffer)].view(EVENT_DTYPE)
+        return Recording(events, reader.width, reader.height, reader.format, path)
     events = stream(
         path,
         1 << 22,

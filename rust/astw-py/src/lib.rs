@@ -7,7 +7,7 @@ use astw_core::{
     EVENT_RECORD_SIZE,
 };
 use numpy::ndarray::{Array2, Array3, Array4};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray1};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -247,31 +247,25 @@ impl FileReader {
         records_array(py, records)
     }
 
-    /// Every remaining event in one array. The output is allocated by NumPy (whose large
-    /// allocations ask for huge pages: far fewer first-touch faults than 4 KiB pages), sized
-    /// for the most events the rest of the file can hold, and returned as a view of the part
-    /// written; pages never written are never touched.
+    /// Every remaining event into `out` (a contiguous uint8 array of at least
+    /// `max_remaining_bytes` bytes, e.g. `np.empty`); returns the bytes written.
+    fn read_into(&mut self, py: Python<'_>, mut out: numpy::PyReadwriteArray1<'_, u8>) -> PyResult<usize> {
+        let slice = out.as_slice_mut()?;
+        let inner = &mut self.inner;
+        py.detach(|| inner.read_into(slice)).map_err(decode_error)
+    }
+
+    /// Every remaining event, in one growing buffer (for files too large to size in advance).
     fn read_all<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        /// Above this, sizing for the worst case could exceed what the OS lends: grow instead.
-        const MAX_RESERVE: u64 = 1 << 33;
-        let bound = self.inner.max_remaining_events().saturating_mul(EVENT_RECORD_SIZE as u64);
-        if bound > MAX_RESERVE {
-            let inner = &mut self.inner;
-            let records = py.detach(|| inner.read_to_end()).map_err(decode_error)?;
-            return records_array(py, records);
-        }
-        let out = PyArray1::<u8>::zeros(py, bound as usize, false);
-        let written = {
-            let mut view = out.readwrite();
-            let slice = view.as_slice_mut()?;
-            let inner = &mut self.inner;
-            py.detach(|| inner.read_into(slice)).map_err(decode_error)?
-        };
-        let dtype = EVENT_DTYPE.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
-            Ok(py.import("astw._events")?.getattr("EVENT_DTYPE")?.unbind())
-        })?;
-        let part = out.call_method1("__getitem__", (pyo3::types::PySlice::new(py, 0, written as isize, 1),))?;
-        part.call_method1("view", (dtype.bind(py),))
+        let inner = &mut self.inner;
+        let records = py.detach(|| inner.read_to_end()).map_err(decode_error)?;
+        records_array(py, records)
+    }
+
+    /// Bytes the rest of the file can decode to at most (EVT 3.0 vectors: 12 events a word).
+    #[getter]
+    fn max_remaining_bytes(&self) -> u64 {
+        self.inner.max_remaining_events().saturating_mul(EVENT_RECORD_SIZE as u64)
     }
 
     #[getter]

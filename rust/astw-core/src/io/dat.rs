@@ -1,7 +1,7 @@
 //! Prophesee DAT "2D" events (Gen1 automotive, N-CARS): 8-byte records, a little-endian u32
 //! timestamp (µs) then a u32 with x in bits 0-13, y in bits 14-27, polarity in bits 28-31.
 
-use super::{Decode, EmitError, Sink};
+use super::{Decode, EmitError, Records, Sink};
 
 /// Bytes per DAT event record.
 pub const RECORD: usize = 8;
@@ -14,11 +14,11 @@ pub struct Dat {
 }
 
 impl Decode for Dat {
-    fn decode(
+    fn decode<R: Records>(
         &mut self,
         bytes: &[u8],
         offset: u64,
-        sink: &mut Sink<'_>,
+        sink: &mut Sink<'_, R>,
         wanted: usize,
     ) -> Result<usize, (u64, EmitError)> {
         let mut used = 0;

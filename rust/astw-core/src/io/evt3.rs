@@ -8,7 +8,7 @@
 //! by 2048 or more counts a wrap of the 24-bit clock. Other types (triggers 0xA, vendor words
 //! 0xE, continuations 0x7 and 0xF) are skipped.
 
-use super::{Decode, EmitError, Sink};
+use super::{Decode, EmitError, Records, Sink};
 
 #[derive(Debug, Default)]
 pub struct Evt3 {
@@ -27,7 +27,7 @@ impl Evt3 {
     }
 
     #[inline]
-    fn vector(&mut self, mask: u32, bits: u32, sink: &mut Sink<'_>) -> Result<(), EmitError> {
+    fn vector<R: Records>(&mut self, mask: u32, bits: u32, sink: &mut Sink<'_, R>) -> Result<(), EmitError> {
         let t = self.time();
         let mut rest = mask;
         while rest != 0 {
@@ -41,11 +41,11 @@ impl Evt3 {
 }
 
 impl Decode for Evt3 {
-    fn decode(
+    fn decode<R: Records>(
         &mut self,
         bytes: &[u8],
         offset: u64,
-        sink: &mut Sink<'_>,
+        sink: &mut Sink<'_, R>,
         wanted: usize,
     ) -> Result<usize, (u64, EmitError)> {
         let mut used = 0;

@@ -9,6 +9,7 @@ mod header;
 mod reader;
 
 pub use header::{parse_header, Format, Header};
+pub(crate) use reader::Records;
 pub use reader::{Monotonic, Reader, ReaderOptions};
 
 use thiserror::Error;
@@ -32,10 +33,10 @@ pub enum DecodeError {
 }
 
 /// Where decoded events go: checked against the sensor and the time policy, filtered by the
-/// time range, appended as packed records.
+/// time range, appended as packed records to `records`.
 #[derive(Debug)]
-pub(crate) struct Sink<'a> {
-    pub records: reader::Output<'a>,
+pub(crate) struct Sink<'a, R: Records> {
+    pub records: &'a mut R,
     pub width: u32,
     pub height: u32,
     /// The previous event's timestamp (`i64::MIN` before the first).
@@ -49,16 +50,9 @@ pub(crate) struct Sink<'a> {
     /// Set once an event at or past `t_hi` was seen: nothing more is wanted.
     pub past_end: bool,
     pub emitted: usize,
-    /// Records staged on the stack and appended 256 at a time: one `memcpy` per 256 events
-    /// instead of one call per event.
-    pub staged: [u8; STAGE],
-    pub staged_len: usize,
     /// A fixed output ran full (it cannot, being sized for the most events a file can hold).
     pub overflow: bool,
 }
-
-/// Bytes staged in a [`Sink`] before they are appended.
-pub(crate) const STAGE: usize = 256 * crate::EVENT_RECORD_SIZE;
 
 /// A problem found while emitting one event; the decoder adds the path and the offset.
 #[derive(Debug)]
@@ -67,8 +61,8 @@ pub(crate) enum EmitError {
     OutOfOrder { index: u64, t: i64, previous: i64 },
 }
 
-impl Sink<'_> {
-    #[inline]
+impl<R: Records> Sink<'_, R> {
+    #[inline(always)]
     pub fn emit(&mut self, x: u32, y: u32, t: i64, p: u8) -> Result<(), EmitError> {
         if x >= self.width || y >= self.height {
             return Err(EmitError::Outside { x, y });
@@ -91,28 +85,14 @@ impl Sink<'_> {
             self.past_end = true;
             return Ok(());
         }
-        if self.staged_len == STAGE && self.flush().is_err() {
-            self.overflow = true;
-        }
-        let record = &mut self.staged[self.staged_len..self.staged_len + crate::EVENT_RECORD_SIZE];
+        let mut record = [0u8; crate::EVENT_RECORD_SIZE];
         record[0..2].copy_from_slice(&(x as u16).to_le_bytes());
         record[2..4].copy_from_slice(&(y as u16).to_le_bytes());
         record[4..12].copy_from_slice(&t.to_le_bytes());
         record[12] = p;
-        self.staged_len += crate::EVENT_RECORD_SIZE;
+        self.overflow |= !self.records.push(&record);
         self.emitted += 1;
         Ok(())
-    }
-
-    /// Appends the staged records; call once decoding stops. `Err`: a fixed output is full.
-    pub fn flush(&mut self) -> Result<(), ()> {
-        let staged = self.staged_len;
-        self.staged_len = 0;
-        let appended = self.records.append(&self.staged[..staged]);
-        if self.overflow {
-            return Err(());
-        }
-        appended
     }
 }
 
@@ -135,11 +115,11 @@ impl EmitError {
 /// first byte is at file position `offset`) and returns how many bytes it used. It stops early
 /// once `sink` has `wanted` events or is past the time range.
 pub(crate) trait Decode {
-    fn decode(
+    fn decode<R: Records>(
         &mut self,
         bytes: &[u8],
         offset: u64,
-        sink: &mut Sink<'_>,
+        sink: &mut Sink<'_, R>,
         wanted: usize,
     ) -> Result<usize, (u64, EmitError)>;
     /// Bytes per word: a file must end on a word boundary.

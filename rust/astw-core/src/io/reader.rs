@@ -7,7 +7,7 @@ use std::io::{Read, Seek, SeekFrom};
 use super::dat::{Dat, RECORD};
 use super::evt2::Evt2;
 use super::evt3::Evt3;
-use super::{parse_header, Decode, DecodeError, Format, Header, Sink, STAGE};
+use super::{parse_header, Decode, DecodeError, EmitError, Format, Header, Sink};
 
 /// What to do with a timestamp below the one before it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -43,7 +43,7 @@ pub struct Reader {
     width: u32,
     height: u32,
     options: ReaderOptions,
-    decoder: Box<dyn Decode + Send + Sync>,
+    decoder: Decoder,
     /// Bytes read from the file; `buffer[pos..end]` are not decoded yet.
     buffer: Vec<u8>,
     pos: usize,
@@ -98,10 +98,10 @@ impl Reader {
             header.data_offset += 2;
         }
         let (width, height) = geometry(path, &header, &options)?;
-        let decoder: Box<dyn Decode + Send + Sync> = match format {
-            Format::Dat => Box::<Dat>::default(),
-            Format::Evt2 => Box::<Evt2>::default(),
-            Format::Evt3 => Box::<Evt3>::default(),
+        let decoder = match format {
+            Format::Dat => Decoder::Dat(Dat::default()),
+            Format::Evt2 => Decoder::Evt2(Evt2::default()),
+            Format::Evt3 => Decoder::Evt3(Evt3::default()),
         };
         let mut start = header.data_offset;
         if format == Format::Dat {
@@ -150,8 +150,10 @@ impl Reader {
     /// add up to 11 more), fewer at the end, none once the file (or the time range) is done.
     pub fn next_chunk(&mut self, max_events: usize) -> Result<Vec<u8>, DecodeError> {
         let mut records = Vec::with_capacity(max_events.min(1 << 22) * crate::EVENT_RECORD_SIZE);
-        self.decode_into(&mut records, max_events)?;
-        Ok(records)
+        let mut growing = Growing::new(&mut records);
+        let decoded = self.decode_into(&mut growing, max_events);
+        growing.finish();
+        decoded.map(|()| records)
     }
 
     /// Appends about `max_events` more events to `records`.
@@ -181,7 +183,7 @@ impl Reader {
             }
             let wanted = max_events.saturating_sub(records.len_records_from(first));
             let mut sink = Sink {
-                records: Output::from(&mut *records),
+                records: &mut *records,
                 width: self.width,
                 height: self.height,
                 last_t: self.last_t,
@@ -191,22 +193,21 @@ impl Reader {
                 decoded: self.decoded,
                 past_end: false,
                 emitted: 0,
-                staged: [0; STAGE],
-                staged_len: 0,
                 overflow: false,
             };
             let bytes = &self.buffer[self.pos..self.pos + whole];
             let decoded = self.decoder.decode(bytes, self.start, &mut sink, wanted.max(1));
-            let flushed = sink.flush();
-            let past_end = sink.past_end;
+            let (past_end, overflow) = (sink.past_end, sink.overflow);
             (self.last_t, self.decoded) = (sink.last_t, sink.decoded);
             let used =
                 decoded.map_err(|(offset, error)| error.into_decode(&self.path, offset, self.width, self.height))?;
-            flushed.map_err(|()| DecodeError::Corrupt {
-                path: self.path.clone(),
-                offset: self.start,
-                message: "more events than the output was sized for".into(),
-            })?;
+            if overflow {
+                return Err(DecodeError::Corrupt {
+                    path: self.path.clone(),
+                    offset: self.start,
+                    message: "more events than the output was sized for".into(),
+                });
+            }
             self.pos += used;
             self.start += used as u64;
             if past_end {
@@ -231,17 +232,22 @@ impl Reader {
         };
         let estimate = ((remaining as f64 * per_byte) as usize).min(1 << 28);
         let mut all: Vec<u8> = Vec::with_capacity(estimate * crate::EVENT_RECORD_SIZE);
-        while !self.done {
-            self.decode_into(&mut all, usize::MAX)?;
+        let mut growing = Growing::new(&mut all);
+        let mut decoded = Ok(());
+        while !self.done && decoded.is_ok() {
+            decoded = self.decode_into(&mut growing, usize::MAX);
         }
-        Ok(all)
+        growing.finish();
+        decoded.map(|()| all)
     }
 
     /// Moves the undecoded tail (less than a word) to the front and reads behind it; the
     /// buffer is allocated once.
     fn fill(&mut self) -> Result<(), DecodeError> {
         if self.buffer.is_empty() {
-            self.buffer = vec![0; READ];
+            // No larger than the file needs: a small file does not pay for a 1 MiB buffer.
+            let remaining = self.file.metadata().map(|m| m.len().saturating_sub(self.start)).unwrap_or(READ as u64);
+            self.buffer = vec![0; (remaining as usize).clamp(16, READ)];
         }
         self.buffer.copy_within(self.pos..self.end, 0);
         self.end -= self.pos;
@@ -277,63 +283,105 @@ impl Reader {
     }
 }
 
-/// Where decoded records accumulate: a growing vector or a buffer sized in advance.
+/// A format's decoder, chosen once per file (an enum, so each format's loop is compiled
+/// for the output it writes to).
+#[derive(Debug)]
+enum Decoder {
+    Dat(Dat),
+    Evt2(Evt2),
+    Evt3(Evt3),
+}
+
+impl Decoder {
+    fn word(&self) -> usize {
+        match self {
+            Decoder::Dat(d) => d.word(),
+            Decoder::Evt2(d) => d.word(),
+            Decoder::Evt3(d) => d.word(),
+        }
+    }
+
+    fn decode<R: Records>(
+        &mut self,
+        bytes: &[u8],
+        offset: u64,
+        sink: &mut Sink<'_, R>,
+        wanted: usize,
+    ) -> Result<usize, (u64, EmitError)> {
+        match self {
+            Decoder::Dat(d) => d.decode(bytes, offset, sink, wanted),
+            Decoder::Evt2(d) => d.decode(bytes, offset, sink, wanted),
+            Decoder::Evt3(d) => d.decode(bytes, offset, sink, wanted),
+        }
+    }
+}
+
+/// Where decoded records accumulate: a buffer sized in advance, or a growing vector.
 pub(crate) trait Records {
-    /// Appends `bytes`; `Err` when a fixed buffer is full.
-    fn append(&mut self, bytes: &[u8]) -> Result<(), ()>;
+    /// Appends one record; false when a fixed buffer is full.
+    fn push(&mut self, record: &[u8; crate::EVENT_RECORD_SIZE]) -> bool;
     fn byte_len(&self) -> usize;
     fn len_records_from(&self, first: usize) -> usize {
         (self.byte_len() - first) / crate::EVENT_RECORD_SIZE
     }
 }
 
-impl Records for Vec<u8> {
-    fn append(&mut self, bytes: &[u8]) -> Result<(), ()> {
-        self.extend_from_slice(bytes);
-        Ok(())
-    }
-    fn byte_len(&self) -> usize {
-        self.len()
-    }
-}
-
+/// Records written straight into their final place.
 struct Fixed<'a> {
     buffer: &'a mut [u8],
     len: usize,
 }
 
 impl Records for Fixed<'_> {
-    fn append(&mut self, bytes: &[u8]) -> Result<(), ()> {
-        let target = self.buffer.get_mut(self.len..self.len + bytes.len()).ok_or(())?;
-        target.copy_from_slice(bytes);
-        self.len += bytes.len();
-        Ok(())
+    #[inline(always)]
+    fn push(&mut self, record: &[u8; crate::EVENT_RECORD_SIZE]) -> bool {
+        match self.buffer.get_mut(self.len..self.len + crate::EVENT_RECORD_SIZE) {
+            Some(target) => {
+                target.copy_from_slice(record);
+                self.len += crate::EVENT_RECORD_SIZE;
+                true
+            }
+            None => false,
+        }
     }
     fn byte_len(&self) -> usize {
         self.len
     }
 }
 
-/// A `Sink`'s view of its [`Records`].
-pub(crate) struct Output<'a> {
-    records: &'a mut dyn Records,
+/// Bytes staged by [`Growing`] before they are appended.
+const STAGE: usize = 256 * crate::EVENT_RECORD_SIZE;
+
+/// A vector, appended 256 records at a time: one `memcpy` per 256 events, not one per event.
+struct Growing<'a> {
+    vec: &'a mut Vec<u8>,
+    stage: [u8; STAGE],
+    staged: usize,
 }
 
-impl<'a, R: Records> From<&'a mut R> for Output<'a> {
-    fn from(records: &'a mut R) -> Self {
-        Output { records }
+impl<'a> Growing<'a> {
+    fn new(vec: &'a mut Vec<u8>) -> Self {
+        Growing { vec, stage: [0; STAGE], staged: 0 }
+    }
+
+    fn finish(&mut self) {
+        self.vec.extend_from_slice(&self.stage[..self.staged]);
+        self.staged = 0;
     }
 }
 
-impl Output<'_> {
-    pub(crate) fn append(&mut self, bytes: &[u8]) -> Result<(), ()> {
-        self.records.append(bytes)
+impl Records for Growing<'_> {
+    #[inline(always)]
+    fn push(&mut self, record: &[u8; crate::EVENT_RECORD_SIZE]) -> bool {
+        if self.staged == STAGE {
+            self.finish();
+        }
+        self.stage[self.staged..self.staged + crate::EVENT_RECORD_SIZE].copy_from_slice(record);
+        self.staged += crate::EVENT_RECORD_SIZE;
+        true
     }
-}
-
-impl std::fmt::Debug for Output<'_> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "Output({} bytes)", self.records.byte_len())
+    fn byte_len(&self) -> usize {
+        self.vec.len() + self.staged
     }
 }
 
