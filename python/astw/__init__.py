@@ -17,6 +17,7 @@ from ._events import EVENT_DTYPE, Events
 from ._frames import KINDS, FrameStream, frames
 from ._io import FORMATS, EventStream, Recording, read, stream
 from ._partition import Partitioner, partition
+from .evaluate import evaluate
 
 __all__ = [
     "EVENT_DTYPE",
@@ -34,4 +35,5 @@ __all__ = [
     "frames",
     "partition",
     "synthetic",
+    "evaluate",
 ]

@@ -379,13 +379,13 @@ def read(
         reader = _astw.FileReader(path, kind, width, height, monotonic, t_start, t_end)
         bound = reader.max_remaining_bytes
         if bound > _MAX_RESERVE:
-            events = reader.read_all()
+            decoded = reader.read_all()
         else:
             # np.empty: NumPy's allocator (huge pages for large arrays) and no zeroing; the
             # pages past what is written are never touched.
             buffer = np.empty(bound, dtype=np.uint8)
-            events = buffer[: reader.read_into(buffer)].view(EVENT_DTYPE)
-        return Recording(events, reader.width, reader.height, reader.format, path)
+            decoded = buffer[: reader.read_into(buffer)].view(EVENT_DTYPE)
+        return Recording(decoded, reader.width, reader.height, reader.format, path)
     events = stream(
         path,
         1 << 22,

@@ -232,6 +232,16 @@ def demo(args: argparse.Namespace) -> str:
     return f"{summarize()}\n\nrendered the windows to {path}"
 
 
+def evaluate_command(args: argparse.Namespace) -> str:
+    from .evaluate import evaluate
+
+    config = _config(args, 1, 1)
+    options = {k: v for k, v in _reader_options(args).items() if v is not None and k != "monotonic"}
+    options["monotonic"] = args.monotonic
+    evaluate(args.inputs, args.output, config, synthetic=not args.no_synthetic, read_options=options)
+    return f"report written to {Path(args.output) / 'report.md'}"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="astw", description="Adaptive Spatial-Temporal Windows for event cameras."
@@ -255,6 +265,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=10.0)
     _add_reader_options(p)
     _add_config_options(p)
+    p = commands.add_parser("evaluate", help="ASTW against fixed, global and event-count windows: a report")
+    p.add_argument("inputs", nargs="*")
+    p.add_argument("-o", "--output", required=True, help="REPORT_DIR (report.md and plots)")
+    p.add_argument("--no-synthetic", action="store_true", help="skip the synthetic ground-truth scene")
+    _add_reader_options(p)
+    _add_config_options(p)
     p = commands.add_parser("demo", help="the README's main job on a generated scene: a GIF and a summary")
     p.add_argument("-o", "--output", default="astw-demo.gif")
     return parser
@@ -270,6 +286,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(partition(args))
         elif args.command == "render":
             print(render(args))
+        elif args.command == "evaluate":
+            print(evaluate_command(args))
         else:
             print(demo(args))
     except (ValueError, TypeError, OSError, ImportError, RuntimeError) as error:

@@ -1,0 +1,97 @@
+"""Window quality evaluation: entropy formula, closed-form blur and counts, the report."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REAL
+
+import astw
+from astw.evaluate import (
+    binary_entropy,
+    object_figures,
+    patch_occupancy,
+    quality,
+    window_entropy,
+)
+from astw.synthetic import bars
+
+
+def h(q: float) -> float:
+    return 0.0 if q in (0.0, 1.0) else -q * math.log2(q) - (1 - q) * math.log2(1 - q)
+
+
+def test_entropy_of_hand_built_windows() -> None:
+    # 8 x 2 sensor, patches of 2: four 2 x 2 patches holding 1, 2, 4 and 0 occupied pixels.
+    x = np.array([0, 2, 3, 4, 5, 4, 5, 4])  # the last repeats a pixel: occupancy counts pixels
+    y = np.array([0, 0, 1, 0, 0, 1, 1, 1])
+    q = patch_occupancy(x, y, 8, 2, 2)
+    assert q[:3].tolist() == [0.25, 0.5, 1.0] and math.isnan(q[3])
+    assert binary_entropy(np.array([0.0, 0.25, 0.5, 1.0])).tolist() == [0.0, h(0.25), 1.0, 0.0]
+    events = np.zeros(len(x), dtype=astw.EVENT_DTYPE)
+    events["x"], events["y"] = x, y
+    config = astw.Config(width=8, height=2, patch_size=2)
+    mean, balanced = window_entropy(events, np.arange(len(x)), config) or (0.0, 0.0)
+    assert mean == pytest.approx((h(0.25) + h(0.5) + h(1.0)) / 3, abs=1e-12)
+    assert balanced == pytest.approx(1 / 3)
+    assert window_entropy(events, np.array([], dtype=np.int64), config) is None
+    # Edge patches count their own pixels: a 3-wide sensor's last patch has 2 x 1 = 2 pixels.
+    assert patch_occupancy(np.array([2]), np.array([0]), 3, 2, 2)[1] == 0.5
+
+
+def test_blur_and_counts_have_closed_forms() -> None:
+    """One bar at v px/s through an h-row lane, fixed windows of w: blur v w, events 2 v w h."""
+    v, rows, w = 1000.0, 12, 10_000
+    scene = bars(64, rows, speeds=(v,), duration=100_000, jitter=0, seed=0)
+    config = astw.Config.fixed(64, rows, w)
+    blur, events = object_figures(scene, config, config)[v]
+    assert blur == v * w / 1e6
+    assert events == 2 * (v * w / 1e6) * rows
+    figures = quality(scene.events, config, config)
+    assert figures.windows == 100_000 // w and figures.overlap == 1.0
+
+
+def test_evaluate_writes_report_and_plots(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    source = REAL / "ncars_sample.dat"
+    if not source.is_file():
+        pytest.skip(f"{source} is absent")
+    config = astw.Config(width=1, height=1, dt_min=500, dt_max=20_000, gamma=0.01)
+    results = astw.evaluate([source], tmp_path, config, read_options={"width": 120, "height": 100})
+    report = (tmp_path / "report.md").read_text()
+    assert "| ASTW |" in report and "fixed 50 ms" in report and "Hot pixels" in report
+    assert "blur @ 2000 px/s" in report
+    for plot in ("lookback", "frames", "entropy"):
+        assert (tmp_path / f"ncars_sample_dat_{plot}.png").stat().st_size > 1000
+    # The ASTW entropy, computed independently from astw.partition with plain loops.
+    recording = astw.read(source, width=120, height=100)
+    cfg = config.replace(width=120, height=100)
+    per_window = []
+    for window in astw.partition(recording.events, cfg):
+        occupied: dict[tuple[int, int], set[tuple[int, int]]] = {}
+        for event in window.events:
+            x, y = int(event["x"]), int(event["y"])
+            occupied.setdefault((y // 4, x // 4), set()).add((x, y))
+        if occupied:
+            values = []
+            for (i, j), pixels in occupied.items():
+                area = min(4, 100 - 4 * i) * min(4, 120 - 4 * j)
+                values.append(h(len(pixels) / area))
+            per_window.append(sum(values) / len(values))
+    assert results["ncars_sample.dat"]["ASTW"].entropy == pytest.approx(
+        sum(per_window) / len(per_window), abs=1e-12
+    )
+    synthetic = results["synthetic"]["objects"]
+    astw_blur = [b for b, _ in synthetic["ASTW"].values()]
+    fixed_blur = [b for b, _ in synthetic["fixed 10 ms"].values()]
+    assert max(astw_blur) / min(astw_blur) < max(fixed_blur) / min(fixed_blur)
+
+
+def test_evaluate_command(tmp_path: Path) -> None:
+    from astw.cli import main
+
+    assert main(["evaluate", "-o", str(tmp_path), "--dt-max", "50000"]) == 0
+    assert "Synthetic scene" in (tmp_path / "report.md").read_text()
