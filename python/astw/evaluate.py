@@ -256,18 +256,26 @@ def _plots(events: np.ndarray, config: Config, name: str, rows: dict[str, Qualit
     plt.close(fig)
     instant = int(events["t"][0] + (events["t"][-1] - events["t"][0]) * 0.5)
     named = strategies(config)
-    fig, axes = plt.subplots(1, len(named), figsize=(2.0 * len(named), 2.2), squeeze=False)
-    for ax, (label, strategy) in zip(axes[0], named.items()):
+    columns = 5
+    rows_ = -(-len(named) // columns)
+    aspect = config.height / config.width
+    fig, axes = plt.subplots(
+        rows_, columns, figsize=(2.6 * columns, 2.6 * aspect * rows_ + 0.4 * rows_), squeeze=False
+    )
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    for ax, (label, strategy) in zip(axes.ravel(), named.items()):
         frame = np.zeros((config.height, config.width))
         for piece in slices_of(events, config, strategy):
             if piece.t_end > instant:
                 frame[events["y"][piece.indices], events["x"][piece.indices]] = 1
                 break
         ax.imshow(frame, cmap="gray")
-        ax.set_title(label, fontsize=7)
-        ax.set_axis_off()
+        ax.set_title(label, fontsize=8)
+    fig.suptitle(f"binary frame of the window covering t = {instant / 1000:.1f} ms", fontsize=9)
+    fig.tight_layout()
     files.append(f"{stem}_frames.png")
-    fig.savefig(out / files[-1], dpi=110)
+    fig.savefig(out / files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(7, 3))
     ax.bar(list(rows), [q.entropy for q in rows.values()], color=["C3"] + ["C0"] * (len(rows) - 1))
