@@ -42,6 +42,50 @@ def looped(copies: int) -> tuple[np.ndarray, int, int, str]:
     return np.concatenate(parts), width, height, name
 
 
+def box_sum(grid: np.ndarray, r: int) -> np.ndarray:
+    """Sums over the clipped (2r+1)^2 neighbourhood: zero padding, then a 2-D cumulative sum."""
+    # One leading zero row and column, so table[u, v] sums grid rows < u - r and columns < v - r.
+    padded = np.pad(grid, ((r + 1, r), (r + 1, r)))
+    table = padded.cumsum(0).cumsum(1)
+    n = 2 * r + 1
+    return table[n:, n:] - table[:-n, n:] - table[n:, :-n] + table[:-n, :-n]
+
+
+def numpy_astw(events: np.ndarray, config: astw.Config) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """SPEC.md section 3 as a careful NumPy user would vectorize it: per tick, bincount the
+    reference counts, box-sum them, EMA, window grid, then select the candidates of the longest
+    lookback with a mask. Returns (t_end, lookback, indices) per window."""
+    x, y, t = events["x"].astype(np.int64), events["y"].astype(np.int64), events["t"]
+    s, r = config.patch_size, (config.kernel - 1) // 2
+    gy, gx = config.grid
+    patch = (y // s) * gx + x // s
+    area = np.outer(
+        np.minimum(s, config.height - np.arange(gy) * s), np.minimum(s, config.width - np.arange(gx) * s)
+    )
+    neighbourhood_area = box_sum(area, r)
+    t_start = int(t[0])
+    t_prev, t_end, k = t_start, t_start + config.dt_min, 0
+    smoothed = np.zeros((gy, gx))
+    windows = []
+    while True:
+        reference = min(config.t_ref, t_end - t_start)
+        lo, hi = np.searchsorted(t, [t_end - reference, t_end])
+        counts = np.bincount(patch[lo:hi], minlength=gy * gx).reshape(gy, gx)
+        instant = box_sum(counts, r).astype(np.float64) / (reference * neighbourhood_area).astype(np.float64)
+        smoothed = instant if k == 0 else config.alpha * instant + (1.0 - config.alpha) * smoothed
+        with np.errstate(divide="ignore"):
+            window = np.floor(np.minimum(np.maximum(config.gamma / smoothed, config.dt_min), config.dt_max))
+        steps = np.where(smoothed * config.dt_max <= config.gamma, config.dt_max, window).astype(np.int64)
+        lookback = np.maximum(steps, t_end - t_prev)
+        start = np.searchsorted(t, t_end - lookback.max())
+        candidates = np.arange(start, hi)
+        selected = candidates[t[candidates] >= t_end - lookback.ravel()[patch[candidates]]]
+        windows.append((t_end, lookback, selected))
+        if t_end > t[-1]:
+            return windows
+        t_prev, t_end, k = t_end, t_end + int(steps.min()), k + 1
+
+
 def best(run: Callable[[], Any], repeat: int) -> tuple[float, Any]:
     times, result = [], None
     for _ in range(repeat):
@@ -67,6 +111,29 @@ def main() -> None:
         rows.append((label, seconds, note(result)))
 
     add("memcpy of the event array (floor)", lambda: events.copy())
+    # The NumPy version must equal astw before it is timed.
+    one = events[: len(events) // args.copies]
+    reference = numpy_astw(one, adaptive)
+    engine = list(astw.partition(one, adaptive))
+    assert len(reference) == len(engine)
+    for (t_end, lookback, indices), window in zip(reference, engine):
+        assert t_end == window.t_end and np.array_equal(lookback, window.lookback)
+        assert np.array_equal(indices, window.indices)
+    numpy_seconds, _ = best(lambda: numpy_astw(one, adaptive), 1)
+    astw_seconds, _ = best(lambda: sum(len(w.indices) for w in astw.partition(one, adaptive)), args.repeat)
+    rows.append(
+        ("NumPy ASTW (vectorized, equal to astw), one copy", numpy_seconds * args.copies, "scaled x copies")
+    )
+    rows.append(("astw partition + indices, same copy", astw_seconds * args.copies, "scaled x copies"))
+    short = one[:20_000]
+    from astw._reference import reference_windows
+
+    oracle_seconds, _ = best(
+        lambda: reference_windows(short["x"], short["y"], short["t"], short["p"], adaptive), 1
+    )
+    rows.append(
+        ("pure-Python oracle, first 20,000 events", oracle_seconds * n / len(short), "scaled per event")
+    )
     add(
         "astw partition, ticks only",
         lambda: sum(1 for _ in astw.partition(events, adaptive)),
@@ -89,6 +156,22 @@ def main() -> None:
             lambda threads=threads: astw.frames(events, adaptive, "count", threads=threads)[1].shape[0],
             lambda k: f"{k} frames",
         )
+    raw = SPARKLERS.with_suffix(".raw")
+    if raw.is_file():
+        add(
+            f"astw decode EVT2 ({raw.name}) x {args.copies}",
+            lambda: [astw.read(raw) for _ in range(args.copies)],
+        )
+        try:
+            import expelliarmus
+        except ImportError:
+            print("(expelliarmus is not installed: pip install expelliarmus for its row)")
+        else:
+            wizard = expelliarmus.Wizard(encoding="evt2")
+            add(
+                f"expelliarmus decode EVT2 x {args.copies}",
+                lambda: [wizard.read(str(raw)) for _ in range(args.copies)],
+            )
     try:
         import tonic.transforms as transforms
     except ImportError:

@@ -20,30 +20,31 @@ impl Decode for Evt2 {
         sink: &mut Sink<'_, R>,
         wanted: usize,
     ) -> Result<usize, (u64, EmitError)> {
+        // The hot loop keeps its state in locals (the sink's fields live behind a pointer the
+        // compiler cannot keep in registers across the record stores).
+        let (mut time_high, mut wraps) = (self.time_high, self.wraps);
         let mut used = 0;
         for word in bytes.chunks_exact(4) {
             let word = u32::from_le_bytes([word[0], word[1], word[2], word[3]]);
             used += 4;
-            match word >> 28 {
-                kind @ (0x0 | 0x1) => {
-                    let t = self.wraps + (self.time_high << 6 | i64::from((word >> 22) & 0x3F));
-                    let (x, y) = ((word >> 11) & 0x7FF, word & 0x7FF);
-                    sink.emit(x, y, t, kind as u8).map_err(|error| (offset + used as u64 - 4, error))?;
-                    // Only an event can fill the chunk or pass the time range.
-                    if sink.emitted >= wanted || sink.past_end {
-                        break;
-                    }
+            let kind = word >> 28;
+            if kind < 2 {
+                let t = wraps + (time_high << 6 | i64::from((word >> 22) & 0x3F));
+                let (x, y) = ((word >> 11) & 0x7FF, word & 0x7FF);
+                sink.emit(x, y, t, kind as u8).map_err(|error| (offset + used as u64 - 4, error))?;
+                // Only an event can fill the chunk or pass the time range.
+                if sink.emitted >= wanted || sink.past_end {
+                    break;
                 }
-                0x8 => {
-                    let high = i64::from(word & 0x0FFF_FFFF);
-                    if self.time_high - high > 1 << 27 {
-                        self.wraps += 1 << 34;
-                    }
-                    self.time_high = high;
+            } else if kind == 0x8 {
+                let high = i64::from(word & 0x0FFF_FFFF);
+                if time_high - high > 1 << 27 {
+                    wraps += 1 << 34;
                 }
-                _ => {}
+                time_high = high;
             }
         }
+        (self.time_high, self.wraps) = (time_high, wraps);
         Ok(used)
     }
 
