@@ -1,117 +1,120 @@
-//! `cargo bench`: ns per event for partitioning a looped real recording (the sparklers EVT2
-//! sample of shared/data, decoded `.npy`, repeated in time), with and without materializing
-//! every window's ascending indices. Falls back to a synthetic stream when the data is absent.
+//! `cargo bench --bench partition`: criterion benches of each stage, in ns per event (or per
+//! patch-tick for the grid work), on the sparklers EVT2 sample of shared/data looped in time
+//! and on uniform synthetic streams at 1, 10 and 50 Mev/s at 640 x 480 and 1280 x 720.
+//!
+//! - `partition/*`: ticks only (ingest + counts + clock and density per tick) and with every
+//!   window's ascending indices (retrieval on top), sparklers x10;
+//! - `ingest`: fixed 1 s windows, so ticks are few and the per-event work dominates;
+//! - `density_tick/*`: the per-tick grid work alone (counts to window grid and minimum),
+//!   per patch;
+//! - `synthetic/*`: ticks only and with indices on the uniform streams;
+//! - `frames/*`: each representation of every window, one thread, sparklers x3;
+//! - `decode/*`: the three decoders on the sample files.
 
-use std::path::PathBuf;
+#[path = "common/mod.rs"]
+mod common;
 
-use astw_core::{Config, EventsView, Partitioner, EVENT_RECORD_SIZE};
-use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use std::time::Duration;
 
-const COPIES: i64 = 10;
+use astw_core::io::{Reader, ReaderOptions};
+use astw_core::{frames, Config, Density, Grid, Representation};
+use common::{real_path, run, sparklers, uniform, Stream};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
-/// Columns of a stream: the recording looped `COPIES` times, each copy shifted by its span.
-struct Stream {
-    x: Vec<u16>,
-    y: Vec<u16>,
-    t: Vec<i64>,
-    p: Vec<u8>,
-    width: u32,
-    height: u32,
-}
-
-fn load() -> Stream {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/real/sparklers_evt2.npy");
-    let (mut x, mut y, mut t, mut p) = (vec![], vec![], vec![], vec![]);
-    if let Ok(bytes) = std::fs::read(&path) {
-        // .npy v1: magic (6), version (2), header length (u16), header, then packed records.
-        let header = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-        let data = &bytes[10 + header..];
-        let n = data.len() / EVENT_RECORD_SIZE;
-        let field = |i: usize, at: usize, width: usize| &data[i * EVENT_RECORD_SIZE + at..][..width];
-        let (first, last) = (
-            i64::from_le_bytes(field(0, 4, 8).try_into().unwrap()),
-            i64::from_le_bytes(field(n - 1, 4, 8).try_into().unwrap()),
-        );
-        let span = last - first + 1;
-        for copy in 0..COPIES {
-            for i in 0..n {
-                x.push(u16::from_le_bytes(field(i, 0, 2).try_into().unwrap()));
-                y.push(u16::from_le_bytes(field(i, 2, 2).try_into().unwrap()));
-                t.push(i64::from_le_bytes(field(i, 4, 8).try_into().unwrap()) + copy * span);
-                p.push(field(i, 12, 1)[0]);
-            }
-        }
-        return Stream { x, y, t, p, width: 640, height: 480 };
-    }
-    eprintln!("{} is absent: benchmarking a synthetic stream", path.display());
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
-    for i in 0..5_000_000i64 {
-        let r = next();
-        x.push((r % 640) as u16);
-        y.push(((r >> 16) % 480) as u16);
-        t.push(i / 5);
-        p.push((r >> 40) as u8 & 1);
-    }
-    Stream { x, y, t, p, width: 640, height: 480 }
+fn looped(copies: i64) -> Stream {
+    sparklers(copies).unwrap_or_else(|| {
+        eprintln!("shared/data is absent: benchmarking a synthetic stream instead");
+        uniform(640, 480, 5e6, 520_000 * copies as usize)
+    })
 }
 
 fn partition(c: &mut Criterion) {
-    let stream = load();
+    let stream = looped(10);
     let config = Config::new(stream.width, stream.height).unwrap();
     let mut group = c.benchmark_group("partition");
-    group.sample_size(10);
-    group.throughput(Throughput::Elements(stream.t.len() as u64));
-    let chunk = 1 << 16;
-    group.bench_function("ticks_only", |b| {
-        b.iter_batched_ref(
-            || Partitioner::new(config.clone(), None).unwrap(),
-            |partitioner| {
-                let mut ticks = 0u64;
-                for start in (0..stream.t.len()).step_by(chunk) {
-                    let end = (start + chunk).min(stream.t.len());
-                    let part = EventsView::from_slices(
-                        &stream.x[start..end],
-                        &stream.y[start..end],
-                        &stream.t[start..end],
-                        &stream.p[start..end],
-                    );
-                    partitioner.push_with(&part, |_| ticks += 1).unwrap();
-                }
-                partitioner.flush_with(|_| ticks += 1).unwrap();
-                ticks
-            },
-            BatchSize::LargeInput,
-        )
-    });
+    group.sample_size(10).measurement_time(Duration::from_secs(6));
+    group.throughput(Throughput::Elements(stream.len() as u64));
+    group.bench_function("ticks_only", |b| b.iter(|| run(&config, &stream, |_| {})));
     group.bench_function("with_indices", |b| {
-        b.iter_batched_ref(
-            || Partitioner::new(config.clone(), None).unwrap(),
-            |partitioner| {
-                let mut selected = 0usize;
-                for start in (0..stream.t.len()).step_by(chunk) {
-                    let end = (start + chunk).min(stream.t.len());
-                    let part = EventsView::from_slices(
-                        &stream.x[start..end],
-                        &stream.y[start..end],
-                        &stream.t[start..end],
-                        &stream.p[start..end],
-                    );
-                    partitioner.push_with(&part, |tick| selected += tick.selection.indices().len()).unwrap();
-                }
-                partitioner.flush_with(|tick| selected += tick.selection.indices().len()).unwrap();
-                selected
-            },
-            BatchSize::LargeInput,
-        )
+        b.iter(|| {
+            let mut selected = 0;
+            run(&config, &stream, |tick| selected += tick.selection.indices().len());
+            selected
+        })
     });
+    let fixed = Config { dt_min: 1_000_000, dt_max: 1_000_000, t_ref: 1_000_000, ..config.clone() };
+    group.bench_function("ingest", |b| b.iter(|| run(&fixed, &stream, |_| {})));
     group.finish();
 }
 
-criterion_group!(benches, partition);
+fn density_tick(c: &mut Criterion) {
+    let mut group = c.benchmark_group("density_tick");
+    for (width, height) in [(640, 480), (1280, 720)] {
+        let config = Config::new(width, height).unwrap();
+        let mut grid = Grid::new(&config);
+        let mut density = Density::new(grid.patches());
+        for patch in (0..grid.patches() as u32).step_by(3) {
+            density.enter(patch);
+        }
+        group.throughput(Throughput::Elements(grid.patches() as u64));
+        group.bench_function(format!("{width}x{height}"), |b| b.iter(|| density.update(&mut grid, &config, 250_000)));
+    }
+    group.finish();
+}
+
+fn synthetic(c: &mut Criterion) {
+    let mut group = c.benchmark_group("synthetic");
+    group.sample_size(10).measurement_time(Duration::from_secs(4));
+    for (width, height) in [(640, 480), (1280, 720)] {
+        for rate in [1e6, 10e6, 50e6] {
+            let stream = uniform(width, height, rate, 2_000_000);
+            let config = Config::new(width, height).unwrap();
+            let name = format!("{width}x{height}_{:.0}Mevs", rate / 1e6);
+            group.throughput(Throughput::Elements(stream.len() as u64));
+            group.bench_function(format!("{name}/ticks_only"), |b| b.iter(|| run(&config, &stream, |_| {})));
+            group.bench_function(format!("{name}/with_indices"), |b| {
+                b.iter(|| {
+                    let mut selected = 0;
+                    run(&config, &stream, |tick| selected += tick.selection.indices().len());
+                    selected
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+fn representations(c: &mut Criterion) {
+    let stream = looped(3);
+    let config = Config::new(stream.width, stream.height).unwrap();
+    let events = stream.view(0..stream.len());
+    let mut group = c.benchmark_group("frames");
+    group.sample_size(10).measurement_time(Duration::from_secs(6));
+    group.throughput(Throughput::Elements(stream.len() as u64));
+    for kind in ["count", "binary", "time_surface", "voxel", "stacked_histogram"] {
+        let representation = Representation::parse(kind, None, 10).unwrap();
+        group.bench_function(kind, |b| b.iter(|| frames(&config, None, &events, representation, None, 1).unwrap()));
+    }
+    group.finish();
+}
+
+fn decode(c: &mut Criterion) {
+    let mut group = c.benchmark_group("decode");
+    group.sample_size(20);
+    for name in ["sparklers_evt2.raw", "driving_evt3.raw", "ncars_sample.dat"] {
+        let path = real_path(name);
+        let Ok(mut reader) = Reader::open(path.to_str().unwrap(), ReaderOptions::default()) else {
+            eprintln!("{} is absent: skipped", path.display());
+            continue;
+        };
+        let events = reader.read_to_end().unwrap().len() / astw_core::EVENT_RECORD_SIZE;
+        group.throughput(Throughput::Elements(events as u64));
+        group.bench_function(name, |b| {
+            b.iter(|| Reader::open(path.to_str().unwrap(), ReaderOptions::default()).unwrap().read_to_end().unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, partition, density_tick, synthetic, representations, decode);
 criterion_main!(benches);

@@ -12,7 +12,6 @@ from conftest import window_record
 import astw
 from astw.synthetic import bars
 
-BLOCK_CAPACITY = 1 << 15  # events per buffer block (astw-core store.rs)
 
 CONFIG = astw.Config(width=32, height=24, dt_min=200, dt_max=5_000, t_ref=5_000)
 
@@ -264,7 +263,8 @@ def test_empty_stream_has_no_windows() -> None:
 
 def test_buffer_stays_bounded_on_a_long_stream() -> None:
     """400 copies of a 30 ms scene (1.1 M events): the buffer holds what max(t_ref, dt_max)
-    plus one step needs, rounded up to whole blocks, and does not grow with the stream."""
+    plus one step needs (and the chunk pushed ahead of the clock), at most twice over (a patch's
+    bucket is trimmed once half of it is dead), and does not grow with the stream."""
     scene = scene_events()
     span = int(scene["t"][-1] - scene["t"][0]) + 1
     partitioner = astw.Partitioner(CONFIG)
@@ -280,7 +280,7 @@ def test_buffer_stays_bounded_on_a_long_stream() -> None:
             peak = max(peak, partitioner.buffered)
         peaks.append(peak)
     assert partitioner.pushed == 400 * len(scene)
-    bound = rate * horizon * 1.2 + BLOCK_CAPACITY + len(scene) / 7
+    bound = 2 * rate * horizon * 1.2 + len(scene) / 7
     assert max(peaks) <= bound
     assert max(peaks[300:]) <= max(peaks[:100])  # flat: no growth with the stream's length
     assert max(peaks) < partitioner.pushed / 10

@@ -5,10 +5,11 @@ use crate::{Config, Grid};
 /// The density state of SPEC.md section 3, updated once per tick.
 #[derive(Debug, Clone)]
 pub struct Density {
-    /// `N[i,j]`: events of each patch inside `[T - R, T)`, kept incrementally by the caller.
-    counts: Vec<i64>,
+    /// `N[i,j]`: events of each patch inside `[T - R, T)`, kept incrementally by the caller;
+    /// integers held exactly in doubles (see [`Grid::neighbourhood_sums`]).
+    counts: Vec<f64>,
     /// `C[i,j]`: scratch for the neighbourhood sums of `counts`.
-    neighbourhood: Vec<i64>,
+    neighbourhood: Vec<f64>,
     /// `Db_k`: the smoothed density of the latest tick.
     smoothed: Vec<f64>,
     /// `G[i,j]`: the window each patch asks for at the latest tick.
@@ -19,8 +20,8 @@ pub struct Density {
 impl Density {
     pub fn new(patches: usize) -> Self {
         Density {
-            counts: vec![0; patches],
-            neighbourhood: vec![0; patches],
+            counts: vec![0.0; patches],
+            neighbourhood: vec![0.0; patches],
             smoothed: vec![0.0; patches],
             steps: vec![0; patches],
             ticks: 0,
@@ -30,18 +31,20 @@ impl Density {
     /// An event of `patch` entered `[T - R, T)`.
     #[inline]
     pub fn enter(&mut self, patch: u32) {
-        self.counts[patch as usize] += 1;
+        self.counts[patch as usize] += 1.0;
     }
 
     /// An event of `patch` left `[T - R, T)`.
     #[inline]
     pub fn leave(&mut self, patch: u32) {
-        self.counts[patch as usize] -= 1;
+        self.counts[patch as usize] -= 1.0;
     }
 
     /// Computes `Db_k` and `G` for one tick whose reference span is `reference` (= R) and
     /// returns the minimum step `min G`. The arithmetic is exactly SPEC.md's: one division per
-    /// patch with `R * A` formed in int64, the EMA as `alpha * Dt + (1 - alpha) * Db` (Rust
+    /// patch, `C / (R * A)`, where `R * A` as a product of doubles equals the int64 product
+    /// converted (both factors and the product are integers below 2^53, which config
+    /// validation guarantees, so the product is exact), the EMA as `alpha * Dt + (1 - alpha) * Db` (Rust
     /// never contracts this into an FMA), and `floor(clamp(gamma / Db))`.
     pub fn update(&mut self, grid: &mut Grid, config: &Config, reference: i64) -> i64 {
         grid.neighbourhood_sums(&self.counts, &mut self.neighbourhood);
@@ -49,10 +52,14 @@ impl Density {
         let (dt_min, dt_max) = (config.dt_min as f64, config.dt_max as f64);
         let keep = 1.0 - alpha;
         let first = self.ticks == 0;
+        let reference = reference as f64;
         let cells = self.neighbourhood.iter().zip(grid.neighbourhood_area()).zip(self.smoothed.iter_mut());
-        for ((&count, &area), smoothed) in cells {
-            let instant = count as f64 / (reference * area) as f64;
-            *smoothed = if first { instant } else { alpha * instant + keep * *smoothed };
+        if first {
+            cells.for_each(|((&count, &area), smoothed)| *smoothed = count / (reference * area));
+        } else {
+            for ((&count, &area), smoothed) in cells {
+                *smoothed = alpha * (count / (reference * area)) + keep * *smoothed;
+            }
         }
         // Δt = γ / D clamped to [dt_min, dt_max]; D * dt_max <= γ (D = 0 included) means dt_max.
         // Both sides are computed and one selected, so the loop has no branch to mispredict.

@@ -8,14 +8,17 @@ use crate::Config;
 pub struct Grid {
     pub rows: usize,
     pub cols: usize,
-    patch_size: u32,
+    /// `x // s` for every column and `(y // s) * gx` for every row of the sensor: two loads
+    /// instead of two integer divisions per event.
+    column_of_x: Vec<u32>,
+    row_start_of_y: Vec<u32>,
     radius: usize,
     /// `A[i,j]`: sensor pixels in the clipped neighbourhood of each patch (constant, so computed once).
-    neighbourhood_area: Vec<i64>,
+    neighbourhood_area: Vec<f64>,
     /// Scratch for the row-wise sums, `rows * cols`, reused every tick.
-    horizontal: Vec<i64>,
+    horizontal: Vec<f64>,
     /// Scratch for the column-wise sliding sum, `cols`.
-    column_window: Vec<i64>,
+    column_window: Vec<f64>,
 }
 
 impl Grid {
@@ -25,18 +28,19 @@ impl Grid {
         let mut grid = Grid {
             rows,
             cols,
-            patch_size: config.patch_size,
+            column_of_x: (0..config.width).map(|x| x / config.patch_size).collect(),
+            row_start_of_y: (0..config.height).map(|y| y / config.patch_size * cols as u32).collect(),
             radius: (config.kernel as usize - 1) / 2,
-            neighbourhood_area: vec![0; rows * cols],
-            horizontal: vec![0; rows * cols],
-            column_window: vec![0; cols],
+            neighbourhood_area: vec![0.0; rows * cols],
+            horizontal: vec![0.0; rows * cols],
+            column_window: vec![0.0; cols],
         };
-        let side = |index: usize, extent: usize| (extent - index * s).min(s) as i64;
-        let area: Vec<i64> = (0..rows)
+        let side = |index: usize, extent: usize| (extent - index * s).min(s) as f64;
+        let area: Vec<f64> = (0..rows)
             .flat_map(|i| (0..cols).map(move |j| (i, j)))
             .map(|(i, j)| side(i, config.height as usize) * side(j, config.width as usize))
             .collect();
-        let mut neighbourhood_area = vec![0; rows * cols];
+        let mut neighbourhood_area = vec![0.0; rows * cols];
         grid.neighbourhood_sums(&area, &mut neighbourhood_area);
         grid.neighbourhood_area = neighbourhood_area;
         grid
@@ -46,21 +50,23 @@ impl Grid {
         self.rows * self.cols
     }
 
-    /// Row-major patch index of pixel (x, y): `(y // s) * gx + x // s`.
+    /// Row-major patch index of pixel (x, y) of the sensor: `(y // s) * gx + x // s`.
     #[inline]
     pub fn patch_of(&self, x: u16, y: u16) -> u32 {
-        let s = self.patch_size;
-        (u32::from(y) / s) * self.cols as u32 + u32::from(x) / s
+        self.row_start_of_y[usize::from(y)] + self.column_of_x[usize::from(x)]
     }
 
-    pub fn neighbourhood_area(&self) -> &[i64] {
+    pub fn neighbourhood_area(&self) -> &[f64] {
         &self.neighbourhood_area
     }
 
     /// `out[i,j] = sum of values over the patches (a,b) with |a-i| <= r, |b-j| <= r inside
-    /// the grid` (clipped, not padded). Separable sliding sums in integers: exact, O(patches)
-    /// whatever the kernel, and whole-row operations the compiler vectorizes.
-    pub fn neighbourhood_sums(&mut self, values: &[i64], out: &mut [i64]) {
+    /// the grid` (clipped, not padded). Separable sliding sums, O(patches) whatever the kernel,
+    /// in whole-row operations the compiler vectorizes. The values are integer counts held in
+    /// doubles: every partial sum is an integer below 2^53, so each addition and subtraction
+    /// is exact and the sums equal integer arithmetic bit for bit, while the division that
+    /// follows needs no int-to-double conversion (which SSE2 cannot vectorize).
+    pub fn neighbourhood_sums(&mut self, values: &[f64], out: &mut [f64]) {
         let (rows, cols, r) = (self.rows, self.cols, self.radius);
         if r == 0 {
             out.copy_from_slice(values);
@@ -69,7 +75,7 @@ impl Grid {
         // Along each row: the window [j - r, j + r] slides by one column per step.
         let horizontal = &mut self.horizontal;
         for (row, sums) in values.chunks_exact(cols).zip(horizontal.chunks_exact_mut(cols)) {
-            let mut window: i64 = row[..r.min(cols)].iter().sum();
+            let mut window: f64 = row[..r.min(cols)].iter().sum();
             for j in 0..cols {
                 if j + r < cols {
                     window += row[j + r];
@@ -82,7 +88,7 @@ impl Grid {
         }
         // Down the columns: the same slide, one whole row of sums at a time.
         let window = &mut self.column_window;
-        window.fill(0);
+        window.fill(0.0);
         for row in horizontal.chunks_exact(cols).take(r.min(rows)) {
             window.iter_mut().zip(row).for_each(|(w, &v)| *w += v);
         }
@@ -114,23 +120,23 @@ mod tests {
         let grid = Grid::new(&config(30, 22, 4, 1));
         assert_eq!((grid.rows, grid.cols), (6, 8));
         let area = grid.neighbourhood_area();
-        assert_eq!(area[0], 16);
-        assert_eq!(area[7], 8);
-        assert_eq!(area[5 * 8], 8);
-        assert_eq!(area[5 * 8 + 7], 4);
-        assert_eq!(area.iter().sum::<i64>(), 30 * 22);
+        assert_eq!(area[0], 16.0);
+        assert_eq!(area[7], 8.0);
+        assert_eq!(area[5 * 8], 8.0);
+        assert_eq!(area[5 * 8 + 7], 4.0);
+        assert_eq!(area.iter().sum::<f64>(), 30.0 * 22.0);
     }
 
     #[test]
     fn sums_match_brute_force_with_clipping() {
         let mut grid = Grid::new(&config(37, 23, 3, 5));
-        let values: Vec<i64> = (0..grid.patches() as i64).map(|v| (v * 7919) % 13).collect();
-        let mut out = vec![0; grid.patches()];
+        let values: Vec<f64> = (0..grid.patches() as i64).map(|v| ((v * 7919) % 13) as f64).collect();
+        let mut out = vec![0.0; grid.patches()];
         grid.neighbourhood_sums(&values, &mut out);
         let (rows, cols) = (grid.rows as i64, grid.cols as i64);
         for i in 0..rows {
             for j in 0..cols {
-                let mut expected = 0;
+                let mut expected = 0.0;
                 for a in (i - 2).max(0)..=(i + 2).min(rows - 1) {
                     for b in (j - 2).max(0)..=(j + 2).min(cols - 1) {
                         expected += values[(a * cols + b) as usize];

@@ -27,5 +27,5 @@ pub use grid::Grid;
 pub use partition::Partitioner;
 pub use represent::{Renderer, Representation, RepresentationError};
 pub use select::{OwnedSelection, Selection, EVENT_RECORD_SIZE};
-pub use store::{Block, BLOCK_CAPACITY};
+pub use store::{Buckets, Event};
 pub use window::{Sensor, Tick, Window};

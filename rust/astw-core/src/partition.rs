@@ -4,7 +4,7 @@ use crate::clock::Clock;
 use crate::density::Density;
 use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
 use crate::select::Selection;
-use crate::store::{EventLog, NONE};
+use crate::store::EventLog;
 use crate::window::{Sensor, Tick, Window};
 use crate::{Config, ConfigError, EventSource, Grid};
 
@@ -34,11 +34,10 @@ pub struct Partitioner {
     t0: Option<i64>,
     last_t: Option<i64>,
     watermark: Option<i64>,
-    /// Events with `t < T_k` already counted (and made chain heads): a global index.
+    /// Events with `t < T_k` already counted (and made selectable): a global index.
     entered: u64,
     /// Events with `t < T_k - R` already subtracted again.
     left: u64,
-    heads: Vec<u64>,
     lookback: Vec<i64>,
     finished: bool,
 }
@@ -71,7 +70,6 @@ impl Partitioner {
             clock: t0.map(|t0| Clock::new(t0, config.dt_min)),
             density: Density::new(patches),
             log: EventLog::new(patches),
-            heads: vec![NONE; patches],
             lookback: vec![0; patches],
             config,
             grid,
@@ -94,7 +92,8 @@ impl Partitioner {
     }
 
     /// Events held in the buffer now: those the clock may still need (the last
-    /// `max(t_ref, dt_max)` plus one step) rounded up to whole blocks.
+    /// `max(t_ref, dt_max)` plus one step, and the events pushed ahead of the clock), at most
+    /// twice over: a patch's bucket is trimmed once half of it is dead.
     pub fn buffered(&self) -> u64 {
         self.log.held()
     }
@@ -213,15 +212,9 @@ impl Partitioner {
             }
             let t_end = clock.next;
             let reference = clock.reference_span(self.config.t_ref);
-            let (density, heads) = (&mut self.density, &mut self.heads);
-            self.entered = self.log.scan_below(self.entered, t_end, |global, block, offset| {
-                let patch = block.patch[offset];
-                density.enter(patch);
-                heads[patch as usize] = global;
-            });
-            self.left = self.log.scan_below(self.left, t_end - reference, |_, block, offset| {
-                density.leave(block.patch[offset]);
-            });
+            let density = &mut self.density;
+            self.entered = self.log.enter_below(self.entered, t_end, |patch| density.enter(patch));
+            self.left = self.log.scan_below(self.left, t_end - reference, |patch| density.leave(patch));
             let min_step = self.density.update(&mut self.grid, &self.config, reference);
             // L = max(G, T_k - T_prev): a patch never looks back less than the clock moved.
             let moved = t_end - clock.previous;
@@ -239,14 +232,13 @@ impl Partitioner {
                 last,
                 lookback: &self.lookback,
                 density: self.density.smoothed(),
-                selection: Selection {
-                    blocks: self.log.blocks(),
-                    heads: &self.heads,
-                    lookback: &self.lookback,
+                selection: Selection::of_buckets(
+                    self.log.buckets(),
+                    &self.lookback,
                     t_end,
-                    lo: self.log.lower_bound(t_end - longest),
-                    hi: self.entered,
-                },
+                    self.log.lower_bound(t_end - longest),
+                    self.entered,
+                ),
                 rows: self.grid.rows,
                 cols: self.grid.cols,
                 sensor: Sensor {
@@ -265,11 +257,12 @@ impl Partitioner {
         self.clock = Some(clock);
     }
 
-    /// Drops the blocks no future tick can read: a future window looks back at most `dt_max`
-    /// (both G and the clock's step are <= dt_max) and the counts still have to subtract the
-    /// events from `left` on.
+    /// Drops what no future tick can read: a future window looks back at most `dt_max` (both
+    /// G and the clock's step are <= dt_max) and the counts still have to subtract the events
+    /// from `left` on.
     fn forget(&mut self, clock: &Clock) {
-        let keep = self.left.min(self.log.lower_bound(clock.next - self.config.dt_max));
-        self.log.drop_before(keep);
+        let keep_from = clock.next - self.config.dt_max;
+        let keep = self.left.min(self.log.lower_bound(keep_from));
+        self.log.drop_before(keep, keep_from);
     }
 }

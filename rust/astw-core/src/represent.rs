@@ -4,6 +4,7 @@
 use thiserror::Error;
 
 use crate::select::Selection;
+use crate::store::Event;
 
 /// A frame kind of SPEC.md section 5. Output is `(channels, height, width)` float32.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -130,69 +131,57 @@ impl Renderer {
         let plane = self.height * self.width;
         let width = self.width;
         let pixel = |x: u16, y: u16| usize::from(y) * width + usize::from(x);
-        let mut position = 0;
         for patch in 0..selection.lookback().len() {
+            let events = selection.patch_events(patch);
+            if events.is_empty() {
+                continue;
+            }
             let since = selection.since(patch);
             let lookback = selection.lookback()[patch];
             match self.representation {
                 Representation::Count => {
-                    position = selection.patch_events(patch, position, |block, i, _| {
-                        out[usize::from(block.p[i]) * plane + pixel(block.x[i], block.y[i])] += 1.0;
-                    });
+                    for event in events {
+                        out[usize::from(event.p) * plane + pixel(event.x, event.y)] += 1.0;
+                    }
                 }
                 Representation::Binary => {
-                    position = selection.patch_events(patch, position, |block, i, _| {
-                        out[pixel(block.x[i], block.y[i])] = 1.0;
-                    });
+                    for event in events {
+                        out[pixel(event.x, event.y)] = 1.0;
+                    }
                 }
                 Representation::TimeSurface => {
-                    // Newest first: the first event seen at a pixel is its latest, and every
-                    // value is >= 1 / L > 0, so 0 still means "not seen yet".
-                    position = selection.patch_events(patch, position, |block, i, _| {
-                        let cell = &mut out[usize::from(block.p[i]) * plane + pixel(block.x[i], block.y[i])];
-                        if *cell == 0.0 {
-                            *cell = ((block.t[i] - since + 1) as f64 / lookback as f64) as f32;
-                        }
-                    });
+                    // In time order: the last value written at a pixel is its latest event's.
+                    for event in events {
+                        out[usize::from(event.p) * plane + pixel(event.x, event.y)] =
+                            ((event.t - since + 1) as f64 / lookback as f64) as f32;
+                    }
                 }
-                Representation::Voxel { bins } => {
-                    position = self.voxel_patch(selection, patch, position, bins as usize, out);
-                }
+                Representation::Voxel { bins } => self.voxel_patch(events, patch, since, lookback, bins as usize, out),
                 Representation::StackedHistogram { bins, cutoff } => {
                     let (bins, cutoff) = (i128::from(bins), cutoff as f32);
-                    position = selection.patch_events(patch, position, |block, i, _| {
+                    for event in events {
                         // b = (bins * (t - (T - L))) // L in integers (i128: no overflow).
-                        let b = (bins * i128::from(block.t[i] - since) / i128::from(lookback)) as usize;
-                        let channel = usize::from(block.p[i]) * bins as usize + b;
-                        let cell = &mut out[channel * plane + pixel(block.x[i], block.y[i])];
+                        let b = (bins * i128::from(event.t - since) / i128::from(lookback)) as usize;
+                        let channel = usize::from(event.p) * bins as usize + b;
+                        let cell = &mut out[channel * plane + pixel(event.x, event.y)];
                         *cell = (*cell + 1.0).min(cutoff);
-                    });
+                    }
                 }
             }
         }
     }
 
     /// One patch of a voxel grid: sums in float64 over the patch's pixels, then stores float32.
-    fn voxel_patch(
-        &mut self,
-        selection: &Selection<'_>,
-        patch: usize,
-        position: usize,
-        bins: usize,
-        out: &mut [f32],
-    ) -> usize {
+    fn voxel_patch(&mut self, events: &[Event], patch: usize, since: i64, lookback: i64, bins: usize, out: &mut [f32]) {
         let (s, plane, width) = (self.patch_size, self.height * self.width, self.width);
         let (left, top) = ((patch % self.cols) * s, (patch / self.cols) * s);
         let (sw, area) = (self.scratch_width, self.scratch_height * self.scratch_width);
-        let since = selection.since(patch);
-        let lookback = selection.lookback()[patch] as f64;
+        let lookback = lookback as f64;
         let scratch = &mut self.scratch;
-        let mut touched = false;
-        let position = selection.patch_events(patch, position, |block, i, _| {
-            touched = true;
-            let local = (usize::from(block.y[i]) - top) * sw + (usize::from(block.x[i]) - left);
-            let sign = if block.p[i] > 0 { 1.0 } else { -1.0 };
-            let tau = (bins - 1) as f64 * (block.t[i] - since) as f64 / lookback;
+        for event in events {
+            let local = (usize::from(event.y) - top) * sw + (usize::from(event.x) - left);
+            let sign = if event.p > 0 { 1.0 } else { -1.0 };
+            let tau = (bins - 1) as f64 * (event.t - since) as f64 / lookback;
             let b = tau.floor();
             let weight = tau - b;
             let b = b as usize;
@@ -200,19 +189,17 @@ impl Renderer {
             if b + 1 < bins {
                 scratch[(b + 1) * area + local] += sign * weight;
             }
-        });
-        if touched {
-            let (rows, cols) = ((self.height - top).min(s), (width - left).min(s));
-            for b in 0..bins {
-                for row in 0..rows {
-                    for col in 0..cols {
-                        let cell = &mut scratch[b * area + row * sw + col];
-                        out[b * plane + (top + row) * width + left + col] = *cell as f32;
-                        *cell = 0.0;
-                    }
+        }
+        // Only the patch's own pixels: every other patch writes its own.
+        let (rows, cols) = ((self.height - top).min(s), (width - left).min(s));
+        for b in 0..bins {
+            for row in 0..rows {
+                for col in 0..cols {
+                    let cell = &mut scratch[b * area + row * sw + col];
+                    out[b * plane + (top + row) * width + left + col] = *cell as f32;
+                    *cell = 0.0;
                 }
             }
         }
-        position
     }
 }

@@ -1,34 +1,38 @@
 //! Retrieval: the events a window selects, found output-sensitively.
 //!
-//! Window k selects, per patch, the events with `T_k - L[patch] <= t < T_k`. Each patch's
-//! events form a backward chain (newest first), so a patch costs one step per selected event
-//! plus one to stop: a tick costs O(patches + selected), whatever the longest lookback holds.
+//! Window k selects, per patch, the events with `T_k - L[patch] <= t < T_k`: one contiguous
+//! run of the patch's bucket, or of an owned copy of those runs. A tick costs O(patches +
+//! selected), whatever the longest lookback holds.
 
-use std::sync::Arc;
-
-use crate::store::{block_of, Block, NONE};
+use crate::store::{Buckets, Event};
 
 /// Bytes of one event in the `EVENT_DTYPE` layout: x u16, y u16, t i64, p u8, packed, little-endian.
 pub const EVENT_RECORD_SIZE: usize = 13;
 
-/// What one window selects, over blocks that hold at least the global range `[lo, hi)`.
+/// Where a selection's per-patch runs live.
 #[derive(Debug, Clone, Copy)]
-pub struct Selection<'a> {
-    pub(crate) blocks: &'a [Arc<Block>],
-    /// Newest event with `t < t_end` of each patch, or [`NONE`].
-    pub(crate) heads: &'a [u64],
-    pub(crate) lookback: &'a [i64],
-    pub(crate) t_end: i64,
-    /// No selected event lies below global index `lo`; all lie below `hi`.
-    pub(crate) lo: u64,
-    pub(crate) hi: u64,
+enum Runs<'a> {
+    /// The partitioner's buckets, during the tick: each patch's run is found at its tail.
+    Buckets(&'a Buckets),
+    /// An owned copy: patch `i`'s run is `events[starts[i]..starts[i + 1]]`.
+    Flat { starts: &'a [u32], events: &'a [Event] },
 }
 
-/// A [`Selection`] that owns its grids and shares the blocks it reads, so it outlives the tick.
+/// What one window selects. No selected event lies below global index `lo`; all lie below `hi`.
+#[derive(Debug, Clone, Copy)]
+pub struct Selection<'a> {
+    runs: Runs<'a>,
+    lookback: &'a [i64],
+    t_end: i64,
+    lo: u64,
+    hi: u64,
+}
+
+/// A [`Selection`] that owns a copy of its runs, so it outlives the tick.
 #[derive(Debug, Clone)]
 pub struct OwnedSelection {
-    blocks: Vec<Arc<Block>>,
-    heads: Vec<u64>,
+    starts: Vec<u32>,
+    events: Vec<Event>,
     lookback: Vec<i64>,
     t_end: i64,
     lo: u64,
@@ -38,8 +42,7 @@ pub struct OwnedSelection {
 impl OwnedSelection {
     pub fn view(&self) -> Selection<'_> {
         Selection {
-            blocks: &self.blocks,
-            heads: &self.heads,
+            runs: Runs::Flat { starts: &self.starts, events: &self.events },
             lookback: &self.lookback,
             t_end: self.t_end,
             lo: self.lo,
@@ -49,34 +52,39 @@ impl OwnedSelection {
 }
 
 impl<'a> Selection<'a> {
-    /// Copies the grids and shares only the blocks holding `[lo, hi)`.
+    /// The selection of the partitioner's pending tick: from the buckets, global range `[lo, hi)`.
+    pub(crate) fn of_buckets(buckets: &'a Buckets, lookback: &'a [i64], t_end: i64, lo: u64, hi: u64) -> Self {
+        Selection { runs: Runs::Buckets(buckets), lookback, t_end, lo, hi }
+    }
+
+    /// Copies the selected events (24 bytes each, contiguous per patch) and the lookback grid.
     pub fn to_owned(&self) -> OwnedSelection {
-        let blocks = if self.lo < self.hi {
-            let first = block_of(self.blocks, self.lo);
-            let last = block_of(self.blocks, self.hi - 1);
-            self.blocks[first..=last].to_vec()
-        } else {
-            Vec::new()
-        };
-        OwnedSelection {
-            blocks,
-            heads: self.heads.to_vec(),
-            lookback: self.lookback.to_vec(),
-            t_end: self.t_end,
-            lo: self.lo,
-            hi: self.hi,
+        let patches = self.lookback.len();
+        let mut starts = Vec::with_capacity(patches + 1);
+        let mut events = Vec::new();
+        starts.push(0);
+        for patch in 0..patches {
+            events.extend_from_slice(self.patch_events(patch));
+            // A window of more than 2^32 events would need over 96 GiB for this copy alone.
+            starts.push(u32::try_from(events.len()).expect("fewer than 2^32 events in one window"));
+        }
+        OwnedSelection { starts, events, lookback: self.lookback.to_vec(), t_end: self.t_end, lo: self.lo, hi: self.hi }
+    }
+
+    /// The selected events of one patch, in time (= stream) order.
+    #[inline]
+    pub fn patch_events(&self, patch: usize) -> &'a [Event] {
+        match self.runs {
+            Runs::Buckets(buckets) => buckets.since(patch, self.since(patch)),
+            Runs::Flat { starts, events } => &events[starts[patch] as usize..starts[patch + 1] as usize],
         }
     }
 
-    /// Calls `visit(patch, block, offset, global)` for every selected event, patch by patch in
-    /// row-major order, each patch's events newest first.
-    pub fn for_each(&self, mut visit: impl FnMut(usize, &Block, usize, u64)) {
-        if self.lo >= self.hi {
-            return;
-        }
-        let mut position = 0;
-        for patch in 0..self.heads.len() {
-            position = self.patch_events(patch, position, |block, offset, global| visit(patch, block, offset, global));
+    /// Calls `visit(patch, event)` for every selected event, patch by patch in row-major
+    /// order, each patch's events in time order.
+    pub fn for_each(&self, mut visit: impl FnMut(usize, &Event)) {
+        for patch in 0..self.lookback.len() {
+            self.patch_events(patch).iter().for_each(|event| visit(patch, event));
         }
     }
 
@@ -94,56 +102,37 @@ impl<'a> Selection<'a> {
         self.lookback
     }
 
-    /// Walks one patch's selected events, newest first; `position` is a hint of the block to
-    /// look in first, and the block of the last event visited is returned as the next hint.
-    #[inline]
-    pub fn patch_events(&self, patch: usize, mut position: usize, mut visit: impl FnMut(&Block, usize, u64)) -> usize {
-        if self.lo >= self.hi {
-            return position;
-        }
-        let since = self.since(patch);
-        let mut global = self.heads[patch];
-        while global != NONE && global >= self.lo {
-            let hint = &self.blocks[position.min(self.blocks.len() - 1)];
-            if global < hint.base || global >= hint.end() {
-                position = block_of(self.blocks, global);
-            }
-            let block = &self.blocks[position];
-            let offset = (global - block.base) as usize;
-            if block.t[offset] < since {
-                break;
-            }
-            visit(block, offset, global);
-            global = block.previous_in_patch[offset];
-        }
-        position
-    }
-
     /// Number of selected events.
     pub fn count(&self) -> usize {
-        let mut count = 0;
-        self.for_each(|_, _, _, _| count += 1);
-        count
+        (0..self.lookback.len()).map(|patch| self.patch_events(patch).len()).sum()
     }
 
-    /// Global indices of the selected events, ascending. The chains give them patch by patch;
-    /// a bitmap over `[lo, hi)` puts them in stream order without a comparison sort, in
-    /// O(selected + (hi - lo) / 64).
-    pub fn indices(&self) -> Vec<i64> {
+    /// The selected events as a bitmap over `[lo, hi)`: the runs give them patch by patch, the
+    /// bitmap puts them in stream order without a comparison sort, in O(selected + span / 64).
+    fn bitmap(&self) -> (Vec<u64>, usize) {
         let span = self.hi.saturating_sub(self.lo) as usize;
         let mut bits = vec![0u64; span.div_ceil(64)];
         let mut count = 0;
-        self.for_each(|_, _, _, global| {
-            let bit = (global - self.lo) as usize;
-            bits[bit / 64] |= 1 << (bit % 64);
-            count += 1;
-        });
+        for patch in 0..self.lookback.len() {
+            let run = self.patch_events(patch);
+            count += run.len();
+            for event in run {
+                let bit = (event.global - self.lo) as usize;
+                bits[bit / 64] |= 1 << (bit % 64);
+            }
+        }
+        (bits, count)
+    }
+
+    /// Global indices of the selected events, ascending.
+    pub fn indices(&self) -> Vec<i64> {
+        let (bits, count) = self.bitmap();
         let mut indices = Vec::with_capacity(count);
         for (word_index, &word) in bits.iter().enumerate() {
             let mut word = word;
+            let base = (self.lo + word_index as u64 * 64) as i64;
             while word != 0 {
-                let bit = word.trailing_zeros() as u64;
-                indices.push((self.lo + word_index as u64 * 64 + bit) as i64);
+                indices.push(base + i64::from(word.trailing_zeros()));
                 word &= word - 1;
             }
         }
@@ -151,23 +140,29 @@ impl<'a> Selection<'a> {
     }
 
     /// The selected events in stream order as packed `EVENT_DTYPE` records
-    /// ([`EVENT_RECORD_SIZE`] bytes each), with their global indices.
+    /// ([`EVENT_RECORD_SIZE`] bytes each), with their global indices. Each event goes straight
+    /// to its rank in the bitmap (a prefix count per 64-bit word plus a popcount).
     pub fn records(&self) -> (Vec<i64>, Vec<u8>) {
-        let indices = self.indices();
-        let mut records = Vec::with_capacity(indices.len() * EVENT_RECORD_SIZE);
-        let mut position = 0;
-        for &global in &indices {
-            let global = global as u64;
-            while self.blocks[position].end() <= global {
-                position += 1;
-            }
-            let block = &self.blocks[position];
-            let offset = (global - block.base) as usize;
-            records.extend_from_slice(&block.x[offset].to_le_bytes());
-            records.extend_from_slice(&block.y[offset].to_le_bytes());
-            records.extend_from_slice(&block.t[offset].to_le_bytes());
-            records.push(u8::from(block.p[offset] > 0));
+        let (bits, count) = self.bitmap();
+        let mut before = Vec::with_capacity(bits.len());
+        let mut running = 0;
+        for &word in &bits {
+            before.push(running);
+            running += word.count_ones() as usize;
         }
+        let mut indices = vec![0i64; count];
+        let mut records = vec![0u8; count * EVENT_RECORD_SIZE];
+        self.for_each(|_, event| {
+            let bit = (event.global - self.lo) as usize;
+            let below = bits[bit / 64] & ((1u64 << (bit % 64)) - 1);
+            let rank = before[bit / 64] + below.count_ones() as usize;
+            indices[rank] = event.global as i64;
+            let record = &mut records[rank * EVENT_RECORD_SIZE..][..EVENT_RECORD_SIZE];
+            record[0..2].copy_from_slice(&event.x.to_le_bytes());
+            record[2..4].copy_from_slice(&event.y.to_le_bytes());
+            record[4..12].copy_from_slice(&event.t.to_le_bytes());
+            record[12] = event.p;
+        });
         (indices, records)
     }
 }

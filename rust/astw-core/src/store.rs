@@ -1,165 +1,224 @@
-//! The event log: every buffered event in stream order, in shared append-only blocks.
+//! The event buffer, kept twice over in the orders the two jobs need.
 //!
-//! Windows handed to the caller keep `Arc`s of the blocks they select from, so their
-//! `indices`/`events` can be materialized later, after the partitioner has moved on and
-//! dropped those blocks from its own buffer. A block is appended to in place only while no
-//! window shares it (`Arc::get_mut`), so what a window sees never changes.
-
-use std::sync::Arc;
+//! The clock's counts need the stream order: events enter and leave `[T - R, T)` in time order,
+//! so a cursor over a stream-ordered log touches each event twice in all. Retrieval needs the
+//! patch order: each patch's events sit in a bucket of their own, in time order, so a window's
+//! selection of a patch is one contiguous run at the bucket's tail, read sequentially and
+//! found by stepping back over just the selected events (SPEC.md section 8: O(patches +
+//! selected), never a rescan of the longest lookback). Both drop what no future tick can need,
+//! reusing their memory in place rather than allocating per tick.
 
 #[cfg(test)]
 use crate::EventsView;
 use crate::{EventSource, Grid};
 
-/// Events per block: large enough that block bookkeeping is noise, small enough that the
-/// buffer's bound (whole blocks are dropped) stays close to the events the clock still needs.
-pub const BLOCK_CAPACITY: usize = 1 << 15;
-
-/// "No event": the end of a patch's chain.
-pub const NONE: u64 = u64::MAX;
-
-/// Consecutive events of the stream, column by column.
-#[derive(Debug, Default)]
-pub struct Block {
-    /// Global index (position in the stream) of the block's first event.
-    pub base: u64,
-    pub x: Vec<u16>,
-    pub y: Vec<u16>,
-    pub t: Vec<i64>,
-    pub p: Vec<u8>,
-    pub patch: Vec<u32>,
-    /// Global index of the previous event of the same patch (or [`NONE`]): each patch's events
-    /// form a backward chain, so retrieval walks only a patch's own recent events.
-    pub previous_in_patch: Vec<u64>,
+/// One buffered event as a bucket holds it: everything a window needs, in one 24-byte record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Event {
+    pub t: i64,
+    /// Position in the stream (0 = first event ever pushed).
+    pub global: u64,
+    pub x: u16,
+    pub y: u16,
+    /// 0 (OFF) or 1 (ON).
+    pub p: u8,
 }
 
-impl Block {
-    pub fn len(&self) -> usize {
-        self.t.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.t.is_empty()
-    }
-
-    /// One past the global index of the block's last event.
-    pub fn end(&self) -> u64 {
-        self.base + self.len() as u64
-    }
+/// Each patch's buffered events in time order, and how many of them lie before the pending
+/// tick `T_k` (the rest arrived ahead of the clock).
+#[derive(Debug, Clone, Default)]
+pub struct Buckets {
+    events: Vec<Vec<Event>>,
+    entered: Vec<usize>,
+    /// Events in all buckets together.
+    held: u64,
 }
 
-/// Position of the block holding `global` among `blocks` (sorted, contiguous).
-#[inline]
-pub fn block_of(blocks: &[Arc<Block>], global: u64) -> usize {
-    blocks.partition_point(|block| block.end() <= global)
+impl Buckets {
+    fn new(patches: usize) -> Self {
+        Buckets { events: vec![Vec::new(); patches], entered: vec![0; patches], held: 0 }
+    }
+
+    /// Patch `patch`'s events with `since <= t < T_k`: its selection for a window starting at
+    /// `since`, found by stepping back from the newest entered event. (A galloping search
+    /// reads fewer timestamps but measured slower: the caller reads the run next, and this
+    /// sequential walk has already brought it into cache.)
+    #[inline]
+    pub fn since(&self, patch: usize, since: i64) -> &[Event] {
+        let entered = &self.events[patch][..self.entered[patch]];
+        let selected = entered.iter().rev().take_while(|event| event.t >= since).count();
+        &entered[entered.len() - selected..]
+    }
+
+    /// Forgets a patch's events before `keep_from` once they are at least half of its bucket,
+    /// so the memmove is paid at most once per event; a bucket that grew in a burst gives back
+    /// most of its memory once the burst is over.
+    fn trim(&mut self, patch: usize, keep_from: i64) {
+        let (events, entered) = (&mut self.events[patch], &mut self.entered[patch]);
+        // O(1) when less than half is dead, which is most calls.
+        match events[..*entered].get(events.len() / 2) {
+            Some(middle) if middle.t < keep_from => {}
+            _ => return,
+        }
+        let dead = events[..*entered].partition_point(|event| event.t < keep_from);
+        events.drain(..dead);
+        *entered -= dead;
+        self.held -= dead as u64;
+        if events.capacity() > 4 * events.len() + 16 {
+            events.shrink_to(2 * events.len() + 8);
+        }
+    }
 }
 
 /// The buffered events of a stream.
 #[derive(Debug)]
 pub struct EventLog {
-    blocks: Vec<Arc<Block>>,
-    /// Events ever appended: the global index the next event gets.
-    total: u64,
-    /// Newest event of each patch, the head of its chain.
-    newest_in_patch: Vec<u64>,
+    /// Stream order: timestamps and patches of the events from global index `offset` on
+    /// (those before `start` are dead and wait to be compacted away).
+    t: Vec<i64>,
+    patch: Vec<u32>,
+    offset: u64,
+    start: usize,
+    buckets: Buckets,
+    /// The next bucket the round-robin trim visits.
+    sweep: usize,
+    /// Scratch of [`EventLog::append`], kept between calls: a chunk's events grouped by patch,
+    /// and per patch a count, then a cursor.
+    grouped: Vec<Event>,
+    cursor: Vec<u32>,
 }
 
 impl EventLog {
     pub fn new(patches: usize) -> Self {
-        EventLog { blocks: Vec::new(), total: 0, newest_in_patch: vec![NONE; patches] }
+        EventLog {
+            t: Vec::new(),
+            patch: Vec::new(),
+            offset: 0,
+            start: 0,
+            buckets: Buckets::new(patches),
+            sweep: 0,
+            grouped: Vec::new(),
+            cursor: vec![0; patches],
+        }
     }
 
-    pub fn blocks(&self) -> &[Arc<Block>] {
-        &self.blocks
+    pub fn buckets(&self) -> &Buckets {
+        &self.buckets
     }
 
+    /// Events ever appended: the global index the next event gets.
     pub fn total(&self) -> u64 {
-        self.total
+        self.offset + self.t.len() as u64
     }
 
-    /// Events still held (whole blocks; see [`BLOCK_CAPACITY`]).
+    /// Events still held: the larger of the stream-ordered log and the buckets (each trims
+    /// on its own schedule).
     pub fn held(&self) -> u64 {
-        self.total - self.blocks.first().map_or(self.total, |block| block.base)
+        ((self.t.len() - self.start) as u64).max(self.buckets.held)
     }
 
     /// Appends a checked chunk in stream order.
     pub fn append(&mut self, events: &impl EventSource, grid: &Grid) {
-        let mut next = 0;
-        while next < events.len() {
-            let block = writable_tail(&mut self.blocks, self.total, events.len() - next);
-            let take = (BLOCK_CAPACITY - block.len()).min(events.len() - next);
-            let range = next..next + take;
-            block.x.extend(range.clone().map(|i| events.x(i)));
-            block.y.extend(range.clone().map(|i| events.y(i)));
-            block.t.extend(range.clone().map(|i| events.t(i)));
-            block.p.extend(range.map(|i| u8::from(events.p(i) > 0)));
-            let start = block.patch.len();
-            let coordinates = block.x[start..].iter().zip(&block.y[start..]);
-            block.patch.extend(coordinates.map(|(&x, &y)| grid.patch_of(x, y)));
-            // Link each event to the previous one of its patch (the chains retrieval walks).
-            for (offset, &patch) in block.patch[start..].iter().enumerate() {
-                let newest = &mut self.newest_in_patch[patch as usize];
-                block.previous_in_patch.push(*newest);
-                *newest = self.total + offset as u64;
+        let first = self.t.len();
+        self.t.extend((0..events.len()).map(|i| events.t(i)));
+        self.patch.extend((0..events.len()).map(|i| grid.patch_of(events.x(i), events.y(i))));
+        let global = self.offset + first as u64;
+        let event = |i: usize| Event {
+            t: events.t(i),
+            global: global + i as u64,
+            x: events.x(i),
+            y: events.y(i),
+            p: u8::from(events.p(i) > 0),
+        };
+        self.buckets.held += events.len() as u64;
+        let patches = &self.patch[first..];
+        let buckets = &mut self.buckets.events;
+        if patches.len() < buckets.len() / 4 {
+            // Small chunk: straight into the buckets.
+            for (i, &patch) in patches.iter().enumerate() {
+                buckets[patch as usize].push(event(i));
             }
-            self.total += take as u64;
-            next += take;
+            return;
+        }
+        // Large chunk: a counting sort by patch into scratch, then one copy per patch. Writing
+        // each event to its own bucket's tail would make every event wait for a load of that
+        // bucket's header, out of cache on a large grid; here the per-event work hits the
+        // small count array only.
+        let cursor = &mut self.cursor;
+        for &patch in patches {
+            cursor[patch as usize] += 1;
+        }
+        let mut running = 0;
+        for slot in cursor.iter_mut() {
+            let count = *slot;
+            *slot = running;
+            running += count;
+        }
+        self.grouped.clear();
+        self.grouped.resize(patches.len(), Event { t: 0, global: 0, x: 0, y: 0, p: 0 });
+        for (i, &patch) in patches.iter().enumerate() {
+            let slot = &mut cursor[patch as usize];
+            self.grouped[*slot as usize] = event(i);
+            *slot += 1;
+        }
+        // cursor[p] is now the end of patch p's group, and the start of patch p + 1's.
+        let mut start = 0;
+        for (bucket, end) in buckets.iter_mut().zip(cursor.iter_mut()) {
+            let stop = *end as usize;
+            if stop > start {
+                bucket.extend_from_slice(&self.grouped[start..stop]);
+            }
+            start = stop;
+            *end = 0;
         }
     }
 
-    /// Calls `visit(global, block, offset)` for the events from global index `from` on while
-    /// their timestamp is below `limit`; returns the index of the first event not visited.
-    pub fn scan_below(&self, from: u64, limit: i64, mut visit: impl FnMut(u64, &Block, usize)) -> u64 {
-        let mut global = from;
-        for block in &self.blocks[block_of(&self.blocks, from)..] {
-            let start = (global - block.base) as usize;
-            for offset in start..block.len() {
-                if block.t[offset] >= limit {
-                    return global;
-                }
-                visit(global, block, offset);
-                global += 1;
-            }
+    /// Walks the events from global index `from` on while their timestamp is below `limit`,
+    /// calling `visit(patch)`; returns the index of the first event not visited.
+    #[inline]
+    pub fn scan_below(&self, from: u64, limit: i64, mut visit: impl FnMut(u32)) -> u64 {
+        let first = (from - self.offset) as usize;
+        let times = &self.t[first..];
+        let count = times.iter().take_while(|&&t| t < limit).count();
+        self.patch[first..first + count].iter().for_each(|&patch| visit(patch));
+        from + count as u64
+    }
+
+    /// [`EventLog::scan_below`] that also moves each visited event into its bucket's entered
+    /// part: the events before `limit` become selectable.
+    pub fn enter_below(&mut self, from: u64, limit: i64, mut visit: impl FnMut(u32)) -> u64 {
+        let first = (from - self.offset) as usize;
+        let count = self.t[first..].iter().take_while(|&&t| t < limit).count();
+        for &patch in &self.patch[first..first + count] {
+            self.buckets.entered[patch as usize] += 1;
+            visit(patch);
         }
-        global
+        from + count as u64
     }
 
     /// Global index of the first held event with `t >= value` (`total` if none).
     pub fn lower_bound(&self, value: i64) -> u64 {
-        let position = self.blocks.partition_point(|block| block.t.last().is_some_and(|&t| t < value));
-        match self.blocks.get(position) {
-            Some(block) => block.base + block.t.partition_point(|&t| t < value) as u64,
-            None => self.total,
+        self.offset + (self.start + self.t[self.start..].partition_point(|&t| t < value)) as u64
+    }
+
+    /// Forgets the events before global index `keep` in stream order, and before time
+    /// `keep_from` in a share of the buckets: all of them on grids up to 1024 patches, else
+    /// round robin, every bucket once per 8 calls (a check is O(1) but touches the bucket).
+    pub fn drop_before(&mut self, keep: u64, keep_from: i64) {
+        self.start = self.start.max((keep.saturating_sub(self.offset) as usize).min(self.t.len()));
+        // Compact once the dead prefix is the larger half: amortized O(1) per event.
+        if self.start > 4096 && 2 * self.start > self.t.len() {
+            self.t.drain(..self.start);
+            self.patch.drain(..self.start);
+            self.offset += self.start as u64;
+            self.start = 0;
+        }
+        let share = self.cursor.len().div_ceil(8).max(self.cursor.len().min(1024));
+        for _ in 0..share {
+            self.buckets.trim(self.sweep, keep_from);
+            self.sweep = (self.sweep + 1) % self.cursor.len();
         }
     }
-
-    /// Forgets whole blocks whose events all precede global index `keep`.
-    pub fn drop_before(&mut self, keep: u64) {
-        let drop = self.blocks.partition_point(|block| block.end() <= keep);
-        self.blocks.drain(..drop);
-    }
-}
-
-/// The tail block if it has room and no window shares it, else a fresh one starting at `total`.
-fn writable_tail(blocks: &mut Vec<Arc<Block>>, total: u64, wanted: usize) -> &mut Block {
-    let reusable = match blocks.last_mut() {
-        Some(tail) => Arc::get_mut(tail).is_some_and(|block| block.len() < BLOCK_CAPACITY),
-        None => false,
-    };
-    if !reusable {
-        let capacity = wanted.min(BLOCK_CAPACITY);
-        blocks.push(Arc::new(Block {
-            base: total,
-            x: Vec::with_capacity(capacity),
-            y: Vec::with_capacity(capacity),
-            t: Vec::with_capacity(capacity),
-            p: Vec::with_capacity(capacity),
-            patch: Vec::with_capacity(capacity),
-            previous_in_patch: Vec::with_capacity(capacity),
-        }));
-    }
-    let tail = blocks.last_mut().expect("a tail block was just ensured");
-    Arc::get_mut(tail).expect("the tail block is unshared")
 }
 
 #[cfg(test)]
@@ -168,42 +227,45 @@ mod tests {
     use crate::Config;
 
     #[test]
-    fn chains_link_events_of_the_same_patch_across_blocks() {
+    fn buckets_hold_each_patch_in_time_order() {
         let grid = Grid::new(&Config::new(8, 4).unwrap());
         let mut log = EventLog::new(grid.patches());
-        let n = BLOCK_CAPACITY + 10;
+        let n = 10_000;
         let x: Vec<u16> = (0..n).map(|i| if i % 2 == 0 { 1 } else { 5 }).collect();
         let y = vec![0u16; n];
         let t: Vec<i64> = (0..n as i64).collect();
         let p = vec![1u8; n];
         log.append(&EventsView::from_slices(&x, &y, &t, &p), &grid);
-        assert_eq!(log.blocks().len(), 2);
-        assert_eq!(log.held(), n as u64);
-        let last = log.blocks().last().unwrap();
-        // The last event (odd index, patch 1) links back two places.
-        assert_eq!(*last.previous_in_patch.last().unwrap(), n as u64 - 3);
-        assert_eq!(log.lower_bound(BLOCK_CAPACITY as i64 + 3), BLOCK_CAPACITY as u64 + 3);
-        assert_eq!(log.lower_bound(i64::MAX), n as u64);
+        assert_eq!((log.total(), log.held()), (n as u64, n as u64));
         let mut seen = 0;
-        let stop = log.scan_below(5, 20, |_, _, _| seen += 1);
-        assert_eq!((stop, seen), (20, 15));
-        log.drop_before(BLOCK_CAPACITY as u64 + 1);
-        assert_eq!(log.held(), 10);
+        assert_eq!(log.enter_below(0, 20, |_| seen += 1), 20);
+        assert_eq!(seen, 20);
+        assert_eq!(log.buckets().entered[1], 10);
+        // Events 13, 15, 17, 19 of patch 1 have t >= 12 and t < 20.
+        let run: Vec<u64> = log.buckets().since(1, 12).iter().map(|event| event.global).collect();
+        assert_eq!(run, vec![13, 15, 17, 19]);
+        assert_eq!(log.lower_bound(4_000), 4_000);
+        assert_eq!(log.lower_bound(i64::MAX), n as u64);
+        assert_eq!(log.scan_below(5, 20, |_| {}), 20);
     }
 
     #[test]
-    fn shared_tail_is_never_written() {
+    fn dropping_keeps_what_later_ticks_read() {
         let grid = Grid::new(&Config::new(8, 4).unwrap());
         let mut log = EventLog::new(grid.patches());
-        let (x, y, t, p) = ([0u16], [0u16], [7i64], [1u8]);
-        let one = EventsView::from_slices(&x, &y, &t, &p);
-        log.append(&one, &grid);
-        let shared = Arc::clone(&log.blocks()[0]);
-        log.append(&one, &grid);
-        assert_eq!(shared.len(), 1);
-        assert_eq!(log.blocks().len(), 2);
-        drop(shared);
-        log.append(&one, &grid);
-        assert_eq!(log.blocks().len(), 2, "an unshared tail is reused");
+        let n = 10_000;
+        let (x, y, p) = (vec![1u16; n], vec![0u16; n], vec![0u8; n]);
+        let t: Vec<i64> = (0..n as i64).collect();
+        log.append(&EventsView::from_slices(&x, &y, &t, &p), &grid);
+        log.enter_below(0, 9_000, |_| {});
+        for _ in 0..8 {
+            log.drop_before(8_000, 8_500);
+        }
+        assert_eq!(log.held(), 2_000);
+        assert_eq!(log.lower_bound(0), 8_000);
+        let buckets = log.buckets();
+        assert_eq!(buckets.events[0][0].t, 8_500);
+        assert_eq!(buckets.entered[0], 500);
+        assert_eq!(buckets.since(0, 8_990).len(), 10);
     }
 }

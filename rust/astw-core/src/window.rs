@@ -37,7 +37,7 @@ pub struct Sensor {
 }
 
 impl Tick<'_> {
-    /// An owned copy that keeps the blocks it selects from alive.
+    /// An owned copy, with its selected events copied (24 bytes each).
     pub fn to_window(&self) -> Window {
         Window {
             index: self.index,
