@@ -1,12 +1,18 @@
-"""astw beside its peers, in one process, on the same events; prints a markdown table.
+"""astw beside its peers, in one process, on the same events; prints markdown tables and
+writes a plot.
 
-    python benches/compare.py [--copies 3] [--repeat 3]
+    OPENBLAS_NUM_THREADS=1 python benches/compare.py [--copies 3] [--repeat 3] [--plot docs/compare.png]
 
 Events: the sparklers EVT2 sample of ../shared/data (521,252 events, 96 ms) looped in time
 (each copy shifted by the recording's span), else a synthetic scene. Each row is the best of
-``--repeat`` runs. Rows: the memcpy floor of the event array, astw partition (ticks only, and
-with every window's indices), astw count frames at 1 and 2 threads (fixed 1 ms windows, the
-same frame count as Tonic, and adaptive), Tonic ``ToFrame(time_window=1000)`` when installed.
+``--repeat`` runs, with the minor page faults of that run. Rows: the memcpy floor of the event
+array; a vectorized NumPy ASTW (checked equal to astw first) and the pure-Python oracle; astw
+partition (ticks only, and with every window's indices); astw count frames at 1 and 2 threads
+(fixed 1 ms windows, the frame count of Tonic's ``ToFrame(time_window=1000)``, and adaptive);
+Tonic ``ToFrame`` at 1 and 10 ms; decoding against expelliarmus; stacked histograms against
+evlib's. Then scaling (four stream lengths, four grid sizes, with slopes) and the peak RSS of
+streaming 10 s and 60 s of the looped recording through a ``Partitioner``, each in a fresh
+process. (OPENBLAS_NUM_THREADS=1: OpenBLAS' idle threads otherwise spin on the second core.)
 """
 
 from __future__ import annotations
@@ -14,6 +20,9 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -86,29 +95,87 @@ def numpy_astw(events: np.ndarray, config: astw.Config) -> list[tuple[int, np.nd
         t_prev, t_end, k = t_end, t_end + int(steps.min()), k + 1
 
 
-def best(run: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+def best(run: Callable[[], Any], repeat: int) -> tuple[float, Any, int]:
+    """Best time of ``repeat`` runs, the last result, and the page faults of the best run."""
     times, result = [], None
     for _ in range(repeat):
+        faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
         start = time.perf_counter()
         result = run()
-        times.append(time.perf_counter() - start)
-    return min(times), result
+        times.append(
+            (time.perf_counter() - start, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults)
+        )
+    seconds, faults = min(times)
+    return seconds, result, faults
+
+
+def stream_rss(seconds: float) -> None:
+    """Child process: pushes ``seconds`` of the looped recording through a Partitioner in 64k
+    chunks, as a live camera would, and prints its peak RSS in MiB."""
+    base, width, height, _ = looped(1)
+    span = int(base["t"][-1] - base["t"][0]) + 1
+    partitioner = astw.Partitioner(astw.Config(width=width, height=height))
+    copies = int(seconds * 1e6 / span) + 1
+    for copy in range(copies):
+        chunk = base.copy()
+        chunk["t"] += copy * span
+        for part in np.array_split(chunk, 8):
+            for window in partitioner.push(part):
+                len(window)
+    partitioner.flush()
+    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+
+
+def slope(xs: list[float], ys: list[float]) -> tuple[float, float]:
+    """Least-squares line ys = a * xs + b."""
+    a, b = np.polyfit(np.asarray(xs, dtype=float), np.asarray(ys, dtype=float), 1)
+    return float(a), float(b)
+
+
+def plot(rows: list[tuple[str, float, str, int]], n: int, title: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [label for label, *_ in rows]
+    values = [seconds * 1e9 / n for _, seconds, *_ in rows]
+    colours = ["#2a7ab9" if label.startswith("astw") else "#999999" for label in labels]
+    figure, axes = plt.subplots(figsize=(9, 0.32 * len(rows) + 1.2))
+    axes.barh(range(len(rows)), values, color=colours)
+    axes.set_yticks(range(len(rows)), labels, fontsize=8)
+    axes.invert_yaxis()
+    axes.set_xscale("log")
+    axes.set_xlabel("ns per event (log scale; astw in blue)")
+    axes.set_title(title.replace("; ", "\n"), fontsize=8)
+    for i, value in enumerate(values):
+        axes.text(value, i, f" {value:.1f}", va="center", fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--copies", type=int, default=3)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument(
+        "--plot", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "compare.png"
+    )
+    parser.add_argument("--no-rss", action="store_true", help="skip the (minute-long) streaming RSS runs")
+    parser.add_argument("--rss-child", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.rss_child is not None:
+        stream_rss(args.rss_child)
+        return
     events, width, height, name = looped(args.copies)
     n = len(events)
     adaptive = astw.Config(width=width, height=height)
     fixed = astw.Config.fixed(width, height, 1_000)
-    rows: list[tuple[str, float, str]] = []
+    rows: list[tuple[str, float, str, int]] = []
 
     def add(label: str, run: Callable[[], Any], note: Callable[[Any], str] = lambda _: "") -> None:
-        seconds, result = best(run, args.repeat)
-        rows.append((label, seconds, note(result)))
+        seconds, result, faults = best(run, args.repeat)
+        rows.append((label, seconds, note(result), faults))
 
     add("memcpy of the event array (floor)", lambda: events.copy())
     # The NumPy version must equal astw before it is timed.
@@ -119,20 +186,34 @@ def main() -> None:
     for (t_end, lookback, indices), window in zip(reference, engine):
         assert t_end == window.t_end and np.array_equal(lookback, window.lookback)
         assert np.array_equal(indices, window.indices)
-    numpy_seconds, _ = best(lambda: numpy_astw(one, adaptive), 1)
-    astw_seconds, _ = best(lambda: sum(len(w.indices) for w in astw.partition(one, adaptive)), args.repeat)
-    rows.append(
-        ("NumPy ASTW (vectorized, equal to astw), one copy", numpy_seconds * args.copies, "scaled x copies")
+    numpy_seconds, _, numpy_faults = best(lambda: numpy_astw(one, adaptive), 1)
+    astw_seconds, _, astw_faults = best(
+        lambda: sum(len(w.indices) for w in astw.partition(one, adaptive)), args.repeat
     )
-    rows.append(("astw partition + indices, same copy", astw_seconds * args.copies, "scaled x copies"))
+    rows.append(
+        (
+            "NumPy ASTW (vectorized, equal to astw), one copy",
+            numpy_seconds * args.copies,
+            f"scaled x copies; astw is {numpy_seconds / astw_seconds:.1f}x faster",
+            numpy_faults,
+        )
+    )
+    rows.append(
+        ("astw partition + indices, same copy", astw_seconds * args.copies, "scaled x copies", astw_faults)
+    )
     short = one[:20_000]
     from astw._reference import reference_windows
 
-    oracle_seconds, _ = best(
+    oracle_seconds, _, oracle_faults = best(
         lambda: reference_windows(short["x"], short["y"], short["t"], short["p"], adaptive), 1
     )
     rows.append(
-        ("pure-Python oracle, first 20,000 events", oracle_seconds * n / len(short), "scaled per event")
+        (
+            "pure-Python oracle, first 20,000 events",
+            oracle_seconds * n / len(short),
+            "scaled per event",
+            oracle_faults,
+        )
     )
     add(
         "astw partition, ticks only",
@@ -173,6 +254,34 @@ def main() -> None:
                 lambda: [wizard.read(str(raw)) for _ in range(args.copies)],
             )
     try:
+        import evlib.representations as evlib_representations
+        import polars as pl
+    except ImportError:
+        print("(evlib is not installed: pip install evlib for its row)")
+    else:
+        table = pl.DataFrame(
+            {
+                "t": pl.Series(events["t"].astype(np.int64)).cast(pl.Duration("us")),
+                "x": events["x"].astype(np.int16),
+                "y": events["y"].astype(np.int16),
+                "polarity": events["p"].astype(np.int8),
+            }
+        )
+        add(
+            "evlib create_stacked_histogram, 50 ms x 10 bins (sparse table out)",
+            lambda: evlib_representations.create_stacked_histogram(
+                table, height, width, bins=10, window_duration_ms=50.0
+            ),
+            lambda out: f"{len(out):,} nonzero cells",
+        )
+    add(
+        "astw stacked_histogram, fixed 50 ms x 10 bins (dense frames out)",
+        lambda: astw.frames(events, astw.Config.fixed(width, height, 50_000), "stacked_histogram")[1].shape[
+            0
+        ],
+        lambda k: f"{k} frames",
+    )
+    try:
         import tonic.transforms as transforms
     except ImportError:
         print("(Tonic is not installed: pip install tonic for its rows)")
@@ -185,15 +294,62 @@ def main() -> None:
                 lambda k: f"{k} frames",
             )
 
-    print(
-        f"\n{name}: {n:,} events; {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"numpy {np.__version__}\n"
+    machine = (
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, numpy {np.__version__}"
     )
-    print("| what | time (ms) | ns / event | note |")
-    print("|---|---:|---:|---|")
-    for label, seconds, note in rows:
-        print(f"| {label} | {seconds * 1e3:.1f} | {seconds * 1e9 / n:.1f} | {note} |")
+    print(f"\n{name}: {n:,} events; {machine}\n")
+    print("| what | time (ms) | ns / event | page faults | note |")
+    print("|---|---:|---:|---:|---|")
+    for label, seconds, note, faults in rows:
+        print(f"| {label} | {seconds * 1e3:.1f} | {seconds * 1e9 / n:.1f} | {faults:,} | {note} |")
+    if args.plot:
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        plot(rows, n, f"{name}, {n:,} events; {machine}", args.plot)
+        print(f"\nplot: {args.plot}")
+    scaling(args.repeat)
+    if not args.no_rss:
+        print("\n| streamed | peak RSS (MiB) |\n|---|---:|")
+        for seconds in (10, 60):
+            child = [sys.executable, __file__, "--rss-child", str(seconds)]
+            rss = float(subprocess.run(child, check=True, capture_output=True, text=True).stdout.split()[-1])
+            print(f"| {seconds} s of the looped recording through Partitioner.push | {rss:.0f} |")
+
+
+def scaling(repeat: int) -> None:
+    """Time against stream length (1, 2, 4, 8 copies) and against grid size (patch side 16,
+    8, 4, 2, i.e. 1,200 to 76,800 patches), each with its least-squares slope."""
+    lengths, times = [], []
+    for copies in (1, 2, 4, 8):
+        events, width, height, _ = looped(copies)
+        config = astw.Config(width=width, height=height)
+
+        def job(events: np.ndarray = events, config: astw.Config = config) -> int:
+            return sum(len(w.indices) for w in astw.partition(events, config))
+
+        seconds, _, _ = best(job, repeat)
+        lengths.append(len(events))
+        times.append(seconds)
+    per_event, _ = slope(lengths, times)
+    print("\n| events | partition + indices (ms) |\n|---:|---:|")
+    for length, seconds in zip(lengths, times):
+        print(f"| {length:,} | {seconds * 1e3:.1f} |")
+    print(f"\nslope: {per_event * 1e9:.1f} ns per event")
+    events, width, height, _ = looped(2)
+    patch_ticks, times = [], []
+    print("\n| patch side | patches | ticks | clock and grid, all ticks (ms) |\n|---:|---:|---:|---:|")
+    for side in (16, 8, 4, 2):
+        config = astw.Config(width=width, height=height, patch_size=side)
+        # The clock and grid over every tick, rendering one frame at the end: no per-window objects.
+        last = [int(events["t"][-1])]
+        seconds, _, _ = best(lambda c=config, at=last: astw.frames(events, c, "binary", at=at), repeat)
+        ticks = sum(1 for _ in astw.partition(events, config))
+        patches = config.grid[0] * config.grid[1]
+        patch_ticks.append(patches * ticks)
+        times.append(seconds)
+        print(f"| {side} | {patches:,} | {ticks} | {seconds * 1e3:.1f} |")
+    per_patch_tick, _ = slope(patch_ticks, times)
+    print(f"\nslope: {per_patch_tick * 1e9:.2f} ns per patch-tick (ticks only, events fixed)")
 
 
 if __name__ == "__main__":

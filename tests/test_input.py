@@ -12,7 +12,6 @@ from conftest import window_record
 import astw
 from astw.synthetic import bars
 
-
 CONFIG = astw.Config(width=32, height=24, dt_min=200, dt_max=5_000, t_ref=5_000)
 
 
