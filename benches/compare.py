@@ -307,6 +307,7 @@ def main() -> None:
         args.plot.parent.mkdir(parents=True, exist_ok=True)
         plot(rows, n, f"{name}, {n:,} events; {machine}", args.plot)
         print(f"\nplot: {args.plot}")
+    decoding(max(args.repeat, 5))
     scaling(args.repeat)
     if not args.no_rss:
         print("\n| streamed | peak RSS (MiB) |\n|---|---:|")
@@ -314,6 +315,30 @@ def main() -> None:
             child = [sys.executable, __file__, "--rss-child", str(seconds)]
             rss = float(subprocess.run(child, check=True, capture_output=True, text=True).stdout.split()[-1])
             print(f"| {seconds} s of the looped recording through Partitioner.push | {rss:.0f} |")
+
+
+def decoding(repeat: int) -> None:
+    """astw.read against expelliarmus' Wizard.read on each sample file, ns per event of that file."""
+    try:
+        import expelliarmus
+    except ImportError:
+        print("(expelliarmus is not installed: pip install expelliarmus for the decoding table)")
+        return
+    print("\n| file | events | astw ns / event | expelliarmus ns / event |\n|---|---:|---:|---:|")
+    # N-CARS .dat files carry no geometry: its samples are 120 x 100.
+    for name, encoding, geometry in (
+        ("sparklers_evt2.raw", "evt2", {}),
+        ("driving_evt3.raw", "evt3", {}),
+        ("ncars_sample.dat", "dat", {"width": 120, "height": 100}),
+    ):
+        path = SPARKLERS.parent / name
+        if not path.is_file():
+            continue
+        wizard = expelliarmus.Wizard(encoding=encoding)
+        count = len(astw.read(path, **geometry))
+        ours, _, _ = best(lambda path=path, geometry=geometry: astw.read(path, **geometry), repeat)
+        theirs, _, _ = best(lambda path=path, wizard=wizard: wizard.read(str(path)), repeat)
+        print(f"| {name} | {count:,} | {ours * 1e9 / count:.1f} | {theirs * 1e9 / count:.1f} |")
 
 
 def scaling(repeat: int) -> None:
