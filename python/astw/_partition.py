@@ -77,7 +77,8 @@ class Partitioner:
 
     @property
     def buffered(self) -> int:
-        """Events held in the buffer now (bounded by the clock's needs, in whole blocks)."""
+        """Events held in the buffer now: what the clock may still need (the last
+        ``max(t_ref, dt_max)`` plus one step, and events pushed ahead of it), at most twice over."""
         return int(self._engine.buffered)
 
     @property
