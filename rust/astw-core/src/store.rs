@@ -13,7 +13,7 @@ use crate::EventsView;
 use crate::{EventSource, Grid};
 
 /// One buffered event as a bucket holds it: everything a window needs, in one 24-byte record.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Event {
     pub t: i64,
     /// Position in the stream (0 = first event ever pushed).
@@ -155,7 +155,7 @@ impl EventLog {
             running += count;
         }
         self.grouped.clear();
-        self.grouped.resize(patches.len(), Event { t: 0, global: 0, x: 0, y: 0, p: 0 });
+        self.grouped.resize(patches.len(), Event::default());
         for (i, &patch) in patches.iter().enumerate() {
             let slot = &mut cursor[patch as usize];
             self.grouped[*slot as usize] = event(i);
@@ -173,27 +173,31 @@ impl EventLog {
         }
     }
 
+    /// Positions in the stream-ordered log of the events from global index `from` on whose
+    /// timestamp is below `limit`.
+    fn run_below(&self, from: u64, limit: i64) -> std::ops::Range<usize> {
+        let first = (from - self.offset) as usize;
+        first..first + self.t[first..].iter().take_while(|&&t| t < limit).count()
+    }
+
     /// Walks the events from global index `from` on while their timestamp is below `limit`,
     /// calling `visit(patch)`; returns the index of the first event not visited.
     #[inline]
     pub fn scan_below(&self, from: u64, limit: i64, mut visit: impl FnMut(u32)) -> u64 {
-        let first = (from - self.offset) as usize;
-        let times = &self.t[first..];
-        let count = times.iter().take_while(|&&t| t < limit).count();
-        self.patch[first..first + count].iter().for_each(|&patch| visit(patch));
-        from + count as u64
+        let run = self.run_below(from, limit);
+        self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
+        from + run.len() as u64
     }
 
     /// [`EventLog::scan_below`] that also moves each visited event into its bucket's entered
     /// part: the events before `limit` become selectable.
     pub fn enter_below(&mut self, from: u64, limit: i64, mut visit: impl FnMut(u32)) -> u64 {
-        let first = (from - self.offset) as usize;
-        let count = self.t[first..].iter().take_while(|&&t| t < limit).count();
-        for &patch in &self.patch[first..first + count] {
+        let run = self.run_below(from, limit);
+        for &patch in &self.patch[run.clone()] {
             self.buckets.entered[patch as usize] += 1;
             visit(patch);
         }
-        from + count as u64
+        from + run.len() as u64
     }
 
     /// Global index of the first held event with `t >= value` (`total` if none).
