@@ -1,7 +1,7 @@
 //! Prophesee DAT "2D" events (Gen1 automotive, N-CARS): 8-byte records, a little-endian u32
 //! timestamp (µs) then a u32 with x in bits 0-13, y in bits 14-27, polarity in bits 28-31.
 
-use super::{Decode, EmitError, Records, Sink};
+use super::{Batcher, Decode, EmitError, Raw, Records, Sink, BATCH};
 
 /// Bytes per DAT event record.
 pub const RECORD: usize = 8;
@@ -21,22 +21,32 @@ impl Decode for Dat {
         sink: &mut Sink<'_, R>,
         wanted: usize,
     ) -> Result<usize, (u64, EmitError)> {
-        let mut used = 0;
-        for record in bytes.chunks_exact(RECORD) {
+        let (mut wraps, mut last_raw) = (self.wraps, self.last_raw);
+        let mut out = Batcher::new(sink, offset, wanted, 1);
+        let (mut batch, mut len) = ([Raw::default(); BATCH], 0);
+        let mut used = bytes.len() / RECORD * RECORD;
+        for (i, record) in bytes.chunks_exact(RECORD).enumerate() {
             let raw = u32::from_le_bytes([record[0], record[1], record[2], record[3]]);
             let data = u32::from_le_bytes([record[4], record[5], record[6], record[7]]);
-            if self.last_raw.is_some_and(|last| last > raw && last - raw > 1 << 31) {
-                self.wraps += 1;
+            if last_raw.is_some_and(|last| last > raw && last - raw > 1 << 31) {
+                wraps += 1;
             }
-            self.last_raw = Some(raw);
-            let t = (self.wraps << 32) + i64::from(raw);
+            last_raw = Some(raw);
+            let t = (wraps << 32) + i64::from(raw);
             let (x, y, p) = (data & 0x3FFF, (data >> 14) & 0x3FFF, u8::from((data >> 28) > 0));
-            sink.emit(x, y, t, p).map_err(|error| (offset + used as u64, error))?;
-            used += RECORD;
-            if sink.emitted >= wanted || sink.past_end {
-                break;
+            batch[len] = Raw { t, x, y, at: (RECORD * i) as u32, p };
+            len += 1;
+            if len >= out.limit {
+                let stop = out.take(&batch[..len])?;
+                len = 0;
+                if stop {
+                    used = RECORD * (i + 1);
+                    break;
+                }
             }
         }
+        out.take(&batch[..len])?;
+        (self.wraps, self.last_raw) = (wraps, last_raw);
         Ok(used)
     }
 

@@ -3,7 +3,7 @@
 //! EVT_TIME_HIGH (0x8): the timestamp's upper 28 bits. Other types (external triggers 0xA,
 //! vendor words 0xE, continuations 0xF) carry no CD event and are skipped, as the format says.
 
-use super::{Decode, EmitError, Records, Sink};
+use super::{Batcher, Decode, EmitError, Raw, Records, Sink, BATCH};
 
 #[derive(Debug, Default)]
 pub struct Evt2 {
@@ -20,30 +20,35 @@ impl Decode for Evt2 {
         sink: &mut Sink<'_, R>,
         wanted: usize,
     ) -> Result<usize, (u64, EmitError)> {
-        // The hot loop keeps its state in locals (the sink's fields live behind a pointer the
-        // compiler cannot keep in registers across the record stores).
+        // The hot loop keeps its state in locals and stores every word as a candidate event,
+        // counting it only if it is one: no branch on the word's kind for CD events.
         let (mut time_high, mut wraps) = (self.time_high, self.wraps);
-        let mut used = 0;
-        for word in bytes.chunks_exact(4) {
+        let mut out = Batcher::new(sink, offset, wanted, 1);
+        let (mut batch, mut len) = ([Raw::default(); BATCH], 0);
+        let mut used = bytes.len() / 4 * 4;
+        for (i, word) in bytes.chunks_exact(4).enumerate() {
             let word = u32::from_le_bytes([word[0], word[1], word[2], word[3]]);
-            used += 4;
             let kind = word >> 28;
-            if kind < 2 {
-                let t = wraps + (time_high << 6 | i64::from((word >> 22) & 0x3F));
-                let (x, y) = ((word >> 11) & 0x7FF, word & 0x7FF);
-                sink.emit(x, y, t, kind as u8).map_err(|error| (offset + used as u64 - 4, error))?;
-                // Only an event can fill the chunk or pass the time range.
-                if sink.emitted >= wanted || sink.past_end {
-                    break;
-                }
-            } else if kind == 0x8 {
+            let t = wraps + (time_high << 6 | i64::from((word >> 22) & 0x3F));
+            batch[len] = Raw { t, x: (word >> 11) & 0x7FF, y: word & 0x7FF, at: 4 * i as u32, p: kind as u8 };
+            len += usize::from(kind < 2);
+            if kind == 0x8 {
                 let high = i64::from(word & 0x0FFF_FFFF);
                 if time_high - high > 1 << 27 {
                     wraps += 1 << 34;
                 }
                 time_high = high;
+            } else if len >= out.limit {
+                // Only an event can fill the chunk or pass the time range.
+                let stop = out.take(&batch[..len])?;
+                len = 0;
+                if stop {
+                    used = 4 * (i + 1);
+                    break;
+                }
             }
         }
+        out.take(&batch[..len])?;
         (self.time_high, self.wraps) = (time_high, wraps);
         Ok(used)
     }

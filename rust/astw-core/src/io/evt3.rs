@@ -8,9 +8,9 @@
 //! by 2048 or more counts a wrap of the 24-bit clock. Other types (triggers 0xA, vendor words
 //! 0xE, continuations 0x7 and 0xF) are skipped.
 
-use super::{Decode, EmitError, Records, Sink};
+use super::{Batcher, Decode, EmitError, Raw, Records, Sink, BATCH};
 
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone, Copy)]
 pub struct Evt3 {
     y: u32,
     base_x: u32,
@@ -18,26 +18,6 @@ pub struct Evt3 {
     time_high: i64,
     time_low: i64,
     wraps: i64,
-}
-
-impl Evt3 {
-    #[inline]
-    fn time(&self) -> i64 {
-        self.wraps + (self.time_high << 12 | self.time_low)
-    }
-
-    #[inline]
-    fn vector<R: Records>(&mut self, mask: u32, bits: u32, sink: &mut Sink<'_, R>) -> Result<(), EmitError> {
-        let t = self.time();
-        let mut rest = mask;
-        while rest != 0 {
-            let bit = rest.trailing_zeros();
-            sink.emit(self.base_x + bit, self.y, t, self.polarity)?;
-            rest &= rest - 1;
-        }
-        self.base_x += bits;
-        Ok(())
-    }
 }
 
 impl Decode for Evt3 {
@@ -48,40 +28,68 @@ impl Decode for Evt3 {
         sink: &mut Sink<'_, R>,
         wanted: usize,
     ) -> Result<usize, (u64, EmitError)> {
-        let mut used = 0;
-        for word in bytes.chunks_exact(2) {
+        // State in locals for the word loop (written back at the end). ADDR_Y and ADDR_X, most
+        // of a stream's words, share one branch: both store a candidate event, and only an
+        // ADDR_X counts it.
+        let Evt3 { mut y, mut base_x, mut polarity, mut time_high, mut time_low, mut wraps } = *self;
+        let mut t = wraps + (time_high << 12 | time_low);
+        let mut out = Batcher::new(sink, offset, wanted, 12);
+        let (mut batch, mut len) = ([Raw::default(); BATCH], 0);
+        let mut used = bytes.len() / 2 * 2;
+        for (i, word) in bytes.chunks_exact(2).enumerate() {
             let word = u32::from(u16::from_le_bytes([word[0], word[1]]));
-            let at = |error| (offset + used as u64, error);
-            match word >> 12 {
-                0x0 => self.y = word & 0x7FF,
-                0x2 => {
-                    let t = self.time();
-                    sink.emit(word & 0x7FF, self.y, t, ((word >> 11) & 1) as u8).map_err(at)?;
-                }
-                0x3 => {
-                    self.base_x = word & 0x7FF;
-                    self.polarity = ((word >> 11) & 1) as u8;
-                }
-                0x4 => self.vector(word & 0xFFF, 12, sink).map_err(at)?,
-                0x5 => self.vector(word & 0xFF, 8, sink).map_err(at)?,
-                0x6 => self.time_low = i64::from(word & 0xFFF),
-                0x8 => {
-                    let high = i64::from(word & 0xFFF);
-                    if self.time_high - high >= 2048 {
-                        self.wraps += 1 << 24;
+            let at = 2 * i as u32;
+            let kind = word >> 12;
+            if kind & !0x2 == 0 {
+                let address = word & 0x7FF;
+                batch[len] = Raw { t, x: address, y, at, p: ((word >> 11) & 1) as u8 };
+                let event = kind == 0x2;
+                len += usize::from(event);
+                y = if event { y } else { address };
+            } else {
+                match kind {
+                    0x3 => {
+                        base_x = word & 0x7FF;
+                        polarity = ((word >> 11) & 1) as u8;
                     }
-                    if high != self.time_high {
-                        self.time_low = 0;
+                    0x4 | 0x5 => {
+                        let (mut rest, bits) = if kind == 0x4 { (word & 0xFFF, 12) } else { (word & 0xFF, 8) };
+                        while rest != 0 {
+                            batch[len] = Raw { t, x: base_x + rest.trailing_zeros(), y, at, p: polarity };
+                            len += 1;
+                            rest &= rest - 1;
+                        }
+                        base_x += bits;
                     }
-                    self.time_high = high;
+                    0x6 => {
+                        time_low = i64::from(word & 0xFFF);
+                        t = wraps + (time_high << 12 | time_low);
+                    }
+                    0x8 => {
+                        let high = i64::from(word & 0xFFF);
+                        if time_high - high >= 2048 {
+                            wraps += 1 << 24;
+                        }
+                        if high != time_high {
+                            time_low = 0;
+                        }
+                        time_high = high;
+                        t = wraps + (time_high << 12 | time_low);
+                    }
+                    _ => {}
                 }
-                _ => {}
             }
-            used += 2;
-            if sink.emitted >= wanted || sink.past_end {
-                break;
+            if len >= out.limit {
+                let stop = out.take(&batch[..len])?;
+                len = 0;
+                if stop {
+                    used = at as usize + 2;
+                    break;
+                }
             }
         }
+        out.take(&batch[..len])?;
+        *self = Evt3 { y, base_x, polarity, time_high, time_low, wraps };
         Ok(used)
     }
 

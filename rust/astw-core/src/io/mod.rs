@@ -62,37 +62,123 @@ pub(crate) enum EmitError {
 }
 
 impl<R: Records> Sink<'_, R> {
-    #[inline(always)]
-    pub fn emit(&mut self, x: u32, y: u32, t: i64, p: u8) -> Result<(), EmitError> {
-        if x >= self.width || y >= self.height {
-            return Err(EmitError::Outside { x, y });
-        }
-        let index = self.decoded;
-        self.decoded += 1;
-        let t = if t < self.last_t {
-            match self.monotonic {
-                Monotonic::Error => return Err(EmitError::OutOfOrder { index, t, previous: self.last_t }),
-                Monotonic::Clamp => self.last_t,
-            }
-        } else {
-            t
+    /// Checks a batch of decoded events in order and stores the kept ones: outside the sensor
+    /// or out of order (unless clamped) is an error at that event's word; below the range is
+    /// skipped; the first at or past its end stops the batch and sets `past_end`. The loop
+    /// keeps the sink's state in locals, which the per-event stores cannot clobber.
+    fn take(&mut self, batch: &[Raw], offset: u64) -> Result<(), (u64, EmitError)> {
+        let Some(out) = self.records.spare(batch.len()) else {
+            self.overflow = true;
+            return Ok(());
         };
-        self.last_t = t;
-        if t < self.t_lo {
-            return Ok(());
+        if self.t_lo == i64::MIN && self.t_hi == i64::MAX {
+            // The common case: no time range. Store every event, checking branch-free that all
+            // lie inside the sensor and in order; only if one does not, the exact loop below
+            // runs and overwrites these stores.
+            let (mut bad, mut previous) = (false, self.last_t);
+            for (raw, record) in batch.iter().zip(out.chunks_exact_mut(crate::EVENT_RECORD_SIZE)) {
+                bad |= (raw.x >= self.width) | (raw.y >= self.height) | (raw.t < previous);
+                previous = raw.t;
+                record[0..2].copy_from_slice(&(raw.x as u16).to_le_bytes());
+                record[2..4].copy_from_slice(&(raw.y as u16).to_le_bytes());
+                record[4..12].copy_from_slice(&raw.t.to_le_bytes());
+                record[12] = raw.p;
+            }
+            if !bad {
+                self.last_t = previous;
+                self.decoded += batch.len() as u64;
+                self.records.commit(batch.len());
+                self.emitted += batch.len();
+                return Ok(());
+            }
         }
-        if t >= self.t_hi {
-            self.past_end = true;
-            return Ok(());
+        let (mut last_t, mut decoded, mut kept) = (self.last_t, self.decoded, 0);
+        let mut result = Ok(());
+        for raw in batch {
+            if raw.x >= self.width || raw.y >= self.height {
+                result = Err((offset + u64::from(raw.at), EmitError::Outside { x: raw.x, y: raw.y }));
+                break;
+            }
+            let index = decoded;
+            decoded += 1;
+            let t = if raw.t >= last_t {
+                raw.t
+            } else if self.monotonic == Monotonic::Clamp {
+                last_t
+            } else {
+                result = Err((offset + u64::from(raw.at), EmitError::OutOfOrder { index, t: raw.t, previous: last_t }));
+                break;
+            };
+            last_t = t;
+            if t < self.t_lo {
+                continue;
+            }
+            if t >= self.t_hi {
+                self.past_end = true;
+                break;
+            }
+            let record = &mut out[kept * crate::EVENT_RECORD_SIZE..][..crate::EVENT_RECORD_SIZE];
+            record[0..2].copy_from_slice(&(raw.x as u16).to_le_bytes());
+            record[2..4].copy_from_slice(&(raw.y as u16).to_le_bytes());
+            record[4..12].copy_from_slice(&t.to_le_bytes());
+            record[12] = raw.p;
+            kept += 1;
         }
-        let mut record = [0u8; crate::EVENT_RECORD_SIZE];
-        record[0..2].copy_from_slice(&(x as u16).to_le_bytes());
-        record[2..4].copy_from_slice(&(y as u16).to_le_bytes());
-        record[4..12].copy_from_slice(&t.to_le_bytes());
-        record[12] = p;
-        self.overflow |= !self.records.push(&record);
-        self.emitted += 1;
-        Ok(())
+        (self.last_t, self.decoded) = (last_t, decoded);
+        self.records.commit(kept);
+        self.emitted += kept;
+        result
+    }
+}
+
+/// One decoded event before the sensor and time checks, with its word's byte position in
+/// the bytes being decoded (at most the reader's 1 MiB buffer).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Raw {
+    pub t: i64,
+    pub x: u32,
+    pub y: u32,
+    pub at: u32,
+    pub p: u8,
+}
+
+/// Events a decoder collects on the stack before the sink takes them together.
+pub(crate) const BATCH: usize = 256;
+
+/// A decoder's output side. The decoder's word loop only decodes into a local batch of
+/// [`BATCH`] events (its length in a register); the sink's checks and stores then run a
+/// batch at a time in a tight loop of their own ([`Sink::take`]).
+pub(crate) struct Batcher<'s, 'a, R: Records> {
+    sink: &'s mut Sink<'a, R>,
+    offset: u64,
+    wanted: usize,
+    /// The most events one word can produce.
+    per_word: usize,
+    /// Take the batch once it holds this many: never more than `wanted` still needs, and
+    /// always room left for one more word's events.
+    pub limit: usize,
+}
+
+impl<'s, 'a, R: Records> Batcher<'s, 'a, R> {
+    /// For bytes starting at file position `offset`; decoding should stop once the sink has
+    /// `wanted` events (a word of `per_word` events may add up to `per_word - 1` more).
+    pub fn new(sink: &'s mut Sink<'a, R>, offset: u64, wanted: usize, per_word: usize) -> Self {
+        let mut batcher = Batcher { sink, offset, wanted, per_word, limit: 1 };
+        batcher.set_limit();
+        batcher
+    }
+
+    fn set_limit(&mut self) {
+        self.limit = self.wanted.saturating_sub(self.sink.emitted).clamp(1, BATCH + 1 - self.per_word);
+    }
+
+    /// Hands `batch` to the sink (the caller then empties it); true when decoding should stop:
+    /// enough events, or past the time range.
+    #[inline(never)]
+    pub fn take(&mut self, batch: &[Raw]) -> Result<bool, (u64, EmitError)> {
+        self.sink.take(batch, self.offset)?;
+        self.set_limit();
+        Ok(self.sink.emitted >= self.wanted || self.sink.past_end)
     }
 }
 

@@ -318,8 +318,11 @@ impl Decoder {
 
 /// Where decoded records accumulate: a buffer sized in advance, or a growing vector.
 pub(crate) trait Records {
-    /// Appends one record; false when a fixed buffer is full.
-    fn push(&mut self, record: &[u8; crate::EVENT_RECORD_SIZE]) -> bool;
+    /// Room for `n` more records (`n` at most 256), to be filled from the front; `None` when a
+    /// fixed buffer has no such room.
+    fn spare(&mut self, n: usize) -> Option<&mut [u8]>;
+    /// Keeps the first `n` records written into the last `spare`.
+    fn commit(&mut self, n: usize);
     fn byte_len(&self) -> usize;
     fn len_records_from(&self, first: usize) -> usize {
         (self.byte_len() - first) / crate::EVENT_RECORD_SIZE
@@ -333,26 +336,22 @@ struct Fixed<'a> {
 }
 
 impl Records for Fixed<'_> {
-    #[inline(always)]
-    fn push(&mut self, record: &[u8; crate::EVENT_RECORD_SIZE]) -> bool {
-        match self.buffer.get_mut(self.len..self.len + crate::EVENT_RECORD_SIZE) {
-            Some(target) => {
-                target.copy_from_slice(record);
-                self.len += crate::EVENT_RECORD_SIZE;
-                true
-            }
-            None => false,
-        }
+    fn spare(&mut self, n: usize) -> Option<&mut [u8]> {
+        self.buffer.get_mut(self.len..self.len + n * crate::EVENT_RECORD_SIZE)
+    }
+    fn commit(&mut self, n: usize) {
+        self.len += n * crate::EVENT_RECORD_SIZE;
     }
     fn byte_len(&self) -> usize {
         self.len
     }
 }
 
-/// Bytes staged by [`Growing`] before they are appended.
+/// Bytes staged by [`Growing`] before they are appended: one batch of the decoders.
 const STAGE: usize = 256 * crate::EVENT_RECORD_SIZE;
 
-/// A vector, appended 256 records at a time: one `memcpy` per 256 events, not one per event.
+/// A vector, appended a batch at a time from a stage that stays in cache, so the vector
+/// grows by whole batches (a `Vec`'s spare capacity cannot be written without `unsafe`).
 struct Growing<'a> {
     vec: &'a mut Vec<u8>,
     stage: [u8; STAGE],
@@ -371,14 +370,15 @@ impl<'a> Growing<'a> {
 }
 
 impl Records for Growing<'_> {
-    #[inline(always)]
-    fn push(&mut self, record: &[u8; crate::EVENT_RECORD_SIZE]) -> bool {
-        if self.staged == STAGE {
+    fn spare(&mut self, n: usize) -> Option<&mut [u8]> {
+        let bytes = n * crate::EVENT_RECORD_SIZE;
+        if self.staged + bytes > STAGE {
             self.finish();
         }
-        self.stage[self.staged..self.staged + crate::EVENT_RECORD_SIZE].copy_from_slice(record);
-        self.staged += crate::EVENT_RECORD_SIZE;
-        true
+        self.stage.get_mut(self.staged..self.staged + bytes)
+    }
+    fn commit(&mut self, n: usize) {
+        self.staged += n * crate::EVENT_RECORD_SIZE;
     }
     fn byte_len(&self) -> usize {
         self.vec.len() + self.staged
