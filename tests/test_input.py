@@ -66,6 +66,24 @@ def test_every_layout_gives_the_same_windows() -> None:
     assert np.array_equal(signed, np.where(p > 0, 1, -1))
 
 
+def test_window_accessors_agree() -> None:
+    events = scene_events()
+    windows = list(astw.partition(events, CONFIG))
+    assert sum(len(w) for w in windows) > len(events)  # windows overlap
+    for window in windows:
+        indices = window.indices
+        assert len(window) == len(indices)
+        assert np.all(np.diff(indices) > 0)
+        # Made once and shared: read-only, so no caller can change what the next one sees.
+        assert window.indices is indices and not indices.flags.writeable
+        with pytest.raises(ValueError):
+            indices[:1] = 0
+        selected = window.events
+        assert selected.dtype == astw.EVENT_DTYPE and len(selected) == len(indices)
+        for name in "xyt":
+            assert np.array_equal(selected[name], events[name][indices])
+
+
 def test_strided_and_reversed_views() -> None:
     events = scene_events()
     wide = np.zeros((len(events), 2), dtype=np.int64)

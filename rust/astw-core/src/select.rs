@@ -59,12 +59,14 @@ impl<'a> Selection<'a> {
 
     /// Copies the selected events (24 bytes each, contiguous per patch) and the lookback grid.
     pub fn to_owned(&self) -> OwnedSelection {
-        let patches = self.lookback.len();
-        let mut starts = Vec::with_capacity(patches + 1);
-        let mut events = Vec::new();
+        // The runs are found once and the copy sized exactly: a growing vector would copy a
+        // large window several times over, each time into fresh memory.
+        let runs: Vec<&[Event]> = (0..self.lookback.len()).map(|patch| self.patch_events(patch)).collect();
+        let mut events = Vec::with_capacity(runs.iter().map(|run| run.len()).sum());
+        let mut starts = Vec::with_capacity(runs.len() + 1);
         starts.push(0);
-        for patch in 0..patches {
-            events.extend_from_slice(self.patch_events(patch));
+        for run in runs {
+            events.extend_from_slice(run);
             // A window of more than 2^32 events would need over 96 GiB for this copy alone.
             starts.push(u32::try_from(events.len()).expect("fewer than 2^32 events in one window"));
         }

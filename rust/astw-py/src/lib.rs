@@ -422,31 +422,24 @@ impl Engine {
 static EVENT_DTYPE: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
 
 /// One ASTW window: the tick `t_end` shared by all patches, each patch's `lookback`, the
-/// smoothed `density`, and the selected events (found on first access, not before).
+/// smoothed `density`, and the selected events (`indices` and `events` are made on first access).
 ///
 /// >>> w = next(astw.partition(events, cfg))
 /// >>> w.t_end, w.lookback.shape, len(w.indices) == len(w)
 #[pyclass(module = "astw", frozen, name = "Window")]
 struct Window {
     inner: astw_core::Window,
-    selected: std::sync::OnceLock<(Vec<i64>, Vec<u8>)>,
+    /// `indices`, made once on first access and shared read-only afterwards.
+    indices: PyOnceLock<Py<PyArray1<i64>>>,
 }
 
 impl From<astw_core::Window> for Window {
     fn from(inner: astw_core::Window) -> Self {
-        Window { inner, selected: std::sync::OnceLock::new() }
+        Window { inner, indices: PyOnceLock::new() }
     }
 }
 
 impl Window {
-    fn selected(&self, py: Python<'_>) -> &(Vec<i64>, Vec<u8>) {
-        if let Some(selected) = self.selected.get() {
-            return selected;
-        }
-        let records = py.detach(|| self.inner.selection().records());
-        self.selected.get_or_init(|| records)
-    }
-
     fn grid<'py, T: numpy::Element + Copy>(&self, py: Python<'py>, values: &[T]) -> Bound<'py, PyArray2<T>> {
         let shape = (self.inner.rows, self.inner.cols);
         Array2::from_shape_vec(shape, values.to_vec()).expect("grid shape matches").into_pyarray(py)
@@ -487,16 +480,21 @@ impl Window {
 
     /// int64 `(S,)`: stream positions of the selected events (0 = first event pushed), ascending.
     #[getter]
-    fn indices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_slice(py, &self.selected(py).0)
+    fn indices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let indices = self.indices.get_or_try_init(py, || -> PyResult<Py<PyArray1<i64>>> {
+            // Handed to NumPy without a copy; read-only, as every access returns this array.
+            let array = py.detach(|| self.inner.selection().indices()).into_pyarray(py);
+            array.call_method1("setflags", (false,))?;
+            Ok(array.unbind())
+        })?;
+        Ok(indices.bind(py).clone())
     }
 
     /// `EVENT_DTYPE` `(S,)`: the selected events in stream order (polarity as 0/1).
     #[getter]
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let records = &self.selected(py).1;
-        debug_assert_eq!(records.len() % EVENT_RECORD_SIZE, 0);
-        records_array(py, records.clone())
+        let (_, records) = py.detach(|| self.inner.selection().records());
+        records_array(py, records)
     }
 
     /// float32 `(C, height, width)`: this window as a frame, each patch over its own window
@@ -521,8 +519,8 @@ impl Window {
     }
 
     /// Number of selected events.
-    fn __len__(&self, py: Python<'_>) -> usize {
-        self.selected(py).0.len()
+    fn __len__(&self) -> usize {
+        self.inner.selection().count()
     }
 
     fn __repr__(&self) -> String {
