@@ -123,7 +123,20 @@ def stream_rss(seconds: float) -> None:
             for window in partitioner.push(part):
                 len(window)
     partitioner.flush()
-    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    print(peak_rss_mib())
+
+
+def peak_rss_mib() -> float:
+    """This process's peak RSS. On Linux from VmHWM: `ru_maxrss` survives `exec`, so a child
+    started from a large parent would report at least the parent's size at the fork."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def slope(xs: list[float], ys: list[float]) -> tuple[float, float]:
