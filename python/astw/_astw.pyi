@@ -51,7 +51,9 @@ class Window:
     @property
     def density(self) -> npt.NDArray[np.float64]: ...
     @property
-    def indices(self) -> npt.NDArray[np.int64]: ...
+    def indices(self) -> npt.NDArray[np.int64]:
+        """Stream positions of the selected events, ascending; read-only and shared between
+        accesses (``.copy()`` it to modify it)."""
     @property
     def events(self) -> np.ndarray[Any, np.dtype[np.void]]: ...
     def to_frame(

@@ -479,6 +479,7 @@ impl Window {
     }
 
     /// int64 `(S,)`: stream positions of the selected events (0 = first event pushed), ascending.
+    /// Made on first access and shared read-only afterwards: `.copy()` it to modify it.
     #[getter]
     fn indices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
         let indices = self.indices.get_or_try_init(py, || -> PyResult<Py<PyArray1<i64>>> {
