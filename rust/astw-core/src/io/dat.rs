@@ -25,9 +25,9 @@ impl Decode for Dat {
         let mut out = Batcher::new(sink, offset, wanted, 1);
         let (mut batch, mut len) = ([Raw::default(); BATCH], 0);
         let mut used = bytes.len() / RECORD * RECORD;
-        for (i, record) in bytes.chunks_exact(RECORD).enumerate() {
-            let raw = u32::from_le_bytes([record[0], record[1], record[2], record[3]]);
-            let data = u32::from_le_bytes([record[4], record[5], record[6], record[7]]);
+        for (i, &record) in bytes.as_chunks::<RECORD>().0.iter().enumerate() {
+            let [r0, r1, r2, r3, d0, d1, d2, d3] = record;
+            let (raw, data) = (u32::from_le_bytes([r0, r1, r2, r3]), u32::from_le_bytes([d0, d1, d2, d3]));
             if last_raw.is_some_and(|last| last > raw && last - raw > 1 << 31) {
                 wraps += 1;
             }

@@ -26,8 +26,8 @@ impl Decode for Evt2 {
         let mut out = Batcher::new(sink, offset, wanted, 1);
         let (mut batch, mut len) = ([Raw::default(); BATCH], 0);
         let mut used = bytes.len() / 4 * 4;
-        for (i, word) in bytes.chunks_exact(4).enumerate() {
-            let word = u32::from_le_bytes([word[0], word[1], word[2], word[3]]);
+        for (i, &word) in bytes.as_chunks::<4>().0.iter().enumerate() {
+            let word = u32::from_le_bytes(word);
             let kind = word >> 28;
             let t = wraps + (time_high << 6 | i64::from((word >> 22) & 0x3F));
             batch[len] = Raw { t, x: (word >> 11) & 0x7FF, y: word & 0x7FF, at: 4 * i as u32, p: kind as u8 };

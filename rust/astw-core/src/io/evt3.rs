@@ -36,8 +36,8 @@ impl Decode for Evt3 {
         let mut out = Batcher::new(sink, offset, wanted, 12);
         let (mut batch, mut len) = ([Raw::default(); BATCH], 0);
         let mut used = bytes.len() / 2 * 2;
-        for (i, word) in bytes.chunks_exact(2).enumerate() {
-            let word = u32::from(u16::from_le_bytes([word[0], word[1]]));
+        for (i, &word) in bytes.as_chunks::<2>().0.iter().enumerate() {
+            let word = u32::from(u16::from_le_bytes(word));
             let at = 2 * i as u32;
             let kind = word >> 12;
             if kind & !0x2 == 0 {
