@@ -126,7 +126,7 @@ impl Config {
         if !(self.alpha > 0.0 && self.alpha <= 1.0) {
             return Err(invalid("alpha", "must satisfy 0 < alpha <= 1", self.alpha));
         }
-        if self.kernel < 1 || self.kernel % 2 == 0 {
+        if self.kernel < 1 || self.kernel.is_multiple_of(2) {
             return Err(invalid("kernel", "must be odd and >= 1 (1 = no spatial smoothing)", self.kernel));
         }
         let side = u128::from(self.kernel) * u128::from(self.patch_size);

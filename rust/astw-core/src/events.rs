@@ -84,7 +84,7 @@ pub struct RecordsView<'a> {
 impl<'a> RecordsView<'a> {
     /// `bytes` must hold whole records.
     pub fn new(bytes: &'a [u8]) -> Result<Self, InputError> {
-        if bytes.len() % EVENT_RECORD_SIZE != 0 {
+        if !bytes.len().is_multiple_of(EVENT_RECORD_SIZE) {
             return Err(InputError::PartialRecord { bytes: bytes.len() });
         }
         Ok(RecordsView { bytes })
