@@ -9,6 +9,15 @@ use crate::store::{Buckets, Event};
 /// Bytes of one event in the `EVENT_DTYPE` layout: x u16, y u16, t i64, p u8, packed, little-endian.
 pub const EVENT_RECORD_SIZE: usize = 13;
 
+/// Writes one event into `record` ([`EVENT_RECORD_SIZE`] bytes) in the `EVENT_DTYPE` layout.
+#[inline(always)]
+pub(crate) fn write_record(record: &mut [u8], x: u16, y: u16, t: i64, p: u8) {
+    record[0..2].copy_from_slice(&x.to_le_bytes());
+    record[2..4].copy_from_slice(&y.to_le_bytes());
+    record[4..12].copy_from_slice(&t.to_le_bytes());
+    record[12] = p;
+}
+
 /// Where a selection's per-patch runs live.
 #[derive(Debug, Clone, Copy)]
 enum Runs<'a> {
@@ -142,9 +151,9 @@ impl<'a> Selection<'a> {
     }
 
     /// The selected events in stream order as packed `EVENT_DTYPE` records
-    /// ([`EVENT_RECORD_SIZE`] bytes each), with their global indices. Each event goes straight
-    /// to its rank in the bitmap (a prefix count per 64-bit word plus a popcount).
-    pub fn records(&self) -> (Vec<i64>, Vec<u8>) {
+    /// ([`EVENT_RECORD_SIZE`] bytes each). Each event goes straight to its rank in the bitmap
+    /// (a prefix count per 64-bit word plus a popcount).
+    pub fn records(&self) -> Vec<u8> {
         let (bits, count) = self.bitmap();
         let mut before = Vec::with_capacity(bits.len());
         let mut running = 0;
@@ -152,19 +161,19 @@ impl<'a> Selection<'a> {
             before.push(running);
             running += word.count_ones() as usize;
         }
-        let mut indices = vec![0i64; count];
         let mut records = vec![0u8; count * EVENT_RECORD_SIZE];
         self.for_each(|_, event| {
             let bit = (event.global - self.lo) as usize;
             let below = bits[bit / 64] & ((1u64 << (bit % 64)) - 1);
             let rank = before[bit / 64] + below.count_ones() as usize;
-            indices[rank] = event.global as i64;
-            let record = &mut records[rank * EVENT_RECORD_SIZE..][..EVENT_RECORD_SIZE];
-            record[0..2].copy_from_slice(&event.x.to_le_bytes());
-            record[2..4].copy_from_slice(&event.y.to_le_bytes());
-            record[4..12].copy_from_slice(&event.t.to_le_bytes());
-            record[12] = event.p;
+            write_record(
+                &mut records[rank * EVENT_RECORD_SIZE..][..EVENT_RECORD_SIZE],
+                event.x,
+                event.y,
+                event.t,
+                event.p,
+            );
         });
-        (indices, records)
+        records
     }
 }

@@ -494,7 +494,7 @@ impl Window {
     /// `EVENT_DTYPE` `(S,)`: the selected events in stream order (polarity as 0/1).
     #[getter]
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let (_, records) = py.detach(|| self.inner.selection().records());
+        let records = py.detach(|| self.inner.selection().records());
         records_array(py, records)
     }
 

@@ -14,6 +14,8 @@ pub use reader::{Monotonic, Reader, ReaderOptions};
 
 use thiserror::Error;
 
+use crate::select::write_record;
+
 /// Why a file could not be decoded; `offset` is the byte position in the file.
 #[derive(Debug, Error)]
 pub enum DecodeError {
@@ -79,10 +81,7 @@ impl<R: Records> Sink<'_, R> {
             for (raw, record) in batch.iter().zip(out.chunks_exact_mut(crate::EVENT_RECORD_SIZE)) {
                 bad |= (raw.x >= self.width) | (raw.y >= self.height) | (raw.t < previous);
                 previous = raw.t;
-                record[0..2].copy_from_slice(&(raw.x as u16).to_le_bytes());
-                record[2..4].copy_from_slice(&(raw.y as u16).to_le_bytes());
-                record[4..12].copy_from_slice(&raw.t.to_le_bytes());
-                record[12] = raw.p;
+                write_record(record, raw.x as u16, raw.y as u16, raw.t, raw.p);
             }
             if !bad {
                 self.last_t = previous;
@@ -118,10 +117,7 @@ impl<R: Records> Sink<'_, R> {
                 break;
             }
             let record = &mut out[kept * crate::EVENT_RECORD_SIZE..][..crate::EVENT_RECORD_SIZE];
-            record[0..2].copy_from_slice(&(raw.x as u16).to_le_bytes());
-            record[2..4].copy_from_slice(&(raw.y as u16).to_le_bytes());
-            record[4..12].copy_from_slice(&t.to_le_bytes());
-            record[12] = raw.p;
+            write_record(record, raw.x as u16, raw.y as u16, t, raw.p);
             kept += 1;
         }
         (self.last_t, self.decoded) = (last_t, decoded);
