@@ -136,34 +136,102 @@ pub fn frames(
     at: Option<&[i64]>,
     threads: usize,
 ) -> Result<Frames, FramesError> {
-    let mut partitioner = Partitioner::new(config.clone(), t0)?;
-    partitioner.check(events)?;
-    let times = match at {
-        Some(times) => times.to_vec(),
-        // Every window: one clock-only pass first, so the output is allocated once, exactly.
-        None => checked_ticks(Partitioner::new(config.clone(), t0)?, events),
-    };
-    let mut order: Vec<usize> = (0..times.len()).collect();
-    order.sort_by_key(|&position| times[position]);
-    if let Some(&position) = order.first() {
-        let time = times[position];
-        let start = t0.or_else(|| (!events.is_empty()).then(|| events.t(0)));
-        match start {
-            None => return Err(FramesError::NoWindows { time, position }),
-            Some(start) if time < start + config.dt_min => {
-                return Err(FramesError::BeforeFirstTick { time, position, first: start + config.dt_min })
-            }
-            _ => {}
-        }
-    }
-    let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
-    let frame_len = renderer.frame_len();
+    let plan = FramePlan::new(config, t0, events, representation, at)?;
     // vec![0.0; n] is calloc: pages are zeroed by the OS when the rendering threads first touch them.
-    let mut data = vec![0.0f32; times.len() * frame_len];
-    let mut t_end = vec![0i64; times.len()];
-    let mut slots: Vec<Option<&mut [f32]>> = data.chunks_mut(frame_len).map(Some).collect();
-    render_all(&mut partitioner, events, renderer, threads, &times, &order, &mut slots, &mut t_end)?;
-    Ok(Frames { t_end, data, frame_len, lookback: Vec::new() })
+    let mut data = vec![0.0f32; plan.len() * plan.frame_len()];
+    let t_end = plan.render_into_zeroed(events, threads, &mut data)?;
+    Ok(Frames { t_end, data, frame_len: plan.frame_len(), lookback: Vec::new() })
+}
+
+/// A checked [`frames`] request whose output size is known before anything is rendered, so
+/// the caller can allocate the output where it wants it (the Python binding: in NumPy, whose
+/// allocator asks the kernel for huge pages and so takes 512 times fewer page faults).
+///
+/// ```
+/// use astw_core::{Config, EventsView, FramePlan, Representation};
+/// let config = Config::new(8, 8).unwrap();
+/// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+/// let events = EventsView::from_slices(&x, &y, &t, &p);
+/// let plan = FramePlan::new(&config, None, &events, Representation::Binary, Some(&[1_500])).unwrap();
+/// let mut out = vec![0.0f32; plan.len() * plan.frame_len()];
+/// assert_eq!(plan.render_into_zeroed(&events, 1, &mut out).unwrap(), vec![1_000]);
+/// assert_eq!(out.iter().sum::<f32>(), 1.0);
+/// ```
+#[derive(Debug, Clone)]
+pub struct FramePlan {
+    config: Config,
+    t0: Option<i64>,
+    renderer: Renderer,
+    /// The requested times (every tick's `t_end` without `at`), and their positions in time order.
+    times: Vec<i64>,
+    order: Vec<usize>,
+}
+
+impl FramePlan {
+    /// Checks the config, the events and the requested times; without `at`, runs the clock
+    /// once to count the windows.
+    pub fn new(
+        config: &Config,
+        t0: Option<i64>,
+        events: &impl EventSource,
+        representation: Representation,
+        at: Option<&[i64]>,
+    ) -> Result<Self, FramesError> {
+        let partitioner = Partitioner::new(config.clone(), t0)?;
+        partitioner.check(events)?;
+        let times = match at {
+            Some(times) => times.to_vec(),
+            // Every window: one clock-only pass first, so the output is allocated once, exactly.
+            None => checked_ticks(partitioner, events),
+        };
+        let mut order: Vec<usize> = (0..times.len()).collect();
+        order.sort_by_key(|&position| times[position]);
+        if let Some(&position) = order.first() {
+            let time = times[position];
+            let start = t0.or_else(|| (!events.is_empty()).then(|| events.t(0)));
+            match start {
+                None => return Err(FramesError::NoWindows { time, position }),
+                Some(start) if time < start + config.dt_min => {
+                    return Err(FramesError::BeforeFirstTick { time, position, first: start + config.dt_min })
+                }
+                _ => {}
+            }
+        }
+        let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
+        Ok(FramePlan { config: config.clone(), t0, renderer, times, order })
+    }
+
+    /// Frames the request makes (`K`).
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// Floats in one frame (`C * H * W`).
+    pub fn frame_len(&self) -> usize {
+        self.renderer.frame_len()
+    }
+
+    /// Renders the frames into `out` (`len() * frame_len()` floats, all zero on entry: the
+    /// renderers accumulate) and returns each frame's `t_end`. `events` must be the ones the
+    /// plan was made from (they are checked again, cheaply, since a mismatch would be silent).
+    pub fn render_into_zeroed(
+        &self,
+        events: &impl EventSource,
+        threads: usize,
+        out: &mut [f32],
+    ) -> Result<Vec<i64>, FramesError> {
+        assert_eq!(out.len(), self.len() * self.frame_len(), "out holds len() frames of frame_len() floats");
+        let mut partitioner = Partitioner::new(self.config.clone(), self.t0)?;
+        partitioner.check(events)?;
+        let mut t_end = vec![0i64; self.len()];
+        let mut slots: Vec<Option<&mut [f32]>> = out.chunks_mut(self.frame_len()).map(Some).collect();
+        render_all(&mut partitioner, events, self.renderer.clone(), threads, &self.times, &self.order, &mut slots, &mut t_end)?;
+        Ok(t_end)
+    }
 }
 
 /// Runs the partitioner over checked `events` and renders the windows behind the requested

@@ -22,7 +22,7 @@ pub use clock::Clock;
 pub use config::{Config, ConfigError};
 pub use density::Density;
 pub use events::{EventSource, EventsView, InputError, RecordsView, TIME_LIMIT};
-pub use frames::{frames, ticks, FrameStream, Frames, FramesError};
+pub use frames::{frames, ticks, FramePlan, FrameStream, Frames, FramesError};
 pub use grid::Grid;
 pub use partition::Partitioner;
 pub use represent::{Renderer, Representation, RepresentationError};

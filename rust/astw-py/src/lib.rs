@@ -7,7 +7,7 @@ use astw_core::{
     EVENT_RECORD_SIZE,
 };
 use numpy::ndarray::{Array2, Array3, Array4};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -64,19 +64,42 @@ fn frames<'py>(
     let config = config_of(config)?;
     let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
     let at: Option<Vec<i64>> = at.as_ref().map(|times| times.as_array().to_vec());
-    let frames = match (&records, &columns) {
+    match (&records, &columns) {
         (Some(records), None) => {
             let events = RecordsView::new(records.as_slice()?).map_err(input_error)?;
-            py.detach(|| astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads))
+            render_frames(py, &config, t0, &events, representation, at.as_deref(), threads)
         }
         (None, Some((x, y, t, p))) => {
             let events = EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
-            py.detach(|| astw_core::frames(&config, t0, &events, representation, at.as_deref(), threads))
+            render_frames(py, &config, t0, &events, representation, at.as_deref(), threads)
         }
-        _ => return Err(PyValueError::new_err("give either records or columns")),
+        _ => Err(PyValueError::new_err("give either records or columns")),
     }
-    .map_err(frames_error)?;
-    Ok(frames_out(py, frames, (representation.channels(), config.height as usize, config.width as usize)))
+}
+
+/// Plans the frames, allocates them as a zeroed NumPy array (NumPy's allocator advises huge
+/// pages for large arrays: a 708 MB output takes 354 page faults instead of 173,000, the bulk
+/// of the time the frames took in a Rust `Vec`) and renders into it with the GIL released.
+fn render_frames<'py>(
+    py: Python<'py>,
+    config: &Config,
+    t0: Option<i64>,
+    events: &(impl astw_core::EventSource + Sync),
+    representation: Representation,
+    at: Option<&[i64]>,
+    threads: usize,
+) -> PyResult<FramesOut<'py>> {
+    let plan = py
+        .detach(|| astw_core::FramePlan::new(config, t0, events, representation, at))
+        .map_err(frames_error)?;
+    let shape = (plan.len(), representation.channels(), config.height as usize, config.width as usize);
+    let data = PyArray4::<f32>::zeros(py, shape, false);
+    let t_end = {
+        let mut writable = data.readwrite();
+        let out = writable.as_slice_mut().expect("a fresh array is contiguous");
+        py.detach(|| plan.render_into_zeroed(events, threads, out)).map_err(frames_error)?
+    };
+    Ok((t_end.into_pyarray(py), data))
 }
 
 fn frames_out<'py>(
