@@ -229,7 +229,16 @@ impl FramePlan {
         partitioner.check(events)?;
         let mut t_end = vec![0i64; self.len()];
         let mut slots: Vec<Option<&mut [f32]>> = out.chunks_mut(self.frame_len()).map(Some).collect();
-        render_all(&mut partitioner, events, self.renderer.clone(), threads, &self.times, &self.order, &mut slots, &mut t_end)?;
+        render_all(
+            &mut partitioner,
+            events,
+            self.renderer.clone(),
+            threads,
+            &self.times,
+            &self.order,
+            &mut slots,
+            &mut t_end,
+        )?;
         Ok(t_end)
     }
 }

@@ -84,14 +84,12 @@ fn render_frames<'py>(
     py: Python<'py>,
     config: &Config,
     t0: Option<i64>,
-    events: &(impl astw_core::EventSource + Sync),
+    events: &impl astw_core::EventSource,
     representation: Representation,
     at: Option<&[i64]>,
     threads: usize,
 ) -> PyResult<FramesOut<'py>> {
-    let plan = py
-        .detach(|| astw_core::FramePlan::new(config, t0, events, representation, at))
-        .map_err(frames_error)?;
+    let plan = py.detach(|| astw_core::FramePlan::new(config, t0, events, representation, at)).map_err(frames_error)?;
     let shape = (plan.len(), representation.channels(), config.height as usize, config.width as usize);
     let data = PyArray4::<f32>::zeros(py, shape, false);
     let t_end = {
