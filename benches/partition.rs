@@ -57,7 +57,10 @@ fn density_tick(c: &mut Criterion) {
             density.enter(patch);
         }
         group.throughput(Throughput::Elements(grid.patches() as u64));
-        group.bench_function(format!("{width}x{height}"), |b| b.iter(|| density.update(&mut grid, &config, 250_000)));
+        let mut lookback = vec![0; grid.patches()];
+        group.bench_function(format!("{width}x{height}"), |b| {
+            b.iter(|| density.update(&mut grid, &config, 250_000, 1_000, &mut lookback))
+        });
     }
     group.finish();
 }

@@ -2,6 +2,10 @@
 
 use crate::{Config, Grid};
 
+/// Patches handled together by [`Density::update`]: a whole chunk of empty (or saturated)
+/// patches skips its divisions with one test, and the loops over a chunk's lanes vectorize.
+const LANES: usize = 8;
+
 /// The density state of SPEC.md section 3, updated once per tick.
 #[derive(Debug, Clone)]
 pub struct Density {
@@ -12,9 +16,21 @@ pub struct Density {
     neighbourhood: Vec<f64>,
     /// `Db_k`: the smoothed density of the latest tick.
     smoothed: Vec<f64>,
-    /// `G[i,j]`: the window each patch asks for at the latest tick.
-    steps: Vec<i64>,
     ticks: u64,
+}
+
+/// What one tick's arithmetic needs, as doubles.
+struct Constants {
+    first: bool,
+    reference: f64,
+    alpha: f64,
+    keep: f64,
+    gamma: f64,
+    /// Above this, `Db * dt_min` is surely above gamma, so `gamma / Db < dt_min`: G = dt_min
+    /// without the division.
+    gamma_high: f64,
+    dt_min: f64,
+    dt_max: f64,
 }
 
 impl Density {
@@ -23,7 +39,6 @@ impl Density {
             counts: vec![0.0; patches],
             neighbourhood: vec![0.0; patches],
             smoothed: vec![0.0; patches],
-            steps: vec![0; patches],
             ticks: 0,
         }
     }
@@ -40,49 +55,143 @@ impl Density {
         self.counts[patch as usize] -= 1.0;
     }
 
-    /// Computes `Db_k` and `G` for one tick whose reference span is `reference` (= R) and
-    /// returns the minimum step `min G`. The arithmetic is exactly SPEC.md's: one division per
-    /// patch, `C / (R * A)`, where `R * A` as a product of doubles equals the int64 product
-    /// converted (both factors and the product are integers below 2^53, which config
-    /// validation guarantees, so the product is exact), the EMA as `alpha * Dt + (1 - alpha) * Db` (Rust
-    /// never contracts this into an FMA), and `floor(clamp(gamma / Db))`.
-    pub fn update(&mut self, grid: &mut Grid, config: &Config, reference: i64) -> i64 {
+    /// Computes `Db_k` and `G` for one tick whose reference span is `reference` (= R), writes
+    /// each patch's lookback `L = max(G, moved)` (`moved` = `T_k - T_prev`) and returns the
+    /// minimum step `min G` and the longest lookback.
+    ///
+    /// The arithmetic is exactly SPEC.md's: `C / (R * A)`, where `R * A` as a product of
+    /// doubles equals the int64 product converted (both factors and the product are integers
+    /// below 2^53, which config validation guarantees), the EMA as `alpha * Dt + (1 - alpha) *
+    /// Db` (Rust never contracts this into an FMA), and `floor(clamp(gamma / Db))`. Two
+    /// shortcuts give the same bits: with `C = 0` the EMA is `(1 - alpha) * Db` (adding
+    /// `alpha * 0 = +0` changes no non-negative double), and `gamma / Db` is only computed for
+    /// chunks with a patch between the two clamps.
+    pub fn update(
+        &mut self,
+        grid: &mut Grid,
+        config: &Config,
+        reference: i64,
+        moved: i64,
+        lookback: &mut [i64],
+    ) -> (i64, i64) {
         grid.neighbourhood_sums(&self.counts, &mut self.neighbourhood);
-        let (alpha, gamma) = (config.alpha, config.gamma);
-        let (dt_min, dt_max) = (config.dt_min as f64, config.dt_max as f64);
-        let keep = 1.0 - alpha;
-        let first = self.ticks == 0;
-        let reference = reference as f64;
-        let cells = self.neighbourhood.iter().zip(grid.neighbourhood_area()).zip(self.smoothed.iter_mut());
-        if first {
-            cells.for_each(|((&count, &area), smoothed)| *smoothed = count / (reference * area));
-        } else {
-            for ((&count, &area), smoothed) in cells {
-                *smoothed = alpha * (count / (reference * area)) + keep * *smoothed;
-            }
+        let gamma = config.gamma;
+        let constants = Constants {
+            first: self.ticks == 0,
+            reference: reference as f64,
+            alpha: config.alpha,
+            keep: 1.0 - config.alpha,
+            gamma,
+            // x = fl(Db * dt_min) > gamma * (1 + 2^-50) implies the exact product exceeds
+            // gamma (x is normal there, so its relative error is below 2^-53).
+            gamma_high: if gamma > 1e-300 { gamma * (1.0 + 4.0 * f64::EPSILON) } else { f64::INFINITY },
+            dt_min: config.dt_min as f64,
+            dt_max: config.dt_max as f64,
+        };
+        let (mut min_step, mut longest) = (config.dt_max, 0);
+        let mut chunk =
+            |counts: &[f64; LANES], area: &[f64; LANES], smoothed: &mut [f64; LANES], lookback: &mut [i64]| {
+                let (mut steps, mut low) = ([0.0; LANES], [false; LANES]);
+                constants.smooth(counts, area, smoothed);
+                constants.steps(smoothed, &mut steps, &mut low);
+                // G as int64: dt_max itself below the low clamp, else floor of the clamped value
+                // (which lies in [dt_min, dt_max] with dt_min >= 1: truncation is floor).
+                for ((lookback, &step), &low) in lookback.iter_mut().zip(&steps).zip(&low) {
+                    let step = if low { config.dt_max } else { step as i64 };
+                    min_step = min_step.min(step);
+                    *lookback = step.max(moved);
+                    longest = longest.max(*lookback);
+                }
+            };
+        let (counts, counts_rest) = self.neighbourhood.as_chunks::<LANES>();
+        let (area, area_rest) = grid.neighbourhood_area().as_chunks::<LANES>();
+        let (smoothed, smoothed_rest) = self.smoothed.as_chunks_mut::<LANES>();
+        let (lookback, lookback_rest) = lookback.split_at_mut(counts.len() * LANES);
+        for (((counts, area), smoothed), lookback) in
+            counts.iter().zip(area).zip(smoothed).zip(lookback.chunks_exact_mut(LANES))
+        {
+            chunk(counts, area, smoothed, lookback);
         }
-        // Δt = γ / D clamped to [dt_min, dt_max]; D * dt_max <= γ (D = 0 included) means dt_max.
-        // Both sides are computed and one selected, so the loop has no branch to mispredict.
-        let mut min_step = config.dt_max;
-        for (step, &smoothed) in self.steps.iter_mut().zip(&self.smoothed) {
-            // floor(): the clamped value is in [dt_min, dt_max] with dt_min >= 1, and for a
-            // positive double truncation toward zero (`as`) is floor, without a libm call.
-            let window = (gamma / smoothed).max(dt_min).min(dt_max) as i64;
-            *step = if smoothed * dt_max <= gamma { config.dt_max } else { window };
-            min_step = min_step.min(*step);
+        // The last patches, padded to a chunk with empty unit-area lanes.
+        let lanes = counts_rest.len();
+        if lanes > 0 {
+            let (mut counts, mut area, mut smoothed) = ([0.0; LANES], [1.0; LANES], [0.0; LANES]);
+            counts[..lanes].copy_from_slice(counts_rest);
+            area[..lanes].copy_from_slice(area_rest);
+            smoothed[..lanes].copy_from_slice(smoothed_rest);
+            chunk(&counts, &area, &mut smoothed, lookback_rest);
+            smoothed_rest.copy_from_slice(&smoothed[..lanes]);
         }
         self.ticks += 1;
-        min_step
+        (min_step, longest)
     }
 
     /// `Db_k` of the latest tick, row-major.
     pub fn smoothed(&self) -> &[f64] {
         &self.smoothed
     }
+}
 
-    /// `G` of the latest tick, row-major.
-    pub fn steps(&self) -> &[i64] {
-        &self.steps
+/// `max(value, floor)` for values that are never NaN (`gamma / Db` with `Db >= 0`): one
+/// `maxpd`, where `f64::max` adds NaN handling that keeps the loop scalar.
+#[inline]
+fn at_least(value: f64, floor: f64) -> f64 {
+    if value > floor {
+        value
+    } else {
+        floor
+    }
+}
+
+/// `min(value, ceiling)` for values that are never NaN.
+#[inline]
+fn at_most(value: f64, ceiling: f64) -> f64 {
+    if value < ceiling {
+        value
+    } else {
+        ceiling
+    }
+}
+
+impl Constants {
+    /// `Db_k` of one chunk from its neighbourhood counts and areas and `Db_{k-1}`.
+    #[inline]
+    fn smooth(&self, counts: &[f64; LANES], area: &[f64; LANES], smoothed: &mut [f64; LANES]) {
+        // Counts are non-negative integers and a zero is +0.0 (all bits clear): an integer OR
+        // tests the chunk in one vector operation.
+        let empty = counts.iter().fold(0u64, |acc, &c| acc | c.to_bits()) == 0;
+        match (self.first, empty) {
+            (true, true) => smoothed.fill(0.0),
+            (false, true) => smoothed.iter_mut().for_each(|d| *d *= self.keep),
+            (true, false) => {
+                for ((d, &c), &a) in smoothed.iter_mut().zip(counts).zip(area) {
+                    *d = c / (self.reference * a);
+                }
+            }
+            (false, false) => {
+                for ((d, &c), &a) in smoothed.iter_mut().zip(counts).zip(area) {
+                    *d = self.alpha * (c / (self.reference * a)) + self.keep * *d;
+                }
+            }
+        }
+    }
+
+    /// The clamped window `min(max(gamma / Db, dt_min), dt_max)` of one chunk (not yet
+    /// floored), and which lanes ask for dt_max outright (`Db * dt_max <= gamma`).
+    #[inline]
+    fn steps(&self, smoothed: &[f64; LANES], steps: &mut [f64; LANES], low: &mut [bool; LANES]) {
+        let mut saturated = true;
+        for (low, &d) in low.iter_mut().zip(smoothed) {
+            *low = d * self.dt_max <= self.gamma;
+            saturated &= *low | (d * self.dt_min > self.gamma_high);
+        }
+        if saturated {
+            steps.fill(self.dt_min);
+        } else {
+            for (step, &d) in steps.iter_mut().zip(smoothed) {
+                *step = at_most(at_least(self.gamma / d, self.dt_min), self.dt_max);
+            }
+        }
     }
 }
 
@@ -95,7 +204,8 @@ mod tests {
         let config = Config::new(8, 8).unwrap();
         let mut grid = Grid::new(&config);
         let mut density = Density::new(grid.patches());
-        assert_eq!(density.update(&mut grid, &config, 1000), config.dt_max);
+        let mut lookback = vec![0; grid.patches()];
+        assert_eq!(density.update(&mut grid, &config, 1000, 1000, &mut lookback), (config.dt_max, config.dt_max));
         assert!(density.smoothed().iter().all(|&d| d == 0.0));
     }
 
@@ -108,7 +218,8 @@ mod tests {
         for _ in 0..100 {
             density.enter(0);
         }
-        let step = density.update(&mut grid, &config, 10_000);
+        let mut lookback = [0];
+        let (step, _) = density.update(&mut grid, &config, 10_000, 1, &mut lookback);
         let d = 100.0 / (10_000.0 * 16.0);
         assert_eq!(density.smoothed()[0], d);
         assert_eq!(step, (1.7 / d).floor() as i64);
@@ -116,7 +227,7 @@ mod tests {
         for _ in 0..100 {
             density.leave(0);
         }
-        density.update(&mut grid, &config, 10_000);
+        density.update(&mut grid, &config, 10_000, 1, &mut lookback);
         assert_eq!(density.smoothed()[0], 0.5 * 0.0 + 0.5 * d);
     }
 }

@@ -10,6 +10,9 @@ use crate::select::Selection;
 use crate::window::Tick;
 use crate::{Config, ConfigError, EventSource, InputError, Partitioner};
 
+/// Floats in a 4 KiB page.
+const PAGE_FLOATS: usize = 4096 / std::mem::size_of::<f32>();
+
 /// Events handed to the partitioner per call: bounds the windows completed at once.
 const CHUNK: usize = 1 << 16;
 
@@ -44,12 +47,12 @@ pub struct Frames {
 
 /// `T_k` of every window of the stream (runs the clock without rendering).
 pub fn ticks(config: &Config, t0: Option<i64>, events: &impl EventSource) -> Result<Vec<i64>, FramesError> {
-    let partitioner = Partitioner::new(config.clone(), t0)?;
+    let partitioner = Partitioner::clock_only(config.clone(), t0)?;
     partitioner.check(events)?;
     Ok(checked_ticks(partitioner, events))
 }
 
-/// [`ticks`] of a stream `partitioner` has checked.
+/// [`ticks`] of a stream a clock-only `partitioner` has checked.
 fn checked_ticks(mut partitioner: Partitioner, events: &impl EventSource) -> Vec<i64> {
     let mut ticks = Vec::new();
     feed(&mut partitioner, events, |tick| ticks.push(tick.t_end));
@@ -100,13 +103,15 @@ struct Targets<'a> {
 }
 
 impl Targets<'_> {
-    /// `prefault`: write the (calloc-zeroed, untouched) slot before rendering. With several
-    /// rendering threads, a first read (`+= 1`) maps the shared zero page and the write after
-    /// it copies the page and shoots down every thread's TLB entry; writing first maps each
-    /// page once, without the shootdown. Alone, reading lazily touches fewer pages.
+    /// `prefault`: write one zero per 4 KiB page of the (calloc-zeroed, untouched) slot before
+    /// rendering. With several rendering threads, a first read (`+= 1`) maps the shared zero
+    /// page and the write after it copies the page and shoots down every thread's TLB entry;
+    /// writing first maps each page once, without the shootdown (and one write per page, not
+    /// a memset, leaves the zeroing to the kernel's fault alone). Alone, reading lazily
+    /// touches fewer pages.
     fn render(self, renderer: &mut Renderer, selection: &Selection<'_>, prefault: bool) {
         if prefault {
-            self.first.fill(0.0);
+            self.first.iter_mut().step_by(PAGE_FLOATS).for_each(|value| *value = 0.0);
         }
         renderer.render(selection, self.first);
         for copy in self.copies {
@@ -116,8 +121,9 @@ impl Targets<'_> {
 }
 
 /// The frames of a whole recording, or (`at`) for each requested time the frame of the latest
-/// window with `t_end <= time`. `threads`: 1 renders on the calling thread; n > 1 renders on n
-/// rayon workers while the calling thread partitions; 0 takes rayon's default.
+/// window with `t_end <= time`. `threads`: 1 renders on the calling thread; n > 1 renders on
+/// n - 1 rayon workers while the calling thread partitions (and renders whenever the workers
+/// are behind); 0 takes rayon's default count.
 ///
 /// ```
 /// use astw_core::{frames, Config, EventsView, Representation};
@@ -177,7 +183,7 @@ impl FramePlan {
         representation: Representation,
         at: Option<&[i64]>,
     ) -> Result<Self, FramesError> {
-        let partitioner = Partitioner::new(config.clone(), t0)?;
+        let partitioner = Partitioner::clock_only(config.clone(), t0)?;
         partitioner.check(events)?;
         let times = match at {
             Some(times) => times.to_vec(),
@@ -278,8 +284,11 @@ fn render_all<'a>(
         });
         return Ok(());
     }
+    // The calling thread partitions and renders too, so `threads` in all means threads - 1
+    // workers: one more would only take turns with the partitioner on its core.
+    let total = if threads == 0 { rayon::current_num_threads() } else { threads };
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
+        .num_threads(total.saturating_sub(1).max(1))
         .build()
         .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
     // At most a few windows per worker wait for rendering, so memory stays bounded even
@@ -290,9 +299,14 @@ fn render_all<'a>(
     pool.in_place_scope(|scope| {
         feed(partitioner, events, |tick| {
             let Some(targets) = targets_of(tick) else { return };
-            if in_flight == limit {
-                let _ = finished.recv();
+            while in_flight > 0 && finished.try_recv().is_ok() {
                 in_flight -= 1;
+            }
+            if in_flight == limit {
+                // The workers are behind: rather than wait, render this one here, straight
+                // from the tick (no copy). The load balances itself whatever the kind costs.
+                targets.render(&mut renderer, &tick.selection, true);
+                return;
             }
             in_flight += 1;
             let (done, mut renderer, selection) = (done.clone(), renderer.clone(), tick.selection.to_owned());
@@ -426,5 +440,43 @@ fn collect(renderer: &mut Renderer, at: Option<&[i64]>, answered: &mut usize, ti
     out.t_end.extend(std::iter::repeat_n(tick.t_end, repeats));
     for _ in 0..repeats {
         out.lookback.extend_from_slice(tick.lookback);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::EventsView;
+
+    /// A bursty pseudo-random stream: dense clusters and quiet stretches, so windows vary.
+    fn stream(n: usize) -> (Vec<u16>, Vec<u16>, Vec<i64>, Vec<u8>) {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            state >> 33
+        };
+        let (mut x, mut y, mut t, mut p) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut now = 0i64;
+        for i in 0..n {
+            now += if (i / 500) % 3 == 0 { (next() % 5) as i64 } else { (next() % 400) as i64 };
+            let cluster = (i / 500) % 4;
+            x.push((cluster * 12 + (next() % 10) as usize) as u16);
+            y.push((next() % 32) as u16);
+            t.push(now);
+            p.push((next() % 2) as u8);
+        }
+        (x, y, t, p)
+    }
+
+    #[test]
+    fn clock_only_ticks_equal_the_full_partitioners() {
+        let (x, y, t, p) = stream(20_000);
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let config = Config { dt_min: 200, t_ref: 20_000, dt_max: 20_000, ..Config::new(48, 32).unwrap() };
+        let mut full = Partitioner::new(config.clone(), None).unwrap();
+        let mut expected = Vec::new();
+        feed(&mut full, &events, |tick| expected.push(tick.t_end));
+        assert!(expected.len() > 50);
+        assert_eq!(ticks(&config, None, &events).unwrap(), expected);
     }
 }

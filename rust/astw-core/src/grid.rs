@@ -2,6 +2,9 @@
 
 use crate::Config;
 
+/// Kernel radii up to this sum each row by shifted whole-row adds; wider ones slide.
+const SHIFTED_PASSES: usize = 4;
+
 /// The patch grid of a sensor: `rows` x `cols` square patches of side `patch_size`, the last
 /// row and column smaller when the side does not divide the sensor.
 #[derive(Debug, Clone)]
@@ -72,9 +75,19 @@ impl Grid {
             out.copy_from_slice(values);
             return;
         }
-        // Along each row: the window [j - r, j + r] slides by one column per step.
+        // Along each row: the row itself plus its copies shifted by 1..=r columns either way,
+        // each pass a whole-row vector add (a sliding sum would chain every addition on the
+        // one before). Costs r passes, so a very wide kernel slides instead.
         let horizontal = &mut self.horizontal;
         for (row, sums) in values.chunks_exact(cols).zip(horizontal.chunks_exact_mut(cols)) {
+            if r <= SHIFTED_PASSES {
+                sums.copy_from_slice(row);
+                for shift in 1..=r.min(cols - 1) {
+                    sums[..cols - shift].iter_mut().zip(&row[shift..]).for_each(|(s, &v)| *s += v);
+                    sums[shift..].iter_mut().zip(&row[..cols - shift]).for_each(|(s, &v)| *s += v);
+                }
+                continue;
+            }
             let mut window: f64 = row[..r.min(cols)].iter().sum();
             for j in 0..cols {
                 if j + r < cols {
@@ -129,20 +142,23 @@ mod tests {
 
     #[test]
     fn sums_match_brute_force_with_clipping() {
-        let mut grid = Grid::new(&config(37, 23, 3, 5));
-        let values: Vec<f64> = (0..grid.patches() as i64).map(|v| ((v * 7919) % 13) as f64).collect();
-        let mut out = vec![0.0; grid.patches()];
-        grid.neighbourhood_sums(&values, &mut out);
-        let (rows, cols) = (grid.rows as i64, grid.cols as i64);
-        for i in 0..rows {
-            for j in 0..cols {
-                let mut expected = 0.0;
-                for a in (i - 2).max(0)..=(i + 2).min(rows - 1) {
-                    for b in (j - 2).max(0)..=(j + 2).min(cols - 1) {
-                        expected += values[(a * cols + b) as usize];
+        // Kernels 5 and 9 take the shifted passes, 11 the sliding sum; 41 is wider than the grid.
+        for kernel in [5, 9, 11, 41] {
+            let mut grid = Grid::new(&config(37, 23, 3, kernel));
+            let values: Vec<f64> = (0..grid.patches() as i64).map(|v| ((v * 7919) % 13) as f64).collect();
+            let mut out = vec![0.0; grid.patches()];
+            grid.neighbourhood_sums(&values, &mut out);
+            let (rows, cols, r) = (grid.rows as i64, grid.cols as i64, (kernel as i64 - 1) / 2);
+            for i in 0..rows {
+                for j in 0..cols {
+                    let mut expected = 0.0;
+                    for a in (i - r).max(0)..=(i + r).min(rows - 1) {
+                        for b in (j - r).max(0)..=(j + r).min(cols - 1) {
+                            expected += values[(a * cols + b) as usize];
+                        }
                     }
+                    assert_eq!(out[(i * cols + j) as usize], expected, "kernel {kernel} at ({i}, {j})");
                 }
-                assert_eq!(out[(i * cols + j) as usize], expected);
             }
         }
     }

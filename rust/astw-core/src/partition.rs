@@ -54,6 +54,16 @@ enum Until {
 impl Partitioner {
     /// A partitioner for `config`; with `t0` the clock starts there (else at the first event).
     pub fn new(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
+        Self::with_retrieval(config, t0, true)
+    }
+
+    /// A partitioner that runs the clock only: its ticks carry empty selections, and it
+    /// spends nothing on the per-patch buckets (counting the windows of a recording).
+    pub(crate) fn clock_only(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
+        Self::with_retrieval(config, t0, false)
+    }
+
+    fn with_retrieval(config: Config, t0: Option<i64>, retrieval: bool) -> Result<Self, ConfigError> {
         config.validate()?;
         if let Some(t0) = t0 {
             if !(-TIME_LIMIT..=TIME_LIMIT).contains(&t0) {
@@ -69,7 +79,7 @@ impl Partitioner {
         Ok(Partitioner {
             clock: t0.map(|t0| Clock::new(t0, config.dt_min)),
             density: Density::new(patches),
-            log: EventLog::new(patches),
+            log: EventLog::with_retrieval(patches, retrieval),
             lookback: vec![0; patches],
             config,
             grid,
@@ -215,14 +225,10 @@ impl Partitioner {
             let density = &mut self.density;
             self.entered = self.log.enter_below(self.entered, t_end, |patch| density.enter(patch));
             self.left = self.log.scan_below(self.left, t_end - reference, |patch| density.leave(patch));
-            let min_step = self.density.update(&mut self.grid, &self.config, reference);
             // L = max(G, T_k - T_prev): a patch never looks back less than the clock moved.
             let moved = t_end - clock.previous;
-            let mut longest = 0;
-            for (lookback, &step) in self.lookback.iter_mut().zip(self.density.steps()) {
-                *lookback = step.max(moved);
-                longest = longest.max(*lookback);
-            }
+            let (min_step, longest) =
+                self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback);
             let last = matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last);
             let tick = Tick {
                 index: clock.index,

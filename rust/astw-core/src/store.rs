@@ -80,6 +80,9 @@ pub struct EventLog {
     offset: u64,
     start: usize,
     buckets: Buckets,
+    /// False for a clock-only log (counting ticks): the buckets stay empty, since no window
+    /// of it is ever read.
+    retrieval: bool,
     /// The next bucket the round-robin trim visits.
     sweep: usize,
     /// Scratch of [`EventLog::append`], kept between calls: a chunk's events grouped by patch,
@@ -89,8 +92,10 @@ pub struct EventLog {
 }
 
 impl EventLog {
-    pub fn new(patches: usize) -> Self {
+    /// A log that only feeds the clock's counts (`retrieval = false`) or also the windows.
+    pub fn with_retrieval(patches: usize, retrieval: bool) -> Self {
         EventLog {
+            retrieval,
             t: Vec::new(),
             patch: Vec::new(),
             offset: 0,
@@ -122,6 +127,9 @@ impl EventLog {
         let first = self.t.len();
         self.t.extend((0..events.len()).map(|i| events.t(i)));
         self.patch.extend((0..events.len()).map(|i| grid.patch_of(events.x(i), events.y(i))));
+        if !self.retrieval {
+            return;
+        }
         let global = self.offset + first as u64;
         let event = |i: usize| Event {
             t: events.t(i),
@@ -193,6 +201,10 @@ impl EventLog {
     /// part: the events before `limit` become selectable.
     pub fn enter_below(&mut self, from: u64, limit: i64, mut visit: impl FnMut(u32)) -> u64 {
         let run = self.run_below(from, limit);
+        if !self.retrieval {
+            self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
+            return from + run.len() as u64;
+        }
         for &patch in &self.patch[run.clone()] {
             self.buckets.entered[patch as usize] += 1;
             visit(patch);
@@ -217,6 +229,9 @@ impl EventLog {
             self.offset += self.start as u64;
             self.start = 0;
         }
+        if !self.retrieval {
+            return;
+        }
         let share = self.cursor.len().div_ceil(8).max(self.cursor.len().min(1024));
         for _ in 0..share {
             self.buckets.trim(self.sweep, keep_from);
@@ -233,7 +248,7 @@ mod tests {
     #[test]
     fn buckets_hold_each_patch_in_time_order() {
         let grid = Grid::new(&Config::new(8, 4).unwrap());
-        let mut log = EventLog::new(grid.patches());
+        let mut log = EventLog::with_retrieval(grid.patches(), true);
         let n = 10_000;
         let x: Vec<u16> = (0..n).map(|i| if i % 2 == 0 { 1 } else { 5 }).collect();
         let y = vec![0u16; n];
@@ -256,7 +271,7 @@ mod tests {
     #[test]
     fn dropping_keeps_what_later_ticks_read() {
         let grid = Grid::new(&Config::new(8, 4).unwrap());
-        let mut log = EventLog::new(grid.patches());
+        let mut log = EventLog::with_retrieval(grid.patches(), true);
         let n = 10_000;
         let (x, y, p) = (vec![1u16; n], vec![0u16; n], vec![0u8; n]);
         let t: Vec<i64> = (0..n as i64).collect();
