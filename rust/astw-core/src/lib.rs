@@ -13,6 +13,7 @@ mod frames;
 mod grid;
 pub mod io;
 mod partition;
+mod recycle;
 mod represent;
 mod select;
 mod store;

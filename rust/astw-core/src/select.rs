@@ -4,7 +4,13 @@
 //! run of the patch's bucket, or of an owned copy of those runs. A tick costs O(patches +
 //! selected), whatever the longest lookback holds.
 
+use crate::recycle::Pool;
 use crate::store::{Buckets, Event};
+
+/// Recycled buffers of owned selections (see [`crate::recycle`]).
+static EVENTS: Pool<Event> = Pool::new();
+static STARTS: Pool<u32> = Pool::new();
+static GRIDS: Pool<i64> = Pool::new();
 
 /// Bytes of one event in the `EVENT_DTYPE` layout: x u16, y u16, t i64, p u8, packed, little-endian.
 pub const EVENT_RECORD_SIZE: usize = 13;
@@ -48,6 +54,14 @@ pub struct OwnedSelection {
     hi: u64,
 }
 
+impl Drop for OwnedSelection {
+    fn drop(&mut self) {
+        EVENTS.give(std::mem::take(&mut self.events));
+        STARTS.give(std::mem::take(&mut self.starts));
+        GRIDS.give(std::mem::take(&mut self.lookback));
+    }
+}
+
 impl OwnedSelection {
     pub fn view(&self) -> Selection<'_> {
         Selection {
@@ -71,15 +85,17 @@ impl<'a> Selection<'a> {
         // The runs are found once and the copy sized exactly: a growing vector would copy a
         // large window several times over, each time into fresh memory.
         let runs: Vec<&[Event]> = (0..self.lookback.len()).map(|patch| self.patch_events(patch)).collect();
-        let mut events = Vec::with_capacity(runs.iter().map(|run| run.len()).sum());
-        let mut starts = Vec::with_capacity(runs.len() + 1);
+        let mut events = EVENTS.take(runs.iter().map(|run| run.len()).sum());
+        let mut starts = STARTS.take(runs.len() + 1);
         starts.push(0);
         for run in runs {
             events.extend_from_slice(run);
             // A window of more than 2^32 events would need over 96 GiB for this copy alone.
             starts.push(u32::try_from(events.len()).expect("fewer than 2^32 events in one window"));
         }
-        OwnedSelection { starts, events, lookback: self.lookback.to_vec(), t_end: self.t_end, lo: self.lo, hi: self.hi }
+        let mut lookback = GRIDS.take(self.lookback.len());
+        lookback.extend_from_slice(self.lookback);
+        OwnedSelection { starts, events, lookback, t_end: self.t_end, lo: self.lo, hi: self.hi }
     }
 
     /// The selected events of one patch, in time (= stream) order.

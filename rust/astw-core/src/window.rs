@@ -1,6 +1,7 @@
 //! Windows: one tick's result, either borrowed from the partitioner ([`Tick`]) or owned
 //! ([`Window`]) with lazily materialized events.
 
+use crate::recycle::Pool;
 use crate::represent::{Renderer, Representation};
 use crate::select::{OwnedSelection, Selection};
 
@@ -46,7 +47,11 @@ impl Tick<'_> {
             rows: self.rows,
             cols: self.cols,
             sensor: self.sensor,
-            density: self.density.to_vec(),
+            density: {
+                let mut density = DENSITIES.take(self.density.len());
+                density.extend_from_slice(self.density);
+                density
+            },
             selection: self.selection.to_owned(),
         }
     }
@@ -63,6 +68,15 @@ pub struct Window {
     pub sensor: Sensor,
     density: Vec<f64>,
     selection: OwnedSelection,
+}
+
+/// Recycled density grids of dropped windows (see [`crate::recycle`]).
+static DENSITIES: Pool<f64> = Pool::new();
+
+impl Drop for Window {
+    fn drop(&mut self) {
+        DENSITIES.give(std::mem::take(&mut self.density));
+    }
 }
 
 impl Window {

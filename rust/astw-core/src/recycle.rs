@@ -1,0 +1,88 @@
+//! Buffers of dropped windows, kept for the copies of the next windows.
+//!
+//! An owned window copies its selected events (24 bytes each) and its grids. Windows are made
+//! and dropped at a steady pace, and the allocator hands large freed blocks back to the kernel,
+//! so without recycling every copy lands in fresh memory: a page fault per 4 KiB, costlier than
+//! the copy itself. A few kept buffers (bounded in number and size) make the copies warm.
+
+use std::sync::Mutex;
+
+/// Buffers kept per pool.
+const KEPT: usize = 8;
+/// A buffer larger than this is freed, not kept, so a pool holds at most `KEPT` of these.
+const KEPT_BYTES: usize = 32 << 20;
+
+pub(crate) struct Pool<T> {
+    buffers: Mutex<Vec<Vec<T>>>,
+}
+
+impl<T> Pool<T> {
+    pub(crate) const fn new() -> Self {
+        Pool { buffers: Mutex::new(Vec::new()) }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<Vec<T>>> {
+        // A panic elsewhere while holding the lock leaves only whole buffers behind.
+        self.buffers.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+
+    /// An empty vector with room for `capacity` items: the smallest kept buffer that fits, or
+    /// a new one.
+    pub(crate) fn take(&self, capacity: usize) -> Vec<T> {
+        let mut buffers = self.lock();
+        let fit =
+            (0..buffers.len()).filter(|&i| buffers[i].capacity() >= capacity).min_by_key(|&i| buffers[i].capacity());
+        match fit {
+            Some(i) => buffers.swap_remove(i),
+            None => Vec::with_capacity(capacity),
+        }
+    }
+
+    /// Keeps `buffer` for a later [`Pool::take`]; when the pool is full, the smallest buffer
+    /// (this one or a kept one) is freed.
+    pub(crate) fn give(&self, mut buffer: Vec<T>) {
+        let bytes = buffer.capacity() * std::mem::size_of::<T>();
+        if bytes == 0 || bytes > KEPT_BYTES {
+            return;
+        }
+        buffer.clear();
+        let mut buffers = self.lock();
+        if buffers.len() < KEPT {
+            buffers.push(buffer);
+        } else if let Some(smallest) = (0..buffers.len()).min_by_key(|&i| buffers[i].capacity()) {
+            if buffers[smallest].capacity() < buffer.capacity() {
+                buffers[smallest] = buffer;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn takes_the_smallest_buffer_that_fits() {
+        let pool = Pool::<u64>::new();
+        pool.give(Vec::with_capacity(100));
+        pool.give(Vec::with_capacity(1000));
+        let mut buffer = pool.take(50);
+        assert!(buffer.is_empty() && (100..1000).contains(&buffer.capacity()));
+        buffer.push(7);
+        pool.give(buffer);
+        assert!(pool.take(10).is_empty());
+        assert!(pool.take(5000).capacity() >= 5000);
+    }
+
+    #[test]
+    fn stays_bounded() {
+        let pool = Pool::<u8>::new();
+        for size in 1..=3 * KEPT {
+            pool.give(Vec::with_capacity(size * 10));
+        }
+        pool.give(Vec::with_capacity(KEPT_BYTES + 1));
+        let kept = pool.lock();
+        assert_eq!(kept.len(), KEPT);
+        assert!(kept.iter().all(|buffer| buffer.capacity() >= 2 * KEPT * 10 && buffer.capacity() <= KEPT_BYTES));
+    }
+}
