@@ -9,8 +9,8 @@ use std::sync::Mutex;
 
 /// Buffers kept per pool.
 const KEPT: usize = 8;
-/// A buffer larger than this is freed, not kept, so a pool holds at most `KEPT` of these.
-const KEPT_BYTES: usize = 32 << 20;
+/// Bytes kept per pool, all buffers together (a larger buffer is freed, not kept).
+const KEPT_BYTES: usize = 64 << 20;
 
 pub(crate) struct Pool<T> {
     buffers: Mutex<Vec<Vec<T>>>,
@@ -47,13 +47,18 @@ impl<T> Pool<T> {
         }
         buffer.clear();
         let mut buffers = self.lock();
-        if buffers.len() < KEPT {
-            buffers.push(buffer);
-        } else if let Some(smallest) = (0..buffers.len()).min_by_key(|&i| buffers[i].capacity()) {
-            if buffers[smallest].capacity() < buffer.capacity() {
-                buffers[smallest] = buffer;
+        let kept = |buffers: &Vec<Vec<T>>| {
+            buffers.iter().map(|kept| kept.capacity() * std::mem::size_of::<T>()).sum::<usize>()
+        };
+        // Make room by freeing the smallest kept buffers, as long as they are smaller than this one.
+        while buffers.len() == KEPT || kept(&buffers) + bytes > KEPT_BYTES {
+            let Some(smallest) = (0..buffers.len()).min_by_key(|&i| buffers[i].capacity()) else { break };
+            if buffers[smallest].capacity() >= buffer.capacity() {
+                return;
             }
+            buffers.swap_remove(smallest);
         }
+        buffers.push(buffer);
     }
 }
 
@@ -81,8 +86,17 @@ mod tests {
             pool.give(Vec::with_capacity(size * 10));
         }
         pool.give(Vec::with_capacity(KEPT_BYTES + 1));
+        {
+            let kept = pool.lock();
+            assert_eq!(kept.len(), KEPT);
+            assert!(kept.iter().all(|buffer| buffer.capacity() >= 2 * KEPT * 10));
+        }
+        // Three quarters of the byte budget: the small buffers make way, and the next big one
+        // does not fit beside it.
+        pool.give(Vec::with_capacity(KEPT_BYTES / 4 * 3));
+        pool.give(Vec::with_capacity(KEPT_BYTES / 2));
         let kept = pool.lock();
-        assert_eq!(kept.len(), KEPT);
-        assert!(kept.iter().all(|buffer| buffer.capacity() >= 2 * KEPT * 10 && buffer.capacity() <= KEPT_BYTES));
+        assert!(kept.iter().map(|buffer| buffer.capacity()).sum::<usize>() <= KEPT_BYTES);
+        assert!(kept.iter().any(|buffer| buffer.capacity() == KEPT_BYTES / 4 * 3));
     }
 }
