@@ -2,8 +2,9 @@
 //! patch-tick for the grid work), on the sparklers EVT2 sample of shared/data looped in time
 //! and on uniform synthetic streams at 1, 10 and 50 Mev/s at 640 x 480 and 1280 x 720.
 //!
-//! - `partition/*`: ticks only (ingest + counts + clock and density per tick) and with every
-//!   window's ascending indices (retrieval on top), sparklers x10;
+//! - `partition/*`: ticks only (ingest + counts + clock and density per tick), the clock alone
+//!   (no buckets, as `frames` counts its windows), and with every window's ascending indices
+//!   (retrieval on top), sparklers x10;
 //! - `ingest`: fixed 1 s windows, so ticks are few and the per-event work dominates;
 //! - `density_tick/*`: the per-tick grid work alone (counts to window grid and minimum),
 //!   per patch;
@@ -17,7 +18,7 @@ mod common;
 use std::time::Duration;
 
 use astw_core::io::{Reader, ReaderOptions};
-use astw_core::{frames, Config, Density, Grid, Representation};
+use astw_core::{frames, ticks, Config, Density, Grid, Representation};
 use common::{real_path, run, sparklers, uniform, Stream};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
@@ -35,6 +36,9 @@ fn partition(c: &mut Criterion) {
     group.sample_size(10).measurement_time(Duration::from_secs(6));
     group.throughput(Throughput::Elements(stream.len() as u64));
     group.bench_function("ticks_only", |b| b.iter(|| run(&config, &stream, |_| {})));
+    // The clock alone (no per-patch buckets): what `frames` spends counting its windows.
+    let events = stream.view(0..stream.len());
+    group.bench_function("clock_only", |b| b.iter(|| ticks(&config, None, &events).unwrap().len()));
     group.bench_function("with_indices", |b| {
         b.iter(|| {
             let mut selected = 0;

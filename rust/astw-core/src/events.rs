@@ -168,6 +168,10 @@ pub(crate) fn check_chunk(
 ) -> Result<(), InputError> {
     events.check_layout()?;
     let n = events.len();
+    if n == 0 || is_valid(events, width, height, floor) {
+        return Ok(());
+    }
+    // Something is wrong: find the first offence, field by field, for the message.
     let outside = |field: &'static str, limit: u32, dimension: &'static str, read: &dyn Fn(usize) -> u16| {
         (0..n).find(|&i| u32::from(read(i)) >= limit).map(|index| InputError::OutOfSensor {
             field,
@@ -203,6 +207,32 @@ pub(crate) fn check_chunk(
         previous = Some(t);
     }
     Ok(())
+}
+
+/// Whether a non-empty chunk passes every check of [`check_chunk`]: branch-free folds over
+/// the columns (maxima of x and y, any decrease of t), then the range and the floor of the
+/// first and last timestamps, which bound all the others once t does not decrease.
+fn is_valid(events: &impl EventSource, width: u32, height: u32, floor: Option<Floor>) -> bool {
+    let n = events.len();
+    let (mut max_x, mut max_y) = (0u16, 0u16);
+    for i in 0..n {
+        max_x = max_x.max(events.x(i));
+        max_y = max_y.max(events.y(i));
+    }
+    let mut decreasing = false;
+    let mut previous = events.t(0);
+    for i in 1..n {
+        let t = events.t(i);
+        decreasing |= t < previous;
+        previous = t;
+    }
+    let (first, last) = (events.t(0), events.t(n - 1));
+    u32::from(max_x) < width
+        && u32::from(max_y) < height
+        && !decreasing
+        && first >= -TIME_LIMIT
+        && last <= TIME_LIMIT
+        && floor.is_none_or(|floor| floor.check(0, first).is_ok())
 }
 
 /// The lowest timestamp the next event may carry, and why.

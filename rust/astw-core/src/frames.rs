@@ -1,17 +1,23 @@
 //! Frames of a whole recording: the partitioner runs on the calling thread while the windows
 //! it completes are rendered in parallel (rayon) straight into one preallocated output.
 
-use std::sync::mpsc::sync_channel;
+use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 
 use thiserror::Error;
 
+use crate::index::{Cursor, PatchIndex};
 use crate::represent::{Renderer, Representation};
 use crate::select::Selection;
+use crate::select::GRIDS;
 use crate::window::Tick;
-use crate::{Config, ConfigError, EventSource, InputError, Partitioner};
+use crate::{Config, ConfigError, EventSource, Grid, InputError, Partitioner};
 
 /// Floats in a 4 KiB page.
 const PAGE_FLOATS: usize = 4096 / std::mem::size_of::<f32>();
+
+/// Windows waiting in each worker's queue: enough to ride out an uneven window, few enough
+/// that a worker falling behind soon hands work back to the calling thread.
+const QUEUED: usize = 4;
 
 /// Events handed to the partitioner per call: bounds the windows completed at once.
 const CHUNK: usize = 1 << 16;
@@ -121,9 +127,10 @@ impl Targets<'_> {
 }
 
 /// The frames of a whole recording, or (`at`) for each requested time the frame of the latest
-/// window with `t_end <= time`. `threads`: 1 renders on the calling thread; n > 1 renders on
-/// n - 1 rayon workers while the calling thread partitions (and renders whenever the workers
-/// are behind); 0 takes rayon's default count.
+/// window with `t_end <= time`. `threads`: 1 partitions and renders on the calling thread, in
+/// memory bounded like a stream's; n > 1 (0: one per core) groups the recording by patch once
+/// (24 bytes per event), runs the clock on the calling thread and renders the windows on
+/// n - 1 rayon workers, and on the calling thread whenever the workers are behind.
 ///
 /// ```
 /// use astw_core::{frames, Config, EventsView, Representation};
@@ -142,10 +149,10 @@ pub fn frames(
     at: Option<&[i64]>,
     threads: usize,
 ) -> Result<Frames, FramesError> {
-    let plan = FramePlan::new(config, t0, events, representation, at)?;
+    let plan = FramePlan::new(config, t0, events, representation, at, threads)?;
     // vec![0.0; n] is calloc: pages are zeroed by the OS when the rendering threads first touch them.
     let mut data = vec![0.0f32; plan.len() * plan.frame_len()];
-    let t_end = plan.render_into_zeroed(events, threads, &mut data)?;
+    let t_end = plan.render_into_zeroed(events, &mut data)?;
     Ok(Frames { t_end, data, frame_len: plan.frame_len(), lookback: Vec::new() })
 }
 
@@ -158,12 +165,12 @@ pub fn frames(
 /// let config = Config::new(8, 8).unwrap();
 /// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
 /// let events = EventsView::from_slices(&x, &y, &t, &p);
-/// let plan = FramePlan::new(&config, None, &events, Representation::Binary, Some(&[1_500])).unwrap();
+/// let plan = FramePlan::new(&config, None, &events, Representation::Binary, Some(&[1_500]), 1).unwrap();
 /// let mut out = vec![0.0f32; plan.len() * plan.frame_len()];
-/// assert_eq!(plan.render_into_zeroed(&events, 1, &mut out).unwrap(), vec![1_000]);
+/// assert_eq!(plan.render_into_zeroed(&events, &mut out).unwrap(), vec![1_000]);
 /// assert_eq!(out.iter().sum::<f32>(), 1.0);
 /// ```
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct FramePlan {
     config: Config,
     t0: Option<i64>,
@@ -171,25 +178,36 @@ pub struct FramePlan {
     /// The requested times (every tick's `t_end` without `at`), and their positions in time order.
     times: Vec<i64>,
     order: Vec<usize>,
+    /// Rendering threads, and (more than one) the recording grouped by patch.
+    threads: usize,
+    index: Option<PatchIndex>,
 }
 
 impl FramePlan {
     /// Checks the config, the events and the requested times; without `at`, runs the clock
-    /// once to count the windows.
+    /// once to count the windows. With several `threads`, groups the events by patch on a
+    /// second thread meanwhile.
     pub fn new(
         config: &Config,
         t0: Option<i64>,
         events: &impl EventSource,
         representation: Representation,
         at: Option<&[i64]>,
+        threads: usize,
     ) -> Result<Self, FramesError> {
         let partitioner = Partitioner::clock_only(config.clone(), t0)?;
         partitioner.check(events)?;
-        let times = match at {
-            Some(times) => times.to_vec(),
-            // Every window: one clock-only pass first, so the output is allocated once, exactly.
-            None => checked_ticks(partitioner, events),
-        };
+        let threads = if threads == 0 { rayon::current_num_threads() } else { threads };
+        let grid = Grid::new(config);
+        let (times, index) = std::thread::scope(|scope| {
+            let index = (threads > 1).then(|| scope.spawn(|| PatchIndex::new(events, &grid)));
+            let times = match at {
+                Some(times) => times.to_vec(),
+                // Every window: one clock-only pass first, so the output is allocated once, exactly.
+                None => checked_ticks(partitioner, events),
+            };
+            (times, index.map(|index| index.join().expect("grouping events does not panic")))
+        });
         let mut order: Vec<usize> = (0..times.len()).collect();
         order.sort_by_key(|&position| times[position]);
         if let Some(&position) = order.first() {
@@ -204,7 +222,7 @@ impl FramePlan {
             }
         }
         let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
-        Ok(FramePlan { config: config.clone(), t0, renderer, times, order })
+        Ok(FramePlan { config: config.clone(), t0, renderer, times, order, threads, index })
     }
 
     /// Frames the request makes (`K`).
@@ -224,97 +242,120 @@ impl FramePlan {
     /// Renders the frames into `out` (`len() * frame_len()` floats, all zero on entry: the
     /// renderers accumulate) and returns each frame's `t_end`. `events` must be the ones the
     /// plan was made from (they are checked again, cheaply, since a mismatch would be silent).
-    pub fn render_into_zeroed(
-        &self,
-        events: &impl EventSource,
-        threads: usize,
-        out: &mut [f32],
-    ) -> Result<Vec<i64>, FramesError> {
+    pub fn render_into_zeroed(&self, events: &impl EventSource, out: &mut [f32]) -> Result<Vec<i64>, FramesError> {
         assert_eq!(out.len(), self.len() * self.frame_len(), "out holds len() frames of frame_len() floats");
-        let mut partitioner = Partitioner::new(self.config.clone(), self.t0)?;
-        partitioner.check(events)?;
         let mut t_end = vec![0i64; self.len()];
         let mut slots: Vec<Option<&mut [f32]>> = out.chunks_mut(self.frame_len()).map(Some).collect();
-        render_all(
-            &mut partitioner,
-            events,
-            self.renderer.clone(),
-            threads,
-            &self.times,
-            &self.order,
-            &mut slots,
-            &mut t_end,
-        )?;
+        // The slots of a tick: the requested times it answers (t_end <= time < t_next, or all
+        // the rest for the final window).
+        let (times, order) = (&self.times, &self.order);
+        let mut next = 0; // into `order`
+        let targets_of = |tick: &Tick<'_>| -> Option<Targets<'_>> {
+            let first = next;
+            while next < order.len() && (tick.last || times[order[next]] < tick.t_next) {
+                t_end[order[next]] = tick.t_end;
+                next += 1;
+            }
+            let mut slots = order[first..next].iter().map(|&position| slots[position].take().expect("each slot once"));
+            let first = slots.next()?;
+            Some(Targets { first, copies: slots.collect() })
+        };
+        match &self.index {
+            None => {
+                let mut partitioner = Partitioner::new(self.config.clone(), self.t0)?;
+                partitioner.check(events)?;
+                render_here(&mut partitioner, events, self.renderer.clone(), targets_of);
+            }
+            Some(index) => {
+                let mut partitioner = Partitioner::clock_only(self.config.clone(), self.t0)?;
+                partitioner.check(events)?;
+                render_parallel(&mut partitioner, events, self.renderer.clone(), self.threads, index, targets_of)?;
+            }
+        }
         Ok(t_end)
     }
 }
 
-/// Runs the partitioner over checked `events` and renders the windows behind the requested
-/// times into `slots`.
-#[allow(clippy::too_many_arguments)]
-fn render_all<'a>(
+/// Partitions and renders on the calling thread, each frame straight from its tick.
+fn render_here<'a>(
+    partitioner: &mut Partitioner,
+    events: &impl EventSource,
+    mut renderer: Renderer,
+    mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a>>,
+) {
+    feed(partitioner, events, |tick| {
+        if let Some(targets) = targets_of(tick) {
+            targets.render(&mut renderer, &tick.selection, false);
+        }
+    });
+}
+
+/// A window for a worker: its slots, and what a [`Cursor`] needs to find its events.
+struct Job<'a> {
+    targets: Targets<'a>,
+    t_end: i64,
+    lookback: Vec<i64>,
+}
+
+impl Job<'_> {
+    fn render(self, renderer: &mut Renderer, cursor: &mut Cursor, index: &PatchIndex) {
+        self.targets.render(renderer, &cursor.select(index, &self.lookback, self.t_end), true);
+        GRIDS.give(self.lookback);
+    }
+}
+
+/// Runs the clock on the calling thread (`partitioner` is clock-only) and renders each window
+/// from `index` on `threads - 1` workers, each with its own cursor and a short queue of
+/// windows in time order; a window whose workers are all behind is rendered here.
+fn render_parallel<'a>(
     partitioner: &mut Partitioner,
     events: &impl EventSource,
     mut renderer: Renderer,
     threads: usize,
-    times: &[i64],
-    order: &[usize],
-    slots: &mut [Option<&'a mut [f32]>],
-    t_end: &mut [i64],
+    index: &PatchIndex,
+    mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a>>,
 ) -> Result<(), FramesError> {
-    let mut next = 0; // into `order`
-                      // The slots of a tick: the requested times it answers (t_end <= time < t_next, or all the
-                      // rest for the final window).
-    let mut targets_of = |tick: &Tick<'_>| -> Option<Targets<'a>> {
-        let first = next;
-        while next < order.len() && (tick.last || times[order[next]] < tick.t_next) {
-            t_end[order[next]] = tick.t_end;
-            next += 1;
-        }
-        let mut slots = order[first..next].iter().map(|&position| slots[position].take().expect("each slot once"));
-        let first = slots.next()?;
-        Some(Targets { first, copies: slots.collect() })
-    };
-    if threads == 1 {
-        // Straight from the tick: nothing is copied.
-        feed(partitioner, events, |tick| {
-            if let Some(targets) = targets_of(tick) {
-                targets.render(&mut renderer, &tick.selection, false);
-            }
-        });
-        return Ok(());
-    }
-    // The calling thread partitions and renders too, so `threads` in all means threads - 1
-    // workers: one more would only take turns with the partitioner on its core.
-    let total = if threads == 0 { rayon::current_num_threads() } else { threads };
+    let workers = threads.saturating_sub(1).max(1);
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(total.saturating_sub(1).max(1))
+        .num_threads(workers)
         .build()
         .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
-    // At most a few windows per worker wait for rendering, so memory stays bounded even
-    // when partitioning outruns rendering.
-    let limit = 4 * pool.current_num_threads();
-    let (done, finished) = sync_channel::<()>(limit);
-    let mut in_flight = 0;
     pool.in_place_scope(|scope| {
+        let queues: Vec<SyncSender<Job<'a>>> = (0..workers)
+            .map(|_| {
+                let (queue, jobs) = sync_channel::<Job<'a>>(QUEUED);
+                let mut renderer = renderer.clone();
+                scope.spawn(move |_| {
+                    let mut cursor = Cursor::new(index);
+                    for job in jobs {
+                        job.render(&mut renderer, &mut cursor, index);
+                    }
+                });
+                queue
+            })
+            .collect();
+        let mut here = Cursor::new(index);
+        let mut turn = 0;
         feed(partitioner, events, |tick| {
             let Some(targets) = targets_of(tick) else { return };
-            while in_flight > 0 && finished.try_recv().is_ok() {
-                in_flight -= 1;
+            let mut lookback = GRIDS.take(tick.lookback.len());
+            lookback.extend_from_slice(tick.lookback);
+            let mut job = Job { targets, t_end: tick.t_end, lookback };
+            // Round robin over the workers with room in their queue.
+            for k in 0..workers {
+                let worker = (turn + k) % workers;
+                match queues[worker].try_send(job) {
+                    Ok(()) => {
+                        turn = worker + 1;
+                        return;
+                    }
+                    Err(TrySendError::Full(back) | TrySendError::Disconnected(back)) => job = back,
+                }
             }
-            if in_flight == limit {
-                // The workers are behind: rather than wait, render this one here, straight
-                // from the tick (no copy). The load balances itself whatever the kind costs.
-                targets.render(&mut renderer, &tick.selection, true);
-                return;
-            }
-            in_flight += 1;
-            let (done, mut renderer, selection) = (done.clone(), renderer.clone(), tick.selection.to_owned());
-            scope.spawn(move |_| {
-                targets.render(&mut renderer, &selection.view(), true);
-                let _ = done.send(());
-            });
-        })
+            job.render(&mut renderer, &mut here, index);
+        });
+        // Dropping the queues ends the workers' loops once they have rendered everything.
+        drop(queues);
     });
     Ok(())
 }

@@ -11,6 +11,7 @@ mod density;
 mod events;
 mod frames;
 mod grid;
+mod index;
 pub mod io;
 mod partition;
 mod recycle;

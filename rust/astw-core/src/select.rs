@@ -10,7 +10,7 @@ use crate::store::{Buckets, Event};
 /// Recycled buffers of owned selections (see [`crate::recycle`]).
 static EVENTS: Pool<Event> = Pool::new();
 static STARTS: Pool<u32> = Pool::new();
-static GRIDS: Pool<i64> = Pool::new();
+pub(crate) static GRIDS: Pool<i64> = Pool::new();
 
 /// Bytes of one event in the `EVENT_DTYPE` layout: x u16, y u16, t i64, p u8, packed, little-endian.
 pub const EVENT_RECORD_SIZE: usize = 13;
@@ -31,6 +31,8 @@ enum Runs<'a> {
     Buckets(&'a Buckets),
     /// An owned copy: patch `i`'s run is `events[starts[i]..starts[i + 1]]`.
     Flat { starts: &'a [u32], events: &'a [Event] },
+    /// A [`crate::index::PatchIndex`]: patch `i`'s run is `events[starts[i]..ends[i]]`.
+    Ranges { starts: &'a [usize], ends: &'a [usize], events: &'a [Event] },
 }
 
 /// What one window selects. No selected event lies below global index `lo`; all lie below `hi`.
@@ -80,6 +82,18 @@ impl<'a> Selection<'a> {
         Selection { runs: Runs::Buckets(buckets), lookback, t_end, lo, hi }
     }
 
+    /// The runs `events[starts[i]..ends[i]]` of a whole recording's patch index; the global
+    /// range is the whole recording.
+    pub(crate) fn of_ranges(
+        starts: &'a [usize],
+        ends: &'a [usize],
+        events: &'a [Event],
+        lookback: &'a [i64],
+        t_end: i64,
+    ) -> Self {
+        Selection { runs: Runs::Ranges { starts, ends, events }, lookback, t_end, lo: 0, hi: events.len() as u64 }
+    }
+
     /// Copies the selected events (24 bytes each, contiguous per patch) and the lookback grid.
     pub fn to_owned(&self) -> OwnedSelection {
         // The runs are found once and the copy sized exactly: a growing vector would copy a
@@ -104,6 +118,7 @@ impl<'a> Selection<'a> {
         match self.runs {
             Runs::Buckets(buckets) => buckets.since(patch, self.since(patch)),
             Runs::Flat { starts, events } => &events[starts[patch] as usize..starts[patch + 1] as usize],
+            Runs::Ranges { starts, ends, events } => &events[starts[patch]..ends[patch]],
         }
     }
 

@@ -89,13 +89,15 @@ fn render_frames<'py>(
     at: Option<&[i64]>,
     threads: usize,
 ) -> PyResult<FramesOut<'py>> {
-    let plan = py.detach(|| astw_core::FramePlan::new(config, t0, events, representation, at)).map_err(frames_error)?;
+    let plan = py
+        .detach(|| astw_core::FramePlan::new(config, t0, events, representation, at, threads))
+        .map_err(frames_error)?;
     let shape = (plan.len(), representation.channels(), config.height as usize, config.width as usize);
     let data = PyArray4::<f32>::zeros(py, shape, false);
     let t_end = {
         let mut writable = data.readwrite();
         let out = writable.as_slice_mut().expect("a fresh array is contiguous");
-        py.detach(|| plan.render_into_zeroed(events, threads, out)).map_err(frames_error)?
+        py.detach(|| plan.render_into_zeroed(events, out)).map_err(frames_error)?
     };
     Ok((t_end.into_pyarray(py), data))
 }
