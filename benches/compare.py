@@ -238,6 +238,14 @@ def main() -> None:
         lambda: sum(len(w.indices) for w in astw.partition(events, adaptive)),
         lambda s: f"{s:,} selected",
     )
+    # The floor of any dense count frames: allocating the float32 output and touching each
+    # page once (the kernel zeroes it), with no event read at all.
+    shape = (len(astw.frames(events, fixed, "binary", threads=1)[0]), 2, height, width)
+    add(
+        "output floor: np.zeros of the fixed 1 ms count frames, each page touched",
+        lambda: np.zeros(shape, np.float32).reshape(-1)[::1024].fill(1.0),
+        lambda _: f"{np.prod(shape) * 4 / 1e6:.0f} MB",
+    )
     for threads in (1, 2):
         add(
             f"astw count frames, fixed 1 ms, {threads} thread(s)",
@@ -380,7 +388,7 @@ def scaling(repeat: int) -> None:
         config = astw.Config(width=width, height=height, patch_size=side)
         # The clock and grid over every tick, rendering one frame at the end: no per-window objects.
         last = [int(events["t"][-1])]
-        seconds, _, _ = best(lambda c=config, at=last: astw.frames(events, c, "binary", at=at), repeat)
+        seconds, _, _ = best(lambda c=config, at=last: astw.frames(events, c, "binary", at=at, threads=1), repeat)
         ticks = sum(1 for _ in astw.partition(events, config))
         patches = config.grid[0] * config.grid[1]
         patch_ticks.append(patches * ticks)
