@@ -18,7 +18,7 @@ mod common;
 use std::time::Duration;
 
 use astw_core::io::{Reader, ReaderOptions};
-use astw_core::{frames, ticks, Config, Density, Grid, Representation};
+use astw_core::{frames, ticks, Config, Density, Grid, PatchIndex, Representation};
 use common::{real_path, run, sparklers, uniform, Stream};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
@@ -39,6 +39,9 @@ fn partition(c: &mut Criterion) {
     // The clock alone (no per-patch buckets): what `frames` spends counting its windows.
     let events = stream.view(0..stream.len());
     group.bench_function("clock_only", |b| b.iter(|| ticks(&config, None, &events).unwrap().len()));
+    // What `frames` on several threads builds first: the recording grouped by patch.
+    let grid = Grid::new(&config);
+    group.bench_function("patch_index", |b| b.iter(|| PatchIndex::new(&events, &grid).patches()));
     group.bench_function("with_indices", |b| {
         b.iter(|| {
             let mut selected = 0;

@@ -26,6 +26,7 @@ pub use density::Density;
 pub use events::{EventSource, EventsView, InputError, RecordsView, TIME_LIMIT};
 pub use frames::{frames, ticks, FramePlan, FrameStream, Frames, FramesError};
 pub use grid::Grid;
+pub use index::{Cursor, PatchIndex};
 pub use partition::Partitioner;
 pub use represent::{Renderer, Representation, RepresentationError};
 pub use select::{OwnedSelection, Selection, EVENT_RECORD_SIZE};
