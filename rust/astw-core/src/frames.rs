@@ -1,5 +1,6 @@
-//! Frames of a whole recording: the partitioner runs on the calling thread while the windows
-//! it completes are rendered in parallel (rayon) straight into one preallocated output.
+//! Frames of a whole recording, rendered straight into one preallocated output: on one thread
+//! from the streaming partitioner's ticks, or on several from the recording grouped by patch
+//! while the calling thread runs the clock; and frames of a live stream ([`FrameStream`]).
 
 use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 
@@ -7,8 +8,7 @@ use thiserror::Error;
 
 use crate::index::{Cursor, PatchIndex};
 use crate::represent::{Renderer, Representation};
-use crate::select::Selection;
-use crate::select::GRIDS;
+use crate::select::{Selection, GRIDS};
 use crate::window::Tick;
 use crate::{Config, ConfigError, EventSource, Grid, InputError, Partitioner};
 
@@ -197,30 +197,28 @@ impl FramePlan {
     ) -> Result<Self, FramesError> {
         let partitioner = Partitioner::clock_only(config.clone(), t0)?;
         partitioner.check(events)?;
+        if let Some(times) = at {
+            check_first_time(config, t0, events, times)?;
+        }
         let threads = if threads == 0 { rayon::current_num_threads() } else { threads };
         let grid = Grid::new(config);
         let (times, index) = std::thread::scope(|scope| {
-            let index = (threads > 1).then(|| scope.spawn(|| PatchIndex::new(events, &grid)));
+            // The grouping runs beside the counting pass (or after it, if no thread starts).
+            let grouping = (threads > 1)
+                .then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
             let times = match at {
                 Some(times) => times.to_vec(),
                 // Every window: one clock-only pass first, so the output is allocated once, exactly.
                 None => checked_ticks(partitioner, events),
             };
-            (times, index.map(|index| index.join().expect("grouping events does not panic")))
+            let index = grouping.map(|started| match started {
+                Ok(grouping) => grouping.join().expect("grouping checked events does not panic"),
+                Err(_) => PatchIndex::new(events, &grid),
+            });
+            (times, index)
         });
         let mut order: Vec<usize> = (0..times.len()).collect();
         order.sort_by_key(|&position| times[position]);
-        if let Some(&position) = order.first() {
-            let time = times[position];
-            let start = t0.or_else(|| (!events.is_empty()).then(|| events.t(0)));
-            match start {
-                None => return Err(FramesError::NoWindows { time, position }),
-                Some(start) if time < start + config.dt_min => {
-                    return Err(FramesError::BeforeFirstTick { time, position, first: start + config.dt_min })
-                }
-                _ => {}
-            }
-        }
         let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
         Ok(FramePlan { config: config.clone(), t0, renderer, times, order, threads, index })
     }
@@ -273,6 +271,24 @@ impl FramePlan {
             }
         }
         Ok(t_end)
+    }
+}
+
+/// A requested time before the first tick can never be answered (nor any time, without events
+/// or `t0`); the error names the earliest such time.
+fn check_first_time(
+    config: &Config,
+    t0: Option<i64>,
+    events: &impl EventSource,
+    times: &[i64],
+) -> Result<(), FramesError> {
+    let Some((position, &time)) = times.iter().enumerate().min_by_key(|&(_, &time)| time) else { return Ok(()) };
+    match t0.or_else(|| (!events.is_empty()).then(|| events.t(0))) {
+        None => Err(FramesError::NoWindows { time, position }),
+        Some(start) if time < start + config.dt_min => {
+            Err(FramesError::BeforeFirstTick { time, position, first: start + config.dt_min })
+        }
+        _ => Ok(()),
     }
 }
 
