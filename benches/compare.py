@@ -388,7 +388,9 @@ def scaling(repeat: int) -> None:
         config = astw.Config(width=width, height=height, patch_size=side)
         # The clock and grid over every tick, rendering one frame at the end: no per-window objects.
         last = [int(events["t"][-1])]
-        seconds, _, _ = best(lambda c=config, at=last: astw.frames(events, c, "binary", at=at, threads=1), repeat)
+        seconds, _, _ = best(
+            lambda c=config, at=last: astw.frames(events, c, "binary", at=at, threads=1), repeat
+        )
         ticks = sum(1 for _ in astw.partition(events, config))
         patches = config.grid[0] * config.grid[1]
         patch_ticks.append(patches * ticks)

@@ -113,6 +113,27 @@ def test_threads_give_identical_output() -> None:
         assert one[1].tobytes() == two[1].tobytes()
 
 
+@pytest.mark.parametrize("kind", ["count", "voxel"])
+def test_threads_agree_on_a_real_recording_with_label_times(kind: str) -> None:
+    # One thread partitions and renders from the streaming buckets; more group the recording
+    # by patch and render from that: every frame must come out the same, bit for bit, for
+    # every window and for unsorted, repeated label times between and on the ticks.
+    events = real_events("sparklers_evt2")[::4]
+    config = astw.Config(width=640, height=480, dt_min=500, dt_max=30_000, t_ref=30_000)
+    one = astw.frames(events, config, kind, threads=1)
+    for threads in (2, 3):
+        other = astw.frames(events, config, kind, threads=threads)
+        np.testing.assert_array_equal(one[0], other[0])
+        assert one[1].tobytes() == other[1].tobytes()
+    ticks = one[0]
+    at = np.concatenate([ticks[::-7], ticks[5:40] + 1, ticks[10:12], [int(events["t"][-1]) + 10**6]])
+    sampled = astw.frames(events, config, kind, at=at, threads=1)
+    for threads in (2, 3):
+        other = astw.frames(events, config, kind, at=at, threads=threads)
+        np.testing.assert_array_equal(sampled[0], other[0])
+        assert sampled[1].tobytes() == other[1].tobytes()
+
+
 def test_values_are_in_range() -> None:
     _, surface = astw.frames(SCENE, CONFIG, "time_surface")
     assert surface.max() <= 1.0 and surface.min() >= 0.0 and (surface > 0).any()
