@@ -64,11 +64,16 @@ impl Buckets {
         events.drain(..dead);
         *entered -= dead;
         self.held -= dead as u64;
-        if events.capacity() > 4 * events.len() + 16 {
-            events.shrink_to(2 * events.len() + 8);
+        // Wide hysteresis: a bucket whose size swings between a few and a few dozen events
+        // (most, at 1280 x 720) would otherwise shrink and regrow, a realloc each way.
+        if events.capacity() > 4 * events.len() + 4 * FIRST_ROOM {
+            events.shrink_to(2 * events.len() + FIRST_ROOM);
         }
     }
 }
+
+/// Events a bucket gets room for when it first receives any.
+const FIRST_ROOM: usize = 16;
 
 /// The buffered events of a stream.
 #[derive(Debug)]
@@ -174,6 +179,11 @@ impl EventLog {
         for (bucket, end) in buckets.iter_mut().zip(cursor.iter_mut()) {
             let stop = *end as usize;
             if stop > start {
+                if bucket.capacity() == 0 {
+                    // Room for a few chunks at once: growing 4, 8, 16, ... from empty costs a
+                    // realloc per doubling, for tens of thousands of buckets.
+                    bucket.reserve(FIRST_ROOM.max(2 * (stop - start)));
+                }
                 bucket.extend_from_slice(&self.grouped[start..stop]);
             }
             start = stop;
