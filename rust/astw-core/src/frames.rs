@@ -4,6 +4,8 @@
 
 use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 
+use rayon::prelude::*;
+
 use thiserror::Error;
 
 use crate::index::{Cursor, PatchIndex};
@@ -181,6 +183,57 @@ pub struct FramePlan {
     /// Rendering threads, and (more than one) the recording grouped by patch.
     threads: usize,
     index: Option<PatchIndex>,
+    /// With the index, and lookback grids small beside the frames (at most a quarter of
+    /// their bytes, as run-length codes): the windows to render, kept by the counting pass,
+    /// so that rendering needs no second run of the clock and every thread renders.
+    windows: Option<Vec<Planned>>,
+}
+
+/// A window some requested times take: its end, its lookback grid as runs of equal values
+/// (`(count, lookback)`: most patches of a window share a few values, the clamps, or the one
+/// window of fixed windows), and which of the plan's time-ordered requests it answers
+/// (`order[answers]`).
+#[derive(Debug)]
+struct Planned {
+    t_end: i64,
+    lookback: Vec<(u32, i64)>,
+    answers: std::ops::Range<usize>,
+}
+
+impl Planned {
+    fn new(tick: &Tick<'_>, answers: std::ops::Range<usize>) -> Self {
+        let mut lookback: Vec<(u32, i64)> = Vec::new();
+        for &value in tick.lookback {
+            match lookback.last_mut() {
+                Some((count, last)) if *last == value && *count < u32::MAX => *count += 1,
+                _ => lookback.push((1, value)),
+            }
+        }
+        Planned { t_end: tick.t_end, lookback, answers }
+    }
+
+    /// The lookback grid, into `grid`.
+    fn lookback_into(&self, grid: &mut Vec<i64>) {
+        grid.clear();
+        for &(count, value) in &self.lookback {
+            grid.extend(std::iter::repeat_n(value, count as usize));
+        }
+    }
+
+    /// Bytes the plan holds for this window.
+    fn bytes(&self) -> usize {
+        self.lookback.len() * std::mem::size_of::<(u32, i64)>()
+    }
+}
+
+/// The requests (positions into `order`, from `*next` on) that `tick` answers: those with
+/// `t_end <= time < t_next`, or all that are left for the final window.
+fn answered(tick: &Tick<'_>, times: &[i64], order: &[usize], next: &mut usize) -> std::ops::Range<usize> {
+    let first = *next;
+    while *next < order.len() && (tick.last || times[order[*next]] < tick.t_next) {
+        *next += 1;
+    }
+    first..*next
 }
 
 impl FramePlan {
@@ -202,25 +255,30 @@ impl FramePlan {
         }
         let threads = if threads == 0 { rayon::current_num_threads() } else { threads };
         let grid = Grid::new(config);
-        let (times, index) = std::thread::scope(|scope| {
+        let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
+        let budget = renderer.frame_len() * std::mem::size_of::<f32>() / 4;
+        let (times, order, index, windows) = std::thread::scope(|scope| {
             // The grouping runs beside the counting pass (or after it, if no thread starts).
             let grouping = (threads > 1)
                 .then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
-            let times = match at {
-                Some(times) => times.to_vec(),
-                // Every window: one clock-only pass first, so the output is allocated once, exactly.
-                None => checked_ticks(partitioner, events),
+            let (times, order, windows) = if threads > 1 {
+                planned_windows(partitioner, events, at, budget)
+            } else {
+                let times = match at {
+                    Some(times) => times.to_vec(),
+                    // Every window: one clock-only pass first, so the output is allocated once, exactly.
+                    None => checked_ticks(partitioner, events),
+                };
+                let order = time_order(&times);
+                (times, order, None)
             };
             let index = grouping.map(|started| match started {
                 Ok(grouping) => grouping.join().expect("grouping checked events does not panic"),
                 Err(_) => PatchIndex::new(events, &grid),
             });
-            (times, index)
+            (times, order, index, windows)
         });
-        let mut order: Vec<usize> = (0..times.len()).collect();
-        order.sort_by_key(|&position| times[position]);
-        let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
-        Ok(FramePlan { config: config.clone(), t0, renderer, times, order, threads, index })
+        Ok(FramePlan { config: config.clone(), t0, renderer, times, order, threads, index, windows })
     }
 
     /// Frames the request makes (`K`).
@@ -244,30 +302,43 @@ impl FramePlan {
         assert_eq!(out.len(), self.len() * self.frame_len(), "out holds len() frames of frame_len() floats");
         let mut t_end = vec![0i64; self.len()];
         let mut slots: Vec<Option<&mut [f32]>> = out.chunks_mut(self.frame_len()).map(Some).collect();
-        // The slots of a tick: the requested times it answers (t_end <= time < t_next, or all
-        // the rest for the final window).
-        let (times, order) = (&self.times, &self.order);
-        let mut next = 0; // into `order`
-        let targets_of = |tick: &Tick<'_>| -> Option<Targets<'_>> {
-            let first = next;
-            while next < order.len() && (tick.last || times[order[next]] < tick.t_next) {
-                t_end[order[next]] = tick.t_end;
-                next += 1;
-            }
-            let mut slots = order[first..next].iter().map(|&position| slots[position].take().expect("each slot once"));
+        let order = &self.order;
+        // The slots of the requests `order[answers]`: a window's frame, then its repeats.
+        let mut targets = |answers: std::ops::Range<usize>, end: i64| -> Option<Targets<'_>> {
+            let mut slots = order[answers].iter().map(|&position| {
+                t_end[position] = end;
+                slots[position].take().expect("each slot once")
+            });
             let first = slots.next()?;
             Some(Targets { first, copies: slots.collect() })
         };
-        match &self.index {
-            None => {
-                let mut partitioner = Partitioner::new(self.config.clone(), self.t0)?;
-                partitioner.check(events)?;
-                render_here(&mut partitioner, events, self.renderer.clone(), targets_of);
+        match (&self.index, &self.windows) {
+            (Some(index), Some(windows)) => {
+                let jobs = windows
+                    .iter()
+                    .filter_map(|window| Some((targets(window.answers.clone(), window.t_end)?, window)))
+                    .collect();
+                render_planned(jobs, self.renderer.clone(), self.threads, index)?;
             }
-            Some(index) => {
-                let mut partitioner = Partitioner::clock_only(self.config.clone(), self.t0)?;
+            (index, _) => {
+                let mut next = 0;
+                let targets_of = |tick: &Tick<'_>| targets(answered(tick, &self.times, order, &mut next), tick.t_end);
+                let mut partitioner = match index {
+                    Some(_) => Partitioner::clock_only(self.config.clone(), self.t0)?,
+                    None => Partitioner::new(self.config.clone(), self.t0)?,
+                };
                 partitioner.check(events)?;
-                render_parallel(&mut partitioner, events, self.renderer.clone(), self.threads, index, targets_of)?;
+                match index {
+                    Some(index) => render_parallel(
+                        &mut partitioner,
+                        events,
+                        self.renderer.clone(),
+                        self.threads,
+                        index,
+                        targets_of,
+                    )?,
+                    None => render_here(&mut partitioner, events, self.renderer.clone(), targets_of),
+                }
             }
         }
         Ok(t_end)
@@ -318,6 +389,82 @@ impl Job<'_> {
         self.targets.render(renderer, &cursor.select(index, &self.lookback, self.t_end), true);
         GRIDS.give(self.lookback);
     }
+}
+
+/// Requests' positions sorted by time (stable: equal times keep their order).
+fn time_order(times: &[i64]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..times.len()).collect();
+    order.sort_by_key(|&position| times[position]);
+    order
+}
+
+/// Runs the clock over checked `events` once, keeping each window some request takes (every
+/// window without `at`) while their lookback grids stay within `budget` bytes per frame on
+/// average; returns the requested times, their time order and those windows (None past the
+/// budget: rendering then runs the clock again).
+fn planned_windows(
+    mut partitioner: Partitioner,
+    events: &impl EventSource,
+    at: Option<&[i64]>,
+    budget: usize,
+) -> (Vec<i64>, Vec<usize>, Option<Vec<Planned>>) {
+    let mut windows = Some(Vec::new());
+    let (mut kept, mut allowed) = (0, 0);
+    let mut keep = |tick: &Tick<'_>, answers: std::ops::Range<usize>| {
+        let Some(planned) = windows.as_mut().filter(|_| !answers.is_empty()) else { return };
+        allowed += budget * answers.len();
+        let window = Planned::new(tick, answers);
+        kept += window.bytes();
+        if kept > allowed {
+            windows = None;
+        } else {
+            planned.push(window);
+        }
+    };
+    match at {
+        Some(times) => {
+            let order = time_order(times);
+            let mut next = 0;
+            feed(&mut partitioner, events, |tick| keep(tick, answered(tick, times, &order, &mut next)));
+            (times.to_vec(), order, windows)
+        }
+        None => {
+            let mut times = Vec::new();
+            feed(&mut partitioner, events, |tick| {
+                keep(tick, times.len()..times.len() + 1);
+                times.push(tick.t_end);
+            });
+            let order = (0..times.len()).collect();
+            (times, order, windows)
+        }
+    }
+}
+
+/// Renders planned windows on `threads` rayon threads, the calling one included: the windows
+/// in a few contiguous runs per thread, each run with a cursor placed at its first window.
+fn render_planned(
+    jobs: Vec<(Targets<'_>, &Planned)>,
+    renderer: Renderer,
+    threads: usize,
+    index: &PatchIndex,
+) -> Result<(), FramesError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
+    // Several runs per thread, so that one thread's heavy stretch is shared out.
+    let run = jobs.len().div_ceil(4 * threads).max(1);
+    pool.install(|| {
+        jobs.into_par_iter().chunks(run).for_each(|jobs| {
+            let (mut renderer, mut lookback) = (renderer.clone(), Vec::new());
+            let mut cursor = Cursor::at(index, jobs[0].1.t_end);
+            for (targets, window) in jobs {
+                window.lookback_into(&mut lookback);
+                targets.render(&mut renderer, &cursor.select(index, &lookback, window.t_end), true);
+            }
+        })
+    });
+    Ok(())
 }
 
 /// Runs the clock on the calling thread (`partitioner` is clock-only) and renders each window
@@ -523,6 +670,34 @@ mod tests {
             p.push((next() % 2) as u8);
         }
         (x, y, t, p)
+    }
+
+    #[test]
+    fn every_rendering_path_gives_the_same_frames() {
+        let (x, y, t, p) = stream(20_000);
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let at: Vec<i64> = (0..40).map(|i| 3_000 + (i * 7_919) % 900_000).collect();
+        // Patches of 4 keep run-length lookbacks far below the frames' size (windows planned
+        // by the counting pass); single-pixel patches with varied lookbacks do not (the clock
+        // runs again while workers render).
+        for (patch_size, representation, planned) in [
+            (4, Representation::Count, true),
+            (1, Representation::Binary, false),
+            (2, Representation::Voxel { bins: 3 }, true),
+        ] {
+            let config =
+                Config { patch_size, dt_min: 200, t_ref: 20_000, dt_max: 20_000, ..Config::new(48, 32).unwrap() };
+            for times in [None, Some(&at[..])] {
+                let one = frames(&config, None, &events, representation, times, 1).unwrap();
+                for threads in [2, 3] {
+                    let plan = FramePlan::new(&config, None, &events, representation, times, threads).unwrap();
+                    assert_eq!(plan.windows.is_some(), planned, "patch size {patch_size}");
+                    let mut out = vec![0.0f32; plan.len() * plan.frame_len()];
+                    assert_eq!(plan.render_into_zeroed(&events, &mut out).unwrap(), one.t_end);
+                    assert!(out == one.data, "patch size {patch_size}, {threads} threads, at: {}", times.is_some());
+                }
+            }
+        }
     }
 
     #[test]

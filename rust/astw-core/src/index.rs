@@ -7,7 +7,7 @@
 //! run of its group, with a cursor per patch that only moves forward across the worker's
 //! windows (which it takes in time order) and a step back over the selected events.
 
-use crate::select::Selection;
+use crate::select::{Selection, EVENTS};
 use crate::store::Event;
 use crate::{EventSource, Grid};
 
@@ -32,7 +32,10 @@ impl PatchIndex {
             group[p + 1] += group[p];
         }
         let mut next = group[..patches].to_vec();
-        let mut sorted = vec![Event::default(); events.len()];
+        // A recycled buffer when one fits: frames on many recordings in a row, or the same
+        // call repeated, then group into warm memory instead of faulting in fresh pages.
+        let mut sorted = EVENTS.take(events.len());
+        sorted.resize(events.len(), Event::default());
         for (i, &p) in patch.iter().enumerate() {
             let slot = &mut next[p as usize];
             sorted[*slot] = Event {
@@ -69,10 +72,18 @@ pub struct Cursor {
 
 impl Cursor {
     pub fn new(index: &PatchIndex) -> Self {
+        Self::at(index, i64::MIN)
+    }
+
+    /// A cursor for windows ending at `t_end` or later: each patch's end found by binary search.
+    pub fn at(index: &PatchIndex, t_end: i64) -> Self {
         let patches = index.patches();
-        let ends = index.group[..patches].to_vec();
-        let next_t = (0..patches).map(|p| index.t_at(ends[p], index.group[p + 1])).collect();
-        Cursor { ends, next_t, last_t: vec![i64::MIN; patches], starts: vec![0; patches], t_end: i64::MIN }
+        let (events, group) = (&index.events, &index.group);
+        let ends: Vec<usize> =
+            (0..patches).map(|p| group[p] + events[group[p]..group[p + 1]].partition_point(|e| e.t < t_end)).collect();
+        let next_t = (0..patches).map(|p| index.t_at(ends[p], group[p + 1])).collect();
+        let last_t = (0..patches).map(|p| if ends[p] > group[p] { events[ends[p] - 1].t } else { i64::MIN }).collect();
+        Cursor { ends, next_t, last_t, starts: vec![0; patches], t_end }
     }
 
     /// The selection of the window ending at `t_end` with `lookback`: per patch the events
@@ -104,6 +115,12 @@ impl Cursor {
             self.starts[patch] = start;
         }
         Selection::of_ranges(&self.starts, &self.ends, events, lookback, t_end)
+    }
+}
+
+impl Drop for PatchIndex {
+    fn drop(&mut self) {
+        EVENTS.give(std::mem::take(&mut self.events));
     }
 }
 

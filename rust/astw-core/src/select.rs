@@ -8,7 +8,7 @@ use crate::recycle::Pool;
 use crate::store::{Buckets, Event};
 
 /// Recycled buffers of owned selections (see [`crate::recycle`]).
-static EVENTS: Pool<Event> = Pool::new();
+pub(crate) static EVENTS: Pool<Event> = Pool::new();
 static STARTS: Pool<u32> = Pool::new();
 pub(crate) static GRIDS: Pool<i64> = Pool::new();
 
