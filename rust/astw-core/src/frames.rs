@@ -1,6 +1,8 @@
 //! Frames of a whole recording, rendered straight into one preallocated output: on one thread
-//! from the streaming partitioner's ticks, or on several from the recording grouped by patch
-//! while the calling thread runs the clock; and frames of a live stream ([`FrameStream`]).
+//! from the streaming partitioner's ticks; on several from the recording grouped by patch,
+//! each thread rendering runs of the windows the counting pass planned (or, when their
+//! lookback grids are too large to keep, the windows the calling thread's clock hands out);
+//! and frames of a live stream ([`FrameStream`]).
 
 use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 
@@ -238,8 +240,9 @@ fn answered(tick: &Tick<'_>, times: &[i64], order: &[usize], next: &mut usize) -
 
 impl FramePlan {
     /// Checks the config, the events and the requested times; without `at`, runs the clock
-    /// once to count the windows. With several `threads`, groups the events by patch on a
-    /// second thread meanwhile.
+    /// once to count the windows. With several `threads`, runs the clock in any case (keeping
+    /// the lookback grid of each window to render) while a second thread groups the events
+    /// by patch.
     pub fn new(
         config: &Config,
         t0: Option<i64>,
@@ -297,7 +300,8 @@ impl FramePlan {
 
     /// Renders the frames into `out` (`len() * frame_len()` floats, all zero on entry: the
     /// renderers accumulate) and returns each frame's `t_end`. `events` must be the ones the
-    /// plan was made from (they are checked again, cheaply, since a mismatch would be silent).
+    /// plan was made from; where they are read again (one thread, or lookbacks too large to
+    /// keep) they are checked again, cheaply, since a mismatch would be silent.
     pub fn render_into_zeroed(&self, events: &impl EventSource, out: &mut [f32]) -> Result<Vec<i64>, FramesError> {
         assert_eq!(out.len(), self.len() * self.frame_len(), "out holds len() frames of frame_len() floats");
         let mut t_end = vec![0i64; self.len()];
