@@ -133,8 +133,7 @@ impl Targets<'_> {
 /// The frames of a whole recording, or (`at`) for each requested time the frame of the latest
 /// window with `t_end <= time`. `threads`: 1 partitions and renders on the calling thread, in
 /// memory bounded like a stream's; n > 1 (0: one per core) groups the recording by patch once
-/// (24 bytes per event), runs the clock on the calling thread and renders the windows on
-/// n - 1 rayon workers, and on the calling thread whenever the workers are behind.
+/// (24 bytes per event) and renders the windows on n rayon threads (see [`FramePlan`]).
 ///
 /// ```
 /// use astw_core::{frames, Config, EventsView, Representation};
