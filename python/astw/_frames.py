@@ -59,7 +59,8 @@ def frames(
     clipped at ``cutoff``). Windows render in parallel on ``threads`` threads (None = one per
     core) with the GIL released; the result is one C-contiguous float32 array that
     ``torch.from_numpy`` takes without a copy. With more than one thread the recording is
-    grouped by patch once (24 bytes per event) so that every thread can read any window;
+    grouped by patch once (24 bytes per event) so that every thread can read any window, when
+    that takes at most 1 GiB or no more than the frames themselves (else one thread renders);
     ``threads=1`` keeps the engine's memory bounded as in streaming.
 
     ``at``: times (int64) to sample at, e.g. a detection dataset's label timestamps. Then frame

@@ -13,6 +13,7 @@ use thiserror::Error;
 use crate::index::{Cursor, PatchIndex};
 use crate::represent::{Renderer, Representation};
 use crate::select::{Selection, GRIDS};
+use crate::store::Event;
 use crate::window::Tick;
 use crate::{Config, ConfigError, EventSource, Grid, InputError, Partitioner};
 
@@ -133,7 +134,8 @@ impl Targets<'_> {
 /// The frames of a whole recording, or (`at`) for each requested time the frame of the latest
 /// window with `t_end <= time`. `threads`: 1 partitions and renders on the calling thread, in
 /// memory bounded like a stream's; n > 1 (0: one per core) groups the recording by patch once
-/// (24 bytes per event) and renders the windows on n rayon threads (see [`FramePlan`]).
+/// (24 bytes per event, when that takes at most 1 GiB or no more than the frames; else one
+/// thread renders) and renders the windows on n rayon threads (see [`FramePlan`]).
 ///
 /// ```
 /// use astw_core::{frames, Config, EventsView, Representation};
@@ -258,13 +260,14 @@ impl FramePlan {
         let threads = if threads == 0 { rayon::current_num_threads() } else { threads };
         let grid = Grid::new(config);
         let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
-        let budget = renderer.frame_len() * std::mem::size_of::<f32>() / 4;
+        let frame_bytes = renderer.frame_len() * std::mem::size_of::<f32>();
+        let grouped = threads > 1 && grouping_fits(config, t0, events, at, frame_bytes, GROUPING_ALLOWANCE);
         let (times, order, index, windows) = std::thread::scope(|scope| {
             // The grouping runs beside the counting pass (or after it, if no thread starts).
-            let grouping = (threads > 1)
-                .then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
-            let (times, order, windows) = if threads > 1 {
-                planned_windows(partitioner, events, at, budget)
+            let grouping =
+                grouped.then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
+            let (times, order, windows) = if grouped {
+                planned_windows(partitioner, events, at, frame_bytes / 4)
             } else {
                 let times = match at {
                     Some(times) => times.to_vec(),
@@ -346,6 +349,33 @@ impl FramePlan {
         }
         Ok(t_end)
     }
+}
+
+/// Bytes the grouped recording may take whatever the frames' size.
+const GROUPING_ALLOWANCE: usize = 1 << 30;
+
+/// Whether the recording grouped by patch (24 bytes per event) is worth holding: within
+/// `allowance` bytes, or no larger than the frames themselves (at least one window per
+/// `dt_max` of the stream without `at`). A larger recording renders on one thread, in memory
+/// bounded like a stream's.
+fn grouping_fits(
+    config: &Config,
+    t0: Option<i64>,
+    events: &impl EventSource,
+    at: Option<&[i64]>,
+    frame_bytes: usize,
+    allowance: usize,
+) -> bool {
+    let grouped = events.len().saturating_mul(std::mem::size_of::<Event>());
+    let frames = match at {
+        Some(times) => times.len(),
+        None if events.is_empty() => 0,
+        None => {
+            let span = events.t(events.len() - 1) - t0.unwrap_or(events.t(0));
+            usize::try_from(span / config.dt_max).unwrap_or(0).saturating_add(1)
+        }
+    };
+    grouped <= allowance || grouped <= frames.saturating_mul(frame_bytes)
 }
 
 /// A requested time before the first tick can never be answered (nor any time, without events
@@ -701,6 +731,20 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_grouping_is_held_only_when_small_beside_the_frames() {
+        let (x, y, t, p) = stream(20_000);
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let config = Config { dt_min: 200, t_ref: 20_000, dt_max: 20_000, ..Config::new(48, 32).unwrap() };
+        let span_windows = (t[t.len() - 1] - t[0]) as usize / 20_000 + 1;
+        let grouped = 20_000 * std::mem::size_of::<Event>();
+        assert!(grouping_fits(&config, None, &events, None, 1, grouped));
+        assert!(!grouping_fits(&config, None, &events, None, grouped / span_windows - 1, 0));
+        assert!(grouping_fits(&config, None, &events, None, grouped / span_windows + 1, 0));
+        assert!(!grouping_fits(&config, None, &events, Some(&[5_000; 3]), grouped / 3 - 1, 0));
+        assert!(grouping_fits(&config, None, &events, Some(&[5_000; 3]), grouped / 3, 0));
     }
 
     #[test]
