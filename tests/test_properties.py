@@ -172,3 +172,28 @@ def test_refused_chunk_changes_nothing(data: st.DataObject) -> None:
     streamed += [window_record(w) for w in partitioner.push(events[cut:])]
     streamed += [window_record(w) for w in partitioner.flush()]
     assert streamed == whole
+
+
+@given(st.data())
+def test_frames_agree_on_every_thread_count(data: st.DataObject) -> None:
+    # One thread renders from the streaming buckets, several from the recording grouped by
+    # patch (windows planned by the counting pass, or handed out by a second clock run when
+    # their lookbacks are too large to keep): all must give the same frames, bit for bit,
+    # and equal the windows' own to_frame.
+    config = data.draw(configs())
+    events = data.draw(streams(config))
+    if not len(events):
+        return
+    kind = data.draw(st.sampled_from(astw.KINDS))
+    at = None
+    if data.draw(st.booleans()):
+        first, last = int(events["t"][0]) + config.dt_min, int(events["t"][-1]) + 2 * config.dt_max
+        at = np.array(data.draw(st.lists(st.integers(first, last), min_size=1, max_size=8)), dtype=np.int64)
+    one = astw.frames(events, config, kind, at=at, threads=1)
+    for threads in (2, 3):
+        other = astw.frames(events, config, kind, at=at, threads=threads)
+        np.testing.assert_array_equal(one[0], other[0])
+        assert one[1].tobytes() == other[1].tobytes()
+    if at is None:
+        windows = list(astw.partition(events, config))
+        np.testing.assert_array_equal(one[1], np.stack([w.to_frame(kind) for w in windows]))
