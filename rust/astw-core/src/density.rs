@@ -199,6 +199,79 @@ impl Constants {
 mod tests {
     use super::*;
 
+    /// SPEC.md section 3 per patch, with no shortcut: what `update` must equal bit for bit.
+    fn naive(
+        config: &Config,
+        sums: &[f64],
+        area: &[f64],
+        previous: Option<&[f64]>,
+        reference: i64,
+    ) -> (Vec<f64>, Vec<i64>) {
+        let mut smoothed = Vec::new();
+        let mut steps = Vec::new();
+        for i in 0..sums.len() {
+            let dt = sums[i] / (reference as f64 * area[i]);
+            let d = previous.map_or(dt, |previous| config.alpha * dt + (1.0 - config.alpha) * previous[i]);
+            let g = if d * config.dt_max as f64 <= config.gamma {
+                config.dt_max
+            } else {
+                (config.gamma / d).max(config.dt_min as f64).min(config.dt_max as f64).floor() as i64
+            };
+            smoothed.push(d);
+            steps.push(g);
+        }
+        (smoothed, steps)
+    }
+
+    #[test]
+    fn shortcuts_change_no_bit() {
+        // Counts from empty through mid densities to far past the dt_min clamp; a ragged last
+        // chunk (13 x 7 patches).
+        let config = Config { kernel: 3, dt_min: 100, dt_max: 50_000, ..Config::new(52, 28).unwrap() };
+        let mut grid = Grid::new(&config);
+        let patches = grid.patches();
+        let mut density = Density::new(patches);
+        let mut state = 7u64;
+        let mut previous: Option<Vec<f64>> = None;
+        let mut counts = vec![0i64; patches];
+        let mut seen = [false; 3];
+        for tick in 0..40 {
+            for (patch, count) in counts.iter_mut().enumerate() {
+                state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                // Bands of rows, so whole chunks of 8 (and their neighbourhoods) are empty or
+                // saturated, and others mixed.
+                let level = [0, 0, 0, 0, 1, 30, 5_000, 5_000, 5_000][(patch / grid.cols + tick) % 9];
+                let target = (state >> 40) as i64 % (level + 1);
+                while *count < target {
+                    density.enter(patch as u32);
+                    *count += 1;
+                }
+                while *count > target {
+                    density.leave(patch as u32);
+                    *count -= 1;
+                }
+            }
+            let reference = 100 + tick as i64 * 10;
+            let mut sums = vec![0.0; patches];
+            let values: Vec<f64> = counts.iter().map(|&c| c as f64).collect();
+            grid.neighbourhood_sums(&values, &mut sums);
+            let (want_smoothed, want_steps) =
+                naive(&config, &sums, grid.neighbourhood_area(), previous.as_deref(), reference);
+            let mut lookback = vec![0; patches];
+            let (min_step, longest) = density.update(&mut grid, &config, reference, 700, &mut lookback);
+            assert!(density.smoothed().iter().zip(&want_smoothed).all(|(a, b)| a.to_bits() == b.to_bits()));
+            let want_lookback: Vec<i64> = want_steps.iter().map(|&g| g.max(700)).collect();
+            assert_eq!(lookback, want_lookback, "tick {tick}");
+            assert_eq!(min_step, *want_steps.iter().min().unwrap());
+            assert_eq!(longest, *want_lookback.iter().max().unwrap());
+            seen[0] |= want_steps.contains(&config.dt_min);
+            seen[1] |= want_steps.iter().any(|&g| g > config.dt_min && g < config.dt_max);
+            seen[2] |= want_steps.contains(&config.dt_max);
+            previous = Some(want_smoothed);
+        }
+        assert_eq!(seen, [true; 3], "both clamps and the range between are exercised");
+    }
+
     #[test]
     fn empty_patches_get_the_longest_window() {
         let config = Config::new(8, 8).unwrap();
