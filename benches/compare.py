@@ -190,7 +190,10 @@ def main() -> None:
         seconds, result, faults = best(run, args.repeat)
         rows.append((label, seconds, note(result), faults))
 
-    add("memcpy of the event array (floor)", lambda: events.copy())
+    # The floor copies the array's bytes: `events.copy()` of the structured dtype goes through
+    # NumPy's per-field transfer loop, 7x slower than the memcpy it stands for.
+    event_bytes = events.view(np.uint8)
+    add("memcpy of the event array's bytes (floor)", lambda: event_bytes.copy())
     # The NumPy version must equal astw before it is timed.
     one = events[: len(events) // args.copies]
     reference = numpy_astw(one, adaptive)

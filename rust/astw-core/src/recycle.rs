@@ -1,9 +1,11 @@
-//! Buffers of dropped windows, kept for the copies of the next windows.
+//! Buffers of dropped windows and partitioners, kept for the next ones.
 //!
 //! An owned window copies its selected events (24 bytes each) and its grids. Windows are made
 //! and dropped at a steady pace, and the allocator hands large freed blocks back to the kernel,
 //! so without recycling every copy lands in fresh memory: a page fault per 4 KiB, costlier than
 //! the copy itself. A few kept buffers (bounded in number and size) make the copies warm.
+//! Likewise a partitioner's event buffers ([`Spare`]): recordings are partitioned one after
+//! another, each by a new partitioner that would otherwise fill its buffers page by page.
 
 use std::sync::Mutex;
 
@@ -62,6 +64,37 @@ impl<T> Pool<T> {
     }
 }
 
+/// Bytes a [`Spare`] keeps at most.
+const SPARE_BYTES: usize = 128 << 20;
+
+/// One dropped value's buffers, kept whole for the next value of its kind.
+pub(crate) struct Spare<T> {
+    kept: Mutex<Option<T>>,
+}
+
+impl<T> Spare<T> {
+    pub(crate) const fn new() -> Self {
+        Spare { kept: Mutex::new(None) }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Option<T>> {
+        self.kept.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+
+    /// The kept value, if any (a second taker meanwhile gets `None` and starts afresh).
+    pub(crate) fn take(&self) -> Option<T> {
+        self.lock().take()
+    }
+
+    /// Keeps `value`, whose buffers take `bytes`, in place of the kept one, unless it is
+    /// larger than the budget: then it is freed, and whatever was kept stays.
+    pub(crate) fn give(&self, value: T, bytes: usize) {
+        if bytes <= SPARE_BYTES {
+            *self.lock() = Some(value);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -77,6 +110,18 @@ mod tests {
         pool.give(buffer);
         assert!(pool.take(10).is_empty());
         assert!(pool.take(5000).capacity() >= 5000);
+    }
+
+    #[test]
+    fn spare_keeps_one_value_within_budget() {
+        let spare = Spare::<Vec<u8>>::new();
+        spare.give(vec![1], 1);
+        spare.give(vec![2; 4], SPARE_BYTES + 1);
+        assert_eq!(spare.take(), Some(vec![1]));
+        assert_eq!(spare.take(), None);
+        spare.give(vec![3], 1);
+        spare.give(vec![4], 1);
+        assert_eq!(spare.take(), Some(vec![4]));
     }
 
     #[test]

@@ -8,6 +8,7 @@
 //! selected), never a rescan of the longest lookback). Both drop what no future tick can need,
 //! reusing their memory in place rather than allocating per tick.
 
+use crate::recycle::Spare;
 #[cfg(test)]
 use crate::EventsView;
 use crate::{EventSource, Grid};
@@ -35,8 +36,10 @@ pub struct Buckets {
 }
 
 impl Buckets {
-    fn new(patches: usize) -> Self {
-        Buckets { events: vec![Vec::new(); patches], entered: vec![0; patches], held: 0 }
+    /// Buckets for `patches` patches, in the (emptied) bucket memory of a dropped log if any.
+    fn new(patches: usize, mut events: Vec<Vec<Event>>) -> Self {
+        events.resize_with(patches, Vec::new);
+        Buckets { events, entered: vec![0; patches], held: 0 }
     }
 
     /// Patch `patch`'s events with `since <= t < T_k`: its selection for a window starting at
@@ -72,8 +75,52 @@ impl Buckets {
     }
 }
 
+impl Drop for EventLog {
+    fn drop(&mut self) {
+        let storage = self.take_storage();
+        let bytes = storage.bytes();
+        SPARE.give(storage, bytes);
+    }
+}
+
+impl EventLog {
+    /// Moves the log's memory out, emptied.
+    fn take_storage(&mut self) -> Storage {
+        let mut storage = Storage {
+            t: std::mem::take(&mut self.t),
+            patch: std::mem::take(&mut self.patch),
+            buckets: std::mem::take(&mut self.buckets.events),
+            grouped: std::mem::take(&mut self.grouped),
+        };
+        storage.t.clear();
+        storage.patch.clear();
+        storage.buckets.iter_mut().for_each(Vec::clear);
+        storage
+    }
+}
+
 /// Events a bucket gets room for when it first receives any.
 const FIRST_ROOM: usize = 16;
+
+/// The memory of a dropped [`EventLog`], emptied: the next log fills warm pages, and its
+/// buckets start with the capacities the last recording's patches grew to.
+#[derive(Default)]
+struct Storage {
+    t: Vec<i64>,
+    patch: Vec<u32>,
+    buckets: Vec<Vec<Event>>,
+    grouped: Vec<Event>,
+}
+
+static SPARE: Spare<Storage> = Spare::new();
+
+impl Storage {
+    fn bytes(&self) -> usize {
+        let bucket_room: usize = self.buckets.iter().map(Vec::capacity).sum();
+        let events = bucket_room + self.grouped.capacity() + self.buckets.capacity();
+        self.t.capacity() * 8 + self.patch.capacity() * 4 + events * std::mem::size_of::<Event>()
+    }
+}
 
 /// The buffered events of a stream.
 #[derive(Debug)]
@@ -99,15 +146,20 @@ pub struct EventLog {
 impl EventLog {
     /// A log that only feeds the clock's counts (`retrieval = false`) or also the windows.
     pub fn with_retrieval(patches: usize, retrieval: bool) -> Self {
+        Self::in_storage(patches, retrieval, SPARE.take().unwrap_or_default())
+    }
+
+    fn in_storage(patches: usize, retrieval: bool, storage: Storage) -> Self {
+        let Storage { t, patch, buckets, grouped } = storage;
         EventLog {
             retrieval,
-            t: Vec::new(),
-            patch: Vec::new(),
+            t,
+            patch,
             offset: 0,
             start: 0,
-            buckets: Buckets::new(patches),
+            buckets: Buckets::new(patches, buckets),
             sweep: 0,
-            grouped: Vec::new(),
+            grouped,
             cursor: vec![0; patches],
         }
     }
@@ -276,6 +328,40 @@ mod tests {
         assert_eq!(log.lower_bound(4_000), 4_000);
         assert_eq!(log.lower_bound(i64::MAX), n as u64);
         assert_eq!(log.scan_below(5, 20, |_| {}), 20);
+    }
+
+    #[test]
+    fn a_log_in_recycled_storage_starts_empty() {
+        let grid = Grid::new(&Config::new(16, 8).unwrap());
+        let n = 5_000;
+        let x: Vec<u16> = (0..n).map(|i| (i % 16) as u16).collect();
+        let y: Vec<u16> = (0..n).map(|i| (i % 7) as u16).collect();
+        let t: Vec<i64> = (0..n as i64).collect();
+        let p = vec![1u8; n];
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let fill = |log: &mut EventLog| {
+            log.append(&events, &grid);
+            log.enter_below(0, 4_000, |_| {});
+        };
+        let mut used = EventLog::with_retrieval(grid.patches(), true);
+        fill(&mut used);
+        let storage = used.take_storage();
+        assert!(storage.bytes() >= n * (12 + std::mem::size_of::<Event>()));
+        // A grid of another size: buckets are added or dropped to fit.
+        for patches in [grid.patches(), 3, grid.patches() + 5] {
+            let storage = Storage { buckets: storage.buckets.clone(), ..Storage::default() };
+            let recycled = EventLog::in_storage(patches, true, storage);
+            assert_eq!((recycled.total(), recycled.held(), recycled.buckets().events.len()), (0, 0, patches));
+            assert!((0..patches).all(|patch| recycled.buckets().since(patch, i64::MIN).is_empty()));
+        }
+        let mut recycled = EventLog::in_storage(grid.patches(), true, storage);
+        let mut fresh = EventLog::with_retrieval(grid.patches(), true);
+        fill(&mut recycled);
+        fill(&mut fresh);
+        for patch in 0..grid.patches() {
+            assert_eq!(recycled.buckets().since(patch, 1_000), fresh.buckets().since(patch, 1_000));
+        }
+        assert_eq!((recycled.total(), recycled.held()), (fresh.total(), fresh.held()));
     }
 
     #[test]
