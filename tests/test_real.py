@@ -113,3 +113,19 @@ def test_whole_recording_streams_like_one_shot() -> None:
     streamed += [w.t_end for w in partitioner.flush()]
     assert streamed == whole
     assert len(whole) > 20
+
+
+def test_partitions_in_a_row_give_the_same_windows() -> None:
+    # Each partitioner takes over the (emptied) buffers the last dropped one left, sized for
+    # another grid in between: nothing of the earlier recording may reach the windows.
+    events = real_events("sparklers_evt2")
+    config = astw.Config(width=640, height=480, dt_min=500)
+
+    def summary(config: astw.Config) -> list[tuple[int, bytes, bytes]]:
+        return [(w.t_end, w.lookback.tobytes(), w.indices.tobytes()) for w in astw.partition(events, config)]
+
+    first = summary(config)
+    other = summary(astw.Config(width=640, height=480, patch_size=2))
+    assert len(other) != len(first)
+    assert summary(config) == first
+    assert sum(len(indices) for *_, indices in first) // 8 > len(events)

@@ -31,6 +31,10 @@ pub struct Event {
 pub struct Buckets {
     events: Vec<Vec<Event>>,
     entered: Vec<usize>,
+    /// Per patch, the timestamp of its newest entered event (`i64::MIN` before the first): a
+    /// patch with nothing since a window's start is answered from this dense array, without a
+    /// cache miss into its bucket (most patches, at fine ticks on a large grid).
+    newest: Vec<i64>,
     /// Events in all buckets together.
     held: u64,
 }
@@ -39,7 +43,7 @@ impl Buckets {
     /// Buckets for `patches` patches, in the (emptied) bucket memory of a dropped log if any.
     fn new(patches: usize, mut events: Vec<Vec<Event>>) -> Self {
         events.resize_with(patches, Vec::new);
-        Buckets { events, entered: vec![0; patches], held: 0 }
+        Buckets { events, entered: vec![0; patches], newest: vec![i64::MIN; patches], held: 0 }
     }
 
     /// Patch `patch`'s events with `since <= t < T_k`: its selection for a window starting at
@@ -48,6 +52,9 @@ impl Buckets {
     /// sequential walk has already brought it into cache.)
     #[inline]
     pub fn since(&self, patch: usize, since: i64) -> &[Event] {
+        if self.newest[patch] < since {
+            return &[];
+        }
         let entered = &self.events[patch][..self.entered[patch]];
         let selected = entered.iter().rev().take_while(|event| event.t >= since).count();
         &entered[entered.len() - selected..]
@@ -267,8 +274,9 @@ impl EventLog {
             self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
             return from + run.len() as u64;
         }
-        for &patch in &self.patch[run.clone()] {
+        for (&patch, &t) in self.patch[run.clone()].iter().zip(&self.t[run.clone()]) {
             self.buckets.entered[patch as usize] += 1;
+            self.buckets.newest[patch as usize] = t;
             visit(patch);
         }
         from + run.len() as u64
@@ -382,5 +390,9 @@ mod tests {
         assert_eq!(buckets.events[0][0].t, 8_500);
         assert_eq!(buckets.entered[0], 500);
         assert_eq!(buckets.since(0, 8_990).len(), 10);
+        // Nothing entered since: answered from the newest entered timestamp (8999).
+        assert!(buckets.since(0, 9_000).is_empty());
+        assert_eq!(buckets.since(0, 8_999).len(), 1);
+        assert!(buckets.since(1, i64::MIN).is_empty(), "a patch that never had an event");
     }
 }
