@@ -6,7 +6,8 @@
 //! selection of a patch is one contiguous run at the bucket's tail, read sequentially and
 //! found by stepping back over just the selected events (SPEC.md section 8: O(patches +
 //! selected), never a rescan of the longest lookback). Both drop what no future tick can need,
-//! reusing their memory in place rather than allocating per tick.
+//! reusing their memory in place rather than allocating per tick, and a dropped log leaves
+//! its memory to the next one (bounded; see [`crate::recycle`]).
 
 use crate::recycle::Spare;
 #[cfg(test)]
@@ -82,52 +83,8 @@ impl Buckets {
     }
 }
 
-impl Drop for EventLog {
-    fn drop(&mut self) {
-        let storage = self.take_storage();
-        let bytes = storage.bytes();
-        SPARE.give(storage, bytes);
-    }
-}
-
-impl EventLog {
-    /// Moves the log's memory out, emptied.
-    fn take_storage(&mut self) -> Storage {
-        let mut storage = Storage {
-            t: std::mem::take(&mut self.t),
-            patch: std::mem::take(&mut self.patch),
-            buckets: std::mem::take(&mut self.buckets.events),
-            grouped: std::mem::take(&mut self.grouped),
-        };
-        storage.t.clear();
-        storage.patch.clear();
-        storage.buckets.iter_mut().for_each(Vec::clear);
-        storage
-    }
-}
-
 /// Events a bucket gets room for when it first receives any.
 const FIRST_ROOM: usize = 16;
-
-/// The memory of a dropped [`EventLog`], emptied: the next log fills warm pages, and its
-/// buckets start with the capacities the last recording's patches grew to.
-#[derive(Default)]
-struct Storage {
-    t: Vec<i64>,
-    patch: Vec<u32>,
-    buckets: Vec<Vec<Event>>,
-    grouped: Vec<Event>,
-}
-
-static SPARE: Spare<Storage> = Spare::new();
-
-impl Storage {
-    fn bytes(&self) -> usize {
-        let bucket_room: usize = self.buckets.iter().map(Vec::capacity).sum();
-        let events = bucket_room + self.grouped.capacity() + self.buckets.capacity();
-        self.t.capacity() * 8 + self.patch.capacity() * 4 + events * std::mem::size_of::<Event>()
-    }
-}
 
 /// The buffered events of a stream.
 #[derive(Debug)]
@@ -307,6 +264,51 @@ impl EventLog {
             self.buckets.trim(self.sweep, keep_from);
             self.sweep = (self.sweep + 1) % self.cursor.len();
         }
+    }
+}
+
+/// The memory of a dropped [`EventLog`], emptied: the next log fills warm pages, and its
+/// buckets start with the capacities the last recording's patches grew to.
+#[derive(Default)]
+struct Storage {
+    t: Vec<i64>,
+    patch: Vec<u32>,
+    buckets: Vec<Vec<Event>>,
+    grouped: Vec<Event>,
+}
+
+static SPARE: Spare<Storage> = Spare::new();
+
+impl Storage {
+    fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        let events = self.buckets.iter().map(Vec::capacity).sum::<usize>() + self.grouped.capacity();
+        let headers = self.buckets.capacity() * size_of::<Vec<Event>>();
+        self.t.capacity() * 8 + self.patch.capacity() * 4 + events * size_of::<Event>() + headers
+    }
+}
+
+impl Drop for EventLog {
+    fn drop(&mut self) {
+        let storage = self.take_storage();
+        let bytes = storage.bytes();
+        SPARE.give(storage, bytes);
+    }
+}
+
+impl EventLog {
+    /// Moves the log's memory out, emptied.
+    fn take_storage(&mut self) -> Storage {
+        let mut storage = Storage {
+            t: std::mem::take(&mut self.t),
+            patch: std::mem::take(&mut self.patch),
+            buckets: std::mem::take(&mut self.buckets.events),
+            grouped: std::mem::take(&mut self.grouped),
+        };
+        storage.t.clear();
+        storage.patch.clear();
+        storage.buckets.iter_mut().for_each(Vec::clear);
+        storage
     }
 }
 
