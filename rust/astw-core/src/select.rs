@@ -96,20 +96,37 @@ impl<'a> Selection<'a> {
 
     /// Copies the selected events (24 bytes each, contiguous per patch) and the lookback grid.
     pub fn to_owned(&self) -> OwnedSelection {
-        // The runs are found once and the copy sized exactly: a growing vector would copy a
-        // large window several times over, each time into fresh memory.
-        let runs: Vec<&[Event]> = (0..self.lookback.len()).map(|patch| self.patch_events(patch)).collect();
-        let mut events = EVENTS.take(runs.iter().map(|run| run.len()).sum());
-        let mut starts = STARTS.take(runs.len() + 1);
+        // Sized exactly before copying (a growing vector would copy a large window several
+        // times over, each time into fresh memory): the first pass steps back over each
+        // patch's run and keeps its length, the second finds the run again from that length.
+        let patches = self.lookback.len();
+        let mut starts = STARTS.take(patches + 1);
         starts.push(0);
-        for run in runs {
-            events.extend_from_slice(run);
+        let mut total = 0;
+        for patch in 0..patches {
+            total += self.patch_events(patch).len();
             // A window of more than 2^32 events would need over 96 GiB for this copy alone.
-            starts.push(u32::try_from(events.len()).expect("fewer than 2^32 events in one window"));
+            starts.push(u32::try_from(total).expect("fewer than 2^32 events in one window"));
         }
-        let mut lookback = GRIDS.take(self.lookback.len());
+        let mut events = EVENTS.take(total);
+        for (patch, run) in starts.windows(2).enumerate() {
+            let selected = (run[1] - run[0]) as usize;
+            if selected > 0 {
+                events.extend_from_slice(self.newest_of(patch, selected));
+            }
+        }
+        let mut lookback = GRIDS.take(patches);
         lookback.extend_from_slice(self.lookback);
         OwnedSelection { starts, events, lookback, t_end: self.t_end, lo: self.lo, hi: self.hi }
+    }
+
+    /// The newest `selected` events of a patch's run, known to select that many.
+    #[inline]
+    fn newest_of(&self, patch: usize, selected: usize) -> &'a [Event] {
+        match self.runs {
+            Runs::Buckets(buckets) => buckets.newest(patch, selected),
+            _ => self.patch_events(patch),
+        }
     }
 
     /// The selected events of one patch, in time (= stream) order.

@@ -61,6 +61,13 @@ impl Buckets {
         &entered[entered.len() - selected..]
     }
 
+    /// The newest `count` entered events of a patch (a run [`Buckets::since`] measured).
+    #[inline]
+    pub(crate) fn newest(&self, patch: usize, count: usize) -> &[Event] {
+        let entered = &self.events[patch][..self.entered[patch]];
+        &entered[entered.len() - count..]
+    }
+
     /// Forgets a patch's events before `keep_from` once they are at least half of its bucket,
     /// so the memmove is paid at most once per event; a bucket that grew in a burst gives back
     /// most of its memory once the burst is over.
