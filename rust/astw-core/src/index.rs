@@ -20,13 +20,15 @@ pub struct PatchIndex {
 }
 
 impl PatchIndex {
-    /// A stable counting sort of checked `events` by patch: two passes, no comparisons.
+    /// A stable counting sort of checked `events` by patch: two passes, no comparisons. Each
+    /// pass looks the patch up again (two table reads) rather than keeping it per event: an
+    /// array of 4 bytes per event would be written and read back, in fresh pages.
     pub fn new(events: &impl EventSource, grid: &Grid) -> Self {
         let patches = grid.patches();
-        let patch: Vec<u32> = (0..events.len()).map(|i| grid.patch_of(events.x(i), events.y(i))).collect();
+        let patch_of = |i: usize| grid.patch_of(events.x(i), events.y(i)) as usize;
         let mut group = vec![0usize; patches + 1];
-        for &p in &patch {
-            group[p as usize + 1] += 1;
+        for i in 0..events.len() {
+            group[patch_of(i) + 1] += 1;
         }
         for p in 0..patches {
             group[p + 1] += group[p];
@@ -36,8 +38,8 @@ impl PatchIndex {
         // call repeated, then group into warm memory instead of faulting in fresh pages.
         let mut sorted = EVENTS.take(events.len());
         sorted.resize(events.len(), Event::default());
-        for (i, &p) in patch.iter().enumerate() {
-            let slot = &mut next[p as usize];
+        for i in 0..events.len() {
+            let slot = &mut next[patch_of(i)];
             sorted[*slot] = Event {
                 t: events.t(i),
                 global: i as u64,
