@@ -193,10 +193,10 @@ def main() -> None:
     # The floor copies the array's bytes: `events.copy()` of the structured dtype goes through
     # NumPy's per-field transfer loop, 7x slower than the memcpy it stands for.
     event_bytes = events.view(np.uint8)
-    add("memcpy of the event array's bytes into new memory (floor)", lambda: event_bytes.copy())
+    add("memcpy of the event array's bytes into new memory", lambda: event_bytes.copy())
     warm = np.empty_like(event_bytes)
     warm.fill(0)
-    add("memcpy of the event array's bytes into a reused buffer", lambda: np.copyto(warm, event_bytes))
+    add("memcpy of the event array's bytes into a reused buffer (floor)", lambda: np.copyto(warm, event_bytes))
     # The NumPy version must equal astw before it is timed.
     one = events[: len(events) // args.copies]
     reference = numpy_astw(one, adaptive)
