@@ -196,7 +196,8 @@ def main() -> None:
     add("memcpy of the event array's bytes into new memory", lambda: event_bytes.copy())
     warm = np.empty_like(event_bytes)
     warm.fill(0)
-    add("memcpy of the event array's bytes into a reused buffer (floor)", lambda: np.copyto(warm, event_bytes))
+    reuse = "memcpy of the event array's bytes into a reused buffer (floor)"
+    add(reuse, lambda: np.copyto(warm, event_bytes))
     # The NumPy version must equal astw before it is timed.
     one = events[: len(events) // args.copies]
     reference = numpy_astw(one, adaptive)
