@@ -22,7 +22,7 @@ use crate::{Config, ConfigError, EventSource, Grid};
 /// // next tick comes a window of γ / D = 108800 later.
 /// let last = partitioner.flush().unwrap();
 /// assert_eq!(last[0].t_end, 1000 + 108_800);
-/// assert_eq!(last[0].selection().indices(), vec![0, 1]);
+/// assert_eq!(last[0].with_selection(|selection| selection.indices()), vec![0, 1]);
 /// ```
 #[derive(Debug)]
 pub struct Partitioner {
@@ -230,6 +230,7 @@ impl Partitioner {
             let (min_step, longest) =
                 self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback);
             let last = matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last);
+            let buckets = self.log.buckets();
             let tick = Tick {
                 index: clock.index,
                 t_end,
@@ -239,7 +240,7 @@ impl Partitioner {
                 lookback: &self.lookback,
                 density: self.density.smoothed(),
                 selection: Selection::of_buckets(
-                    self.log.buckets(),
+                    &buckets,
                     &self.lookback,
                     t_end,
                     self.log.lower_bound(t_end - longest),
@@ -252,8 +253,11 @@ impl Partitioner {
                     height: self.config.height,
                     patch_size: self.config.patch_size,
                 },
+                shared: self.log.shared(),
+                start: t_end - longest,
             };
             visit(&tick);
+            drop(buckets);
             clock.advance(min_step);
             self.forget(&clock);
             if last {
@@ -265,10 +269,12 @@ impl Partitioner {
 
     /// Drops what no future tick can read: a future window looks back at most `dt_max` (both
     /// G and the clock's step are <= dt_max) and the counts still have to subtract the events
-    /// from `left` on.
+    /// from `left` on. Live windows still reading the buckets keep their events there for
+    /// another `dt_max` at most; older ones get a copy (see [`crate::lease`]).
     fn forget(&mut self, clock: &Clock) {
         let keep_from = clock.next - self.config.dt_max;
         let keep = self.left.min(self.log.lower_bound(keep_from));
-        self.log.drop_before(keep, keep_from);
+        let leased_from = self.log.shared().release(keep_from - self.config.dt_max);
+        self.log.drop_before(keep, keep_from.min(leased_from));
     }
 }

@@ -27,7 +27,8 @@ pub(crate) fn write_record(record: &mut [u8], x: u16, y: u16, t: i64, p: u8) {
 /// Where a selection's per-patch runs live.
 #[derive(Debug, Clone, Copy)]
 enum Runs<'a> {
-    /// The partitioner's buckets, during the tick: each patch's run is found at its tail.
+    /// The partitioner's buckets: each patch's run is found at the tail of its events before
+    /// `t_end` (the whole entered part during the tick).
     Buckets(&'a Buckets),
     /// An owned copy: patch `i`'s run is `events[starts[i]..starts[i + 1]]`.
     Flat { starts: &'a [u32], events: &'a [Event] },
@@ -45,34 +46,18 @@ pub struct Selection<'a> {
     hi: u64,
 }
 
-/// A [`Selection`] that owns a copy of its runs, so it outlives the tick.
-#[derive(Debug, Clone)]
-pub struct OwnedSelection {
+/// A copy of a selection's runs, so that it outlives the buckets' events (see
+/// [`crate::lease`]): patch `i`'s run is `events[starts[i]..starts[i + 1]]`.
+#[derive(Debug)]
+pub(crate) struct CopiedRuns {
     starts: Vec<u32>,
     events: Vec<Event>,
-    lookback: Vec<i64>,
-    t_end: i64,
-    lo: u64,
-    hi: u64,
 }
 
-impl Drop for OwnedSelection {
+impl Drop for CopiedRuns {
     fn drop(&mut self) {
         EVENTS.give(std::mem::take(&mut self.events));
         STARTS.give(std::mem::take(&mut self.starts));
-        GRIDS.give(std::mem::take(&mut self.lookback));
-    }
-}
-
-impl OwnedSelection {
-    pub fn view(&self) -> Selection<'_> {
-        Selection {
-            runs: Runs::Flat { starts: &self.starts, events: &self.events },
-            lookback: &self.lookback,
-            t_end: self.t_end,
-            lo: self.lo,
-            hi: self.hi,
-        }
     }
 }
 
@@ -80,6 +65,11 @@ impl<'a> Selection<'a> {
     /// The selection of the partitioner's pending tick: from the buckets, global range `[lo, hi)`.
     pub(crate) fn of_buckets(buckets: &'a Buckets, lookback: &'a [i64], t_end: i64, lo: u64, hi: u64) -> Self {
         Selection { runs: Runs::Buckets(buckets), lookback, t_end, lo, hi }
+    }
+
+    /// The selection `copy` holds, of the window `[t_end - lookback, t_end)`.
+    pub(crate) fn of_copy(copy: &'a CopiedRuns, lookback: &'a [i64], t_end: i64, lo: u64, hi: u64) -> Self {
+        Selection { runs: Runs::Flat { starts: &copy.starts, events: &copy.events }, lookback, t_end, lo, hi }
     }
 
     /// The runs `events[starts[i]..ends[i]]` of a whole recording's patch index; the global
@@ -94,8 +84,13 @@ impl<'a> Selection<'a> {
         Selection { runs: Runs::Ranges { starts, ends, events }, lookback, t_end, lo: 0, hi: events.len() as u64 }
     }
 
-    /// Copies the selected events (24 bytes each, contiguous per patch) and the lookback grid.
-    pub fn to_owned(&self) -> OwnedSelection {
+    /// No selected event lies below global index `lo`, all lie below `hi`: `(lo, hi)`.
+    pub(crate) fn range(&self) -> (u64, u64) {
+        (self.lo, self.hi)
+    }
+
+    /// Copies the selected events (24 bytes each, contiguous per patch).
+    pub(crate) fn copy_runs(&self) -> CopiedRuns {
         // Sized exactly before copying (a growing vector would copy a large window several
         // times over, each time into fresh memory): the first pass steps back over each
         // patch's run and keeps its length, the second finds the run again from that length.
@@ -115,16 +110,14 @@ impl<'a> Selection<'a> {
                 events.extend_from_slice(self.newest_of(patch, selected));
             }
         }
-        let mut lookback = GRIDS.take(patches);
-        lookback.extend_from_slice(self.lookback);
-        OwnedSelection { starts, events, lookback, t_end: self.t_end, lo: self.lo, hi: self.hi }
+        CopiedRuns { starts, events }
     }
 
     /// The newest `selected` events of a patch's run, known to select that many.
     #[inline]
     fn newest_of(&self, patch: usize, selected: usize) -> &'a [Event] {
         match self.runs {
-            Runs::Buckets(buckets) => buckets.newest(patch, selected),
+            Runs::Buckets(buckets) => buckets.newest_before(patch, self.t_end, selected),
             _ => self.patch_events(patch),
         }
     }
@@ -133,7 +126,7 @@ impl<'a> Selection<'a> {
     #[inline]
     pub fn patch_events(&self, patch: usize) -> &'a [Event] {
         match self.runs {
-            Runs::Buckets(buckets) => buckets.since(patch, self.since(patch)),
+            Runs::Buckets(buckets) => buckets.between(patch, self.since(patch), self.t_end),
             Runs::Flat { starts, events } => &events[starts[patch] as usize..starts[patch + 1] as usize],
             Runs::Ranges { starts, ends, events } => &events[starts[patch]..ends[patch]],
         }

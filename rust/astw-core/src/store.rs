@@ -9,6 +9,9 @@
 //! reusing their memory in place rather than allocating per tick, and a dropped log leaves
 //! its memory to the next one (bounded; see [`crate::recycle`]).
 
+use std::sync::{Arc, RwLockReadGuard};
+
+use crate::lease::Shared;
 use crate::recycle::Spare;
 #[cfg(test)]
 use crate::EventsView;
@@ -47,25 +50,46 @@ impl Buckets {
         Buckets { events, entered: vec![0; patches], newest: vec![i64::MIN; patches], held: 0 }
     }
 
-    /// Patch `patch`'s events with `since <= t < T_k`: its selection for a window starting at
-    /// `since`, found by stepping back from the newest entered event. (A galloping search
-    /// reads fewer timestamps but measured slower: the caller reads the run next, and this
-    /// sequential walk has already brought it into cache.)
+    /// Patch `patch`'s entered events with `since <= t < until`: its selection for a window
+    /// `[since, until)`, found by stepping back from the newest entered event. (A galloping
+    /// search reads fewer timestamps but measured slower: the caller reads the run next, and
+    /// this sequential walk has already brought it into cache.)
     #[inline]
-    pub fn since(&self, patch: usize, since: i64) -> &[Event] {
+    pub fn between(&self, patch: usize, since: i64, until: i64) -> &[Event] {
         if self.newest[patch] < since {
             return &[];
         }
-        let entered = &self.events[patch][..self.entered[patch]];
+        let entered = self.entered_before(patch, until);
         let selected = entered.iter().rev().take_while(|event| event.t >= since).count();
         &entered[entered.len() - selected..]
     }
 
-    /// The newest `count` entered events of a patch (a run [`Buckets::since`] measured).
+    /// The newest `count` entered events of a patch before `until` (a run [`Buckets::between`]
+    /// measured).
     #[inline]
-    pub(crate) fn newest(&self, patch: usize, count: usize) -> &[Event] {
-        let entered = &self.events[patch][..self.entered[patch]];
+    pub(crate) fn newest_before(&self, patch: usize, until: i64, count: usize) -> &[Event] {
+        let entered = self.entered_before(patch, until);
         &entered[entered.len() - count..]
+    }
+
+    /// A patch's entered events before `until`: all of them for the pending tick's window.
+    /// A window read after later ticks skips the events they entered by a search from the
+    /// tail, steps 1, 2, 4, ... back, then a binary search: a window read a few ticks late
+    /// (the windows of one pushed chunk) skips a few events, in the cache lines of its run.
+    #[inline]
+    fn entered_before(&self, patch: usize, until: i64) -> &[Event] {
+        let entered = &self.events[patch][..self.entered[patch]];
+        if self.newest[patch] < until {
+            return entered;
+        }
+        // Invariant: every event from `high` on has t >= until.
+        let (mut high, mut step) = (entered.len(), 1);
+        while high > 0 && entered[high.saturating_sub(step)].t >= until {
+            high = high.saturating_sub(step);
+            step *= 2;
+        }
+        let low = high.saturating_sub(step);
+        &entered[..low + entered[low..high].partition_point(|event| event.t < until)]
     }
 
     /// Forgets a patch's events before `keep_from` once they are at least half of its bucket,
@@ -102,7 +126,8 @@ pub struct EventLog {
     patch: Vec<u32>,
     offset: u64,
     start: usize,
-    buckets: Buckets,
+    /// The buckets, shared with the windows that still read their events from them.
+    shared: Arc<Shared>,
     /// False for a clock-only log (counting ticks): the buckets stay empty, since no window
     /// of it is ever read.
     retrieval: bool,
@@ -128,15 +153,19 @@ impl EventLog {
             patch,
             offset: 0,
             start: 0,
-            buckets: Buckets::new(patches, buckets),
+            shared: Arc::new(Shared::new(Buckets::new(patches, buckets))),
             sweep: 0,
             grouped,
             cursor: vec![0; patches],
         }
     }
 
-    pub fn buckets(&self) -> &Buckets {
-        &self.buckets
+    pub fn buckets(&self) -> RwLockReadGuard<'_, Buckets> {
+        self.shared.read()
+    }
+
+    pub(crate) fn shared(&self) -> &Arc<Shared> {
+        &self.shared
     }
 
     /// Events ever appended: the global index the next event gets.
@@ -147,7 +176,7 @@ impl EventLog {
     /// Events still held: the larger of the stream-ordered log and the buckets (each trims
     /// on its own schedule).
     pub fn held(&self) -> u64 {
-        ((self.t.len() - self.start) as u64).max(self.buckets.held)
+        ((self.t.len() - self.start) as u64).max(self.buckets().held)
     }
 
     /// Appends a checked chunk in stream order.
@@ -166,9 +195,10 @@ impl EventLog {
             y: events.y(i),
             p: u8::from(events.p(i) > 0),
         };
-        self.buckets.held += events.len() as u64;
+        let mut shared = self.shared.write();
+        shared.held += events.len() as u64;
         let patches = &self.patch[first..];
-        let buckets = &mut self.buckets.events;
+        let buckets = &mut shared.events;
         if patches.len() < buckets.len() / 4 {
             // Small chunk: straight into the buckets.
             for (i, &patch) in patches.iter().enumerate() {
@@ -238,9 +268,10 @@ impl EventLog {
             self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
             return from + run.len() as u64;
         }
+        let mut buckets = self.shared.write();
         for (&patch, &t) in self.patch[run.clone()].iter().zip(&self.t[run.clone()]) {
-            self.buckets.entered[patch as usize] += 1;
-            self.buckets.newest[patch as usize] = t;
+            buckets.entered[patch as usize] += 1;
+            buckets.newest[patch as usize] = t;
             visit(patch);
         }
         from + run.len() as u64
@@ -267,8 +298,9 @@ impl EventLog {
             return;
         }
         let share = self.cursor.len().div_ceil(8).max(self.cursor.len().min(1024));
+        let mut buckets = self.shared.write();
         for _ in 0..share {
-            self.buckets.trim(self.sweep, keep_from);
+            buckets.trim(self.sweep, keep_from);
             self.sweep = (self.sweep + 1) % self.cursor.len();
         }
     }
@@ -297,6 +329,8 @@ impl Storage {
 
 impl Drop for EventLog {
     fn drop(&mut self) {
+        // Windows still reading the buckets copy their events out first.
+        self.shared.release(i64::MAX);
         let storage = self.take_storage();
         let bytes = storage.bytes();
         SPARE.give(storage, bytes);
@@ -309,7 +343,7 @@ impl EventLog {
         let mut storage = Storage {
             t: std::mem::take(&mut self.t),
             patch: std::mem::take(&mut self.patch),
-            buckets: std::mem::take(&mut self.buckets.events),
+            buckets: std::mem::take(&mut self.shared.write().events),
             grouped: std::mem::take(&mut self.grouped),
         };
         storage.t.clear();
@@ -340,7 +374,7 @@ mod tests {
         assert_eq!(seen, 20);
         assert_eq!(log.buckets().entered[1], 10);
         // Events 13, 15, 17, 19 of patch 1 have t >= 12 and t < 20.
-        let run: Vec<u64> = log.buckets().since(1, 12).iter().map(|event| event.global).collect();
+        let run: Vec<u64> = log.buckets().between(1, 12, 20).iter().map(|event| event.global).collect();
         assert_eq!(run, vec![13, 15, 17, 19]);
         assert_eq!(log.lower_bound(4_000), 4_000);
         assert_eq!(log.lower_bound(i64::MAX), n as u64);
@@ -369,14 +403,14 @@ mod tests {
             let storage = Storage { buckets: storage.buckets.clone(), ..Storage::default() };
             let recycled = EventLog::in_storage(patches, true, storage);
             assert_eq!((recycled.total(), recycled.held(), recycled.buckets().events.len()), (0, 0, patches));
-            assert!((0..patches).all(|patch| recycled.buckets().since(patch, i64::MIN).is_empty()));
+            assert!((0..patches).all(|patch| recycled.buckets().between(patch, i64::MIN, i64::MAX).is_empty()));
         }
         let mut recycled = EventLog::in_storage(grid.patches(), true, storage);
         let mut fresh = EventLog::with_retrieval(grid.patches(), true);
         fill(&mut recycled);
         fill(&mut fresh);
         for patch in 0..grid.patches() {
-            assert_eq!(recycled.buckets().since(patch, 1_000), fresh.buckets().since(patch, 1_000));
+            assert_eq!(recycled.buckets().between(patch, 1_000, 4_000), fresh.buckets().between(patch, 1_000, 4_000));
         }
         assert_eq!((recycled.total(), recycled.held()), (fresh.total(), fresh.held()));
     }
@@ -398,10 +432,13 @@ mod tests {
         let buckets = log.buckets();
         assert_eq!(buckets.events[0][0].t, 8_500);
         assert_eq!(buckets.entered[0], 500);
-        assert_eq!(buckets.since(0, 8_990).len(), 10);
+        assert_eq!(buckets.between(0, 8_990, 9_000).len(), 10);
+        // A window read after later ticks: the events entered since its end are skipped.
+        let late: Vec<i64> = buckets.between(0, 8_990, 8_995).iter().map(|event| event.t).collect();
+        assert_eq!(late, vec![8_990, 8_991, 8_992, 8_993, 8_994]);
         // Nothing entered since: answered from the newest entered timestamp (8999).
-        assert!(buckets.since(0, 9_000).is_empty());
-        assert_eq!(buckets.since(0, 8_999).len(), 1);
-        assert!(buckets.since(1, i64::MIN).is_empty(), "a patch that never had an event");
+        assert!(buckets.between(0, 9_000, 9_001).is_empty());
+        assert_eq!(buckets.between(0, 8_999, 9_000).len(), 1);
+        assert!(buckets.between(1, i64::MIN, i64::MAX).is_empty(), "a patch that never had an event");
     }
 }

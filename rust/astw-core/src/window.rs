@@ -1,9 +1,12 @@
 //! Windows: one tick's result, either borrowed from the partitioner ([`Tick`]) or owned
 //! ([`Window`]) with lazily materialized events.
 
+use std::sync::Arc;
+
+use crate::lease::{Lease, Shared};
 use crate::recycle::Pool;
 use crate::represent::{Renderer, Representation};
-use crate::select::{OwnedSelection, Selection};
+use crate::select::{Selection, GRIDS};
 
 /// A tick as the partitioner computes it, borrowed: valid during the visit only. Frames and
 /// statistics are computed straight from it, without copying events.
@@ -27,6 +30,10 @@ pub struct Tick<'a> {
     pub(crate) rows: usize,
     pub(crate) cols: usize,
     pub(crate) sensor: Sensor,
+    /// The buckets the selection reads, for a window to keep reading them.
+    pub(crate) shared: &'a Arc<Shared>,
+    /// `T_k - max(L)`: the earliest start of the tick's patch windows.
+    pub(crate) start: i64,
 }
 
 /// Sensor size and patch side, so a window can render itself.
@@ -38,8 +45,12 @@ pub struct Sensor {
 }
 
 impl Tick<'_> {
-    /// An owned copy, with its selected events copied (24 bytes each).
+    /// An owned window. Its events stay in the partitioner's buffer, read from there while
+    /// the window lives, until the partitioner needs the room or goes away: then they are
+    /// copied out (24 bytes each), so a window may be kept as long as wanted.
     pub fn to_window(&self) -> Window {
+        let mut lookback = GRIDS.take(self.lookback.len());
+        lookback.extend_from_slice(self.lookback);
         Window {
             index: self.index,
             t_end: self.t_end,
@@ -52,12 +63,13 @@ impl Tick<'_> {
                 density.extend_from_slice(self.density);
                 density
             },
-            selection: self.selection.to_owned(),
+            lease: Lease::new(self.shared, lookback, self.t_end, self.selection.range(), self.start),
         }
     }
 }
 
-/// One ASTW window, owned. Its selected events are found when asked for.
+/// One ASTW window, owned. Its selected events are found when asked for (see
+/// [`Tick::to_window`] for where they are kept).
 #[derive(Debug, Clone)]
 pub struct Window {
     pub index: u64,
@@ -67,7 +79,7 @@ pub struct Window {
     pub cols: usize,
     pub sensor: Sensor,
     density: Vec<f64>,
-    selection: OwnedSelection,
+    lease: Arc<Lease>,
 }
 
 /// Recycled density grids of dropped windows (see [`crate::recycle`]).
@@ -82,7 +94,7 @@ impl Drop for Window {
 impl Window {
     /// `L`, row-major `(rows, cols)`.
     pub fn lookback(&self) -> &[i64] {
-        self.selection.view().lookback()
+        self.lease.lookback()
     }
 
     /// `Db_k`, row-major `(rows, cols)`.
@@ -95,11 +107,18 @@ impl Window {
         let Sensor { width, height, patch_size } = self.sensor;
         let mut renderer = Renderer::new(representation, width, height, patch_size);
         let mut frame = vec![0.0; renderer.frame_len()];
-        renderer.render(&self.selection(), &mut frame);
+        self.with_selection(|selection| renderer.render(selection, &mut frame));
         frame
     }
 
-    pub fn selection(&self) -> Selection<'_> {
-        self.selection.view()
+    /// Calls `visit` with the window's selection (held for the call: the partitioner's trims
+    /// of the events it reads wait until it returns).
+    pub fn with_selection<R>(&self, visit: impl FnOnce(&Selection<'_>) -> R) -> R {
+        self.lease.with_selection(visit)
+    }
+
+    /// True once the window's events are copied out of the partitioner's buffer.
+    pub fn is_copied(&self) -> bool {
+        self.lease.is_copied()
     }
 }

@@ -88,7 +88,7 @@ fn every_vector_is_reproduced_bit_for_bit() {
                 assert_eq!(bits(window.density()), bits(&density), "{name}");
                 let indices: Vec<i64> =
                     want["indices"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect();
-                assert_eq!(window.selection().indices(), indices, "{name}");
+                assert_eq!(window.with_selection(|selection| selection.indices()), indices, "{name}");
             }
         }
         checked += 1;

@@ -507,7 +507,7 @@ impl Window {
     fn indices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
         let indices = self.indices.get_or_try_init(py, || -> PyResult<Py<PyArray1<i64>>> {
             // Handed to NumPy without a copy; read-only, as every access returns this array.
-            let array = py.detach(|| self.inner.selection().indices()).into_pyarray(py);
+            let array = py.detach(|| self.inner.with_selection(|selection| selection.indices())).into_pyarray(py);
             array.call_method1("setflags", (false,))?;
             Ok(array.unbind())
         })?;
@@ -517,7 +517,7 @@ impl Window {
     /// `EVENT_DTYPE` `(S,)`: the selected events in stream order (polarity as 0/1).
     #[getter]
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let records = py.detach(|| self.inner.selection().records());
+        let records = py.detach(|| self.inner.with_selection(|selection| selection.records()));
         records_array(py, records)
     }
 
@@ -543,8 +543,9 @@ impl Window {
     }
 
     /// Number of selected events.
-    fn __len__(&self) -> usize {
-        self.inner.selection().count()
+    fn __len__(&self, py: Python<'_>) -> usize {
+        let inner = &self.inner;
+        py.detach(|| inner.with_selection(|selection| selection.count()))
     }
 
     fn __repr__(&self) -> String {

@@ -1,0 +1,240 @@
+//! Windows that read their events from the partitioner's buckets while those still hold them.
+//!
+//! Windows overlap: on a real recording each event is selected by several windows (5.6 on
+//! average on the looped sparklers), so copying every window's selection out at its tick
+//! moved more bytes than all the rest of the partitioner's work. A window keeps a lease on
+//! the buckets instead: its lookback, end and global range, read against the buckets under a
+//! shared lock. The partitioner holds its trims back for live leases, and copies a lease's
+//! events out once, when the lease has become `dt_max` older than what the clock still needs
+//! (so a window kept for long costs the copy it always did, and the buffer stays bounded) or
+//! when the partitioner goes away. A window dropped soon after its tick, the usual case of a
+//! loop over windows, is never copied.
+
+use std::sync::{Arc, Mutex, OnceLock, PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard, Weak};
+
+use crate::select::{CopiedRuns, Selection};
+use crate::store::Buckets;
+
+/// A log's buckets, and the leases that still read them.
+#[derive(Debug)]
+pub(crate) struct Shared {
+    buckets: RwLock<Buckets>,
+    leases: Mutex<Vec<Weak<Lease>>>,
+}
+
+impl Shared {
+    pub(crate) fn new(buckets: Buckets) -> Self {
+        Shared { buckets: RwLock::new(buckets), leases: Mutex::new(Vec::new()) }
+    }
+
+    // A panic while holding a lock leaves the buckets whole (each mutation is a plain push,
+    // count or drain), so a poisoned lock is taken over rather than propagated.
+    pub(crate) fn read(&self) -> RwLockReadGuard<'_, Buckets> {
+        self.buckets.read().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    pub(crate) fn write(&self) -> RwLockWriteGuard<'_, Buckets> {
+        self.buckets.write().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Copies out the events of every live lease starting before `copy_before`, forgets the
+    /// dropped and copied ones, and returns the earliest start of those still reading the
+    /// buckets (`i64::MAX` if none): the buckets must keep their events from there on.
+    pub(crate) fn release(&self, copy_before: i64) -> i64 {
+        let mut leases = self.leases.lock().unwrap_or_else(PoisonError::into_inner);
+        let mut earliest = i64::MAX;
+        let mut buckets = None;
+        leases.retain(|lease| {
+            let Some(lease) = lease.upgrade() else { return false };
+            if lease.copy.get().is_some() {
+                return false;
+            }
+            if lease.start < copy_before {
+                let buckets = buckets.get_or_insert_with(|| self.read());
+                lease.copy.get_or_init(|| lease.selection_in(buckets).copy_runs());
+                return false;
+            }
+            earliest = earliest.min(lease.start);
+            true
+        });
+        earliest
+    }
+}
+
+/// One window's claim on the buckets: what it selects, and its copy once it has one.
+#[derive(Debug)]
+pub(crate) struct Lease {
+    shared: Arc<Shared>,
+    lookback: Vec<i64>,
+    t_end: i64,
+    /// The selection's global range (see [`Selection`]).
+    lo: u64,
+    hi: u64,
+    /// The earliest window start over the patches, `t_end - max(lookback)`.
+    start: i64,
+    copy: OnceLock<CopiedRuns>,
+}
+
+impl Lease {
+    /// A registered lease on the selection `[t_end - lookback, t_end)` of `shared`'s buckets.
+    pub(crate) fn new(
+        shared: &Arc<Shared>,
+        lookback: Vec<i64>,
+        t_end: i64,
+        range: (u64, u64),
+        start: i64,
+    ) -> Arc<Lease> {
+        let (lo, hi) = range;
+        let lease =
+            Arc::new(Lease { shared: Arc::clone(shared), lookback, t_end, lo, hi, start, copy: OnceLock::new() });
+        shared.leases.lock().unwrap_or_else(PoisonError::into_inner).push(Arc::downgrade(&lease));
+        lease
+    }
+
+    pub(crate) fn lookback(&self) -> &[i64] {
+        &self.lookback
+    }
+
+    /// Calls `visit` with the window's selection: from its copy if it has one, else from the
+    /// buckets, held (read) for the call so that no trim can run meanwhile.
+    pub(crate) fn with_selection<R>(&self, visit: impl FnOnce(&Selection<'_>) -> R) -> R {
+        if let Some(copy) = self.copy.get() {
+            return visit(&self.selection_of(copy));
+        }
+        let buckets = self.shared.read();
+        // Copied while this thread waited for the lock: the buckets may be trimmed already.
+        match self.copy.get() {
+            Some(copy) => visit(&self.selection_of(copy)),
+            None => visit(&self.selection_in(&buckets)),
+        }
+    }
+
+    fn selection_in<'a>(&'a self, buckets: &'a Buckets) -> Selection<'a> {
+        Selection::of_buckets(buckets, &self.lookback, self.t_end, self.lo, self.hi)
+    }
+
+    fn selection_of<'a>(&'a self, copy: &'a CopiedRuns) -> Selection<'a> {
+        Selection::of_copy(copy, &self.lookback, self.t_end, self.lo, self.hi)
+    }
+
+    /// True once the events are copied out of the buckets.
+    pub(crate) fn is_copied(&self) -> bool {
+        self.copy.get().is_some()
+    }
+}
+
+impl Drop for Lease {
+    fn drop(&mut self) {
+        crate::select::GRIDS.give(std::mem::take(&mut self.lookback));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{Config, EventsView, Partitioner, Window};
+
+    /// A 64 x 48 scene over `span` µs: a dense blob that moves, over sparse noise, from a
+    /// fixed-seed generator.
+    fn scene(span: i64) -> (Vec<u16>, Vec<u16>, Vec<i64>, Vec<u8>) {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move |modulus: u64| {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 33) % modulus
+        };
+        let (mut x, mut y, mut t, mut p) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut time = 0;
+        while time < span {
+            time += next(40) as i64;
+            let dense = next(4) != 0;
+            let centre = (time / 20_000 % 48) as u64;
+            x.push(if dense { (centre + next(8)) as u16 } else { next(64) as u16 });
+            y.push(if dense { (20 + next(8)) as u16 } else { next(48) as u16 });
+            t.push(time);
+            p.push(next(2) as u8);
+        }
+        (x, y, t, p)
+    }
+
+    fn config() -> Config {
+        Config { t_ref: 30_000, dt_max: 30_000, ..Config::new(64, 48).unwrap() }
+    }
+
+    /// Every window's indices, read at its tick from the partitioner's buffer (no lease).
+    fn at_ticks(events: &EventsView<'_>) -> Vec<Vec<i64>> {
+        let mut partitioner = Partitioner::new(config(), None).unwrap();
+        let mut indices = Vec::new();
+        partitioner.push_with(events, |tick| indices.push(tick.selection.indices())).unwrap();
+        partitioner.flush_with(|tick| indices.push(tick.selection.indices())).unwrap();
+        indices
+    }
+
+    fn indices(windows: &[Window]) -> Vec<Vec<i64>> {
+        windows.iter().map(|window| window.with_selection(|selection| selection.indices())).collect()
+    }
+
+    #[test]
+    fn kept_windows_are_copied_once_old_and_select_the_same() {
+        let (x, y, t, p) = scene(1_000_000);
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let expected = at_ticks(&events);
+        let mut partitioner = Partitioner::new(config(), None).unwrap();
+        let (mut kept, mut read_at_once) = (Vec::new(), Vec::new());
+        let mut peak = 0;
+        for start in (0..x.len()).step_by(997) {
+            let end = (start + 997).min(x.len());
+            let chunk = EventsView::from_slices(&x[start..end], &y[start..end], &t[start..end], &p[start..end]);
+            let windows = partitioner.push(&chunk).unwrap();
+            read_at_once.extend(indices(&windows));
+            kept.extend(windows);
+            peak = peak.max(partitioner.buffered());
+        }
+        kept.extend(partitioner.flush().unwrap());
+        read_at_once.truncate(kept.len());
+        assert_eq!(indices(&kept), expected, "windows read long after their tick");
+        assert_eq!(read_at_once[..], expected[..read_at_once.len()], "windows read at once");
+        // The old windows hold copies; the buffer held back for the young ones stays within
+        // 2 dt_max of events (plus the clock's own max(t_ref, dt_max) and the half-dead trims).
+        let copied = kept.iter().filter(|window| window.is_copied()).count();
+        assert!(copied > kept.len() / 2, "{copied} of {} copied", kept.len());
+        let rate = x.len() as f64 / 1_000_000.0;
+        assert!((peak as f64) < 2.0 * rate * 90_000.0 + 997.0, "peak {peak}");
+    }
+
+    #[test]
+    fn windows_outlive_their_partitioner() {
+        let (x, y, t, p) = scene(200_000);
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let mut partitioner = Partitioner::new(config(), None).unwrap();
+        let mut windows = partitioner.push(&events).unwrap();
+        windows.extend(partitioner.flush().unwrap());
+        let young = windows.iter().filter(|window| !window.is_copied()).count();
+        assert!(young > 0);
+        drop(partitioner);
+        assert!(windows.iter().all(Window::is_copied));
+        assert_eq!(indices(&windows), at_ticks(&events));
+    }
+
+    #[test]
+    fn windows_read_on_another_thread_while_the_stream_goes_on() {
+        let (x, y, t, p) = scene(1_000_000);
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let expected = at_ticks(&events);
+        let mut partitioner = Partitioner::new(config(), None).unwrap();
+        let half = x.len() / 2;
+        let first = EventsView::from_slices(&x[..half], &y[..half], &t[..half], &p[..half]);
+        let windows = partitioner.push(&first).unwrap();
+        let count = windows.len();
+        std::thread::scope(|scope| {
+            let reader = scope.spawn(|| (0..200).map(|_| indices(&windows)).collect::<Vec<_>>());
+            for start in (half..x.len()).step_by(1_000) {
+                let end = (start + 1_000).min(x.len());
+                let chunk = EventsView::from_slices(&x[start..end], &y[start..end], &t[start..end], &p[start..end]);
+                partitioner.push(&chunk).unwrap();
+            }
+            for read in reader.join().unwrap() {
+                assert_eq!(read[..], expected[..count]);
+            }
+        });
+        assert!(windows.iter().all(Window::is_copied), "the stream moved on by far more than dt_max");
+    }
+}
