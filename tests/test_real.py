@@ -129,3 +129,30 @@ def test_partitions_in_a_row_give_the_same_windows() -> None:
     assert len(other) != len(first)
     assert summary(config) == first
     assert sum(len(indices) for *_, indices in first) // 8 > len(events)
+
+
+def test_windows_read_late_or_on_another_thread_select_the_same() -> None:
+    # A window reads its events from the partitioner's buffer until it is dt_max old, then
+    # holds a copy: windows kept to the end (most copied), read at once (never copied), or
+    # read on another thread while the stream goes on must all select the same events.
+    import threading
+
+    events = real_events("sparklers_evt2")
+    config = astw.Config(width=640, height=480, t_ref=20_000, dt_max=20_000)
+    at_once = [(w.indices.copy(), w.events.tobytes()) for w in astw.partition(events, config)]
+    kept = list(astw.partition(events, config))
+    assert [w.indices.tolist() for w in kept] == [indices.tolist() for indices, _ in at_once]
+    assert [w.events.tobytes() for w in kept] == [records for _, records in at_once]
+    selected = kept[len(kept) // 2]
+    assert np.array_equal(selected.events["t"], events["t"][selected.indices])
+
+    partitioner = astw.Partitioner(config)
+    half = len(events) // 2
+    early = partitioner.push(events[:half])
+    reads: list[list[list[int]]] = []
+    reader = threading.Thread(target=lambda: reads.extend([w.indices.tolist() for w in early] for _ in range(3)))
+    reader.start()
+    for start in range(half, len(events), 5_000):
+        partitioner.push(events[start : start + 5_000])
+    reader.join()
+    assert reads == [[indices.tolist() for indices, _ in at_once[: len(early)]]] * 3

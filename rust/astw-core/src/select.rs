@@ -179,15 +179,27 @@ impl<'a> Selection<'a> {
     /// Global indices of the selected events, ascending.
     pub fn indices(&self) -> Vec<i64> {
         let (bits, count) = self.bitmap();
-        let mut indices = Vec::with_capacity(count);
+        // Each word's first 8 set bits are written unconditionally (past the word's own into
+        // the slack, overwritten by the next word), so a word costs no mispredicted loop exit
+        // unless it has more: about 1 in 8 bits is set in a window of a real recording.
+        const UNROLLED: usize = 8;
+        let mut indices = vec![0i64; count + UNROLLED];
+        let mut written = 0;
         for (word_index, &word) in bits.iter().enumerate() {
-            let mut word = word;
             let base = (self.lo + word_index as u64 * 64) as i64;
-            while word != 0 {
-                indices.push(base + i64::from(word.trailing_zeros()));
-                word &= word - 1;
+            let set = word.count_ones() as usize;
+            let mut rest = word;
+            for slot in &mut indices[written..written + UNROLLED] {
+                *slot = base + i64::from(rest.trailing_zeros());
+                rest &= rest.wrapping_sub(1);
             }
+            for slot in indices[written..].iter_mut().take(set).skip(UNROLLED) {
+                *slot = base + i64::from(rest.trailing_zeros());
+                rest &= rest - 1;
+            }
+            written += set;
         }
+        indices.truncate(count);
         indices
     }
 
@@ -216,5 +228,33 @@ impl<'a> Selection<'a> {
             );
         });
         records
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Indices from the bitmap equal the sorted globals, for words with 0, 1, 8, 9 and all 64
+    /// bits set (the unrolled extraction writes 8 per word unconditionally).
+    #[test]
+    fn indices_are_the_sorted_globals_at_any_density() {
+        let lo = 1_000;
+        let mut globals: Vec<u64> = (lo..lo + 64).collect(); // a full word
+        globals.extend((lo + 64..lo + 128).step_by(7)); // 10 in a word
+        globals.extend((lo + 128..lo + 192).step_by(8)); // 8 in a word
+        globals.push(lo + 200); // then one, then an empty word
+        globals.extend((lo + 320..lo + 384).step_by(2));
+        // Two patches, interleaved in stream order: even positions in patch 0, odd in patch 1.
+        let (even, odd): (Vec<_>, Vec<_>) = globals.iter().enumerate().partition(|(i, _)| i % 2 == 0);
+        let event = |&(_, &global): &(usize, &u64)| Event { t: 5, global, x: 0, y: 0, p: 1 };
+        let mut events: Vec<Event> = even.iter().map(event).collect();
+        events.extend(odd.iter().map(event));
+        let copy = CopiedRuns { starts: vec![0, even.len() as u32, globals.len() as u32], events };
+        let lookback = [10, 10];
+        let selection = Selection::of_copy(&copy, &lookback, 10, lo, lo + 384);
+        let expected: Vec<i64> = globals.iter().map(|&global| global as i64).collect();
+        assert_eq!(selection.indices(), expected);
+        assert_eq!(selection.count(), globals.len());
     }
 }
