@@ -182,37 +182,39 @@ impl EventLog {
     /// Appends a checked chunk in stream order.
     pub fn append(&mut self, events: &impl EventSource, grid: &Grid) {
         let first = self.t.len();
-        self.t.extend((0..events.len()).map(|i| events.t(i)));
-        self.patch.extend((0..events.len()).map(|i| grid.patch_of(events.x(i), events.y(i))));
+        let patches = grid.patches();
+        // Small chunk: straight into the buckets. Large chunk: a counting sort by patch into
+        // scratch, then one copy per patch. Writing each event to its own bucket's tail would
+        // make every event wait for a load of that bucket's header, out of cache on a large
+        // grid; here the per-event work hits the small count array only.
+        let sort = self.retrieval && events.len() >= patches / 4;
+        self.t.reserve(events.len());
+        self.patch.reserve(events.len());
+        let cursor = &mut self.cursor;
+        events.for_each(|x, y, t, _| {
+            let patch = grid.patch_of(x, y);
+            self.t.push(t);
+            self.patch.push(patch);
+            if sort {
+                cursor[patch as usize] += 1;
+            }
+        });
         if !self.retrieval {
             return;
         }
         let global = self.offset + first as u64;
-        let event = |i: usize| Event {
-            t: events.t(i),
-            global: global + i as u64,
-            x: events.x(i),
-            y: events.y(i),
-            p: u8::from(events.p(i) > 0),
-        };
+        let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
         let mut shared = self.shared.write();
         shared.held += events.len() as u64;
         let patches = &self.patch[first..];
         let buckets = &mut shared.events;
-        if patches.len() < buckets.len() / 4 {
-            // Small chunk: straight into the buckets.
-            for (i, &patch) in patches.iter().enumerate() {
-                buckets[patch as usize].push(event(i));
-            }
+        let mut i = 0;
+        if !sort {
+            events.for_each(|x, y, t, p| {
+                buckets[patches[i] as usize].push(event(i, x, y, t, p));
+                i += 1;
+            });
             return;
-        }
-        // Large chunk: a counting sort by patch into scratch, then one copy per patch. Writing
-        // each event to its own bucket's tail would make every event wait for a load of that
-        // bucket's header, out of cache on a large grid; here the per-event work hits the
-        // small count array only.
-        let cursor = &mut self.cursor;
-        for &patch in patches {
-            cursor[patch as usize] += 1;
         }
         let mut running = 0;
         for slot in cursor.iter_mut() {
@@ -222,11 +224,13 @@ impl EventLog {
         }
         self.grouped.clear();
         self.grouped.resize(patches.len(), Event::default());
-        for (i, &patch) in patches.iter().enumerate() {
-            let slot = &mut cursor[patch as usize];
-            self.grouped[*slot as usize] = event(i);
+        let grouped = &mut self.grouped;
+        events.for_each(|x, y, t, p| {
+            let slot = &mut cursor[patches[i] as usize];
+            grouped[*slot as usize] = event(i, x, y, t, p);
             *slot += 1;
-        }
+            i += 1;
+        });
         // cursor[p] is now the end of patch p's group, and the start of patch p + 1's.
         let mut start = 0;
         for (bucket, end) in buckets.iter_mut().zip(cursor.iter_mut()) {
