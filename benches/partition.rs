@@ -4,7 +4,8 @@
 //!
 //! - `partition/*`: ticks only (ingest + counts + clock and density per tick), the clock alone
 //!   (no buckets, as `frames` counts its windows), and with every window's ascending indices
-//!   (retrieval on top), sparklers x10;
+//!   (retrieval on top), and the owned windows of `Partitioner::push` with their indices
+//!   (what `astw.partition` does), sparklers x10;
 //! - `ingest`: fixed 1 s windows, so ticks are few and the per-event work dominates;
 //! - `density_tick/*`: the per-tick grid work alone (counts to window grid and minimum),
 //!   per patch;
@@ -19,7 +20,7 @@ use std::time::Duration;
 
 use astw_core::io::{Reader, ReaderOptions};
 use astw_core::{frames, ticks, Config, Density, Grid, PatchIndex, Representation};
-use common::{real_path, run, sparklers, uniform, Stream};
+use common::{real_path, run, sparklers, uniform, windows, Stream};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
 fn looped(copies: i64) -> Stream {
@@ -46,6 +47,15 @@ fn partition(c: &mut Criterion) {
         b.iter(|| {
             let mut selected = 0;
             run(&config, &stream, |tick| selected += tick.selection.indices().len());
+            selected
+        })
+    });
+    // The owned windows of `Partitioner::push`, each one's indices read after its chunk's
+    // push, as a loop over `astw.partition` does.
+    group.bench_function("windows_with_indices", |b| {
+        b.iter(|| {
+            let mut selected = 0;
+            windows(&config, &stream, |window| selected += window.with_selection(|s| s.indices().len()));
             selected
         })
     });

@@ -104,3 +104,15 @@ pub fn run(config: &astw_core::Config, stream: &Stream, mut visit: impl FnMut(&a
     }
     partitioner.flush_with(&mut visit).unwrap();
 }
+
+/// Partitions `stream` as `astw.partition` does: 2^16 events per push, and each pushed chunk's
+/// windows (owned, leasing their events) handed to `visit` after the push, then dropped.
+pub fn windows(config: &astw_core::Config, stream: &Stream, mut visit: impl FnMut(&astw_core::Window)) {
+    let mut partitioner = astw_core::Partitioner::new(config.clone(), None).unwrap();
+    let chunk = 1 << 16;
+    for start in (0..stream.len()).step_by(chunk) {
+        let end = (start + chunk).min(stream.len());
+        partitioner.push(&stream.view(start..end)).unwrap().iter().for_each(&mut visit);
+    }
+    partitioner.flush().unwrap().iter().for_each(&mut visit);
+}

@@ -25,7 +25,9 @@ class Partitioner:
     """ASTW over a live stream: push chunks of any size, get each window as soon as every event
     before its tick is known. The windows are the same however the stream is split, and equal
     to ``astw.partition`` of the whole. Memory stays bounded by the events of the last
-    ``max(t_ref, dt_max)`` plus one step.
+    ``max(t_ref, dt_max)`` plus one step. A window reads its events from that buffer, without
+    a copy, until it is ``dt_max`` old; a window kept longer then holds a copy of its own, so
+    windows you keep add at most another ``dt_max`` of events to the buffer.
 
     A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again.
 
@@ -78,7 +80,8 @@ class Partitioner:
     @property
     def buffered(self) -> int:
         """Events held in the buffer now: what the clock may still need (the last
-        ``max(t_ref, dt_max)`` plus one step, and events pushed ahead of it), at most twice over."""
+        ``max(t_ref, dt_max)`` plus one step, and events pushed ahead of it) and what windows
+        still alive read (at most ``dt_max`` more), at most twice over."""
         return int(self._engine.buffered)
 
     @property

@@ -12,8 +12,12 @@
 
 use std::sync::{Arc, Mutex, OnceLock, PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard, Weak};
 
-use crate::select::{CopiedRuns, Selection};
+use crate::recycle::Pool;
+use crate::select::{CopiedRuns, Selection, GRIDS};
 use crate::store::Buckets;
+
+/// Recycled `ends` of dropped leases (see [`crate::recycle`]).
+static ENDS: Pool<u64> = Pool::new();
 
 /// A log's buckets, and the leases that still read them.
 #[derive(Debug)]
@@ -66,6 +70,8 @@ impl Shared {
 pub(crate) struct Lease {
     shared: Arc<Shared>,
     lookback: Vec<i64>,
+    /// Where each patch's entered events ended at the tick (see [`Buckets::ends`]).
+    ends: Vec<u64>,
     t_end: i64,
     /// The selection's global range (see [`Selection`]).
     lo: u64,
@@ -76,17 +82,19 @@ pub(crate) struct Lease {
 }
 
 impl Lease {
-    /// A registered lease on the selection `[t_end - lookback, t_end)` of `shared`'s buckets.
-    pub(crate) fn new(
-        shared: &Arc<Shared>,
-        lookback: Vec<i64>,
-        t_end: i64,
-        range: (u64, u64),
-        start: i64,
-    ) -> Arc<Lease> {
-        let (lo, hi) = range;
-        let lease =
-            Arc::new(Lease { shared: Arc::clone(shared), lookback, t_end, lo, hi, start, copy: OnceLock::new() });
+    /// A registered lease on the selection `[t_end - lookback, t_end)` of `shared`'s buckets,
+    /// made at the tick `t_end` (with the buckets' entered events those before it).
+    pub(crate) fn new(shared: &Arc<Shared>, tick: &Selection<'_>, start: i64) -> Arc<Lease> {
+        let mut lookback = GRIDS.take(tick.lookback().len());
+        lookback.extend_from_slice(tick.lookback());
+        let mut ends = ENDS.take(lookback.len());
+        if let Some(buckets) = tick.buckets() {
+            buckets.ends(&mut ends);
+        }
+        let (lo, hi) = tick.range();
+        let t_end = tick.t_end();
+        let copy = OnceLock::new();
+        let lease = Arc::new(Lease { shared: Arc::clone(shared), lookback, ends, t_end, lo, hi, start, copy });
         shared.leases.lock().unwrap_or_else(PoisonError::into_inner).push(Arc::downgrade(&lease));
         lease
     }
@@ -110,7 +118,7 @@ impl Lease {
     }
 
     fn selection_in<'a>(&'a self, buckets: &'a Buckets) -> Selection<'a> {
-        Selection::of_buckets(buckets, &self.lookback, self.t_end, self.lo, self.hi)
+        Selection::of_leased(buckets, &self.ends, &self.lookback, self.t_end, self.lo, self.hi)
     }
 
     fn selection_of<'a>(&'a self, copy: &'a CopiedRuns) -> Selection<'a> {
@@ -125,7 +133,8 @@ impl Lease {
 
 impl Drop for Lease {
     fn drop(&mut self) {
-        crate::select::GRIDS.give(std::mem::take(&mut self.lookback));
+        GRIDS.give(std::mem::take(&mut self.lookback));
+        ENDS.give(std::mem::take(&mut self.ends));
     }
 }
 

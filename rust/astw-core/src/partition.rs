@@ -102,8 +102,9 @@ impl Partitioner {
     }
 
     /// Events held in the buffer now: those the clock may still need (the last
-    /// `max(t_ref, dt_max)` plus one step, and the events pushed ahead of the clock), at most
-    /// twice over: a patch's bucket is trimmed once half of it is dead.
+    /// `max(t_ref, dt_max)` plus one step, and the events pushed ahead of the clock) and those
+    /// live windows still read (at most `dt_max` more), at most twice over: a patch's bucket
+    /// is trimmed once half of it is dead.
     pub fn buffered(&self) -> u64 {
         self.log.held()
     }

@@ -28,8 +28,8 @@ pub(crate) fn write_record(record: &mut [u8], x: u16, y: u16, t: i64, p: u8) {
 #[derive(Debug, Clone, Copy)]
 enum Runs<'a> {
     /// The partitioner's buckets: each patch's run is found at the tail of its events before
-    /// `t_end` (the whole entered part during the tick).
-    Buckets(&'a Buckets),
+    /// `ends` (see [`Buckets::ends`]; `None` during the tick: all entered events).
+    Buckets { buckets: &'a Buckets, ends: Option<&'a [u64]> },
     /// An owned copy: patch `i`'s run is `events[starts[i]..starts[i + 1]]`.
     Flat { starts: &'a [u32], events: &'a [Event] },
     /// A [`crate::index::PatchIndex`]: patch `i`'s run is `events[starts[i]..ends[i]]`.
@@ -64,7 +64,20 @@ impl Drop for CopiedRuns {
 impl<'a> Selection<'a> {
     /// The selection of the partitioner's pending tick: from the buckets, global range `[lo, hi)`.
     pub(crate) fn of_buckets(buckets: &'a Buckets, lookback: &'a [i64], t_end: i64, lo: u64, hi: u64) -> Self {
-        Selection { runs: Runs::Buckets(buckets), lookback, t_end, lo, hi }
+        Selection { runs: Runs::Buckets { buckets, ends: None }, lookback, t_end, lo, hi }
+    }
+
+    /// The selection of a window the partitioner emitted earlier, whose patches' entered
+    /// events ended at `ends` (see [`Buckets::ends`]).
+    pub(crate) fn of_leased(
+        buckets: &'a Buckets,
+        ends: &'a [u64],
+        lookback: &'a [i64],
+        t_end: i64,
+        lo: u64,
+        hi: u64,
+    ) -> Self {
+        Selection { runs: Runs::Buckets { buckets, ends: Some(ends) }, lookback, t_end, lo, hi }
     }
 
     /// The selection `copy` holds, of the window `[t_end - lookback, t_end)`.
@@ -82,6 +95,14 @@ impl<'a> Selection<'a> {
         t_end: i64,
     ) -> Self {
         Selection { runs: Runs::Ranges { starts, ends, events }, lookback, t_end, lo: 0, hi: events.len() as u64 }
+    }
+
+    /// The buckets of the pending tick's selection (`None` for any other).
+    pub(crate) fn buckets(&self) -> Option<&'a Buckets> {
+        match self.runs {
+            Runs::Buckets { buckets, ends: None } => Some(buckets),
+            _ => None,
+        }
     }
 
     /// No selected event lies below global index `lo`, all lie below `hi`: `(lo, hi)`.
@@ -117,7 +138,7 @@ impl<'a> Selection<'a> {
     #[inline]
     fn newest_of(&self, patch: usize, selected: usize) -> &'a [Event] {
         match self.runs {
-            Runs::Buckets(buckets) => buckets.newest_before(patch, self.t_end, selected),
+            Runs::Buckets { buckets, ends } => buckets.newest_of(patch, ends.map(|ends| ends[patch]), selected),
             _ => self.patch_events(patch),
         }
     }
@@ -126,7 +147,7 @@ impl<'a> Selection<'a> {
     #[inline]
     pub fn patch_events(&self, patch: usize) -> &'a [Event] {
         match self.runs {
-            Runs::Buckets(buckets) => buckets.between(patch, self.since(patch), self.t_end),
+            Runs::Buckets { buckets, ends } => buckets.between(patch, self.since(patch), ends.map(|ends| ends[patch])),
             Runs::Flat { starts, events } => &events[starts[patch] as usize..starts[patch + 1] as usize],
             Runs::Ranges { starts, ends, events } => &events[starts[patch]..ends[patch]],
         }

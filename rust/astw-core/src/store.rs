@@ -39,6 +39,8 @@ pub struct Buckets {
     /// patch with nothing since a window's start is answered from this dense array, without a
     /// cache miss into its bucket (most patches, at fine ticks on a large grid).
     newest: Vec<i64>,
+    /// Per patch, the events trimmed from its bucket's front so far.
+    dropped: Vec<u64>,
     /// Events in all buckets together.
     held: u64,
 }
@@ -47,49 +49,49 @@ impl Buckets {
     /// Buckets for `patches` patches, in the (emptied) bucket memory of a dropped log if any.
     fn new(patches: usize, mut events: Vec<Vec<Event>>) -> Self {
         events.resize_with(patches, Vec::new);
-        Buckets { events, entered: vec![0; patches], newest: vec![i64::MIN; patches], held: 0 }
+        Buckets {
+            events,
+            entered: vec![0; patches],
+            newest: vec![i64::MIN; patches],
+            dropped: vec![0; patches],
+            held: 0,
+        }
     }
 
-    /// Patch `patch`'s entered events with `since <= t < until`: its selection for a window
-    /// `[since, until)`, found by stepping back from the newest entered event. (A galloping
-    /// search reads fewer timestamps but measured slower: the caller reads the run next, and
-    /// this sequential walk has already brought it into cache.)
-    #[inline]
-    pub fn between(&self, patch: usize, since: i64, until: i64) -> &[Event] {
+    /// Patch `patch`'s selection for a window starting at `since`: its entered events with
+    /// `t >= since`, found by stepping back from the newest. `end` is where the window's
+    /// entered events end (see [`Buckets::ends`]); `None` for the pending tick's, all entered.
+    /// (A galloping search reads fewer timestamps but measured slower: the caller reads the
+    /// run next, and this sequential walk has already brought it into cache.)
+    #[inline(always)]
+    pub fn between(&self, patch: usize, since: i64, end: Option<u64>) -> &[Event] {
         if self.newest[patch] < since {
             return &[];
         }
-        let entered = self.entered_before(patch, until);
+        let entered = self.entered_part(patch, end);
         let selected = entered.iter().rev().take_while(|event| event.t >= since).count();
         &entered[entered.len() - selected..]
     }
 
-    /// The newest `count` entered events of a patch before `until` (a run [`Buckets::between`]
+    /// The newest `count` of a patch's events before `end` (a run [`Buckets::between`]
     /// measured).
     #[inline]
-    pub(crate) fn newest_before(&self, patch: usize, until: i64, count: usize) -> &[Event] {
-        let entered = self.entered_before(patch, until);
+    pub(crate) fn newest_of(&self, patch: usize, end: Option<u64>, count: usize) -> &[Event] {
+        let entered = self.entered_part(patch, end);
         &entered[entered.len() - count..]
     }
 
-    /// A patch's entered events before `until`: all of them for the pending tick's window.
-    /// A window read after later ticks skips the events they entered by a search from the
-    /// tail, steps 1, 2, 4, ... back, then a binary search: a window read a few ticks late
-    /// (the windows of one pushed chunk) skips a few events, in the cache lines of its run.
-    #[inline]
-    fn entered_before(&self, patch: usize, until: i64) -> &[Event] {
-        let entered = &self.events[patch][..self.entered[patch]];
-        if self.newest[patch] < until {
-            return entered;
-        }
-        // Invariant: every event from `high` on has t >= until.
-        let (mut high, mut step) = (entered.len(), 1);
-        while high > 0 && entered[high.saturating_sub(step)].t >= until {
-            high = high.saturating_sub(step);
-            step *= 2;
-        }
-        let low = high.saturating_sub(step);
-        &entered[..low + entered[low..high].partition_point(|event| event.t < until)]
+    #[inline(always)]
+    fn entered_part(&self, patch: usize, end: Option<u64>) -> &[Event] {
+        let end = end.map_or(self.entered[patch], |end| (end - self.dropped[patch]) as usize);
+        &self.events[patch][..end]
+    }
+
+    /// Where each patch's entered events end now, counted from the patch's first event ever
+    /// (trims do not move it): a window read after later ticks entered more finds its own
+    /// events' end there, without searching for it.
+    pub(crate) fn ends(&self, out: &mut Vec<u64>) {
+        out.extend(self.dropped.iter().zip(&self.entered).map(|(&dropped, &entered)| dropped + entered as u64));
     }
 
     /// Forgets a patch's events before `keep_from` once they are at least half of its bucket,
@@ -105,6 +107,7 @@ impl Buckets {
         let dead = events[..*entered].partition_point(|event| event.t < keep_from);
         events.drain(..dead);
         *entered -= dead;
+        self.dropped[patch] += dead as u64;
         self.held -= dead as u64;
         // Wide hysteresis: a bucket whose size swings between a few and a few dozen events
         // (most, at 1280 x 720) would otherwise shrink and regrow, a realloc each way.
@@ -378,7 +381,7 @@ mod tests {
         assert_eq!(seen, 20);
         assert_eq!(log.buckets().entered[1], 10);
         // Events 13, 15, 17, 19 of patch 1 have t >= 12 and t < 20.
-        let run: Vec<u64> = log.buckets().between(1, 12, 20).iter().map(|event| event.global).collect();
+        let run: Vec<u64> = log.buckets().between(1, 12, None).iter().map(|event| event.global).collect();
         assert_eq!(run, vec![13, 15, 17, 19]);
         assert_eq!(log.lower_bound(4_000), 4_000);
         assert_eq!(log.lower_bound(i64::MAX), n as u64);
@@ -407,14 +410,14 @@ mod tests {
             let storage = Storage { buckets: storage.buckets.clone(), ..Storage::default() };
             let recycled = EventLog::in_storage(patches, true, storage);
             assert_eq!((recycled.total(), recycled.held(), recycled.buckets().events.len()), (0, 0, patches));
-            assert!((0..patches).all(|patch| recycled.buckets().between(patch, i64::MIN, i64::MAX).is_empty()));
+            assert!((0..patches).all(|patch| recycled.buckets().between(patch, i64::MIN, None).is_empty()));
         }
         let mut recycled = EventLog::in_storage(grid.patches(), true, storage);
         let mut fresh = EventLog::with_retrieval(grid.patches(), true);
         fill(&mut recycled);
         fill(&mut fresh);
         for patch in 0..grid.patches() {
-            assert_eq!(recycled.buckets().between(patch, 1_000, 4_000), fresh.buckets().between(patch, 1_000, 4_000));
+            assert_eq!(recycled.buckets().between(patch, 1_000, None), fresh.buckets().between(patch, 1_000, None));
         }
         assert_eq!((recycled.total(), recycled.held()), (fresh.total(), fresh.held()));
     }
@@ -436,13 +439,17 @@ mod tests {
         let buckets = log.buckets();
         assert_eq!(buckets.events[0][0].t, 8_500);
         assert_eq!(buckets.entered[0], 500);
-        assert_eq!(buckets.between(0, 8_990, 9_000).len(), 10);
-        // A window read after later ticks: the events entered since its end are skipped.
-        let late: Vec<i64> = buckets.between(0, 8_990, 8_995).iter().map(|event| event.t).collect();
+        assert_eq!(buckets.between(0, 8_990, None).len(), 10);
+        // A window whose entered events ended at 8_995 (event 8_995 of the patch, of which
+        // 8_500 are trimmed), read after later ticks entered more.
+        let mut ends = Vec::new();
+        buckets.ends(&mut ends);
+        assert_eq!(ends[0], 9_000);
+        let late: Vec<i64> = buckets.between(0, 8_990, Some(8_995)).iter().map(|event| event.t).collect();
         assert_eq!(late, vec![8_990, 8_991, 8_992, 8_993, 8_994]);
         // Nothing entered since: answered from the newest entered timestamp (8999).
-        assert!(buckets.between(0, 9_000, 9_001).is_empty());
-        assert_eq!(buckets.between(0, 8_999, 9_000).len(), 1);
-        assert!(buckets.between(1, i64::MIN, i64::MAX).is_empty(), "a patch that never had an event");
+        assert!(buckets.between(0, 9_000, None).is_empty());
+        assert_eq!(buckets.between(0, 8_999, None).len(), 1);
+        assert!(buckets.between(1, i64::MIN, None).is_empty(), "a patch that never had an event");
     }
 }

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use crate::lease::{Lease, Shared};
 use crate::recycle::Pool;
 use crate::represent::{Renderer, Representation};
-use crate::select::{Selection, GRIDS};
+use crate::select::Selection;
 
 /// A tick as the partitioner computes it, borrowed: valid during the visit only. Frames and
 /// statistics are computed straight from it, without copying events.
@@ -49,8 +49,6 @@ impl Tick<'_> {
     /// the window lives, until the partitioner needs the room or goes away: then they are
     /// copied out (24 bytes each), so a window may be kept as long as wanted.
     pub fn to_window(&self) -> Window {
-        let mut lookback = GRIDS.take(self.lookback.len());
-        lookback.extend_from_slice(self.lookback);
         Window {
             index: self.index,
             t_end: self.t_end,
@@ -63,7 +61,7 @@ impl Tick<'_> {
                 density.extend_from_slice(self.density);
                 density
             },
-            lease: Lease::new(self.shared, lookback, self.t_end, self.selection.range(), self.start),
+            lease: Lease::new(self.shared, &self.selection, self.start),
         }
     }
 }
