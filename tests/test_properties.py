@@ -68,23 +68,29 @@ def test_engine_equals_oracle(data: st.DataObject) -> None:
 @given(st.data())
 def test_chunking_invariance(data: st.DataObject) -> None:
     """Any split into pushes (empty and one-event chunks, watermarks between them, ticks
-    falling inside chunks) gives the one-shot windows bit for bit."""
+    falling inside chunks) gives the one-shot windows bit for bit, whether each window is read
+    at once or kept and read at the end (by then most hold copies of their events)."""
     config = data.draw(configs())
     events = data.draw(streams(config))
     whole = [window_record(w) for w in astw.partition(events, config)]
     cuts = sorted(data.draw(st.lists(st.integers(0, len(events)), max_size=12)))
     partitioner = astw.Partitioner(config)
-    streamed = []
+    kept: list[astw.Window] = []
+    early: list[tuple[Any, ...]] = []
     for start, stop in zip([0, *cuts], [*cuts, len(events)]):
         chunk = events[start:stop]
-        streamed += [window_record(w) for w in partitioner.push(chunk)]
+        kept += partitioner.push(chunk)
         if stop < len(events) and data.draw(st.booleans()):
             # A watermark no later than the next event keeps the stream the same.
             low = int(events["t"][stop - 1]) if stop else int(events["t"][0]) - 50
             watermark = data.draw(st.integers(low, int(events["t"][stop])))
-            streamed += [window_record(w) for w in partitioner.advance(watermark)]
-    streamed += [window_record(w) for w in partitioner.flush()]
-    assert streamed == whole
+            kept += partitioner.advance(watermark)
+        if data.draw(st.booleans()):
+            early = [window_record(w) for w in kept]  # read now: their indices are kept
+    kept += partitioner.flush()
+    assert [window_record(w) for w in kept] == whole
+    assert early == whole[: len(early)]
+    assert [w.events.tobytes() for w in kept] == [w.events.tobytes() for w in astw.partition(events, config)]
 
 
 @given(st.data())

@@ -150,7 +150,11 @@ def test_windows_read_late_or_on_another_thread_select_the_same() -> None:
     half = len(events) // 2
     early = partitioner.push(events[:half])
     reads: list[list[list[int]]] = []
-    reader = threading.Thread(target=lambda: reads.extend([w.indices.tolist() for w in early] for _ in range(3)))
+
+    def read() -> None:
+        reads.extend([w.indices.tolist() for w in early] for _ in range(3))
+
+    reader = threading.Thread(target=read)
     reader.start()
     for start in range(half, len(events), 5_000):
         partitioner.push(events[start : start + 5_000])

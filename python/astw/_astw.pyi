@@ -38,7 +38,8 @@ def frames(
 
 class Window:
     """One ASTW window: tick ``t_end`` shared by all patches, per-patch ``lookback`` and
-    ``density``, and the selected events (found on first access)."""
+    ``density``, and the selected events (found on first access, in the partitioner's buffer;
+    a window kept for more than ``dt_max`` of stream time holds a copy of them instead)."""
 
     @property
     def index(self) -> int: ...
