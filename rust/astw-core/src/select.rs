@@ -1,8 +1,9 @@
 //! Retrieval: the events a window selects, found output-sensitively.
 //!
 //! Window k selects, per patch, the events with `T_k - L[patch] <= t < T_k`: one contiguous
-//! run of the patch's bucket, or of an owned copy of those runs. A tick costs O(patches +
-//! selected), whatever the longest lookback holds.
+//! run of the patch's bucket (during the tick, or later for a window that leases it), or of
+//! a copy of those runs. A tick costs O(patches + selected), whatever the longest lookback
+//! holds.
 
 use crate::recycle::Pool;
 use crate::store::{Buckets, Event};

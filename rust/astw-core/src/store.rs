@@ -5,9 +5,10 @@
 //! patch order: each patch's events sit in a bucket of their own, in time order, so a window's
 //! selection of a patch is one contiguous run at the bucket's tail, read sequentially and
 //! found by stepping back over just the selected events (SPEC.md section 8: O(patches +
-//! selected), never a rescan of the longest lookback). Both drop what no future tick can need,
-//! reusing their memory in place rather than allocating per tick, and a dropped log leaves
-//! its memory to the next one (bounded; see [`crate::recycle`]).
+//! selected), never a rescan of the longest lookback). Both drop what no future tick can need
+//! (the buckets also keep what live windows still read, see [`crate::lease`]), reusing their
+//! memory in place rather than allocating per tick, and a dropped log leaves its memory to
+//! the next one (bounded; see [`crate::recycle`]).
 
 use std::sync::{Arc, RwLockReadGuard};
 
