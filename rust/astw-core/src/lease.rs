@@ -3,8 +3,8 @@
 //! Windows overlap: on a real recording each event is selected by several windows (5.6 on
 //! average on the looped sparklers), so copying every window's selection out at its tick
 //! moved more bytes than all the rest of the partitioner's work. A window keeps a lease on
-//! the buckets instead: its lookback, end and global range, read against the buckets under a
-//! shared lock. The partitioner holds its trims back for live leases, and copies a lease's
+//! the buckets instead: its lookback, end, global range and where each patch's entered events
+//! ended, read against the buckets under a shared lock. The partitioner holds its trims back for live leases, and copies a lease's
 //! events out once, when the lease has become `dt_max` older than what the clock still needs
 //! (so a window kept for long costs the copy it always did, and the buffer stays bounded) or
 //! when the partitioner goes away. A window dropped soon after its tick, the usual case of a
@@ -88,9 +88,7 @@ impl Lease {
         let mut lookback = GRIDS.take(tick.lookback().len());
         lookback.extend_from_slice(tick.lookback());
         let mut ends = ENDS.take(lookback.len());
-        if let Some(buckets) = tick.buckets() {
-            buckets.ends(&mut ends);
-        }
+        tick.buckets().expect("a tick's selection reads the partitioner's buckets").ends(&mut ends);
         let (lo, hi) = tick.range();
         let t_end = tick.t_end();
         let copy = OnceLock::new();

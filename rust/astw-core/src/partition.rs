@@ -273,9 +273,9 @@ impl Partitioner {
     /// from `left` on. Live windows still reading the buckets keep their events there for
     /// another `dt_max` at most; older ones get a copy (see [`crate::lease`]).
     fn forget(&mut self, clock: &Clock) {
-        let keep_from = clock.next - self.config.dt_max;
+        let keep_from = clock.next.saturating_sub(self.config.dt_max);
         let keep = self.left.min(self.log.lower_bound(keep_from));
-        let leased_from = self.log.shared().release(keep_from - self.config.dt_max);
+        let leased_from = self.log.shared().release(keep_from.saturating_sub(self.config.dt_max));
         self.log.drop_before(keep, keep_from.min(leased_from));
     }
 }
