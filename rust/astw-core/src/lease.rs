@@ -142,24 +142,47 @@ mod tests {
 
     /// A 64 x 48 scene over `span` µs: a dense blob that moves, over sparse noise, from a
     /// fixed-seed generator.
-    fn scene(span: i64) -> (Vec<u16>, Vec<u16>, Vec<i64>, Vec<u8>) {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move |modulus: u64| {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            (state >> 33) % modulus
-        };
-        let (mut x, mut y, mut t, mut p) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let mut time = 0;
-        while time < span {
-            time += next(40) as i64;
-            let dense = next(4) != 0;
-            let centre = (time / 20_000 % 48) as u64;
-            x.push(if dense { (centre + next(8)) as u16 } else { next(64) as u16 });
-            y.push(if dense { (20 + next(8)) as u16 } else { next(48) as u16 });
-            t.push(time);
-            p.push(next(2) as u8);
+    struct Scene {
+        x: Vec<u16>,
+        y: Vec<u16>,
+        t: Vec<i64>,
+        p: Vec<u8>,
+    }
+
+    impl Scene {
+        fn new(span: i64) -> Self {
+            let mut state = 0x9e37_79b9_7f4a_7c15u64;
+            let mut next = move |modulus: u64| {
+                state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                (state >> 33) % modulus
+            };
+            let mut scene = Scene { x: Vec::new(), y: Vec::new(), t: Vec::new(), p: Vec::new() };
+            let mut time = 0;
+            while time < span {
+                time += next(40) as i64;
+                let dense = next(4) != 0;
+                let centre = (time / 20_000 % 48) as u64;
+                scene.x.push(if dense { (centre + next(8)) as u16 } else { next(64) as u16 });
+                scene.y.push(if dense { (20 + next(8)) as u16 } else { next(48) as u16 });
+                scene.t.push(time);
+                scene.p.push(next(2) as u8);
+            }
+            scene
         }
-        (x, y, t, p)
+
+        fn len(&self) -> usize {
+            self.t.len()
+        }
+
+        fn view(&self, range: std::ops::Range<usize>) -> EventsView<'_> {
+            let Scene { x, y, t, p } = self;
+            EventsView::from_slices(&x[range.clone()], &y[range.clone()], &t[range.clone()], &p[range])
+        }
+
+        /// Chunks of `size` events from `from` on.
+        fn chunks(&self, from: usize, size: usize) -> impl Iterator<Item = EventsView<'_>> {
+            (from..self.len()).step_by(size).map(move |start| self.view(start..(start + size).min(self.len())))
+        }
     }
 
     fn config() -> Config {
@@ -181,15 +204,12 @@ mod tests {
 
     #[test]
     fn kept_windows_are_copied_once_old_and_select_the_same() {
-        let (x, y, t, p) = scene(1_000_000);
-        let events = EventsView::from_slices(&x, &y, &t, &p);
-        let expected = at_ticks(&events);
+        let scene = Scene::new(1_000_000);
+        let expected = at_ticks(&scene.view(0..scene.len()));
         let mut partitioner = Partitioner::new(config(), None).unwrap();
         let (mut kept, mut read_at_once) = (Vec::new(), Vec::new());
         let mut peak = 0;
-        for start in (0..x.len()).step_by(997) {
-            let end = (start + 997).min(x.len());
-            let chunk = EventsView::from_slices(&x[start..end], &y[start..end], &t[start..end], &p[start..end]);
+        for chunk in scene.chunks(0, 997) {
             let windows = partitioner.push(&chunk).unwrap();
             read_at_once.extend(indices(&windows));
             kept.extend(windows);
@@ -203,14 +223,14 @@ mod tests {
         // 2 dt_max of events (plus the clock's own max(t_ref, dt_max) and the half-dead trims).
         let copied = kept.iter().filter(|window| window.is_copied()).count();
         assert!(copied > kept.len() / 2, "{copied} of {} copied", kept.len());
-        let rate = x.len() as f64 / 1_000_000.0;
+        let rate = scene.len() as f64 / 1_000_000.0;
         assert!((peak as f64) < 2.0 * rate * 90_000.0 + 997.0, "peak {peak}");
     }
 
     #[test]
     fn windows_outlive_their_partitioner() {
-        let (x, y, t, p) = scene(200_000);
-        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let scene = Scene::new(200_000);
+        let events = scene.view(0..scene.len());
         let mut partitioner = Partitioner::new(config(), None).unwrap();
         let mut windows = partitioner.push(&events).unwrap();
         windows.extend(partitioner.flush().unwrap());
@@ -223,19 +243,15 @@ mod tests {
 
     #[test]
     fn windows_read_on_another_thread_while_the_stream_goes_on() {
-        let (x, y, t, p) = scene(1_000_000);
-        let events = EventsView::from_slices(&x, &y, &t, &p);
-        let expected = at_ticks(&events);
+        let scene = Scene::new(1_000_000);
+        let expected = at_ticks(&scene.view(0..scene.len()));
         let mut partitioner = Partitioner::new(config(), None).unwrap();
-        let half = x.len() / 2;
-        let first = EventsView::from_slices(&x[..half], &y[..half], &t[..half], &p[..half]);
-        let windows = partitioner.push(&first).unwrap();
+        let half = scene.len() / 2;
+        let windows = partitioner.push(&scene.view(0..half)).unwrap();
         let count = windows.len();
         std::thread::scope(|scope| {
             let reader = scope.spawn(|| (0..200).map(|_| indices(&windows)).collect::<Vec<_>>());
-            for start in (half..x.len()).step_by(1_000) {
-                let end = (start + 1_000).min(x.len());
-                let chunk = EventsView::from_slices(&x[start..end], &y[start..end], &t[start..end], &p[start..end]);
+            for chunk in scene.chunks(half, 1_000) {
                 partitioner.push(&chunk).unwrap();
             }
             for read in reader.join().unwrap() {

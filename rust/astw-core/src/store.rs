@@ -64,7 +64,7 @@ impl Buckets {
     /// entered events end (see [`Buckets::ends`]); `None` for the pending tick's, all entered.
     /// (A galloping search reads fewer timestamps but measured slower: the caller reads the
     /// run next, and this sequential walk has already brought it into cache.)
-    #[inline(always)]
+    #[inline]
     pub fn between(&self, patch: usize, since: i64, end: Option<u64>) -> &[Event] {
         if self.newest[patch] < since {
             return &[];
@@ -82,7 +82,7 @@ impl Buckets {
         &entered[entered.len() - count..]
     }
 
-    #[inline(always)]
+    #[inline]
     fn entered_part(&self, patch: usize, end: Option<u64>) -> &[Event] {
         let end = end.map_or(self.entered[patch], |end| (end - self.dropped[patch]) as usize);
         &self.events[patch][..end]
