@@ -16,8 +16,9 @@ use crate::recycle::Pool;
 use crate::select::{CopiedRuns, Selection, GRIDS};
 use crate::store::Buckets;
 
-/// Recycled `ends` of dropped leases (see [`crate::recycle`]).
+/// Recycled `ends` and `bits` of dropped leases (see [`crate::recycle`]).
 static ENDS: Pool<u64> = Pool::new();
+static BITS: Pool<u64> = Pool::new();
 
 /// A log's buckets, and the leases that still read them.
 #[derive(Debug)]
@@ -72,6 +73,10 @@ pub(crate) struct Lease {
     lookback: Vec<i64>,
     /// Where each patch's entered events ended at the tick (see [`Buckets::ends`]).
     ends: Vec<u64>,
+    /// The selection's bits as the tick had them, from global index `bits_base` on: about
+    /// one bit per event of the longest lookback, an eighth of the indices they give.
+    bits: Vec<u64>,
+    bits_base: u64,
     t_end: i64,
     /// The selection's global range (see [`Selection`]).
     lo: u64,
@@ -89,10 +94,14 @@ impl Lease {
         lookback.extend_from_slice(tick.lookback());
         let mut ends = ENDS.take(lookback.len());
         tick.buckets().expect("a tick's selection reads the partitioner's buckets").ends(&mut ends);
+        let (words, bits_base) = tick.bits().expect("a tick's selection keeps its bits");
+        let mut bits = BITS.take(words.len());
+        bits.extend_from_slice(words);
         let (lo, hi) = tick.range();
         let t_end = tick.t_end();
         let copy = OnceLock::new();
-        let lease = Arc::new(Lease { shared: Arc::clone(shared), lookback, ends, t_end, lo, hi, start, copy });
+        let owner = Arc::clone(shared);
+        let lease = Arc::new(Lease { shared: owner, lookback, ends, bits, bits_base, t_end, lo, hi, start, copy });
         shared.leases.lock().unwrap_or_else(PoisonError::into_inner).push(Arc::downgrade(&lease));
         lease
     }
@@ -116,11 +125,12 @@ impl Lease {
     }
 
     fn selection_in<'a>(&'a self, buckets: &'a Buckets) -> Selection<'a> {
-        Selection::of_leased(buckets, &self.ends, &self.lookback, self.t_end, self.lo, self.hi)
+        let bits = (&self.bits[..], self.bits_base);
+        Selection::of_leased(buckets, &self.ends, bits, &self.lookback, self.t_end, (self.lo, self.hi))
     }
 
     fn selection_of<'a>(&'a self, copy: &'a CopiedRuns) -> Selection<'a> {
-        Selection::of_copy(copy, &self.lookback, self.t_end, self.lo, self.hi)
+        Selection::of_copy(copy, Some((&self.bits, self.bits_base)), &self.lookback, self.t_end, (self.lo, self.hi))
     }
 
     /// True once the events are copied out of the buckets.
@@ -133,6 +143,7 @@ impl Drop for Lease {
     fn drop(&mut self) {
         GRIDS.give(std::mem::take(&mut self.lookback));
         ENDS.give(std::mem::take(&mut self.ends));
+        BITS.give(std::mem::take(&mut self.bits));
     }
 }
 
@@ -140,8 +151,8 @@ impl Drop for Lease {
 mod tests {
     use crate::{Config, EventsView, Partitioner, Window};
 
-    /// A 64 x 48 scene over `span` µs: a dense blob that moves, over sparse noise, from a
-    /// fixed-seed generator.
+    /// A 64 x 48 scene over `span` µs: a dense blob that moves (and, `blinking`, is there
+    /// only every other 50 ms), over sparse noise, from a fixed-seed generator.
     struct Scene {
         x: Vec<u16>,
         y: Vec<u16>,
@@ -150,7 +161,7 @@ mod tests {
     }
 
     impl Scene {
-        fn new(span: i64) -> Self {
+        fn new(span: i64, blinking: bool) -> Self {
             let mut state = 0x9e37_79b9_7f4a_7c15u64;
             let mut next = move |modulus: u64| {
                 state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
@@ -160,7 +171,7 @@ mod tests {
             let mut time = 0;
             while time < span {
                 time += next(40) as i64;
-                let dense = next(4) != 0;
+                let dense = next(4) != 0 && !(blinking && time / 50_000 % 2 == 1);
                 let centre = (time / 20_000 % 48) as u64;
                 scene.x.push(if dense { (centre + next(8)) as u16 } else { next(64) as u16 });
                 scene.y.push(if dense { (20 + next(8)) as u16 } else { next(48) as u16 });
@@ -204,7 +215,7 @@ mod tests {
 
     #[test]
     fn kept_windows_are_copied_once_old_and_select_the_same() {
-        let scene = Scene::new(1_000_000);
+        let scene = Scene::new(1_000_000, false);
         let expected = at_ticks(&scene.view(0..scene.len()));
         let mut partitioner = Partitioner::new(config(), None).unwrap();
         let (mut kept, mut read_at_once) = (Vec::new(), Vec::new());
@@ -227,9 +238,54 @@ mod tests {
         assert!((peak as f64) < 2.0 * rate * 90_000.0 + 997.0, "peak {peak}");
     }
 
+    /// The selection kept from tick to tick (each patch's start, the bits) equals a scan of
+    /// the stream against each tick's lookback, as the blob's density makes lookbacks shrink
+    /// and grow, on a grid trimmed at every call (192 patches) and one trimmed round robin
+    /// (3,072 patches).
+    #[test]
+    fn kept_selections_equal_a_scan_of_the_stream_at_every_tick() {
+        let scene = Scene::new(1_000_000, true);
+        for patch_size in [4, 1] {
+            let config = Config { patch_size, ..config() };
+            let cols = 64 / patch_size as usize;
+            let patch_of = |i: usize| {
+                (scene.y[i] as usize / patch_size as usize) * cols + scene.x[i] as usize / patch_size as usize
+            };
+            let mut partitioner = Partitioner::new(config.clone(), None).unwrap();
+            let (mut ticks, mut earlier_starts) = (0, 0);
+            let mut starts: Vec<i64> = Vec::new();
+            let mut check = |tick: &crate::Tick<'_>| {
+                // Window starts that moved back since the last tick (a lookback that grew by
+                // more than the clock moved): the selection grows at its old end too.
+                let now: Vec<i64> = tick.lookback.iter().map(|&lookback| tick.t_end - lookback).collect();
+                earlier_starts += now.iter().zip(&starts).filter(|(now, before)| now < before).count();
+                starts = now;
+                let first = scene.t.partition_point(|&t| t < tick.t_end - config.dt_max);
+                let last = scene.t.partition_point(|&t| t < tick.t_end);
+                let selected: Vec<usize> =
+                    (first..last).filter(|&i| scene.t[i] >= tick.t_end - tick.lookback[patch_of(i)]).collect();
+                let expected: Vec<i64> = selected.iter().map(|&i| i as i64).collect();
+                assert_eq!(tick.selection.indices(), expected, "tick {}", tick.index);
+                assert_eq!(tick.selection.count(), selected.len());
+                let mut by_patch = vec![Vec::new(); tick.lookback.len()];
+                selected.iter().for_each(|&i| by_patch[patch_of(i)].push(i as u64));
+                for (patch, expected) in by_patch.iter().enumerate() {
+                    let run: Vec<u64> = tick.selection.patch_events(patch).iter().map(|event| event.global).collect();
+                    assert_eq!(&run, expected, "tick {} patch {patch}", tick.index);
+                }
+                ticks += 1;
+            };
+            for chunk in scene.chunks(0, 1_499) {
+                partitioner.push_with(&chunk, &mut check).unwrap();
+            }
+            partitioner.flush_with(&mut check).unwrap();
+            assert!(ticks > 50 && earlier_starts > 5, "{ticks} ticks, {earlier_starts} starts moved back");
+        }
+    }
+
     #[test]
     fn windows_outlive_their_partitioner() {
-        let scene = Scene::new(200_000);
+        let scene = Scene::new(200_000, false);
         let events = scene.view(0..scene.len());
         let mut partitioner = Partitioner::new(config(), None).unwrap();
         let mut windows = partitioner.push(&events).unwrap();
@@ -243,7 +299,7 @@ mod tests {
 
     #[test]
     fn windows_read_on_another_thread_while_the_stream_goes_on() {
-        let scene = Scene::new(1_000_000);
+        let scene = Scene::new(1_000_000, false);
         let expected = at_ticks(&scene.view(0..scene.len()));
         let mut partitioner = Partitioner::new(config(), None).unwrap();
         let half = scene.len() / 2;

@@ -3,7 +3,10 @@
 //! Window k selects, per patch, the events with `T_k - L[patch] <= t < T_k`: one contiguous
 //! run of the patch's bucket (during the tick, or later for a window that leases it), or of
 //! a copy of those runs. A tick costs O(patches + selected), whatever the longest lookback
-//! holds.
+//! holds; its ascending indices come from the bits the buckets keep for the pending tick
+//! (or a window's copy of them), else from a bitmap of the runs.
+
+use std::borrow::Cow;
 
 use crate::recycle::Pool;
 use crate::store::{Buckets, Event};
@@ -41,6 +44,10 @@ enum Runs<'a> {
 #[derive(Debug, Clone, Copy)]
 pub struct Selection<'a> {
     runs: Runs<'a>,
+    /// The selection as bits in stream order, where they are kept ready (the pending tick's
+    /// in the buckets, a leased window's copy of them): the words, and the global index of
+    /// the first word's bit 0.
+    bits: Option<(&'a [u64], u64)>,
     lookback: &'a [i64],
     t_end: i64,
     lo: u64,
@@ -65,25 +72,35 @@ impl Drop for CopiedRuns {
 impl<'a> Selection<'a> {
     /// The selection of the partitioner's pending tick: from the buckets, global range `[lo, hi)`.
     pub(crate) fn of_buckets(buckets: &'a Buckets, lookback: &'a [i64], t_end: i64, lo: u64, hi: u64) -> Self {
-        Selection { runs: Runs::Buckets { buckets, ends: None }, lookback, t_end, lo, hi }
+        let bits = Some(buckets.selected_words(lo, hi));
+        Selection { runs: Runs::Buckets { buckets, ends: None }, bits, lookback, t_end, lo, hi }
     }
 
     /// The selection of a window the partitioner emitted earlier, whose patches' entered
-    /// events ended at `ends` (see [`Buckets::ends`]).
+    /// events ended at `ends` (see [`Buckets::ends`]), with its `bits` as the tick had them.
     pub(crate) fn of_leased(
         buckets: &'a Buckets,
         ends: &'a [u64],
+        bits: (&'a [u64], u64),
         lookback: &'a [i64],
         t_end: i64,
-        lo: u64,
-        hi: u64,
+        range: (u64, u64),
     ) -> Self {
-        Selection { runs: Runs::Buckets { buckets, ends: Some(ends) }, lookback, t_end, lo, hi }
+        let (lo, hi) = range;
+        Selection { runs: Runs::Buckets { buckets, ends: Some(ends) }, bits: Some(bits), lookback, t_end, lo, hi }
     }
 
-    /// The selection `copy` holds, of the window `[t_end - lookback, t_end)`.
-    pub(crate) fn of_copy(copy: &'a CopiedRuns, lookback: &'a [i64], t_end: i64, lo: u64, hi: u64) -> Self {
-        Selection { runs: Runs::Flat { starts: &copy.starts, events: &copy.events }, lookback, t_end, lo, hi }
+    /// The selection `copy` holds, of the window `[t_end - lookback, t_end)`, with its
+    /// `bits` if they are known.
+    pub(crate) fn of_copy(
+        copy: &'a CopiedRuns,
+        bits: Option<(&'a [u64], u64)>,
+        lookback: &'a [i64],
+        t_end: i64,
+        range: (u64, u64),
+    ) -> Self {
+        let (lo, hi) = range;
+        Selection { runs: Runs::Flat { starts: &copy.starts, events: &copy.events }, bits, lookback, t_end, lo, hi }
     }
 
     /// The runs `events[starts[i]..ends[i]]` of a whole recording's patch index; the global
@@ -95,7 +112,8 @@ impl<'a> Selection<'a> {
         lookback: &'a [i64],
         t_end: i64,
     ) -> Self {
-        Selection { runs: Runs::Ranges { starts, ends, events }, lookback, t_end, lo: 0, hi: events.len() as u64 }
+        let hi = events.len() as u64;
+        Selection { runs: Runs::Ranges { starts, ends, events }, bits: None, lookback, t_end, lo: 0, hi }
     }
 
     /// The buckets of the pending tick's selection (`None` for any other).
@@ -104,6 +122,11 @@ impl<'a> Selection<'a> {
             Runs::Buckets { buckets, ends: None } => Some(buckets),
             _ => None,
         }
+    }
+
+    /// The selection's bits, where they are kept ready (see [`Selection`]).
+    pub(crate) fn bits(&self) -> Option<(&'a [u64], u64)> {
+        self.bits
     }
 
     /// No selected event lies below global index `lo`, all lie below `hi`: `(lo, hi)`.
@@ -148,7 +171,8 @@ impl<'a> Selection<'a> {
     #[inline]
     pub fn patch_events(&self, patch: usize) -> &'a [Event] {
         match self.runs {
-            Runs::Buckets { buckets, ends } => buckets.between(patch, self.since(patch), ends.map(|ends| ends[patch])),
+            Runs::Buckets { buckets, ends: None } => buckets.selected(patch),
+            Runs::Buckets { buckets, ends: Some(ends) } => buckets.between(patch, self.since(patch), Some(ends[patch])),
             Runs::Flat { starts, events } => &events[starts[patch] as usize..starts[patch + 1] as usize],
             Runs::Ranges { starts, ends, events } => &events[starts[patch]..ends[patch]],
         }
@@ -178,12 +202,20 @@ impl<'a> Selection<'a> {
 
     /// Number of selected events.
     pub fn count(&self) -> usize {
-        (0..self.lookback.len()).map(|patch| self.patch_events(patch).len()).sum()
+        match self.bits {
+            Some((words, _)) => ones(words),
+            None => (0..self.lookback.len()).map(|patch| self.patch_events(patch).len()).sum(),
+        }
     }
 
-    /// The selected events as a bitmap over `[lo, hi)`: the runs give them patch by patch, the
-    /// bitmap puts them in stream order without a comparison sort, in O(selected + span / 64).
-    fn bitmap(&self) -> (Vec<u64>, usize) {
+    /// The selected events as bits in stream order, the global index of bit 0, and their
+    /// number: the kept ones if any, else made from the runs, which give the events patch by
+    /// patch (the bits put them in stream order without a comparison sort, in O(selected +
+    /// span / 64)).
+    fn bitmap(&self) -> (Cow<'a, [u64]>, u64, usize) {
+        if let Some((words, base)) = self.bits {
+            return (Cow::Borrowed(words), base, ones(words));
+        }
         let span = self.hi.saturating_sub(self.lo) as usize;
         let mut bits = vec![0u64; span.div_ceil(64)];
         let mut count = 0;
@@ -195,12 +227,12 @@ impl<'a> Selection<'a> {
                 bits[bit / 64] |= 1 << (bit % 64);
             }
         }
-        (bits, count)
+        (Cow::Owned(bits), self.lo, count)
     }
 
     /// Global indices of the selected events, ascending.
     pub fn indices(&self) -> Vec<i64> {
-        let (bits, count) = self.bitmap();
+        let (bits, lo, count) = self.bitmap();
         // Each word's first 8 set bits are written unconditionally (past the word's own into
         // the slack, overwritten by the next word), so a word costs no mispredicted loop exit
         // unless it has more: about 1 in 8 bits is set in a window of a real recording.
@@ -208,7 +240,7 @@ impl<'a> Selection<'a> {
         let mut indices = vec![0i64; count + UNROLLED];
         let mut written = 0;
         for (word_index, &word) in bits.iter().enumerate() {
-            let base = (self.lo + word_index as u64 * 64) as i64;
+            let base = (lo + word_index as u64 * 64) as i64;
             let set = word.count_ones() as usize;
             let mut rest = word;
             for slot in &mut indices[written..written + UNROLLED] {
@@ -229,16 +261,16 @@ impl<'a> Selection<'a> {
     /// ([`EVENT_RECORD_SIZE`] bytes each). Each event goes straight to its rank in the bitmap
     /// (a prefix count per 64-bit word plus a popcount).
     pub fn records(&self) -> Vec<u8> {
-        let (bits, count) = self.bitmap();
+        let (bits, lo, count) = self.bitmap();
         let mut before = Vec::with_capacity(bits.len());
         let mut running = 0;
-        for &word in &bits {
+        for &word in bits.iter() {
             before.push(running);
             running += word.count_ones() as usize;
         }
         let mut records = vec![0u8; count * EVENT_RECORD_SIZE];
         self.for_each(|_, event| {
-            let bit = (event.global - self.lo) as usize;
+            let bit = (event.global - lo) as usize;
             let below = bits[bit / 64] & ((1u64 << (bit % 64)) - 1);
             let rank = before[bit / 64] + below.count_ones() as usize;
             write_record(
@@ -251,6 +283,11 @@ impl<'a> Selection<'a> {
         });
         records
     }
+}
+
+/// Set bits in `words`.
+fn ones(words: &[u64]) -> usize {
+    words.iter().map(|word| word.count_ones() as usize).sum()
 }
 
 #[cfg(test)]
@@ -274,7 +311,7 @@ mod tests {
         events.extend(odd.iter().map(event));
         let copy = CopiedRuns { starts: vec![0, even.len() as u32, globals.len() as u32], events };
         let lookback = [10, 10];
-        let selection = Selection::of_copy(&copy, &lookback, 10, lo, lo + 384);
+        let selection = Selection::of_copy(&copy, None, &lookback, 10, (lo, lo + 384));
         let expected: Vec<i64> = globals.iter().map(|&global| global as i64).collect();
         assert_eq!(selection.indices(), expected);
         assert_eq!(selection.count(), globals.len());

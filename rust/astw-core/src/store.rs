@@ -3,9 +3,12 @@
 //! The clock's counts need the stream order: events enter and leave `[T - R, T)` in time order,
 //! so a cursor over a stream-ordered log touches each event twice in all. Retrieval needs the
 //! patch order: each patch's events sit in a bucket of their own, in time order, so a window's
-//! selection of a patch is one contiguous run at the bucket's tail, read sequentially and
-//! found by stepping back over just the selected events (SPEC.md section 8: O(patches +
-//! selected), never a rescan of the longest lookback). Both drop what no future tick can need
+//! selection of a patch is one contiguous run at the bucket's tail, read sequentially. The
+//! pending tick's runs are kept from tick to tick (each patch's window start, moved over just
+//! the events that join or leave, and one bit per event for the ascending indices; see
+//! [`Selected`]); a window read after later ticks finds its runs by stepping back over just
+//! its selected events (SPEC.md section 8: O(patches + selected), never a rescan of the
+//! longest lookback). Both drop what no future tick can need
 //! (the buckets also keep what live windows still read, see [`crate::lease`]), reusing their
 //! memory in place rather than allocating per tick, and a dropped log leaves its memory to
 //! the next one (bounded; see [`crate::recycle`]).
@@ -42,20 +45,150 @@ pub struct Buckets {
     newest: Vec<i64>,
     /// Per patch, the events trimmed from its bucket's front so far.
     dropped: Vec<u64>,
+    /// The pending tick's selection, kept up to date from tick to tick (see [`Selected`]).
+    selected: Selected,
     /// Events in all buckets together.
     held: u64,
 }
 
+/// The pending tick's selection, kept as each patch's window start and one bit per event.
+///
+/// Consecutive windows overlap (each event of the looped sparklers is selected by 5.6 of
+/// them), but from one tick to the next only the starts of a few patches move (344 of
+/// 19,200 there) and each event joins or leaves about twice in all: following the moves is
+/// far less work than finding every window's runs again, whose walk over the selected events
+/// cost most of a tick. The bits give a tick's ascending indices without visiting its events.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Selected {
+    /// Per patch, where its window starts, counted from the patch's first event ever like
+    /// [`Buckets::ends`]: its entered events from there on are selected.
+    starts: Vec<u64>,
+    /// Per patch, the timestamp of the event at its start (`i64::MAX` if none is entered),
+    /// and of the one before it (`i64::MIN` if none is held): the start stays while the new
+    /// window start lies in between, which is checked from these two dense arrays alone.
+    first: Vec<i64>,
+    before: Vec<i64>,
+    /// Bit `g - base` is set iff the event of global index `g` is selected (`base` is a
+    /// multiple of 64; the bits of events before it are gone, none of them can be selected).
+    bits: Vec<u64>,
+    base: u64,
+}
+
+impl Selected {
+    fn new(patches: usize, bits: Vec<u64>) -> Self {
+        Selected {
+            starts: vec![0; patches],
+            first: vec![i64::MAX; patches],
+            before: vec![i64::MIN; patches],
+            bits,
+            base: 0,
+        }
+    }
+
+    #[inline]
+    fn set(&mut self, global: u64) {
+        let bit = global - self.base;
+        self.bits[(bit / 64) as usize] |= 1 << (bit % 64);
+    }
+
+    /// Clears an event's bit; the bits before `base` are gone already.
+    #[inline]
+    fn clear(&mut self, global: u64) {
+        if let Some(bit) = global.checked_sub(self.base) {
+            self.bits[(bit / 64) as usize] &= !(1 << (bit % 64));
+        }
+    }
+
+    /// Room for the bits of the events before global index `total`.
+    fn cover(&mut self, total: u64) {
+        let words = (total - self.base).div_ceil(64) as usize;
+        if words > self.bits.len() {
+            self.bits.resize(words, 0);
+        }
+    }
+
+    /// Forgets the bits of the events before global index `keep` (none of which a future
+    /// tick selects) once they are the larger half: amortized O(1) per event, as the log.
+    fn forget_before(&mut self, keep: u64) {
+        let dead = (keep.saturating_sub(self.base) / 64) as usize;
+        if dead > 64 && 2 * dead > self.bits.len() {
+            self.bits.drain(..dead);
+            self.base += 64 * dead as u64;
+        }
+    }
+
+    /// The words holding the bits of global indices `[lo, hi)`, and the global index of the
+    /// first word's bit 0. Bits outside the range are clear: no event there is selected
+    /// (and a clock-only log, which selects nothing, has no bits at all).
+    pub(crate) fn words(&self, lo: u64, hi: u64) -> (&[u64], u64) {
+        let word = |global: u64| ((global.max(self.base) - self.base).div_ceil(64) as usize).min(self.bits.len());
+        let (first, last) = (word(lo - lo % 64), word(hi));
+        (&self.bits[first.min(last)..last], self.base + 64 * first.min(last) as u64)
+    }
+}
+
 impl Buckets {
     /// Buckets for `patches` patches, in the (emptied) bucket memory of a dropped log if any.
-    fn new(patches: usize, mut events: Vec<Vec<Event>>) -> Self {
+    fn new(patches: usize, mut events: Vec<Vec<Event>>, mut bits: Vec<u64>) -> Self {
+        bits.clear();
         events.resize_with(patches, Vec::new);
         Buckets {
             events,
             entered: vec![0; patches],
             newest: vec![i64::MIN; patches],
             dropped: vec![0; patches],
+            selected: Selected::new(patches, bits),
             held: 0,
+        }
+    }
+
+    /// The pending tick's selection of `patch`: its entered events from its window start on.
+    #[inline]
+    pub(crate) fn selected(&self, patch: usize) -> &[Event] {
+        let start = (self.selected.starts[patch] - self.dropped[patch]) as usize;
+        &self.events[patch][start..self.entered[patch]]
+    }
+
+    /// The pending tick's selection as bits over global indices `[lo, hi)` (see
+    /// [`Selected::words`]).
+    pub(crate) fn selected_words(&self, lo: u64, hi: u64) -> (&[u64], u64) {
+        self.selected.words(lo, hi)
+    }
+
+    /// An event of `patch` at `t` (global index `global`) enters: it lies before the tick
+    /// `T_k` being computed, and at or after `T_{k-1}`, so every window start of tick k (at
+    /// most `T_k - (T_k - T_{k-1})`) has it selected.
+    #[inline]
+    fn enter(&mut self, patch: usize, t: i64, global: u64) {
+        self.entered[patch] += 1;
+        self.newest[patch] = t;
+        // The first selected event, unless the patch's window was empty until now.
+        self.selected.first[patch] = self.selected.first[patch].min(t);
+        self.selected.set(global);
+    }
+
+    /// Moves each patch's window start to `t_end - lookback[patch]` (tick `t_end`, after its
+    /// events entered), flipping the bits of the events that join or leave the selection.
+    pub(crate) fn select(&mut self, t_end: i64, lookback: &[i64]) {
+        let Buckets { events, entered, dropped, selected, .. } = self;
+        for (patch, &lookback) in lookback.iter().enumerate() {
+            let since = t_end - lookback;
+            if selected.first[patch] >= since && selected.before[patch] < since {
+                continue;
+            }
+            let events = &events[patch][..entered[patch]];
+            let mut start = (selected.starts[patch] - dropped[patch]) as usize;
+            while start < events.len() && events[start].t < since {
+                selected.clear(events[start].global);
+                start += 1;
+            }
+            while start > 0 && events[start - 1].t >= since {
+                start -= 1;
+                selected.set(events[start].global);
+            }
+            selected.starts[patch] = dropped[patch] + start as u64;
+            selected.first[patch] = events.get(start).map_or(i64::MAX, |event| event.t);
+            selected.before[patch] = if start > 0 { events[start - 1].t } else { i64::MIN };
         }
     }
 
@@ -106,6 +239,17 @@ impl Buckets {
             _ => return,
         }
         let dead = events[..*entered].partition_point(|event| event.t < keep_from);
+        // Selected events may go (no later tick selects them): the start moves past them.
+        let selected = &mut self.selected;
+        let start = (selected.starts[patch] - self.dropped[patch]) as usize;
+        if start < dead {
+            events[start..dead].iter().for_each(|event| selected.clear(event.global));
+            selected.starts[patch] = self.dropped[patch] + dead as u64;
+            selected.first[patch] = events[..*entered].get(dead).map_or(i64::MAX, |event| event.t);
+        }
+        if start <= dead {
+            selected.before[patch] = i64::MIN;
+        }
         events.drain(..dead);
         *entered -= dead;
         self.dropped[patch] += dead as u64;
@@ -150,14 +294,14 @@ impl EventLog {
     }
 
     fn in_storage(patches: usize, retrieval: bool, storage: Storage) -> Self {
-        let Storage { t, patch, buckets, grouped } = storage;
+        let Storage { t, patch, buckets, grouped, bits } = storage;
         EventLog {
             retrieval,
             t,
             patch,
             offset: 0,
             start: 0,
-            shared: Arc::new(Shared::new(Buckets::new(patches, buckets))),
+            shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits))),
             sweep: 0,
             grouped,
             cursor: vec![0; patches],
@@ -210,6 +354,7 @@ impl EventLog {
         let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
         let mut shared = self.shared.write();
         shared.held += events.len() as u64;
+        shared.selected.cover(global + events.len() as u64);
         let patches = &self.patch[first..];
         let buckets = &mut shared.events;
         let mut i = 0;
@@ -277,12 +422,19 @@ impl EventLog {
             return from + run.len() as u64;
         }
         let mut buckets = self.shared.write();
-        for (&patch, &t) in self.patch[run.clone()].iter().zip(&self.t[run.clone()]) {
-            buckets.entered[patch as usize] += 1;
-            buckets.newest[patch as usize] = t;
+        for ((&patch, &t), global) in self.patch[run.clone()].iter().zip(&self.t[run.clone()]).zip(from..) {
+            buckets.enter(patch as usize, t, global);
             visit(patch);
         }
         from + run.len() as u64
+    }
+
+    /// Makes the pending tick `t_end`'s selection the windows `[t_end - lookback, t_end)`,
+    /// once its events entered.
+    pub fn select(&mut self, t_end: i64, lookback: &[i64]) {
+        if self.retrieval {
+            self.shared.write().select(t_end, lookback);
+        }
     }
 
     /// Global index of the first held event with `t >= value` (`total` if none).
@@ -307,6 +459,7 @@ impl EventLog {
         }
         let share = self.cursor.len().div_ceil(8).max(self.cursor.len().min(1024));
         let mut buckets = self.shared.write();
+        buckets.selected.forget_before(keep);
         for _ in 0..share {
             buckets.trim(self.sweep, keep_from);
             self.sweep = (self.sweep + 1) % self.cursor.len();
@@ -322,6 +475,7 @@ struct Storage {
     patch: Vec<u32>,
     buckets: Vec<Vec<Event>>,
     grouped: Vec<Event>,
+    bits: Vec<u64>,
 }
 
 static SPARE: Spare<Storage> = Spare::new();
@@ -331,7 +485,11 @@ impl Storage {
         use std::mem::size_of;
         let events = self.buckets.iter().map(Vec::capacity).sum::<usize>() + self.grouped.capacity();
         let headers = self.buckets.capacity() * size_of::<Vec<Event>>();
-        self.t.capacity() * 8 + self.patch.capacity() * 4 + events * size_of::<Event>() + headers
+        self.t.capacity() * 8
+            + self.patch.capacity() * 4
+            + events * size_of::<Event>()
+            + headers
+            + self.bits.capacity() * 8
     }
 }
 
@@ -348,12 +506,15 @@ impl Drop for EventLog {
 impl EventLog {
     /// Moves the log's memory out, emptied.
     fn take_storage(&mut self) -> Storage {
+        let mut buckets = self.shared.write();
         let mut storage = Storage {
             t: std::mem::take(&mut self.t),
             patch: std::mem::take(&mut self.patch),
-            buckets: std::mem::take(&mut self.shared.write().events),
+            buckets: std::mem::take(&mut buckets.events),
             grouped: std::mem::take(&mut self.grouped),
+            bits: std::mem::take(&mut buckets.selected.bits),
         };
+        drop(buckets);
         storage.t.clear();
         storage.patch.clear();
         storage.buckets.iter_mut().for_each(Vec::clear);
