@@ -73,10 +73,10 @@ pub(crate) struct Lease {
     lookback: Vec<i64>,
     /// Where each patch's entered events ended at the tick (see [`Buckets::ends`]).
     ends: Vec<u64>,
-    /// The selection's bits as the tick had them, from global index `bits_base` on: about
-    /// one bit per event of the longest lookback, an eighth of the indices they give.
-    bits: Vec<u64>,
-    bits_base: u64,
+    /// The selection's bits as the tick had them (if its buckets kept them), and the global
+    /// index of the first one: about one bit per event of the longest lookback, an eighth of
+    /// the indices they give.
+    bits: Option<(Vec<u64>, u64)>,
     t_end: i64,
     /// The selection's global range (see [`Selection`]).
     lo: u64,
@@ -94,14 +94,16 @@ impl Lease {
         lookback.extend_from_slice(tick.lookback());
         let mut ends = ENDS.take(lookback.len());
         tick.buckets().expect("a tick's selection reads the partitioner's buckets").ends(&mut ends);
-        let (words, bits_base) = tick.bits().expect("a tick's selection keeps its bits");
-        let mut bits = BITS.take(words.len());
-        bits.extend_from_slice(words);
+        let bits = tick.bits().map(|(words, base)| {
+            let mut bits = BITS.take(words.len());
+            bits.extend_from_slice(words);
+            (bits, base)
+        });
         let (lo, hi) = tick.range();
         let t_end = tick.t_end();
         let copy = OnceLock::new();
         let owner = Arc::clone(shared);
-        let lease = Arc::new(Lease { shared: owner, lookback, ends, bits, bits_base, t_end, lo, hi, start, copy });
+        let lease = Arc::new(Lease { shared: owner, lookback, ends, bits, t_end, lo, hi, start, copy });
         shared.leases.lock().unwrap_or_else(PoisonError::into_inner).push(Arc::downgrade(&lease));
         lease
     }
@@ -125,12 +127,15 @@ impl Lease {
     }
 
     fn selection_in<'a>(&'a self, buckets: &'a Buckets) -> Selection<'a> {
-        let bits = (&self.bits[..], self.bits_base);
-        Selection::of_leased(buckets, &self.ends, bits, &self.lookback, self.t_end, (self.lo, self.hi))
+        Selection::of_leased(buckets, &self.ends, self.bits(), &self.lookback, self.t_end, (self.lo, self.hi))
     }
 
     fn selection_of<'a>(&'a self, copy: &'a CopiedRuns) -> Selection<'a> {
-        Selection::of_copy(copy, Some((&self.bits, self.bits_base)), &self.lookback, self.t_end, (self.lo, self.hi))
+        Selection::of_copy(copy, self.bits(), &self.lookback, self.t_end, (self.lo, self.hi))
+    }
+
+    fn bits(&self) -> Option<(&[u64], u64)> {
+        self.bits.as_ref().map(|(words, base)| (&words[..], *base))
     }
 
     /// True once the events are copied out of the buckets.
@@ -143,7 +148,9 @@ impl Drop for Lease {
     fn drop(&mut self) {
         GRIDS.give(std::mem::take(&mut self.lookback));
         ENDS.give(std::mem::take(&mut self.ends));
-        BITS.give(std::mem::take(&mut self.bits));
+        if let Some((bits, _)) = self.bits.take() {
+            BITS.give(bits);
+        }
     }
 }
 
@@ -241,17 +248,22 @@ mod tests {
     /// The selection kept from tick to tick (each patch's start, the bits) equals a scan of
     /// the stream against each tick's lookback, as the blob's density makes lookbacks shrink
     /// and grow, on a grid trimmed at every call (192 patches) and one trimmed round robin
-    /// (3,072 patches).
+    /// (3,072 patches); so do the runs found afresh at each tick by a partitioner for
+    /// rendering.
     #[test]
     fn kept_selections_equal_a_scan_of_the_stream_at_every_tick() {
         let scene = Scene::new(1_000_000, true);
-        for patch_size in [4, 1] {
+        let kinds: [fn(Config) -> Partitioner; 2] = [
+            |config| Partitioner::new(config, None).unwrap(),
+            |config| Partitioner::for_rendering(config, None).unwrap(),
+        ];
+        for (patch_size, new) in [4, 1].into_iter().flat_map(|size| kinds.map(|new| (size, new))) {
             let config = Config { patch_size, ..config() };
             let cols = 64 / patch_size as usize;
             let patch_of = |i: usize| {
                 (scene.y[i] as usize / patch_size as usize) * cols + scene.x[i] as usize / patch_size as usize
             };
-            let mut partitioner = Partitioner::new(config.clone(), None).unwrap();
+            let mut partitioner = new(config.clone());
             let (mut ticks, mut earlier_starts) = (0, 0);
             let mut starts: Vec<i64> = Vec::new();
             let mut check = |tick: &crate::Tick<'_>| {

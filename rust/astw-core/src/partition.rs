@@ -4,7 +4,7 @@ use crate::clock::Clock;
 use crate::density::Density;
 use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
 use crate::select::Selection;
-use crate::store::EventLog;
+use crate::store::{EventLog, Retrieval};
 use crate::window::{Sensor, Tick, Window};
 use crate::{Config, ConfigError, EventSource, Grid};
 
@@ -54,16 +54,23 @@ enum Until {
 impl Partitioner {
     /// A partitioner for `config`; with `t0` the clock starts there (else at the first event).
     pub fn new(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
-        Self::with_retrieval(config, t0, true)
+        Self::with_retrieval(config, t0, Retrieval::Selection)
     }
 
     /// A partitioner that runs the clock only: its ticks carry empty selections, and it
     /// spends nothing on the per-patch buckets (counting the windows of a recording).
     pub(crate) fn clock_only(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
-        Self::with_retrieval(config, t0, false)
+        Self::with_retrieval(config, t0, Retrieval::Counts)
     }
 
-    fn with_retrieval(config: Config, t0: Option<i64>, retrieval: bool) -> Result<Self, ConfigError> {
+    /// A partitioner whose ticks are rendered at once and never kept as windows: it finds
+    /// each tick's runs afresh (the renderer reads each run once anyway) rather than keeping
+    /// the selection from tick to tick, which only pays for itself when the indices are read.
+    pub(crate) fn for_rendering(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
+        Self::with_retrieval(config, t0, Retrieval::Runs)
+    }
+
+    fn with_retrieval(config: Config, t0: Option<i64>, retrieval: Retrieval) -> Result<Self, ConfigError> {
         config.validate()?;
         if let Some(t0) = t0 {
             if !(-TIME_LIMIT..=TIME_LIMIT).contains(&t0) {

@@ -72,22 +72,23 @@ impl Drop for CopiedRuns {
 impl<'a> Selection<'a> {
     /// The selection of the partitioner's pending tick: from the buckets, global range `[lo, hi)`.
     pub(crate) fn of_buckets(buckets: &'a Buckets, lookback: &'a [i64], t_end: i64, lo: u64, hi: u64) -> Self {
-        let bits = Some(buckets.selected_words(lo, hi));
+        let bits = buckets.selected_words(lo, hi);
         Selection { runs: Runs::Buckets { buckets, ends: None }, bits, lookback, t_end, lo, hi }
     }
 
     /// The selection of a window the partitioner emitted earlier, whose patches' entered
-    /// events ended at `ends` (see [`Buckets::ends`]), with its `bits` as the tick had them.
+    /// events ended at `ends` (see [`Buckets::ends`]), with its `bits` as the tick had them
+    /// (if the buckets kept them).
     pub(crate) fn of_leased(
         buckets: &'a Buckets,
         ends: &'a [u64],
-        bits: (&'a [u64], u64),
+        bits: Option<(&'a [u64], u64)>,
         lookback: &'a [i64],
         t_end: i64,
         range: (u64, u64),
     ) -> Self {
         let (lo, hi) = range;
-        Selection { runs: Runs::Buckets { buckets, ends: Some(ends) }, bits: Some(bits), lookback, t_end, lo, hi }
+        Selection { runs: Runs::Buckets { buckets, ends: Some(ends) }, bits, lookback, t_end, lo, hi }
     }
 
     /// The selection `copy` holds, of the window `[t_end - lookback, t_end)`, with its
@@ -171,7 +172,7 @@ impl<'a> Selection<'a> {
     #[inline]
     pub fn patch_events(&self, patch: usize) -> &'a [Event] {
         match self.runs {
-            Runs::Buckets { buckets, ends: None } => buckets.selected(patch),
+            Runs::Buckets { buckets, ends: None } => buckets.pending(patch, self.since(patch)),
             Runs::Buckets { buckets, ends: Some(ends) } => buckets.between(patch, self.since(patch), Some(ends[patch])),
             Runs::Flat { starts, events } => &events[starts[patch] as usize..starts[patch + 1] as usize],
             Runs::Ranges { starts, ends, events } => &events[starts[patch]..ends[patch]],

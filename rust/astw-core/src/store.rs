@@ -45,8 +45,10 @@ pub struct Buckets {
     newest: Vec<i64>,
     /// Per patch, the events trimmed from its bucket's front so far.
     dropped: Vec<u64>,
-    /// The pending tick's selection, kept up to date from tick to tick (see [`Selected`]).
+    /// The pending tick's selection, kept up to date from tick to tick if `tracking` (see
+    /// [`Selected`]); else a tick's runs are found by stepping back from each patch's newest.
     selected: Selected,
+    tracking: bool,
     /// Events in all buckets together.
     held: u64,
 }
@@ -54,10 +56,11 @@ pub struct Buckets {
 /// The pending tick's selection, kept as each patch's window start and one bit per event.
 ///
 /// Consecutive windows overlap (each event of the looped sparklers is selected by 5.6 of
-/// them), but from one tick to the next only the starts of a few patches move (344 of
-/// 19,200 there) and each event joins or leaves about twice in all: following the moves is
-/// far less work than finding every window's runs again, whose walk over the selected events
-/// cost most of a tick. The bits give a tick's ascending indices without visiting its events.
+/// them), but from one tick to the next only the starts of a few patches move (one in 40
+/// there) and each event joins once, as it enters, and leaves once (sparklers x10: 5.2 M
+/// events, 5.18 M leaves, 55 k joins again as a lookback grew): following the moves costs
+/// about one read of each event, where finding every window's runs again cost 5.6. The bits
+/// give a tick's ascending indices without visiting its events.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Selected {
     /// Per patch, where its window starts, counted from the patch's first event ever like
@@ -99,6 +102,21 @@ impl Selected {
         }
     }
 
+    /// A patch's first `dead` entered events (of `entered`, counted from `dropped`) are about
+    /// to be trimmed, none of them selected by a later tick: its start moves past those still
+    /// selected now, and nothing before it is held any more.
+    fn forget(&mut self, patch: usize, entered: &[Event], dropped: u64, dead: usize) {
+        let start = (self.starts[patch] - dropped) as usize;
+        if start < dead {
+            entered[start..dead].iter().for_each(|event| self.clear(event.global));
+            self.starts[patch] = dropped + dead as u64;
+            self.first[patch] = entered.get(dead).map_or(i64::MAX, |event| event.t);
+        }
+        if start <= dead {
+            self.before[patch] = i64::MIN;
+        }
+    }
+
     /// Room for the bits of the events before global index `total`.
     fn cover(&mut self, total: u64) {
         let words = (total - self.base).div_ceil(64) as usize;
@@ -110,7 +128,7 @@ impl Selected {
     /// Forgets the bits of the events before global index `keep` (none of which a future
     /// tick selects) once they are the larger half: amortized O(1) per event, as the log.
     fn forget_before(&mut self, keep: u64) {
-        let dead = (keep.saturating_sub(self.base) / 64) as usize;
+        let dead = ((keep.saturating_sub(self.base) / 64) as usize).min(self.bits.len());
         if dead > 64 && 2 * dead > self.bits.len() {
             self.bits.drain(..dead);
             self.base += 64 * dead as u64;
@@ -129,7 +147,7 @@ impl Selected {
 
 impl Buckets {
     /// Buckets for `patches` patches, in the (emptied) bucket memory of a dropped log if any.
-    fn new(patches: usize, mut events: Vec<Vec<Event>>, mut bits: Vec<u64>) -> Self {
+    fn new(patches: usize, mut events: Vec<Vec<Event>>, mut bits: Vec<u64>, tracking: bool) -> Self {
         bits.clear();
         events.resize_with(patches, Vec::new);
         Buckets {
@@ -138,21 +156,26 @@ impl Buckets {
             newest: vec![i64::MIN; patches],
             dropped: vec![0; patches],
             selected: Selected::new(patches, bits),
+            tracking,
             held: 0,
         }
     }
 
-    /// The pending tick's selection of `patch`: its entered events from its window start on.
+    /// The pending tick's selection of `patch`, whose window starts at `since`: its entered
+    /// events from its kept start on, or found by stepping back.
     #[inline]
-    pub(crate) fn selected(&self, patch: usize) -> &[Event] {
+    pub(crate) fn pending(&self, patch: usize, since: i64) -> &[Event] {
+        if !self.tracking {
+            return self.between(patch, since, None);
+        }
         let start = (self.selected.starts[patch] - self.dropped[patch]) as usize;
         &self.events[patch][start..self.entered[patch]]
     }
 
-    /// The pending tick's selection as bits over global indices `[lo, hi)` (see
-    /// [`Selected::words`]).
-    pub(crate) fn selected_words(&self, lo: u64, hi: u64) -> (&[u64], u64) {
-        self.selected.words(lo, hi)
+    /// The pending tick's selection as bits over global indices `[lo, hi)` if they are kept
+    /// (see [`Selected::words`]).
+    pub(crate) fn selected_words(&self, lo: u64, hi: u64) -> Option<(&[u64], u64)> {
+        self.tracking.then(|| self.selected.words(lo, hi))
     }
 
     /// An event of `patch` at `t` (global index `global`) enters: it lies before the tick
@@ -162,9 +185,11 @@ impl Buckets {
     fn enter(&mut self, patch: usize, t: i64, global: u64) {
         self.entered[patch] += 1;
         self.newest[patch] = t;
-        // The first selected event, unless the patch's window was empty until now.
-        self.selected.first[patch] = self.selected.first[patch].min(t);
-        self.selected.set(global);
+        if self.tracking {
+            // The first selected event, unless the patch's window was empty until now.
+            self.selected.first[patch] = self.selected.first[patch].min(t);
+            self.selected.set(global);
+        }
     }
 
     /// Moves each patch's window start to `t_end - lookback[patch]` (tick `t_end`, after its
@@ -239,16 +264,8 @@ impl Buckets {
             _ => return,
         }
         let dead = events[..*entered].partition_point(|event| event.t < keep_from);
-        // Selected events may go (no later tick selects them): the start moves past them.
-        let selected = &mut self.selected;
-        let start = (selected.starts[patch] - self.dropped[patch]) as usize;
-        if start < dead {
-            events[start..dead].iter().for_each(|event| selected.clear(event.global));
-            selected.starts[patch] = self.dropped[patch] + dead as u64;
-            selected.first[patch] = events[..*entered].get(dead).map_or(i64::MAX, |event| event.t);
-        }
-        if start <= dead {
-            selected.before[patch] = i64::MIN;
+        if self.tracking {
+            self.selected.forget(patch, &events[..*entered], self.dropped[patch], dead);
         }
         events.drain(..dead);
         *entered -= dead;
@@ -260,6 +277,19 @@ impl Buckets {
             events.shrink_to(2 * events.len() + FIRST_ROOM);
         }
     }
+}
+
+/// What a log keeps for the windows of its ticks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Retrieval {
+    /// Nothing: the clock's counts only (counting the windows of a recording).
+    Counts,
+    /// Each patch's events in its bucket; a tick's runs are found by stepping back from each
+    /// patch's newest (frames rendered at their tick, which read each run once anyway).
+    Runs,
+    /// The buckets and the pending tick's selection kept from tick to tick (windows, whose
+    /// indices and events may be read at their tick or later).
+    Selection,
 }
 
 /// Events a bucket gets room for when it first receives any.
@@ -279,6 +309,8 @@ pub struct EventLog {
     /// False for a clock-only log (counting ticks): the buckets stay empty, since no window
     /// of it is ever read.
     retrieval: bool,
+    /// The buckets keep the pending tick's selection (see [`Selected`]).
+    tracking: bool,
     /// The next bucket the round-robin trim visits.
     sweep: usize,
     /// Scratch of [`EventLog::append`], kept between calls: a chunk's events grouped by patch,
@@ -288,20 +320,22 @@ pub struct EventLog {
 }
 
 impl EventLog {
-    /// A log that only feeds the clock's counts (`retrieval = false`) or also the windows.
-    pub fn with_retrieval(patches: usize, retrieval: bool) -> Self {
+    /// A log that keeps what `retrieval` says for the windows of its ticks.
+    pub fn with_retrieval(patches: usize, retrieval: Retrieval) -> Self {
         Self::in_storage(patches, retrieval, SPARE.take().unwrap_or_default())
     }
 
-    fn in_storage(patches: usize, retrieval: bool, storage: Storage) -> Self {
+    fn in_storage(patches: usize, keep: Retrieval, storage: Storage) -> Self {
+        let (retrieval, tracking) = (keep != Retrieval::Counts, keep == Retrieval::Selection);
         let Storage { t, patch, buckets, grouped, bits } = storage;
         EventLog {
             retrieval,
+            tracking,
             t,
             patch,
             offset: 0,
             start: 0,
-            shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits))),
+            shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits, tracking))),
             sweep: 0,
             grouped,
             cursor: vec![0; patches],
@@ -354,7 +388,9 @@ impl EventLog {
         let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
         let mut shared = self.shared.write();
         shared.held += events.len() as u64;
-        shared.selected.cover(global + events.len() as u64);
+        if self.tracking {
+            shared.selected.cover(global + events.len() as u64);
+        }
         let patches = &self.patch[first..];
         let buckets = &mut shared.events;
         let mut i = 0;
@@ -432,7 +468,7 @@ impl EventLog {
     /// Makes the pending tick `t_end`'s selection the windows `[t_end - lookback, t_end)`,
     /// once its events entered.
     pub fn select(&mut self, t_end: i64, lookback: &[i64]) {
-        if self.retrieval {
+        if self.tracking {
             self.shared.write().select(t_end, lookback);
         }
     }
@@ -459,7 +495,9 @@ impl EventLog {
         }
         let share = self.cursor.len().div_ceil(8).max(self.cursor.len().min(1024));
         let mut buckets = self.shared.write();
-        buckets.selected.forget_before(keep);
+        if self.tracking {
+            buckets.selected.forget_before(keep);
+        }
         for _ in 0..share {
             buckets.trim(self.sweep, keep_from);
             self.sweep = (self.sweep + 1) % self.cursor.len();
@@ -530,7 +568,7 @@ mod tests {
     #[test]
     fn buckets_hold_each_patch_in_time_order() {
         let grid = Grid::new(&Config::new(8, 4).unwrap());
-        let mut log = EventLog::with_retrieval(grid.patches(), true);
+        let mut log = EventLog::with_retrieval(grid.patches(), Retrieval::Selection);
         let n = 10_000;
         let x: Vec<u16> = (0..n).map(|i| if i % 2 == 0 { 1 } else { 5 }).collect();
         let y = vec![0u16; n];
@@ -563,19 +601,19 @@ mod tests {
             log.append(&events, &grid);
             log.enter_below(0, 4_000, |_| {});
         };
-        let mut used = EventLog::with_retrieval(grid.patches(), true);
+        let mut used = EventLog::with_retrieval(grid.patches(), Retrieval::Selection);
         fill(&mut used);
         let storage = used.take_storage();
         assert!(storage.bytes() >= n * (12 + std::mem::size_of::<Event>()));
         // A grid of another size: buckets are added or dropped to fit.
         for patches in [grid.patches(), 3, grid.patches() + 5] {
             let storage = Storage { buckets: storage.buckets.clone(), ..Storage::default() };
-            let recycled = EventLog::in_storage(patches, true, storage);
+            let recycled = EventLog::in_storage(patches, Retrieval::Selection, storage);
             assert_eq!((recycled.total(), recycled.held(), recycled.buckets().events.len()), (0, 0, patches));
             assert!((0..patches).all(|patch| recycled.buckets().between(patch, i64::MIN, None).is_empty()));
         }
-        let mut recycled = EventLog::in_storage(grid.patches(), true, storage);
-        let mut fresh = EventLog::with_retrieval(grid.patches(), true);
+        let mut recycled = EventLog::in_storage(grid.patches(), Retrieval::Selection, storage);
+        let mut fresh = EventLog::with_retrieval(grid.patches(), Retrieval::Selection);
         fill(&mut recycled);
         fill(&mut fresh);
         for patch in 0..grid.patches() {
@@ -587,7 +625,7 @@ mod tests {
     #[test]
     fn dropping_keeps_what_later_ticks_read() {
         let grid = Grid::new(&Config::new(8, 4).unwrap());
-        let mut log = EventLog::with_retrieval(grid.patches(), true);
+        let mut log = EventLog::with_retrieval(grid.patches(), Retrieval::Selection);
         let n = 10_000;
         let (x, y, p) = (vec![1u16; n], vec![0u16; n], vec![0u8; n]);
         let t: Vec<i64> = (0..n as i64).collect();
