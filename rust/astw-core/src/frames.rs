@@ -331,7 +331,7 @@ impl FramePlan {
                 let targets_of = |tick: &Tick<'_>| targets(answered(tick, &self.times, order, &mut next), tick.t_end);
                 let mut partitioner = match index {
                     Some(_) => Partitioner::clock_only(self.config.clone(), self.t0)?,
-                    None => Partitioner::for_rendering(self.config.clone(), self.t0)?,
+                    None => Partitioner::new(self.config.clone(), self.t0)?,
                 };
                 partitioner.check(events)?;
                 match index {
@@ -598,8 +598,7 @@ impl FrameStream {
         }
         let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
         let dt_min = config.dt_min;
-        let stream =
-            FrameStream { partitioner: Partitioner::for_rendering(config, t0)?, renderer, at, answered: 0, dt_min };
+        let stream = FrameStream { partitioner: Partitioner::new(config, t0)?, renderer, at, answered: 0, dt_min };
         if let Some(start) = t0 {
             stream.check_first_tick(start)?;
         }

@@ -248,22 +248,18 @@ mod tests {
     /// The selection kept from tick to tick (each patch's start, the bits) equals a scan of
     /// the stream against each tick's lookback, as the blob's density makes lookbacks shrink
     /// and grow, on a grid trimmed at every call (192 patches) and one trimmed round robin
-    /// (3,072 patches); so do the runs found afresh at each tick by a partitioner for
-    /// rendering.
+    /// (3,072 patches); so do the runs found by stepping back before anyone read indices, and
+    /// the selection kept from the tick after the first indices read on.
     #[test]
     fn kept_selections_equal_a_scan_of_the_stream_at_every_tick() {
         let scene = Scene::new(1_000_000, true);
-        let kinds: [fn(Config) -> Partitioner; 2] = [
-            |config| Partitioner::new(config, None).unwrap(),
-            |config| Partitioner::for_rendering(config, None).unwrap(),
-        ];
-        for (patch_size, new) in [4, 1].into_iter().flat_map(|size| kinds.map(|new| (size, new))) {
+        for (patch_size, read_from) in [(4, 0), (4, 30), (1, 0), (1, 30)] {
             let config = Config { patch_size, ..config() };
             let cols = 64 / patch_size as usize;
             let patch_of = |i: usize| {
                 (scene.y[i] as usize / patch_size as usize) * cols + scene.x[i] as usize / patch_size as usize
             };
-            let mut partitioner = new(config.clone());
+            let mut partitioner = Partitioner::new(config.clone(), None).unwrap();
             let (mut ticks, mut earlier_starts) = (0, 0);
             let mut starts: Vec<i64> = Vec::new();
             let mut check = |tick: &crate::Tick<'_>| {
@@ -276,9 +272,13 @@ mod tests {
                 let last = scene.t.partition_point(|&t| t < tick.t_end);
                 let selected: Vec<usize> =
                     (first..last).filter(|&i| scene.t[i] >= tick.t_end - tick.lookback[patch_of(i)]).collect();
-                let expected: Vec<i64> = selected.iter().map(|&i| i as i64).collect();
-                assert_eq!(tick.selection.indices(), expected, "tick {}", tick.index);
-                assert_eq!(tick.selection.count(), selected.len());
+                // The bits are kept from the tick after the first read of indices on.
+                assert_eq!(tick.selection.bits().is_some(), tick.index > read_from, "tick {}", tick.index);
+                if tick.index >= read_from {
+                    let expected: Vec<i64> = selected.iter().map(|&i| i as i64).collect();
+                    assert_eq!(tick.selection.indices(), expected, "tick {}", tick.index);
+                    assert_eq!(tick.selection.count(), selected.len());
+                }
                 let mut by_patch = vec![Vec::new(); tick.lookback.len()];
                 selected.iter().for_each(|&i| by_patch[patch_of(i)].push(i as u64));
                 for (patch, expected) in by_patch.iter().enumerate() {

@@ -4,7 +4,7 @@ use crate::clock::Clock;
 use crate::density::Density;
 use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
 use crate::select::Selection;
-use crate::store::{EventLog, Retrieval};
+use crate::store::EventLog;
 use crate::window::{Sensor, Tick, Window};
 use crate::{Config, ConfigError, EventSource, Grid};
 
@@ -54,23 +54,16 @@ enum Until {
 impl Partitioner {
     /// A partitioner for `config`; with `t0` the clock starts there (else at the first event).
     pub fn new(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
-        Self::with_retrieval(config, t0, Retrieval::Selection)
+        Self::with_retrieval(config, t0, true)
     }
 
     /// A partitioner that runs the clock only: its ticks carry empty selections, and it
     /// spends nothing on the per-patch buckets (counting the windows of a recording).
     pub(crate) fn clock_only(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
-        Self::with_retrieval(config, t0, Retrieval::Counts)
+        Self::with_retrieval(config, t0, false)
     }
 
-    /// A partitioner whose ticks are rendered at once and never kept as windows: it finds
-    /// each tick's runs afresh (the renderer reads each run once anyway) rather than keeping
-    /// the selection from tick to tick, which only pays for itself when the indices are read.
-    pub(crate) fn for_rendering(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
-        Self::with_retrieval(config, t0, Retrieval::Runs)
-    }
-
-    fn with_retrieval(config: Config, t0: Option<i64>, retrieval: Retrieval) -> Result<Self, ConfigError> {
+    fn with_retrieval(config: Config, t0: Option<i64>, retrieval: bool) -> Result<Self, ConfigError> {
         config.validate()?;
         if let Some(t0) = t0 {
             if !(-TIME_LIMIT..=TIME_LIMIT).contains(&t0) {
@@ -237,7 +230,7 @@ impl Partitioner {
             let moved = t_end - clock.previous;
             let (min_step, longest) =
                 self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback);
-            self.log.select(t_end, &self.lookback);
+            self.log.select(t_end, &self.lookback, self.config.dt_max);
             let last = matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last);
             let buckets = self.log.buckets();
             let tick = Tick {

@@ -205,7 +205,17 @@ impl<'a> Selection<'a> {
     pub fn count(&self) -> usize {
         match self.bits {
             Some((words, _)) => ones(words),
-            None => (0..self.lookback.len()).map(|patch| self.patch_events(patch).len()).sum(),
+            None => {
+                self.want_bits();
+                (0..self.lookback.len()).map(|patch| self.patch_events(patch).len()).sum()
+            }
+        }
+    }
+
+    /// Asks the buckets this selection reads to keep the bits of later ticks' selections.
+    fn want_bits(&self) {
+        if let Runs::Buckets { buckets, .. } = self.runs {
+            buckets.want_bits();
         }
     }
 
@@ -217,6 +227,7 @@ impl<'a> Selection<'a> {
         if let Some((words, base)) = self.bits {
             return (Cow::Borrowed(words), base, ones(words));
         }
+        self.want_bits();
         let span = self.hi.saturating_sub(self.lo) as usize;
         let mut bits = vec![0u64; span.div_ceil(64)];
         let mut count = 0;

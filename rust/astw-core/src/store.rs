@@ -13,6 +13,7 @@
 //! memory in place rather than allocating per tick, and a dropped log leaves its memory to
 //! the next one (bounded; see [`crate::recycle`]).
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, RwLockReadGuard};
 
 use crate::lease::Shared;
@@ -35,7 +36,7 @@ pub struct Event {
 
 /// Each patch's buffered events in time order, and how many of them lie before the pending
 /// tick `T_k` (the rest arrived ahead of the clock).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Default)]
 pub struct Buckets {
     events: Vec<Vec<Event>>,
     entered: Vec<usize>,
@@ -45,10 +46,14 @@ pub struct Buckets {
     newest: Vec<i64>,
     /// Per patch, the events trimmed from its bucket's front so far.
     dropped: Vec<u64>,
-    /// The pending tick's selection, kept up to date from tick to tick if `tracking` (see
-    /// [`Selected`]); else a tick's runs are found by stepping back from each patch's newest.
+    /// The pending tick's selection, kept up to date from tick to tick once `tracking` (see
+    /// [`Selected`]); before, a tick's runs are found by stepping back from each patch's
+    /// newest. Tracking costs about a third of a tick's work and pays for itself only when
+    /// the windows' indices (or records, or sizes) are read, so it starts at the first tick
+    /// after one of those was `wanted`, and never for a log whose windows are only rendered.
     selected: Selected,
     tracking: bool,
+    wanted: AtomicBool,
     /// Events in all buckets together.
     held: u64,
 }
@@ -147,7 +152,7 @@ impl Selected {
 
 impl Buckets {
     /// Buckets for `patches` patches, in the (emptied) bucket memory of a dropped log if any.
-    fn new(patches: usize, mut events: Vec<Vec<Event>>, mut bits: Vec<u64>, tracking: bool) -> Self {
+    fn new(patches: usize, mut events: Vec<Vec<Event>>, mut bits: Vec<u64>) -> Self {
         bits.clear();
         events.resize_with(patches, Vec::new);
         Buckets {
@@ -156,7 +161,8 @@ impl Buckets {
             newest: vec![i64::MIN; patches],
             dropped: vec![0; patches],
             selected: Selected::new(patches, bits),
-            tracking,
+            tracking: false,
+            wanted: AtomicBool::new(false),
             held: 0,
         }
     }
@@ -178,6 +184,14 @@ impl Buckets {
         self.tracking.then(|| self.selected.words(lo, hi))
     }
 
+    /// Someone read a selection of these buckets whose bits were not kept: keep them from the
+    /// next tick on.
+    pub(crate) fn want_bits(&self) {
+        if !self.tracking {
+            self.wanted.store(true, Ordering::Relaxed);
+        }
+    }
+
     /// An event of `patch` at `t` (global index `global`) enters: it lies before the tick
     /// `T_k` being computed, and at or after `T_{k-1}`, so every window start of tick k (at
     /// most `T_k - (T_k - T_{k-1})`) has it selected.
@@ -193,8 +207,17 @@ impl Buckets {
     }
 
     /// Moves each patch's window start to `t_end - lookback[patch]` (tick `t_end`, after its
-    /// events entered), flipping the bits of the events that join or leave the selection.
-    pub(crate) fn select(&mut self, t_end: i64, lookback: &[i64]) {
+    /// events entered), flipping the bits of the events that join or leave the selection; or,
+    /// if the bits are wanted and not kept yet, starts keeping them with this tick's selection
+    /// (`floor`: a global index no later tick selects anything below, a multiple of 64;
+    /// `total`: the events appended so far).
+    pub(crate) fn select(&mut self, t_end: i64, lookback: &[i64], floor: impl FnOnce() -> (u64, u64)) {
+        if !self.tracking {
+            if self.wanted.load(Ordering::Relaxed) {
+                self.start_tracking(t_end, lookback, floor());
+            }
+            return;
+        }
         let Buckets { events, entered, dropped, selected, .. } = self;
         for (patch, &lookback) in lookback.iter().enumerate() {
             let since = t_end - lookback;
@@ -215,6 +238,25 @@ impl Buckets {
             selected.first[patch] = events.get(start).map_or(i64::MAX, |event| event.t);
             selected.before[patch] = if start > 0 { events[start - 1].t } else { i64::MIN };
         }
+    }
+
+    /// Starts keeping the selection with tick `t_end`'s: each patch's run found by stepping
+    /// back, and its bits set.
+    fn start_tracking(&mut self, t_end: i64, lookback: &[i64], (floor, total): (u64, u64)) {
+        let Buckets { events, entered, dropped, selected, .. } = self;
+        selected.bits.clear();
+        selected.base = floor;
+        selected.cover(total);
+        for (patch, &lookback) in lookback.iter().enumerate() {
+            let since = t_end - lookback;
+            let events = &events[patch][..entered[patch]];
+            let start = events.len() - events.iter().rev().take_while(|event| event.t >= since).count();
+            events[start..].iter().for_each(|event| selected.set(event.global));
+            selected.starts[patch] = dropped[patch] + start as u64;
+            selected.first[patch] = events.get(start).map_or(i64::MAX, |event| event.t);
+            selected.before[patch] = if start > 0 { events[start - 1].t } else { i64::MIN };
+        }
+        self.tracking = true;
     }
 
     /// Patch `patch`'s selection for a window starting at `since`: its entered events with
@@ -279,19 +321,6 @@ impl Buckets {
     }
 }
 
-/// What a log keeps for the windows of its ticks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Retrieval {
-    /// Nothing: the clock's counts only (counting the windows of a recording).
-    Counts,
-    /// Each patch's events in its bucket; a tick's runs are found by stepping back from each
-    /// patch's newest (frames rendered at their tick, which read each run once anyway).
-    Runs,
-    /// The buckets and the pending tick's selection kept from tick to tick (windows, whose
-    /// indices and events may be read at their tick or later).
-    Selection,
-}
-
 /// Events a bucket gets room for when it first receives any.
 const FIRST_ROOM: usize = 16;
 
@@ -309,8 +338,6 @@ pub struct EventLog {
     /// False for a clock-only log (counting ticks): the buckets stay empty, since no window
     /// of it is ever read.
     retrieval: bool,
-    /// The buckets keep the pending tick's selection (see [`Selected`]).
-    tracking: bool,
     /// The next bucket the round-robin trim visits.
     sweep: usize,
     /// Scratch of [`EventLog::append`], kept between calls: a chunk's events grouped by patch,
@@ -320,22 +347,20 @@ pub struct EventLog {
 }
 
 impl EventLog {
-    /// A log that keeps what `retrieval` says for the windows of its ticks.
-    pub fn with_retrieval(patches: usize, retrieval: Retrieval) -> Self {
+    /// A log that only feeds the clock's counts (`retrieval = false`) or also the windows.
+    pub fn with_retrieval(patches: usize, retrieval: bool) -> Self {
         Self::in_storage(patches, retrieval, SPARE.take().unwrap_or_default())
     }
 
-    fn in_storage(patches: usize, keep: Retrieval, storage: Storage) -> Self {
-        let (retrieval, tracking) = (keep != Retrieval::Counts, keep == Retrieval::Selection);
+    fn in_storage(patches: usize, retrieval: bool, storage: Storage) -> Self {
         let Storage { t, patch, buckets, grouped, bits } = storage;
         EventLog {
             retrieval,
-            tracking,
             t,
             patch,
             offset: 0,
             start: 0,
-            shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits, tracking))),
+            shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits))),
             sweep: 0,
             grouped,
             cursor: vec![0; patches],
@@ -388,7 +413,7 @@ impl EventLog {
         let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
         let mut shared = self.shared.write();
         shared.held += events.len() as u64;
-        if self.tracking {
+        if shared.tracking {
             shared.selected.cover(global + events.len() as u64);
         }
         let patches = &self.patch[first..];
@@ -466,10 +491,14 @@ impl EventLog {
     }
 
     /// Makes the pending tick `t_end`'s selection the windows `[t_end - lookback, t_end)`,
-    /// once its events entered.
-    pub fn select(&mut self, t_end: i64, lookback: &[i64]) {
-        if self.tracking {
-            self.shared.write().select(t_end, lookback);
+    /// once its events entered (`dt_max`: the longest lookback of any later tick).
+    pub fn select(&mut self, t_end: i64, lookback: &[i64], dt_max: i64) {
+        if self.retrieval {
+            let floor = || {
+                let floor = self.lower_bound(t_end.saturating_sub(dt_max));
+                (floor - floor % 64, self.total())
+            };
+            self.shared.write().select(t_end, lookback, floor);
         }
     }
 
@@ -495,7 +524,7 @@ impl EventLog {
         }
         let share = self.cursor.len().div_ceil(8).max(self.cursor.len().min(1024));
         let mut buckets = self.shared.write();
-        if self.tracking {
+        if buckets.tracking {
             buckets.selected.forget_before(keep);
         }
         for _ in 0..share {
@@ -568,7 +597,7 @@ mod tests {
     #[test]
     fn buckets_hold_each_patch_in_time_order() {
         let grid = Grid::new(&Config::new(8, 4).unwrap());
-        let mut log = EventLog::with_retrieval(grid.patches(), Retrieval::Selection);
+        let mut log = EventLog::with_retrieval(grid.patches(), true);
         let n = 10_000;
         let x: Vec<u16> = (0..n).map(|i| if i % 2 == 0 { 1 } else { 5 }).collect();
         let y = vec![0u16; n];
@@ -601,19 +630,19 @@ mod tests {
             log.append(&events, &grid);
             log.enter_below(0, 4_000, |_| {});
         };
-        let mut used = EventLog::with_retrieval(grid.patches(), Retrieval::Selection);
+        let mut used = EventLog::with_retrieval(grid.patches(), true);
         fill(&mut used);
         let storage = used.take_storage();
         assert!(storage.bytes() >= n * (12 + std::mem::size_of::<Event>()));
         // A grid of another size: buckets are added or dropped to fit.
         for patches in [grid.patches(), 3, grid.patches() + 5] {
             let storage = Storage { buckets: storage.buckets.clone(), ..Storage::default() };
-            let recycled = EventLog::in_storage(patches, Retrieval::Selection, storage);
+            let recycled = EventLog::in_storage(patches, true, storage);
             assert_eq!((recycled.total(), recycled.held(), recycled.buckets().events.len()), (0, 0, patches));
             assert!((0..patches).all(|patch| recycled.buckets().between(patch, i64::MIN, None).is_empty()));
         }
-        let mut recycled = EventLog::in_storage(grid.patches(), Retrieval::Selection, storage);
-        let mut fresh = EventLog::with_retrieval(grid.patches(), Retrieval::Selection);
+        let mut recycled = EventLog::in_storage(grid.patches(), true, storage);
+        let mut fresh = EventLog::with_retrieval(grid.patches(), true);
         fill(&mut recycled);
         fill(&mut fresh);
         for patch in 0..grid.patches() {
@@ -625,7 +654,7 @@ mod tests {
     #[test]
     fn dropping_keeps_what_later_ticks_read() {
         let grid = Grid::new(&Config::new(8, 4).unwrap());
-        let mut log = EventLog::with_retrieval(grid.patches(), Retrieval::Selection);
+        let mut log = EventLog::with_retrieval(grid.patches(), true);
         let n = 10_000;
         let (x, y, p) = (vec![1u16; n], vec![0u16; n], vec![0u8; n]);
         let t: Vec<i64> = (0..n as i64).collect();
