@@ -46,6 +46,10 @@ pub struct Buckets {
     newest: Vec<i64>,
     /// Per patch, the events trimmed from its bucket's front so far.
     dropped: Vec<u64>,
+    /// Per patch, the timestamp of its bucket's middle event when last looked at: the bucket
+    /// cannot be half dead before the trims' limit passes it (appends only move the middle
+    /// to later events), so most trim checks read this dense array and not the bucket.
+    middle: Vec<i64>,
     /// The pending tick's selection, kept up to date from tick to tick once `tracking` (see
     /// [`Selected`]); before, a tick's runs are found by stepping back from each patch's
     /// newest. Tracking costs about a third of a tick's work and pays for itself only when
@@ -159,6 +163,7 @@ impl Buckets {
             events,
             entered: vec![0; patches],
             newest: vec![i64::MIN; patches],
+            middle: vec![i64::MIN; patches],
             dropped: vec![0; patches],
             selected: Selected::new(patches, bits),
             tracking: false,
@@ -299,17 +304,27 @@ impl Buckets {
     /// so the memmove is paid at most once per event; a bucket that grew in a burst gives back
     /// most of its memory once the burst is over.
     fn trim(&mut self, patch: usize, keep_from: i64) {
+        if keep_from <= self.middle[patch] {
+            return;
+        }
         let (events, entered) = (&mut self.events[patch], &mut self.entered[patch]);
-        // O(1) when less than half is dead, which is most calls.
-        match events[..*entered].get(events.len() / 2) {
+        // O(1) when less than half is dead, which is most calls. (A middle event before
+        // `keep_from` is entered: the pending tick is later than `keep_from`.)
+        match events.get(events.len() / 2) {
             Some(middle) if middle.t < keep_from => {}
-            _ => return,
+            Some(middle) => {
+                self.middle[patch] = middle.t;
+                return;
+            }
+            None => return,
         }
         let dead = events[..*entered].partition_point(|event| event.t < keep_from);
         if self.tracking {
             self.selected.forget(patch, &events[..*entered], self.dropped[patch], dead);
         }
         events.drain(..dead);
+        // The events left are all at or after `keep_from`.
+        self.middle[patch] = events.get(events.len() / 2).map_or(i64::MIN, |event| event.t);
         *entered -= dead;
         self.dropped[patch] += dead as u64;
         self.held -= dead as u64;
