@@ -102,8 +102,7 @@ impl Lease {
         let (lo, hi) = tick.range();
         let t_end = tick.t_end();
         let copy = OnceLock::new();
-        let owner = Arc::clone(shared);
-        let lease = Arc::new(Lease { shared: owner, lookback, ends, bits, t_end, lo, hi, start, copy });
+        let lease = Arc::new(Lease { shared: Arc::clone(shared), lookback, ends, bits, t_end, lo, hi, start, copy });
         shared.leases.lock().unwrap_or_else(PoisonError::into_inner).push(Arc::downgrade(&lease));
         lease
     }

@@ -309,7 +309,7 @@ impl Buckets {
         }
         let (events, entered) = (&mut self.events[patch], &mut self.entered[patch]);
         // O(1) when less than half is dead, which is most calls. (A middle event before
-        // `keep_from` is entered: the pending tick is later than `keep_from`.)
+        // `keep_from` is entered: `keep_from` is at most the `T_k` of the tick just emitted.)
         match events.get(events.len() / 2) {
             Some(middle) if middle.t < keep_from => {}
             Some(middle) => {
