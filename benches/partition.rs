@@ -4,8 +4,8 @@
 //!
 //! - `partition/*`: ticks only (ingest + counts + clock and density per tick), the clock alone
 //!   (no buckets, as `frames` counts its windows), and with every window's ascending indices
-//!   (retrieval on top), and the owned windows of `Partitioner::push` with their indices
-//!   (what `astw.partition` does), sparklers x10;
+//!   (retrieval on top), and the owned windows of `Partitioner::push` unread and with their
+//!   indices (what `astw.partition` does), sparklers x10;
 //! - `ingest`: fixed 1 s windows, so ticks are few and the per-event work dominates;
 //! - `density_tick/*`: the per-tick grid work alone (counts to window grid and minimum),
 //!   per patch;
@@ -50,8 +50,16 @@ fn partition(c: &mut Criterion) {
             selected
         })
     });
-    // The owned windows of `Partitioner::push`, each one's indices read after its chunk's
+    // The owned windows of `Partitioner::push`, dropped unread (the partitioner then never
+    // keeps its selection from tick to tick), and each one's indices read after its chunk's
     // push, as a loop over `astw.partition` does.
+    group.bench_function("windows_only", |b| {
+        b.iter(|| {
+            let mut count = 0;
+            windows(&config, &stream, |_| count += 1);
+            count
+        })
+    });
     group.bench_function("windows_with_indices", |b| {
         b.iter(|| {
             let mut selected = 0;
