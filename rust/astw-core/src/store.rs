@@ -126,6 +126,15 @@ impl Selected {
         }
     }
 
+    /// Puts a patch's window start at position `start` of its `entered` events (counted from
+    /// `dropped`), with the timestamps at and before it.
+    #[inline]
+    fn place(&mut self, patch: usize, entered: &[Event], dropped: u64, start: usize) {
+        self.starts[patch] = dropped + start as u64;
+        self.first[patch] = entered.get(start).map_or(i64::MAX, |event| event.t);
+        self.before[patch] = if start > 0 { entered[start - 1].t } else { i64::MIN };
+    }
+
     /// Room for the bits of the events before global index `total`.
     fn cover(&mut self, total: u64) {
         let words = (total - self.base).div_ceil(64) as usize;
@@ -239,9 +248,7 @@ impl Buckets {
                 start -= 1;
                 selected.set(events[start].global);
             }
-            selected.starts[patch] = dropped[patch] + start as u64;
-            selected.first[patch] = events.get(start).map_or(i64::MAX, |event| event.t);
-            selected.before[patch] = if start > 0 { events[start - 1].t } else { i64::MIN };
+            selected.place(patch, events, dropped[patch], start);
         }
     }
 
@@ -257,9 +264,7 @@ impl Buckets {
             let events = &events[patch][..entered[patch]];
             let start = events.len() - events.iter().rev().take_while(|event| event.t >= since).count();
             events[start..].iter().for_each(|event| selected.set(event.global));
-            selected.starts[patch] = dropped[patch] + start as u64;
-            selected.first[patch] = events.get(start).map_or(i64::MAX, |event| event.t);
-            selected.before[patch] = if start > 0 { events[start - 1].t } else { i64::MIN };
+            selected.place(patch, events, dropped[patch], start);
         }
         self.tracking = true;
     }
