@@ -106,6 +106,24 @@ impl<S: EventSource> EventSource for Range<'_, S> {
     }
 }
 
+/// Writes a zero into each 4 KiB page of `out` (zeroed and untouched: fresh calloc'd or
+/// NumPy memory) from its start, as long as `busy()`: the page faults that rendering would
+/// take, taken ahead in time a thread would otherwise wait. Checks `busy` every 256 KiB.
+///
+/// ```
+/// let mut out = vec![0.0f32; 1 << 20];
+/// astw_core::prefault_while(&mut out, &|| true);
+/// assert!(out.iter().all(|&value| value == 0.0));
+/// ```
+pub fn prefault_while(out: &mut [f32], busy: &(dyn Fn() -> bool + Sync)) {
+    for pages in out.chunks_mut(64 * PAGE_FLOATS) {
+        if !busy() {
+            return;
+        }
+        pages.iter_mut().step_by(PAGE_FLOATS).for_each(|value| *value = 0.0);
+    }
+}
+
 /// The slots a window's frame goes to: rendered into the first, copied into the others
 /// (repeated requested times).
 struct Targets<'a> {
@@ -154,9 +172,14 @@ pub fn frames(
     at: Option<&[i64]>,
     threads: usize,
 ) -> Result<Frames, FramesError> {
-    let plan = FramePlan::new(config, t0, events, representation, at, threads)?;
-    // vec![0.0; n] is calloc: pages are zeroed by the OS when the rendering threads first touch them.
-    let mut data = vec![0.0f32; plan.len() * plan.frame_len()];
+    // vec![0.0; n] is calloc: pages are zeroed by the OS when first touched, here while
+    // the events are still being grouped, then by the rendering threads.
+    let (plan, mut data) =
+        FramePlan::new_preparing(config, t0, events, representation, at, threads, |frames, frame_len, grouping| {
+            let mut data = vec![0.0f32; frames * frame_len];
+            prefault_while(&mut data, grouping);
+            data
+        })?;
     let t_end = plan.render_into_zeroed(events, &mut data)?;
     Ok(Frames { t_end, data, frame_len: plan.frame_len(), lookback: Vec::new() })
 }
@@ -252,6 +275,37 @@ impl FramePlan {
         at: Option<&[i64]>,
         threads: usize,
     ) -> Result<Self, FramesError> {
+        Self::new_preparing(config, t0, events, representation, at, threads, |_, _, _| ()).map(|(plan, ())| plan)
+    }
+
+    /// [`FramePlan::new`], calling `prepare(frames, frame_len, grouping)` on the calling
+    /// thread once the frames are counted, while the second thread may still be grouping
+    /// the events (`grouping()` says whether it still is): the time to allocate the output
+    /// and fault it in with [`prefault_while`], otherwise spent waiting. Its result comes
+    /// back beside the plan.
+    ///
+    /// ```
+    /// use astw_core::{prefault_while, Config, EventsView, FramePlan, Representation};
+    /// let config = Config::new(8, 8).unwrap();
+    /// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+    /// let events = EventsView::from_slices(&x, &y, &t, &p);
+    /// let (plan, mut out) = FramePlan::new_preparing(&config, None, &events, Representation::Count, None, 2, |frames, frame_len, grouping| {
+    ///     let mut out = vec![0.0f32; frames * frame_len];
+    ///     prefault_while(&mut out, grouping);
+    ///     out
+    /// }).unwrap();
+    /// assert_eq!(plan.render_into_zeroed(&events, &mut out).unwrap(), vec![1_000, 109_800]);
+    /// ```
+    #[allow(clippy::too_many_arguments)]
+    pub fn new_preparing<R>(
+        config: &Config,
+        t0: Option<i64>,
+        events: &impl EventSource,
+        representation: Representation,
+        at: Option<&[i64]>,
+        threads: usize,
+        prepare: impl FnOnce(usize, usize, &(dyn Fn() -> bool + Sync)) -> R,
+    ) -> Result<(Self, R), FramesError> {
         let partitioner = Partitioner::clock_only(config.clone(), t0)?;
         partitioner.check(events)?;
         if let Some(times) = at {
@@ -262,7 +316,7 @@ impl FramePlan {
         let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
         let frame_bytes = renderer.frame_len() * std::mem::size_of::<f32>();
         let grouped = threads > 1 && grouping_fits(config, t0, events, at, frame_bytes, GROUPING_ALLOWANCE);
-        let (times, order, index, windows) = std::thread::scope(|scope| {
+        let (times, order, index, windows, prepared) = std::thread::scope(|scope| {
             // The grouping runs beside the counting pass (or after it, if no thread starts).
             let grouping =
                 grouped.then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
@@ -277,13 +331,15 @@ impl FramePlan {
                 let order = time_order(&times);
                 (times, order, None)
             };
+            let running = grouping.as_ref().and_then(|started| started.as_ref().ok());
+            let prepared = prepare(times.len(), renderer.frame_len(), &|| running.is_some_and(|handle| !handle.is_finished()));
             let index = grouping.map(|started| match started {
                 Ok(grouping) => grouping.join().expect("grouping checked events does not panic"),
                 Err(_) => PatchIndex::new(events, &grid),
             });
-            (times, order, index, windows)
+            (times, order, index, windows, prepared)
         });
-        Ok(FramePlan { config: config.clone(), t0, renderer, times, order, threads, index, windows })
+        Ok((FramePlan { config: config.clone(), t0, renderer, times, order, threads, index, windows }, prepared))
     }
 
     /// Frames the request makes (`K`).

@@ -35,9 +35,9 @@ impl PatchIndex {
         }
         let mut next = group[..patches].to_vec();
         // A recycled buffer when one fits: frames on many recordings in a row, or the same
-        // call repeated, then group into warm memory instead of faulting in fresh pages.
-        let mut sorted = EVENTS.take(events.len());
-        sorted.resize(events.len(), Event::default());
+        // call repeated, then group into warm memory instead of faulting in fresh pages (and
+        // without zeroing it first: the scatter below writes every slot).
+        let mut sorted = EVENTS.take_filled(events.len(), Event::default());
         for i in 0..events.len() {
             let slot = &mut next[patch_of(i)];
             sorted[*slot] = Event {

@@ -25,7 +25,7 @@ pub use clock::Clock;
 pub use config::{Config, ConfigError};
 pub use density::Density;
 pub use events::{EventSource, EventsView, Folds, InputError, RecordsView, TIME_LIMIT};
-pub use frames::{frames, ticks, FramePlan, FrameStream, Frames, FramesError};
+pub use frames::{frames, prefault_while, ticks, FramePlan, FrameStream, Frames, FramesError};
 pub use grid::Grid;
 pub use index::{Cursor, PatchIndex};
 pub use partition::Partitioner;

@@ -28,26 +28,43 @@ impl<T> Pool<T> {
         self.buffers.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
     }
 
-    /// An empty vector with room for `capacity` items: the smallest kept buffer that fits, or
-    /// a new one.
-    pub(crate) fn take(&self, capacity: usize) -> Vec<T> {
+    /// The smallest kept buffer with room for `capacity` items, as it was given.
+    fn take_kept(&self, capacity: usize) -> Option<Vec<T>> {
         let mut buffers = self.lock();
         let fit =
             (0..buffers.len()).filter(|&i| buffers[i].capacity() >= capacity).min_by_key(|&i| buffers[i].capacity());
-        match fit {
-            Some(i) => buffers.swap_remove(i),
-            None => Vec::with_capacity(capacity),
-        }
+        fit.map(|i| buffers.swap_remove(i))
     }
 
-    /// Keeps `buffer` for a later [`Pool::take`]; when the pool is full, the smallest buffer
-    /// (this one or a kept one) is freed.
-    pub(crate) fn give(&self, mut buffer: Vec<T>) {
+    /// An empty vector with room for `capacity` items: the smallest kept buffer that fits, or
+    /// a new one.
+    pub(crate) fn take(&self, capacity: usize) -> Vec<T> {
+        let mut buffer = self.take_kept(capacity).unwrap_or_else(|| Vec::with_capacity(capacity));
+        buffer.clear();
+        buffer
+    }
+
+    /// A vector of `len` items for a caller that overwrites every one (a counting sort's
+    /// output): a kept buffer keeps what it held, only items past its old length are
+    /// written (with `fill`). Filling a whole recording's buffer would be a memset pass as
+    /// long as the sort's own scatter.
+    pub(crate) fn take_filled(&self, len: usize, fill: T) -> Vec<T>
+    where
+        T: Clone,
+    {
+        let mut buffer = self.take_kept(len).unwrap_or_else(|| Vec::with_capacity(len));
+        buffer.truncate(len);
+        buffer.resize(len, fill);
+        buffer
+    }
+
+    /// Keeps `buffer` (and what it holds, for [`Pool::take_filled`]) for a later take; when the
+    /// pool is full, the smallest buffer (this one or a kept one) is freed.
+    pub(crate) fn give(&self, buffer: Vec<T>) {
         let bytes = buffer.capacity() * std::mem::size_of::<T>();
         if bytes == 0 || bytes > KEPT_BYTES {
             return;
         }
-        buffer.clear();
         let mut buffers = self.lock();
         let kept = |buffers: &Vec<Vec<T>>| {
             buffers.iter().map(|kept| kept.capacity() * std::mem::size_of::<T>()).sum::<usize>()
@@ -110,6 +127,19 @@ mod tests {
         pool.give(buffer);
         assert!(pool.take(10).is_empty());
         assert!(pool.take(5000).capacity() >= 5000);
+    }
+
+    #[test]
+    fn take_filled_has_the_length_asked_and_fills_only_past_the_kept_items() {
+        let pool = Pool::<u64>::new();
+        pool.give(vec![7; 100]);
+        assert_eq!(pool.take_filled(40, 0), vec![7; 40]);
+        let mut kept = Vec::with_capacity(200);
+        kept.resize(100, 7);
+        pool.give(kept);
+        let longer = pool.take_filled(120, 0);
+        assert_eq!((&longer[..100], &longer[100..]), (&[7; 100][..], &[0; 20][..]));
+        assert_eq!(pool.take_filled(3, 1), vec![1; 3], "nothing kept: all filled");
     }
 
     #[test]

@@ -80,20 +80,33 @@ fn frames<'py>(
 /// Plans the frames, allocates them as a zeroed NumPy array (NumPy's allocator advises huge
 /// pages for large arrays: a 708 MB output takes 354 page faults instead of 173,000, the bulk
 /// of the time the frames took in a Rust `Vec`) and renders into it with the GIL released.
+/// The array is made as soon as the frames are counted, on the calling thread (attached
+/// again for that), and faulted in while the events are still being grouped by patch.
 fn render_frames<'py>(
     py: Python<'py>,
     config: &Config,
     t0: Option<i64>,
-    events: &impl astw_core::EventSource,
+    events: &(impl astw_core::EventSource + Sync),
     representation: Representation,
     at: Option<&[i64]>,
     threads: usize,
 ) -> PyResult<FramesOut<'py>> {
-    let plan = py
-        .detach(|| astw_core::FramePlan::new(config, t0, events, representation, at, threads))
+    let (channels, height, width) = (representation.channels(), config.height as usize, config.width as usize);
+    let allocate = |frames: usize, _: usize, grouping: &(dyn Fn() -> bool + Sync)| {
+        Python::attach(|py| {
+            let data = PyArray4::<f32>::zeros(py, (frames, channels, height, width), false);
+            {
+                let mut writable = data.readwrite();
+                let out = writable.as_slice_mut().expect("a fresh array is contiguous");
+                py.detach(|| astw_core::prefault_while(out, grouping));
+            }
+            data.unbind()
+        })
+    };
+    let (plan, data) = py
+        .detach(|| astw_core::FramePlan::new_preparing(config, t0, events, representation, at, threads, allocate))
         .map_err(frames_error)?;
-    let shape = (plan.len(), representation.channels(), config.height as usize, config.width as usize);
-    let data = PyArray4::<f32>::zeros(py, shape, false);
+    let data = data.into_bound(py);
     let t_end = {
         let mut writable = data.readwrite();
         let out = writable.as_slice_mut().expect("a fresh array is contiguous");
