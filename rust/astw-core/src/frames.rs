@@ -332,7 +332,8 @@ impl FramePlan {
                 (times, order, None)
             };
             let running = grouping.as_ref().and_then(|started| started.as_ref().ok());
-            let prepared = prepare(times.len(), renderer.frame_len(), &|| running.is_some_and(|handle| !handle.is_finished()));
+            let prepared =
+                prepare(times.len(), renderer.frame_len(), &|| running.is_some_and(|handle| !handle.is_finished()));
             let index = grouping.map(|started| match started {
                 Ok(grouping) => grouping.join().expect("grouping checked events does not panic"),
                 Err(_) => PatchIndex::new(events, &grid),

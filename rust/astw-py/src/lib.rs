@@ -86,7 +86,7 @@ fn render_frames<'py>(
     py: Python<'py>,
     config: &Config,
     t0: Option<i64>,
-    events: &(impl astw_core::EventSource + Sync),
+    events: &impl astw_core::EventSource,
     representation: Representation,
     at: Option<&[i64]>,
     threads: usize,
