@@ -57,18 +57,23 @@ impl PatchIndex {
     }
 }
 
-/// One thread's view of a [`PatchIndex`]: where each patch's run ends (`t < t_end`) at the
-/// last window it selected, and the runs of the current window.
+/// One thread's view of a [`PatchIndex`]: where each patch's run starts and ends
+/// (`t_end - L <= t < t_end`) at the last window it selected. Both only move by the events
+/// that join or leave a patch's run from one window to the next, not by the events it keeps
+/// (each event lies in several windows).
 #[derive(Debug, Clone)]
 pub struct Cursor {
     ends: Vec<usize>,
-    /// Per patch the timestamps around its end, `t` of `events[end]` (i64::MAX past the
-    /// group) and of `events[end - 1]` (i64::MIN before it): most patches have nothing new
-    /// and nothing selected in a short window, and these answer that without a cache miss
-    /// into the index.
+    starts: Vec<usize>,
+    /// Per patch the timestamps around its end and its start: `t` of `events[end]` and of
+    /// `events[start]` (i64::MAX past the group), of `events[end - 1]` and of
+    /// `events[start - 1]` (i64::MIN before it). Most patches have nothing new, nothing
+    /// leaving and nothing selected in a short window, and these say so without a cache
+    /// miss into the index.
     next_t: Vec<i64>,
     last_t: Vec<i64>,
-    starts: Vec<usize>,
+    start_t: Vec<i64>,
+    before_t: Vec<i64>,
     t_end: i64,
 }
 
@@ -77,44 +82,52 @@ impl Cursor {
         Self::at(index, i64::MIN)
     }
 
-    /// A cursor for windows ending at `t_end` or later: each patch's end found by binary search.
+    /// A cursor for windows ending at `t_end` or later: each patch's end found by binary
+    /// search, its (empty) run starting there.
     pub fn at(index: &PatchIndex, t_end: i64) -> Self {
         let patches = index.patches();
         let (events, group) = (&index.events, &index.group);
         let ends: Vec<usize> =
             (0..patches).map(|p| group[p] + events[group[p]..group[p + 1]].partition_point(|e| e.t < t_end)).collect();
-        let next_t = (0..patches).map(|p| index.t_at(ends[p], group[p + 1])).collect();
-        let last_t = (0..patches).map(|p| if ends[p] > group[p] { events[ends[p] - 1].t } else { i64::MIN }).collect();
-        Cursor { ends, next_t, last_t, starts: vec![0; patches], t_end }
+        let next_t: Vec<i64> = (0..patches).map(|p| index.t_at(ends[p], group[p + 1])).collect();
+        let last_t: Vec<i64> = (0..patches).map(|p| index.t_before(ends[p], group[p])).collect();
+        Cursor { starts: ends.clone(), start_t: next_t.clone(), before_t: last_t.clone(), ends, next_t, last_t, t_end }
     }
 
     /// The selection of the window ending at `t_end` with `lookback`: per patch the events
     /// with `t_end - L <= t < t_end`. Windows must come in non-decreasing `t_end` (the ends
-    /// only move forward); costs O(patches + selected + events since the previous window).
-    #[allow(clippy::needless_range_loop)] // five arrays indexed by patch
+    /// only move forward); costs O(patches + events joining or leaving since the previous
+    /// window).
+    #[allow(clippy::needless_range_loop)] // seven arrays indexed by patch
     pub fn select<'a>(&'a mut self, index: &'a PatchIndex, lookback: &'a [i64], t_end: i64) -> Selection<'a> {
         assert!(t_end >= self.t_end, "a cursor takes windows in time order");
         self.t_end = t_end;
         let events = &index.events;
         for patch in 0..self.ends.len() {
-            let end = &mut self.ends[patch];
+            let (first, stop) = (index.group[patch], index.group[patch + 1]);
             if self.next_t[patch] < t_end {
-                let stop = index.group[patch + 1];
+                let end = &mut self.ends[patch];
                 while *end < stop && events[*end].t < t_end {
                     *end += 1;
                 }
                 self.next_t[patch] = index.t_at(*end, stop);
                 self.last_t[patch] = events[*end - 1].t;
             }
+            // The start moves to the first event at or after `since`, forward over events
+            // that left (none at or past the end: they lie at or after t_end > since), or
+            // back over events a longer lookback takes again.
             let since = t_end - lookback[patch];
-            let mut start = *end;
-            if self.last_t[patch] >= since {
-                let first = index.group[patch];
-                while start > first && events[start - 1].t >= since {
-                    start -= 1;
+            if self.start_t[patch] < since || self.before_t[patch] >= since {
+                let start = &mut self.starts[patch];
+                while *start < stop && events[*start].t < since {
+                    *start += 1;
                 }
+                while *start > first && events[*start - 1].t >= since {
+                    *start -= 1;
+                }
+                self.start_t[patch] = index.t_at(*start, stop);
+                self.before_t[patch] = index.t_before(*start, first);
             }
-            self.starts[patch] = start;
         }
         Selection::of_ranges(&self.starts, &self.ends, events, lookback, t_end)
     }
@@ -135,33 +148,54 @@ impl PatchIndex {
             i64::MAX
         }
     }
+
+    /// `t` of `events[position - 1]`, or i64::MIN at the start of its group (`first`).
+    fn t_before(&self, position: usize, first: usize) -> i64 {
+        if position > first {
+            self.events[position - 1].t
+        } else {
+            i64::MIN
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Config, EventsView, Partitioner};
+    use crate::testing::{config, Scene};
+    use crate::Partitioner;
 
     #[test]
     fn cursors_select_what_the_partitioner_selects() {
-        let config = Config { dt_min: 50, t_ref: 2_000, dt_max: 2_000, patch_size: 2, ..Config::new(8, 6).unwrap() };
-        let n = 3_000;
-        let x: Vec<u16> = (0..n).map(|i| ((i * 7) % 8) as u16).collect();
-        let y: Vec<u16> = (0..n).map(|i| ((i * 5 + i / 100) % 6) as u16).collect();
-        let t: Vec<i64> = (0..n as i64).map(|i| i * 3 + (i / 400) * 500).collect();
-        let p: Vec<u8> = (0..n).map(|i| (i % 3 == 0) as u8).collect();
-        let events = EventsView::from_slices(&x, &y, &t, &p);
+        // A moving, blinking blob over noise: lookbacks shrink and grow, so starts move both ways.
+        let scene = Scene::new(400_000, true);
+        let (config, events) = (config(), scene.view(0..scene.len()));
         let index = PatchIndex::new(&events, &Grid::new(&config));
         let mut cursor = Cursor::new(&index);
+        // A cursor placed mid-stream, as each of render_planned's runs places one.
+        let mut placed: Option<Cursor> = None;
         let mut partitioner = Partitioner::new(config, None).unwrap();
-        let mut windows = 0;
+        let (mut windows, mut previous, mut grown) = (0, (0, Vec::new()), 0);
         let mut check = |tick: &crate::Tick<'_>| {
             windows += 1;
             let selection = cursor.select(&index, tick.lookback, tick.t_end);
             assert_eq!(selection.indices(), tick.selection.indices(), "window {}", tick.index);
+            let later = placed.get_or_insert_with(|| Cursor::at(&index, tick.t_end));
+            assert_eq!(later.select(&index, tick.lookback, tick.t_end).indices(), tick.selection.indices());
+            // Starts move back where a lookback grows by more than the clock's step.
+            let (t_prev, lookback) = &previous;
+            grown += lookback
+                .iter()
+                .zip(tick.lookback)
+                .filter(|&(&before, &now)| now - before > tick.t_end - t_prev)
+                .count();
+            previous = (tick.t_end, tick.lookback.to_vec());
+            if windows == 10 {
+                placed = None;
+            }
         };
         partitioner.push_with(&events, &mut check).unwrap();
         partitioner.flush_with(&mut check).unwrap();
-        assert!(windows > 20);
+        assert!(windows > 20 && grown > 0, "{windows} windows, {grown} lookbacks grown");
     }
 }

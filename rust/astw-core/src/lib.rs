@@ -19,6 +19,8 @@ mod recycle;
 mod represent;
 mod select;
 mod store;
+#[cfg(test)]
+mod testing;
 mod window;
 
 pub use clock::Clock;
