@@ -113,13 +113,24 @@ def test_threads_give_identical_output() -> None:
         assert one[1].tobytes() == two[1].tobytes()
 
 
-@pytest.mark.parametrize("kind", ["count", "voxel"])
-def test_threads_agree_on_a_real_recording_with_label_times(kind: str) -> None:
+ADAPTIVE = astw.Config(width=640, height=480, dt_min=500, dt_max=30_000, t_ref=30_000)
+
+
+@pytest.mark.parametrize(
+    ("kind", "config"),
+    [
+        ("count", ADAPTIVE),
+        ("voxel", ADAPTIVE),
+        ("time_surface", astw.Config.fixed(640, 480, 2_000)),
+        ("voxel", astw.Config.global_adaptive(640, 480)),
+    ],
+)
+def test_threads_agree_on_a_real_recording_with_label_times(kind: str, config: astw.Config) -> None:
     # One thread partitions and renders from the streaming buckets; more group the recording
-    # by patch and render from that: every frame must come out the same, bit for bit, for
+    # by patch and render from that (fixed windows and one patch: each window's range of the
+    # stream, grouped on the spot): every frame must come out the same, bit for bit, for
     # every window and for unsorted, repeated label times between and on the ticks.
     events = real_events("sparklers_evt2")[::4]
-    config = astw.Config(width=640, height=480, dt_min=500, dt_max=30_000, t_ref=30_000)
     one = astw.frames(events, config, kind, threads=1)
     for threads in (2, 3):
         other = astw.frames(events, config, kind, threads=threads)

@@ -61,7 +61,9 @@ def frames(
     ``torch.from_numpy`` takes without a copy. With more than one thread the recording is
     grouped by patch once (24 bytes per event) so that every thread can read any window, when
     that takes at most 1 GiB or no more than the frames themselves (else one thread renders);
-    ``threads=1`` keeps the engine's memory bounded as in streaming.
+    fixed windows (``Config.fixed``) and a single patch need no grouping, since each of their
+    windows is one time range of the stream. ``threads=1`` keeps the engine's memory bounded
+    as in streaming.
 
     ``at``: times (int64) to sample at, e.g. a detection dataset's label timestamps. Then frame
     ``i`` is the latest window with ``t_end <= at[i]``, and ``t_end[i]`` says which; memory is

@@ -1,8 +1,9 @@
 //! Frames of a whole recording, rendered straight into one preallocated output: on one thread
-//! from the streaming partitioner's ticks; on several from the recording grouped by patch,
-//! each thread rendering runs of the windows the counting pass planned (or, when their
-//! lookback grids are too large to keep, the windows the calling thread's clock hands out);
-//! and frames of a live stream ([`FrameStream`]).
+//! from the streaming partitioner's ticks; on several from the recording grouped by patch
+//! (or, when every window's patches share one lookback, from each window's own range of the
+//! stream), each thread rendering runs of the windows the counting pass planned (or, when
+//! their lookback grids are too large to keep, the windows the calling thread's clock hands
+//! out); and frames of a live stream ([`FrameStream`]).
 
 use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 
@@ -10,7 +11,7 @@ use rayon::prelude::*;
 
 use thiserror::Error;
 
-use crate::index::{Cursor, PatchIndex};
+use crate::index::{Cursor, PatchIndex, RangeGroups};
 use crate::represent::{Renderer, Representation};
 use crate::select::{Selection, GRIDS};
 use crate::store::Event;
@@ -153,7 +154,8 @@ impl Targets<'_> {
 /// window with `t_end <= time`. `threads`: 1 partitions and renders on the calling thread, in
 /// memory bounded like a stream's; n > 1 (0: one per core) groups the recording by patch once
 /// (24 bytes per event, when that takes at most 1 GiB or no more than the frames; else one
-/// thread renders) and renders the windows on n rayon threads (see [`FramePlan`]).
+/// thread renders; fixed windows and a single patch need no grouping, each window is its own
+/// range of the stream) and renders the windows on n rayon threads (see [`FramePlan`]).
 ///
 /// ```
 /// use astw_core::{frames, Config, EventsView, Representation};
@@ -206,13 +208,48 @@ pub struct FramePlan {
     /// The requested times (every tick's `t_end` without `at`), and their positions in time order.
     times: Vec<i64>,
     order: Vec<usize>,
-    /// Rendering threads, and (more than one) the recording grouped by patch.
+    /// Rendering threads, and (more than one) how they find a window's events.
     threads: usize,
-    index: Option<PatchIndex>,
-    /// With the index, and lookback grids small beside the frames (at most a quarter of
+    grouping: Option<Grouping>,
+    /// With a grouping, and lookback grids small beside the frames (at most a quarter of
     /// their bytes, as run-length codes): the windows to render, kept by the counting pass,
     /// so that rendering needs no second run of the clock and every thread renders.
     windows: Option<Vec<Planned>>,
+}
+
+/// How the rendering threads find a window's events.
+#[derive(Debug)]
+enum Grouping {
+    /// In the recording grouped by patch once (24 bytes per event).
+    Index(PatchIndex),
+    /// Every window's patches share one lookback (fixed windows, or one patch): in the
+    /// window's own range of the stream, grouped by patch by the thread rendering it.
+    Ranges(Grid),
+}
+
+impl Grouping {
+    /// A rendering thread's finder, for windows ending at `t_end` or later.
+    fn finder<'a, S: EventSource>(&'a self, events: &'a S, t_end: i64) -> Finder<'a, S> {
+        match self {
+            Grouping::Index(index) => Finder::Index(Cursor::at(index, t_end), index),
+            Grouping::Ranges(grid) => Finder::Ranges(RangeGroups::new(events, grid)),
+        }
+    }
+}
+
+/// One rendering thread's way to the events of its windows, taken in time order.
+enum Finder<'a, S> {
+    Index(Cursor, &'a PatchIndex),
+    Ranges(RangeGroups<'a, S>),
+}
+
+impl<S: EventSource> Finder<'_, S> {
+    fn select<'b>(&'b mut self, lookback: &'b [i64], t_end: i64) -> Selection<'b> {
+        match self {
+            Finder::Index(cursor, index) => cursor.select(index, lookback, t_end),
+            Finder::Ranges(ranges) => ranges.select(lookback, t_end),
+        }
+    }
 }
 
 /// A window some requested times take: its end, its lookback grid as runs of equal values
@@ -236,6 +273,11 @@ impl Planned {
             }
         }
         Planned { t_end: tick.t_end, lookback, answers }
+    }
+
+    /// Whether every patch has the same lookback.
+    fn is_uniform(&self) -> bool {
+        self.lookback.len() <= 1
     }
 
     /// The lookback grid, into `grid`.
@@ -315,12 +357,14 @@ impl FramePlan {
         let grid = Grid::new(config);
         let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
         let frame_bytes = renderer.frame_len() * std::mem::size_of::<f32>();
-        let grouped = threads > 1 && grouping_fits(config, t0, events, at, frame_bytes, GROUPING_ALLOWANCE);
-        let (times, order, index, windows, prepared) = std::thread::scope(|scope| {
-            // The grouping runs beside the counting pass (or after it, if no thread starts).
-            let grouping =
-                grouped.then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
-            let (times, order, windows) = if grouped {
+        // Windows whose patches all share one lookback need no grouping of the whole recording.
+        let uniform = config.dt_min == config.dt_max || grid.patches() == 1;
+        let indexed = threads > 1 && !uniform && grouping_fits(config, t0, events, at, frame_bytes, GROUPING_ALLOWANCE);
+        let (times, order, grouping, windows, prepared) = std::thread::scope(|scope| {
+            // The index is built beside the counting pass (or after it, if no thread starts).
+            let building =
+                indexed.then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
+            let (times, order, windows) = if indexed || (threads > 1 && uniform) {
                 planned_windows(partitioner, events, at, frame_bytes / 4)
             } else {
                 let times = match at {
@@ -331,16 +375,22 @@ impl FramePlan {
                 let order = time_order(&times);
                 (times, order, None)
             };
-            let running = grouping.as_ref().and_then(|started| started.as_ref().ok());
+            let running = building.as_ref().and_then(|started| started.as_ref().ok());
             let prepared =
                 prepare(times.len(), renderer.frame_len(), &|| running.is_some_and(|handle| !handle.is_finished()));
-            let index = grouping.map(|started| match started {
-                Ok(grouping) => grouping.join().expect("grouping checked events does not panic"),
-                Err(_) => PatchIndex::new(events, &grid),
-            });
-            (times, order, index, windows, prepared)
+            let grouping = match building {
+                Some(Ok(building)) => Some(Grouping::Index(building.join().expect("grouping checked events does not panic"))),
+                Some(Err(_)) => Some(Grouping::Index(PatchIndex::new(events, &grid))),
+                // The config says every lookback is uniform; the ranges rest on it, so each
+                // planned window is checked (if one were not, one thread renders).
+                None if threads > 1 && windows.as_ref().is_some_and(|kept| kept.iter().all(Planned::is_uniform)) => {
+                    Some(Grouping::Ranges(Grid::new(config)))
+                }
+                None => None,
+            };
+            (times, order, grouping, windows, prepared)
         });
-        Ok((FramePlan { config: config.clone(), t0, renderer, times, order, threads, index, windows }, prepared))
+        Ok((FramePlan { config: config.clone(), t0, renderer, times, order, threads, grouping, windows }, prepared))
     }
 
     /// Frames the request makes (`K`).
@@ -359,8 +409,9 @@ impl FramePlan {
 
     /// Renders the frames into `out` (`len() * frame_len()` floats, all zero on entry: the
     /// renderers accumulate) and returns each frame's `t_end`. `events` must be the ones the
-    /// plan was made from; where they are read again (one thread, or lookbacks too large to
-    /// keep) they are checked again, cheaply, since a mismatch would be silent.
+    /// plan was made from; where they are read again (one thread, lookbacks too large to
+    /// keep, or windows found in the stream's ranges) they are checked again, cheaply, since
+    /// a mismatch would be silent.
     pub fn render_into_zeroed(&self, events: &impl EventSource, out: &mut [f32]) -> Result<Vec<i64>, FramesError> {
         assert_eq!(out.len(), self.len() * self.frame_len(), "out holds len() frames of frame_len() floats");
         let mut t_end = vec![0i64; self.len()];
@@ -375,29 +426,32 @@ impl FramePlan {
             let first = slots.next()?;
             Some(Targets { first, copies: slots.collect() })
         };
-        match (&self.index, &self.windows) {
-            (Some(index), Some(windows)) => {
+        match (&self.grouping, &self.windows) {
+            (Some(grouping), Some(windows)) => {
+                if let Grouping::Ranges(_) = grouping {
+                    Partitioner::clock_only(self.config.clone(), self.t0)?.check(events)?;
+                }
                 let jobs = windows
                     .iter()
                     .filter_map(|window| Some((targets(window.answers.clone(), window.t_end)?, window)))
                     .collect();
-                render_planned(jobs, self.renderer.clone(), self.threads, index)?;
+                render_planned(jobs, self.renderer.clone(), self.threads, grouping, events)?;
             }
-            (index, _) => {
+            (grouping, _) => {
                 let mut next = 0;
                 let targets_of = |tick: &Tick<'_>| targets(answered(tick, &self.times, order, &mut next), tick.t_end);
-                let mut partitioner = match index {
+                let mut partitioner = match grouping {
                     Some(_) => Partitioner::clock_only(self.config.clone(), self.t0)?,
                     None => Partitioner::new(self.config.clone(), self.t0)?,
                 };
                 partitioner.check(events)?;
-                match index {
-                    Some(index) => render_parallel(
+                match grouping {
+                    Some(grouping) => render_parallel(
                         &mut partitioner,
                         events,
                         self.renderer.clone(),
                         self.threads,
-                        index,
+                        grouping,
                         targets_of,
                     )?,
                     None => render_here(&mut partitioner, events, self.renderer.clone(), targets_of),
@@ -475,8 +529,8 @@ struct Job<'a> {
 }
 
 impl Job<'_> {
-    fn render(self, renderer: &mut Renderer, cursor: &mut Cursor, index: &PatchIndex) {
-        self.targets.render(renderer, &cursor.select(index, &self.lookback, self.t_end), true);
+    fn render<S: EventSource>(self, renderer: &mut Renderer, finder: &mut Finder<'_, S>) {
+        self.targets.render(renderer, &finder.select(&self.lookback, self.t_end), true);
         GRIDS.give(self.lookback);
     }
 }
@@ -536,7 +590,8 @@ fn render_planned(
     jobs: Vec<(Targets<'_>, &Planned)>,
     renderer: Renderer,
     threads: usize,
-    index: &PatchIndex,
+    grouping: &Grouping,
+    events: &impl EventSource,
 ) -> Result<(), FramesError> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -547,10 +602,10 @@ fn render_planned(
     pool.install(|| {
         jobs.into_par_iter().chunks(run).for_each(|jobs| {
             let (mut renderer, mut lookback) = (renderer.clone(), Vec::new());
-            let mut cursor = Cursor::at(index, jobs[0].1.t_end);
+            let mut finder = grouping.finder(events, jobs[0].1.t_end);
             for (targets, window) in jobs {
                 window.lookback_into(&mut lookback);
-                targets.render(&mut renderer, &cursor.select(index, &lookback, window.t_end), true);
+                targets.render(&mut renderer, &finder.select(&lookback, window.t_end), true);
             }
         })
     });
@@ -565,7 +620,7 @@ fn render_parallel<'a>(
     events: &impl EventSource,
     mut renderer: Renderer,
     threads: usize,
-    index: &PatchIndex,
+    grouping: &Grouping,
     mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a>>,
 ) -> Result<(), FramesError> {
     let workers = threads.saturating_sub(1).max(1);
@@ -579,15 +634,15 @@ fn render_parallel<'a>(
                 let (queue, jobs) = sync_channel::<Job<'a>>(QUEUED);
                 let mut renderer = renderer.clone();
                 scope.spawn(move |_| {
-                    let mut cursor = Cursor::new(index);
+                    let mut finder = grouping.finder(events, i64::MIN);
                     for job in jobs {
-                        job.render(&mut renderer, &mut cursor, index);
+                        job.render(&mut renderer, &mut finder);
                     }
                 });
                 queue
             })
             .collect();
-        let mut here = Cursor::new(index);
+        let mut here = grouping.finder(events, i64::MIN);
         let mut turn = 0;
         feed(partitioner, events, |tick| {
             let Some(targets) = targets_of(tick) else { return };
@@ -605,7 +660,7 @@ fn render_parallel<'a>(
                     Err(TrySendError::Full(back) | TrySendError::Disconnected(back)) => job = back,
                 }
             }
-            job.render(&mut renderer, &mut here, index);
+            job.render(&mut renderer, &mut here);
         });
         // Dropping the queues ends the workers' loops once they have rendered everything.
         drop(queues);
@@ -767,24 +822,45 @@ mod tests {
         let (x, y, t, p) = stream(20_000);
         let events = EventsView::from_slices(&x, &y, &t, &p);
         let at: Vec<i64> = (0..40).map(|i| 3_000 + (i * 7_919) % 900_000).collect();
+        let adaptive = |patch_size| Config {
+            patch_size,
+            dt_min: 200,
+            t_ref: 20_000,
+            dt_max: 20_000,
+            ..Config::new(48, 32).unwrap()
+        };
+        let fixed = Config { dt_min: 2_000, dt_max: 2_000, ..adaptive(4) };
+        let global = Config { patch_size: 48, ..adaptive(4) };
         // Patches of 4 keep run-length lookbacks far below the frames' size (windows planned
-        // by the counting pass); single-pixel patches with varied lookbacks do not (the clock
-        // runs again while workers render).
-        for (patch_size, representation, planned) in [
-            (4, Representation::Count, true),
-            (1, Representation::Binary, false),
-            (2, Representation::Voxel { bins: 3 }, true),
+        // by the counting pass, rendered from the index); single-pixel patches with varied
+        // lookbacks do not (the clock runs again while workers render). Fixed windows and a
+        // single patch need no index: each window's range of the stream, grouped on the spot.
+        let stack = Representation::StackedHistogram { bins: 3, cutoff: 2 };
+        for (config, representation, path) in [
+            (adaptive(4), Representation::Count, "index"),
+            (adaptive(1), Representation::Binary, "clock again"),
+            (adaptive(2), Representation::Voxel { bins: 3 }, "index"),
+            (fixed.clone(), Representation::TimeSurface, "ranges"),
+            (fixed, Representation::Voxel { bins: 4 }, "ranges"),
+            (global.clone(), stack, "ranges"),
+            (global, Representation::Count, "ranges"),
         ] {
-            let config =
-                Config { patch_size, dt_min: 200, t_ref: 20_000, dt_max: 20_000, ..Config::new(48, 32).unwrap() };
             for times in [None, Some(&at[..])] {
                 let one = frames(&config, None, &events, representation, times, 1).unwrap();
+                assert!(one.data.iter().any(|&value| value != 0.0));
                 for threads in [2, 3] {
                     let plan = FramePlan::new(&config, None, &events, representation, times, threads).unwrap();
-                    assert_eq!(plan.windows.is_some(), planned, "patch size {patch_size}");
+                    let taken = match (&plan.grouping, plan.windows.is_some()) {
+                        (Some(Grouping::Index(_)), true) => "index",
+                        (Some(Grouping::Index(_)), false) => "clock again",
+                        (Some(Grouping::Ranges(_)), _) => "ranges",
+                        (None, _) => "one thread",
+                    };
+                    let case = format!("{representation:?}, patch size {}, {threads} threads", config.patch_size);
+                    assert_eq!(taken, path, "{case}");
                     let mut out = vec![0.0f32; plan.len() * plan.frame_len()];
                     assert_eq!(plan.render_into_zeroed(&events, &mut out).unwrap(), one.t_end);
-                    assert!(out == one.data, "patch size {patch_size}, {threads} threads, at: {}", times.is_some());
+                    assert!(out == one.data, "{case}, at: {}", times.is_some());
                 }
             }
         }

@@ -4,8 +4,10 @@
 //! another thread needs its own copy of the selection (24 bytes per selected event, and each
 //! event is selected by several windows). When the whole recording is at hand, one immutable
 //! copy grouped by patch serves every window instead: a worker finds a patch's selection as a
-//! run of its group, with a cursor per patch that only moves forward across the worker's
-//! windows (which it takes in time order) and a step back over the selected events.
+//! run of its group, with a cursor per patch that moves each run's start and end over the
+//! events joining or leaving it across the worker's windows (taken in time order). Windows
+//! whose patches all share one lookback are each one time range of the stream, and a worker
+//! groups just that range instead ([`RangeGroups`]).
 
 use crate::select::{Selection, EVENTS};
 use crate::store::Event;
@@ -20,35 +22,14 @@ pub struct PatchIndex {
 }
 
 impl PatchIndex {
-    /// A stable counting sort of checked `events` by patch: two passes, no comparisons. Each
-    /// pass looks the patch up again (two table reads) rather than keeping it per event: an
-    /// array of 4 bytes per event would be written and read back, in fresh pages.
+    /// The whole recording of checked `events`, grouped by patch.
     pub fn new(events: &impl EventSource, grid: &Grid) -> Self {
-        let patches = grid.patches();
-        let patch_of = |i: usize| grid.patch_of(events.x(i), events.y(i)) as usize;
-        let mut group = vec![0usize; patches + 1];
-        for i in 0..events.len() {
-            group[patch_of(i) + 1] += 1;
-        }
-        for p in 0..patches {
-            group[p + 1] += group[p];
-        }
-        let mut next = group[..patches].to_vec();
         // A recycled buffer when one fits: frames on many recordings in a row, or the same
         // call repeated, then group into warm memory instead of faulting in fresh pages (and
-        // without zeroing it first: the scatter below writes every slot).
+        // without zeroing it first: the grouping writes every slot).
         let mut sorted = EVENTS.take_filled(events.len(), Event::default());
-        for i in 0..events.len() {
-            let slot = &mut next[patch_of(i)];
-            sorted[*slot] = Event {
-                t: events.t(i),
-                global: i as u64,
-                x: events.x(i),
-                y: events.y(i),
-                p: u8::from(events.p(i) > 0),
-            };
-            *slot += 1;
-        }
+        let mut group = Vec::new();
+        group_by_patch(events, 0..events.len(), grid, &mut group, &mut sorted);
         PatchIndex { events: sorted, group }
     }
 
@@ -129,8 +110,91 @@ impl Cursor {
                 self.before_t[patch] = index.t_before(*start, first);
             }
         }
-        Selection::of_ranges(&self.starts, &self.ends, events, lookback, t_end)
+        Selection::of_ranges(&self.starts, &self.ends, events, lookback, t_end, (0, events.len() as u64))
     }
+}
+
+/// A stable counting sort of checked `events[range]` by patch into `sorted` (resized to the
+/// range's length; it need not be zeroed, every slot is written): two passes, no comparisons.
+/// Patch `p`'s run is then `sorted[group[p]..group[p + 1]]`, in stream order. Each pass looks
+/// the patch up again (two table reads) rather than keeping it per event: an array of 4 bytes
+/// per event would be written and read back, in fresh pages.
+fn group_by_patch(
+    events: &impl EventSource,
+    range: std::ops::Range<usize>,
+    grid: &Grid,
+    group: &mut Vec<usize>,
+    sorted: &mut Vec<Event>,
+) {
+    let patches = grid.patches();
+    let patch_of = |i: usize| grid.patch_of(events.x(i), events.y(i)) as usize;
+    group.clear();
+    group.resize(patches + 1, 0);
+    for i in range.clone() {
+        group[patch_of(i) + 1] += 1;
+    }
+    for p in 0..patches {
+        group[p + 1] += group[p];
+    }
+    // Each patch's next free slot, from the start of its run.
+    let mut next = group[..patches].to_vec();
+    sorted.truncate(range.len());
+    sorted.resize(range.len(), Event::default());
+    for i in range {
+        let slot = &mut next[patch_of(i)];
+        sorted[*slot] = Event {
+            t: events.t(i),
+            global: i as u64,
+            x: events.x(i),
+            y: events.y(i),
+            p: u8::from(events.p(i) > 0),
+        };
+        *slot += 1;
+    }
+}
+
+/// One window's events grouped by patch on the spot, for windows whose patches all share one
+/// lookback (fixed windows, or one patch): they are then the stream's events with
+/// `t_end - L <= t < t_end`, a range found by binary search, and grouping just that range
+/// (in cache, on the thread that renders it) spares grouping the whole recording first.
+#[derive(Debug)]
+pub(crate) struct RangeGroups<'a, S> {
+    events: &'a S,
+    grid: &'a Grid,
+    group: Vec<usize>,
+    sorted: Vec<Event>,
+}
+
+impl<'a, S: EventSource> RangeGroups<'a, S> {
+    /// Groups of checked `events` on `grid`'s patches.
+    pub(crate) fn new(events: &'a S, grid: &'a Grid) -> Self {
+        RangeGroups { events, grid, group: Vec::new(), sorted: Vec::new() }
+    }
+
+    /// The selection of the window ending at `t_end` whose patches all have the lookback
+    /// `lookback[0]`.
+    pub(crate) fn select<'b>(&'b mut self, lookback: &'b [i64], t_end: i64) -> Selection<'b> {
+        assert!(lookback.iter().all(|&value| value == lookback[0]), "one lookback for every patch");
+        let (lo, hi) = (first_at(self.events, t_end - lookback[0]), first_at(self.events, t_end));
+        group_by_patch(self.events, lo..hi, self.grid, &mut self.group, &mut self.sorted);
+        let patches = self.grid.patches();
+        let (starts, ends) = (&self.group[..patches], &self.group[1..]);
+        Selection::of_ranges(starts, ends, &self.sorted, lookback, t_end, (lo as u64, hi as u64))
+    }
+}
+
+/// The position of the first of time-ordered `events` at or after `t`.
+fn first_at(events: &impl EventSource, t: i64) -> usize {
+    let (mut lo, mut hi) = (0, events.len());
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if events.t(mid) < t {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
 }
 
 impl Drop for PatchIndex {

@@ -104,17 +104,18 @@ impl<'a> Selection<'a> {
         Selection { runs: Runs::Flat { starts: &copy.starts, events: &copy.events }, bits, lookback, t_end, lo, hi }
     }
 
-    /// The runs `events[starts[i]..ends[i]]` of a whole recording's patch index; the global
-    /// range is the whole recording.
+    /// The runs `events[starts[i]..ends[i]]` of events grouped by patch (a whole recording's,
+    /// or one window's), whose global indices lie in `range`.
     pub(crate) fn of_ranges(
         starts: &'a [usize],
         ends: &'a [usize],
         events: &'a [Event],
         lookback: &'a [i64],
         t_end: i64,
+        range: (u64, u64),
     ) -> Self {
-        let hi = events.len() as u64;
-        Selection { runs: Runs::Ranges { starts, ends, events }, bits: None, lookback, t_end, lo: 0, hi }
+        let (lo, hi) = range;
+        Selection { runs: Runs::Ranges { starts, ends, events }, bits: None, lookback, t_end, lo, hi }
     }
 
     /// The buckets of the pending tick's selection (`None` for any other).
