@@ -126,12 +126,16 @@ ADAPTIVE = astw.Config(width=640, height=480, dt_min=500, dt_max=30_000, t_ref=3
     ],
 )
 def test_threads_agree_on_a_real_recording_with_label_times(kind: str, config: astw.Config) -> None:
-    # One thread partitions and renders from the streaming buckets; more group the recording
-    # by patch and render from that (fixed windows and one patch: each window's range of the
-    # stream, grouped on the spot): every frame must come out the same, bit for bit, for
-    # every window and for unsorted, repeated label times between and on the ticks.
+    # Each window's own to_frame; one thread partitions and renders from the streaming
+    # buckets; more group the recording by patch and render from that (fixed windows and one
+    # patch, on any number of threads: each window's range of the stream, grouped on the
+    # spot): every frame must come out the same, bit for bit, for every window and for
+    # unsorted, repeated label times between and on the ticks.
     events = real_events("sparklers_evt2")[::4]
     one = astw.frames(events, config, kind, threads=1)
+    windows = list(astw.partition(events, config))
+    np.testing.assert_array_equal(one[0], [w.t_end for w in windows])
+    assert one[1].tobytes() == np.stack([w.to_frame(kind) for w in windows]).tobytes()
     for threads in (2, 3):
         other = astw.frames(events, config, kind, threads=threads)
         np.testing.assert_array_equal(one[0], other[0])

@@ -1,9 +1,10 @@
 //! Frames of a whole recording, rendered straight into one preallocated output: on one thread
-//! from the streaming partitioner's ticks; on several from the recording grouped by patch
-//! (or, when every window's patches share one lookback, from each window's own range of the
-//! stream), each thread rendering runs of the windows the counting pass planned (or, when
-//! their lookback grids are too large to keep, the windows the calling thread's clock hands
-//! out); and frames of a live stream ([`FrameStream`]).
+//! from the streaming partitioner's ticks; on several from the recording grouped by patch,
+//! each thread rendering runs of the windows the counting pass planned (or, when their
+//! lookback grids are too large to keep, the windows the calling thread's clock hands out);
+//! when every window's patches share one lookback (fixed windows, one patch), on any number
+//! of threads from each planned window's own range of the stream; and frames of a live
+//! stream ([`FrameStream`]).
 
 use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 
@@ -154,8 +155,9 @@ impl Targets<'_> {
 /// window with `t_end <= time`. `threads`: 1 partitions and renders on the calling thread, in
 /// memory bounded like a stream's; n > 1 (0: one per core) groups the recording by patch once
 /// (24 bytes per event, when that takes at most 1 GiB or no more than the frames; else one
-/// thread renders; fixed windows and a single patch need no grouping, each window is its own
-/// range of the stream) and renders the windows on n rayon threads (see [`FramePlan`]).
+/// thread renders) and renders the windows on n rayon threads (see [`FramePlan`]). Fixed
+/// windows and a single patch need neither: each of their windows is one time range of the
+/// stream, grouped by patch by the thread rendering it.
 ///
 /// ```
 /// use astw_core::{frames, Config, EventsView, Representation};
@@ -364,7 +366,7 @@ impl FramePlan {
             // The index is built beside the counting pass (or after it, if no thread starts).
             let building =
                 indexed.then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
-            let (times, order, windows) = if indexed || (threads > 1 && uniform) {
+            let (times, order, windows) = if indexed || uniform {
                 planned_windows(partitioner, events, at, frame_bytes / 4)
             } else {
                 let times = match at {
@@ -383,7 +385,7 @@ impl FramePlan {
                 Some(Err(_)) => Some(Grouping::Index(PatchIndex::new(events, &grid))),
                 // The config says every lookback is uniform; the ranges rest on it, so each
                 // planned window is checked (if one were not, one thread renders).
-                None if threads > 1 && windows.as_ref().is_some_and(|kept| kept.iter().all(Planned::is_uniform)) => {
+                None if windows.as_ref().is_some_and(|kept| kept.iter().all(Planned::is_uniform)) => {
                     Some(Grouping::Ranges(Grid::new(config)))
                 }
                 None => None,
@@ -584,8 +586,9 @@ fn planned_windows(
     }
 }
 
-/// Renders planned windows on `threads` rayon threads, the calling one included: the windows
-/// in a few contiguous runs per thread, each run with a cursor placed at its first window.
+/// Renders planned windows on `threads` rayon threads (one: on the calling thread): the
+/// windows in a few contiguous runs per thread, each run with a finder placed at its first
+/// window.
 fn render_planned(
     jobs: Vec<(Targets<'_>, &Planned)>,
     renderer: Renderer,
@@ -593,22 +596,26 @@ fn render_planned(
     grouping: &Grouping,
     events: &impl EventSource,
 ) -> Result<(), FramesError> {
+    let render_run = |jobs: Vec<(Targets<'_>, &Planned)>, prefault: bool| {
+        let Some(&(_, first)) = jobs.first() else { return };
+        let (mut renderer, mut lookback) = (renderer.clone(), Vec::new());
+        let mut finder = grouping.finder(events, first.t_end);
+        for (targets, window) in jobs {
+            window.lookback_into(&mut lookback);
+            targets.render(&mut renderer, &finder.select(&lookback, window.t_end), prefault);
+        }
+    };
+    if threads == 1 {
+        render_run(jobs, false);
+        return Ok(());
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
     // Several runs per thread, so that one thread's heavy stretch is shared out.
     let run = jobs.len().div_ceil(4 * threads).max(1);
-    pool.install(|| {
-        jobs.into_par_iter().chunks(run).for_each(|jobs| {
-            let (mut renderer, mut lookback) = (renderer.clone(), Vec::new());
-            let mut finder = grouping.finder(events, jobs[0].1.t_end);
-            for (targets, window) in jobs {
-                window.lookback_into(&mut lookback);
-                targets.render(&mut renderer, &finder.select(&lookback, window.t_end), true);
-            }
-        })
-    });
+    pool.install(|| jobs.into_par_iter().chunks(run).for_each(|jobs| render_run(jobs, true)));
     Ok(())
 }
 
@@ -837,18 +844,30 @@ mod tests {
         // single patch need no index: each window's range of the stream, grouped on the spot.
         let stack = Representation::StackedHistogram { bins: 3, cutoff: 2 };
         for (config, representation, path) in [
-            (adaptive(4), Representation::Count, "index"),
-            (adaptive(1), Representation::Binary, "clock again"),
-            (adaptive(2), Representation::Voxel { bins: 3 }, "index"),
-            (fixed.clone(), Representation::TimeSurface, "ranges"),
-            (fixed, Representation::Voxel { bins: 4 }, "ranges"),
-            (global.clone(), stack, "ranges"),
-            (global, Representation::Count, "ranges"),
+            (adaptive(4), Representation::Count, ["one thread", "index"]),
+            (adaptive(1), Representation::Binary, ["one thread", "clock again"]),
+            (adaptive(2), Representation::Voxel { bins: 3 }, ["one thread", "index"]),
+            (fixed.clone(), Representation::TimeSurface, ["ranges"; 2]),
+            (fixed, Representation::Voxel { bins: 4 }, ["ranges"; 2]),
+            (global.clone(), stack, ["ranges"; 2]),
+            (global, Representation::Count, ["ranges"; 2]),
         ] {
+            // The reference: every window rendered at its tick from the streaming buckets.
+            let mut stream = FrameStream::new(config.clone(), None, representation, None).unwrap();
+            let (mut all, rest) = (stream.push(&events).unwrap(), stream.flush().unwrap());
+            all.t_end.extend(rest.t_end);
+            all.data.extend(rest.data);
+            assert!(all.data.iter().any(|&value| value != 0.0));
             for times in [None, Some(&at[..])] {
-                let one = frames(&config, None, &events, representation, times, 1).unwrap();
-                assert!(one.data.iter().any(|&value| value != 0.0));
-                for threads in [2, 3] {
+                // With `at`, each time takes the latest window ending at or before it.
+                let taken: Vec<usize> = match times {
+                    None => (0..all.t_end.len()).collect(),
+                    Some(times) => times.iter().map(|&time| all.t_end.partition_point(|&end| end <= time) - 1).collect(),
+                };
+                let expected_t_end: Vec<i64> = taken.iter().map(|&k| all.t_end[k]).collect();
+                let expected: Vec<f32> =
+                    taken.iter().flat_map(|&k| all.data[k * all.frame_len..][..all.frame_len].to_vec()).collect();
+                for threads in [1, 2, 3] {
                     let plan = FramePlan::new(&config, None, &events, representation, times, threads).unwrap();
                     let taken = match (&plan.grouping, plan.windows.is_some()) {
                         (Some(Grouping::Index(_)), true) => "index",
@@ -857,10 +876,10 @@ mod tests {
                         (None, _) => "one thread",
                     };
                     let case = format!("{representation:?}, patch size {}, {threads} threads", config.patch_size);
-                    assert_eq!(taken, path, "{case}");
+                    assert_eq!(taken, path[usize::from(threads > 1)], "{case}");
                     let mut out = vec![0.0f32; plan.len() * plan.frame_len()];
-                    assert_eq!(plan.render_into_zeroed(&events, &mut out).unwrap(), one.t_end);
-                    assert!(out == one.data, "{case}, at: {}", times.is_some());
+                    assert_eq!(plan.render_into_zeroed(&events, &mut out).unwrap(), expected_t_end, "{case}");
+                    assert!(out == expected, "{case}, at: {}", times.is_some());
                 }
             }
         }
