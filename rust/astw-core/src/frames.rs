@@ -258,7 +258,7 @@ impl<S: EventSource> Finder<'_, S> {
 /// (`(count, lookback)`: most patches of a window share a few values, the clamps, or the one
 /// window of fixed windows), and which of the plan's time-ordered requests it answers
 /// (`order[answers]`).
-#[derive(Debug)]
+#[derive(Debug, PartialEq)]
 struct Planned {
     t_end: i64,
     lookback: Vec<(u32, i64)>,
@@ -266,20 +266,20 @@ struct Planned {
 }
 
 impl Planned {
-    fn new(tick: &Tick<'_>, answers: std::ops::Range<usize>) -> Self {
+    fn new(t_end: i64, grid: impl IntoIterator<Item = i64>, answers: std::ops::Range<usize>) -> Self {
         let mut lookback: Vec<(u32, i64)> = Vec::new();
-        for &value in tick.lookback {
+        for value in grid {
             match lookback.last_mut() {
                 Some((count, last)) if *last == value && *count < u32::MAX => *count += 1,
                 _ => lookback.push((1, value)),
             }
         }
-        Planned { t_end: tick.t_end, lookback, answers }
+        Planned { t_end, lookback, answers }
     }
 
     /// Whether every patch has the same lookback.
     fn is_uniform(&self) -> bool {
-        self.lookback.len() <= 1
+        self.lookback.windows(2).all(|pair| pair[0].1 == pair[1].1)
     }
 
     /// The lookback grid, into `grid`.
@@ -296,11 +296,11 @@ impl Planned {
     }
 }
 
-/// The requests (positions into `order`, from `*next` on) that `tick` answers: those with
-/// `t_end <= time < t_next`, or all that are left for the final window.
-fn answered(tick: &Tick<'_>, times: &[i64], order: &[usize], next: &mut usize) -> std::ops::Range<usize> {
+/// The requests (positions into `order`, from `*next` on) that a window answers: those with
+/// `t_end <= time < t_next` (its tick's next), or all that are left for the `last` window.
+fn answered(last: bool, t_next: i64, times: &[i64], order: &[usize], next: &mut usize) -> std::ops::Range<usize> {
     let first = *next;
-    while *next < order.len() && (tick.last || times[order[*next]] < tick.t_next) {
+    while *next < order.len() && (last || times[order[*next]] < t_next) {
         *next += 1;
     }
     first..*next
@@ -310,7 +310,8 @@ impl FramePlan {
     /// Checks the config, the events and the requested times; without `at`, runs the clock
     /// once to count the windows. With several `threads`, runs the clock in any case (keeping
     /// the lookback grid of each window to render) while a second thread groups the events
-    /// by patch.
+    /// by patch. Fixed windows (`dt_min == dt_max`) are planned in closed form instead, and
+    /// they and a single patch need no grouping (see [`frames`]).
     pub fn new(
         config: &Config,
         t0: Option<i64>,
@@ -366,7 +367,9 @@ impl FramePlan {
             // The index is built beside the counting pass (or after it, if no thread starts).
             let building =
                 indexed.then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
-            let (times, order, windows) = if indexed || uniform {
+            let (times, order, windows) = if let Some(fixed) = fixed_windows(config, t0, events, at) {
+                fixed
+            } else if indexed || uniform {
                 planned_windows(partitioner, events, at, frame_bytes / 4)
             } else {
                 let times = match at {
@@ -381,7 +384,9 @@ impl FramePlan {
             let prepared =
                 prepare(times.len(), renderer.frame_len(), &|| running.is_some_and(|handle| !handle.is_finished()));
             let grouping = match building {
-                Some(Ok(building)) => Some(Grouping::Index(building.join().expect("grouping checked events does not panic"))),
+                Some(Ok(building)) => {
+                    Some(Grouping::Index(building.join().expect("grouping checked events does not panic")))
+                }
                 Some(Err(_)) => Some(Grouping::Index(PatchIndex::new(events, &grid))),
                 // The config says every lookback is uniform; the ranges rest on it, so each
                 // planned window is checked (if one were not, one thread renders).
@@ -441,7 +446,9 @@ impl FramePlan {
             }
             (grouping, _) => {
                 let mut next = 0;
-                let targets_of = |tick: &Tick<'_>| targets(answered(tick, &self.times, order, &mut next), tick.t_end);
+                let targets_of = |tick: &Tick<'_>| {
+                    targets(answered(tick.last, tick.t_next, &self.times, order, &mut next), tick.t_end)
+                };
                 let mut partitioner = match grouping {
                     Some(_) => Partitioner::clock_only(self.config.clone(), self.t0)?,
                     None => Partitioner::new(self.config.clone(), self.t0)?,
@@ -544,22 +551,21 @@ fn time_order(times: &[i64]) -> Vec<usize> {
     order
 }
 
+/// A counting pass's result: the requested times (every window's `t_end` without `at`),
+/// their time order, and the windows to render if kept.
+type Plan = (Vec<i64>, Vec<usize>, Option<Vec<Planned>>);
+
 /// Runs the clock over checked `events` once, keeping each window some request takes (every
 /// window without `at`) while their lookback grids stay within `budget` bytes per frame on
 /// average; returns the requested times, their time order and those windows (None past the
 /// budget: rendering then runs the clock again).
-fn planned_windows(
-    mut partitioner: Partitioner,
-    events: &impl EventSource,
-    at: Option<&[i64]>,
-    budget: usize,
-) -> (Vec<i64>, Vec<usize>, Option<Vec<Planned>>) {
+fn planned_windows(mut partitioner: Partitioner, events: &impl EventSource, at: Option<&[i64]>, budget: usize) -> Plan {
     let mut windows = Some(Vec::new());
     let (mut kept, mut allowed) = (0, 0);
     let mut keep = |tick: &Tick<'_>, answers: std::ops::Range<usize>| {
         let Some(planned) = windows.as_mut().filter(|_| !answers.is_empty()) else { return };
         allowed += budget * answers.len();
-        let window = Planned::new(tick, answers);
+        let window = Planned::new(tick.t_end, tick.lookback.iter().copied(), answers);
         kept += window.bytes();
         if kept > allowed {
             windows = None;
@@ -571,7 +577,9 @@ fn planned_windows(
         Some(times) => {
             let order = time_order(times);
             let mut next = 0;
-            feed(&mut partitioner, events, |tick| keep(tick, answered(tick, times, &order, &mut next)));
+            feed(&mut partitioner, events, |tick| {
+                keep(tick, answered(tick.last, tick.t_next, times, &order, &mut next))
+            });
             (times.to_vec(), order, windows)
         }
         None => {
@@ -584,6 +592,42 @@ fn planned_windows(
             (times, order, windows)
         }
     }
+}
+
+/// The windows [`planned_windows`] would keep for fixed windows (`dt_min == dt_max`), in
+/// closed form, without running the clock: then `G = dt_max` whatever the density and every
+/// step is `dt`, so `T_k = t_start + (k + 1) dt`, every lookback is `dt`, and the last window
+/// is the first with `T_k` past the last event. None for any other config, for no events, or
+/// where a time would leave i64 (the clock then decides).
+fn fixed_windows(config: &Config, t0: Option<i64>, events: &impl EventSource, at: Option<&[i64]>) -> Option<Plan> {
+    let dt = config.dt_max;
+    if config.dt_min != dt || events.is_empty() {
+        return None;
+    }
+    let t_start = t0.unwrap_or(events.t(0));
+    let count = usize::try_from(events.t(events.len() - 1).checked_sub(t_start)? / dt).ok()?.checked_add(1)?;
+    let tick = |k: usize| i64::try_from(k).ok()?.checked_add(1)?.checked_mul(dt)?.checked_add(t_start);
+    tick(count)?; // the last window's t_next, the latest time computed
+    let patches = config.grid_shape().0 * config.grid_shape().1;
+    let window = |k: usize, answers| Planned::new(tick(k).expect("checked"), std::iter::repeat_n(dt, patches), answers);
+    Some(match at {
+        None => {
+            let times: Vec<i64> = (0..count).map(|k| tick(k).expect("checked")).collect();
+            (times, (0..count).collect(), Some((0..count).map(|k| window(k, k..k + 1)).collect()))
+        }
+        Some(times) => {
+            let order = time_order(times);
+            let mut next = 0;
+            let mut windows = Vec::new();
+            for k in 0..count {
+                let answers = answered(k + 1 == count, tick(k + 1).expect("checked"), times, &order, &mut next);
+                if !answers.is_empty() {
+                    windows.push(window(k, answers));
+                }
+            }
+            (times.to_vec(), order, Some(windows))
+        }
+    })
 }
 
 /// Renders planned windows on `threads` rayon threads (one: on the calling thread): the
@@ -862,7 +906,9 @@ mod tests {
                 // With `at`, each time takes the latest window ending at or before it.
                 let taken: Vec<usize> = match times {
                     None => (0..all.t_end.len()).collect(),
-                    Some(times) => times.iter().map(|&time| all.t_end.partition_point(|&end| end <= time) - 1).collect(),
+                    Some(times) => {
+                        times.iter().map(|&time| all.t_end.partition_point(|&end| end <= time) - 1).collect()
+                    }
                 };
                 let expected_t_end: Vec<i64> = taken.iter().map(|&k| all.t_end[k]).collect();
                 let expected: Vec<f32> =
@@ -883,6 +929,35 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn fixed_windows_in_closed_form_equal_the_clocks() {
+        let (x, y, mut t, p) = stream(6_000);
+        // The last event exactly on a tick of the 1 ms windows (which start at the first event).
+        t[5_999] = t[0] + 1_000 * ((t[5_998] - t[0]) / 1_000 + 1);
+        for (dt, t0, events) in
+            [(1_000, None, 6_000), (2_000, Some(-7), 6_000), (777, None, 1), (50_000, Some(0), 3_000), (3, None, 40)]
+        {
+            let view = EventsView::from_slices(&x[..events], &y[..events], &t[..events], &p[..events]);
+            let config = Config { dt_min: dt, dt_max: dt, t_ref: 20_000, ..Config::new(48, 32).unwrap() };
+            let (first, last) = (t0.unwrap_or(t[0]) + dt, t[events - 1]);
+            // Unsorted, repeated, on and between ticks, and past the end.
+            let at = [last, first, first + 3 * dt, first + dt - 1, last + 5 * dt, first];
+            for times in [None, Some(&at[..])] {
+                let clock = Partitioner::clock_only(config.clone(), t0).unwrap();
+                let expected = planned_windows(clock, &view, times, 1 << 30);
+                assert!(expected.2.as_ref().is_some_and(|windows| !windows.is_empty()));
+                assert_eq!(fixed_windows(&config, t0, &view, times), Some(expected), "dt {dt}, {events} events");
+            }
+        }
+        let adaptive = Config { dt_min: 200, dt_max: 2_000, ..Config::new(48, 32).unwrap() };
+        let view = EventsView::from_slices(&x, &y, &t, &p);
+        assert_eq!(fixed_windows(&adaptive, None, &view, None), None, "not fixed: the clock decides");
+        let late = [1i64 << 62];
+        let near_the_end = EventsView::from_slices(&x[..1], &y[..1], &late, &p[..1]);
+        let long = Config { dt_min: i64::MAX / 2, dt_max: i64::MAX / 2, ..adaptive };
+        assert_eq!(fixed_windows(&long, None, &near_the_end, None), None, "a tick past i64");
     }
 
     #[test]

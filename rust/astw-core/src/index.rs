@@ -142,13 +142,8 @@ fn group_by_patch(
     sorted.resize(range.len(), Event::default());
     for i in range {
         let slot = &mut next[patch_of(i)];
-        sorted[*slot] = Event {
-            t: events.t(i),
-            global: i as u64,
-            x: events.x(i),
-            y: events.y(i),
-            p: u8::from(events.p(i) > 0),
-        };
+        sorted[*slot] =
+            Event { t: events.t(i), global: i as u64, x: events.x(i), y: events.y(i), p: u8::from(events.p(i) > 0) };
         *slot += 1;
     }
 }
