@@ -10,7 +10,8 @@
 //! - `density_tick/*`: the per-tick grid work alone (counts to window grid and minimum),
 //!   per patch;
 //! - `synthetic/*`: ticks only and with indices on the uniform streams;
-//! - `frames/*`: each representation of every window, one thread, sparklers x3;
+//! - `frames/*`: each representation of every window, one thread, sparklers x3, and count
+//!   frames of fixed 10 ms windows;
 //! - `decode/*`: the three decoders on the sample files.
 
 #[path = "common/mod.rs"]
@@ -123,6 +124,11 @@ fn representations(c: &mut Criterion) {
         let representation = Representation::parse(kind, None, 10).unwrap();
         group.bench_function(kind, |b| b.iter(|| frames(&config, None, &events, representation, None, 1).unwrap()));
     }
+    // Fixed windows: planned in closed form, each window grouped from its range of the stream.
+    let fixed = Config { dt_min: 10_000, dt_max: 10_000, ..config };
+    group.bench_function("count_fixed_10ms", |b| {
+        b.iter(|| frames(&fixed, None, &events, Representation::Count, None, 1).unwrap())
+    });
     group.finish();
 }
 
