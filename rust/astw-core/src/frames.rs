@@ -277,6 +277,18 @@ impl Planned {
         Planned { t_end, lookback, answers }
     }
 
+    /// A window whose `patches` all have `lookback` (in O(1), whatever the grid's size).
+    fn uniform(t_end: i64, patches: usize, lookback: i64, answers: std::ops::Range<usize>) -> Self {
+        let mut runs = Vec::new();
+        let mut left = patches;
+        while left > 0 {
+            let count = left.min(u32::MAX as usize);
+            runs.push((count as u32, lookback));
+            left -= count;
+        }
+        Planned { t_end, lookback: runs, answers }
+    }
+
     /// Whether every patch has the same lookback.
     fn is_uniform(&self) -> bool {
         self.lookback.windows(2).all(|pair| pair[0].1 == pair[1].1)
@@ -609,7 +621,7 @@ fn fixed_windows(config: &Config, t0: Option<i64>, events: &impl EventSource, at
     let tick = |k: usize| i64::try_from(k).ok()?.checked_add(1)?.checked_mul(dt)?.checked_add(t_start);
     tick(count)?; // the last window's t_next, the latest time computed
     let patches = config.grid_shape().0 * config.grid_shape().1;
-    let window = |k: usize, answers| Planned::new(tick(k).expect("checked"), std::iter::repeat_n(dt, patches), answers);
+    let window = |k: usize, answers| Planned::uniform(tick(k).expect("checked"), patches, dt, answers);
     Some(match at {
         None => {
             let times: Vec<i64> = (0..count).map(|k| tick(k).expect("checked")).collect();
