@@ -192,6 +192,22 @@ impl Renderer {
         }
         // Only the patch's own pixels: every other patch writes its own.
         let (rows, cols) = ((self.height - top).min(s), (width - left).min(s));
+        if events.len() < rows * cols {
+            // Fewer events than pixels (most patches of short windows): only their pixels.
+            // A pixel met again adds its cell, zeroed by the first visit, to a value that
+            // was added to zero: both additions are exact, so the result is the same float
+            // as the store below (a sum started from +0.0 is never -0.0).
+            for event in events {
+                let (x, y) = (usize::from(event.x), usize::from(event.y));
+                let local = (y - top) * sw + (x - left);
+                for b in 0..bins {
+                    let cell = &mut scratch[b * area + local];
+                    out[b * plane + y * width + x] += *cell as f32;
+                    *cell = 0.0;
+                }
+            }
+            return;
+        }
         for b in 0..bins {
             for row in 0..rows {
                 for col in 0..cols {
@@ -201,5 +217,55 @@ impl Renderer {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Voxel frames equal float64 sums per cell in time order, stored as float32, bit for bit,
+    /// whether a patch has fewer events than pixels (only their pixels are stored, some met
+    /// several times) or more (the whole patch is).
+    #[test]
+    fn voxel_frames_equal_time_ordered_float64_sums_in_sparse_and_dense_patches() {
+        let (width, height, bins, t_end, lookback) = (8usize, 8usize, 4usize, 1_000i64, 700i64);
+        let since = t_end - lookback;
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move |modulus: u64| {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 33) % modulus
+        };
+        // Patches of 4 x 4: patch 0 gets 5 events on 3 pixels, patch 3 gets 40, the others none.
+        let mut events = Vec::new();
+        for (patch, count, pixels) in [(0usize, 5, 3u64), (3, 40, 16)] {
+            let (left, top) = ((patch % 2) * 4, (patch / 2) * 4);
+            let mut t = since;
+            for i in 0..count {
+                t += next(17) as i64;
+                let pixel = next(pixels) as usize;
+                let (x, y) = ((left + pixel % 4) as u16, (top + pixel / 4) as u16);
+                events.push(Event { t, global: i, x, y, p: (next(2)) as u8 });
+            }
+        }
+        let (starts, ends) = ([0, 5, 5, 5], [5, 5, 5, 45]);
+        let lookbacks = [lookback; 4];
+        let selection = Selection::of_ranges(&starts, &ends, &events, &lookbacks, t_end, (0, 45));
+        let mut out = vec![0.0f32; bins * width * height];
+        Renderer::new(Representation::Voxel { bins: bins as u32 }, 8, 8, 4).render(&selection, &mut out);
+        let mut sums = vec![0.0f64; bins * width * height];
+        for event in &events {
+            let pixel = usize::from(event.y) * width + usize::from(event.x);
+            let sign = if event.p > 0 { 1.0 } else { -1.0 };
+            let tau = (bins - 1) as f64 * (event.t - since) as f64 / lookback as f64;
+            let b = tau.floor();
+            sums[b as usize * width * height + pixel] += sign * (1.0 - (tau - b));
+            if (b as usize) + 1 < bins {
+                sums[(b as usize + 1) * width * height + pixel] += sign * (tau - b);
+            }
+        }
+        let expected: Vec<u32> = sums.iter().map(|&sum| (sum as f32).to_bits()).collect();
+        assert_eq!(out.iter().map(|value| value.to_bits()).collect::<Vec<_>>(), expected);
+        assert!(out.iter().filter(|&&value| value != 0.0).count() > 10);
     }
 }
