@@ -236,6 +236,19 @@ def test_bad_representation_arguments() -> None:
         window.to_frame("nope")
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_frames_too_large_for_memory_are_refused_before_any_work(threads: int) -> None:
+    events = np.zeros(2, dtype=astw.EVENT_DTYPE)
+    events["t"] = [0, 10**12]  # 10^9 windows of 1 ms: 2.5 PB of count frames
+    for config in (astw.Config.fixed(640, 480, 1_000), astw.Config(width=640, height=480)):
+        with pytest.raises(MemoryError, match=r"at least \d+ x 2457600 bytes.*sample fewer times with at="):
+            astw.frames(events, config, "count", threads=threads)
+    # The same stream sampled at a few times is fine, and sparse frames stay out of memory.
+    at = [1_000, 10**12 + 1_000]  # the windows of the two events
+    t_end, frames = astw.frames(events, astw.Config.fixed(640, 480, 1_000), at=at, threads=threads)
+    assert t_end.tolist() == at and frames.sum() == 2.0
+
+
 def test_torch_takes_frames_without_copy() -> None:
     torch = pytest.importorskip("torch")
     _, frames = astw.frames(SCENE, CONFIG, "count")

@@ -68,7 +68,8 @@ def frames(
     ``at``: times (int64) to sample at, e.g. a detection dataset's label timestamps. Then frame
     ``i`` is the latest window with ``t_end <= at[i]``, and ``t_end[i]`` says which; memory is
     proportional to ``len(at)``, not to the number of windows. A time before the first tick
-    raises ``ValueError``.
+    raises ``ValueError``. Frames that could not be allocated (at least one per ``dt_max`` of
+    the stream without ``at``) raise ``MemoryError`` before any work, naming their size.
 
     >>> t_end, x = frames(events, Config(width=640, height=480), "voxel", bins=5)
     >>> x.shape                                     # (K, 5, 480, 640)

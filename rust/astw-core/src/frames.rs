@@ -46,6 +46,11 @@ pub enum FramesError {
     Unsorted { position: usize, time: i64 },
     #[error("could not start {threads} rendering threads: {reason}")]
     Threads { threads: usize, reason: String },
+    #[error(
+        "the frames would take at least {frames} x {frame_bytes} bytes, more than this machine can \
+         allocate: sample fewer times with at=, or use longer windows (dt_max) or fewer bins"
+    )]
+    TooLarge { frames: usize, frame_bytes: usize },
 }
 
 /// Frames `(K, C, H, W)` row-major in `data`, and the `t_end` of the window behind each.
@@ -139,9 +144,11 @@ impl Targets<'_> {
     /// page and the write after it copies the page and shoots down every thread's TLB entry;
     /// writing first maps each page once, without the shootdown (and one write per page, not
     /// a memset, leaves the zeroing to the kernel's fault alone). Alone, reading lazily
-    /// touches fewer pages.
+    /// touches fewer pages; and a window with fewer events than its frame has pages is not
+    /// prefaulted either, since most of its pages would otherwise never be touched (sparse
+    /// frames keep their untouched pages out of memory).
     fn render(self, renderer: &mut Renderer, selection: &Selection<'_>, prefault: bool) {
-        if prefault {
+        if prefault && selection.count() >= self.first.len() / PAGE_FLOATS {
             self.first.iter_mut().step_by(PAGE_FLOATS).for_each(|value| *value = 0.0);
         }
         renderer.render(selection, self.first);
@@ -372,6 +379,7 @@ impl FramePlan {
         let grid = Grid::new(config);
         let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
         let frame_bytes = renderer.frame_len() * std::mem::size_of::<f32>();
+        check_room(fewest_frames(config, t0, events, at), frame_bytes)?;
         // Windows whose patches all share one lookback need no grouping of the whole recording.
         let uniform = config.dt_min == config.dt_max || grid.patches() == 1;
         let indexed = threads > 1 && !uniform && grouping_fits(config, t0, events, at, frame_bytes, GROUPING_ALLOWANCE);
@@ -499,15 +507,30 @@ fn grouping_fits(
     allowance: usize,
 ) -> bool {
     let grouped = events.len().saturating_mul(std::mem::size_of::<Event>());
-    let frames = match at {
+    grouped <= allowance || grouped <= fewest_frames(config, t0, events, at).saturating_mul(frame_bytes)
+}
+
+/// The fewest frames a request makes: one per requested time, else at least one window per
+/// `dt_max` of the stream (no step is longer).
+fn fewest_frames(config: &Config, t0: Option<i64>, events: &impl EventSource, at: Option<&[i64]>) -> usize {
+    match at {
         Some(times) => times.len(),
         None if events.is_empty() => 0,
         None => {
-            let span = events.t(events.len() - 1) - t0.unwrap_or(events.t(0));
+            let span = events.t(events.len() - 1).saturating_sub(t0.unwrap_or(events.t(0)));
             usize::try_from(span / config.dt_max).unwrap_or(0).saturating_add(1)
         }
-    };
-    grouped <= allowance || grouped <= frames.saturating_mul(frame_bytes)
+    }
+}
+
+/// Refuses, before any work, a request whose frames cannot be allocated: reserving their
+/// address space (not touching it) fails when they would exceed what the kernel grants,
+/// instead of the allocation aborting the process after the clock ran for them.
+fn check_room(frames: usize, frame_bytes: usize) -> Result<(), FramesError> {
+    let too_large = FramesError::TooLarge { frames, frame_bytes };
+    let bytes =
+        frames.checked_mul(frame_bytes).filter(|&bytes| bytes <= isize::MAX as usize).ok_or(too_large.clone())?;
+    Vec::<u8>::new().try_reserve_exact(bytes).map_err(|_| too_large)
 }
 
 /// A requested time before the first tick can never be answered (nor any time, without events
@@ -628,13 +651,16 @@ fn fixed_windows(config: &Config, t0: Option<i64>, events: &impl EventSource, at
             (times, (0..count).collect(), Some((0..count).map(|k| window(k, k..k + 1)).collect()))
         }
         Some(times) => {
+            // Time `time` (at or after the first tick, as checked) takes window
+            // k = (time - t_start) / dt - 1, the last one past the end: O(requests), not O(windows).
             let order = time_order(times);
-            let mut next = 0;
-            let mut windows = Vec::new();
-            for k in 0..count {
-                let answers = answered(k + 1 == count, tick(k + 1).expect("checked"), times, &order, &mut next);
-                if !answers.is_empty() {
-                    windows.push(window(k, answers));
+            let mut windows: Vec<Planned> = Vec::new();
+            for (position, &request) in order.iter().enumerate() {
+                let since_start = usize::try_from(times[request].checked_sub(t_start)? / dt).ok()?;
+                let k = since_start.saturating_sub(1).min(count - 1);
+                match windows.last_mut() {
+                    Some(last) if last.t_end == tick(k).expect("checked") => last.answers.end = position + 1,
+                    _ => windows.push(window(k, position..position + 1)),
                 }
             }
             (times.to_vec(), order, Some(windows))
@@ -970,6 +996,24 @@ mod tests {
         let near_the_end = EventsView::from_slices(&x[..1], &y[..1], &late, &p[..1]);
         let long = Config { dt_min: i64::MAX / 2, dt_max: i64::MAX / 2, ..adaptive };
         assert_eq!(fixed_windows(&long, None, &near_the_end, None), None, "a tick past i64");
+    }
+
+    #[test]
+    fn frames_too_large_to_allocate_are_refused_before_the_clock_runs() {
+        let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 1 << 50], [1u8, 0]);
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let frame_bytes = 2 * 640 * 480 * 4;
+        for config in
+            [Config { dt_min: 1_000, dt_max: 1_000, ..Config::new(640, 480).unwrap() }, Config::new(640, 480).unwrap()]
+        {
+            let frames_at_least = (1usize << 50) / config.dt_max as usize + 1;
+            for threads in [1, 2] {
+                let refused = frames(&config, None, &events, Representation::Count, None, threads);
+                assert_eq!(refused, Err(FramesError::TooLarge { frames: frames_at_least, frame_bytes }));
+            }
+        }
+        assert!(check_room(usize::MAX / 2, 3).is_err(), "the product overflows");
+        assert!(check_room(1 << 18, 4096).is_ok(), "1 GiB of address space");
     }
 
     #[test]

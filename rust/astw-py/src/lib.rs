@@ -8,7 +8,9 @@ use astw_core::{
 };
 use numpy::ndarray::{Array2, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
-use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyMemoryError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError,
+};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 
@@ -31,6 +33,7 @@ fn frames_error(error: FramesError) -> PyErr {
     match error {
         FramesError::Input(error) => input_error(error),
         FramesError::Threads { .. } => PyRuntimeError::new_err(error.to_string()),
+        FramesError::TooLarge { .. } => PyMemoryError::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),
     }
 }
@@ -93,20 +96,23 @@ fn render_frames<'py>(
 ) -> PyResult<FramesOut<'py>> {
     let (channels, height, width) = (representation.channels(), config.height as usize, config.width as usize);
     let allocate = |frames: usize, _: usize, grouping: &(dyn Fn() -> bool + Sync)| {
-        Python::attach(|py| {
-            let data = PyArray4::<f32>::zeros(py, (frames, channels, height, width), false);
+        Python::attach(|py| -> PyResult<Py<PyArray4<f32>>> {
+            // numpy.zeros itself, so that an output too large for memory raises MemoryError.
+            let shape = (frames, channels, height, width);
+            let data = py.import("numpy")?.getattr("zeros")?.call1((shape, "float32"))?;
+            let data = data.cast_into::<PyArray4<f32>>()?;
             {
                 let mut writable = data.readwrite();
                 let out = writable.as_slice_mut().expect("a fresh array is contiguous");
                 py.detach(|| astw_core::prefault_while(out, grouping));
             }
-            data.unbind()
+            Ok(data.unbind())
         })
     };
     let (plan, data) = py
         .detach(|| astw_core::FramePlan::new_preparing(config, t0, events, representation, at, threads, allocate))
         .map_err(frames_error)?;
-    let data = data.into_bound(py);
+    let data = data?.into_bound(py);
     let t_end = {
         let mut writable = data.readwrite();
         let out = writable.as_slice_mut().expect("a fresh array is contiguous");
