@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -276,6 +276,61 @@ def test_empty_stream_has_no_windows() -> None:
     assert partitioner.push(empty) == []
     assert partitioner.advance(10**6) == []
     assert partitioner.flush() == []
+
+
+@pytest.mark.parametrize("t0", [None, -5_000])
+@pytest.mark.parametrize("layout", ["records", "columns"])
+def test_partition_crosses_pauses_a_few_windows_at_a_time(
+    monkeypatch: pytest.MonkeyPatch, t0: int | None, layout: str
+) -> None:
+    """A recording with pauses (between chunks and inside them) and a sparse stretch: the
+    iterator crosses them in steps of at most PARTITION_STEPS * dt_min of stream time (one
+    push of a 100 s pause at 1 ms windows on 640 x 480 would return 100,000 windows with
+    their grids, 30 GB), with the same windows, bit for bit, as one push of everything."""
+    config = astw.Config(width=16, height=12, patch_size=4, dt_min=200, dt_max=2_000, t_ref=2_000)
+    rng = np.random.default_rng(7)
+    parts = [np.sort(rng.integers(0, 30_000, 900))]  # dense
+    parts.append(np.sort(rng.integers(2_000_000, 2_030_000, 700)))  # after a 2 s pause
+    parts.append(np.arange(3_000_000, 3_000_000 + 200 * 40_000, 40_000))  # sparse: 40 ms apart
+    parts.append(np.sort(rng.integers(20_000_000, 20_010_000, 300)))  # after a 12 s pause
+    events = np.zeros(sum(map(len, parts)), dtype=astw.EVENT_DTYPE)
+    events["t"] = np.concatenate(parts)
+    events["x"] = rng.integers(0, 16, len(events))
+    events["y"] = rng.integers(0, 12, len(events))
+    events["p"] = rng.integers(0, 2, len(events))
+    whole = astw.Partitioner(config, t0=t0)
+    expected = [window_record(w) for w in whole.push(events) + whole.flush()]
+    assert len(expected) > 10_000
+    monkeypatch.setattr(astw._partition, "PARTITION_CHUNK", 500)  # pauses between chunks too
+    returned: list[int] = []
+
+    class Counted(astw.Partitioner):
+        """A partitioner whose engine calls record how many windows each returned."""
+
+        def __init__(self, config: astw.Config, t0: int | None = None) -> None:
+            super().__init__(config, t0)
+            engine = self._engine
+
+            class Engine:
+                def __getattr__(self, name: str) -> Any:
+                    attribute = getattr(engine, name)
+                    if name not in ("push", "push_records", "advance"):
+                        return attribute
+
+                    def call(*arguments: Any) -> Any:
+                        windows = attribute(*arguments)
+                        returned.append(len(windows))
+                        return windows
+
+                    return call
+
+            self._engine = cast(Any, Engine())
+
+    monkeypatch.setattr(astw._partition, "Partitioner", Counted)
+    stream = events if layout == "records" else (events["x"], events["y"], events["t"], events["p"])
+    got = [window_record(window) for window in astw.partition(stream, config, t0=t0)]
+    assert got == expected
+    assert max(returned) <= 2 * astw._partition.PARTITION_STEPS + 1, max(returned)
 
 
 def test_buffer_stays_bounded_on_a_long_stream() -> None:

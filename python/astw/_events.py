@@ -145,6 +145,13 @@ class Chunk:
         x, y, t, p = self._columns
         return Chunk(columns=(x[start:stop], y[start:stop], t[start:stop], p[start:stop]))
 
+    def times(self) -> np.ndarray:
+        """The timestamps (int64, a view)."""
+        if self._records is not None:
+            return self._records.view(EVENT_DTYPE)["t"]
+        assert self._columns is not None
+        return self._columns[2]
+
     def push(self, engine: Any) -> Any:
         """``engine.push`` (or ``push_records``) of this chunk; returns what the engine returns."""
         if self._records is not None:

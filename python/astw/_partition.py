@@ -4,15 +4,23 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
 
 from . import _astw
 from ._astw import Window
 from ._config import Config
-from ._events import Events, prepare
+from ._events import Chunk, Events, prepare
 
 #: Events handed to the engine per call by ``partition``: windows come out as they complete,
 #: so the iterator's memory stays bounded whatever the recording's length.
 PARTITION_CHUNK = 1 << 16
+
+#: Stream time one engine call of ``partition`` covers at most, in steps of ``dt_min``: a
+#: call returns every window it completes at once, each with its grids (300 KB at 640 x 480
+#: in patches of 4), and across a pause in a recording at short windows those are millions.
+PARTITION_STEPS = 64
 
 
 def time_argument(name: str, value: object) -> int:
@@ -45,7 +53,9 @@ class Partitioner:
         self._engine = _astw.Engine(*config._engine_arguments(), t0=self.t0)
 
     def push(self, events: Events) -> list[Window]:
-        """Appends a chunk of events and returns the windows it completes.
+        """Appends a chunk of events and returns the windows it completes (all at once: after a
+        long pause at short windows, call ``advance`` in steps first to take them a few at a
+        time, as ``astw.partition`` does).
 
         ``events``: a structured array with fields x, y, t, p (any order, integer dtypes, p as
         0/1, -1/+1 or bool) or a tuple/mapping of four 1-D arrays. Columns of the engine's
@@ -111,7 +121,9 @@ def partition(events: Events, config: Config, *, t0: int | None = None) -> Itera
     """ASTW windows of a whole recording, as an iterator (memory bounded, GIL released).
 
     The input is checked completely before the first window is produced, so a bad recording
-    fails at once rather than half-way.
+    fails at once rather than half-way. Pauses in the recording are crossed a few windows at
+    a time (at most ``PARTITION_STEPS * dt_min`` of stream time per engine call), so a long
+    gap at short windows does not build up its windows in memory.
 
     >>> cfg = Config(width=640, height=480)
     >>> for w in partition(events, cfg):
@@ -121,9 +133,34 @@ def partition(events: Events, config: Config, *, t0: int | None = None) -> Itera
     chunk = prepare(events, config.width, config.height)
     chunk.check(partitioner._engine)  # the whole stream, before any window
 
+    engine, span = partitioner._engine, PARTITION_STEPS * config.dt_min
+
     def windows() -> Iterator[Window]:
         for start in range(0, len(chunk), PARTITION_CHUNK):
-            yield from chunk.slice(start, start + PARTITION_CHUNK).push(partitioner._engine)
+            piece = chunk.slice(start, start + PARTITION_CHUNK)
+            t = piece.times()
+            tick = engine.next_tick
+            if t[-1] - t[0] <= span and (tick is None or t[0] - tick <= span):
+                yield from piece.push(engine)
+            else:
+                yield from _in_steps(engine, piece, t, span)
         yield from partitioner.flush()
 
     return windows()
+
+
+def _in_steps(engine: Any, chunk: Chunk, t: np.ndarray, span: int) -> Iterator[Window]:
+    """The windows of pushing ``chunk`` (timestamps ``t``), a few at a time: in pieces of at
+    most ``span`` of stream time, each after a gap before it is crossed with watermarks (no
+    event lies before them) ``span`` apart. The same windows as one push, by chunking
+    invariance."""
+    position = 0
+    while position < len(t):
+        first = int(t[position])
+        tick = engine.next_tick
+        while tick is not None and first - tick > span:
+            yield from engine.advance(tick + span)
+            tick = engine.next_tick
+        stop = int(np.searchsorted(t, first + span, side="left"))
+        yield from chunk.slice(position, stop).push(engine)
+        position = stop
