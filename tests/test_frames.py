@@ -249,6 +249,22 @@ def test_frames_too_large_for_memory_are_refused_before_any_work(threads: int) -
     assert t_end.tolist() == at and frames.sum() == 2.0
 
 
+def test_frame_stream_refuses_a_pause_too_long_for_memory_and_goes_on() -> None:
+    stream = astw.FrameStream(astw.Config.fixed(640, 480, 1_000), "count")
+    event = np.zeros(1, dtype=astw.EVENT_DTYPE)
+    assert len(stream.push(event)[0]) == 0
+    late = event.copy()
+    late["t"] = 10**12
+    with pytest.raises(MemoryError, match="at least 1000000000 x 2457600 bytes"):
+        stream.push(late)
+    with pytest.raises(MemoryError, match="sample fewer times"):
+        stream.advance(10**12)
+    soon = event.copy()
+    soon["t"] = 2_500
+    t_end, frames = stream.push(soon)  # refused calls changed nothing
+    assert t_end.tolist() == [1_000, 2_000] and frames.sum() == 1.0
+
+
 def test_torch_takes_frames_without_copy() -> None:
     torch = pytest.importorskip("torch")
     _, frames = astw.frames(SCENE, CONFIG, "count")

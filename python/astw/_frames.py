@@ -106,7 +106,10 @@ class FrameStream:
     window or event. With ``at`` (non-decreasing times), each requested time's frame comes out
     as soon as its window is settled, so a stream of label times is answered on the fly.
 
-    The frames equal those of :func:`frames` on the whole stream, however it is split.
+    The frames equal those of :func:`frames` on the whole stream, however it is split. A push
+    (or ``advance``) past a pause whose frames could not be allocated raises ``MemoryError``
+    and changes nothing: ``advance`` through the pause in steps, taking its frames a few at a
+    time.
 
     >>> stream = FrameStream(Config(width=640, height=480), "stacked_histogram")
     >>> t_end, x = stream.push(chunk)      # frames completed by this chunk (maybe none)

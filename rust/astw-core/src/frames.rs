@@ -530,8 +530,15 @@ fn check_room(frames: usize, frame_bytes: usize) -> Result<(), FramesError> {
     let too_large = FramesError::TooLarge { frames, frame_bytes };
     let bytes =
         frames.checked_mul(frame_bytes).filter(|&bytes| bytes <= isize::MAX as usize).ok_or(too_large.clone())?;
+    if bytes <= RESERVED_ABOVE {
+        return Ok(());
+    }
     Vec::<u8>::new().try_reserve_exact(bytes).map_err(|_| too_large)
 }
+
+/// Outputs up to this size are not reserved first: they are allocated anyway, and a stream's
+/// small pushes would pay a map and an unmap each.
+const RESERVED_ABOVE: usize = 256 << 20;
 
 /// A requested time before the first tick can never be answered (nor any time, without events
 /// or `t0`); the error names the earliest such time.
@@ -824,11 +831,25 @@ impl FrameStream {
         }
     }
 
+    /// Refuses, unchanged, a call that completes the windows up to `t` when their frames
+    /// could not be allocated (without `at`: at least one per `dt_max` from the next tick on;
+    /// `first`: the first event's time, if the clock has not started). After a long pause,
+    /// advance in steps first.
+    fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), FramesError> {
+        let next = self.partitioner.next_tick().or_else(|| first.map(|first| first.saturating_add(self.dt_min)));
+        let (Some(next), None) = (next, &self.at) else { return Ok(()) };
+        let steps = usize::try_from(t.saturating_sub(next) / self.partitioner.config().dt_max).unwrap_or(0);
+        check_room(if t >= next { steps.saturating_add(1) } else { 0 }, self.frame_len() * std::mem::size_of::<f32>())
+    }
+
     /// Appends a chunk; returns the frames it completes. A refused chunk changes nothing.
     pub fn push(&mut self, events: &impl EventSource) -> Result<Frames, FramesError> {
         self.partitioner.check(events)?;
         if self.partitioner.next_tick().is_none() && !events.is_empty() {
             self.check_first_tick(events.t(0))?;
+        }
+        if !events.is_empty() {
+            self.check_room_until(events.t(events.len() - 1), Some(events.t(0)))?;
         }
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
@@ -838,6 +859,7 @@ impl FrameStream {
 
     /// Declares that no event earlier than `t` will come; returns the frames that completes.
     pub fn advance(&mut self, t: i64) -> Result<Frames, FramesError> {
+        self.check_room_until(t, None)?;
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.advance_with(t, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
@@ -1012,6 +1034,18 @@ mod tests {
                 assert_eq!(refused, Err(FramesError::TooLarge { frames: frames_at_least, frame_bytes }));
             }
         }
+        // A stream refuses, unchanged, a push or a watermark past a pause whose frames would
+        // not fit, and goes on from where it was.
+        let config = Config::new(640, 480).unwrap();
+        let mut stream = FrameStream::new(config.clone(), None, Representation::Count, None).unwrap();
+        let one = |i: usize| EventsView::from_slices(&x[i..i + 1], &y[i..i + 1], &t[i..i + 1], &p[i..i + 1]);
+        assert!(stream.push(&one(0)).unwrap().t_end.is_empty());
+        let frames_at_least = ((1usize << 50) - config.dt_min as usize) / config.dt_max as usize + 1;
+        assert_eq!(stream.push(&one(1)), Err(FramesError::TooLarge { frames: frames_at_least, frame_bytes }));
+        assert!(matches!(stream.advance(1 << 50), Err(FramesError::TooLarge { .. })));
+        assert_eq!(stream.partitioner().pushed(), 1);
+        let later = stream.push(&EventsView::from_slices(&[3], &[4], &[3 * config.dt_min], &[1])).unwrap();
+        assert_eq!(later.t_end, vec![config.dt_min], "the first window, T_0 = t_start + dt_min");
         assert!(check_room(usize::MAX / 2, 3).is_err(), "the product overflows");
         assert!(check_room(1 << 18, 4096).is_ok(), "1 GiB of address space");
     }
