@@ -333,6 +333,21 @@ def test_partition_crosses_pauses_a_few_windows_at_a_time(
     assert max(returned) <= 2 * astw._partition.PARTITION_STEPS + 1, max(returned)
 
 
+def test_push_past_a_pause_too_long_for_memory_is_refused_unchanged() -> None:
+    partitioner = astw.Partitioner(astw.Config.fixed(640, 480, 1_000))
+    event = np.zeros(1, dtype=astw.EVENT_DTYPE)
+    assert partitioner.push(event) == []
+    late = event.copy()
+    late["t"] = 10**12
+    with pytest.raises(MemoryError, match=r"at least 1000000000 windows .* advance\(\) through the pause"):
+        partitioner.push(late)
+    with pytest.raises(MemoryError, match="in steps"):
+        partitioner.advance(10**12)
+    soon = event.copy()
+    soon["t"] = 2_500
+    assert [w.t_end for w in partitioner.push(soon)] == [1_000, 2_000]  # nothing had changed
+
+
 def test_buffer_stays_bounded_on_a_long_stream() -> None:
     """400 copies of a 30 ms scene (1.1 M events): the buffer holds what max(t_ref, dt_max)
     plus one step needs (and the chunk pushed ahead of the clock), at most twice over (a patch's

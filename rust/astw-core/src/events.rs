@@ -223,6 +223,12 @@ pub enum InputError {
          another stream"
     )]
     Finished,
+    #[error(
+        "this call would complete at least {windows} windows of {window_bytes} bytes each (their \
+         grids), more than this machine can allocate: advance() through the pause in steps \
+         first, or use astw.partition, which does"
+    )]
+    TooManyWindows { windows: usize, window_bytes: usize },
 }
 
 /// Checks a chunk against the sensor and against what the stream already holds: the

@@ -13,6 +13,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::index::{Cursor, PatchIndex, RangeGroups};
+use crate::recycle::can_allocate;
 use crate::represent::{Renderer, Representation};
 use crate::select::{Selection, GRIDS};
 use crate::store::Event;
@@ -523,22 +524,14 @@ fn fewest_frames(config: &Config, t0: Option<i64>, events: &impl EventSource, at
     }
 }
 
-/// Refuses, before any work, a request whose frames cannot be allocated: reserving their
-/// address space (not touching it) fails when they would exceed what the kernel grants,
-/// instead of the allocation aborting the process after the clock ran for them.
+/// Refuses, before any work, a request whose frames cannot be allocated (see
+/// [`can_allocate`]).
 fn check_room(frames: usize, frame_bytes: usize) -> Result<(), FramesError> {
-    let too_large = FramesError::TooLarge { frames, frame_bytes };
-    let bytes =
-        frames.checked_mul(frame_bytes).filter(|&bytes| bytes <= isize::MAX as usize).ok_or(too_large.clone())?;
-    if bytes <= RESERVED_ABOVE {
-        return Ok(());
+    match can_allocate(frames, frame_bytes) {
+        true => Ok(()),
+        false => Err(FramesError::TooLarge { frames, frame_bytes }),
     }
-    Vec::<u8>::new().try_reserve_exact(bytes).map_err(|_| too_large)
 }
-
-/// Outputs up to this size are not reserved first: they are allocated anyway, and a stream's
-/// small pushes would pay a map and an unmap each.
-const RESERVED_ABOVE: usize = 256 << 20;
 
 /// A requested time before the first tick can never be answered (nor any time, without events
 /// or `t0`); the error names the earliest such time.

@@ -3,6 +3,7 @@
 use crate::clock::Clock;
 use crate::density::Density;
 use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
+use crate::recycle::can_allocate;
 use crate::select::Selection;
 use crate::store::EventLog;
 use crate::window::{Sensor, Tick, Window};
@@ -123,18 +124,45 @@ impl Partitioner {
         self.clock.map(|clock| clock.next)
     }
 
-    /// Appends a chunk and returns the windows it completes. A refused chunk changes nothing.
+    /// Appends a chunk and returns the windows it completes. A refused chunk changes nothing;
+    /// nor does one completing more windows than could be allocated (after a long pause at
+    /// short windows: advance through it in steps first).
     pub fn push(&mut self, events: &impl EventSource) -> Result<Vec<Window>, InputError> {
+        self.check(events)?;
+        if !events.is_empty() {
+            self.check_room_until(events.t(events.len() - 1), Some(events.t(0)))?;
+        }
         let mut windows = Vec::new();
-        self.push_with(events, |tick| windows.push(tick.to_window()))?;
+        self.accept(events, |tick| windows.push(tick.to_window()));
         Ok(windows)
     }
 
     /// Declares that no event earlier than `t` will come; returns the windows that completes.
     pub fn advance(&mut self, t: i64) -> Result<Vec<Window>, InputError> {
+        if !self.finished && (-TIME_LIMIT..=TIME_LIMIT).contains(&t) {
+            self.check_room_until(t, None)?;
+        }
         let mut windows = Vec::new();
         self.advance_with(t, |tick| windows.push(tick.to_window()))?;
         Ok(windows)
+    }
+
+    /// Refuses a call completing the windows up to `t` when their grids could not be
+    /// allocated: at least one window per `dt_max` from the next tick on (`first`: the first
+    /// event's time, if the clock has not started).
+    fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), InputError> {
+        let dt_min = self.config.dt_min;
+        let Some(next) = self.next_tick().or_else(|| first.map(|first| first.saturating_add(dt_min))) else {
+            return Ok(());
+        };
+        let steps = usize::try_from(t.saturating_sub(next) / self.config.dt_max).unwrap_or(0);
+        let windows = if t >= next { steps.saturating_add(1) } else { 0 };
+        // Each window holds its lookback (i64) and density (f64) grids.
+        let window_bytes = 16 * self.grid.patches() + std::mem::size_of::<Window>();
+        match can_allocate(windows, window_bytes) {
+            true => Ok(()),
+            false => Err(InputError::TooManyWindows { windows, window_bytes }),
+        }
     }
 
     /// Ends the stream: returns the remaining windows, up to the first tick past the last event.
@@ -278,5 +306,31 @@ impl Partitioner {
         let keep = self.left.min(self.log.lower_bound(keep_from));
         let leased_from = self.log.shared().release(keep_from.saturating_sub(self.config.dt_max));
         self.log.drop_before(keep, keep_from.min(leased_from));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::EventsView;
+
+    /// A push (or watermark) past a pause that would complete more windows than could be
+    /// allocated is refused and changes nothing; the stream goes on from where it was.
+    #[test]
+    fn windows_too_many_to_allocate_are_refused_unchanged() {
+        let config = Config { dt_min: 1_000, dt_max: 1_000, ..Config::new(640, 480).unwrap() };
+        let mut partitioner = Partitioner::new(config, None).unwrap();
+        let at = |t: i64| ([1u16], [2u16], [t], [1u8]);
+        let (x, y, t, p) = at(0);
+        assert!(partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap().is_empty());
+        let (x, y, t, p) = at(1 << 50);
+        let refused = partitioner.push(&EventsView::from_slices(&x, &y, &t, &p));
+        let windows = ((1usize << 50) - 1_000) / 1_000 + 1;
+        assert!(matches!(refused, Err(InputError::TooManyWindows { windows: w, .. }) if w == windows));
+        assert!(matches!(partitioner.advance(1 << 50), Err(InputError::TooManyWindows { .. })));
+        assert_eq!((partitioner.pushed(), partitioner.next_tick()), (1, Some(1_000)));
+        let (x, y, t, p) = at(2_500);
+        let windows = partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
+        assert_eq!(windows.iter().map(|window| window.t_end).collect::<Vec<_>>(), vec![1_000, 2_000]);
     }
 }

@@ -9,6 +9,20 @@
 
 use std::sync::Mutex;
 
+/// Allocations up to this size are not tried first: they are made anyway, and a stream's
+/// small calls would pay a map and an unmap each.
+const TRIED_ABOVE: usize = 256 << 20;
+
+/// Whether `items` of `item_bytes` each could be allocated: reserving their address space
+/// (not touching it) fails when the kernel would not grant them, where the allocation itself
+/// would abort the process, after the work that made them.
+pub(crate) fn can_allocate(items: usize, item_bytes: usize) -> bool {
+    match items.checked_mul(item_bytes).filter(|&bytes| bytes <= isize::MAX as usize) {
+        None => false,
+        Some(bytes) => bytes <= TRIED_ABOVE || Vec::<u8>::new().try_reserve_exact(bytes).is_ok(),
+    }
+}
+
 /// Buffers kept per pool.
 const KEPT: usize = 8;
 /// Bytes kept per pool, all buffers together (a larger buffer is freed, not kept).

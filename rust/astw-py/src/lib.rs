@@ -21,6 +21,7 @@ fn config_error(error: ConfigError) -> PyErr {
 fn input_error(error: InputError) -> PyErr {
     match error {
         InputError::Finished => PyRuntimeError::new_err(error.to_string()),
+        InputError::TooManyWindows { .. } => PyMemoryError::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),
     }
 }
