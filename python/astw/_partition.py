@@ -17,6 +17,9 @@ from ._events import Chunk, Events, prepare
 #: so the iterator's memory stays bounded whatever the recording's length.
 PARTITION_CHUNK = 1 << 16
 
+#: Timestamps lie within +-TIME_LIMIT (the engine refuses others).
+TIME_LIMIT = 1 << 62
+
 #: Stream time one engine call of ``partition`` covers at most, in steps of ``dt_min``: a
 #: call returns every window it completes at once, each with its grids (300 KB at 640 x 480
 #: in patches of 4), and across a pause in a recording at short windows those are millions.
@@ -140,8 +143,8 @@ def partition(events: Events, config: Config, *, t0: int | None = None) -> Itera
         for start in range(0, len(chunk), PARTITION_CHUNK):
             piece = chunk.slice(start, start + PARTITION_CHUNK)
             t = piece.times()
-            tick = engine.next_tick
-            if t[-1] - t[0] <= span and (tick is None or t[0] - tick <= span):
+            tick, first, last = engine.next_tick, int(t[0]), int(t[-1])  # Python ints: no wrap
+            if last - first <= span and (tick is None or first - tick <= span):
                 yield from piece.push(engine)
             else:
                 yield from _in_steps(engine, piece, t, span)
@@ -162,6 +165,6 @@ def _in_steps(engine: Any, chunk: Chunk, t: np.ndarray, span: int) -> Iterator[W
         while tick is not None and first - tick > span:
             yield from engine.advance(tick + span)
             tick = engine.next_tick
-        stop = int(np.searchsorted(t, first + span, side="left"))
+        stop = int(np.searchsorted(t, min(first + span, TIME_LIMIT + 1), side="left"))
         yield from chunk.slice(position, stop).push(engine)
         position = stop
