@@ -829,10 +829,10 @@ impl FrameStream {
     /// `first`: the first event's time, if the clock has not started). After a long pause,
     /// advance in steps first.
     fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), FramesError> {
-        let next = self.partitioner.next_tick().or_else(|| first.map(|first| first.saturating_add(self.dt_min)));
-        let (Some(next), None) = (next, &self.at) else { return Ok(()) };
-        let steps = usize::try_from(t.saturating_sub(next) / self.partitioner.config().dt_max).unwrap_or(0);
-        check_room(if t >= next { steps.saturating_add(1) } else { 0 }, self.frame_len() * std::mem::size_of::<f32>())
+        match self.at {
+            Some(_) => Ok(()),
+            None => check_room(self.partitioner.fewest_windows_until(t, first), self.frame_len() * size_of::<f32>()),
+        }
     }
 
     /// Appends a chunk; returns the frames it completes. A refused chunk changes nothing.

@@ -27,7 +27,7 @@ impl PatchIndex {
         // A recycled buffer when one fits: frames on many recordings in a row, or the same
         // call repeated, then group into warm memory instead of faulting in fresh pages (and
         // without zeroing it first: the grouping writes every slot).
-        let mut sorted = EVENTS.take_filled(events.len(), Event::default());
+        let mut sorted = EVENTS.take_as_given(events.len());
         let mut group = Vec::new();
         group_by_patch(events, 0..events.len(), grid, &mut group, &mut sorted);
         PatchIndex { events: sorted, group }

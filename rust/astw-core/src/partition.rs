@@ -147,16 +147,22 @@ impl Partitioner {
         Ok(windows)
     }
 
-    /// Refuses a call completing the windows up to `t` when their grids could not be
-    /// allocated: at least one window per `dt_max` from the next tick on (`first`: the first
-    /// event's time, if the clock has not started).
-    fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), InputError> {
+    /// The fewest windows a call completing the ticks up to `t` emits: one per `dt_max` from
+    /// the next tick on (`first`: the first event's time, if the clock has not started).
+    pub(crate) fn fewest_windows_until(&self, t: i64, first: Option<i64>) -> usize {
         let dt_min = self.config.dt_min;
-        let Some(next) = self.next_tick().or_else(|| first.map(|first| first.saturating_add(dt_min))) else {
-            return Ok(());
-        };
-        let steps = usize::try_from(t.saturating_sub(next) / self.config.dt_max).unwrap_or(0);
-        let windows = if t >= next { steps.saturating_add(1) } else { 0 };
+        match self.next_tick().or_else(|| first.map(|first| first.saturating_add(dt_min))) {
+            Some(next) if t >= next => {
+                usize::try_from(t.saturating_sub(next) / self.config.dt_max).unwrap_or(usize::MAX).saturating_add(1)
+            }
+            _ => 0,
+        }
+    }
+
+    /// Refuses a call completing the windows up to `t` when their grids could not be
+    /// allocated (see [`Partitioner::fewest_windows_until`]).
+    fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), InputError> {
+        let windows = self.fewest_windows_until(t, first);
         // Each window holds its lookback (i64) and density (f64) grids.
         let window_bytes = 16 * self.grid.patches() + std::mem::size_of::<Window>();
         match can_allocate(windows, window_bytes) {

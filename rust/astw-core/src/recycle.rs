@@ -58,21 +58,14 @@ impl<T> Pool<T> {
         buffer
     }
 
-    /// A vector of `len` items for a caller that overwrites every one (a counting sort's
-    /// output): a kept buffer keeps what it held, only items past its old length are
-    /// written (with `fill`). Filling a whole recording's buffer would be a memset pass as
-    /// long as the sort's own scatter.
-    pub(crate) fn take_filled(&self, len: usize, fill: T) -> Vec<T>
-    where
-        T: Clone,
-    {
-        let mut buffer = self.take_kept(len).unwrap_or_else(|| Vec::with_capacity(len));
-        buffer.truncate(len);
-        buffer.resize(len, fill);
-        buffer
+    /// The smallest kept buffer with room for `capacity` items with the items it held, for a
+    /// caller that overwrites them (a counting sort's output: zeroing a whole recording's
+    /// buffer first would be a memset pass as long as the sort's own scatter); or a new one.
+    pub(crate) fn take_as_given(&self, capacity: usize) -> Vec<T> {
+        self.take_kept(capacity).unwrap_or_else(|| Vec::with_capacity(capacity))
     }
 
-    /// Keeps `buffer` (and what it holds, for [`Pool::take_filled`]) for a later take; when the
+    /// Keeps `buffer` (and what it holds, for [`Pool::take_as_given`]) for a later take; when the
     /// pool is full, the smallest buffer (this one or a kept one) is freed.
     pub(crate) fn give(&self, buffer: Vec<T>) {
         let bytes = buffer.capacity() * std::mem::size_of::<T>();
@@ -144,16 +137,18 @@ mod tests {
     }
 
     #[test]
-    fn take_filled_has_the_length_asked_and_fills_only_past_the_kept_items() {
+    fn take_as_given_keeps_the_items_a_kept_buffer_held() {
         let pool = Pool::<u64>::new();
         pool.give(vec![7; 100]);
-        assert_eq!(pool.take_filled(40, 0), vec![7; 40]);
+        assert_eq!(pool.take_as_given(40), vec![7; 100]);
         let mut kept = Vec::with_capacity(200);
         kept.resize(100, 7);
         pool.give(kept);
-        let longer = pool.take_filled(120, 0);
-        assert_eq!((&longer[..100], &longer[100..]), (&[7; 100][..], &[0; 20][..]));
-        assert_eq!(pool.take_filled(3, 1), vec![1; 3], "nothing kept: all filled");
+        let longer = pool.take_as_given(120);
+        assert_eq!((longer.len(), longer.capacity()), (100, 200));
+        assert!(pool.take_as_given(3).is_empty(), "nothing kept: a new buffer");
+        pool.give(longer);
+        assert!(pool.take(1).is_empty(), "take empties what take_as_given keeps");
     }
 
     #[test]
