@@ -12,7 +12,11 @@
 //! - `synthetic/*`: ticks only and with indices on the uniform streams;
 //! - `frames/*`: each representation of every window, one thread, sparklers x3, and count
 //!   frames of fixed 10 ms windows;
-//! - `decode/*`: the three decoders on the sample files.
+//! - `decode/*`: the three decoders on the sample files;
+//! - `floor/*`: the least data movement any engine does on the events of `partition/*`, in
+//!   plain loops over reused memory: copying the event columns (the memory floor), grouping
+//!   each 2^16-event chunk by patch into 24-byte records (what buckets per patch cost at the
+//!   least; SPEC.md section 8), and writing every window's ascending indices as int64.
 
 #[path = "common/mod.rs"]
 mod common;
@@ -150,5 +154,64 @@ fn decode(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, partition, density_tick, synthetic, representations, decode);
+fn floor(c: &mut Criterion) {
+    let stream = looped(10);
+    let config = Config::new(stream.width, stream.height).unwrap();
+    let grid = Grid::new(&config);
+    let n = stream.len();
+    let mut group = c.benchmark_group("floor");
+    group.sample_size(10).measurement_time(Duration::from_secs(6));
+    group.throughput(Throughput::Elements(n as u64));
+    let (mut x, mut y, mut t, mut p) = (vec![0u16; n], vec![0u16; n], vec![0i64; n], vec![0u8; n]);
+    group.bench_function("memcpy_columns", |b| {
+        b.iter(|| {
+            x.copy_from_slice(&stream.x);
+            y.copy_from_slice(&stream.y);
+            t.copy_from_slice(&stream.t);
+            p.copy_from_slice(&stream.p);
+        })
+    });
+    // A counting sort per chunk into scratch that stays in cache, as `EventLog::append` does
+    // before its copies into the buckets (which come on top).
+    const CHUNK: usize = 1 << 16;
+    let mut grouped = vec![(0i64, 0u64, 0u16, 0u16, 0u8); CHUNK];
+    let mut cursor = vec![0u32; grid.patches()];
+    let mut patch = vec![0u32; CHUNK];
+    group.bench_function("group_by_patch", |b| {
+        b.iter(|| {
+            for start in (0..n).step_by(CHUNK) {
+                let range = start..(start + CHUNK).min(n);
+                cursor.fill(0);
+                for (i, slot) in range.clone().zip(&mut patch) {
+                    *slot = grid.patch_of(stream.x[i], stream.y[i]);
+                    cursor[*slot as usize] += 1;
+                }
+                let mut running = 0;
+                for slot in &mut cursor {
+                    (*slot, running) = (running, running + *slot);
+                }
+                for (i, &patch) in range.zip(&patch) {
+                    let slot = &mut cursor[patch as usize];
+                    grouped[*slot as usize] = (stream.t[i], i as u64, stream.x[i], stream.y[i], stream.p[i]);
+                    *slot += 1;
+                }
+                std::hint::black_box(&grouped);
+            }
+        })
+    });
+    let mut selected = Vec::new();
+    run(&config, &stream, |tick| selected.push(tick.selection.count()));
+    let mut indices = vec![0i64; selected.iter().copied().max().unwrap_or(0)];
+    group.bench_function("write_indices", |b| {
+        b.iter(|| {
+            for &count in &selected {
+                indices[..count].iter_mut().zip(0..).for_each(|(index, value)| *index = value);
+                std::hint::black_box(&indices);
+            }
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, partition, density_tick, synthetic, representations, decode, floor);
 criterion_main!(benches);
