@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
@@ -26,7 +27,7 @@ def records(events: Any) -> list[tuple[Any, ...]]:
 # --- accepted layouts ---------------------------------------------------------------------
 
 
-def test_every_layout_gives_the_same_windows() -> None:
+def test_every_layout_gives_the_same_windows(tmp_path: Path) -> None:
     events = scene_events()
     expected = records(events)
     assert len(expected) > 5
@@ -59,7 +60,12 @@ def test_every_layout_gives_the_same_windows() -> None:
         (x.copy(), y.copy(), t.copy(), p.copy()),
         {"x": x.astype(np.int32), "y": y.astype(np.uint32), "t": t.astype(np.uint64), "p": signed},
         (x.astype(np.int64), y.astype(np.int16), t, p.astype(bool)),
+        # ndarray subclasses: a record array, and a file mapped by np.load (read in place).
+        events.view(np.recarray),
     ]
+    np.save(tmp_path / "events.npy", events)
+    np.save(tmp_path / "expelliarmus.npy", expelliarmus)
+    layouts += [np.load(tmp_path / name, mmap_mode="r") for name in ("events.npy", "expelliarmus.npy")]
     for layout in layouts:
         assert records(layout) == expected
     # The caller's arrays are never modified (no in-place polarity mapping).
@@ -155,6 +161,14 @@ def bad_chunks() -> list[tuple[str, Callable[[np.ndarray], Any], type[Exception]
             "x must be a NumPy array",
         ),
         ("plain array", lambda c: np.zeros((len(c), 4)), TypeError, "structured NumPy array"),
+        # The engine would read the data beneath a mask: masked events would count silently.
+        ("masked records", lambda c: np.ma.masked_array(c), TypeError, "events is a masked array"),
+        (
+            "masked column",
+            lambda c: (c["x"], c["y"], np.ma.masked_array(c["t"], mask=c["t"] % 2 == 0), c["p"]),
+            TypeError,
+            "t is a masked array",
+        ),
         (
             "2-D column",
             lambda c: (c["x"][:, None], c["y"], c["t"], c["p"]),

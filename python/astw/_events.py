@@ -25,10 +25,24 @@ _ACCEPTED = (
     "or a tuple (x, y, t, p) of 1-D NumPy arrays"
 )
 _INT64_MAX = np.iinfo(np.int64).max
+#: Masked input is refused: the engine reads the data beneath the mask, so it would use the
+#: masked events silently.
+_MASKED_EVENTS = (
+    "events is a masked array, and astw would read every event of it, masked or not: pass "
+    "events.data to use them all, or drop the masked ones first: "
+    "events.data[~numpy.ma.getmaskarray(events['t'])]"
+)
+_MASKED_COLUMN = (
+    "{name} is a masked array, and astw would read every value of it, masked or not: pass "
+    "{name}.data to use them all, or drop the masked events from all four columns first "
+    "(keep = ~numpy.ma.getmaskarray({name}), then each column[keep].data)"
+)
 
 
 def _fields(events: Any) -> list[Any]:
     """The four columns of any accepted layout, unconverted."""
+    if isinstance(events, np.ma.MaskedArray):
+        raise TypeError(_MASKED_EVENTS)
     if isinstance(events, np.ndarray):
         if events.dtype.names is None:
             raise TypeError(f"{_ACCEPTED}; got a plain array of dtype {events.dtype}")
@@ -179,6 +193,7 @@ def prepare(events: Events, width: int, height: int) -> Chunk:
     """
     if (
         isinstance(events, np.ndarray)
+        and not isinstance(events, np.ma.MaskedArray)
         and events.dtype == EVENT_DTYPE
         and events.ndim == 1
         and events.flags.c_contiguous
@@ -190,6 +205,8 @@ def prepare(events: Events, width: int, height: int) -> Chunk:
             raise TypeError(
                 f"{name} must be a NumPy array, got {type(column).__name__}; wrap it with numpy.asarray"
             )
+        if isinstance(column, np.ma.MaskedArray):
+            raise TypeError(_MASKED_COLUMN.format(name=name))
         if column.ndim != 1:
             raise ValueError(f"{name} must be 1-D, got shape {column.shape}")
     lengths = [len(column) for column in columns]
