@@ -267,6 +267,20 @@ def test_finished_partitioner_refuses_more() -> None:
             call()
 
 
+def test_finished_frame_stream_refuses_more() -> None:
+    stream = astw.FrameStream(CONFIG, "count")
+    stream.push(scene_events()[:50])
+    stream.flush()
+    calls: list[Callable[[], Any]] = [
+        lambda: stream.push(np.zeros(1, astw.EVENT_DTYPE)),
+        lambda: stream.advance(10**9),
+        stream.flush,
+    ]
+    for call in calls:
+        with pytest.raises(RuntimeError, match="stream is finished .* new Partitioner or FrameStream"):
+            call()
+
+
 def test_t0_runs_the_clock_before_events() -> None:
     partitioner = astw.Partitioner(CONFIG, t0=0)
     windows = partitioner.advance(1_000)

@@ -219,8 +219,8 @@ pub enum InputError {
     #[error("t[{index}] = {t} is outside the supported range -2^62 <= t <= 2^62")]
     TimeRange { index: usize, t: i64 },
     #[error(
-        "this Partitioner is finished (flush() was called); create a new Partitioner for \
-         another stream"
+        "this stream is finished (flush() was called on it); start another stream with a new \
+         Partitioner or FrameStream"
     )]
     Finished,
     #[error(
