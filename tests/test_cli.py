@@ -127,6 +127,46 @@ def test_partition_folder_with_workers_and_resume(tmp_path: Path) -> None:
     )
 
 
+def test_partition_folder_goes_on_past_a_bad_recording(tmp_path: Path) -> None:
+    folder = tmp_path / "in"
+    folder.mkdir()
+    events = np.load(real_path("ncars_sample.npy"))
+    np.save(folder / "good.npy", events)
+    (folder / "bad.raw").write_bytes(real_path("driving_evt3.raw").read_bytes()[:10_001])
+    out = tmp_path / "out"
+    args = ["partition", str(folder), "-o", str(out), "--width", "120", "--height", "100", "--quiet"]
+    result = run(*args)
+    assert result.returncode == 2
+    assert "1 recordings partitioned" in result.stdout and "1 failed" in result.stdout
+    assert result.stderr.count("\n") == 1 and "bad.raw" in result.stderr and "truncated" in result.stderr
+    assert "Traceback" not in result.stderr
+    _, frames = astw.frames(events, astw.Config(width=120, height=100), "count")
+    with h5py.File(out / "good.h5", "r") as file:
+        np.testing.assert_array_equal(file["data"][:], frames)
+    assert not (out / "bad.h5").exists()
+    again = run(*args)
+    assert again.returncode == 2 and "0 recordings partitioned" in again.stdout
+    assert "1 already complete" in again.stdout
+
+
+def test_bad_options_are_refused_before_any_file_is_read(tmp_path: Path) -> None:
+    source = str(real_path("ncars_sample.dat"))
+    cases = [
+        (["--kind", "voxel", "--bins", "0"], "bins must be between 1 and 1024"),
+        (["--dt-min", "-5"], "dt_min must be >= 1"),
+        (["--workers", "0"], "--workers must be >= 1"),
+    ]
+    for options, message in cases:
+        result = run("partition", source, "-o", str(tmp_path / "n.h5"), *options)
+        assert result.returncode == 2 and message in result.stderr, result.stderr
+        # Refused before the progress bar (and the file's geometry check) ever started.
+        assert result.stderr.count("\n") == 1 and "ev/s" not in result.stderr
+    nowhere = run("partition", source, "-o", str(tmp_path / "no" / "n.h5"))
+    assert nowhere.returncode == 2 and f"the folder {tmp_path / 'no'} does not exist" in nowhere.stderr
+    folder = run("partition", source, "-o", str(tmp_path))
+    assert folder.returncode == 2 and "it is a folder" in folder.stderr
+
+
 def test_render_gif_and_demo(tmp_path: Path) -> None:
     imageio = pytest.importorskip("imageio.v2")
     pytest.importorskip("matplotlib")

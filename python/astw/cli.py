@@ -1,6 +1,7 @@
 """The ``astw`` command: ``info``, ``partition``, ``render``, ``demo``.
 
-Errors print one line on stderr and exit with status 2.
+Errors print one line on stderr and exit with status 2 (for a folder, one line per recording
+that failed, after the others were written).
 
 >>> main(["info", "drive.raw"])
 """
@@ -187,12 +188,42 @@ def _partition_job(job: tuple[str, str, argparse.Namespace]) -> tuple[str, int]:
     return source, partition_file(source, target, args)
 
 
+#: Errors reported as one line on stderr (exit status 2) rather than a traceback.
+_REPORTED = (ValueError, TypeError, OSError, ImportError, RuntimeError, MemoryError)
+
+
+class FolderFailures(Exception):
+    """Some recordings of a folder failed; the others were written."""
+
+    def __init__(self, summary: str, failures: list[str]) -> None:
+        super().__init__(summary)
+        self.summary = summary
+        self.failures = failures
+
+
+def _check_partition_arguments(args: argparse.Namespace, folder: bool) -> None:
+    """Refuses bad options before any file is opened or any progress is shown: the config and
+    the representation (on a stand-in sensor; the file's own geometry comes later) and where
+    the output goes."""
+    FrameStream(_config(args, 1, 1), args.kind, bins=args.bins, cutoff=args.cutoff)
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    target = Path(args.output)
+    if folder:
+        return  # made below, parents included
+    if target.is_dir():
+        raise ValueError(f"cannot write {target}: it is a folder; give a file name, e.g. {target / 'out.h5'}")
+    if not target.parent.is_dir():
+        raise ValueError(f"cannot write {target}: the folder {target.parent} does not exist")
+
+
 def partition(args: argparse.Namespace) -> str:
     try:
         from tqdm import tqdm
     except ImportError:
         raise ImportError('the partition command needs tqdm and h5py: pip install "astw[cli]"') from None
     source = Path(args.input)
+    _check_partition_arguments(args, source.is_dir())
     if source.is_dir():
         out_dir = Path(args.output)
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -202,16 +233,26 @@ def partition(args: argparse.Namespace) -> str:
         jobs = [(str(f), str(out_dir / f"{f.stem}.h5"), args) for f in files]
         todo = [job for job in jobs if not _complete(Path(job[1]))]
         skipped = len(jobs) - len(todo)
-        done = 0
+        done, failed = 0, []
+        # One bad recording does not stop the others: each failure is reported at the end, and
+        # a rerun redoes just the failed ones (the others are complete).
         with tqdm(total=len(jobs), initial=skipped, unit="file", disable=args.quiet) as bar:
             with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
-                for _, frames in pool.map(_partition_job, todo):
-                    done += frames
+                futures = {pool.submit(_partition_job, job): job[0] for job in todo}
+                for future in concurrent.futures.as_completed(futures):
+                    try:
+                        done += future.result()[1]
+                    except _REPORTED as error:
+                        name, message = futures[future], str(error)
+                        failed.append(message if name in message else f"{name}: {message}")
                     bar.update(1)
-        return (
-            f"{len(todo)} recordings partitioned ({done:,} frames), {skipped} already complete, "
-            f"into {out_dir}"
+        summary = (
+            f"{len(todo) - len(failed)} recordings partitioned ({done:,} frames), {skipped} already "
+            f"complete, into {out_dir}"
         )
+        if failed:
+            raise FolderFailures(f"{summary}; {len(failed)} failed", sorted(failed))
+        return summary
     with tqdm(unit="ev", unit_scale=True, disable=args.quiet) as bar:
         frames = partition_file(str(source), args.output, args, bar)
     return f"{frames:,} frames of {args.kind} written to {args.output}"
@@ -290,7 +331,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(evaluate_command(args))
         else:
             print(demo(args))
-    except (ValueError, TypeError, OSError, ImportError, RuntimeError) as error:
+    except FolderFailures as failures:
+        print(failures.summary)
+        for failure in failures.failures:
+            print(f"astw: error: {failure}", file=sys.stderr)
+        return 2
+    except _REPORTED as error:
         print(f"astw: error: {error}", file=sys.stderr)
         return 2
     return 0
