@@ -98,6 +98,31 @@ def test_out_of_order_timestamps(tmp_path: Path) -> None:
         astw.read(path, monotonic="sort")
 
 
+@pytest.mark.parametrize(
+    ("options", "error", "message"),
+    [
+        ({"t_start": 500, "t_end": 100}, ValueError, "t_start = 500 is after t_end = 100"),
+        ({"t_start": 1.5}, TypeError, r"t_start must be an integer timestamp .* int\(t \* 1e6\)"),
+        ({"t_end": True}, TypeError, "t_end must be an integer timestamp"),
+        ({"width": -1, "height": 48}, ValueError, "width must be between 1 and 65535 pixels, got -1"),
+        ({"width": 64, "height": 70_000}, ValueError, "height must be between 1 and 65535"),
+        ({"width": 64.0, "height": 48}, TypeError, "width must be an integer number of pixels"),
+        ({"monotonic": "sort"}, ValueError, 'monotonic must be "error" or "clamp"'),
+    ],
+)
+def test_bad_reader_options_are_refused_before_reading(
+    tmp_path: Path, options: dict[str, Any], error: type[Exception], message: str
+) -> None:
+    # Every backend: the Rust decoders and the Python ones, for read and for stream.
+    dat = dat_file(tmp_path / "a.dat", [10, 20, 30])
+    np.save(tmp_path / "a.npy", astw.read(dat).events)
+    for path in (dat, tmp_path / "a.npy"):
+        with pytest.raises(error, match=message):
+            astw.read(path, **options)
+        with pytest.raises(error, match=message):
+            astw.stream(path, **options)
+
+
 def test_truncated_files_name_the_byte_offset(tmp_path: Path) -> None:
     for name in ("sparklers_evt2.raw", "driving_evt3.raw", "ncars_sample.dat"):
         data = real_path(name).read_bytes()

@@ -8,6 +8,7 @@ backend yields ``EVENT_DTYPE`` chunks under one policy for time order and time r
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import os
 from collections.abc import Iterator
 from typing import Any
@@ -46,6 +47,29 @@ def _detect(path: str) -> str | None:
     raise ValueError(f"{path}: unknown event file format; pass format= one of {', '.join(FORMATS)}")
 
 
+def _check_options(width: object, height: object, t_start: object, t_end: object, monotonic: object) -> None:
+    """Refuses bad reader options before the file is opened, each with what would do."""
+    for name, value, rule in (("width", width, (1, 65535)), ("height", height, (1, 65535))):
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise TypeError(f"{name} must be an integer number of pixels, got {value!r}")
+        if not rule[0] <= int(value) <= rule[1]:
+            raise ValueError(f"{name} must be between {rule[0]} and {rule[1]} pixels, got {value}")
+    for name, value in (("t_start", t_start), ("t_end", t_end)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+            raise TypeError(
+                f"{name} must be an integer timestamp (µs by convention), got {value!r}; "
+                "for seconds use int(t * 1e6)"
+            )
+    if t_start is not None and t_end is not None and int(t_start) > int(t_end):  # type: ignore[call-overload]
+        raise ValueError(
+            f"t_start = {t_start} is after t_end = {t_end}: the events kept satisfy t_start <= t < t_end"
+        )
+    if monotonic not in ("error", "clamp"):
+        raise ValueError(f'monotonic must be "error" or "clamp", got {monotonic!r}')
+
+
 def _geometry(
     path: str, width: int | None, height: int | None, found: tuple[int, int] | None
 ) -> tuple[int, int]:
@@ -69,8 +93,6 @@ class _Policy:
         t_start: int | None,
         t_end: int | None,
     ):
-        if monotonic not in ("error", "clamp"):
-            raise ValueError(f'monotonic must be "error" or "clamp", got {monotonic!r}')
         self.path, self.width, self.height, self.monotonic = path, width, height, monotonic
         self.t_start, self.t_end = t_start, t_end
         self.last: int | None = None
@@ -148,6 +170,7 @@ class EventStream:
             raise ValueError(f"chunk_events must be a whole number >= 1, got {chunk_events!r}")
         if format is not None and format not in FORMATS:
             raise ValueError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
+        _check_options(width, height, t_start, t_end, monotonic)
         self.chunk_events = chunk_events
         self._options = (width, height, t_start, t_end, monotonic)
         # Prophesee files are recognized by the Rust reader from their header itself.
@@ -370,12 +393,13 @@ def read(
     >>> rec.events, rec.width, rec.height, rec.format
     """
     path = os.fspath(path)
+    if format is not None and format not in FORMATS:
+        raise ValueError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
+    _check_options(width, height, t_start, t_end, monotonic)
     suffix = os.path.splitext(path)[1].lower()
     kind = format if format is not None else None if suffix in (".raw", ".dat") else _detect(path)
     if kind is None or kind in _RUST:
         # Straight to the Rust reader: one output sized for the file, no chunks to join.
-        if format is not None and format not in FORMATS:
-            raise ValueError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
         reader = _astw.FileReader(path, kind, width, height, monotonic, t_start, t_end)
         bound = reader.max_remaining_bytes
         if bound > _MAX_RESERVE:
