@@ -103,6 +103,7 @@ def test_frames_stack_to_frame(kind: str) -> None:
 def test_channels(kind: str, bins: int | None, channels: int) -> None:
     _, frames = astw.frames(SCENE, CONFIG, kind, bins=bins)
     assert frames.shape[1:] == (channels, 32, 48)
+    assert astw.channels(kind, bins=bins) == channels
 
 
 def test_threads_give_identical_output() -> None:
@@ -234,6 +235,15 @@ def test_bad_representation_arguments() -> None:
     window = next(iter(astw.partition(SCENE, CONFIG)))
     with pytest.raises(ValueError, match="unknown frame kind"):
         window.to_frame("nope")
+    # astw.channels checks the same arguments the same way, without any events.
+    with pytest.raises(ValueError, match='bins applies to .* not to "count"'):
+        astw.channels("count", bins=2)
+    with pytest.raises(ValueError, match="cutoff must be >= 1"):
+        astw.channels("stacked_histogram", cutoff=-1)
+    with pytest.raises(TypeError, match="bins must be an integer"):
+        astw.channels("voxel", bins=2.5)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="kind must be one of"):
+        astw.channels(None)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("threads", [1, 2])

@@ -116,3 +116,10 @@ def test_configuration_errors() -> None:
         ToASTWFrames(sensor_size=SENSOR, config=astw.Config(width=34, height=34))
     with pytest.raises(ValueError, match=r"\(W, H\) or \(W, H, P\)"):
         SliceByASTW(sensor_size=(34,))
+    # A bad transform fails as the dataset is built, not at its first sample.
+    with pytest.raises(ValueError, match='unknown frame kind "voxels"'):
+        ToASTWFrames(sensor_size=SENSOR, kind="voxels")
+    with pytest.raises(ValueError, match='bins applies to .* not to "count"'):
+        ToASTWFrames(sensor_size=SENSOR, bins=3)
+    with pytest.raises(ValueError, match="threads must be"):
+        ToASTWFrames(sensor_size=SENSOR, threads=0)

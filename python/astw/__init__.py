@@ -14,7 +14,7 @@ from . import synthetic
 from ._astw import Window
 from ._config import Config
 from ._events import EVENT_DTYPE, Events
-from ._frames import KINDS, FrameStream, frames
+from ._frames import KINDS, FrameStream, channels, frames
 from ._io import FORMATS, EventStream, Recording, read, stream
 from ._partition import Partitioner, partition
 from .evaluate import evaluate
@@ -30,6 +30,7 @@ __all__ = [
     "Config",
     "Events",
     "FrameStream",
+    "channels",
     "Partitioner",
     "Window",
     "frames",

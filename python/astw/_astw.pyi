@@ -18,6 +18,7 @@ def check_config(
     alpha: float,
     kernel: int,
 ) -> tuple[int, int]: ...
+def channels(kind: str, bins: int | None, cutoff: int) -> int: ...
 def frames(
     config: tuple[int, int, int, float, int, int, int, float, int],
     kind: str,

@@ -40,6 +40,26 @@ def _threads(threads: int | None) -> int:
     return int(threads)
 
 
+def channels(kind: str = "count", *, bins: int | None = None, cutoff: int = 10) -> int:
+    """The number of channels C of a representation's frames, once its arguments are checked
+    (``ValueError``/``TypeError`` as :func:`frames` would raise them).
+
+    >>> channels("stacked_histogram", bins=10)
+    20
+    """
+    _check_representation(kind, bins, cutoff)
+    return _astw.channels(kind, None if bins is None else int(bins), int(cutoff))
+
+
+def _check_representation(kind: object, bins: object, cutoff: object) -> None:
+    """The types of a representation's arguments (the engine checks their values)."""
+    if not isinstance(kind, str):
+        raise TypeError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
+    for name, value in (("bins", bins), ("cutoff", cutoff)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+            raise TypeError(f"{name} must be an integer, got {value!r}")
+
+
 def frames(
     events: Events,
     config: Config,
@@ -77,11 +97,9 @@ def frames(
     """
     if not isinstance(config, Config):
         raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
-    if not isinstance(kind, str):
-        raise TypeError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
-    for name, value in (("bins", bins), ("cutoff", cutoff), ("t0", t0)):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
-            raise TypeError(f"{name} must be an integer, got {value!r}")
+    _check_representation(kind, bins, cutoff)
+    if t0 is not None and (isinstance(t0, bool) or not isinstance(t0, numbers.Integral)):
+        raise TypeError(f"t0 must be an integer, got {t0!r}")
     chunk = prepare(events, config.width, config.height)
     times = None if at is None else _times(at)
     return _astw.frames(
@@ -128,11 +146,11 @@ class FrameStream:
     ) -> None:
         if not isinstance(config, Config):
             raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
-        if not isinstance(kind, str):
-            raise TypeError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
+        _check_representation(kind, bins, cutoff)
         self.config, self.kind = config, kind
         times = None if at is None else _times(at)
         start = None if t0 is None else time_argument("t0", t0)
+        bins = None if bins is None else int(bins)
         self._engine = _astw.FrameEngine(config._engine_arguments(), kind, bins, int(cutoff), start, times)
         gy, gx = config.grid
         #: Lookback grids ``(k, gy, gx)`` of the frames the last call returned.

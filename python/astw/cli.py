@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ._config import Config
-from ._frames import KINDS, FrameStream
+from ._frames import KINDS, FrameStream, channels
 from ._io import FORMATS, stream
 
 #: Files a folder given to ``partition`` is searched for.
@@ -127,12 +127,7 @@ def partition_file(source: str, target: str, args: argparse.Namespace, progress:
     written = 0
     with h5py.File(partial, "w") as out:
         gy, gx = config.grid
-        channels = {"count": 2, "binary": 1, "time_surface": 2}.get(
-            args.kind, args.bins or (5 if args.kind == "voxel" else 10)
-        )
-        if args.kind == "stacked_histogram":
-            channels = 2 * (args.bins or 10)
-        shape = (channels, config.height, config.width)
+        shape = (channels(args.kind, bins=args.bins, cutoff=args.cutoff), config.height, config.width)
         data = out.create_dataset(
             "data", shape=(0, *shape), maxshape=(None, *shape), chunks=(1, *shape), dtype="f4", **compression
         )
@@ -205,7 +200,8 @@ def _check_partition_arguments(args: argparse.Namespace, folder: bool) -> None:
     """Refuses bad options before any file is opened or any progress is shown: the config and
     the representation (on a stand-in sensor; the file's own geometry comes later) and where
     the output goes."""
-    FrameStream(_config(args, 1, 1), args.kind, bins=args.bins, cutoff=args.cutoff)
+    _config(args, 1, 1)
+    channels(args.kind, bins=args.bins, cutoff=args.cutoff)
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     target = Path(args.output)

@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._config import Config
-from ._frames import frames
+from ._frames import _threads, channels, frames
 from ._partition import partition
 
 
@@ -124,6 +124,10 @@ class ToASTWFrames:
         **params: Any,
     ) -> None:
         self.config = _config(config, sensor_size, params)
+        # Checked here, so that a bad transform fails when the dataset is built, not at its
+        # first sample inside a DataLoader worker.
+        channels(kind, bins=bins, cutoff=cutoff)
+        _threads(threads)
         self.kind, self.bins, self.cutoff, self.threads = kind, bins, cutoff, threads
 
     def __call__(self, events: np.ndarray, at: Any = None) -> npt.NDArray[np.float32]:

@@ -580,9 +580,19 @@ impl Window {
     }
 }
 
+/// Checks a representation's arguments and returns its number of channels C.
+///
+/// >>> _astw.channels("stacked_histogram", None, 10)
+/// 20
+#[pyfunction]
+fn channels(kind: &str, bins: Option<i64>, cutoff: i64) -> PyResult<usize> {
+    Ok(Representation::parse(kind, bins, cutoff).map_err(representation_error)?.channels())
+}
+
 #[pymodule]
 fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(check_config, module)?)?;
+    module.add_function(wrap_pyfunction!(channels, module)?)?;
     module.add_function(wrap_pyfunction!(frames, module)?)?;
     module.add_class::<Engine>()?;
     module.add_class::<FrameEngine>()?;
