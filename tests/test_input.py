@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
@@ -279,6 +280,39 @@ def test_finished_frame_stream_refuses_more() -> None:
     for call in calls:
         with pytest.raises(RuntimeError, match="stream is finished .* new Partitioner or FrameStream"):
             call()
+
+
+@pytest.mark.parametrize(
+    "make",
+    [lambda: astw.Partitioner(CONFIG), lambda: astw.FrameStream(CONFIG, "count")],
+    ids=["windows", "frames"],
+)
+def test_a_monitoring_thread_may_read_while_another_pushes(make: Callable[[], Any]) -> None:
+    events = scene_events()
+    stream = make()
+    seen: list[int] = []
+    errors: list[BaseException] = []
+    done = threading.Event()
+
+    def monitor() -> None:
+        try:
+            while not done.is_set():
+                seen.append(stream.buffered + stream.pushed)
+        except BaseException as error:  # pragma: no cover - the failure this test looks for
+            errors.append(error)
+
+    watcher = threading.Thread(target=monitor)
+    watcher.start()
+    out = [stream.push(events[i : i + 97]) for i in range(0, len(events), 97)]
+    out.append(stream.flush())
+    done.set()
+    watcher.join()
+    assert not errors and seen
+    if isinstance(stream, astw.Partitioner):
+        assert [window_record(w) for part in out for w in part] == records(events)
+    else:
+        _, expected = astw.frames(events, CONFIG, "count")
+        np.testing.assert_array_equal(np.concatenate([frames for _, frames in out]), expected)
 
 
 def test_t0_runs_the_clock_before_events() -> None:

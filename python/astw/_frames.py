@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numbers
+import threading
 from typing import Any
 
 import numpy as np
@@ -152,6 +153,9 @@ class FrameStream:
         start = None if t0 is None else time_argument("t0", t0)
         bins = None if bins is None else int(bins)
         self._engine = _astw.FrameEngine(config._engine_arguments(), kind, bins, int(cutoff), start, times)
+        # Calls from several threads take turns (the engine is not reentrant: a monitoring
+        # thread may read `buffered` while another pushes).
+        self._lock = threading.Lock()
         gy, gx = config.grid
         #: Lookback grids ``(k, gy, gx)`` of the frames the last call returned.
         self.lookback: npt.NDArray[np.int64] = np.zeros((0, gy, gx), dtype=np.int64)
@@ -162,21 +166,26 @@ class FrameStream:
 
         >>> t_end, x = FrameStream(Config(width=8, height=8)).push(chunk)
         """
-        return self._keep(prepare(events, self.config.width, self.config.height).push(self._engine))
+        chunk = prepare(events, self.config.width, self.config.height)
+        with self._lock:
+            return self._keep(chunk.push(self._engine))
 
     def advance(self, t: int) -> FrameBatch:
         """Declares that no event earlier than ``t`` will come; returns the frames that completes.
 
         >>> t_end, x = FrameStream(Config(width=8, height=8), t0=0).advance(1_000)
         """
-        return self._keep(self._engine.advance(time_argument("t", t)))
+        t = time_argument("t", t)
+        with self._lock:
+            return self._keep(self._engine.advance(t))
 
     def flush(self) -> FrameBatch:
         """Ends the stream and returns the remaining frames.
 
         >>> t_end, x = stream.flush()
         """
-        return self._keep(self._engine.flush())
+        with self._lock:
+            return self._keep(self._engine.flush())
 
     def _keep(self, out: tuple[Any, Any, Any]) -> FrameBatch:
         t_end, data, self.lookback = out
@@ -185,14 +194,17 @@ class FrameStream:
     @property
     def buffered(self) -> int:
         """Events held in the buffer now."""
-        return int(self._engine.buffered)
+        with self._lock:
+            return int(self._engine.buffered)
 
     @property
     def pushed(self) -> int:
         """Events accepted so far."""
-        return int(self._engine.pushed)
+        with self._lock:
+            return int(self._engine.pushed)
 
     @property
     def finished(self) -> bool:
         """True after ``flush()``."""
-        return bool(self._engine.finished)
+        with self._lock:
+            return bool(self._engine.finished)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numbers
+import threading
 from collections.abc import Iterator
 from typing import Any
 
@@ -41,6 +42,8 @@ class Partitioner:
     windows you keep add at most another ``dt_max`` of events to the buffer.
 
     A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again.
+    Calls from several threads take turns, so a monitoring thread may read ``buffered`` while
+    another pushes.
 
     >>> p = Partitioner(Config(width=640, height=480))
     >>> windows = p.push(chunk)        # windows completed by this chunk
@@ -54,6 +57,9 @@ class Partitioner:
         self.config = config
         self.t0 = None if t0 is None else time_argument("t0", t0)
         self._engine = _astw.Engine(*config._engine_arguments(), t0=self.t0)
+        # Calls from several threads take turns (the engine is not reentrant: a monitoring
+        # thread may read `buffered` while another pushes).
+        self._lock = threading.Lock()
 
     def push(self, events: Events) -> list[Window]:
         """Appends a chunk of events and returns the windows it completes (all at once: after a
@@ -69,7 +75,9 @@ class Partitioner:
         >>> [w.t_end for w in p.push((x, y, t, pol))]
         [1000]
         """
-        windows: list[Window] = prepare(events, self.config.width, self.config.height).push(self._engine)
+        chunk = prepare(events, self.config.width, self.config.height)
+        with self._lock:
+            windows: list[Window] = chunk.push(self._engine)
         return windows
 
     def advance(self, t: int) -> list[Window]:
@@ -80,7 +88,10 @@ class Partitioner:
         >>> [w.t_end for w in p.advance(1000)]
         [1000]
         """
-        return self._engine.advance(time_argument("t", t))
+        t = time_argument("t", t)
+        with self._lock:
+            windows: list[Window] = self._engine.advance(t)
+        return windows
 
     def flush(self) -> list[Window]:
         """Ends the stream: returns the remaining windows, up to and including the first tick
@@ -89,29 +100,35 @@ class Partitioner:
         >>> p = Partitioner(Config(width=8, height=8))
         >>> _ = p.push(chunk); last = p.flush()
         """
-        return self._engine.flush()
+        with self._lock:
+            windows: list[Window] = self._engine.flush()
+        return windows
 
     @property
     def buffered(self) -> int:
         """Events held in the buffer now: what the clock may still need (the last
         ``max(t_ref, dt_max)`` plus one step, and events pushed ahead of it) and what windows
         still alive read (at most ``dt_max`` more), at most twice over."""
-        return int(self._engine.buffered)
+        with self._lock:
+            return int(self._engine.buffered)
 
     @property
     def pushed(self) -> int:
         """Events accepted so far; the next event's stream index."""
-        return int(self._engine.pushed)
+        with self._lock:
+            return int(self._engine.pushed)
 
     @property
     def finished(self) -> bool:
         """True after ``flush()``."""
-        return bool(self._engine.finished)
+        with self._lock:
+            return bool(self._engine.finished)
 
     @property
     def next_tick(self) -> int | None:
         """``T_k`` of the next window to come, once the clock has started (else None)."""
-        tick: int | None = self._engine.next_tick
+        with self._lock:
+            tick: int | None = self._engine.next_tick
         return tick
 
     def __repr__(self) -> str:
