@@ -48,7 +48,7 @@ def _detect(path: str) -> str | None:
 
 
 def _check_options(width: object, height: object, t_start: object, t_end: object, monotonic: object) -> None:
-    """Refuses bad reader options before the file is opened, each with what would do."""
+    """Refuses bad reader options before the file is opened, each error saying what is accepted."""
     for name, value, rule in (("width", width, (1, 65535)), ("height", height, (1, 65535))):
         if value is None:
             continue
@@ -62,7 +62,7 @@ def _check_options(width: object, height: object, t_start: object, t_end: object
                 f"{name} must be an integer timestamp (µs by convention), got {value!r}; "
                 "for seconds use int(t * 1e6)"
             )
-    if t_start is not None and t_end is not None and int(t_start) > int(t_end):  # type: ignore[call-overload]
+    if isinstance(t_start, numbers.Integral) and isinstance(t_end, numbers.Integral) and t_start > t_end:
         raise ValueError(
             f"t_start = {t_start} is after t_end = {t_end}: the events kept satisfy t_start <= t < t_end"
         )
