@@ -161,6 +161,15 @@ def test_bad_options_are_refused_before_any_file_is_read(tmp_path: Path) -> None
         assert result.returncode == 2 and message in result.stderr, result.stderr
         # Refused before the progress bar (and the file's geometry check) ever started.
         assert result.stderr.count("\n") == 1 and "ev/s" not in result.stderr
+    for command, options, message in [
+        ("render", ["--max-frames", "0"], "--max-frames must be >= 1"),
+        ("render", ["--fps", "-1"], "--fps must be a positive number"),
+        ("render", ["--kind", "voxel", "--bins", "2000"], "bins must be between 1 and 1024"),
+    ]:
+        result = run(command, source, "-o", str(tmp_path / "w.gif"), *options)
+        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
+    empty = run("evaluate", "-o", str(tmp_path / "report"), "--no-synthetic")
+    assert empty.returncode == 2 and "nothing to evaluate" in empty.stderr
     nowhere = run("partition", source, "-o", str(tmp_path / "no" / "n.h5"))
     assert nowhere.returncode == 2 and f"the folder {tmp_path / 'no'} does not exist" in nowhere.stderr
     folder = run("partition", source, "-o", str(tmp_path))

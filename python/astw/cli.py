@@ -257,6 +257,13 @@ def partition(args: argparse.Namespace) -> str:
 def render(args: argparse.Namespace) -> str:
     from .render import render_file
 
+    if args.max_frames < 1:
+        raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")
+    if not 0 < args.fps < float("inf"):
+        raise ValueError(f"--fps must be a positive number of frames per second, got {args.fps}")
+    _config(args, 1, 1)
+    channels(args.kind, bins=args.bins, cutoff=args.cutoff)
+
     count = render_file(args.input, args.output, args, _config, _reader_options(args))
     return f"{count} frames rendered to {args.output}"
 
@@ -272,6 +279,8 @@ def demo(args: argparse.Namespace) -> str:
 def evaluate_command(args: argparse.Namespace) -> str:
     from .evaluate import evaluate
 
+    if not args.inputs and args.no_synthetic:
+        raise ValueError("nothing to evaluate: give recordings, or drop --no-synthetic (the generated scene)")
     config = _config(args, 1, 1)
     options = {k: v for k, v in _reader_options(args).items() if v is not None and k != "monotonic"}
     options["monotonic"] = args.monotonic
