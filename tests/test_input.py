@@ -482,6 +482,10 @@ def test_baseline_constructors() -> None:
     windows = list(astw.partition(scene_events(), fixed))
     assert all(np.all(w.lookback == 2_000) for w in windows)
     assert np.all(np.diff([w.t_end for w in windows]) == 2_000)
+    with pytest.raises(ValueError, match="window must be >= 1"):
+        astw.Config.fixed(32, 24, 0)
+    with pytest.raises(TypeError, match="window must be an integer length of time"):
+        astw.Config.fixed(32, 24, 1.5)  # type: ignore[arg-type]
     global_ = astw.Config.global_adaptive(32, 24, gamma=0.5)
     assert global_.grid == (1, 1) and global_.gamma == 0.5
     windows = list(astw.partition(scene_events(), global_))

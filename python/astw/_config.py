@@ -85,6 +85,10 @@ class Config:
         >>> Config.fixed(640, 480, 10_000).dt_max
         10000
         """
+        if isinstance(window, bool) or not isinstance(window, numbers.Integral):
+            raise TypeError(f"window must be an integer length of time (µs by convention), got {window!r}")
+        if window < 1:
+            raise ValueError(f"window must be >= 1 (time units), got {window}")
         return cls(width=width, height=height, dt_min=window, dt_max=window, **changes)
 
     @classmethod
