@@ -259,6 +259,20 @@ def test_frames_too_large_for_memory_are_refused_before_any_work(threads: int) -
     assert t_end.tolist() == at and frames.sum() == 2.0
 
 
+def test_one_frame_too_large_for_memory_raises_memory_error() -> None:
+    # 20 channels of 65535 x 65535 float32: 343 GB for a single frame.
+    huge = astw.Config(width=65_535, height=65_535, patch_size=256)
+    with pytest.raises(MemoryError, match="at least 1 x 343586898000 bytes"):
+        astw.FrameStream(huge, "stacked_histogram")
+    events = np.zeros(2, dtype=astw.EVENT_DTYPE)
+    events["t"] = [0, 5_000]
+    window = next(iter(astw.partition(events, huge)))
+    with pytest.raises(MemoryError, match="at least 1 x 343586898000 bytes"):
+        window.to_frame("stacked_histogram")
+    with pytest.raises(MemoryError, match="at least 1 x 343586898000 bytes"):
+        astw.frames(events, huge, "stacked_histogram", threads=1)
+
+
 def test_frame_stream_refuses_a_pause_too_long_for_memory_and_goes_on() -> None:
     stream = astw.FrameStream(astw.Config.fixed(640, 480, 1_000), "count")
     event = np.zeros(1, dtype=astw.EVENT_DTYPE)

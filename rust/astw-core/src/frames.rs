@@ -378,7 +378,7 @@ impl FramePlan {
         }
         let threads = if threads == 0 { rayon::current_num_threads() } else { threads };
         let grid = Grid::new(config);
-        let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
+        let renderer = renderer_for(representation, config.width, config.height, config.patch_size)?;
         let frame_bytes = renderer.frame_len() * std::mem::size_of::<f32>();
         check_room(fewest_frames(config, t0, events, at), frame_bytes)?;
         // Windows whose patches all share one lookback need no grouping of the whole recording.
@@ -526,7 +526,22 @@ fn fewest_frames(config: &Config, t0: Option<i64>, events: &impl EventSource, at
 
 /// Refuses, before any work, a request whose frames cannot be allocated (see
 /// [`can_allocate`]).
-fn check_room(frames: usize, frame_bytes: usize) -> Result<(), FramesError> {
+/// A renderer of `representation` on `config`'s sensor, refused when its scratch or one frame
+/// could not be allocated (a huge sensor, or many voxel bins over a single patch).
+pub(crate) fn renderer_for(
+    representation: Representation,
+    width: u32,
+    height: u32,
+    patch_size: u32,
+) -> Result<Renderer, FramesError> {
+    let scratch = Renderer::scratch_bytes(representation, width, height, patch_size);
+    check_room(1, scratch)?;
+    let renderer = Renderer::new(representation, width, height, patch_size);
+    check_room(1, renderer.frame_len() * std::mem::size_of::<f32>())?;
+    Ok(renderer)
+}
+
+pub(crate) fn check_room(frames: usize, frame_bytes: usize) -> Result<(), FramesError> {
     match can_allocate(frames, frame_bytes) {
         true => Ok(()),
         false => Err(FramesError::TooLarge { frames, frame_bytes }),
@@ -797,7 +812,8 @@ impl FrameStream {
                 return Err(FramesError::Unsorted { position: position + 1, time: times[position + 1] });
             }
         }
-        let renderer = Renderer::new(representation, config.width, config.height, config.patch_size);
+        // A stream that could not hold even one frame is refused at once.
+        let renderer = renderer_for(representation, config.width, config.height, config.patch_size)?;
         let dt_min = config.dt_min;
         let stream = FrameStream { partitioner: Partitioner::new(config, t0)?, renderer, at, answered: 0, dt_min };
         if let Some(start) = t0 {
@@ -829,10 +845,19 @@ impl FrameStream {
     /// `first`: the first event's time, if the clock has not started). After a long pause,
     /// advance in steps first.
     fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), FramesError> {
-        match self.at {
-            Some(_) => Ok(()),
-            None => check_room(self.partitioner.fewest_windows_until(t, first), self.frame_len() * size_of::<f32>()),
-        }
+        let windows = self.partitioner.fewest_windows_until(t, first);
+        let frames = match &self.at {
+            None => windows,
+            // The call answers the requested times below the last emitted tick's successor,
+            // at most `dt_max` past `t`: all of those are counted (a call answering fewer may
+            // be refused too; the times within one `dt_max` all take one tick's frame).
+            Some(times) if windows > 0 => {
+                let reach = t.saturating_add(self.partitioner.config().dt_max);
+                times[self.answered..].partition_point(|&time| time < reach)
+            }
+            Some(_) => 0,
+        };
+        check_room(frames, self.frame_len() * size_of::<f32>())
     }
 
     /// Appends a chunk; returns the frames it completes. A refused chunk changes nothing.
@@ -861,6 +886,9 @@ impl FrameStream {
 
     /// Ends the stream: the remaining frames (every requested time left takes the last window).
     pub fn flush(&mut self) -> Result<Frames, FramesError> {
+        if let Some(times) = &self.at {
+            check_room(times.len() - self.answered, self.frame_len() * size_of::<f32>())?;
+        }
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.flush_with(|tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
@@ -1041,6 +1069,43 @@ mod tests {
         assert_eq!(later.t_end, vec![config.dt_min], "the first window, T_0 = t_start + dt_min");
         assert!(check_room(usize::MAX / 2, 3).is_err(), "the product overflows");
         assert!(check_room(1 << 18, 4096).is_ok(), "1 GiB of address space");
+    }
+
+    /// A frame (or a voxel scratch) too large for memory is refused where it would be made:
+    /// a stream at construction, a window's `to_frame`, and a stream with `at` before a call
+    /// answering more requested times than their frames could take.
+    #[test]
+    fn one_frame_too_large_to_allocate_is_refused() {
+        let huge = Config { patch_size: 256, ..Config::new(65_535, 65_535).unwrap() };
+        let stacked = Representation::StackedHistogram { bins: 10, cutoff: 10 };
+        let frame_bytes = 20 * 65_535 * 65_535 * 4;
+        let refused = FrameStream::new(huge.clone(), None, stacked, None).map(|_| ());
+        assert_eq!(refused, Err(FramesError::TooLarge { frames: 1, frame_bytes }));
+        // One patch over the whole sensor: the voxel scratch is a frame of float64 per bin.
+        let global = Config { patch_size: 65_535, kernel: 1, ..huge.clone() };
+        let scratch = 1024 * 65_535 * 65_535 * 8;
+        let refused = FrameStream::new(global, None, Representation::Voxel { bins: 1024 }, None).map(|_| ());
+        assert_eq!(refused, Err(FramesError::TooLarge { frames: 1, frame_bytes: scratch }));
+        let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+        let mut partitioner = Partitioner::new(huge, None).unwrap();
+        let windows = partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
+        assert_eq!(windows[0].to_frame(stacked), Err(FramesError::TooLarge { frames: 1, frame_bytes }));
+        // 2^24 requested times, one per ms: 400 GB of frames, all below the second event.
+        let config = Config::new(64, 48).unwrap();
+        let at: Vec<i64> = (0..1 << 24).map(|i| 1_000 + 1_000 * i).collect();
+        let mut stream = FrameStream::new(config.clone(), None, Representation::Count, Some(at)).unwrap();
+        let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 1 << 35], [1u8, 0]);
+        assert!(stream.push(&EventsView::from_slices(&x[..1], &y[..1], &t[..1], &p[..1])).unwrap().t_end.is_empty());
+        let frame_bytes = 2 * 64 * 48 * 4;
+        let refused = stream.push(&EventsView::from_slices(&x[1..], &y[1..], &t[1..], &p[1..]));
+        assert_eq!(refused, Err(FramesError::TooLarge { frames: 1 << 24, frame_bytes }));
+        assert_eq!(stream.flush(), Err(FramesError::TooLarge { frames: 1 << 24, frame_bytes }));
+        assert_eq!(stream.partitioner().pushed(), 1, "refused unchanged");
+        // Through the pause in steps: each answers the times its ticks reach, a few at a time.
+        let few = stream.advance(101_000).unwrap();
+        let most = (101_000 + config.dt_max - 1_000) as usize / 1_000;
+        assert!((100..=most).contains(&few.t_end.len()), "{} frames", few.t_end.len());
+        assert_eq!(few.data.len(), few.t_end.len() * 2 * 64 * 48);
     }
 
     #[test]

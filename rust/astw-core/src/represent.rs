@@ -103,11 +103,7 @@ pub struct Renderer {
 impl Renderer {
     pub fn new(representation: Representation, width: u32, height: u32, patch_size: u32) -> Self {
         let patch_size = patch_size.min(width.max(height)) as usize;
-        let bins = match representation {
-            Representation::Voxel { bins } => bins as usize,
-            _ => 0,
-        };
-        let (scratch_height, scratch_width) = (patch_size.min(height as usize), patch_size.min(width as usize));
+        let (bins, scratch_height, scratch_width) = Self::scratch_shape(representation, width, height, patch_size);
         Renderer {
             representation,
             width: width as usize,
@@ -118,6 +114,28 @@ impl Renderer {
             scratch_height,
             scratch_width,
         }
+    }
+
+    /// Bytes of the scratch [`Renderer::new`] allocates: one patch of float64 sums per voxel
+    /// bin (a whole frame's worth for a single patch).
+    pub fn scratch_bytes(representation: Representation, width: u32, height: u32, patch_size: u32) -> usize {
+        let patch_size = patch_size.min(width.max(height)) as usize;
+        let (bins, scratch_height, scratch_width) = Self::scratch_shape(representation, width, height, patch_size);
+        bins * scratch_height * scratch_width * std::mem::size_of::<f64>()
+    }
+
+    /// Voxel bins, and the height and width of a patch's scratch.
+    fn scratch_shape(
+        representation: Representation,
+        width: u32,
+        height: u32,
+        patch_size: usize,
+    ) -> (usize, usize, usize) {
+        let bins = match representation {
+            Representation::Voxel { bins } => bins as usize,
+            _ => 0,
+        };
+        (bins, patch_size.min(height as usize), patch_size.min(width as usize))
     }
 
     /// Floats in one frame: `channels * height * width`.

@@ -3,9 +3,10 @@
 
 use std::sync::Arc;
 
+use crate::frames::{renderer_for, FramesError};
 use crate::lease::{Lease, Shared};
 use crate::recycle::Pool;
-use crate::represent::{Renderer, Representation};
+use crate::represent::Representation;
 use crate::select::Selection;
 
 /// A tick as the partitioner computes it, borrowed: valid during the visit only. Frames and
@@ -100,13 +101,14 @@ impl Window {
         &self.density
     }
 
-    /// The window as a frame of `representation`, `(channels, height, width)` row-major.
-    pub fn to_frame(&self, representation: Representation) -> Vec<f32> {
+    /// The window as a frame of `representation`, `(channels, height, width)` row-major; a
+    /// frame too large to allocate is refused ([`FramesError::TooLarge`]).
+    pub fn to_frame(&self, representation: Representation) -> Result<Vec<f32>, FramesError> {
         let Sensor { width, height, patch_size } = self.sensor;
-        let mut renderer = Renderer::new(representation, width, height, patch_size);
+        let mut renderer = renderer_for(representation, width, height, patch_size)?;
         let mut frame = vec![0.0; renderer.frame_len()];
         self.with_selection(|selection| renderer.render(selection, &mut frame));
-        frame
+        Ok(frame)
     }
 
     /// Calls `visit` with the window's selection (held for the call: the partitioner's trims

@@ -558,7 +558,7 @@ impl Window {
         cutoff: i64,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
         let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
-        let frame = py.detach(|| self.inner.to_frame(representation));
+        let frame = py.detach(|| self.inner.to_frame(representation)).map_err(frames_error)?;
         let sensor = self.inner.sensor;
         let shape = (representation.channels(), sensor.height as usize, sensor.width as usize);
         Ok(Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py))
