@@ -456,11 +456,20 @@ def test_buffer_stays_bounded_on_a_long_stream() -> None:
         ({"kernel": 4}, "kernel"),
         ({"kernel": -1}, "kernel"),
         ({"t_ref": 2**40, "kernel": 9, "patch_size": 64}, "t_ref"),
+        # More than 2^24 patches: their state would not fit (it was an out-of-memory kill).
+        ({"width": 65535, "height": 65535}, "patch_size"),
+        ({"width": 4097, "height": 4096, "patch_size": 1}, "patch_size"),
     ],
 )
 def test_config_rules(changes: dict[str, Any], name: str) -> None:
     with pytest.raises(ValueError, match=rf"^{name} "):
         astw.Config(**{"width": 64, "height": 48, **changes})
+
+
+def test_the_largest_grid_is_allowed() -> None:
+    assert astw.Config(width=4096, height=4096, patch_size=1).grid == (4096, 4096)
+    with pytest.raises(ValueError, match=r"at most 16777216 patches .* use a larger patch_size"):
+        astw.Config(width=65535, height=65535)
 
 
 def test_config_types_repr_equality() -> None:

@@ -2,6 +2,11 @@
 
 use thiserror::Error;
 
+/// The most patches a grid may have: 2^24 (patch_size 1 on a 4096 x 4096 sensor; 4K UHD
+/// sensors at patch_size 1 have 8.3 M). Beyond it every window's grids alone take over 256 MB,
+/// and the grid state several GB.
+pub const MAX_PATCHES: usize = 1 << 24;
+
 /// A parameter that breaks its rule; the message names the parameter and the rule.
 #[derive(Debug, Clone, PartialEq, Error)]
 #[error("{name} {rule}, got {value}")]
@@ -110,6 +115,19 @@ impl Config {
         if self.patch_size < 1 {
             return Err(invalid("patch_size", "must be >= 1", self.patch_size));
         }
+        let (rows, cols) = self.grid_shape();
+        if rows * cols > MAX_PATCHES {
+            return Err(invalid(
+                "patch_size",
+                format!(
+                    "must leave at most {MAX_PATCHES} patches (2^24) on the sensor, since each holds \
+                     about 150 bytes of state and every window 16 bytes per patch; use a larger \
+                     patch_size (this one gives {rows} x {cols} on {} x {})",
+                    self.width, self.height
+                ),
+                self.patch_size,
+            ));
+        }
         if !(self.gamma.is_finite() && self.gamma > 0.0) {
             return Err(invalid("gamma", "must be finite and > 0", self.gamma));
         }
@@ -177,6 +195,7 @@ mod tests {
             (Config { alpha: 1.5, ..base.clone() }, "alpha"),
             (Config { kernel: 2, ..base.clone() }, "kernel"),
             (Config { t_ref: 1 << 50, ..base.clone() }, "t_ref"),
+            (Config { width: 65_535, height: 65_535, ..base.clone() }, "patch_size"),
         ];
         for (cfg, name) in cases {
             let err = cfg.validate().unwrap_err();

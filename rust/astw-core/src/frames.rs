@@ -1076,7 +1076,7 @@ mod tests {
     /// answering more requested times than their frames could take.
     #[test]
     fn one_frame_too_large_to_allocate_is_refused() {
-        let huge = Config { patch_size: 256, ..Config::new(65_535, 65_535).unwrap() };
+        let huge = Config { width: 65_535, height: 65_535, patch_size: 256, ..Config::new(64, 48).unwrap() };
         let stacked = Representation::StackedHistogram { bins: 10, cutoff: 10 };
         let frame_bytes = 20 * 65_535 * 65_535 * 4;
         let refused = FrameStream::new(huge.clone(), None, stacked, None).map(|_| ());
