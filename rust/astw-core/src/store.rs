@@ -309,21 +309,31 @@ impl Buckets {
     /// so the memmove is paid at most once per event; a bucket that grew in a burst gives back
     /// most of its memory once the burst is over.
     fn trim(&mut self, patch: usize, keep_from: i64) {
-        if keep_from <= self.middle[patch] {
+        // Nothing entered, nothing dead (every event before `keep_from` is entered): an
+        // emptied bucket is skipped without touching it.
+        if keep_from <= self.middle[patch] || self.entered[patch] == 0 {
             return;
         }
         let (events, entered) = (&mut self.events[patch], &mut self.entered[patch]);
-        // O(1) when less than half is dead, which is most calls. (A middle event before
-        // `keep_from` is entered: `keep_from` is at most the `T_k` of the tick just emitted.)
-        match events.get(events.len() / 2) {
-            Some(middle) if middle.t < keep_from => {}
-            Some(middle) => {
-                self.middle[patch] = middle.t;
-                return;
+        let dead = if self.newest[patch] < keep_from && 2 * *entered >= events.len() {
+            // Every entered event is dead, and they are at least half: known from the dense
+            // arrays, without reading the bucket's middle event. At short `dt_max` on a large
+            // grid most buckets hold an event now and then, each dead by the next visit, and
+            // that cold load was a third of the trims' time (1280 x 720, 100 us windows).
+            *entered
+        } else {
+            // O(1) when less than half is dead, which is most calls. (A middle event before
+            // `keep_from` is entered: `keep_from` is at most the `T_k` of the tick just emitted.)
+            match events.get(events.len() / 2) {
+                Some(middle) if middle.t < keep_from => {}
+                Some(middle) => {
+                    self.middle[patch] = middle.t;
+                    return;
+                }
+                None => return,
             }
-            None => return,
-        }
-        let dead = events[..*entered].partition_point(|event| event.t < keep_from);
+            events[..*entered].partition_point(|event| event.t < keep_from)
+        };
         if self.tracking {
             self.selected.forget(patch, &events[..*entered], self.dropped[patch], dead);
         }
