@@ -12,8 +12,6 @@ pub struct Density {
     /// `N[i,j]`: events of each patch inside `[T - R, T)`, kept incrementally by the caller;
     /// integers held exactly in doubles (see [`Grid::neighbourhood_sums`]).
     counts: Vec<f64>,
-    /// `C[i,j]`: scratch for the neighbourhood sums of `counts`.
-    neighbourhood: Vec<f64>,
     /// `Db_k`: the smoothed density of the latest tick.
     smoothed: Vec<f64>,
     ticks: u64,
@@ -35,12 +33,7 @@ struct Constants {
 
 impl Density {
     pub fn new(patches: usize) -> Self {
-        Density {
-            counts: vec![0.0; patches],
-            neighbourhood: vec![0.0; patches],
-            smoothed: vec![0.0; patches],
-            ticks: 0,
-        }
+        Density { counts: vec![0.0; patches], smoothed: vec![0.0; patches], ticks: 0 }
     }
 
     /// An event of `patch` entered `[T - R, T)`.
@@ -74,7 +67,6 @@ impl Density {
         moved: i64,
         lookback: &mut [i64],
     ) -> (i64, i64) {
-        grid.neighbourhood_sums(&self.counts, &mut self.neighbourhood);
         let gamma = config.gamma;
         let constants = Constants {
             first: self.ticks == 0,
@@ -103,25 +95,32 @@ impl Density {
                     longest = longest.max(*lookback);
                 }
             };
-        let (counts, counts_rest) = self.neighbourhood.as_chunks::<LANES>();
-        let (area, area_rest) = grid.neighbourhood_area().as_chunks::<LANES>();
-        let (smoothed, smoothed_rest) = self.smoothed.as_chunks_mut::<LANES>();
-        let (lookback, lookback_rest) = lookback.split_at_mut(counts.len() * LANES);
-        for (((counts, area), smoothed), lookback) in
-            counts.iter().zip(area).zip(smoothed).zip(lookback.chunks_exact_mut(LANES))
-        {
-            chunk(counts, area, smoothed, lookback);
-        }
-        // The last patches, padded to a chunk with empty unit-area lanes.
-        let lanes = counts_rest.len();
-        if lanes > 0 {
-            let (mut counts, mut area, mut smoothed) = ([0.0; LANES], [1.0; LANES], [0.0; LANES]);
-            counts[..lanes].copy_from_slice(counts_rest);
-            area[..lanes].copy_from_slice(area_rest);
-            smoothed[..lanes].copy_from_slice(smoothed_rest);
-            chunk(&counts, &area, &mut smoothed, lookback_rest);
-            smoothed_rest.copy_from_slice(&smoothed[..lanes]);
-        }
+        // Row by row, as each row's neighbourhood sums come out of the grid (still in cache).
+        let cols = grid.cols;
+        let smoothed = &mut self.smoothed;
+        grid.neighbourhood_rows(&self.counts, |i, counts, area| {
+            let row = i * cols..(i + 1) * cols;
+            let (smoothed, lookback) = (&mut smoothed[row.clone()], &mut lookback[row]);
+            let (counts, counts_rest) = counts.as_chunks::<LANES>();
+            let (area, area_rest) = area.as_chunks::<LANES>();
+            let (smoothed, smoothed_rest) = smoothed.as_chunks_mut::<LANES>();
+            let (lookback, lookback_rest) = lookback.split_at_mut(counts.len() * LANES);
+            for (((counts, area), smoothed), lookback) in
+                counts.iter().zip(area).zip(smoothed).zip(lookback.chunks_exact_mut(LANES))
+            {
+                chunk(counts, area, smoothed, lookback);
+            }
+            // The row's last patches, padded to a chunk with empty unit-area lanes.
+            let lanes = counts_rest.len();
+            if lanes > 0 {
+                let (mut counts, mut area, mut smoothed) = ([0.0; LANES], [1.0; LANES], [0.0; LANES]);
+                counts[..lanes].copy_from_slice(counts_rest);
+                area[..lanes].copy_from_slice(area_rest);
+                smoothed[..lanes].copy_from_slice(smoothed_rest);
+                chunk(&counts, &area, &mut smoothed, lookback_rest);
+                smoothed_rest.copy_from_slice(&smoothed[..lanes]);
+            }
+        });
         self.ticks += 1;
         (min_step, longest)
     }

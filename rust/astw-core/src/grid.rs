@@ -18,7 +18,8 @@ pub struct Grid {
     radius: usize,
     /// `A[i,j]`: sensor pixels in the clipped neighbourhood of each patch (constant, so computed once).
     neighbourhood_area: Vec<f64>,
-    /// Scratch for the row-wise sums, `rows * cols`, reused every tick.
+    /// Scratch for the row-wise sums of the `min(2r + 1, rows)` rows a column sum needs,
+    /// reused every tick.
     horizontal: Vec<f64>,
     /// Scratch for the column-wise sliding sum, `cols`.
     column_window: Vec<f64>,
@@ -28,14 +29,15 @@ impl Grid {
     pub fn new(config: &Config) -> Self {
         let (rows, cols) = config.grid_shape();
         let s = config.patch_size as usize;
+        let radius = (config.kernel as usize - 1) / 2;
         let mut grid = Grid {
             rows,
             cols,
             column_of_x: (0..config.width).map(|x| x / config.patch_size).collect(),
             row_start_of_y: (0..config.height).map(|y| y / config.patch_size * cols as u32).collect(),
-            radius: (config.kernel as usize - 1) / 2,
+            radius,
             neighbourhood_area: vec![0.0; rows * cols],
-            horizontal: vec![0.0; rows * cols],
+            horizontal: vec![0.0; (2 * radius + 1).min(rows) * cols],
             column_window: vec![0.0; cols],
         };
         let side = |index: usize, extent: usize| (extent - index * s).min(s) as f64;
@@ -64,57 +66,74 @@ impl Grid {
     }
 
     /// `out[i,j] = sum of values over the patches (a,b) with |a-i| <= r, |b-j| <= r inside
-    /// the grid` (clipped, not padded). Separable sliding sums, O(patches) whatever the kernel,
-    /// in whole-row operations the compiler vectorizes. The values are integer counts held in
-    /// doubles: every partial sum is an integer below 2^53, so each addition and subtraction
-    /// is exact and the sums equal integer arithmetic bit for bit, while the division that
-    /// follows needs no int-to-double conversion (which SSE2 cannot vectorize).
+    /// the grid` (clipped, not padded); see [`Grid::neighbourhood_rows`].
     pub fn neighbourhood_sums(&mut self, values: &[f64], out: &mut [f64]) {
+        let cols = self.cols;
+        self.neighbourhood_rows(values, |i, sums, _| out[i * cols..(i + 1) * cols].copy_from_slice(sums));
+    }
+
+    /// Calls `visit(i, sums, area)` for each patch row `i` in order, with the row's
+    /// neighbourhood sums of `values` (as [`Grid::neighbourhood_sums`]) and its neighbourhood
+    /// areas. Separable sliding sums, O(patches) whatever the kernel, in whole-row operations
+    /// the compiler vectorizes; a row's sums are handed over as soon as they are known, and
+    /// only the `2r + 1` rows of row-wise sums a column sum still needs are kept, so the
+    /// per-tick grid work streams through the counts once (the whole-grid scratch it used to
+    /// write and read again fell out of cache at 1280 x 720). The values are integer counts
+    /// held in doubles: every partial sum is an integer below 2^53, so each addition and
+    /// subtraction is exact and the sums equal integer arithmetic bit for bit, while the
+    /// division that follows needs no int-to-double conversion (which SSE2 cannot vectorize).
+    pub fn neighbourhood_rows(&mut self, values: &[f64], mut visit: impl FnMut(usize, &[f64], &[f64])) {
         let (rows, cols, r) = (self.rows, self.cols, self.radius);
+        let Grid { horizontal, column_window: window, neighbourhood_area: area, .. } = self;
+        let area_of = |i: usize| &area[i * cols..(i + 1) * cols];
         if r == 0 {
-            out.copy_from_slice(values);
+            values.chunks_exact(cols).enumerate().for_each(|(i, row)| visit(i, row, area_of(i)));
             return;
         }
-        // Along each row: the row itself plus its copies shifted by 1..=r columns either way,
-        // each pass a whole-row vector add (a sliding sum would chain every addition on the
-        // one before). Costs r passes, so a very wide kernel slides instead.
-        let horizontal = &mut self.horizontal;
-        for (row, sums) in values.chunks_exact(cols).zip(horizontal.chunks_exact_mut(cols)) {
-            if r <= SHIFTED_PASSES {
-                sums.copy_from_slice(row);
-                for shift in 1..=r.min(cols - 1) {
-                    sums[..cols - shift].iter_mut().zip(&row[shift..]).for_each(|(s, &v)| *s += v);
-                    sums[shift..].iter_mut().zip(&row[..cols - shift]).for_each(|(s, &v)| *s += v);
-                }
-                continue;
-            }
-            let mut window: f64 = row[..r.min(cols)].iter().sum();
-            for j in 0..cols {
-                if j + r < cols {
-                    window += row[j + r];
-                }
-                sums[j] = window;
-                if j >= r {
-                    window -= row[j - r];
-                }
-            }
+        // Row k's row-wise sums live in slot k % held until row k + r's column sum is done.
+        let held = horizontal.len() / cols;
+        let slot = |k: usize| (k % held) * cols..(k % held + 1) * cols;
+        window.fill(0.0);
+        for k in 0..r.min(rows) {
+            row_sums(&values[k * cols..(k + 1) * cols], &mut horizontal[slot(k)], r);
+            window.iter_mut().zip(&horizontal[slot(k)]).for_each(|(w, &v)| *w += v);
         }
         // Down the columns: the same slide, one whole row of sums at a time.
-        let window = &mut self.column_window;
-        window.fill(0.0);
-        for row in horizontal.chunks_exact(cols).take(r.min(rows)) {
-            window.iter_mut().zip(row).for_each(|(w, &v)| *w += v);
-        }
         for i in 0..rows {
             if i + r < rows {
-                let entering = &horizontal[(i + r) * cols..(i + r + 1) * cols];
-                window.iter_mut().zip(entering).for_each(|(w, &v)| *w += v);
+                let k = i + r;
+                row_sums(&values[k * cols..(k + 1) * cols], &mut horizontal[slot(k)], r);
+                window.iter_mut().zip(&horizontal[slot(k)]).for_each(|(w, &v)| *w += v);
             }
-            out[i * cols..(i + 1) * cols].copy_from_slice(window);
+            visit(i, window, area_of(i));
             if i >= r {
-                let leaving = &horizontal[(i - r) * cols..(i - r + 1) * cols];
-                window.iter_mut().zip(leaving).for_each(|(w, &v)| *w -= v);
+                window.iter_mut().zip(&horizontal[slot(i - r)]).for_each(|(w, &v)| *w -= v);
             }
+        }
+    }
+}
+
+/// Along one row: the row itself plus its copies shifted by 1..=r columns either way, each
+/// pass a whole-row vector add (a sliding sum would chain every addition on the one before).
+/// Costs r passes, so a very wide kernel slides instead.
+fn row_sums(row: &[f64], sums: &mut [f64], r: usize) {
+    let cols = row.len();
+    if r <= SHIFTED_PASSES {
+        sums.copy_from_slice(row);
+        for shift in 1..=r.min(cols - 1) {
+            sums[..cols - shift].iter_mut().zip(&row[shift..]).for_each(|(s, &v)| *s += v);
+            sums[shift..].iter_mut().zip(&row[..cols - shift]).for_each(|(s, &v)| *s += v);
+        }
+        return;
+    }
+    let mut window: f64 = row[..r.min(cols)].iter().sum();
+    for j in 0..cols {
+        if j + r < cols {
+            window += row[j + r];
+        }
+        sums[j] = window;
+        if j >= r {
+            window -= row[j - r];
         }
     }
 }
@@ -142,10 +161,13 @@ mod tests {
 
     #[test]
     fn sums_match_brute_force_with_clipping() {
-        // Kernels 5 and 9 take the shifted passes, 11 the sliding sum; 41 is wider than the grid.
-        for kernel in [5, 9, 11, 41] {
+        // Kernels 3, 5 and 9 take the shifted passes, 11 the sliding sum; 41 is wider than the
+        // grid; 23 x 37 in patches of 3 is 8 rows, fewer than the 9 row-wise sums of kernel 9.
+        for kernel in [3, 5, 9, 11, 41] {
             let mut grid = Grid::new(&config(37, 23, 3, kernel));
-            let values: Vec<f64> = (0..grid.patches() as i64).map(|v| ((v * 7919) % 13) as f64).collect();
+            // Rows that differ (a linear map mod 13 over 13 columns made every row alike, so
+            // errors down the columns cancelled out).
+            let values: Vec<f64> = (0..grid.patches() as i64).map(|v| ((v * v * 7919 + 3 * v) % 17) as f64).collect();
             let mut out = vec![0.0; grid.patches()];
             grid.neighbourhood_sums(&values, &mut out);
             let (rows, cols, r) = (grid.rows as i64, grid.cols as i64, (kernel as i64 - 1) / 2);
