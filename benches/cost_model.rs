@@ -79,14 +79,23 @@ fn main() {
             let config = Config { patch_size, ..Config::new(640, 480).unwrap() };
             samples.push(measure(format!("{} s={patch_size}", stream.name), &stream, &config));
         }
-        let fixed = Config { dt_min: 5_000, dt_max: 5_000, ..Config::new(640, 480).unwrap() };
-        samples.push(measure(format!("{} fixed 5 ms", stream.name), &stream, &fixed));
+        // The same events and patches at 20x as many ticks: what separates b from a.
+        for window in [1_000, 5_000, 20_000] {
+            let fixed = Config { dt_min: window, dt_max: window, ..Config::new(640, 480).unwrap() };
+            samples.push(measure(format!("{} fixed {} ms", stream.name, window / 1_000), &stream, &fixed));
+        }
     }
     for (width, height) in [(640, 480), (1280, 720)] {
         for rate in [1e6, 10e6, 50e6] {
             let stream = uniform(width, height, rate, 1_000_000);
             let config = Config::new(width, height).unwrap();
             samples.push(measure(format!("{} {width}x{height}", stream.name), &stream, &config));
+        }
+        let stream = uniform(width, height, 10e6, 1_000_000);
+        for window in [100, 1_000] {
+            let fixed = Config { dt_min: window, dt_max: window, ..Config::new(width, height).unwrap() };
+            let label = format!("{} {width}x{height} fixed {window} us", stream.name);
+            samples.push(measure(label, &stream, &fixed));
         }
     }
     let (a, b) = fit_ab(&samples);
