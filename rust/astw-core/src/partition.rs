@@ -264,7 +264,7 @@ impl Partitioner {
             let moved = t_end - clock.previous;
             let (min_step, longest) =
                 self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback);
-            self.log.select(t_end, &self.lookback, self.config.dt_max);
+            self.log.select(t_end, &self.lookback, longest, t_end.saturating_add(min_step), self.config.dt_max);
             let last = matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last);
             let buckets = self.log.buckets();
             let tick = Tick {

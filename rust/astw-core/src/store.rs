@@ -154,8 +154,9 @@ impl Selected {
     }
 
     /// The words holding the bits of global indices `[lo, hi)`, and the global index of the
-    /// first word's bit 0. Bits outside the range are clear: no event there is selected
-    /// (and a clock-only log, which selects nothing, has no bits at all).
+    /// first word's bit 0. Bits outside the range but in those words are clear: no event there
+    /// is selected (and a clock-only log, which selects nothing, has no bits at all). Bits
+    /// below the first word may be stale (see [`Buckets::select`]): no window reads them.
     pub(crate) fn words(&self, lo: u64, hi: u64) -> (&[u64], u64) {
         let word = |global: u64| ((global.max(self.base) - self.base).div_ceil(64) as usize).min(self.bits.len());
         let (first, last) = (word(lo - lo % 64), word(hi));
@@ -225,17 +226,36 @@ impl Buckets {
     /// if the bits are wanted and not kept yet, starts keeping them with this tick's selection
     /// (`floor`: a global index no later tick selects anything below, a multiple of 64;
     /// `total`: the events appended so far).
-    pub(crate) fn select(&mut self, t_end: i64, lookback: &[i64], floor: impl FnOnce() -> (u64, u64)) {
+    /// (`unread_before`: the bits of events older than this are read by no window again, so
+    /// a run leaving whole below it moves its start without reading its events.)
+    pub(crate) fn select(
+        &mut self,
+        t_end: i64,
+        lookback: &[i64],
+        unread_before: i64,
+        floor: impl FnOnce() -> (u64, u64),
+    ) {
         if !self.tracking {
             if self.wanted.load(Ordering::Relaxed) {
                 self.start_tracking(t_end, lookback, floor());
             }
             return;
         }
-        let Buckets { events, entered, dropped, selected, .. } = self;
+        let Buckets { events, entered, dropped, newest, selected, .. } = self;
         for (patch, &lookback) in lookback.iter().enumerate() {
             let since = t_end - lookback;
             if selected.first[patch] >= since && selected.before[patch] < since {
+                continue;
+            }
+            let newest = newest[patch];
+            if newest < since && newest < unread_before {
+                // Every entered event leaves, and their bits are never read again: the start
+                // goes past them from the dense arrays alone (at short windows on a large grid
+                // most runs leave whole, and reading each leaving event was a cache miss).
+                let entered = entered[patch];
+                selected.starts[patch] = dropped[patch] + entered as u64;
+                selected.first[patch] = i64::MAX;
+                selected.before[patch] = if entered > 0 { newest } else { i64::MIN };
                 continue;
             }
             let events = &events[patch][..entered[patch]];
@@ -521,14 +541,31 @@ impl EventLog {
     }
 
     /// Makes the pending tick `t_end`'s selection the windows `[t_end - lookback, t_end)`,
-    /// once its events entered (`dt_max`: the longest lookback of any later tick).
-    pub fn select(&mut self, t_end: i64, lookback: &[i64], dt_max: i64) {
+    /// once its events entered (`longest`: the longest of `lookback`; `next`: the next tick;
+    /// `dt_max`: the longest lookback of any later tick).
+    pub fn select(&mut self, t_end: i64, lookback: &[i64], longest: i64, next: i64, dt_max: i64) {
         if self.retrieval {
+            // No window reads a bit below the first word of its selection's range, this
+            // tick's (from `t_end - longest`) or a later one's (from `next - dt_max` at the
+            // least): bits of events older than both may stay set when they leave.
+            let word_floor = |global: u64| global - global % 64;
+            let now = word_floor(self.lower_bound(t_end - longest));
+            let later = word_floor(self.lower_bound(next.saturating_sub(dt_max)));
+            let unread_before = self.time_at(now.min(later));
             let floor = || {
                 let floor = self.lower_bound(t_end.saturating_sub(dt_max));
                 (floor - floor % 64, self.total())
             };
-            self.shared.write().select(t_end, lookback, floor);
+            self.shared.write().select(t_end, lookback, unread_before, floor);
+        }
+    }
+
+    /// Timestamp of the event of global index `global`: every event before it is older
+    /// (`i64::MIN` if it is no longer held, `i64::MAX` if it has not come yet).
+    fn time_at(&self, global: u64) -> i64 {
+        match global.checked_sub(self.offset).map(|at| at as usize) {
+            Some(at) if at >= self.start => self.t.get(at).copied().unwrap_or(i64::MAX),
+            _ => i64::MIN,
         }
     }
 
@@ -679,6 +716,55 @@ mod tests {
             assert_eq!(recycled.buckets().between(patch, 1_000, None), fresh.buckets().between(patch, 1_000, None));
         }
         assert_eq!((recycled.total(), recycled.held()), (fresh.total(), fresh.held()));
+    }
+
+    /// Runs that leave whole keep their bits only when no window will read them again: B's
+    /// burst leaves its 100 us window at once, below this tick's range, but E's window later
+    /// grows to `dt_max` and the ticks' ranges reach back over the burst, which must not show
+    /// up as selected.
+    #[test]
+    fn runs_leaving_whole_never_show_up_again() {
+        // Patches B C E in a row, kernel 1, alpha 1 and a tiny gamma: a patch with an event in
+        // the last t_ref looks back dt_min, any other dt_max. C is dense throughout, B has a
+        // burst at 12 ms and an event every 2 ms after it, E is dense until 14 ms only.
+        let config = Config {
+            patch_size: 4,
+            kernel: 1,
+            alpha: 1.0,
+            gamma: 1e-9,
+            t_ref: 5_000,
+            dt_min: 100,
+            dt_max: 20_000,
+            ..Config::new(12, 4).unwrap()
+        };
+        let mut stream: Vec<(i64, u16)> = (0..40_000).map(|t| (t, 5)).collect();
+        stream.extend((0..2_800).map(|i| (i * 5 + 2, 9)));
+        stream.extend((0..6).map(|i| (11_950 + i * 10, 1)));
+        stream.extend((0..14).map(|i| (13_000 + i * 2_000, 1)));
+        stream.sort();
+        let (t, x): (Vec<i64>, Vec<u16>) = stream.into_iter().unzip();
+        let (y, p) = (vec![0u16; t.len()], vec![1u8; t.len()]);
+        let mut partitioner = crate::Partitioner::new(config, None).unwrap();
+        let (mut checked, mut reached_back) = (0, false);
+        let mut check = |tick: &crate::Tick<'_>| {
+            let selected: Vec<i64> = (0..t.len())
+                .filter(|&i| t[i] < tick.t_end && t[i] >= tick.t_end - tick.lookback[usize::from(x[i]) / 4])
+                .map(|i| i as i64)
+                .collect();
+            assert_eq!(tick.selection.indices(), selected, "tick {} at {}", tick.index, tick.t_end);
+            reached_back |= tick.lookback == [100, 100, 20_000] && tick.t_end < 31_900;
+            checked += 1;
+        };
+        for start in (0..t.len()).step_by(997) {
+            let end = (start + 997).min(t.len());
+            let chunk = EventsView::from_slices(&x[start..end], &y[start..end], &t[start..end], &p[start..end]);
+            partitioner.push_with(&chunk, &mut check).unwrap();
+        }
+        partitioner.flush_with(&mut check).unwrap();
+        assert!(
+            checked > 300 && reached_back,
+            "{checked} ticks; E's window reached back over B's burst: {reached_back}"
+        );
     }
 
     #[test]
