@@ -560,8 +560,9 @@ impl EventLog {
         }
     }
 
-    /// Timestamp of the event of global index `global`: every event before it is older
-    /// (`i64::MIN` if it is no longer held, `i64::MAX` if it has not come yet).
+    /// Timestamp of the event of global index `global`: every event older than it comes
+    /// before it in the stream (`i64::MIN` if it is no longer held, `i64::MAX` if it has not
+    /// come yet).
     fn time_at(&self, global: u64) -> i64 {
         match global.checked_sub(self.offset).map(|at| at as usize) {
             Some(at) if at >= self.start => self.t.get(at).copied().unwrap_or(i64::MAX),
