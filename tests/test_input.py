@@ -253,25 +253,19 @@ def test_partition_checks_the_whole_stream_first() -> None:
 # --- lifecycle -----------------------------------------------------------------------------
 
 
-def test_finished_partitioner_refuses_more() -> None:
-    partitioner = astw.Partitioner(CONFIG)
-    partitioner.push(scene_events()[:50])
-    partitioner.flush()
-    assert partitioner.finished
-    calls: list[Callable[[], Any]] = [
-        lambda: partitioner.push(np.zeros(1, astw.EVENT_DTYPE)),
-        lambda: partitioner.advance(10**9),
-        partitioner.flush,
-    ]
-    for call in calls:
-        with pytest.raises(RuntimeError, match="finished"):
-            call()
+#: A stream of each kind, which the lifecycle and threading tests below both run over.
+STREAMS: list[Callable[[], Any]] = [
+    lambda: astw.Partitioner(CONFIG),
+    lambda: astw.FrameStream(CONFIG, "count"),
+]
 
 
-def test_finished_frame_stream_refuses_more() -> None:
-    stream = astw.FrameStream(CONFIG, "count")
+@pytest.mark.parametrize("make", STREAMS, ids=["windows", "frames"])
+def test_a_finished_stream_refuses_more(make: Callable[[], Any]) -> None:
+    stream = make()
     stream.push(scene_events()[:50])
     stream.flush()
+    assert stream.finished
     calls: list[Callable[[], Any]] = [
         lambda: stream.push(np.zeros(1, astw.EVENT_DTYPE)),
         lambda: stream.advance(10**9),
@@ -282,11 +276,7 @@ def test_finished_frame_stream_refuses_more() -> None:
             call()
 
 
-@pytest.mark.parametrize(
-    "make",
-    [lambda: astw.Partitioner(CONFIG), lambda: astw.FrameStream(CONFIG, "count")],
-    ids=["windows", "frames"],
-)
+@pytest.mark.parametrize("make", STREAMS, ids=["windows", "frames"])
 def test_a_monitoring_thread_may_read_while_another_pushes(make: Callable[[], Any]) -> None:
     events = scene_events()
     stream = make()
