@@ -243,6 +243,44 @@ def test_time_arguments_must_be_integers() -> None:
         astw.Partitioner({"width": 3})  # type: ignore[arg-type]
 
 
+HUGE = 2**70  # beyond 64 bits: Python's conversion would raise a bare OverflowError
+
+
+def first_window() -> astw.Window:
+    return next(astw.partition(scene_events(), CONFIG))
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: astw.Config(width=HUGE, height=24), rf"width must fit in 64 bits .* got {HUGE}"),
+        (lambda: astw.Config(width=32, height=24, dt_max=HUGE), "dt_max must fit in 64 bits"),
+        (lambda: astw.Config.fixed(32, 24, HUGE), "window must fit in 64 bits"),
+        (lambda: astw.Partitioner(CONFIG, t0=HUGE), rf"t0 must lie in -2\^62 ..= 2\^62, got {HUGE}"),
+        (lambda: astw.Partitioner(CONFIG).advance(-HUGE), r"t must lie in -2\^62 ..= 2\^62"),
+        (lambda: astw.FrameStream(CONFIG, t0=HUGE), "t0 must lie in"),
+        (lambda: astw.FrameStream(CONFIG, "voxel", bins=HUGE), "bins must fit in 64 bits"),
+        (lambda: astw.frames(scene_events(), CONFIG, t0=HUGE), "t0 must lie in"),
+        (lambda: astw.frames(scene_events(), CONFIG, threads=HUGE), "threads must fit in 64 bits"),
+        (lambda: astw.channels("stacked_histogram", cutoff=HUGE), "cutoff must fit in 64 bits"),
+        (lambda: first_window().to_frame("voxel", bins=HUGE), "bins must fit in 64 bits"),
+        (lambda: first_window().to_frame("count", cutoff=-HUGE), "cutoff must fit in 64 bits"),
+    ],
+)
+def test_integers_beyond_64_bits_are_refused_naming_them(call: Callable[[], Any], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+def test_window_to_frame_checks_argument_types() -> None:
+    window = first_window()
+    with pytest.raises(TypeError, match="bins must be an integer, got 2.5"):
+        window.to_frame("voxel", bins=2.5)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="cutoff must be an integer, got True"):
+        window.to_frame("stacked_histogram", cutoff=True)
+    assert window.to_frame("stacked_histogram", bins=2, cutoff=np.int32(1)).shape == (4, 24, 32)  # type: ignore[arg-type]
+
+
 def test_partition_checks_the_whole_stream_first() -> None:
     events = scene_events()
     events["t"][-1] = events["t"][0] - 1

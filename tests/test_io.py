@@ -108,6 +108,8 @@ def test_out_of_order_timestamps(tmp_path: Path) -> None:
         ({"width": 64, "height": 70_000}, ValueError, "height must be between 1 and 65535"),
         ({"width": 64.0, "height": 48}, TypeError, "width must be an integer number of pixels"),
         ({"monotonic": "sort"}, ValueError, 'monotonic must be "error" or "clamp"'),
+        ({"t_end": -(2**64)}, ValueError, r"t_end must fit in 64 bits .* got -18446744073709551616"),
+        ({"width": 2**64, "height": 48}, ValueError, "width must fit in 64 bits"),
     ],
 )
 def test_bad_reader_options_are_refused_before_reading(
@@ -121,6 +123,20 @@ def test_bad_reader_options_are_refused_before_reading(
             astw.read(path, **options)
         with pytest.raises(error, match=message):
             astw.stream(path, **options)
+
+
+def test_chunk_events_is_checked(tmp_path: Path) -> None:
+    dat = dat_file(tmp_path / "a.dat", [10, 20, 30])
+    two: Any = np.int64(2)  # NumPy integers are accepted too
+    assert [len(c) for c in astw.stream(dat, chunk_events=two)] == [2, 1]
+    bad: Any
+    for bad, error, message in [
+        (0, ValueError, "chunk_events must be a whole number >= 1, got 0"),
+        (2**64, ValueError, "chunk_events must fit in 64 bits"),
+        (1.5, TypeError, "chunk_events must be a whole number >= 1, got 1.5"),
+    ]:
+        with pytest.raises(error, match=message):
+            astw.stream(dat, chunk_events=bad)
 
 
 def test_truncated_files_name_the_byte_offset(tmp_path: Path) -> None:

@@ -11,6 +11,24 @@ from . import _astw
 _INTEGER_FIELDS = ("width", "height", "patch_size", "t_ref", "dt_min", "dt_max", "kernel")
 
 
+def integer(name: str, value: object, kind: str = "an integer", hint: str = "") -> int:
+    """``value`` as an int, or ``TypeError`` naming ``name`` (``kind`` says what is expected,
+    ``hint`` how to get it) unless it is an integer (bool is not one), ``ValueError`` beyond
+    64 bits: the engine takes 64-bit integers, and a larger Python int would raise a bare
+    ``OverflowError`` at its door.
+
+    >>> integer("bins", 2**64)
+    Traceback (most recent call last):
+    ValueError: bins must fit in 64 bits (-2^63 <= bins < 2^63), got 18446744073709551616
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be {kind}, got {value!r}{hint}")
+    value = int(value)
+    if not -(1 << 63) <= value < 1 << 63:
+        raise ValueError(f"{name} must fit in 64 bits (-2^63 <= {name} < 2^63), got {value}")
+    return value
+
+
 @dataclasses.dataclass(frozen=True)
 class Config:
     """ASTW parameters. Immutable, compared by value; invalid values raise ``ValueError``
@@ -40,10 +58,7 @@ class Config:
 
     def __post_init__(self) -> None:
         for name in _INTEGER_FIELDS:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-                raise TypeError(f"{name} must be an integer, got {value!r}")
-            object.__setattr__(self, name, int(value))
+            object.__setattr__(self, name, integer(name, getattr(self, name)))
         for name in ("gamma", "alpha"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -85,8 +100,7 @@ class Config:
         >>> Config.fixed(640, 480, 10_000).dt_max
         10000
         """
-        if isinstance(window, bool) or not isinstance(window, numbers.Integral):
-            raise TypeError(f"window must be an integer length of time (µs by convention), got {window!r}")
+        window = integer("window", window, "an integer length of time (µs by convention)")
         if window < 1:
             raise ValueError(f"window must be >= 1 (time units), got {window}")
         return cls(width=width, height=height, dt_min=window, dt_max=window, **changes)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numbers
 import threading
 from typing import Any
 
@@ -10,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _astw
-from ._config import Config
+from ._config import Config, integer
 from ._events import Events, prepare
 from ._partition import time_argument
 
@@ -36,9 +35,10 @@ def _times(at: Any) -> npt.NDArray[np.int64]:
 def _threads(threads: int | None) -> int:
     if threads is None:
         return 0  # rayon's default: one per core
-    if isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1:
-        raise ValueError(f"threads must be a whole number >= 1 (or None for one per core), got {threads!r}")
-    return int(threads)
+    count = integer("threads", threads, "a whole number >= 1 (or None for one per core)")
+    if count < 1:
+        raise ValueError(f"threads must be a whole number >= 1 (or None for one per core), got {count}")
+    return count
 
 
 def channels(kind: str = "count", *, bins: int | None = None, cutoff: int = 10) -> int:
@@ -57,8 +57,8 @@ def _check_representation(kind: object, bins: object, cutoff: object) -> None:
     if not isinstance(kind, str):
         raise TypeError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
     for name, value in (("bins", bins), ("cutoff", cutoff)):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
-            raise TypeError(f"{name} must be an integer, got {value!r}")
+        if value is not None:
+            integer(name, value)
 
 
 def frames(
@@ -99,8 +99,7 @@ def frames(
     if not isinstance(config, Config):
         raise TypeError(f"config must be an astw.Config, got {type(config).__name__}")
     _check_representation(kind, bins, cutoff)
-    if t0 is not None and (isinstance(t0, bool) or not isinstance(t0, numbers.Integral)):
-        raise TypeError(f"t0 must be an integer, got {t0!r}")
+    t0 = None if t0 is None else time_argument("t0", t0)
     chunk = prepare(events, config.width, config.height)
     times = None if at is None else _times(at)
     return _astw.frames(
@@ -108,7 +107,7 @@ def frames(
         kind,
         None if bins is None else int(bins),
         int(cutoff),
-        None if t0 is None else int(t0),
+        t0,
         times,
         _threads(threads),
         records=chunk.records,

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from . import _astw
+from ._config import integer
 from ._events import EVENT_DTYPE
 
 #: Formats ``read``/``stream`` know, for ``format=``.
@@ -52,16 +53,11 @@ def _check_options(width: object, height: object, t_start: object, t_end: object
     for name, value, rule in (("width", width, (1, 65535)), ("height", height, (1, 65535))):
         if value is None:
             continue
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            raise TypeError(f"{name} must be an integer number of pixels, got {value!r}")
-        if not rule[0] <= int(value) <= rule[1]:
+        if not rule[0] <= integer(name, value, "an integer number of pixels") <= rule[1]:
             raise ValueError(f"{name} must be between {rule[0]} and {rule[1]} pixels, got {value}")
     for name, value in (("t_start", t_start), ("t_end", t_end)):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
-            raise TypeError(
-                f"{name} must be an integer timestamp (µs by convention), got {value!r}; "
-                "for seconds use int(t * 1e6)"
-            )
+        if value is not None:
+            integer(name, value, "an integer timestamp (µs by convention)", "; for seconds use int(t * 1e6)")
     if isinstance(t_start, numbers.Integral) and isinstance(t_end, numbers.Integral) and t_start > t_end:
         raise ValueError(
             f"t_start = {t_start} is after t_end = {t_end}: the events kept satisfy t_start <= t < t_end"
@@ -166,8 +162,9 @@ class EventStream:
         monotonic: str = "error",
     ) -> None:
         self.path = os.fspath(path)
-        if isinstance(chunk_events, bool) or not isinstance(chunk_events, int) or chunk_events < 1:
-            raise ValueError(f"chunk_events must be a whole number >= 1, got {chunk_events!r}")
+        chunk_events = integer("chunk_events", chunk_events, "a whole number >= 1")
+        if chunk_events < 1:
+            raise ValueError(f"chunk_events must be a whole number >= 1, got {chunk_events}")
         if format is not None and format not in FORMATS:
             raise ValueError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
         _check_options(width, height, t_start, t_end, monotonic)

@@ -11,7 +11,7 @@ import numpy as np
 
 from . import _astw
 from ._astw import Window
-from ._config import Config
+from ._config import Config, integer
 from ._events import Chunk, Events, prepare
 
 #: Events handed to the engine per call by ``partition``: windows come out as they complete,
@@ -28,9 +28,11 @@ PARTITION_STEPS = 64
 
 
 def time_argument(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an integer timestamp, got {value!r}; for seconds use int(t * 1e6)")
-    return int(value)
+    """A timestamp argument as an int, refused (naming ``name``) unless an integer within the
+    engine's range."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool) and abs(int(value)) > TIME_LIMIT:
+        raise ValueError(f"{name} must lie in -2^62 ..= 2^62, got {value}")
+    return integer(name, value, "an integer timestamp", "; for seconds use int(t * 1e6)")
 
 
 class Partitioner:

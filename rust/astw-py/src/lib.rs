@@ -9,10 +9,12 @@ use astw_core::{
 use numpy::ndarray::{Array2, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{
-    PyFileNotFoundError, PyMemoryError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError,
+    PyFileNotFoundError, PyMemoryError, PyOSError, PyOverflowError, PyPermissionError, PyRuntimeError, PyTypeError,
+    PyValueError,
 };
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
+use pyo3::types::PyBool;
 
 fn config_error(error: ConfigError) -> PyErr {
     PyValueError::new_err(error.to_string())
@@ -549,14 +551,16 @@ impl Window {
     ///
     /// >>> w.to_frame("voxel", bins=5).shape
     /// (5, 480, 640)
-    #[pyo3(signature = (kind, *, bins=None, cutoff=10))]
+    #[pyo3(signature = (kind, *, bins=None, cutoff=None))]
     fn to_frame<'py>(
         &self,
         py: Python<'py>,
         kind: &str,
-        bins: Option<i64>,
-        cutoff: i64,
+        bins: Option<&Bound<'py, PyAny>>,
+        cutoff: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        let bins = bins.map(|bins| integer("bins", bins)).transpose()?;
+        let cutoff = cutoff.map_or(Ok(10), |cutoff| integer("cutoff", cutoff))?;
         let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
         let frame = py.detach(|| self.inner.to_frame(representation)).map_err(frames_error)?;
         let sensor = self.inner.sensor;
@@ -578,6 +582,26 @@ impl Window {
             self.inner.index, self.inner.t_prev, self.inner.t_end, self.inner.rows, self.inner.cols, min, max
         )
     }
+}
+
+/// An integer argument, refused as the Python layer's `integer` refuses it: `TypeError` for
+/// anything but an int (bool is not one), `ValueError` beyond 64 bits (pyo3's own conversion
+/// raises a bare `OverflowError`, naming nothing).
+fn integer(name: &str, value: &Bound<'_, PyAny>) -> PyResult<i64> {
+    let refused = |rule: &str| {
+        let shown = value.repr().map_or_else(|_| "?".to_string(), |repr| repr.to_string());
+        format!("{name} must {rule}, got {shown}")
+    };
+    if value.is_instance_of::<PyBool>() {
+        return Err(PyTypeError::new_err(refused("be an integer")));
+    }
+    value.extract::<i64>().map_err(|error| {
+        if error.is_instance_of::<PyOverflowError>(value.py()) {
+            PyValueError::new_err(refused(&format!("fit in 64 bits (-2^63 <= {name} < 2^63)")))
+        } else {
+            PyTypeError::new_err(refused("be an integer"))
+        }
+    })
 }
 
 /// Checks a representation's arguments and returns its number of channels C.
