@@ -109,9 +109,10 @@ def test_channels(kind: str, bins: int | None, channels: int) -> None:
 def test_threads_give_identical_output() -> None:
     for kind in astw.KINDS:
         one = astw.frames(SCENE, CONFIG, kind, threads=1)
-        two = astw.frames(SCENE, CONFIG, kind, threads=2)
-        np.testing.assert_array_equal(one[0], two[0])
-        assert one[1].tobytes() == two[1].tobytes()
+        for threads in (2, 10_000):  # more threads than frames: only as many start
+            many = astw.frames(SCENE, CONFIG, kind, threads=threads)
+            np.testing.assert_array_equal(one[0], many[0])
+            assert one[1].tobytes() == many[1].tobytes()
 
 
 ADAPTIVE = astw.Config(width=640, height=480, dt_min=500, dt_max=30_000, t_ref=30_000)

@@ -418,6 +418,8 @@ impl FramePlan {
             };
             (times, order, grouping, windows, prepared)
         });
+        // No more threads than frames to render: each would start, take its renderer and find nothing.
+        let threads = threads.min(times.len()).max(1);
         Ok((FramePlan { config: config.clone(), t0, renderer, times, order, threads, grouping, windows }, prepared))
     }
 
