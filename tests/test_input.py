@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -89,6 +91,40 @@ def test_window_accessors_agree() -> None:
         assert selected.dtype == astw.EVENT_DTYPE and len(selected) == len(indices)
         for name in "xyt":
             assert np.array_equal(selected[name], events[name][indices])
+
+
+def test_windows_pickle_and_copy() -> None:
+    # A DataLoader worker or a process pool hands windows over by pickling them; kept ones
+    # (copied out of the buffer) and young ones alike, and what they render is unchanged.
+    windows = list(astw.partition(scene_events(), CONFIG))
+    for window in windows:
+        restored = pickle.loads(pickle.dumps(window))
+        assert window_record(restored) == window_record(window)
+        assert restored.events.tobytes() == window.events.tobytes() and len(restored) == len(window)
+        assert repr(restored) == repr(window)
+    for kind in astw.KINDS:
+        assert copy.deepcopy(windows[7]).to_frame(kind).tobytes() == windows[7].to_frame(kind).tobytes()
+    empty = astw.Partitioner(CONFIG, t0=0).advance(200)[0]
+    assert len(pickle.loads(pickle.dumps(empty))) == 0
+
+
+WRONG_PARTS: dict[str, Callable[[tuple[Any, ...]], tuple[Any, ...]]] = {
+    "no sensor": lambda p: (p[0], (0, 24, 4), *p[2:]),
+    "another grid": lambda p: (p[0], (64, 24, 4), *p[2:]),
+    "a ragged grid": lambda p: (*p[:2], p[2][:-1], *p[3:]),
+    "unordered indices": lambda p: (*p[:4], p[4][8:] + p[4][:8], p[5]),
+    "a record short": lambda p: (*p[:5], p[5][:-13]),
+    "events outside": lambda p: (*p[:2], np.full(48, 1, np.int64).tobytes(), *p[3:]),
+    "empty windows": lambda p: (*p[:2], np.zeros(48, np.int64).tobytes(), *p[3:]),
+}
+
+
+@pytest.mark.parametrize("wrong", WRONG_PARTS.values(), ids=WRONG_PARTS.keys())
+def test_parts_no_window_could_have_are_refused(wrong: Callable[[tuple[Any, ...]], tuple[Any, ...]]) -> None:
+    restore, parts = first_window().__reduce__()
+    assert restore is astw._astw._restore_window and len(parts[4]) > 16
+    with pytest.raises(ValueError, match="not the parts of an astw Window"):
+        restore(*wrong(parts))
 
 
 def test_strided_and_reversed_views() -> None:
@@ -448,9 +484,9 @@ def test_buffer_stays_bounded_on_a_long_stream() -> None:
     horizon = max(CONFIG.t_ref, CONFIG.dt_max) + CONFIG.dt_max
     rate = len(scene) / span
     peaks = []
-    for copy in range(400):
+    for repeat in range(400):
         chunk = scene.copy()
-        chunk["t"] += copy * span
+        chunk["t"] += repeat * span
         peak = 0
         for part in np.array_split(chunk, 7):
             partitioner.push(part)

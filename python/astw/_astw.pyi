@@ -1,5 +1,6 @@
 """Type stubs of the Rust extension (rust/astw-py)."""
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,14 @@ def check_config(
     kernel: int,
 ) -> tuple[int, int]: ...
 def channels(kind: str, bins: int | None, cutoff: int) -> int: ...
+def _restore_window(
+    ticks: tuple[int, int, int],
+    sensor: tuple[int, int, int],
+    lookback: bytes,
+    density: bytes,
+    indices: bytes,
+    records: bytes,
+) -> Window: ...
 def frames(
     config: tuple[int, int, int, float, int, int, int, float, int],
     kind: str,
@@ -40,7 +49,8 @@ def frames(
 class Window:
     """One ASTW window: tick ``t_end`` shared by all patches, per-patch ``lookback`` and
     ``density``, and the selected events (found on first access, in the partitioner's buffer;
-    a window kept for more than ``dt_max`` of stream time holds a copy of them instead)."""
+    a window kept for more than ``dt_max`` of stream time holds a copy of them instead).
+    Windows pickle (for process pools and DataLoader workers) and ``copy.deepcopy``."""
 
     @property
     def index(self) -> int: ...
@@ -62,6 +72,8 @@ class Window:
         self, kind: str, *, bins: int | None = None, cutoff: int = 10
     ) -> npt.NDArray[np.float32]: ...
     def __len__(self) -> int: ...
+    def __reduce__(self) -> tuple[Callable[..., Window], tuple[Any, ...]]:
+        """Pickles as its grids, indices and events; restored holding its own copy of them."""
 
 class Engine:
     def __init__(

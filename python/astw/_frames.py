@@ -78,13 +78,13 @@ def frames(
     ``kind`` is "count" (C = 2, per polarity), "binary" (C = 1), "time_surface" (C = 2),
     "voxel" (C = bins, default 5) or "stacked_histogram" (C = 2 * bins, default 10, counts
     clipped at ``cutoff``). Windows render in parallel on ``threads`` threads (None = one per
-    core; never more than there are frames) with the GIL released; the result is one C-contiguous float32 array that
-    ``torch.from_numpy`` takes without a copy. With more than one thread the recording is
-    grouped by patch once (24 bytes per event) so that every thread can read any window, when
-    that takes at most 1 GiB or no more than the frames themselves (else one thread renders);
-    fixed windows (``Config.fixed``) and a single patch need no grouping, since each of their
-    windows is one time range of the stream. ``threads=1`` keeps the engine's memory bounded
-    as in streaming.
+    core; never more than there are frames) with the GIL released; the result is one
+    C-contiguous float32 array that ``torch.from_numpy`` takes without a copy. With more than
+    one thread the recording is grouped by patch once (24 bytes per event) so that every thread
+    can read any window, when that takes at most 1 GiB or no more than the frames themselves
+    (else one thread renders); fixed windows (``Config.fixed``) and a single patch need no
+    grouping, since each of their windows is one time range of the stream. ``threads=1`` keeps
+    the engine's memory bounded as in streaming.
 
     ``at``: times (int64) to sample at, e.g. a detection dataset's label timestamps. Then frame
     ``i`` is the latest window with ``t_end <= at[i]``, and ``t_end[i]`` says which; memory is

@@ -34,4 +34,4 @@ pub use partition::Partitioner;
 pub use represent::{Renderer, Representation, RepresentationError};
 pub use select::{Selection, EVENT_RECORD_SIZE};
 pub use store::{Buckets, Event};
-pub use window::{Sensor, Tick, Window};
+pub use window::{RestoreError, Sensor, Tick, Window};

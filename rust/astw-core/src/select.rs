@@ -62,6 +62,28 @@ pub(crate) struct CopiedRuns {
     events: Vec<Event>,
 }
 
+impl CopiedRuns {
+    /// `events` (in stream order) grouped by patch, `patch_of(event) < patches`, each patch's
+    /// run in stream order: a counting sort, as the buckets would hold them.
+    pub(crate) fn grouped(events: &[Event], patches: usize, patch_of: impl Fn(&Event) -> usize) -> Self {
+        let mut starts = STARTS.take(patches + 1);
+        starts.resize(patches + 1, 0);
+        events.iter().for_each(|event| starts[patch_of(event) + 1] += 1);
+        for patch in 0..patches {
+            starts[patch + 1] += starts[patch];
+        }
+        let mut next = starts[..patches].to_vec();
+        let mut grouped = EVENTS.take(events.len());
+        grouped.resize(events.len(), Event::default());
+        for event in events {
+            let slot = &mut next[patch_of(event)];
+            grouped[*slot as usize] = *event;
+            *slot += 1;
+        }
+        CopiedRuns { starts, events: grouped }
+    }
+}
+
 impl Drop for CopiedRuns {
     fn drop(&mut self) {
         EVENTS.give(std::mem::take(&mut self.events));

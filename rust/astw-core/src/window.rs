@@ -3,11 +3,14 @@
 
 use std::sync::Arc;
 
+use thiserror::Error;
+
 use crate::frames::{renderer_for, FramesError};
 use crate::lease::{Lease, Shared};
 use crate::recycle::Pool;
 use crate::represent::Representation;
-use crate::select::Selection;
+use crate::select::{CopiedRuns, Selection, EVENT_RECORD_SIZE};
+use crate::store::Event;
 
 /// A tick as the partitioner computes it, borrowed: valid during the visit only. Frames and
 /// statistics are computed straight from it, without copying events.
@@ -120,5 +123,151 @@ impl Window {
     /// True once the window's events are copied out of the partitioner's buffer.
     pub fn is_copied(&self) -> bool {
         self.lease.is_copied()
+    }
+
+    /// A window rebuilt from what it shows (what a Python `Window` pickles): its grids, and
+    /// its selected events as their stream positions `indices` (ascending) with their
+    /// `records` (`EVENT_DTYPE`, [`EVENT_RECORD_SIZE`] bytes each, the same order). It holds
+    /// them as a copy, as a window kept past `dt_max` does. Parts that no window could have
+    /// (grids of the wrong size, an event outside its patch's window) are refused.
+    ///
+    /// ```
+    /// use astw_core::{Config, EventsView, Partitioner, Window};
+    /// let (x, y, t, p) = ([1u16, 6], [1u16, 3], [0i64, 900], [1u8, 0]);
+    /// let mut partitioner = Partitioner::new(Config::new(8, 8).unwrap(), None).unwrap();
+    /// partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
+    /// let window = partitioner.flush().unwrap().remove(0);
+    /// let indices = window.with_selection(|selection| selection.indices());
+    /// let records = window.with_selection(|selection| selection.records());
+    /// let copy = Window::restore(
+    ///     (window.index, window.t_prev, window.t_end), window.sensor,
+    ///     window.lookback(), window.density(), &indices, &records,
+    /// ).unwrap();
+    /// assert_eq!(copy.with_selection(|selection| selection.indices()), vec![0, 1]);
+    /// ```
+    pub fn restore(
+        (index, t_prev, t_end): (u64, i64, i64),
+        sensor: Sensor,
+        lookback: &[i64],
+        density: &[f64],
+        indices: &[i64],
+        records: &[u8],
+    ) -> Result<Window, RestoreError> {
+        let invalid = |what: String| Err(RestoreError(what));
+        let Sensor { width, height, patch_size } = sensor;
+        if !(1..=65535).contains(&width) || !(1..=65535).contains(&height) || patch_size == 0 {
+            return invalid(format!("a {width} x {height} sensor in patches of {patch_size}"));
+        }
+        let (rows, cols) = (height.div_ceil(patch_size) as usize, width.div_ceil(patch_size) as usize);
+        if lookback.len() != rows * cols || density.len() != rows * cols {
+            let (l, d) = (lookback.len(), density.len());
+            return invalid(format!("{l} lookbacks and {d} densities for a {rows} x {cols} grid"));
+        }
+        if let Some(&bad) = lookback.iter().find(|&&lookback| lookback < 1 || t_end.checked_sub(lookback).is_none()) {
+            return invalid(format!("a lookback of {bad} at t_end = {t_end}"));
+        }
+        if records.len() != indices.len() * EVENT_RECORD_SIZE || indices.len() > u32::MAX as usize {
+            return invalid(format!("{} bytes of records for {} indices", records.len(), indices.len()));
+        }
+        if indices.first().is_some_and(|&first| first < 0) || indices.windows(2).any(|pair| pair[0] >= pair[1]) {
+            return invalid("indices that are not ascending stream positions".into());
+        }
+        let patch_of = |x: u16, y: u16| (y as usize / patch_size as usize) * cols + x as usize / patch_size as usize;
+        let mut events = Vec::with_capacity(indices.len());
+        for (&global, record) in indices.iter().zip(records.chunks_exact(EVENT_RECORD_SIZE)) {
+            let x = u16::from_le_bytes([record[0], record[1]]);
+            let y = u16::from_le_bytes([record[2], record[3]]);
+            let t = i64::from_le_bytes(record[4..12].try_into().expect("8 bytes"));
+            let p = record[12];
+            let inside = u32::from(x) < width && u32::from(y) < height && p <= 1;
+            if !inside || t >= t_end || t < t_end - lookback[patch_of(x, y)] {
+                return invalid(format!("event {global} (x={x}, y={y}, t={t}, p={p}) outside its patch's window"));
+            }
+            events.push(Event { t, global: global as u64, x, y, p });
+        }
+        let copy = CopiedRuns::grouped(&events, rows * cols, |event| patch_of(event.x, event.y));
+        let range = match (indices.first(), indices.last()) {
+            (Some(&first), Some(&last)) => (first as u64, last as u64 + 1),
+            _ => (0, 0),
+        };
+        let mut grid = DENSITIES.take(density.len());
+        grid.extend_from_slice(density);
+        let lease = Lease::restored(lookback.to_vec(), t_end, range, copy);
+        Ok(Window { index, t_end, t_prev, rows, cols, sensor, density: grid, lease })
+    }
+}
+
+/// Parts that no window could have, given to [`Window::restore`].
+#[derive(Debug, Error, PartialEq, Eq)]
+#[error("not the parts of an astw Window: {0}")]
+pub struct RestoreError(pub String);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::{config, Scene};
+    use crate::Partitioner;
+
+    fn parts(window: &Window) -> (Vec<i64>, Vec<u8>) {
+        window.with_selection(|selection| (selection.indices(), selection.records()))
+    }
+
+    fn restore(window: &Window, lookback: &[i64], indices: &[i64], records: &[u8]) -> Result<Window, RestoreError> {
+        let ticks = (window.index, window.t_prev, window.t_end);
+        Window::restore(ticks, window.sensor, lookback, window.density(), indices, records)
+    }
+
+    /// A window rebuilt from its indices and records selects, counts and renders exactly as
+    /// the original, whether that one still read the buffer or held a copy.
+    #[test]
+    fn restored_windows_equal_their_originals() {
+        let scene = Scene::new(400_000, true);
+        let mut partitioner = Partitioner::new(config(), None).unwrap();
+        let mut windows = partitioner.push(&scene.view(0..scene.len())).unwrap();
+        windows.extend(partitioner.flush().unwrap());
+        assert!(windows.iter().any(Window::is_copied) && windows.iter().any(|window| !window.is_copied()));
+        let kinds = [
+            Representation::Count,
+            Representation::TimeSurface,
+            Representation::Voxel { bins: 3 },
+            Representation::StackedHistogram { bins: 2, cutoff: 3 },
+        ];
+        for window in &windows {
+            let (indices, records) = parts(window);
+            let restored = restore(window, window.lookback(), &indices, &records).unwrap();
+            assert_eq!(parts(&restored), (indices, records), "window {}", window.index);
+            assert_eq!(restored.with_selection(|s| s.count()), window.with_selection(|s| s.count()));
+            assert_eq!((restored.lookback(), restored.density()), (window.lookback(), window.density()));
+            for kind in kinds {
+                assert_eq!(restored.to_frame(kind).unwrap(), window.to_frame(kind).unwrap());
+            }
+        }
+    }
+
+    #[test]
+    fn parts_no_window_could_have_are_refused() {
+        let scene = Scene::new(200_000, false);
+        let mut partitioner = Partitioner::new(config(), None).unwrap();
+        let window = partitioner.push(&scene.view(0..scene.len())).unwrap().remove(3);
+        let (indices, records) = parts(&window);
+        assert!(indices.len() > 2);
+        let lookback = window.lookback().to_vec();
+        let mut swapped = indices.clone();
+        swapped.swap(0, 1);
+        let shorter = vec![1; lookback.len()];
+        let refused = [
+            restore(&window, &lookback[1..], &indices, &records),
+            restore(&window, &lookback, &swapped, &records),
+            restore(&window, &lookback, &indices, &records[1..]),
+            restore(&window, &shorter, &indices, &records),
+            restore(&window, &vec![0; lookback.len()], &indices, &records),
+        ];
+        for (case, result) in refused.into_iter().enumerate() {
+            let error = result.expect_err("refused");
+            assert!(error.to_string().starts_with("not the parts of an astw Window"), "case {case}: {error}");
+        }
+        let sensor = Sensor { width: 0, ..window.sensor };
+        let ticks = (window.index, window.t_prev, window.t_end);
+        assert!(Window::restore(ticks, sensor, &lookback, window.density(), &indices, &records).is_err());
     }
 }

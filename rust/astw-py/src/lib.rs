@@ -14,7 +14,7 @@ use pyo3::exceptions::{
 };
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::PyBool;
+use pyo3::types::{PyBool, PyBytes, PyTuple};
 
 fn config_error(error: ConfigError) -> PyErr {
     PyValueError::new_err(error.to_string())
@@ -469,7 +469,7 @@ static EVENT_DTYPE: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
 /// One ASTW window: the tick `t_end` shared by all patches, each patch's `lookback`, the
 /// smoothed `density`, and the selected events (`indices` and `events` are made on first
 /// access, from the partitioner's buffer; a window kept for more than `dt_max` of stream time
-/// holds a copy of its events instead).
+/// holds a copy of its events instead). Windows pickle, as their grids, indices and events.
 ///
 /// >>> w = next(astw.partition(events, cfg))
 /// >>> w.t_end, w.lookback.shape, len(w.indices) == len(w)
@@ -568,6 +568,25 @@ impl Window {
         Ok(Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py))
     }
 
+    /// Pickles as its public parts (grids, indices, events), restored by `_restore_window`
+    /// as a window holding its own copy of its events.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let inner = &self.inner;
+        let (indices, records) =
+            py.detach(|| inner.with_selection(|selection| (selection.indices(), selection.records())));
+        let bytes_of = |values: Vec<[u8; 8]>| PyBytes::new(py, values.as_flattened());
+        let astw_core::Sensor { width, height, patch_size } = inner.sensor;
+        let parts = (
+            (inner.index, inner.t_prev, inner.t_end),
+            (width, height, patch_size),
+            bytes_of(inner.lookback().iter().map(|value| value.to_le_bytes()).collect()),
+            bytes_of(inner.density().iter().map(|value| value.to_le_bytes()).collect()),
+            bytes_of(indices.iter().map(|value| value.to_le_bytes()).collect()),
+            PyBytes::new(py, &records),
+        );
+        Ok((py.import("astw._astw")?.getattr("_restore_window")?, parts.into_pyobject(py)?))
+    }
+
     /// Number of selected events.
     fn __len__(&self, py: Python<'_>) -> usize {
         let inner = &self.inner;
@@ -582,6 +601,36 @@ impl Window {
             self.inner.index, self.inner.t_prev, self.inner.t_end, self.inner.rows, self.inner.cols, min, max
         )
     }
+}
+
+/// A `Window` from the parts its `__reduce__` gives (what `pickle.loads` calls).
+#[pyfunction]
+fn _restore_window(
+    py: Python<'_>,
+    ticks: (u64, i64, i64),
+    sensor: (u32, u32, u32),
+    lookback: &[u8],
+    density: &[u8],
+    indices: &[u8],
+    records: &[u8],
+) -> PyResult<Window> {
+    let words = |bytes: &[u8]| -> PyResult<Vec<[u8; 8]>> {
+        let (words, rest) = bytes.as_chunks::<8>();
+        if rest.is_empty() {
+            Ok(words.to_vec())
+        } else {
+            Err(PyValueError::new_err("not the parts of an astw Window: grids of whole 8-byte values expected"))
+        }
+    };
+    let lookback: Vec<i64> = words(lookback)?.into_iter().map(i64::from_le_bytes).collect();
+    let density: Vec<f64> = words(density)?.into_iter().map(f64::from_le_bytes).collect();
+    let indices: Vec<i64> = words(indices)?.into_iter().map(i64::from_le_bytes).collect();
+    let (width, height, patch_size) = sensor;
+    let sensor = astw_core::Sensor { width, height, patch_size };
+    let window = py
+        .detach(|| astw_core::Window::restore(ticks, sensor, &lookback, &density, &indices, records))
+        .map_err(|error| PyValueError::new_err(error.to_string()))?;
+    Ok(Window::from(window))
 }
 
 /// An integer argument, refused as the Python layer's `integer` refuses it: `TypeError` for
@@ -617,6 +666,7 @@ fn channels(kind: &str, bins: Option<i64>, cutoff: i64) -> PyResult<usize> {
 fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(check_config, module)?)?;
     module.add_function(wrap_pyfunction!(channels, module)?)?;
+    module.add_function(wrap_pyfunction!(_restore_window, module)?)?;
     module.add_function(wrap_pyfunction!(frames, module)?)?;
     module.add_class::<Engine>()?;
     module.add_class::<FrameEngine>()?;
