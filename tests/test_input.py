@@ -351,6 +351,16 @@ def test_a_finished_stream_refuses_more(make: Callable[[], Any]) -> None:
 
 
 @pytest.mark.parametrize("make", STREAMS, ids=["windows", "frames"])
+def test_a_stream_says_what_it_holds_and_does_not_pickle(make: Callable[[], Any]) -> None:
+    stream = make()
+    stream.push(scene_events()[:50])
+    name = type(stream).__name__
+    assert repr(stream).startswith(f"{name}(Config(width=32") and "pushed=50" in repr(stream)
+    with pytest.raises(TypeError, match=f"a {name} holds a live stream's state .* pickle its config"):
+        pickle.dumps(stream)
+
+
+@pytest.mark.parametrize("make", STREAMS, ids=["windows", "frames"])
 def test_a_monitoring_thread_may_read_while_another_pushes(make: Callable[[], Any]) -> None:
     events = scene_events()
     stream = make()

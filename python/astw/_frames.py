@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import threading
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import numpy.typing as npt
@@ -11,7 +11,7 @@ import numpy.typing as npt
 from . import _astw
 from ._config import Config, integer
 from ._events import Events, prepare
-from ._partition import time_argument
+from ._partition import refuse_pickling, time_argument
 
 #: The representations of SPEC.md section 5.
 KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
@@ -207,3 +207,12 @@ class FrameStream:
         """True after ``flush()``."""
         with self._lock:
             return bool(self._engine.finished)
+
+    def __reduce__(self) -> NoReturn:
+        refuse_pickling(self)
+
+    def __repr__(self) -> str:
+        return (
+            f"FrameStream({self.config!r}, {self.kind!r}, pushed={self.pushed}, "
+            f"buffered={self.buffered}, finished={self.finished})"
+        )

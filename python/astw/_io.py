@@ -355,7 +355,12 @@ def stream(
 
 @dataclasses.dataclass(frozen=True)
 class Recording:
-    """A whole recording: ``events`` (``EVENT_DTYPE``), sensor size, format and path."""
+    """A whole recording: ``events`` (``EVENT_DTYPE``), sensor size, format and path.
+
+    >>> rec = astw.read("drive.raw")
+    >>> rec.width, rec.height, rec.format, len(rec)
+    (1280, 720, 'evt3', 4218843)
+    """
 
     events: np.ndarray
     width: int

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numbers
 import threading
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -33,6 +33,16 @@ def time_argument(name: str, value: object) -> int:
     if isinstance(value, numbers.Integral) and not isinstance(value, bool) and abs(int(value)) > TIME_LIMIT:
         raise ValueError(f"{name} must lie in -2^62 ..= 2^62, got {value}")
     return integer(name, value, "an integer timestamp", "; for seconds use int(t * 1e6)")
+
+
+def refuse_pickling(stream: object) -> NoReturn:
+    """A live stream's engine state (its buffer, its clock, its windows' leases) stays in its
+    process; what can travel is its config, and windows, which pickle."""
+    name = type(stream).__name__
+    raise TypeError(
+        f"a {name} holds a live stream's state and cannot be pickled; pickle its config and "
+        f"build a new {name} where it is needed"
+    )
 
 
 class Partitioner:
@@ -132,6 +142,9 @@ class Partitioner:
         with self._lock:
             tick: int | None = self._engine.next_tick
         return tick
+
+    def __reduce__(self) -> NoReturn:
+        refuse_pickling(self)
 
     def __repr__(self) -> str:
         return (

@@ -25,7 +25,11 @@ from ._events import EVENT_DTYPE
 
 @dataclasses.dataclass(frozen=True)
 class Lane:
-    """Rows ``[top, bottom)`` where one bar moves at ``speed`` px/s."""
+    """Rows ``[top, bottom)`` where one bar moves at ``speed`` px/s.
+
+    >>> bars(128, 96, speeds=(200, 4000)).lanes[1]
+    Lane(top=48, bottom=96, speed=4000.0, bar_width=4)
+    """
 
     top: int
     bottom: int
@@ -39,6 +43,9 @@ class Scene:
 
     ``object``: index of the lane's bar that made the event, -1 for noise.
     ``speed``: that bar's speed in px/s (0 for noise).
+
+    >>> scene = bars(128, 96, speeds=(200, 4000), duration=50_000, seed=0)
+    >>> fast = scene.events[scene.speed == 4000]
     """
 
     width: int
@@ -49,7 +56,10 @@ class Scene:
     lanes: tuple[Lane, ...]
 
     def rows_of(self, lane: int) -> slice:
-        """The rows of a lane, for slicing frames or masks."""
+        """The rows of a lane, for slicing frames or masks.
+
+        >>> frame[:, scene.rows_of(1)]   # the fast bar's lane of a (C, H, W) frame
+        """
         return slice(self.lanes[lane].top, self.lanes[lane].bottom)
 
 

@@ -21,6 +21,8 @@ from ._config import Config
 from ._frames import _threads, channels, frames
 from ._partition import partition
 
+__all__ = ["SliceByASTW", "ToASTWFrames"]
+
 
 def _config(config: Config | None, sensor_size: Sequence[int] | None, params: dict[str, Any]) -> Config:
     if config is not None:
