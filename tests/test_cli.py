@@ -209,6 +209,7 @@ def test_errors_are_one_line_with_status_2(tmp_path: Path) -> None:
     corrupt.write_bytes(real_path("driving_evt3.raw").read_bytes()[:10_001])
     result = run("info", str(corrupt))
     assert result.returncode == 2 and "truncated" in result.stderr and result.stderr.count("\n") == 1
-    geometry = run("partition", str(real_path("ncars_sample.dat")), "-o", str(tmp_path / "n.h5"), "--quiet")
+    geometry = run("partition", str(real_path("ncars_sample.dat")), "-o", str(tmp_path / "n.h5"))
     assert geometry.returncode == 2 and "give width= and height=" in geometry.stderr
+    assert geometry.stderr.count("\n") == 1 and "ev/s" not in geometry.stderr  # before any progress bar
     assert "Traceback" not in missing.stderr + result.stderr + geometry.stderr

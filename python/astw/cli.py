@@ -20,7 +20,7 @@ import numpy as np
 
 from ._config import Config
 from ._frames import KINDS, FrameStream, channels
-from ._io import FORMATS, stream
+from ._io import FORMATS, EventStream, stream
 
 #: Files a folder given to ``partition`` is searched for.
 RECORDING_SUFFIXES = (".raw", ".dat", ".h5", ".hdf5", ".aedat4", ".npy")
@@ -106,10 +106,17 @@ def _labels(path: str) -> np.ndarray:
     return np.unique(data.astype(np.int64))
 
 
-def partition_file(source: str, target: str, args: argparse.Namespace, progress: Any = None) -> int:
-    """Frames of ``source`` written to HDF5 ``target`` laid out like RVT's preprocessed data:
-    ``data`` (K, C, H, W) float32, one frame per chunk, compressed; ``t_end`` (K,); ``lookback``
-    (K, gy, gx); the config and the representation as attributes. Returns K.
+def partition_file(
+    source: str | EventStream, target: str, args: argparse.Namespace, progress: Any = None
+) -> int:
+    """Frames of ``source`` (a path, or a stream already opened) written to HDF5 ``target``
+    laid out like RVT's preprocessed data: ``data`` (K, C, H, W) float32, one frame per chunk,
+    compressed; ``t_end`` (K,); ``lookback`` (K, gy, gx); the config and the representation as
+    attributes. Returns K.
+
+    >>> args = build_parser().parse_args(["partition", "drive.raw", "-o", "drive.h5"])
+    >>> partition_file(args.input, args.output, args)
+    1342
     """
     import h5py
 
@@ -119,7 +126,11 @@ def partition_file(source: str, target: str, args: argparse.Namespace, progress:
         compression: dict[str, Any] = dict(hdf5plugin.Blosc(cname="zstd", clevel=5))
     except ImportError:
         compression = {"compression": "gzip", "compression_opts": 4}
-    events = stream(source, args.chunk_events, **_reader_options(args))
+    events = (
+        source
+        if isinstance(source, EventStream)
+        else stream(source, args.chunk_events, **_reader_options(args))
+    )
     config = _config(args, events.width, events.height)
     at = _labels(args.at) if args.at else None
     frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff, at=at)
@@ -157,7 +168,7 @@ def partition_file(source: str, target: str, args: argparse.Namespace, progress:
             if not name.startswith("_"):
                 out.attrs[name] = value
         out.attrs.update(
-            {"kind": args.kind, "cutoff": args.cutoff, "source": source, "format": events.format}
+            {"kind": args.kind, "cutoff": args.cutoff, "source": events.path, "format": events.format}
         )
         if args.bins is not None:
             out.attrs["bins"] = args.bins
@@ -249,8 +260,10 @@ def partition(args: argparse.Namespace) -> str:
         if failed:
             raise FolderFailures(f"{summary}; {len(failed)} failed", sorted(failed))
         return summary
+    # Opened first, so that a file that cannot be read fails before the progress bar shows.
+    events = stream(str(source), args.chunk_events, **_reader_options(args))
     with tqdm(unit="ev", unit_scale=True, disable=args.quiet) as bar:
-        frames = partition_file(str(source), args.output, args, bar)
+        frames = partition_file(events, args.output, args, bar)
     return f"{frames:,} frames of {args.kind} written to {args.output}"
 
 
