@@ -10,9 +10,10 @@ array; a vectorized NumPy ASTW (checked equal to astw first) and the pure-Python
 partition (ticks only, and with every window's indices); astw count frames at 1 and 2 threads
 (fixed 1 ms windows, the frame count of Tonic's ``ToFrame(time_window=1000)``, and adaptive);
 Tonic ``ToFrame`` at 1 and 10 ms; decoding against expelliarmus; stacked histograms against
-evlib's. Then scaling (four stream lengths, four grid sizes, with slopes) and the peak RSS of
-streaming 10 s and 60 s of the looped recording through a ``Partitioner``, each in a fresh
-process. (OPENBLAS_NUM_THREADS=1: OpenBLAS' idle threads otherwise spin on the second core.)
+evlib's. Then scaling (four stream lengths, four grid sizes, with slopes), the latency of
+each push of 1 ms chunks as a live camera delivers them, and the peak RSS of streaming 10 s and
+60 s of the looped recording through a ``Partitioner``, each in a fresh process.
+(OPENBLAS_NUM_THREADS=1: OpenBLAS' idle threads otherwise spin on the second core.)
 """
 
 from __future__ import annotations
@@ -337,12 +338,57 @@ def main() -> None:
         print(f"\nplot: {args.plot}")
     decoding(max(args.repeat, 5))
     scaling(args.repeat)
+    live(events, width, height, args.repeat)
     if not args.no_rss:
         print("\n| streamed | peak RSS (MiB) |\n|---|---:|")
         for seconds in (10, 60):
             child = [sys.executable, __file__, "--rss-child", str(seconds)]
             rss = float(subprocess.run(child, check=True, capture_output=True, text=True).stdout.split()[-1])
             print(f"| {seconds} s of the looped recording through Partitioner.push | {rss:.0f} |")
+
+
+def read_indices(windows: list[astw.Window]) -> int:
+    """Reads each window's indices, as a consumer of windows would, and counts the windows."""
+    for window in windows:
+        _ = window.indices
+    return len(windows)
+
+
+def live(events: np.ndarray, width: int, height: int, repeat: int) -> None:
+    """What a live camera's consumer sees: the events pushed in chunks of 1 ms of stream time
+    (a camera driver's buffer), every push timed, and what it returns used (each window's
+    indices read; the frames as returned). Prints each push's latency percentiles (for each,
+    the best of ``repeat`` passes) and the share of real time spent in the engine."""
+    t = events["t"]
+    edges = np.searchsorted(t, np.arange(int(t[0]), int(t[-1]) + 1_001, 1_000))
+    chunks = [events[a:b] for a, b in zip(edges[:-1], edges[1:])]
+    seconds = (int(t[-1]) - int(t[0])) / 1e6
+    config = astw.Config(width=width, height=height)
+    streams: list[tuple[str, Callable[[], Any], Callable[[Any], int]]] = [
+        ("Partitioner.push, each window's indices read", lambda: astw.Partitioner(config), read_indices),
+        ("FrameStream count", lambda: astw.FrameStream(config, "count"), lambda out: len(out[0])),
+        (
+            "FrameStream stacked_histogram",
+            lambda: astw.FrameStream(config, "stacked_histogram"),
+            lambda out: len(out[0]),
+        ),
+    ]
+    print(f"\nlive: {len(chunks):,} pushes of 1 ms ({len(events) / len(chunks):,.0f} events each on average)")
+    print("\n| stream | windows | p50 (us) | p99 (us) | max (us) | engine time / real time |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for label, make, use in streams:
+        passes = []
+        for _ in range(repeat):
+            stream, latencies, windows = make(), [], 0
+            for chunk in chunks:
+                start = time.perf_counter()
+                windows += use(stream.push(chunk))
+                latencies.append(time.perf_counter() - start)
+            stream.flush()
+            p50, p99 = np.percentile(latencies, [50, 99]) * 1e6
+            passes.append((p50, p99, max(latencies) * 1e6, sum(latencies) / seconds))
+        p50, p99, peak, share = (min(values) for values in zip(*passes))
+        print(f"| {label} | {windows:,} | {p50:.0f} | {p99:.0f} | {peak:.0f} | {share:.1%} |")
 
 
 def decoding(repeat: int) -> None:
