@@ -141,7 +141,8 @@ class _Policy:
 class EventStream:
     """An event file as an iterator of ``EVENT_DTYPE`` chunks of about ``chunk_events`` events,
     with flat memory whatever the file's size. ``width``, ``height`` and ``format`` are known
-    as soon as it is opened.
+    as soon as it is opened. One pass, like an open file: a second loop over the same stream
+    yields nothing, so read the file again with a new ``astw.stream(...)``.
 
     >>> events = astw.stream("drive.raw", chunk_events=1_000_000)
     >>> p = astw.Partitioner(astw.Config(width=events.width, height=events.height))
