@@ -151,6 +151,7 @@ def test_fixed_windows_are_fixed_slices(data: st.DataObject) -> None:
         assert np.all(window.lookback == w)
         expected = np.arange(np.searchsorted(t, lo), np.searchsorted(t, hi))
         np.testing.assert_array_equal(window.indices, expected)
+        assert len(window) == len(expected) and window.events.tobytes() == events[expected].tobytes()
 
 
 @given(st.data())

@@ -81,6 +81,8 @@ pub(crate) struct Lease {
     /// The selection's global range (see [`Selection`]).
     lo: u64,
     hi: u64,
+    /// Every index of `[lo, hi)` is selected (see [`Selection`]).
+    whole: bool,
     /// The earliest window start over the patches, `t_end - max(lookback)`.
     start: i64,
     copy: OnceLock<CopiedRuns>,
@@ -94,15 +96,17 @@ impl Lease {
         lookback.extend_from_slice(tick.lookback());
         let mut ends = ENDS.take(lookback.len());
         tick.buckets().expect("a tick's selection reads the partitioner's buckets").ends(&mut ends);
-        let bits = tick.bits().map(|(words, base)| {
+        // A whole range needs no bits (see [`Selection`]).
+        let bits = tick.bits().filter(|_| !tick.is_whole()).map(|(words, base)| {
             let mut bits = BITS.take(words.len());
             bits.extend_from_slice(words);
             (bits, base)
         });
-        let (lo, hi) = tick.range();
+        let ((lo, hi), whole) = (tick.range(), tick.is_whole());
         let t_end = tick.t_end();
         let copy = OnceLock::new();
-        let lease = Arc::new(Lease { shared: Arc::clone(shared), lookback, ends, bits, t_end, lo, hi, start, copy });
+        let lease =
+            Arc::new(Lease { shared: Arc::clone(shared), lookback, ends, bits, t_end, lo, hi, whole, start, copy });
         shared.leases.lock().unwrap_or_else(PoisonError::into_inner).push(Arc::downgrade(&lease));
         lease
     }
@@ -113,7 +117,7 @@ impl Lease {
         let start = t_end - lookback.iter().copied().max().unwrap_or(0);
         let shared = Arc::new(Shared::new(Buckets::default()));
         let copy = OnceLock::from(copy);
-        Arc::new(Lease { shared, lookback, ends: Vec::new(), bits: None, t_end, lo, hi, start, copy })
+        Arc::new(Lease { shared, lookback, ends: Vec::new(), bits: None, t_end, lo, hi, whole: false, start, copy })
     }
 
     pub(crate) fn lookback(&self) -> &[i64] {
@@ -135,11 +139,12 @@ impl Lease {
     }
 
     fn selection_in<'a>(&'a self, buckets: &'a Buckets) -> Selection<'a> {
-        Selection::of_leased(buckets, &self.ends, self.bits(), &self.lookback, self.t_end, (self.lo, self.hi))
+        let range = ((self.lo, self.hi), self.whole);
+        Selection::of_leased(buckets, &self.ends, self.bits(), &self.lookback, self.t_end, range)
     }
 
     fn selection_of<'a>(&'a self, copy: &'a CopiedRuns) -> Selection<'a> {
-        Selection::of_copy(copy, self.bits(), &self.lookback, self.t_end, (self.lo, self.hi))
+        Selection::of_copy(copy, self.bits(), &self.lookback, self.t_end, ((self.lo, self.hi), self.whole))
     }
 
     fn bits(&self) -> Option<(&[u64], u64)> {
@@ -252,6 +257,63 @@ mod tests {
             }
             partitioner.flush_with(&mut check).unwrap();
             assert!(ticks > 50 && earlier_starts > 5, "{ticks} ticks, {earlier_starts} starts moved back");
+        }
+    }
+
+    /// Windows whose patches share one lookback (fixed windows, one patch, or every patch at
+    /// `dt_max` while the blob is away) are their range of the stream: at their tick, leased
+    /// and copied, their indices, count and records equal a scan of the stream, before and
+    /// after the bits of other windows are kept.
+    #[test]
+    fn windows_of_one_lookback_are_their_range_of_the_stream() {
+        let scene = Scene::new(600_000, true);
+        let fixed = Config { dt_min: 2_000, dt_max: 2_000, ..config() };
+        let one_patch = Config { patch_size: 64, ..config() };
+        let saturating = Config { dt_max: 3_000, gamma: 0.2, ..config() };
+        for config in [fixed, one_patch, saturating] {
+            let scan = |t_end: i64, lookback: &[i64]| -> Vec<i64> {
+                let cols = 64usize.div_ceil(config.patch_size as usize);
+                let patch = |i: usize| {
+                    (scene.y[i] as usize / config.patch_size as usize) * cols
+                        + scene.x[i] as usize / config.patch_size as usize
+                };
+                (0..scene.len())
+                    .filter(|&i| scene.t[i] < t_end && scene.t[i] >= t_end - lookback[patch(i)])
+                    .map(|i| i as i64)
+                    .collect()
+            };
+            let records_of = |indices: &[i64]| -> Vec<u8> {
+                let mut records = vec![0u8; indices.len() * crate::EVENT_RECORD_SIZE];
+                for (record, &i) in records.chunks_exact_mut(crate::EVENT_RECORD_SIZE).zip(indices) {
+                    let i = i as usize;
+                    crate::select::write_record(record, scene.x[i], scene.y[i], scene.t[i], scene.p[i]);
+                }
+                records
+            };
+            let mut partitioner = Partitioner::new(config.clone(), None).unwrap();
+            let (mut whole, mut other, mut kept) = (0, 0, Vec::new());
+            for chunk in scene.chunks(0, 4_999) {
+                for window in partitioner.push(&chunk).unwrap() {
+                    let expected = scan(window.t_end, window.lookback());
+                    let uniform = window.lookback().iter().all(|&lookback| lookback == window.lookback()[0]);
+                    (whole, other) = if uniform { (whole + 1, other) } else { (whole, other + 1) };
+                    window.with_selection(|selection| {
+                        assert_eq!(selection.is_whole(), uniform);
+                        assert_eq!(selection.indices(), expected, "window {}", window.index);
+                        assert_eq!(selection.count(), expected.len());
+                        assert_eq!(selection.records(), records_of(&expected));
+                    });
+                    kept.push((window, expected));
+                }
+            }
+            for (window, expected) in &kept {
+                assert_eq!(window.with_selection(|selection| selection.indices()), *expected, "kept {}", window.index);
+            }
+            assert!(kept.iter().any(|(window, _)| window.is_copied()));
+            assert!(whole >= 10, "{whole} windows of one lookback");
+            if config.patch_size == 4 && config.dt_min < config.dt_max {
+                assert!(other >= 10, "{other} windows of several lookbacks");
+            }
         }
     }
 

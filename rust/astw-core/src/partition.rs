@@ -279,8 +279,9 @@ impl Partitioner {
                     &buckets,
                     &self.lookback,
                     t_end,
-                    self.log.lower_bound(t_end - longest),
-                    self.entered,
+                    (self.log.lower_bound(t_end - longest), self.entered),
+                    // One lookback for all: the window is every event of its range.
+                    self.lookback.iter().all(|&lookback| lookback == longest),
                 ),
                 rows: self.grid.rows,
                 cols: self.grid.cols,

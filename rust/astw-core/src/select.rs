@@ -52,6 +52,10 @@ pub struct Selection<'a> {
     t_end: i64,
     lo: u64,
     hi: u64,
+    /// Every global index in `[lo, hi)` is selected: all patches share one lookback (fixed
+    /// windows, one patch, every patch at `dt_max`) and the range is the tick's own, so the
+    /// indices are the range itself, with no bits to keep.
+    whole: bool,
 }
 
 /// A copy of a selection's runs, so that it outlives the buckets' events (see
@@ -92,10 +96,17 @@ impl Drop for CopiedRuns {
 }
 
 impl<'a> Selection<'a> {
-    /// The selection of the partitioner's pending tick: from the buckets, global range `[lo, hi)`.
-    pub(crate) fn of_buckets(buckets: &'a Buckets, lookback: &'a [i64], t_end: i64, lo: u64, hi: u64) -> Self {
+    /// The selection of the partitioner's pending tick: from the buckets, global range
+    /// `[lo, hi)`, all of it selected if `whole` (see [`Selection`]).
+    pub(crate) fn of_buckets(
+        buckets: &'a Buckets,
+        lookback: &'a [i64],
+        t_end: i64,
+        (lo, hi): (u64, u64),
+        whole: bool,
+    ) -> Self {
         let bits = buckets.selected_words(lo, hi);
-        Selection { runs: Runs::Buckets { buckets, ends: None }, bits, lookback, t_end, lo, hi }
+        Selection { runs: Runs::Buckets { buckets, ends: None }, bits, lookback, t_end, lo, hi, whole }
     }
 
     /// The selection of a window the partitioner emitted earlier, whose patches' entered
@@ -107,10 +118,10 @@ impl<'a> Selection<'a> {
         bits: Option<(&'a [u64], u64)>,
         lookback: &'a [i64],
         t_end: i64,
-        range: (u64, u64),
+        (range, whole): ((u64, u64), bool),
     ) -> Self {
         let (lo, hi) = range;
-        Selection { runs: Runs::Buckets { buckets, ends: Some(ends) }, bits, lookback, t_end, lo, hi }
+        Selection { runs: Runs::Buckets { buckets, ends: Some(ends) }, bits, lookback, t_end, lo, hi, whole }
     }
 
     /// The selection `copy` holds, of the window `[t_end - lookback, t_end)`, with its
@@ -120,10 +131,11 @@ impl<'a> Selection<'a> {
         bits: Option<(&'a [u64], u64)>,
         lookback: &'a [i64],
         t_end: i64,
-        range: (u64, u64),
+        (range, whole): ((u64, u64), bool),
     ) -> Self {
         let (lo, hi) = range;
-        Selection { runs: Runs::Flat { starts: &copy.starts, events: &copy.events }, bits, lookback, t_end, lo, hi }
+        let runs = Runs::Flat { starts: &copy.starts, events: &copy.events };
+        Selection { runs, bits, lookback, t_end, lo, hi, whole }
     }
 
     /// The runs `events[starts[i]..ends[i]]` of events grouped by patch (a whole recording's,
@@ -137,7 +149,7 @@ impl<'a> Selection<'a> {
         range: (u64, u64),
     ) -> Self {
         let (lo, hi) = range;
-        Selection { runs: Runs::Ranges { starts, ends, events }, bits: None, lookback, t_end, lo, hi }
+        Selection { runs: Runs::Ranges { starts, ends, events }, bits: None, lookback, t_end, lo, hi, whole: false }
     }
 
     /// The buckets of the pending tick's selection (`None` for any other).
@@ -156,6 +168,11 @@ impl<'a> Selection<'a> {
     /// No selected event lies below global index `lo`, all lie below `hi`: `(lo, hi)`.
     pub(crate) fn range(&self) -> (u64, u64) {
         (self.lo, self.hi)
+    }
+
+    /// True if every global index of [`Selection::range`] is selected (see [`Selection`]).
+    pub(crate) fn is_whole(&self) -> bool {
+        self.whole
     }
 
     /// Copies the selected events (24 bytes each, contiguous per patch).
@@ -226,6 +243,9 @@ impl<'a> Selection<'a> {
 
     /// Number of selected events.
     pub fn count(&self) -> usize {
+        if self.whole {
+            return (self.hi - self.lo) as usize;
+        }
         match self.bits {
             Some((words, _)) => ones(words),
             None => {
@@ -267,6 +287,9 @@ impl<'a> Selection<'a> {
 
     /// Global indices of the selected events, ascending.
     pub fn indices(&self) -> Vec<i64> {
+        if self.whole {
+            return (self.lo as i64..self.hi as i64).collect();
+        }
         let (bits, lo, count) = self.bitmap();
         // Each word's first 8 set bits are written unconditionally (past the word's own into
         // the slack, overwritten by the next word), so a word costs no mispredicted loop exit
@@ -296,7 +319,11 @@ impl<'a> Selection<'a> {
     /// ([`EVENT_RECORD_SIZE`] bytes each). Each event goes straight to its rank in the bitmap
     /// (a prefix count per 64-bit word plus a popcount).
     pub fn records(&self) -> Vec<u8> {
-        let (bits, lo, count) = self.bitmap();
+        let (bits, lo, count) = match self.whole {
+            // The whole range: each event's rank is its offset in it.
+            true => (Cow::Borrowed(&[][..]), self.lo, (self.hi - self.lo) as usize),
+            false => self.bitmap(),
+        };
         let mut before = Vec::with_capacity(bits.len());
         let mut running = 0;
         for &word in bits.iter() {
@@ -304,10 +331,13 @@ impl<'a> Selection<'a> {
             running += word.count_ones() as usize;
         }
         let mut records = vec![0u8; count * EVENT_RECORD_SIZE];
+        let whole = self.whole;
         self.for_each(|_, event| {
             let bit = (event.global - lo) as usize;
-            let below = bits[bit / 64] & ((1u64 << (bit % 64)) - 1);
-            let rank = before[bit / 64] + below.count_ones() as usize;
+            let rank = match whole {
+                true => bit,
+                false => before[bit / 64] + (bits[bit / 64] & ((1u64 << (bit % 64)) - 1)).count_ones() as usize,
+            };
             write_record(
                 &mut records[rank * EVENT_RECORD_SIZE..][..EVENT_RECORD_SIZE],
                 event.x,
@@ -346,7 +376,7 @@ mod tests {
         events.extend(odd.iter().map(event));
         let copy = CopiedRuns { starts: vec![0, even.len() as u32, globals.len() as u32], events };
         let lookback = [10, 10];
-        let selection = Selection::of_copy(&copy, None, &lookback, 10, (lo, lo + 384));
+        let selection = Selection::of_copy(&copy, None, &lookback, 10, ((lo, lo + 384), false));
         let expected: Vec<i64> = globals.iter().map(|&global| global as i64).collect();
         assert_eq!(selection.indices(), expected);
         assert_eq!(selection.count(), globals.len());
