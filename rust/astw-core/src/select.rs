@@ -4,7 +4,8 @@
 //! run of the patch's bucket (during the tick, or later for a window that leases it), or of
 //! a copy of those runs. A tick costs O(patches + selected), whatever the longest lookback
 //! holds; its ascending indices come from the bits the buckets keep for the pending tick
-//! (or a window's copy of them), else from a bitmap of the runs.
+//! (or a window's copy of them), else from a bitmap of the runs; a window whose patches all
+//! share one lookback selects its whole range of the stream, and its indices are that range.
 
 use std::borrow::Cow;
 
@@ -316,8 +317,9 @@ impl<'a> Selection<'a> {
     }
 
     /// The selected events in stream order as packed `EVENT_DTYPE` records
-    /// ([`EVENT_RECORD_SIZE`] bytes each). Each event goes straight to its rank in the bitmap
-    /// (a prefix count per 64-bit word plus a popcount).
+    /// ([`EVENT_RECORD_SIZE`] bytes each). Each event goes straight to its rank: its offset in
+    /// a whole range, else its rank in the bitmap (a prefix count per 64-bit word plus a
+    /// popcount).
     pub fn records(&self) -> Vec<u8> {
         let (bits, lo, count) = match self.whole {
             // The whole range: each event's rank is its offset in it.
