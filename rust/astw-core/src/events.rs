@@ -54,7 +54,7 @@ pub trait EventSource: Sync {
     }
 
     /// The maxima of x and y, and whether t decreases anywhere: branch-free folds over a
-    /// non-empty chunk, all [`check_chunk`] needs to pass a valid one.
+    /// non-empty chunk, all `check_chunk` needs to pass a valid one.
     fn folds(&self) -> Folds {
         let (mut max_x, mut max_y) = (0u16, 0u16);
         for i in 0..self.len() {

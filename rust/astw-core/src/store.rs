@@ -291,7 +291,7 @@ impl Buckets {
 
     /// Patch `patch`'s selection for a window starting at `since`: its entered events with
     /// `t >= since`, found by stepping back from the newest. `end` is where the window's
-    /// entered events end (see [`Buckets::ends`]); `None` for the pending tick's, all entered.
+    /// entered events end (see `Buckets::ends`); `None` for the pending tick's, all entered.
     /// (A galloping search reads fewer timestamps but measured slower: the caller reads the
     /// run next, and this sequential walk has already brought it into cache.)
     #[inline]
