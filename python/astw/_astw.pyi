@@ -49,7 +49,8 @@ def frames(
 class Window:
     """One ASTW window: tick ``t_end`` shared by all patches, per-patch ``lookback`` and
     ``density``, and the selected events (found on first access, in the partitioner's buffer;
-    a window kept for more than ``dt_max`` of stream time holds a copy of them instead).
+    a window kept for more than ``dt_max`` of stream time and 65,536 events holds a copy of
+    them instead).
     Windows pickle (for process pools and DataLoader workers) and ``copy.deepcopy``."""
 
     @property

@@ -50,8 +50,9 @@ class Partitioner:
     before its tick is known. The windows are the same however the stream is split, and equal
     to ``astw.partition`` of the whole. Memory stays bounded by the events of the last
     ``max(t_ref, dt_max)`` plus one step. A window reads its events from that buffer, without
-    a copy, until it is ``dt_max`` old; a window kept longer then holds a copy of its own, so
-    windows you keep add at most another ``dt_max`` of events to the buffer.
+    a copy, until it is ``dt_max`` old and 65,536 events back; a window kept longer then holds
+    a copy of its own, so windows you keep add at most another ``dt_max`` of events (or 65,536
+    events, if more) to the buffer.
 
     A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again.
     Calls from several threads take turns, so a monitoring thread may read ``buffered`` while
@@ -120,7 +121,7 @@ class Partitioner:
     def buffered(self) -> int:
         """Events held in the buffer now: what the clock may still need (the last
         ``max(t_ref, dt_max)`` plus one step, and events pushed ahead of it) and what windows
-        still alive read (at most ``dt_max`` more), at most twice over."""
+        still alive read (at most ``dt_max`` or 65,536 events more), at most twice over."""
         with self._lock:
             return int(self._engine.buffered)
 

@@ -4,11 +4,12 @@
 //! average on the looped sparklers), so copying every window's selection out at its tick
 //! moved more bytes than all the rest of the partitioner's work. A window keeps a lease on
 //! the buckets instead: its lookback, end, global range and where each patch's entered events
-//! ended, read against the buckets under a shared lock. The partitioner holds its trims back for live leases, and copies a lease's
-//! events out once, when the lease has become `dt_max` older than what the clock still needs
-//! (so a window kept for long costs the copy it always did, and the buffer stays bounded) or
-//! when the partitioner goes away. A window dropped soon after its tick, the usual case of a
-//! loop over windows, is never copied.
+//! ended, read against the buckets under a shared lock. The partitioner holds its trims back
+//! for live leases, and copies a lease's events out once, when the lease has become `dt_max`
+//! older than what the clock still needs and lies before the last [`HOLD_EVENTS`] events (so
+//! a window kept for long costs the copy it always did, and the buffer stays bounded) or when
+//! the partitioner goes away. A window dropped soon after its tick, the usual case of a loop
+//! over windows, is never copied.
 
 use std::sync::{Arc, Mutex, OnceLock, PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard, Weak};
 
@@ -19,6 +20,14 @@ use crate::store::Buckets;
 /// Recycled `ends` and `bits` of dropped leases (see [`crate::recycle`]).
 static ENDS: Pool<u64> = Pool::new();
 static BITS: Pool<u64> = Pool::new();
+
+/// A lease whose range ends among the last this many events appended is not copied,
+/// however old: one push of a short-window stream completes many windows (a 2^16-event chunk
+/// of `astw.partition` holds 64 windows of 100 us at 10 Mev/s), read and dropped once it
+/// returns, and copying each as it aged past `dt_max` within the push cost more than all the
+/// rest of their partitioning (1280 x 720, 100 us windows). Kept windows hold back at most
+/// this many more events in the buffer.
+pub(crate) const HOLD_EVENTS: u64 = 1 << 16;
 
 /// A log's buckets, and the leases that still read them.
 #[derive(Debug)]
@@ -42,10 +51,11 @@ impl Shared {
         self.buckets.write().unwrap_or_else(PoisonError::into_inner)
     }
 
-    /// Copies out the events of every live lease starting before `copy_before`, forgets the
+    /// Copies out the events of every live lease starting before `copy_before` whose range
+    /// ends at or below the global index `recent_from` (see [`HOLD_EVENTS`]), forgets the
     /// dropped and copied ones, and returns the earliest start of those still reading the
     /// buckets (`i64::MAX` if none): the buckets must keep their events from there on.
-    pub(crate) fn release(&self, copy_before: i64) -> i64 {
+    pub(crate) fn release(&self, copy_before: i64, recent_from: u64) -> i64 {
         let mut leases = self.leases.lock().unwrap_or_else(PoisonError::into_inner);
         let mut earliest = i64::MAX;
         let mut buckets = None;
@@ -54,7 +64,7 @@ impl Shared {
             if lease.copy.get().is_some() {
                 return false;
             }
-            if lease.start < copy_before {
+            if lease.start < copy_before && lease.hi <= recent_from {
                 let buckets = buckets.get_or_insert_with(|| self.read());
                 lease.copy.get_or_init(|| lease.selection_in(buckets).copy_runs());
                 return false;
@@ -185,29 +195,36 @@ mod tests {
         windows.iter().map(|window| window.with_selection(|selection| selection.indices())).collect()
     }
 
+    /// Windows kept past `dt_max` and out of the last `hold` events are copied and select
+    /// the same; the buffer held back for the others stays within 2 dt_max of events plus
+    /// `hold` (plus the clock's own max(t_ref, dt_max) and the half-dead trims), and a window
+    /// among the last `hold` events is never copied.
     #[test]
     fn kept_windows_are_copied_once_old_and_select_the_same() {
         let scene = Scene::new(1_000_000, false);
         let expected = at_ticks(&scene.view(0..scene.len()));
-        let mut partitioner = Partitioner::new(config(), None).unwrap();
-        let (mut kept, mut read_at_once) = (Vec::new(), Vec::new());
-        let mut peak = 0;
-        for chunk in scene.chunks(0, 997) {
-            let windows = partitioner.push(&chunk).unwrap();
-            read_at_once.extend(indices(&windows));
-            kept.extend(windows);
-            peak = peak.max(partitioner.buffered());
+        for hold in [0, 5_000] {
+            let mut partitioner = Partitioner::new(config(), None).unwrap();
+            partitioner.hold = hold;
+            let (mut kept, mut read_at_once) = (Vec::new(), Vec::new());
+            let mut peak = 0;
+            for chunk in scene.chunks(0, 997) {
+                let windows = partitioner.push(&chunk).unwrap();
+                read_at_once.extend(indices(&windows));
+                kept.extend(windows);
+                peak = peak.max(partitioner.buffered());
+            }
+            let recent = scene.t[scene.len() - hold as usize - 1];
+            assert!(kept.iter().filter(|window| window.t_end > recent).all(|window| !window.is_copied()));
+            kept.extend(partitioner.flush().unwrap());
+            read_at_once.truncate(kept.len());
+            assert_eq!(indices(&kept), expected, "windows read long after their tick");
+            assert_eq!(read_at_once[..], expected[..read_at_once.len()], "windows read at once");
+            let copied = kept.iter().filter(|window| window.is_copied()).count();
+            assert!(copied > kept.len() / 2, "{copied} of {} copied", kept.len());
+            let rate = scene.len() as f64 / 1_000_000.0;
+            assert!((peak as f64) < 2.0 * rate * 90_000.0 + 997.0 + hold as f64, "peak {peak}, hold {hold}");
         }
-        kept.extend(partitioner.flush().unwrap());
-        read_at_once.truncate(kept.len());
-        assert_eq!(indices(&kept), expected, "windows read long after their tick");
-        assert_eq!(read_at_once[..], expected[..read_at_once.len()], "windows read at once");
-        // The old windows hold copies; the buffer held back for the young ones stays within
-        // 2 dt_max of events (plus the clock's own max(t_ref, dt_max) and the half-dead trims).
-        let copied = kept.iter().filter(|window| window.is_copied()).count();
-        assert!(copied > kept.len() / 2, "{copied} of {} copied", kept.len());
-        let rate = scene.len() as f64 / 1_000_000.0;
-        assert!((peak as f64) < 2.0 * rate * 90_000.0 + 997.0, "peak {peak}");
     }
 
     /// The selection kept from tick to tick (each patch's start, the bits) equals a scan of
@@ -291,6 +308,7 @@ mod tests {
                 records
             };
             let mut partitioner = Partitioner::new(config.clone(), None).unwrap();
+            partitioner.hold = 0;
             let (mut whole, mut other, mut kept) = (0, 0, Vec::new());
             for chunk in scene.chunks(0, 4_999) {
                 for window in partitioner.push(&chunk).unwrap() {
@@ -336,6 +354,7 @@ mod tests {
         let scene = Scene::new(1_000_000, false);
         let expected = at_ticks(&scene.view(0..scene.len()));
         let mut partitioner = Partitioner::new(config(), None).unwrap();
+        partitioner.hold = 0;
         let half = scene.len() / 2;
         let windows = partitioner.push(&scene.view(0..half)).unwrap();
         let count = windows.len();

@@ -3,6 +3,7 @@
 use crate::clock::Clock;
 use crate::density::Density;
 use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
+use crate::lease::HOLD_EVENTS;
 use crate::recycle::can_allocate;
 use crate::select::Selection;
 use crate::store::EventLog;
@@ -41,6 +42,9 @@ pub struct Partitioner {
     left: u64,
     lookback: Vec<i64>,
     finished: bool,
+    /// Windows whose events lie among the last this many are not copied out of the buffer
+    /// ([`HOLD_EVENTS`]; the tests lower it to see copies on short scenes).
+    pub(crate) hold: u64,
 }
 
 /// How far the tick loop may run.
@@ -90,6 +94,7 @@ impl Partitioner {
             entered: 0,
             left: 0,
             finished: false,
+            hold: HOLD_EVENTS,
         })
     }
 
@@ -307,11 +312,13 @@ impl Partitioner {
     /// Drops what no future tick can read: a future window looks back at most `dt_max` (both
     /// G and the clock's step are <= dt_max) and the counts still have to subtract the events
     /// from `left` on. Live windows still reading the buckets keep their events there for
-    /// another `dt_max` at most; older ones get a copy (see [`crate::lease`]).
+    /// another `dt_max` (or [`HOLD_EVENTS`]) at most; older ones get a copy (see
+    /// [`crate::lease`]).
     fn forget(&mut self, clock: &Clock) {
         let keep_from = clock.next.saturating_sub(self.config.dt_max);
         let keep = self.left.min(self.log.lower_bound(keep_from));
-        let leased_from = self.log.shared().release(keep_from.saturating_sub(self.config.dt_max));
+        let recent_from = self.log.total().saturating_sub(self.hold);
+        let leased_from = self.log.shared().release(keep_from.saturating_sub(self.config.dt_max), recent_from);
         self.log.drop_before(keep, keep_from.min(leased_from));
     }
 }

@@ -631,7 +631,7 @@ impl Storage {
 impl Drop for EventLog {
     fn drop(&mut self) {
         // Windows still reading the buckets copy their events out first.
-        self.shared.release(i64::MAX);
+        self.shared.release(i64::MAX, u64::MAX);
         let storage = self.take_storage();
         let bytes = storage.bytes();
         SPARE.give(storage, bytes);

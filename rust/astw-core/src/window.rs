@@ -223,6 +223,7 @@ mod tests {
     fn restored_windows_equal_their_originals() {
         let scene = Scene::new(400_000, true);
         let mut partitioner = Partitioner::new(config(), None).unwrap();
+        partitioner.hold = 0;
         let mut windows = partitioner.push(&scene.view(0..scene.len())).unwrap();
         windows.extend(partitioner.flush().unwrap());
         assert!(windows.iter().any(Window::is_copied) && windows.iter().any(|window| !window.is_copied()));

@@ -469,7 +469,8 @@ static EVENT_DTYPE: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
 /// One ASTW window: the tick `t_end` shared by all patches, each patch's `lookback`, the
 /// smoothed `density`, and the selected events (`indices` and `events` are made on first
 /// access, from the partitioner's buffer; a window kept for more than `dt_max` of stream time
-/// holds a copy of its events instead). Windows pickle, as their grids, indices and events.
+/// and 65,536 events holds a copy of its events instead). Windows pickle, as their grids,
+/// indices and events.
 ///
 /// >>> w = next(astw.partition(events, cfg))
 /// >>> w.t_end, w.lookback.shape, len(w.indices) == len(w)
