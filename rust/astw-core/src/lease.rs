@@ -123,11 +123,17 @@ impl Lease {
 
     /// A lease that owns its `copy` from the start and reads no buckets: a window rebuilt
     /// from its parts (see [`crate::Window::restore`]).
-    pub(crate) fn restored(lookback: Vec<i64>, t_end: i64, (lo, hi): (u64, u64), copy: CopiedRuns) -> Arc<Lease> {
+    /// `whole`: every index of `[lo, hi)` is selected (see [`Selection`]).
+    pub(crate) fn restored(
+        lookback: Vec<i64>,
+        t_end: i64,
+        ((lo, hi), whole): ((u64, u64), bool),
+        copy: CopiedRuns,
+    ) -> Arc<Lease> {
         let start = t_end - lookback.iter().copied().max().unwrap_or(0);
         let shared = Arc::new(Shared::new(Buckets::default()));
         let copy = OnceLock::from(copy);
-        Arc::new(Lease { shared, lookback, ends: Vec::new(), bits: None, t_end, lo, hi, whole: false, start, copy })
+        Arc::new(Lease { shared, lookback, ends: Vec::new(), bits: None, t_end, lo, hi, whole, start, copy })
     }
 
     pub(crate) fn lookback(&self) -> &[i64] {

@@ -192,7 +192,9 @@ impl Window {
         };
         let mut grid = DENSITIES.take(density.len());
         grid.extend_from_slice(density);
-        let lease = Lease::restored(lookback.to_vec(), t_end, range, copy);
+        // Ascending indices as many as their span: every position of the range is selected.
+        let whole = range.1 - range.0 == indices.len() as u64;
+        let lease = Lease::restored(lookback.to_vec(), t_end, (range, whole), copy);
         Ok(Window { index, t_end, t_prev, rows, cols, sensor, density: grid, lease })
     }
 }
@@ -206,7 +208,7 @@ pub struct RestoreError(pub String);
 mod tests {
     use super::*;
     use crate::testing::{config, Scene};
-    use crate::Partitioner;
+    use crate::{Config, Partitioner};
 
     fn parts(window: &Window) -> (Vec<i64>, Vec<u8>) {
         window.with_selection(|selection| (selection.indices(), selection.records()))
@@ -218,29 +220,36 @@ mod tests {
     }
 
     /// A window rebuilt from its indices and records selects, counts and renders exactly as
-    /// the original, whether that one still read the buffer or held a copy.
+    /// the original, whether that one still read the buffer or held a copy, and whether its
+    /// patches had several lookbacks or one (a whole range of the stream).
     #[test]
     fn restored_windows_equal_their_originals() {
         let scene = Scene::new(400_000, true);
-        let mut partitioner = Partitioner::new(config(), None).unwrap();
-        partitioner.hold = 0;
-        let mut windows = partitioner.push(&scene.view(0..scene.len())).unwrap();
-        windows.extend(partitioner.flush().unwrap());
-        assert!(windows.iter().any(Window::is_copied) && windows.iter().any(|window| !window.is_copied()));
         let kinds = [
             Representation::Count,
             Representation::TimeSurface,
             Representation::Voxel { bins: 3 },
             Representation::StackedHistogram { bins: 2, cutoff: 3 },
         ];
-        for window in &windows {
-            let (indices, records) = parts(window);
-            let restored = restore(window, window.lookback(), &indices, &records).unwrap();
-            assert_eq!(parts(&restored), (indices, records), "window {}", window.index);
-            assert_eq!(restored.with_selection(|s| s.count()), window.with_selection(|s| s.count()));
-            assert_eq!((restored.lookback(), restored.density()), (window.lookback(), window.density()));
-            for kind in kinds {
-                assert_eq!(restored.to_frame(kind).unwrap(), window.to_frame(kind).unwrap());
+        for config in [config(), Config { dt_min: 5_000, dt_max: 5_000, ..config() }] {
+            let mut partitioner = Partitioner::new(config, None).unwrap();
+            partitioner.hold = 0;
+            let mut windows = partitioner.push(&scene.view(0..scene.len())).unwrap();
+            windows.extend(partitioner.flush().unwrap());
+            assert!(windows.iter().any(Window::is_copied) && windows.iter().any(|window| !window.is_copied()));
+            for window in &windows {
+                let (indices, records) = parts(window);
+                let restored = restore(window, window.lookback(), &indices, &records).unwrap();
+                // Whole once its indices leave no gap, as every window of one lookback does.
+                let whole = restored.with_selection(|selection| selection.is_whole());
+                assert_eq!(whole, indices.windows(2).all(|pair| pair[1] == pair[0] + 1));
+                assert!(whole || !window.with_selection(|selection| selection.is_whole()));
+                assert_eq!(parts(&restored), (indices, records), "window {}", window.index);
+                assert_eq!(restored.with_selection(|s| s.count()), window.with_selection(|s| s.count()));
+                assert_eq!((restored.lookback(), restored.density()), (window.lookback(), window.density()));
+                for kind in kinds {
+                    assert_eq!(restored.to_frame(kind).unwrap(), window.to_frame(kind).unwrap());
+                }
             }
         }
     }
