@@ -11,6 +11,7 @@ use crate::recycle::Pool;
 use crate::represent::Representation;
 use crate::select::{CopiedRuns, Selection, EVENT_RECORD_SIZE};
 use crate::store::Event;
+use crate::{EventSource, RecordsView};
 
 /// A tick as the partitioner computes it, borrowed: valid during the visit only. Frames and
 /// statistics are computed straight from it, without copying events.
@@ -173,12 +174,10 @@ impl Window {
             return invalid("indices that are not ascending stream positions".into());
         }
         let patch_of = |x: u16, y: u16| (y as usize / patch_size as usize) * cols + x as usize / patch_size as usize;
+        let view = RecordsView::new(records).map_err(|error| RestoreError(error.to_string()))?;
         let mut events = Vec::with_capacity(indices.len());
-        for (&global, record) in indices.iter().zip(records.chunks_exact(EVENT_RECORD_SIZE)) {
-            let x = u16::from_le_bytes([record[0], record[1]]);
-            let y = u16::from_le_bytes([record[2], record[3]]);
-            let t = i64::from_le_bytes(record[4..12].try_into().expect("8 bytes"));
-            let p = record[12];
+        for (i, &global) in indices.iter().enumerate() {
+            let (x, y, t, p) = (view.x(i), view.y(i), view.t(i), view.p(i));
             let inside = u32::from(x) < width && u32::from(y) < height && p <= 1;
             if !inside || t >= t_end || t < t_end - lookback[patch_of(x, y)] {
                 return invalid(format!("event {global} (x={x}, y={y}, t={t}, p={p}) outside its patch's window"));
