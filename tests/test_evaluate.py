@@ -10,7 +10,7 @@ import pytest
 from conftest import REAL
 
 import astw
-from astw.evaluate import (
+from astw.evaluation import (
     binary_entropy,
     object_figures,
     patch_occupancy,

@@ -7,7 +7,7 @@ import pickle
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import pytest
@@ -416,11 +416,9 @@ def test_empty_stream_has_no_windows() -> None:
 
 @pytest.mark.parametrize("t0", [None, -5_000])
 @pytest.mark.parametrize("layout", ["records", "columns"])
-def test_partition_crosses_pauses_a_few_windows_at_a_time(
-    monkeypatch: pytest.MonkeyPatch, t0: int | None, layout: str
-) -> None:
+def test_partition_crosses_pauses_a_few_windows_at_a_time(t0: int | None, layout: str) -> None:
     """A recording with pauses (between chunks and inside them) and a sparse stretch: the
-    iterator crosses them in steps of at most PARTITION_STEPS * dt_min of stream time (one
+    iterator crosses them in steps of at most STEP_WINDOWS * dt_min of stream time (one
     push of a 100 s pause at 1 ms windows on 640 x 480 would return 100,000 windows with
     their grids, 30 GB), with the same windows, bit for bit, as one push of everything."""
     config = astw.Config(width=16, height=12, patch_size=4, dt_min=200, dt_max=2_000, t_ref=2_000)
@@ -437,36 +435,16 @@ def test_partition_crosses_pauses_a_few_windows_at_a_time(
     whole = astw.Partitioner(config, t0=t0)
     expected = [window_record(w) for w in whole.push(events) + whole.flush()]
     assert len(expected) > 10_000
-    monkeypatch.setattr(astw._partition, "PARTITION_CHUNK", 500)  # pauses between chunks too
-    returned: list[int] = []
-
-    class Counted(astw.Partitioner):
-        """A partitioner whose engine calls record how many windows each returned."""
-
-        def __init__(self, config: astw.Config, t0: int | None = None) -> None:
-            super().__init__(config, t0)
-            engine = self._engine
-
-            class Engine:
-                def __getattr__(self, name: str) -> Any:
-                    attribute = getattr(engine, name)
-                    if name not in ("push", "push_records", "advance"):
-                        return attribute
-
-                    def call(*arguments: Any) -> Any:
-                        windows = attribute(*arguments)
-                        returned.append(len(windows))
-                        return windows
-
-                    return call
-
-            self._engine = cast(Any, Engine())
-
-    monkeypatch.setattr(astw._partition, "Partitioner", Counted)
     stream = events if layout == "records" else (events["x"], events["y"], events["t"], events["p"])
-    got = [window_record(window) for window in astw.partition(stream, config, t0=t0)]
+    # chunk_events=500: pauses between chunks too. After each window the iterator holds what
+    # the rest of its engine step returned, so one step's windows are pending + 1 at most.
+    windows = astw.partition(stream, config, t0=t0, chunk_events=500)
+    got, returned = [], []
+    for window in windows:
+        got.append(window_record(window))
+        returned.append(windows.pending + 1)  # type: ignore[attr-defined]
     assert got == expected
-    assert max(returned) <= 2 * astw._partition.PARTITION_STEPS + 1, max(returned)
+    assert max(returned) <= 2 * astw._astw.STEP_WINDOWS + 1, max(returned)
 
 
 def test_push_past_a_pause_too_long_for_memory_is_refused_unchanged() -> None:

@@ -62,9 +62,9 @@ def test_geometry_errors_say_what_to_give(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="give width= and height="):
         astw.read(real_path("ncars_sample.dat"))
     np.save(tmp_path / "e.npy", np.zeros(3, dtype=astw.EVENT_DTYPE))
-    with pytest.raises(ValueError, match="pass width= and height="):
+    with pytest.raises(ValueError, match="give width= and height="):
         astw.read(tmp_path / "e.npy")
-    with pytest.raises(ValueError, match="pass height="):
+    with pytest.raises(ValueError, match="give height="):
         astw.read(tmp_path / "e.npy", width=10)
     with pytest.raises(FileNotFoundError):
         astw.read(tmp_path / "missing.raw")

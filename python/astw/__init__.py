@@ -2,7 +2,9 @@
 
 Every patch of the pixel plane gets its own time window ``Δt = γ / D`` from its smoothed event
 density ``D``; one shared clock advances by the smallest window, so no event is skipped.
-The engine is Rust, exact to the formula of SPEC.md, and streams with bounded memory.
+The engine is Rust, exact to the integer rules of ``docs/algorithm.md``, and streams with
+bounded memory. ``import astw`` loads the engine and its API; the CLI, ``evaluate``,
+``render``, ``synthetic`` and ``tonic`` load when first used.
 
 >>> import astw
 >>> cfg = astw.Config(width=640, height=480)
@@ -10,31 +12,50 @@ The engine is Rust, exact to the formula of SPEC.md, and streams with bounded me
 ...     w.t_end, w.lookback, w.indices, w.events
 """
 
-from . import synthetic
-from ._astw import Window
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from ._astw import EVENT_DTYPE, Window, __version__, pooled_bytes, release_memory
 from ._config import Config
-from ._events import EVENT_DTYPE, Events
+from ._events import Events
 from ._frames import KINDS, FrameStream, channels, frames
 from ._io import FORMATS, EventStream, Recording, read, stream
 from ._partition import Partitioner, partition
-from .evaluate import evaluate
+
+#: Modules and functions that load on first use: they import matplotlib, Tonic, h5py, ...
+_LAZY = {"synthetic": ("astw.synthetic", None), "evaluate": ("astw.evaluation", "evaluate")}
 
 __all__ = [
     "EVENT_DTYPE",
     "FORMATS",
-    "EventStream",
-    "Recording",
-    "read",
-    "stream",
     "KINDS",
     "Config",
+    "EventStream",
     "Events",
     "FrameStream",
-    "channels",
     "Partitioner",
+    "Recording",
     "Window",
+    "__version__",
+    "channels",
+    "evaluate",
     "frames",
     "partition",
+    "pooled_bytes",
+    "read",
+    "release_memory",
+    "stream",
     "synthetic",
-    "evaluate",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module 'astw' has no attribute {name!r}")
+    module, attribute = _LAZY[name]
+    loaded = importlib.import_module(module)
+    value = loaded if attribute is None else getattr(loaded, attribute)
+    globals()[name] = value
+    return value

@@ -1,57 +1,71 @@
 """Type stubs of the Rust extension (rust/astw-py)."""
 
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
+EVENT_DTYPE: np.dtype[np.void]
 EVENT_RECORD_SIZE: int
+FORMATS: list[str]
+STEP_EVENTS: int
+STEP_WINDOWS: int
+__version__: str
 
-def check_config(
-    width: int,
-    height: int,
-    patch_size: int,
-    gamma: float,
-    t_ref: int,
-    dt_min: int,
-    dt_max: int,
-    alpha: float,
-    kernel: int,
-) -> tuple[int, int]: ...
-def channels(kind: str, bins: int | None, cutoff: int) -> int: ...
-def _restore_window(
-    ticks: tuple[int, int, int],
-    sensor: tuple[int, int, int],
-    lookback: bytes,
-    density: bytes,
-    indices: bytes,
-    records: bytes,
-) -> Window: ...
-def frames(
-    config: tuple[int, int, int, float, int, int, int, float, int],
-    kind: str,
-    bins: int | None,
-    cutoff: int,
-    t0: int | None,
-    at: npt.NDArray[np.int64] | None,
-    threads: int,
-    records: npt.NDArray[np.uint8] | None = None,
-    columns: tuple[
-        npt.NDArray[np.uint16],
-        npt.NDArray[np.uint16],
-        npt.NDArray[np.int64],
-        npt.NDArray[np.uint8],
-    ]
-    | None = None,
-) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]: ...
+Prepared = npt.NDArray[np.uint8] | tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]
+
+class Config:
+    """ASTW parameters (SPEC.md section 2): immutable, compared and hashed by value, pickled as
+    its parameters and checked again when unpickled."""
+
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        patch_size: int = 4,
+        gamma: float = 1.7,
+        t_ref: int = 250_000,
+        dt_min: int = 1_000,
+        dt_max: int = 250_000,
+        alpha: float = 0.5,
+        kernel: int = 3,
+    ) -> None: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    @property
+    def patch_size(self) -> int: ...
+    @property
+    def gamma(self) -> float: ...
+    @property
+    def t_ref(self) -> int: ...
+    @property
+    def dt_min(self) -> int: ...
+    @property
+    def dt_max(self) -> int: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def kernel(self) -> int: ...
+    @property
+    def grid(self) -> tuple[int, int]: ...
+    def replace(self, **changes: Any) -> Config: ...
+    def to_dict(self) -> dict[str, int | float]: ...
+    @classmethod
+    def fixed(cls, width: int, height: int, window: int, **changes: Any) -> Config: ...
+    @classmethod
+    def global_adaptive(cls, width: int, height: int, **changes: Any) -> Config: ...
+    def __hash__(self) -> int: ...
 
 class Window:
     """One ASTW window: tick ``t_end`` shared by all patches, per-patch ``lookback`` and
     ``density``, and the selected events (found on first access, in the partitioner's buffer;
     a window kept for more than ``dt_max`` of stream time and 65,536 events holds a copy of
-    them instead).
-    Windows pickle (for process pools and DataLoader workers) and ``copy.deepcopy``."""
+    them instead). Windows pickle (for process pools and DataLoader workers) and
+    ``copy.deepcopy``."""
 
     @property
     def index(self) -> int: ...
@@ -69,45 +83,20 @@ class Window:
         accesses (``.copy()`` it to modify it)."""
     @property
     def events(self) -> np.ndarray[Any, np.dtype[np.void]]: ...
-    def to_frame(
-        self, kind: str, *, bins: int | None = None, cutoff: int = 10
-    ) -> npt.NDArray[np.float32]: ...
+    def to_frame(self, kind: str, *, bins: int | None = None, cutoff: int = 10) -> npt.NDArray[np.float32]: ...
     def __len__(self) -> int: ...
     def __reduce__(self) -> tuple[Callable[..., Window], tuple[Any, ...]]:
         """Pickles as its grids, indices and events; restored holding its own copy of them."""
 
-class Engine:
-    def __init__(
-        self,
-        width: int,
-        height: int,
-        patch_size: int,
-        gamma: float,
-        t_ref: int,
-        dt_min: int,
-        dt_max: int,
-        alpha: float,
-        kernel: int,
-        t0: int | None = None,
-    ) -> None: ...
-    def push(
-        self,
-        x: npt.NDArray[np.uint16],
-        y: npt.NDArray[np.uint16],
-        t: npt.NDArray[np.int64],
-        p: npt.NDArray[np.uint8],
-    ) -> list[Window]: ...
-    def push_records(self, records: npt.NDArray[np.uint8]) -> list[Window]: ...
-    def check(
-        self,
-        x: npt.NDArray[np.uint16],
-        y: npt.NDArray[np.uint16],
-        t: npt.NDArray[np.int64],
-        p: npt.NDArray[np.uint8],
-    ) -> None: ...
-    def check_records(self, records: npt.NDArray[np.uint8]) -> None: ...
+class Partitioner:
+    def __init__(self, config: Config, t0: int | None = None) -> None: ...
+    def push(self, events: Prepared) -> list[Window]: ...
     def advance(self, t: int) -> list[Window]: ...
     def flush(self) -> list[Window]: ...
+    @property
+    def config(self) -> Config: ...
+    @property
+    def t0(self) -> int | None: ...
     @property
     def buffered(self) -> int: ...
     @property
@@ -117,30 +106,37 @@ class Engine:
     @property
     def next_tick(self) -> int | None: ...
 
-class FrameEngine:
+class Partition(Iterator[Window]):
     def __init__(
-        self,
-        config: tuple[int, int, int, float, int, int, int, float, int],
-        kind: str,
-        bins: int | None,
-        cutoff: int,
-        t0: int | None,
-        at: npt.NDArray[np.int64] | None,
+        self, events: Prepared, config: Config, t0: int | None = None, chunk_events: int = ...
     ) -> None: ...
-    def push(
-        self,
-        x: npt.NDArray[np.uint16],
-        y: npt.NDArray[np.uint16],
-        t: npt.NDArray[np.int64],
-        p: npt.NDArray[np.uint8],
-    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.int64]]: ...
-    def push_records(
-        self, records: npt.NDArray[np.uint8]
-    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.int64]]: ...
-    def advance(
-        self, t: int
-    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.int64]]: ...
-    def flush(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.int64]]: ...
+    def __iter__(self) -> Partition: ...
+    def __next__(self) -> Window: ...
+    @property
+    def pending(self) -> int: ...
+
+_Stream = TypeVar("_Stream", bound="FrameStream")
+
+class FrameStream:
+    def __new__(
+        cls: type[_Stream],
+        config: Config,
+        kind: str,
+        *,
+        bins: int | None = None,
+        cutoff: int | None = None,
+        t0: int | None = None,
+        at: npt.NDArray[np.int64] | None = None,
+    ) -> _Stream: ...
+    def push(self, events: Prepared) -> FrameBatch: ...
+    def advance(self, t: int) -> FrameBatch: ...
+    def flush(self) -> FrameBatch: ...
+    @property
+    def lookback(self) -> npt.NDArray[np.int64]: ...
+    @property
+    def config(self) -> Config: ...
+    @property
+    def kind(self) -> str: ...
     @property
     def buffered(self) -> int: ...
     @property
@@ -148,7 +144,41 @@ class FrameEngine:
     @property
     def finished(self) -> bool: ...
 
-class FileReader:
+def frames(
+    events: Prepared,
+    config: Config,
+    kind: str,
+    *,
+    bins: int | None = None,
+    cutoff: int | None = None,
+    t0: int | None = None,
+    at: npt.NDArray[np.int64] | None = None,
+    threads: int | None = None,
+) -> FrameBatch: ...
+def channels(kind: str, *, bins: int | None = None, cutoff: int | None = None) -> int: ...
+def release_memory() -> int: ...
+def pooled_bytes() -> int: ...
+def _integer(name: str, value: object, kind: str = "an integer", hint: str = "") -> int: ...
+def _threads(threads: int | None = None) -> int: ...
+def _restore_window(
+    ticks: tuple[int, int, int],
+    sensor: tuple[int, int, int],
+    lookback: bytes,
+    density: bytes,
+    indices: bytes,
+    records: bytes,
+) -> Window: ...
+def check_options(
+    format: str | None = None,
+    width: int | None = None,
+    height: int | None = None,
+    monotonic: str = "error",
+    t_start: int | None = None,
+    t_end: int | None = None,
+) -> None: ...
+def detect_format(path: str) -> str: ...
+
+class Reader:
     def __init__(
         self,
         path: str,
@@ -172,3 +202,29 @@ class FileReader:
     def format(self) -> str: ...
     @property
     def header(self) -> list[str]: ...
+
+class ColumnPolicy:
+    def __init__(
+        self,
+        path: str,
+        found: tuple[int, int] | None = None,
+        width: int | None = None,
+        height: int | None = None,
+        monotonic: str = "error",
+        t_start: int | None = None,
+        t_end: int | None = None,
+    ) -> None: ...
+    def apply(
+        self,
+        x: npt.NDArray[np.int64],
+        y: npt.NDArray[np.int64],
+        t: npt.NDArray[np.int64],
+        p: npt.NDArray[np.int64],
+    ) -> np.ndarray[Any, np.dtype[np.void]]: ...
+    def skip(self, events: int) -> None: ...
+    @property
+    def past_end(self) -> bool: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...

@@ -1,5 +1,6 @@
-"""Event layouts: ``EVENT_DTYPE`` and the one place where input events are checked and
-brought to the engine's columns (x, y uint16, t int64, p uint8)."""
+"""Event layouts: ``EVENT_DTYPE`` and the one place where input events are brought to the
+engine's layouts (packed records, or columns x, y uint16, t int64, p uint8). Values (sensor
+range, time order) are checked by the engine, once."""
 
 from __future__ import annotations
 
@@ -9,14 +10,14 @@ from typing import Any, Union
 import numpy as np
 import numpy.typing as npt
 
-#: Output events: x, y uint16, t int64 (microseconds by convention), p uint8 (1 = ON), packed.
-EVENT_DTYPE = np.dtype([("x", "<u2"), ("y", "<u2"), ("t", "<i8"), ("p", "u1")])
+from ._astw import EVENT_DTYPE
 
 #: What ``push``/``partition`` accept: a structured array with fields x, y, t, p (any order,
 #: any integer dtypes; faery's polarity field ``on`` titled ``p`` too), or four 1-D arrays.
 Events = Union[np.ndarray, Mapping[str, np.ndarray], "tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]"]
 
-Columns = tuple[npt.NDArray[np.uint16], npt.NDArray[np.uint16], npt.NDArray[np.int64], npt.NDArray[np.uint8]]
+#: What the engine reads in place: record bytes, or the four engine columns.
+Prepared = Union[npt.NDArray[np.uint8], "tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]"]
 
 _FIELDS = ("x", "y", "t", "p")
 _ACCEPTED = (
@@ -24,7 +25,6 @@ _ACCEPTED = (
     "Tonic's or Metavision's event arrays), a mapping {'x': ..., 'y': ..., 't': ..., 'p': ...} "
     "or a tuple (x, y, t, p) of 1-D NumPy arrays"
 )
-_INT64_MAX = np.iinfo(np.int64).max
 #: Masked input is refused: the engine reads the data beneath the mask, so it would use the
 #: masked events silently.
 _MASKED_EVENTS = (
@@ -37,6 +37,8 @@ _MASKED_COLUMN = (
     "{name}.data to use them all, or drop the masked events from all four columns first "
     "(keep = ~numpy.ma.getmaskarray({name}), then each column[keep].data)"
 )
+_ENGINE_DTYPES = {"x": np.uint16, "y": np.uint16, "t": np.int64, "p": np.uint8}
+_LIMITS = {"x": 65535, "y": 65535, "t": np.iinfo(np.int64).max}
 
 
 def _fields(events: Any) -> list[Any]:
@@ -70,126 +72,36 @@ def _fields(events: Any) -> list[Any]:
     raise TypeError(f"{_ACCEPTED}; got {type(events).__name__}")
 
 
-def _out_of_range(name: str, values: np.ndarray, limit: int, dimension: str) -> ValueError:
-    index = int(np.argmax((values < 0) | (values >= limit)))
-    return ValueError(
-        f"{name}[{index}] = {values[index]} is outside the sensor: {name} must satisfy "
-        f"0 <= {name} < {limit} (the Config's {dimension}); fix the Config or drop such events"
-    )
+def _column(name: str, values: np.ndarray) -> np.ndarray:
+    """``values`` in the engine's dtype for ``name``: as is when it already is one (and
+    aligned), else converted once. A value the engine's dtype cannot hold is refused here,
+    since the conversion would wrap it into range."""
+    if values.dtype == _ENGINE_DTYPES[name] or (name == "p" and values.dtype == np.bool_):
+        column = values.view(np.uint8) if values.dtype == np.bool_ else values
+        aligned = column.flags.aligned and column.strides[0] % column.itemsize == 0
+        return column if aligned else np.ascontiguousarray(column)
+    if values.dtype.kind not in "iub":
+        unit = {"x": "pixel column", "y": "pixel row", "t": "microseconds by convention", "p": "p > 0 is ON"}
+        hint = "; for seconds use (t * 1e6).astype('int64')" if name == "t" and values.dtype.kind == "f" else ""
+        raise TypeError(f"{name} must be an integer array ({unit[name]}), got {values.dtype}{hint}")
+    if name == "p":
+        # Mapped by value (so -1/+1 works), into a new array: the caller's field is never touched.
+        return (values > 0).view(np.uint8)
+    low, high = (0 if name != "t" else -np.inf), _LIMITS[name]
+    if values.size and (values.min() < low or values.max() > high):
+        index = int(np.argmax((values < low) | (values > high)))
+        beyond = "above the int64 range of timestamps" if name == "t" else "outside every sensor (0 ..= 65535)"
+        raise ValueError(f"{name}[{index}] = {values[index]} is {beyond}")
+    return values.astype(_ENGINE_DTYPES[name])
 
 
-def _coordinate(name: str, values: np.ndarray, limit: int, dimension: str) -> npt.NDArray[np.uint16]:
-    if values.dtype == np.uint16:
-        return values  # read in place; the engine checks the range
-    if values.dtype.kind not in "iu":
-        raise TypeError(f"{name} must be an integer array (pixel {dimension} index), got {values.dtype}")
-    if values.size and (values.min() < 0 or values.max() >= limit):
-        raise _out_of_range(name, values, limit, dimension)
-    return values.astype(np.uint16)
+def prepare(events: Events) -> Prepared:
+    """``events`` in a layout the engine reads in place: a C-contiguous ``EVENT_DTYPE`` array
+    as its bytes, anything else as the four engine columns (read in place when already of the
+    engine's dtypes and aligned, strided or not; converted once otherwise).
 
-
-def _timestamps(values: np.ndarray) -> npt.NDArray[np.int64]:
-    if values.dtype == np.int64:
-        return values
-    if values.dtype.kind == "f":
-        raise TypeError(
-            f"t must be an integer array, got {values.dtype}; for seconds use (t * 1e6).astype('int64')"
-        )
-    if values.dtype.kind not in "iu":
-        raise TypeError(f"t must be an integer array (microseconds by convention), got {values.dtype}")
-    if values.dtype.kind == "u" and values.dtype.itemsize == 8 and values.size:
-        if values.max() > _INT64_MAX:
-            index = int(np.argmax(values > _INT64_MAX))
-            raise ValueError(f"t[{index}] = {values[index]} is above the int64 range of timestamps")
-    return values.astype(np.int64)
-
-
-def _polarity(values: np.ndarray) -> npt.NDArray[np.uint8]:
-    if values.dtype == np.uint8:
-        return values  # p > 0 is ON; the engine maps it
-    if values.dtype == np.bool_:
-        return values.view(np.uint8)
-    if values.dtype.kind not in "iu":
-        raise TypeError(f"p must be an integer or bool array (p > 0 is ON), got {values.dtype}")
-    # Mapped by value (so -1/+1 works), into a new array: the caller's field is never touched.
-    return (values > 0).view(np.uint8)
-
-
-def _in_place(column: np.ndarray) -> np.ndarray:
-    """``column`` if the engine can view it as is (aligned, strides whole items), else a copy."""
-    if column.flags.aligned and column.strides[0] % column.itemsize == 0:
-        return column
-    return np.ascontiguousarray(column)
-
-
-class Chunk:
-    """Events checked for layout and brought to a form the engine reads in place: packed
-    ``EVENT_DTYPE`` records (viewed as bytes), or four columns (x, y uint16, t int64, p uint8).
-    Values (sensor range, time order) are checked by the engine itself.
-    """
-
-    __slots__ = ("_columns", "_records")
-
-    def __init__(self, records: np.ndarray | None = None, columns: Columns | None = None):
-        self._records = records
-        self._columns = columns
-
-    @property
-    def records(self) -> np.ndarray | None:
-        """Packed ``EVENT_DTYPE`` records as bytes, when the input was such an array."""
-        return self._records
-
-    @property
-    def columns(self) -> Columns | None:
-        """The four engine columns, when the input was not packed records."""
-        return self._columns
-
-    def __len__(self) -> int:
-        if self._records is not None:
-            return len(self._records) // EVENT_DTYPE.itemsize
-        assert self._columns is not None
-        return len(self._columns[2])
-
-    def slice(self, start: int, stop: int) -> Chunk:
-        """Events ``start`` to ``stop`` (a view, no copy)."""
-        if self._records is not None:
-            size = EVENT_DTYPE.itemsize
-            return Chunk(records=self._records[start * size : stop * size])
-        assert self._columns is not None
-        x, y, t, p = self._columns
-        return Chunk(columns=(x[start:stop], y[start:stop], t[start:stop], p[start:stop]))
-
-    def times(self) -> np.ndarray:
-        """The timestamps (int64, a view)."""
-        if self._records is not None:
-            return self._records.view(EVENT_DTYPE)["t"]
-        assert self._columns is not None
-        return self._columns[2]
-
-    def push(self, engine: Any) -> Any:
-        """``engine.push`` (or ``push_records``) of this chunk; returns what the engine returns."""
-        if self._records is not None:
-            return engine.push_records(self._records)
-        assert self._columns is not None
-        return engine.push(*self._columns)
-
-    def check(self, engine: Any) -> None:
-        if self._records is not None:
-            engine.check_records(self._records)
-        else:
-            assert self._columns is not None
-            engine.check(*self._columns)
-
-
-def prepare(events: Events, width: int, height: int) -> Chunk:
-    """Checks the layout and dtypes of ``events`` and returns them as a :class:`Chunk`.
-
-    A C-contiguous ``EVENT_DTYPE`` array is read in place. So are columns already of the
-    engine's dtypes (x, y uint16, t int64, p uint8 or bool), strided or not, when aligned; any
-    other integer dtype (or an unaligned field) is converted once.
-
-    >>> len(prepare(np.zeros(3, EVENT_DTYPE), 640, 480))
-    3
+    >>> len(prepare(np.zeros(3, EVENT_DTYPE)))
+    39
     """
     if (
         isinstance(events, np.ndarray)
@@ -198,7 +110,7 @@ def prepare(events: Events, width: int, height: int) -> Chunk:
         and events.ndim == 1
         and events.flags.c_contiguous
     ):
-        return Chunk(records=events.view(np.uint8))
+        return events.view(np.uint8)
     columns = _fields(events)
     for name, column in zip(_FIELDS, columns):
         if not isinstance(column, np.ndarray):
@@ -215,12 +127,25 @@ def prepare(events: Events, width: int, height: int) -> Chunk:
             "x, y, t and p must have the same length, got "
             f"{lengths[0]}, {lengths[1]}, {lengths[2]} and {lengths[3]} events"
         )
-    x, y, t, p = columns
-    converted = (
-        _coordinate("x", x, width, "width"),
-        _coordinate("y", y, height, "height"),
-        _timestamps(t),
-        _polarity(p),
-    )
-    x, y, t, p = (_in_place(column) for column in converted)
-    return Chunk(columns=(x, y, t, p))
+    x, y, t, p = (_column(name, column) for name, column in zip(_FIELDS, columns))
+    return (x, y, t, p)
+
+
+def times(at: Any) -> npt.NDArray[np.int64]:
+    """Requested sample times as a 1-D int64 array (a scalar is one time).
+
+    >>> times(5_000)
+    array([5000])
+    """
+    values = np.asarray(at)
+    if values.ndim == 0:
+        values = values.reshape(1)
+    if values.ndim != 1:
+        raise ValueError(f"at must be a 1-D array of times, got shape {values.shape}")
+    if values.size and values.dtype.kind not in "iu":
+        raise TypeError(
+            f"at must be integer timestamps, got {values.dtype}; for seconds use (at * 1e6).astype('int64')"
+        )
+    if values.dtype.kind == "u" and values.size and values.max() > np.iinfo(np.int64).max:
+        raise ValueError("at holds times above the int64 range")
+    return np.ascontiguousarray(values, dtype=np.int64)

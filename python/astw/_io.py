@@ -8,7 +8,6 @@ backend yields ``EVENT_DTYPE`` chunks under one policy for time order and time r
 from __future__ import annotations
 
 import dataclasses
-import numbers
 import os
 from collections.abc import Iterator
 from typing import Any
@@ -16,126 +15,39 @@ from typing import Any
 import numpy as np
 
 from . import _astw
-from ._config import integer
-from ._events import EVENT_DTYPE
+from ._astw import EVENT_DTYPE
+
+integer = _astw._integer
 
 #: Formats ``read``/``stream`` know, for ``format=``.
-FORMATS = ("dat", "evt2", "evt3", "hdf5", "aedat4", "npy")
+FORMATS: tuple[str, ...] = tuple(_astw.FORMATS)
 _RUST = ("dat", "evt2", "evt3")
 #: Above this many bytes, sizing a whole file's output for its worst case could ask the OS for
 #: more than it lends; such files are read into a growing buffer instead.
 _MAX_RESERVE = 1 << 33
-_EXTENSIONS = {".dat": "dat", ".h5": "hdf5", ".hdf5": "hdf5", ".aedat4": "aedat4", ".npy": "npy"}
 
 
-def _detect(path: str) -> str | None:
-    """The format from the content, then the extension; None: the Rust reader decides (RAW)."""
-    with open(path, "rb") as file:
-        head = file.read(16)
-    if head.startswith(b"\x93NUMPY"):
-        return "npy"
-    if head.startswith(b"\x89HDF\r\n\x1a\n"):
-        return "hdf5"
-    if head.startswith(b"#!AER-DAT4"):
-        return "aedat4"
-    if head.startswith(b"%"):
-        return None  # a Prophesee text header: DAT or EVT, which the header says
-    extension = os.path.splitext(path)[1].lower()
-    if extension in _EXTENSIONS:
-        return _EXTENSIONS[extension]
-    if extension == ".raw":
-        return None
-    raise ValueError(f"{path}: unknown event file format; pass format= one of {', '.join(FORMATS)}")
+def _backend(path: str, format: str | None) -> str | None:
+    """The backend that reads ``path``: a Python one by name, or None for the Rust decoders
+    (which tell DAT, EVT 2.0 and EVT 3.0 apart by the header)."""
+    if format is not None:
+        return None if format in _RUST else format
+    kind = _astw.detect_format(path)
+    return None if kind == "prophesee" else kind
 
 
-def _check_options(width: object, height: object, t_start: object, t_end: object, monotonic: object) -> None:
-    """Refuses bad reader options before the file is opened, each error saying what is accepted."""
-    for name, value, rule in (("width", width, (1, 65535)), ("height", height, (1, 65535))):
-        if value is None:
-            continue
-        if not rule[0] <= integer(name, value, "an integer number of pixels") <= rule[1]:
-            raise ValueError(f"{name} must be between {rule[0]} and {rule[1]} pixels, got {value}")
-    for name, value in (("t_start", t_start), ("t_end", t_end)):
-        if value is not None:
-            integer(name, value, "an integer timestamp (µs by convention)", "; for seconds use int(t * 1e6)")
-    if isinstance(t_start, numbers.Integral) and isinstance(t_end, numbers.Integral) and t_start > t_end:
+def _integers(path: str, name: str, values: Any) -> np.ndarray:
+    """A decoded column as int64, refused unless the file stores integers (a float or string
+    column would be truncated or parsed silently)."""
+    values = np.asarray(values)
+    if values.dtype.kind not in "iub" or values.ndim != 1:
         raise ValueError(
-            f"t_start = {t_start} is after t_end = {t_end}: the events kept satisfy t_start <= t < t_end"
+            f"{path}: the events' {name} must be a 1-D integer column, got {values.dtype} of shape {values.shape}"
         )
-    if monotonic not in ("error", "clamp"):
-        raise ValueError(f'monotonic must be "error" or "clamp", got {monotonic!r}')
-
-
-def _geometry(
-    path: str, width: int | None, height: int | None, found: tuple[int, int] | None
-) -> tuple[int, int]:
-    if found is not None:
-        return found
-    if width is None or height is None:
-        missing = " and ".join(name for name, v in (("width=", width), ("height=", height)) if v is None)
-        raise ValueError(f"{path}: the file does not give the sensor size; pass {missing}")
-    return int(width), int(height)
-
-
-class _Policy:
-    """Time order, time range and sensor checks for the Python backends, across chunks."""
-
-    def __init__(
-        self,
-        path: str,
-        width: int,
-        height: int,
-        monotonic: str,
-        t_start: int | None,
-        t_end: int | None,
-    ):
-        self.path, self.width, self.height, self.monotonic = path, width, height, monotonic
-        self.t_start, self.t_end = t_start, t_end
-        self.last: int | None = None
-        self.seen = 0
-        self.done = False
-
-    def apply(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, where: str) -> np.ndarray:
-        """One chunk in; the wanted events out as ``EVENT_DTYPE``. ``where`` names the unit of
-        positions in messages (e.g. "event")."""
-        t = np.asarray(t).astype(np.int64)
-        bad = (
-            (np.asarray(x) < 0)
-            | (np.asarray(x) >= self.width)
-            | (np.asarray(y) < 0)
-            | (np.asarray(y) >= self.height)
-        )
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(
-                f"{self.path}: {where} {self.seen + i} at x={x[i]}, y={y[i]} lies outside the "
-                f"{self.width} x {self.height} sensor"
-            )
-        previous = np.r_[self.last if self.last is not None else np.iinfo(np.int64).min, t[:-1]]
-        back = t < previous
-        if back.any():
-            i = int(np.argmax(back))
-            if self.monotonic == "error":
-                raise ValueError(
-                    f"{self.path}: timestamp {t[i]} of {where} {self.seen + i} is below the previous "
-                    f'{previous[i]}; the file is out of order: pass monotonic="clamp" to clamp to the '
-                    "running maximum"
-                )
-            t = np.maximum.accumulate(np.r_[previous[0], t])[1:]
-        self.seen += len(t)
-        if len(t):
-            self.last = int(t[-1])
-        keep = np.ones(len(t), dtype=bool)
-        if self.t_start is not None:
-            keep &= t >= self.t_start
-        if self.t_end is not None:
-            keep &= t < self.t_end
-            if len(t) and t[-1] >= self.t_end:
-                self.done = True
-        out = np.empty(int(keep.sum()), dtype=EVENT_DTYPE)
-        out["x"], out["y"], out["t"] = np.asarray(x)[keep], np.asarray(y)[keep], t[keep]
-        out["p"] = np.asarray(p)[keep] > 0
-        return out
+    if values.dtype == np.uint64 and values.size and values.max() > np.iinfo(np.int64).max:
+        raise ValueError(f"{path}: the events' {name} holds values above the int64 range")
+    result: np.ndarray = values.astype(np.int64)
+    return result
 
 
 class EventStream:
@@ -166,16 +78,12 @@ class EventStream:
         chunk_events = integer("chunk_events", chunk_events, "a whole number >= 1")
         if chunk_events < 1:
             raise ValueError(f"chunk_events must be a whole number >= 1, got {chunk_events}")
-        if format is not None and format not in FORMATS:
-            raise ValueError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
-        _check_options(width, height, t_start, t_end, monotonic)
+        _astw.check_options(format, width, height, monotonic, t_start, t_end)
         self.chunk_events = chunk_events
-        self._options = (width, height, t_start, t_end, monotonic)
-        # Prophesee files are recognized by the Rust reader from their header itself.
-        suffix = os.path.splitext(self.path)[1].lower()
-        kind = format if format is not None else None if suffix in (".raw", ".dat") else _detect(self.path)
-        if kind is None or kind in _RUST:
-            self._reader = _astw.FileReader(self.path, kind, width, height, monotonic, t_start, t_end)
+        self._options: dict[str, Any] = {"width": width, "height": height, "monotonic": monotonic, "t_start": t_start, "t_end": t_end}
+        kind = _backend(self.path, format)
+        if kind is None:
+            self._reader = _astw.Reader(self.path, format, **self._options)
             self.format: str = self._reader.format
             self.width: int = self._reader.width
             self.height: int = self._reader.height
@@ -201,20 +109,27 @@ class EventStream:
                 return
             yield chunk
 
-    def _policy(self, found: tuple[int, int] | None) -> _Policy:
-        width, height, t_start, t_end, monotonic = self._options
-        self.width, self.height = _geometry(self.path, width, height, found)
-        return _Policy(self.path, self.width, self.height, monotonic, t_start, t_end)
+    def _policy(self, found: tuple[int, int] | None) -> _astw.ColumnPolicy:
+        policy = _astw.ColumnPolicy(self.path, found, **self._options)
+        self.width, self.height = policy.width, policy.height
+        return policy
+
+    def _apply(self, policy: _astw.ColumnPolicy, x: Any, y: Any, t: Any, p: Any) -> np.ndarray:
+        columns = (_integers(self.path, name, column) for name, column in zip("xytp", (x, y, t, p)))
+        chunk: np.ndarray = policy.apply(*columns)
+        return chunk
 
     def _npy(self) -> Iterator[np.ndarray]:
         try:
             data = np.load(self.path, mmap_mode="r", allow_pickle=False)
         except (ValueError, EOFError) as error:
             raise ValueError(f"{self.path}: not a readable .npy event array ({error})") from None
-        if data.dtype.names is None or not {"x", "y", "t"} <= set(data.dtype.names):
+        if data.dtype.names is None or not {"x", "y", "t"} <= set(data.dtype.names) or data.ndim != 1:
             raise ValueError(
-                f"{self.path}: a .npy event file needs a structured array with fields x, y, t, p"
+                f"{self.path}: a .npy event file needs a 1-D structured array with fields x, y, t, p"
             )
+        if "p" not in data.dtype.names and "on" not in data.dtype.names:
+            raise ValueError(f"{self.path}: the .npy events have no polarity field p (or on)")
         polarity = "p" if "p" in data.dtype.names else "on"
         policy = self._policy(None)
         return self._slices(
@@ -223,13 +138,12 @@ class EventStream:
             lambda a, b: (data["x"][a:b], data["y"][a:b], data["t"][a:b], data[polarity][a:b]),
         )
 
-    def _slices(self, policy: _Policy, n: int, read: Any, start: int = 0) -> Iterator[np.ndarray]:
+    def _slices(self, policy: _astw.ColumnPolicy, n: int, read: Any, start: int = 0) -> Iterator[np.ndarray]:
         for a in range(start, n, self.chunk_events):
-            x, y, t, p = read(a, min(a + self.chunk_events, n))
-            chunk = policy.apply(x, y, t, p, where="event")
+            chunk = self._apply(policy, *read(a, min(a + self.chunk_events, n)))
             if len(chunk):
                 yield chunk
-            if policy.done:
+            if policy.past_end:
                 return
 
     def _hdf5(self) -> Iterator[np.ndarray]:
@@ -255,18 +169,22 @@ class EventStream:
         policy = self._policy(found)
         n = len(events["t"])
         start = 0
-        if policy.t_start is not None and "ms_to_idx" in file:
+        t_start = self._options["t_start"]
+        if t_start is not None and "ms_to_idx" in file and len(file["ms_to_idx"]):
             # ms_to_idx[m]: first event at or after m milliseconds (relative to t_offset).
             table = file["ms_to_idx"]
-            m = (policy.t_start - offset) // 1000
+            m = (t_start - offset) // 1000
             start = int(table[min(max(m, 0), len(table) - 1)]) if m >= 0 else 0
-            policy.seen = start
+            if not 0 <= start <= n:
+                file.close()
+                raise ValueError(f"{self.path}: ms_to_idx points at event {start}, outside the {n} events")
+            policy.skip(start)
 
         def read(a: int, b: int) -> tuple[np.ndarray, ...]:
             return (
                 events["x"][a:b],
                 events["y"][a:b],
-                events["t"][a:b].astype(np.int64) + offset,
+                _integers(self.path, "t", events["t"][a:b]) + offset,
                 events["p"][a:b],
             )
 
@@ -303,7 +221,7 @@ class EventStream:
                     if size >= self.chunk_events:
                         yield from self._flush(policy, pending)
                         pending, size = [], 0
-                        if policy.done:
+                        if policy.past_end:
                             return
             except (RuntimeError, OSError) as error:
                 raise ValueError(f"{self.path}: corrupt AEDAT4 data ({error})") from None
@@ -311,12 +229,11 @@ class EventStream:
 
         return chunks()
 
-    @staticmethod
-    def _flush(policy: _Policy, packets: list[np.ndarray]) -> Iterator[np.ndarray]:
+    def _flush(self, policy: _astw.ColumnPolicy, packets: list[np.ndarray]) -> Iterator[np.ndarray]:
         if not packets:
             return
         events = np.concatenate(packets)
-        chunk = policy.apply(events["x"], events["y"], events["t"], events["on"], where="event")
+        chunk = self._apply(policy, events["x"], events["y"], events["t"], events["on"])
         if len(chunk):
             yield chunk
 
@@ -396,14 +313,11 @@ def read(
     >>> rec.events, rec.width, rec.height, rec.format
     """
     path = os.fspath(path)
-    if format is not None and format not in FORMATS:
-        raise ValueError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
-    _check_options(width, height, t_start, t_end, monotonic)
-    suffix = os.path.splitext(path)[1].lower()
-    kind = format if format is not None else None if suffix in (".raw", ".dat") else _detect(path)
-    if kind is None or kind in _RUST:
+    _astw.check_options(format, width, height, monotonic, t_start, t_end)
+    kind = _backend(path, format)
+    if kind is None:
         # Straight to the Rust reader: one output sized for the file, no chunks to join.
-        reader = _astw.FileReader(path, kind, width, height, monotonic, t_start, t_end)
+        reader = _astw.Reader(path, format, width, height, monotonic, t_start, t_end)
         bound = reader.max_remaining_bytes
         if bound > _MAX_RESERVE:
             decoded = reader.read_all()

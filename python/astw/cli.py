@@ -164,7 +164,7 @@ def partition_file(
         append(frames.flush())
         if at is not None:
             out.create_dataset("at", data=at)
-        for name, value in vars(config).items():
+        for name, value in config.to_dict().items():
             if not name.startswith("_"):
                 out.attrs[name] = value
         out.attrs.update(
@@ -290,7 +290,7 @@ def demo(args: argparse.Namespace) -> str:
 
 
 def evaluate_command(args: argparse.Namespace) -> str:
-    from .evaluate import evaluate
+    from .evaluation import evaluate
 
     if not args.inputs and args.no_synthetic:
         raise ValueError("nothing to evaluate: give recordings, or drop --no-synthetic (the generated scene)")

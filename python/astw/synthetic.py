@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from ._events import EVENT_DTYPE
+from ._astw import EVENT_DTYPE
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,7 +18,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ._config import Config
-from ._frames import _threads, channels, frames
+from ._astw import _threads
+from ._frames import channels, frames
 from ._partition import partition
 
 __all__ = ["SliceByASTW", "ToASTWFrames"]

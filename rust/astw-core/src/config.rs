@@ -42,13 +42,25 @@ pub struct Config {
     pub kernel: u32,
 }
 
-/// `t_ref * (kernel * patch_size)^2` must stay below this so that `R * A` is an exact double.
-const EXACT_PRODUCT_LIMIT: u128 = 1 << 53;
+/// The parameters of a [`Config`] before they are checked, in types wide enough for any
+/// value a caller may give.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Parameters {
+    pub width: i64,
+    pub height: i64,
+    pub patch_size: i64,
+    pub gamma: f64,
+    pub t_ref: i64,
+    pub dt_min: i64,
+    pub dt_max: i64,
+    pub alpha: f64,
+    pub kernel: i64,
+}
 
-impl Config {
+impl Parameters {
     /// The defaults of SPEC.md section 2 for a `width` x `height` sensor.
-    pub fn new(width: u32, height: u32) -> Result<Self, ConfigError> {
-        let cfg = Config {
+    pub fn new(width: i64, height: i64) -> Self {
+        Parameters {
             width,
             height,
             patch_size: 4,
@@ -58,31 +70,33 @@ impl Config {
             dt_max: 250_000,
             alpha: 0.5,
             kernel: 3,
-        };
-        cfg.validate()?;
-        Ok(cfg)
+        }
+    }
+}
+
+/// The longest `t_ref`, `dt_min` and `dt_max`: with timestamps within ±2^62 (`TIME_LIMIT`),
+/// every sum of a time and a window the engine forms stays inside an i64.
+pub const MAX_SPAN: i64 = 1 << 61;
+
+/// `t_ref * (kernel * patch_size)^2` must stay below this so that `R * A` is an exact double.
+const EXACT_PRODUCT_LIMIT: u128 = 1 << 53;
+
+impl Config {
+    /// The defaults of SPEC.md section 2 for a `width` x `height` sensor.
+    pub fn new(width: u32, height: u32) -> Result<Self, ConfigError> {
+        Self::from_parameters(Parameters::new(i64::from(width), i64::from(height)))
     }
 
-    /// A config from unchecked integers (as a binding receives them): each rule of SPEC.md
+    /// A config from unchecked values (as a binding receives them): each rule of SPEC.md
     /// section 2 is checked before any value is narrowed.
     ///
     /// ```
-    /// let err = astw_core::Config::from_raw(-5, 480, 4, 1.7, 250_000, 1_000, 250_000, 0.5, 3);
+    /// use astw_core::{Config, Parameters};
+    /// let err = Config::from_parameters(Parameters { width: -5, ..Parameters::new(640, 480) });
     /// assert_eq!(err.unwrap_err().to_string(), "width must be between 1 and 65535 pixels, got -5");
     /// ```
-    #[allow(clippy::too_many_arguments)]
-    pub fn from_raw(
-        width: i64,
-        height: i64,
-        patch_size: i64,
-        gamma: f64,
-        t_ref: i64,
-        dt_min: i64,
-        dt_max: i64,
-        alpha: f64,
-        kernel: i64,
-    ) -> Result<Self, ConfigError> {
-        for (name, value) in [("width", width), ("height", height)] {
+    pub fn from_parameters(raw: Parameters) -> Result<Self, ConfigError> {
+        for (name, value) in [("width", raw.width), ("height", raw.height)] {
             if !(1..=65535).contains(&value) {
                 return Err(invalid(name, "must be between 1 and 65535 pixels", value));
             }
@@ -91,18 +105,33 @@ impl Config {
             u32::try_from(value).ok().filter(|&v| v >= 1).ok_or_else(|| invalid(name, rule, value))
         };
         let config = Config {
-            width: width as u32,
-            height: height as u32,
-            patch_size: narrow("patch_size", patch_size, "must be >= 1 (and below 2^32)")?,
-            gamma,
-            t_ref,
-            dt_min,
-            dt_max,
-            alpha,
-            kernel: narrow("kernel", kernel, "must be odd and >= 1 (1 = no spatial smoothing)")?,
+            width: raw.width as u32,
+            height: raw.height as u32,
+            patch_size: narrow("patch_size", raw.patch_size, "must be >= 1 (and below 2^32)")?,
+            gamma: raw.gamma,
+            t_ref: raw.t_ref,
+            dt_min: raw.dt_min,
+            dt_max: raw.dt_max,
+            alpha: raw.alpha,
+            kernel: narrow("kernel", raw.kernel, "must be odd and >= 1 (1 = no spatial smoothing)")?,
         };
         config.validate()?;
         Ok(config)
+    }
+
+    /// The parameters as given, for [`Config::from_parameters`] after a change.
+    pub fn parameters(&self) -> Parameters {
+        Parameters {
+            width: i64::from(self.width),
+            height: i64::from(self.height),
+            patch_size: i64::from(self.patch_size),
+            gamma: self.gamma,
+            t_ref: self.t_ref,
+            dt_min: self.dt_min,
+            dt_max: self.dt_max,
+            alpha: self.alpha,
+            kernel: i64::from(self.kernel),
+        }
     }
 
     /// Checks every rule of SPEC.md section 2; the first broken one is reported.
@@ -136,6 +165,11 @@ impl Config {
         }
         if self.dt_min < 1 {
             return Err(invalid("dt_min", "must be >= 1 (time units)", self.dt_min));
+        }
+        for (name, value) in [("t_ref", self.t_ref), ("dt_min", self.dt_min), ("dt_max", self.dt_max)] {
+            if value > MAX_SPAN {
+                return Err(invalid(name, "must be <= 2^61 time units, so that no tick can overflow", value));
+            }
         }
         if self.dt_max < self.dt_min {
             return Err(invalid("dt_max", format!("must be >= dt_min ({})", self.dt_min), self.dt_max));

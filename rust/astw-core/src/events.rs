@@ -186,6 +186,37 @@ impl EventSource for RecordsView<'_> {
     }
 }
 
+/// Events `start..stop` of another source.
+pub struct EventRange<'a, S> {
+    events: &'a S,
+    start: usize,
+    stop: usize,
+}
+
+impl<'a, S> EventRange<'a, S> {
+    pub fn new(events: &'a S, start: usize, stop: usize) -> Self {
+        EventRange { events, start, stop }
+    }
+}
+
+impl<S: EventSource> EventSource for EventRange<'_, S> {
+    fn len(&self) -> usize {
+        self.stop - self.start
+    }
+    fn x(&self, index: usize) -> u16 {
+        self.events.x(self.start + index)
+    }
+    fn y(&self, index: usize) -> u16 {
+        self.events.y(self.start + index)
+    }
+    fn t(&self, index: usize) -> i64 {
+        self.events.t(self.start + index)
+    }
+    fn p(&self, index: usize) -> u8 {
+        self.events.p(self.start + index)
+    }
+}
+
 /// Why a chunk was refused. Indices are positions inside the refused chunk; nothing of the
 /// chunk was accepted, so it can be fixed and pushed again.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]

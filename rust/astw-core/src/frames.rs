@@ -17,6 +17,7 @@ use crate::recycle::can_allocate;
 use crate::represent::{Renderer, Representation};
 use crate::select::{Selection, GRIDS};
 use crate::store::Event;
+use crate::steps::{Steps, STEP_EVENTS};
 use crate::window::Tick;
 use crate::{Config, ConfigError, EventSource, Grid, InputError, Partitioner};
 
@@ -27,8 +28,6 @@ const PAGE_FLOATS: usize = 4096 / std::mem::size_of::<f32>();
 /// that a worker falling behind soon hands work back to the calling thread.
 const QUEUED: usize = 4;
 
-/// Events handed to the partitioner per call: bounds the windows completed at once.
-const CHUNK: usize = 1 << 16;
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum FramesError {
@@ -78,40 +77,10 @@ fn checked_ticks(mut partitioner: Partitioner, events: &impl EventSource) -> Vec
     ticks
 }
 
-/// Pushes checked `events` in chunks, then flushes, handing every tick to `visit`.
+/// Pushes checked `events` in steps, then flushes, handing every tick to `visit`.
 fn feed(partitioner: &mut Partitioner, events: &impl EventSource, mut visit: impl FnMut(&Tick<'_>)) {
-    let mut start = 0;
-    while start < events.len() {
-        let stop = (start + CHUNK).min(events.len());
-        partitioner.accept(&Range { events, start, stop }, &mut visit);
-        start = stop;
-    }
-    partitioner.flush_with(&mut visit).expect("a fresh partitioner is not finished");
-}
-
-/// Events `start..stop` of another source.
-struct Range<'a, S> {
-    events: &'a S,
-    start: usize,
-    stop: usize,
-}
-
-impl<S: EventSource> EventSource for Range<'_, S> {
-    fn len(&self) -> usize {
-        self.stop - self.start
-    }
-    fn x(&self, index: usize) -> u16 {
-        self.events.x(self.start + index)
-    }
-    fn y(&self, index: usize) -> u16 {
-        self.events.y(self.start + index)
-    }
-    fn t(&self, index: usize) -> i64 {
-        self.events.t(self.start + index)
-    }
-    fn p(&self, index: usize) -> u8 {
-        self.events.p(self.start + index)
-    }
+    let mut steps = Steps::checked(STEP_EVENTS);
+    while steps.step(partitioner, events, &mut visit) {}
 }
 
 /// Writes a zero into each 4 KiB page of `out` (zeroed and untouched: fresh calloc'd or

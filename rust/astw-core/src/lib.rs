@@ -18,19 +18,22 @@ mod partition;
 mod recycle;
 mod represent;
 mod select;
+mod steps;
 mod store;
 #[cfg(test)]
 mod testing;
 mod window;
 
 pub use clock::Clock;
-pub use config::{Config, ConfigError};
+pub use config::{Config, ConfigError, Parameters, MAX_SPAN};
 pub use density::Density;
-pub use events::{EventSource, EventsView, Folds, InputError, RecordsView, TIME_LIMIT};
+pub use events::{EventRange, EventSource, EventsView, Folds, InputError, RecordsView, TIME_LIMIT};
 pub use frames::{frames, prefault_while, ticks, FramePlan, FrameStream, Frames, FramesError};
 pub use grid::Grid;
 pub use index::{Cursor, PatchIndex};
 pub use partition::Partitioner;
+pub use recycle::{pooled_bytes, release_memory};
+pub use steps::{Steps, STEP_EVENTS, STEP_WINDOWS};
 pub use represent::{Renderer, Representation, RepresentationError};
 pub use select::{Selection, EVENT_RECORD_SIZE};
 pub use store::{Buckets, Event};

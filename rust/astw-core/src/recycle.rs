@@ -7,7 +7,44 @@
 //! Likewise a partitioner's event buffers ([`Spare`]): recordings are partitioned one after
 //! another, each by a new partitioner that would otherwise fill its buffers page by page.
 
-use std::sync::Mutex;
+use std::sync::{Mutex, Once};
+
+/// What every pool and spare can say and do, so that one registry reaches them all.
+trait Kept: Sync {
+    /// Bytes kept now.
+    fn bytes(&self) -> usize;
+    /// Frees what is kept; returns the bytes freed.
+    fn release(&self) -> usize;
+}
+
+/// Every pool or spare that has kept something, registered on its first keep.
+static KEEPERS: Mutex<Vec<&'static dyn Kept>> = Mutex::new(Vec::new());
+
+fn register(once: &Once, keeper: &'static dyn Kept) {
+    once.call_once(|| KEEPERS.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).push(keeper));
+}
+
+fn keepers() -> Vec<&'static dyn Kept> {
+    KEEPERS.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).clone()
+}
+
+/// Frees every buffer astw keeps for reuse (at most [`KEPT`] buffers of [`KEPT_BYTES`] per
+/// pool of window and selection buffers, and one dropped partitioner's buffers of at most
+/// [`SPARE_BYTES`]); returns the bytes freed. Streams running meanwhile are unaffected: they
+/// allocate afresh where a kept buffer would have served.
+///
+/// ```
+/// assert_eq!(astw_core::release_memory(), 0);
+/// assert_eq!(astw_core::pooled_bytes(), 0);
+/// ```
+pub fn release_memory() -> usize {
+    keepers().into_iter().map(|keeper| keeper.release()).sum()
+}
+
+/// Bytes astw keeps for reuse now (see [`release_memory`]).
+pub fn pooled_bytes() -> usize {
+    keepers().into_iter().map(|keeper| keeper.bytes()).sum()
+}
 
 /// Allocations up to this size are not tried first: they are made anyway, and a stream's
 /// small calls would pay a map and an unmap each.
@@ -30,11 +67,22 @@ const KEPT_BYTES: usize = 64 << 20;
 
 pub(crate) struct Pool<T> {
     buffers: Mutex<Vec<Vec<T>>>,
+    registered: Once,
 }
 
-impl<T> Pool<T> {
+impl<T: Send> Kept for Pool<T> {
+    fn bytes(&self) -> usize {
+        self.lock().iter().map(|kept| kept.capacity() * std::mem::size_of::<T>()).sum()
+    }
+    fn release(&self) -> usize {
+        let freed = std::mem::take(&mut *self.lock());
+        freed.iter().map(|kept| kept.capacity() * std::mem::size_of::<T>()).sum()
+    }
+}
+
+impl<T: Send> Pool<T> {
     pub(crate) const fn new() -> Self {
-        Pool { buffers: Mutex::new(Vec::new()) }
+        Pool { buffers: Mutex::new(Vec::new()), registered: Once::new() }
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Vec<Vec<T>>> {
@@ -67,11 +115,12 @@ impl<T> Pool<T> {
 
     /// Keeps `buffer` (and what it holds, for [`Pool::take_as_given`]) for a later take; when the
     /// pool is full, the smallest buffer (this one or a kept one) is freed.
-    pub(crate) fn give(&self, buffer: Vec<T>) {
+    pub(crate) fn give(&'static self, buffer: Vec<T>) {
         let bytes = buffer.capacity() * std::mem::size_of::<T>();
         if bytes == 0 || bytes > KEPT_BYTES {
             return;
         }
+        register(&self.registered, self);
         let mut buffers = self.lock();
         let kept = |buffers: &Vec<Vec<T>>| {
             buffers.iter().map(|kept| kept.capacity() * std::mem::size_of::<T>()).sum::<usize>()
@@ -93,28 +142,39 @@ const SPARE_BYTES: usize = 128 << 20;
 
 /// One dropped value's buffers, kept whole for the next value of its kind.
 pub(crate) struct Spare<T> {
-    kept: Mutex<Option<T>>,
+    kept: Mutex<Option<(T, usize)>>,
+    registered: Once,
 }
 
-impl<T> Spare<T> {
+impl<T: Send> Kept for Spare<T> {
+    fn bytes(&self) -> usize {
+        self.lock().as_ref().map_or(0, |(_, bytes)| *bytes)
+    }
+    fn release(&self) -> usize {
+        self.lock().take().map_or(0, |(_, bytes)| bytes)
+    }
+}
+
+impl<T: Send> Spare<T> {
     pub(crate) const fn new() -> Self {
-        Spare { kept: Mutex::new(None) }
+        Spare { kept: Mutex::new(None), registered: Once::new() }
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Option<T>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Option<(T, usize)>> {
         self.kept.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
     }
 
     /// The kept value, if any (a second taker meanwhile gets `None` and starts afresh).
     pub(crate) fn take(&self) -> Option<T> {
-        self.lock().take()
+        self.lock().take().map(|(value, _)| value)
     }
 
     /// Keeps `value`, whose buffers take `bytes`, in place of the kept one, unless it is
     /// larger than the budget: then it is freed, and whatever was kept stays.
-    pub(crate) fn give(&self, value: T, bytes: usize) {
+    pub(crate) fn give(&'static self, value: T, bytes: usize) {
         if bytes <= SPARE_BYTES {
-            *self.lock() = Some(value);
+            register(&self.registered, self);
+            *self.lock() = Some((value, bytes));
         }
     }
 }
@@ -125,7 +185,8 @@ mod tests {
 
     #[test]
     fn takes_the_smallest_buffer_that_fits() {
-        let pool = Pool::<u64>::new();
+        static POOL: Pool<u64> = Pool::new();
+        let pool = &POOL;
         pool.give(Vec::with_capacity(100));
         pool.give(Vec::with_capacity(1000));
         let mut buffer = pool.take(50);
@@ -138,7 +199,8 @@ mod tests {
 
     #[test]
     fn take_as_given_keeps_the_items_a_kept_buffer_held() {
-        let pool = Pool::<u64>::new();
+        static POOL: Pool<u64> = Pool::new();
+        let pool = &POOL;
         pool.give(vec![7; 100]);
         assert_eq!(pool.take_as_given(40), vec![7; 100]);
         let mut kept = Vec::with_capacity(200);
@@ -153,7 +215,8 @@ mod tests {
 
     #[test]
     fn spare_keeps_one_value_within_budget() {
-        let spare = Spare::<Vec<u8>>::new();
+        static SPARE: Spare<Vec<u8>> = Spare::new();
+        let spare = &SPARE;
         spare.give(vec![1], 1);
         spare.give(vec![2; 4], SPARE_BYTES + 1);
         assert_eq!(spare.take(), Some(vec![1]));
@@ -165,7 +228,8 @@ mod tests {
 
     #[test]
     fn stays_bounded() {
-        let pool = Pool::<u8>::new();
+        static POOL: Pool<u8> = Pool::new();
+        let pool = &POOL;
         for size in 1..=3 * KEPT {
             pool.give(Vec::with_capacity(size * 10));
         }
@@ -182,5 +246,18 @@ mod tests {
         let kept = pool.lock();
         assert!(kept.iter().map(|buffer| buffer.capacity()).sum::<usize>() <= KEPT_BYTES);
         assert!(kept.iter().any(|buffer| buffer.capacity() == KEPT_BYTES / 4 * 3));
+    }
+
+    #[test]
+    fn release_frees_what_every_keeper_holds() {
+        static KEPT_HERE: Pool<u64> = Pool::new();
+        static SPARE_HERE: Spare<Vec<u8>> = Spare::new();
+        KEPT_HERE.give(Vec::with_capacity(1000));
+        SPARE_HERE.give(vec![0; 10], 10);
+        assert!(pooled_bytes() >= 8000 + 10);
+        assert!(release_memory() >= 8000 + 10);
+        assert_eq!((KEPT_HERE.bytes(), SPARE_HERE.bytes()), (0, 0));
+        assert!(KEPT_HERE.take_as_given(1).capacity() < 1000, "nothing kept after a release");
+        assert_eq!(SPARE_HERE.take(), None);
     }
 }

@@ -6,13 +6,18 @@ mod dat;
 mod evt2;
 mod evt3;
 mod header;
+mod policy;
 mod reader;
 
 pub use header::{parse_header, Format, Header};
 pub(crate) use reader::Records;
-pub use reader::{Monotonic, Reader, ReaderOptions};
+pub use policy::ColumnPolicy;
+pub use reader::{detect, Container, Monotonic, Reader, ReaderOptions};
 
 use thiserror::Error;
+
+/// The formats `astw.read` and `astw.stream` take for `format=`.
+pub const FORMATS: [&str; 6] = ["dat", "evt2", "evt3", "hdf5", "aedat4", "npy"];
 
 use crate::select::write_record;
 
@@ -28,9 +33,13 @@ pub enum DecodeError {
          the file is out of order: pass monotonic=\"clamp\" to clamp to the running maximum"
     )]
     OutOfOrder { path: String, index: u64, offset: u64, t: i64, previous: i64 },
-    #[error("{path}: the sensor size is not in the file; give width= and height= (the header says: {hint})")]
-    UnknownGeometry { path: String, hint: String },
-    #[error("{path}: unknown format: {reason}; pass format=\"dat\", \"evt2\" or \"evt3\"")]
+    #[error("{path}: timestamp {t} of event {index} is below the previous {previous}; the file is out of order: pass monotonic=\"clamp\" to clamp to the running maximum")]
+    OutOfOrderEvent { path: String, index: u64, t: i64, previous: i64 },
+    #[error("{path}: event {index} at x={x}, y={y} lies outside the {width} x {height} sensor")]
+    OutsideSensor { path: String, index: u64, x: i64, y: i64, width: u32, height: u32 },
+    #[error("{path}: the sensor size is not in the file; give {missing}{hint}")]
+    UnknownGeometry { path: String, missing: String, hint: String },
+    #[error("{path}: unknown event file format: {reason}; pass format= one of {}", FORMATS.join(", "))]
     UnknownFormat { path: String, reason: String },
 }
 

@@ -352,18 +352,18 @@ const STAGE: usize = 256 * crate::EVENT_RECORD_SIZE;
 
 /// A vector, appended a batch at a time from a stage that stays in cache, so the vector
 /// grows by whole batches (a `Vec`'s spare capacity cannot be written without `unsafe`).
-struct Growing<'a> {
+pub(crate) struct Growing<'a> {
     vec: &'a mut Vec<u8>,
     stage: [u8; STAGE],
     staged: usize,
 }
 
 impl<'a> Growing<'a> {
-    fn new(vec: &'a mut Vec<u8>) -> Self {
+    pub(crate) fn new(vec: &'a mut Vec<u8>) -> Self {
         Growing { vec, stage: [0; STAGE], staged: 0 }
     }
 
-    fn finish(&mut self) {
+    pub(crate) fn finish(&mut self) {
         self.vec.extend_from_slice(&self.stage[..self.staged]);
         self.staged = 0;
     }
@@ -387,8 +387,21 @@ impl Records for Growing<'_> {
 
 /// Sensor size: from the file when it says so, else from the options, else an error.
 fn geometry(path: &str, header: &Header, options: &ReaderOptions) -> Result<(u32, u32), DecodeError> {
-    let width = header.width.or(options.width);
-    let height = header.height.or(options.height);
+    let found = header.width.zip(header.height);
+    let hint = header.lines.iter().take(8).cloned().collect::<Vec<_>>().join(" | ");
+    geometry_of(path, found, options, &format!(" (the header says: {hint})"))
+}
+
+/// Sensor size: `found` in the file, else from the options, else an error naming what to
+/// give (`hint`: what the file says instead).
+pub(crate) fn geometry_of(
+    path: &str,
+    found: Option<(u32, u32)>,
+    options: &ReaderOptions,
+    hint: &str,
+) -> Result<(u32, u32), DecodeError> {
+    let width = found.map(|(w, _)| w).or(options.width);
+    let height = found.map(|(_, h)| h).or(options.height);
     match (width, height) {
         (Some(w), Some(h)) if (1..=65535).contains(&w) && (1..=65535).contains(&h) => Ok((w, h)),
         (Some(w), Some(h)) => Err(DecodeError::Corrupt {
@@ -397,8 +410,12 @@ fn geometry(path: &str, header: &Header, options: &ReaderOptions) -> Result<(u32
             message: format!("sensor size {w} x {h} is outside 1..65535"),
         }),
         _ => {
-            let hint = header.lines.iter().take(8).cloned().collect::<Vec<_>>().join(" | ");
-            Err(DecodeError::UnknownGeometry { path: path.to_string(), hint })
+            let missing = match (width, height) {
+                (Some(_), None) => "height=",
+                (None, Some(_)) => "width=",
+                _ => "width= and height=",
+            };
+            Err(DecodeError::UnknownGeometry { path: path.to_string(), missing: missing.into(), hint: hint.into() })
         }
     }
 }
@@ -420,4 +437,58 @@ fn seek_dat(file: &mut File, data_offset: u64, t: i64) -> std::io::Result<u64> {
         }
     }
     Ok(data_offset + lo * RECORD as u64)
+}
+
+/// Who decodes a file: the Rust decoders (DAT, EVT 2.0, EVT 3.0, told apart by the header)
+/// or another library.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Container {
+    Prophesee,
+    Hdf5,
+    Aedat4,
+    Npy,
+}
+
+impl Container {
+    pub fn name(self) -> &'static str {
+        match self {
+            Container::Prophesee => "prophesee",
+            Container::Hdf5 => "hdf5",
+            Container::Aedat4 => "aedat4",
+            Container::Npy => "npy",
+        }
+    }
+}
+
+/// The container of the file at `path`: from its first bytes (magic numbers, a Prophesee
+/// `%` header), then its extension.
+///
+/// ```
+/// let path = std::env::temp_dir().join("astw-detect-doc.npy");
+/// std::fs::write(&path, b"\x93NUMPY rest").unwrap();
+/// assert_eq!(astw_core::io::detect(path.to_str().unwrap()).unwrap(), astw_core::io::Container::Npy);
+/// ```
+pub fn detect(path: &str) -> Result<Container, DecodeError> {
+    let io = |source| DecodeError::Io { path: path.to_string(), source };
+    let mut head = Vec::with_capacity(16);
+    File::open(path).map_err(io)?.take(16).read_to_end(&mut head).map_err(io)?;
+    let extension = std::path::Path::new(path).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    Ok(match () {
+        _ if head.starts_with(b"\x93NUMPY") => Container::Npy,
+        _ if head.starts_with(b"\x89HDF\r\n\x1a\n") => Container::Hdf5,
+        _ if head.starts_with(b"#!AER-DAT4") => Container::Aedat4,
+        _ if head.starts_with(b"%") => Container::Prophesee,
+        _ => match extension.as_str() {
+            "dat" | "raw" => Container::Prophesee,
+            "h5" | "hdf5" => Container::Hdf5,
+            "aedat4" => Container::Aedat4,
+            "npy" => Container::Npy,
+            _ => {
+                return Err(DecodeError::UnknownFormat {
+                    path: path.to_string(),
+                    reason: "neither its first bytes nor its extension name an event file format".into(),
+                })
+            }
+        },
+    })
 }

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ._config import Config
-from ._events import EVENT_DTYPE
+from ._astw import EVENT_DTYPE
 from ._io import read
 from ._partition import partition
 from .synthetic import Scene, bars

@@ -1,0 +1,104 @@
+//! A whole recording through a partitioner a bounded piece at a time: the one loop behind
+//! `astw.partition` and the frames of a recording.
+
+use crate::events::{EventRange, InputError};
+use crate::window::Tick;
+use crate::{EventSource, Partitioner};
+
+/// Events handed to the partitioner per step: windows come out as they complete, so what one
+/// step returns stays bounded whatever the recording's length.
+pub const STEP_EVENTS: usize = 1 << 16;
+
+/// Stream time one step covers at most, in units of `dt_min`: a step returns every window it
+/// completes at once, each with its grids, and across a pause at short windows those would be
+/// millions. So a step returns at most `2 * STEP_WINDOWS + 1` windows.
+pub const STEP_WINDOWS: i64 = 64;
+
+/// Where a recording's partitioning stands: the next event to push, and whether the stream
+/// has been flushed.
+///
+/// ```
+/// use astw_core::{Config, EventsView, Partitioner, Steps};
+/// let mut partitioner = Partitioner::new(Config::new(8, 8).unwrap(), None).unwrap();
+/// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+/// let events = EventsView::from_slices(&x, &y, &t, &p);
+/// let mut steps = Steps::new(&partitioner, &events, 1).unwrap();
+/// let mut ticks = Vec::new();
+/// while steps.step(&mut partitioner, &events, |tick| ticks.push(tick.t_end)) {}
+/// assert_eq!(ticks, vec![1_000, 109_800]);
+/// ```
+#[derive(Debug, Clone)]
+pub struct Steps {
+    next: usize,
+    chunk: usize,
+    flushed: bool,
+}
+
+impl Steps {
+    /// Checks the whole recording against `partitioner` (so a bad recording fails before its
+    /// first window) and starts at its first event; `chunk` events at most per step.
+    pub fn new(partitioner: &Partitioner, events: &impl EventSource, chunk: usize) -> Result<Self, InputError> {
+        partitioner.check(events)?;
+        Ok(Self::checked(chunk))
+    }
+
+    /// [`Steps::new`] of a recording its caller has checked already.
+    pub(crate) fn checked(chunk: usize) -> Self {
+        Steps { next: 0, chunk: chunk.max(1), flushed: false }
+    }
+
+    /// Events pushed so far.
+    pub fn position(&self) -> usize {
+        self.next
+    }
+
+    /// One engine call: a watermark across a pause, a piece of at most `chunk` events and
+    /// `STEP_WINDOWS * dt_min` of stream time, or at the end the flush. Hands every tick it
+    /// completes to `visit`; false once the stream was flushed (nothing was done).
+    /// `events` must be the recording [`Steps::new`] checked.
+    pub fn step(
+        &mut self,
+        partitioner: &mut Partitioner,
+        events: &impl EventSource,
+        visit: impl FnMut(&Tick<'_>),
+    ) -> bool {
+        if self.flushed {
+            return false;
+        }
+        if self.next >= events.len() {
+            self.flushed = true;
+            partitioner.flush_with(visit).expect("a checked stream is not finished before its flush");
+            return true;
+        }
+        let span = STEP_WINDOWS.saturating_mul(partitioner.config().dt_min);
+        let first = events.t(self.next);
+        if let Some(tick) = partitioner.next_tick() {
+            // i128: a span past 2^62 from a tick near the time limit must not wrap.
+            if i128::from(first) - i128::from(tick) > i128::from(span) {
+                partitioner.advance_with(tick + span, visit).expect("a watermark before a checked event is valid");
+                return true;
+            }
+        }
+        let end = (self.next + self.chunk).min(events.len());
+        let limit = first.saturating_add(span);
+        let stop = if events.t(end - 1) < limit { end } else { self.next + first_at_or_after(events, self.next, end, limit) };
+        partitioner.accept(&EventRange::new(events, self.next, stop.max(self.next + 1)), visit);
+        self.next = stop.max(self.next + 1);
+        true
+    }
+}
+
+/// The offset from `start` of the first event in `start..end` with `t >= limit` (events are
+/// in time order), at least 1 since the first lies below it.
+fn first_at_or_after(events: &impl EventSource, start: usize, end: usize, limit: i64) -> usize {
+    let (mut low, mut high) = (start, end);
+    while low < high {
+        let middle = low + (high - low) / 2;
+        if events.t(middle) < limit {
+            low = middle + 1;
+        } else {
+            high = middle;
+        }
+    }
+    low - start
+}

@@ -1,0 +1,119 @@
+//! Core errors as the Python exceptions a user expects, and the integer arguments every entry
+//! point takes, refused with messages that name them.
+
+use astw_core::io::DecodeError;
+use astw_core::{ConfigError, FramesError, InputError, RepresentationError, RestoreError, TIME_LIMIT};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyMemoryError, PyOSError, PyOverflowError, PyPermissionError, PyRuntimeError, PyTypeError,
+    PyValueError,
+};
+use pyo3::prelude::*;
+use pyo3::types::PyBool;
+
+pub(crate) fn config_error(error: ConfigError) -> PyErr {
+    PyValueError::new_err(error.to_string())
+}
+
+pub(crate) fn input_error(error: InputError) -> PyErr {
+    match error {
+        InputError::Finished => PyRuntimeError::new_err(error.to_string()),
+        InputError::TooManyWindows { .. } => PyMemoryError::new_err(error.to_string()),
+        _ => PyValueError::new_err(error.to_string()),
+    }
+}
+
+pub(crate) fn representation_error(error: RepresentationError) -> PyErr {
+    PyValueError::new_err(error.to_string())
+}
+
+pub(crate) fn frames_error(error: FramesError) -> PyErr {
+    match error {
+        FramesError::Input(error) => input_error(error),
+        FramesError::Threads { .. } => PyRuntimeError::new_err(error.to_string()),
+        FramesError::TooLarge { .. } => PyMemoryError::new_err(error.to_string()),
+        _ => PyValueError::new_err(error.to_string()),
+    }
+}
+
+pub(crate) fn restore_error(error: RestoreError) -> PyErr {
+    PyValueError::new_err(error.to_string())
+}
+
+pub(crate) fn decode_error(error: DecodeError) -> PyErr {
+    match &error {
+        DecodeError::Io { source, .. } => match source.kind() {
+            std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(error.to_string()),
+            std::io::ErrorKind::PermissionDenied => PyPermissionError::new_err(error.to_string()),
+            _ => PyOSError::new_err(error.to_string()),
+        },
+        _ => PyValueError::new_err(error.to_string()),
+    }
+}
+
+fn shown(value: &Bound<'_, PyAny>) -> String {
+    value.repr().map_or_else(|_| "?".to_string(), |repr| repr.to_string())
+}
+
+/// An integer argument: `TypeError` for anything but an integer (bool is not one; `kind` says
+/// what is expected and `hint` how to get it), `ValueError` beyond 64 bits, where PyO3's own
+/// conversion would raise a bare `OverflowError` naming nothing.
+pub(crate) fn integer_as(name: &str, value: &Bound<'_, PyAny>, kind: &str, hint: &str) -> PyResult<i64> {
+    let refused = || PyTypeError::new_err(format!("{name} must be {kind}, got {}{hint}", shown(value)));
+    if value.is_instance_of::<PyBool>() {
+        return Err(refused());
+    }
+    value.extract::<i64>().map_err(|error| {
+        if error.is_instance_of::<PyOverflowError>(value.py()) {
+            PyValueError::new_err(format!("{name} must fit in 64 bits (-2^63 <= {name} < 2^63), got {}", shown(value)))
+        } else {
+            refused()
+        }
+    })
+}
+
+/// [`integer_as`] with the plain wording.
+pub(crate) fn integer(name: &str, value: &Bound<'_, PyAny>) -> PyResult<i64> {
+    integer_as(name, value, "an integer", "")
+}
+
+/// A timestamp argument: an integer within the engine's ±2^62.
+pub(crate) fn time(name: &str, value: &Bound<'_, PyAny>) -> PyResult<i64> {
+    let outside = || PyValueError::new_err(format!("{name} must lie in -2^62 ..= 2^62, got {}", shown(value)));
+    match integer_as(name, value, "an integer timestamp", "; for seconds use int(t * 1e6)") {
+        Ok(t) if (-TIME_LIMIT..=TIME_LIMIT).contains(&t) => Ok(t),
+        Ok(_) => Err(outside()),
+        Err(error) if error.is_instance_of::<PyValueError>(value.py()) => Err(outside()),
+        Err(error) => Err(error),
+    }
+}
+
+/// An optional timestamp argument (`None` passes).
+pub(crate) fn optional_time(name: &str, value: Option<&Bound<'_, PyAny>>) -> PyResult<Option<i64>> {
+    value.filter(|value| !value.is_none()).map(|value| time(name, value)).transpose()
+}
+
+/// A thread count: `None` for one per core (0 to the engine), else a whole number >= 1.
+pub(crate) fn threads(value: Option<&Bound<'_, PyAny>>) -> PyResult<usize> {
+    const RULE: &str = "a whole number >= 1 (or None for one per core)";
+    let Some(value) = value.filter(|value| !value.is_none()) else { return Ok(0) };
+    match integer_as("threads", value, RULE, "")? {
+        count if count >= 1 => Ok(usize::try_from(count).unwrap_or(usize::MAX)),
+        count => Err(PyValueError::new_err(format!("threads must be {RULE}, got {count}"))),
+    }
+}
+
+/// The engine's integer rule for arguments checked in Python (reader options): the value as
+/// an int, or the error [`integer_as`] gives.
+#[pyfunction]
+#[pyo3(name = "_integer", signature = (name, value, kind="an integer", hint=""))]
+pub(crate) fn integer_argument(name: &str, value: &Bound<'_, PyAny>, kind: &str, hint: &str) -> PyResult<i64> {
+    integer_as(name, value, kind, hint)
+}
+
+/// The engine's rule for `threads=` arguments, for callers that check them before the call
+/// that uses them (a Tonic transform, when its dataset is built).
+#[pyfunction]
+#[pyo3(name = "_threads", signature = (threads=None))]
+pub(crate) fn threads_argument(threads: Option<&Bound<'_, PyAny>>) -> PyResult<usize> {
+    self::threads(threads)
+}

@@ -1,0 +1,233 @@
+//! `astw.frames` (a whole recording), `astw.FrameStream` (a live stream) and
+//! `astw.channels`: windows rendered into NumPy arrays.
+
+use std::sync::Mutex;
+
+use astw_core::{FramePlan, Representation};
+use numpy::ndarray::{Array3, Array4};
+use numpy::{IntoPyArray, PyArray1, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+
+use crate::config::Config;
+use crate::errors::{frames_error, integer, optional_time, representation_error, threads};
+use crate::events::{with_view, Events};
+use crate::partition::{lock, refuse_pickling};
+
+/// A representation from Python arguments: `kind` a string, `bins` and `cutoff` integers,
+/// their values checked by the core.
+fn representation(
+    kind: &Bound<'_, PyAny>,
+    bins: Option<&Bound<'_, PyAny>>,
+    cutoff: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Representation> {
+    let kind: String = kind.extract().map_err(|_| {
+        let shown = kind.repr().map_or_else(|_| "?".to_string(), |repr| repr.to_string());
+        PyTypeError::new_err(format!(
+            "kind must be one of count, binary, time_surface, voxel, stacked_histogram; got {shown}"
+        ))
+    })?;
+    let bins = bins.filter(|bins| !bins.is_none()).map(|bins| integer("bins", bins)).transpose()?;
+    let cutoff = cutoff.filter(|cutoff| !cutoff.is_none()).map_or(Ok(10), |cutoff| integer("cutoff", cutoff))?;
+    Representation::parse(&kind, bins, cutoff).map_err(representation_error)
+}
+
+/// The number of channels C of a representation's frames (see ``astw.channels``).
+#[pyfunction]
+#[pyo3(signature = (kind, *, bins=None, cutoff=None))]
+pub(crate) fn channels(
+    kind: &Bound<'_, PyAny>,
+    bins: Option<&Bound<'_, PyAny>>,
+    cutoff: Option<&Bound<'_, PyAny>>,
+) -> PyResult<usize> {
+    Ok(representation(kind, bins, cutoff)?.channels())
+}
+
+type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>);
+
+/// Frames of a whole recording (see ``astw.frames``): planned with the GIL released, the
+/// output made by NumPy (whose allocator asks the kernel for huge pages, and whose failure
+/// raises ``MemoryError``), then rendered into it with the GIL released again.
+#[pyfunction]
+#[pyo3(signature = (events, config, kind, *, bins=None, cutoff=None, t0=None, at=None, threads=None))]
+#[allow(clippy::too_many_arguments)] // the keywords of astw.frames
+pub(crate) fn frames<'py>(
+    py: Python<'py>,
+    events: Events<'py>,
+    config: &Bound<'py, PyAny>,
+    kind: &Bound<'py, PyAny>,
+    bins: Option<&Bound<'py, PyAny>>,
+    cutoff: Option<&Bound<'py, PyAny>>,
+    t0: Option<&Bound<'py, PyAny>>,
+    at: Option<PyReadonlyArray1<'py, i64>>,
+    threads: Option<&Bound<'py, PyAny>>,
+) -> PyResult<FramesOut<'py>> {
+    let config = Config::of(config)?;
+    let representation = representation(kind, bins, cutoff)?;
+    let t0 = optional_time("t0", t0)?;
+    let threads = self::threads(threads)?;
+    let at = at.as_ref().map(|times| times.as_slice()).transpose()?;
+    let (height, width) = (config.height as usize, config.width as usize);
+    with_view!(&events, |view| {
+        let plan = py
+            .detach(|| FramePlan::new(&config, t0, &view, representation, at, threads))
+            .map_err(frames_error)?;
+        let shape = (plan.len(), representation.channels(), height, width);
+        let data = py.import("numpy")?.getattr("zeros")?.call1((shape, "float32"))?.cast_into::<PyArray4<f32>>()?;
+        let t_end = {
+            let mut writable = data.readwrite();
+            let out = writable.as_slice_mut().expect("a fresh array is contiguous");
+            py.detach(|| plan.render_into_zeroed(&view, out)).map_err(frames_error)?
+        };
+        Ok((t_end.into_pyarray(py), data))
+    })
+}
+
+type StreamOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>);
+
+struct Live {
+    stream: astw_core::FrameStream,
+    /// The lookback grids of the frames the last call returned, `(k, gy, gx)` row-major.
+    lookback: Vec<i64>,
+}
+
+/// Frames of a live stream (see ``astw.FrameStream``): the core's stream behind a mutex.
+#[pyclass(module = "astw._astw", frozen, subclass, name = "FrameStream")]
+pub(crate) struct FrameStream {
+    live: Mutex<Live>,
+    config: Py<Config>,
+    kind: String,
+    shape: (usize, usize, usize),
+    grid: (usize, usize),
+}
+
+impl FrameStream {
+    /// Runs `work` on the stream with the GIL released, keeping the lookback grids of what it
+    /// returns under the same lock.
+    fn call<'py>(
+        &self,
+        py: Python<'py>,
+        work: impl FnOnce(&mut astw_core::FrameStream) -> Result<astw_core::Frames, astw_core::FramesError> + Send,
+    ) -> PyResult<StreamOut<'py>> {
+        let mut frames = py
+            .detach(|| {
+                let mut live = lock(&self.live);
+                let mut frames = work(&mut live.stream)?;
+                live.lookback = std::mem::take(&mut frames.lookback);
+                Ok(frames)
+            })
+            .map_err(frames_error)?;
+        let (channels, height, width) = self.shape;
+        let data = Array4::from_shape_vec((frames.t_end.len(), channels, height, width), std::mem::take(&mut frames.data))
+            .expect("frames fill (K, C, H, W)");
+        Ok((frames.t_end.into_pyarray(py), data.into_pyarray(py)))
+    }
+}
+
+#[pymethods]
+impl FrameStream {
+    #[new]
+    #[pyo3(signature = (config, kind, *, bins=None, cutoff=None, t0=None, at=None))]
+    fn new(
+        py: Python<'_>,
+        config: &Bound<'_, PyAny>,
+        kind: &Bound<'_, PyAny>,
+        bins: Option<&Bound<'_, PyAny>>,
+        cutoff: Option<&Bound<'_, PyAny>>,
+        t0: Option<&Bound<'_, PyAny>>,
+        at: Option<PyReadonlyArray1<'_, i64>>,
+    ) -> PyResult<Self> {
+        let core = Config::of(config)?;
+        let representation = representation(kind, bins, cutoff)?;
+        let t0 = optional_time("t0", t0)?;
+        let kind = kind.extract::<String>()?;
+        let shape = (representation.channels(), core.height as usize, core.width as usize);
+        let grid = core.grid_shape();
+        let at = at.map(|times| times.as_array().to_vec());
+        let stream = astw_core::FrameStream::new(core.clone(), t0, representation, at).map_err(frames_error)?;
+        Ok(FrameStream {
+            live: Mutex::new(Live { stream, lookback: Vec::new() }),
+            config: Py::new(py, Config { inner: core })?,
+            kind,
+            shape,
+            grid,
+        })
+    }
+
+    /// Appends a chunk (as ``astw._events.prepare`` lays it out); returns the frames it
+    /// completes. A refused chunk changes nothing.
+    fn push<'py>(&self, py: Python<'py>, events: Events<'py>) -> PyResult<StreamOut<'py>> {
+        with_view!(&events, |view| self.call(py, |stream| stream.push(&view)))
+    }
+
+    /// Declares that no event earlier than ``t`` will come; returns the frames that completes.
+    ///
+    /// >>> t_end, x = FrameStream(Config(width=8, height=8), t0=0).advance(1_000)
+    fn advance<'py>(&self, py: Python<'py>, t: &Bound<'py, PyAny>) -> PyResult<StreamOut<'py>> {
+        let t = crate::errors::time("t", t)?;
+        self.call(py, |stream| stream.advance(t))
+    }
+
+    /// Ends the stream and returns the remaining frames.
+    ///
+    /// >>> t_end, x = stream.flush()
+    fn flush<'py>(&self, py: Python<'py>) -> PyResult<StreamOut<'py>> {
+        self.call(py, |stream| stream.flush())
+    }
+
+    /// Lookback grids ``(k, gy, gx)`` of the frames the last call returned.
+    #[getter]
+    fn lookback<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<i64>> {
+        let lookback = lock(&self.live).lookback.clone();
+        let shape = (lookback.len() / (self.grid.0 * self.grid.1), self.grid.0, self.grid.1);
+        Array3::from_shape_vec(shape, lookback).expect("one grid per frame").into_pyarray(py)
+    }
+
+    /// The ``astw.Config`` this stream runs.
+    #[getter]
+    fn config(&self, py: Python<'_>) -> Py<Config> {
+        self.config.clone_ref(py)
+    }
+
+    /// The representation's name.
+    #[getter]
+    fn kind(&self) -> &str {
+        &self.kind
+    }
+
+    /// Events held in the buffer now.
+    #[getter]
+    fn buffered(&self, py: Python<'_>) -> u64 {
+        py.detach(|| lock(&self.live).stream.partitioner().buffered())
+    }
+
+    /// Events accepted so far.
+    #[getter]
+    fn pushed(&self, py: Python<'_>) -> u64 {
+        py.detach(|| lock(&self.live).stream.partitioner().pushed())
+    }
+
+    /// True after ``flush()``.
+    #[getter]
+    fn finished(&self, py: Python<'_>) -> bool {
+        py.detach(|| lock(&self.live).stream.partitioner().is_finished())
+    }
+
+    fn __reduce__(&self) -> PyResult<()> {
+        Err(refuse_pickling("FrameStream"))
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let config = self.config.bind(py).repr()?;
+        let (pushed, buffered, finished) = py.detach(|| {
+            let live = lock(&self.live);
+            let partitioner = live.stream.partitioner();
+            (partitioner.pushed(), partitioner.buffered(), partitioner.is_finished())
+        });
+        let finished = if finished { "True" } else { "False" };
+        Ok(format!(
+            "FrameStream({config}, {:?}, pushed={pushed}, buffered={buffered}, finished={finished})",
+            self.kind
+        ))
+    }
+}
