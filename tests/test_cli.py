@@ -213,3 +213,24 @@ def test_errors_are_one_line_with_status_2(tmp_path: Path) -> None:
     assert geometry.returncode == 2 and "give width= and height=" in geometry.stderr
     assert geometry.stderr.count("\n") == 1 and "ev/s" not in geometry.stderr  # before any progress bar
     assert "Traceback" not in missing.stderr + result.stderr + geometry.stderr
+
+
+def test_version_and_module_entry_point() -> None:
+    for command in (
+        [sys.executable, "-m", "astw", "--version"],
+        [sys.executable, "-m", "astw.cli", "--version"],
+    ):
+        result = subprocess.run(command, capture_output=True, text=True, check=False)
+        assert result.returncode == 0 and result.stdout.strip() == f"astw {astw.__version__}", result
+    assert astw.__version__.count(".") == 2
+
+
+def test_import_astw_loads_only_the_engine_and_its_api() -> None:
+    code = (
+        "import sys, astw; heavy = [m for m in ('astw.cli', 'astw.evaluation', 'astw.render', 'astw.tonic', "
+        "'astw.synthetic', 'matplotlib', 'h5py', 'tonic') if m in sys.modules]; print(heavy); "
+        "assert callable(astw.evaluate) and astw.synthetic.bars"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"

@@ -82,7 +82,9 @@ def _column(name: str, values: np.ndarray) -> np.ndarray:
         return column if aligned else np.ascontiguousarray(column)
     if values.dtype.kind not in "iub":
         unit = {"x": "pixel column", "y": "pixel row", "t": "microseconds by convention", "p": "p > 0 is ON"}
-        hint = "; for seconds use (t * 1e6).astype('int64')" if name == "t" and values.dtype.kind == "f" else ""
+        hint = (
+            "; for seconds use (t * 1e6).astype('int64')" if name == "t" and values.dtype.kind == "f" else ""
+        )
         raise TypeError(f"{name} must be an integer array ({unit[name]}), got {values.dtype}{hint}")
     if name == "p":
         # Mapped by value (so -1/+1 works), into a new array: the caller's field is never touched.
@@ -90,7 +92,9 @@ def _column(name: str, values: np.ndarray) -> np.ndarray:
     low, high = (0 if name != "t" else -np.inf), _LIMITS[name]
     if values.size and (values.min() < low or values.max() > high):
         index = int(np.argmax((values < low) | (values > high)))
-        beyond = "above the int64 range of timestamps" if name == "t" else "outside every sensor (0 ..= 65535)"
+        beyond = (
+            "above the int64 range of timestamps" if name == "t" else "outside every sensor (0 ..= 65535)"
+        )
         raise ValueError(f"{name}[{index}] = {values[index]} is {beyond}")
     return values.astype(_ENGINE_DTYPES[name])
 

@@ -42,7 +42,8 @@ def _integers(path: str, name: str, values: Any) -> np.ndarray:
     values = np.asarray(values)
     if values.dtype.kind not in "iub" or values.ndim != 1:
         raise ValueError(
-            f"{path}: the events' {name} must be a 1-D integer column, got {values.dtype} of shape {values.shape}"
+            f"{path}: the events' {name} must be a 1-D integer column, "
+            f"got {values.dtype} of shape {values.shape}"
         )
     if values.dtype == np.uint64 and values.size and values.max() > np.iinfo(np.int64).max:
         raise ValueError(f"{path}: the events' {name} holds values above the int64 range")
@@ -80,7 +81,13 @@ class EventStream:
             raise ValueError(f"chunk_events must be a whole number >= 1, got {chunk_events}")
         _astw.check_options(format, width, height, monotonic, t_start, t_end)
         self.chunk_events = chunk_events
-        self._options: dict[str, Any] = {"width": width, "height": height, "monotonic": monotonic, "t_start": t_start, "t_end": t_end}
+        self._options: dict[str, Any] = {
+            "width": width,
+            "height": height,
+            "monotonic": monotonic,
+            "t_start": t_start,
+            "t_end": t_end,
+        }
         kind = _backend(self.path, format)
         if kind is None:
             self._reader = _astw.Reader(self.path, format, **self._options)

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ._astw import __version__
 from ._config import Config
 from ._frames import KINDS, FrameStream, channels
 from ._io import FORMATS, EventStream, stream
@@ -305,6 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="astw", description="Adaptive Spatial-Temporal Windows for event cameras."
     )
+    parser.add_argument("--version", action="version", version=f"astw {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     p = commands.add_parser("info", help="format, geometry, events, span and rates of event files")
     p.add_argument("files", nargs="+")

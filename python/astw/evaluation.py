@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from ._config import Config
 from ._astw import EVENT_DTYPE
+from ._config import Config
 from ._io import read
 from ._partition import partition
 from .synthetic import Scene, bars

@@ -3,11 +3,21 @@
 use ndarray::ArrayView1;
 use thiserror::Error;
 
-use crate::select::EVENT_RECORD_SIZE;
-
 /// Timestamps beyond ±2^62 are refused so that tick arithmetic (`T + dt`, `T - t_start`)
 /// can never overflow an i64.
 pub const TIME_LIMIT: i64 = 1 << 62;
+
+/// Bytes of one event in the `EVENT_DTYPE` layout: x u16, y u16, t i64, p u8, packed, little-endian.
+pub const EVENT_RECORD_SIZE: usize = 13;
+
+/// Writes one event into `record` ([`EVENT_RECORD_SIZE`] bytes) in the `EVENT_DTYPE` layout.
+#[inline(always)]
+pub(crate) fn write_record(record: &mut [u8], x: u16, y: u16, t: i64, p: u8) {
+    record[0..2].copy_from_slice(&x.to_le_bytes());
+    record[2..4].copy_from_slice(&y.to_le_bytes());
+    record[4..12].copy_from_slice(&t.to_le_bytes());
+    record[12] = p;
+}
 
 /// One chunk of events as four borrowed columns (strided views are fine, e.g. the fields of
 /// a structured NumPy array). `p > 0` is ON.

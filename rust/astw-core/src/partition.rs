@@ -3,10 +3,10 @@
 use crate::clock::Clock;
 use crate::density::Density;
 use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
-use crate::lease::HOLD_EVENTS;
 use crate::recycle::can_allocate;
-use crate::select::Selection;
-use crate::store::EventLog;
+use crate::retrieval::lease::HOLD_EVENTS;
+use crate::retrieval::log::EventLog;
+use crate::retrieval::select::Selection;
 use crate::window::{Sensor, Tick, Window};
 use crate::{Config, ConfigError, EventSource, Grid};
 
@@ -313,7 +313,7 @@ impl Partitioner {
     /// G and the clock's step are <= dt_max) and the counts still have to subtract the events
     /// from `left` on. Live windows still reading the buckets keep their events there for
     /// another `dt_max` (or [`HOLD_EVENTS`]) at most; older ones get a copy (see
-    /// [`crate::lease`]).
+    /// [`crate::retrieval::lease`]).
     fn forget(&mut self, clock: &Clock) {
         let keep_from = clock.next.saturating_sub(self.config.dt_max);
         let keep = self.left.min(self.log.lower_bound(keep_from));

@@ -3,8 +3,9 @@
 
 use thiserror::Error;
 
-use crate::select::Selection;
-use crate::store::Event;
+use crate::recycle::can_allocate;
+use crate::retrieval::buckets::Event;
+use crate::retrieval::select::Selection;
 
 /// A frame kind of SPEC.md section 5. Output is `(channels, height, width)` float32.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,6 +36,11 @@ pub enum RepresentationError {
     Bins(i64),
     #[error("cutoff must be >= 1, got {0}")]
     Cutoff(i64),
+    #[error(
+        "the frames would take at least {frames} x {frame_bytes} bytes, more than this machine can \
+         allocate: sample fewer times with at=, or use longer windows (dt_max) or fewer bins"
+    )]
+    TooLarge { frames: usize, frame_bytes: usize },
 }
 
 impl Representation {
@@ -235,6 +241,29 @@ impl Renderer {
                 }
             }
         }
+    }
+}
+
+/// A renderer for one frame of `representation`, refused when it or its scratch could not
+/// be allocated.
+pub(crate) fn renderer_for(
+    representation: Representation,
+    width: u32,
+    height: u32,
+    patch_size: u32,
+) -> Result<Renderer, RepresentationError> {
+    let scratch = Renderer::scratch_bytes(representation, width, height, patch_size);
+    check_room(1, scratch)?;
+    let renderer = Renderer::new(representation, width, height, patch_size);
+    check_room(1, renderer.frame_len() * std::mem::size_of::<f32>())?;
+    Ok(renderer)
+}
+
+/// Refuses `frames` frames of `frame_bytes` each that could not be allocated.
+pub(crate) fn check_room(frames: usize, frame_bytes: usize) -> Result<(), RepresentationError> {
+    match can_allocate(frames, frame_bytes) {
+        true => Ok(()),
+        false => Err(RepresentationError::TooLarge { frames, frame_bytes }),
     }
 }
 

@@ -81,7 +81,8 @@ impl Steps {
         }
         let end = (self.next + self.chunk).min(events.len());
         let limit = first.saturating_add(span);
-        let stop = if events.t(end - 1) < limit { end } else { self.next + first_at_or_after(events, self.next, end, limit) };
+        let stop =
+            if events.t(end - 1) < limit { end } else { self.next + first_at_or_after(events, self.next, end, limit) };
         partitioner.accept(&EventRange::new(events, self.next, stop.max(self.next + 1)), visit);
         self.next = stop.max(self.next + 1);
         true

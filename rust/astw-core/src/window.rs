@@ -5,12 +5,12 @@ use std::sync::Arc;
 
 use thiserror::Error;
 
-use crate::frames::{renderer_for, FramesError};
-use crate::lease::{Lease, Shared};
+use crate::events::EVENT_RECORD_SIZE;
 use crate::recycle::Pool;
-use crate::represent::Representation;
-use crate::select::{CopiedRuns, Selection, EVENT_RECORD_SIZE};
-use crate::store::Event;
+use crate::represent::{renderer_for, Representation, RepresentationError};
+use crate::retrieval::buckets::Event;
+use crate::retrieval::lease::{Lease, Shared};
+use crate::retrieval::select::{CopiedRuns, Selection};
 use crate::{EventSource, RecordsView};
 
 /// A tick as the partitioner computes it, borrowed: valid during the visit only. Frames and
@@ -106,8 +106,8 @@ impl Window {
     }
 
     /// The window as a frame of `representation`, `(channels, height, width)` row-major; a
-    /// frame too large to allocate is refused ([`FramesError::TooLarge`]).
-    pub fn to_frame(&self, representation: Representation) -> Result<Vec<f32>, FramesError> {
+    /// frame too large to allocate is refused ([`RepresentationError::TooLarge`]).
+    pub fn to_frame(&self, representation: Representation) -> Result<Vec<f32>, RepresentationError> {
         let Sensor { width, height, patch_size } = self.sensor;
         let mut renderer = renderer_for(representation, width, height, patch_size)?;
         let mut frame = vec![0.0; renderer.frame_len()];

@@ -23,14 +23,17 @@ pub(crate) fn input_error(error: InputError) -> PyErr {
 }
 
 pub(crate) fn representation_error(error: RepresentationError) -> PyErr {
-    PyValueError::new_err(error.to_string())
+    match error {
+        RepresentationError::TooLarge { .. } => PyMemoryError::new_err(error.to_string()),
+        _ => PyValueError::new_err(error.to_string()),
+    }
 }
 
 pub(crate) fn frames_error(error: FramesError) -> PyErr {
     match error {
         FramesError::Input(error) => input_error(error),
         FramesError::Threads { .. } => PyRuntimeError::new_err(error.to_string()),
-        FramesError::TooLarge { .. } => PyMemoryError::new_err(error.to_string()),
+        FramesError::Representation(error) => representation_error(error),
         _ => PyValueError::new_err(error.to_string()),
     }
 }

@@ -12,7 +12,12 @@ pub(crate) enum Events<'py> {
     /// Packed `EVENT_DTYPE` records, viewed as bytes.
     Records(PyReadonlyArray1<'py, u8>),
     /// x, y (uint16), t (int64), p (uint8) columns, any strides.
-    Columns(PyReadonlyArray1<'py, u16>, PyReadonlyArray1<'py, u16>, PyReadonlyArray1<'py, i64>, PyReadonlyArray1<'py, u8>),
+    Columns(
+        PyReadonlyArray1<'py, u16>,
+        PyReadonlyArray1<'py, u16>,
+        PyReadonlyArray1<'py, i64>,
+        PyReadonlyArray1<'py, u8>,
+    ),
 }
 
 /// The same events, owned by Python and kept across calls (the `partition` iterator's input).
@@ -59,7 +64,8 @@ macro_rules! with_view {
                 $body
             }
             $crate::events::Events::Columns(x, y, t, p) => {
-                let $view = astw_core::EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
+                let $view =
+                    astw_core::EventsView { x: x.as_array(), y: y.as_array(), t: t.as_array(), p: p.as_array() };
                 $body
             }
         }

@@ -69,9 +69,8 @@ pub(crate) fn frames<'py>(
     let at = at.as_ref().map(|times| times.as_slice()).transpose()?;
     let (height, width) = (config.height as usize, config.width as usize);
     with_view!(&events, |view| {
-        let plan = py
-            .detach(|| FramePlan::new(&config, t0, &view, representation, at, threads))
-            .map_err(frames_error)?;
+        let plan =
+            py.detach(|| FramePlan::new(&config, t0, &view, representation, at, threads)).map_err(frames_error)?;
         let shape = (plan.len(), representation.channels(), height, width);
         let data = py.import("numpy")?.getattr("zeros")?.call1((shape, "float32"))?.cast_into::<PyArray4<f32>>()?;
         let t_end = {
@@ -118,8 +117,9 @@ impl FrameStream {
             })
             .map_err(frames_error)?;
         let (channels, height, width) = self.shape;
-        let data = Array4::from_shape_vec((frames.t_end.len(), channels, height, width), std::mem::take(&mut frames.data))
-            .expect("frames fill (K, C, H, W)");
+        let data =
+            Array4::from_shape_vec((frames.t_end.len(), channels, height, width), std::mem::take(&mut frames.data))
+                .expect("frames fill (K, C, H, W)");
         Ok((frames.t_end.into_pyarray(py), data.into_pyarray(py)))
     }
 }
@@ -225,9 +225,6 @@ impl FrameStream {
             (partitioner.pushed(), partitioner.buffered(), partitioner.is_finished())
         });
         let finished = if finished { "True" } else { "False" };
-        Ok(format!(
-            "FrameStream({config}, {:?}, pushed={pushed}, buffered={buffered}, finished={finished})",
-            self.kind
-        ))
+        Ok(format!("FrameStream({config}, {:?}, pushed={pushed}, buffered={buffered}, finished={finished})", self.kind))
     }
 }

@@ -161,7 +161,8 @@ impl Partition {
         t0: Option<&Bound<'_, PyAny>>,
         chunk_events: usize,
     ) -> PyResult<Self> {
-        let partitioner = astw_core::Partitioner::new(Config::of(config)?, optional_time("t0", t0)?).map_err(config_error)?;
+        let partitioner =
+            astw_core::Partitioner::new(Config::of(config)?, optional_time("t0", t0)?).map_err(config_error)?;
         let steps = with_view!(&events, |view| py.detach(|| Steps::new(&partitioner, &view, chunk_events)))
             .map_err(input_error)?;
         let progress = Progress { partitioner, steps, pending: VecDeque::new() };

@@ -2,14 +2,14 @@
 
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyBytes, PyTuple};
-use pyo3::exceptions::PyValueError;
 
 use astw_core::Representation;
 
-use crate::errors::{frames_error, integer, representation_error, restore_error};
+use crate::errors::{integer, representation_error, restore_error};
 use crate::events::records_array;
 
 /// One ASTW window: the tick `t_end` shared by all patches, each patch's `lookback`, the
@@ -109,7 +109,7 @@ impl Window {
         let bins = bins.map(|bins| integer("bins", bins)).transpose()?;
         let cutoff = cutoff.map_or(Ok(10), |cutoff| integer("cutoff", cutoff))?;
         let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
-        let frame = py.detach(|| self.inner.to_frame(representation)).map_err(frames_error)?;
+        let frame = py.detach(|| self.inner.to_frame(representation)).map_err(representation_error)?;
         let sensor = self.inner.sensor;
         let shape = (representation.channels(), sensor.height as usize, sensor.width as usize);
         Ok(Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py))
@@ -179,4 +179,3 @@ pub(crate) fn _restore_window(
         .map_err(restore_error)?;
     Ok(Window::from(window))
 }
-

@@ -10,8 +10,8 @@ mod policy;
 mod reader;
 
 pub use header::{parse_header, Format, Header};
-pub(crate) use reader::Records;
 pub use policy::ColumnPolicy;
+pub(crate) use reader::Records;
 pub use reader::{detect, Container, Monotonic, Reader, ReaderOptions};
 
 use thiserror::Error;
@@ -19,7 +19,7 @@ use thiserror::Error;
 /// The formats `astw.read` and `astw.stream` take for `format=`.
 pub const FORMATS: [&str; 6] = ["dat", "evt2", "evt3", "hdf5", "aedat4", "npy"];
 
-use crate::select::write_record;
+use crate::events::write_record;
 
 /// Why a file could not be decoded; `offset` is the byte position in the file.
 #[derive(Debug, Error)]

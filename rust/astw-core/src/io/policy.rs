@@ -102,7 +102,13 @@ impl ColumnPolicy {
         for start in (0..n).step_by(BATCH) {
             let stop = (start + BATCH).min(n);
             for (i, raw) in (start..stop).zip(batch.iter_mut()) {
-                *raw = Raw { t: t[i], x: coordinate(x[i]), y: coordinate(y[i]), at: (i - start) as u32, p: u8::from(p[i] > 0) };
+                *raw = Raw {
+                    t: t[i],
+                    x: coordinate(x[i]),
+                    y: coordinate(y[i]),
+                    at: (i - start) as u32,
+                    p: u8::from(p[i] > 0),
+                };
             }
             if let Err((at, error)) = sink.take(&batch[..stop - start], start as u64) {
                 let index = self.decoded + at;

@@ -9,25 +9,14 @@
 
 use std::borrow::Cow;
 
+use crate::events::{write_record, EVENT_RECORD_SIZE};
 use crate::recycle::Pool;
-use crate::store::{Buckets, Event};
+use crate::retrieval::buckets::{Buckets, Event};
 
 /// Recycled buffers of owned selections (see [`crate::recycle`]).
 pub(crate) static EVENTS: Pool<Event> = Pool::new();
 static STARTS: Pool<u32> = Pool::new();
 pub(crate) static GRIDS: Pool<i64> = Pool::new();
-
-/// Bytes of one event in the `EVENT_DTYPE` layout: x u16, y u16, t i64, p u8, packed, little-endian.
-pub const EVENT_RECORD_SIZE: usize = 13;
-
-/// Writes one event into `record` ([`EVENT_RECORD_SIZE`] bytes) in the `EVENT_DTYPE` layout.
-#[inline(always)]
-pub(crate) fn write_record(record: &mut [u8], x: u16, y: u16, t: i64, p: u8) {
-    record[0..2].copy_from_slice(&x.to_le_bytes());
-    record[2..4].copy_from_slice(&y.to_le_bytes());
-    record[4..12].copy_from_slice(&t.to_le_bytes());
-    record[12] = p;
-}
 
 /// Where a selection's per-patch runs live.
 #[derive(Debug, Clone, Copy)]
@@ -37,7 +26,7 @@ enum Runs<'a> {
     Buckets { buckets: &'a Buckets, ends: Option<&'a [u64]> },
     /// An owned copy: patch `i`'s run is `events[starts[i]..starts[i + 1]]`.
     Flat { starts: &'a [u32], events: &'a [Event] },
-    /// A [`crate::index::PatchIndex`]: patch `i`'s run is `events[starts[i]..ends[i]]`.
+    /// A [`crate::retrieval::index::PatchIndex`]: patch `i`'s run is `events[starts[i]..ends[i]]`.
     Ranges { starts: &'a [usize], ends: &'a [usize], events: &'a [Event] },
 }
 
@@ -60,7 +49,7 @@ pub struct Selection<'a> {
 }
 
 /// A copy of a selection's runs, so that it outlives the buckets' events (see
-/// [`crate::lease`]): patch `i`'s run is `events[starts[i]..starts[i + 1]]`.
+/// [`crate::retrieval::lease`]): patch `i`'s run is `events[starts[i]..starts[i + 1]]`.
 #[derive(Debug)]
 pub(crate) struct CopiedRuns {
     starts: Vec<u32>,

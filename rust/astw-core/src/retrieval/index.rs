@@ -9,8 +9,8 @@
 //! whose patches all share one lookback are each one time range of the stream, and a worker
 //! groups just that range instead ([`RangeGroups`]).
 
-use crate::select::{Selection, EVENTS};
-use crate::store::Event;
+use crate::retrieval::buckets::Event;
+use crate::retrieval::select::{Selection, EVENTS};
 use crate::{EventSource, Grid};
 
 /// Events grouped by patch (row-major), each group in time order.

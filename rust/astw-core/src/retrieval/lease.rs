@@ -14,8 +14,8 @@
 use std::sync::{Arc, Mutex, OnceLock, PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard, Weak};
 
 use crate::recycle::Pool;
-use crate::select::{CopiedRuns, Selection, GRIDS};
-use crate::store::Buckets;
+use crate::retrieval::buckets::Buckets;
+use crate::retrieval::select::{CopiedRuns, Selection, GRIDS};
 
 /// Recycled `ends` and `bits` of dropped leases (see [`crate::recycle`]).
 static ENDS: Pool<u64> = Pool::new();
@@ -309,7 +309,7 @@ mod tests {
                 let mut records = vec![0u8; indices.len() * crate::EVENT_RECORD_SIZE];
                 for (record, &i) in records.chunks_exact_mut(crate::EVENT_RECORD_SIZE).zip(indices) {
                     let i = i as usize;
-                    crate::select::write_record(record, scene.x[i], scene.y[i], scene.t[i], scene.p[i]);
+                    crate::events::write_record(record, scene.x[i], scene.y[i], scene.t[i], scene.p[i]);
                 }
                 records
             };

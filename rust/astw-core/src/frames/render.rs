@@ -1,0 +1,147 @@
+//! Rendering planned windows into their frames, on the calling thread or in parallel.
+
+use super::*;
+
+/// The slots a window's frame goes to: rendered into the first, copied into the others
+/// (repeated requested times).
+pub(super) struct Targets<'a> {
+    pub(super) first: &'a mut [f32],
+    pub(super) copies: Vec<&'a mut [f32]>,
+}
+
+impl Targets<'_> {
+    /// `prefault`: write one zero per 4 KiB page of the (calloc-zeroed, untouched) slot before
+    /// rendering. With several rendering threads, a first read (`+= 1`) maps the shared zero
+    /// page and the write after it copies the page and shoots down every thread's TLB entry;
+    /// writing first maps each page once, without the shootdown (and one write per page, not
+    /// a memset, leaves the zeroing to the kernel's fault alone). Alone, reading lazily
+    /// touches fewer pages; and a window with fewer events than its frame has pages is not
+    /// prefaulted either, since most of its pages would otherwise never be touched (sparse
+    /// frames keep their untouched pages out of memory).
+    pub(super) fn render(self, renderer: &mut Renderer, selection: &Selection<'_>, prefault: bool) {
+        if prefault && selection.count() >= self.first.len() / PAGE_FLOATS {
+            self.first.iter_mut().step_by(PAGE_FLOATS).for_each(|value| *value = 0.0);
+        }
+        renderer.render(selection, self.first);
+        for copy in self.copies {
+            copy.copy_from_slice(self.first);
+        }
+    }
+}
+
+/// Partitions and renders on the calling thread, each frame straight from its tick.
+pub(super) fn render_here<'a>(
+    partitioner: &mut Partitioner,
+    events: &impl EventSource,
+    mut renderer: Renderer,
+    mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a>>,
+) {
+    feed(partitioner, events, |tick| {
+        if let Some(targets) = targets_of(tick) {
+            targets.render(&mut renderer, &tick.selection, false);
+        }
+    });
+}
+
+/// A window for a worker: its slots, and what a [`Cursor`] needs to find its events.
+pub(super) struct Job<'a> {
+    pub(super) targets: Targets<'a>,
+    pub(super) t_end: i64,
+    pub(super) lookback: Vec<i64>,
+}
+
+impl Job<'_> {
+    pub(super) fn render<S: EventSource>(self, renderer: &mut Renderer, finder: &mut Finder<'_, S>) {
+        self.targets.render(renderer, &finder.select(&self.lookback, self.t_end), true);
+        GRIDS.give(self.lookback);
+    }
+}
+
+/// Renders planned windows on `threads` rayon threads (one: on the calling thread): the
+/// windows in a few contiguous runs per thread, each run with a finder placed at its first
+/// window.
+pub(super) fn render_planned(
+    jobs: Vec<(Targets<'_>, &Planned)>,
+    renderer: Renderer,
+    threads: usize,
+    grouping: &Grouping,
+    events: &impl EventSource,
+) -> Result<(), FramesError> {
+    let render_run = |jobs: Vec<(Targets<'_>, &Planned)>, prefault: bool| {
+        let Some(&(_, first)) = jobs.first() else { return };
+        let (mut renderer, mut lookback) = (renderer.clone(), Vec::new());
+        let mut finder = grouping.finder(events, first.t_end);
+        for (targets, window) in jobs {
+            window.lookback_into(&mut lookback);
+            targets.render(&mut renderer, &finder.select(&lookback, window.t_end), prefault);
+        }
+    };
+    if threads == 1 {
+        render_run(jobs, false);
+        return Ok(());
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
+    // Several runs per thread, so that one thread's heavy stretch is shared out.
+    let run = jobs.len().div_ceil(4 * threads).max(1);
+    pool.install(|| jobs.into_par_iter().chunks(run).for_each(|jobs| render_run(jobs, true)));
+    Ok(())
+}
+
+/// Runs the clock on the calling thread (`partitioner` is clock-only) and renders each window
+/// from `index` on `threads - 1` workers, each with its own cursor and a short queue of
+/// windows in time order; a window whose workers are all behind is rendered here.
+pub(super) fn render_parallel<'a>(
+    partitioner: &mut Partitioner,
+    events: &impl EventSource,
+    mut renderer: Renderer,
+    threads: usize,
+    grouping: &Grouping,
+    mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a>>,
+) -> Result<(), FramesError> {
+    let workers = threads.saturating_sub(1).max(1);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(workers)
+        .build()
+        .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
+    pool.in_place_scope(|scope| {
+        let queues: Vec<SyncSender<Job<'a>>> = (0..workers)
+            .map(|_| {
+                let (queue, jobs) = sync_channel::<Job<'a>>(QUEUED);
+                let mut renderer = renderer.clone();
+                scope.spawn(move |_| {
+                    let mut finder = grouping.finder(events, i64::MIN);
+                    for job in jobs {
+                        job.render(&mut renderer, &mut finder);
+                    }
+                });
+                queue
+            })
+            .collect();
+        let mut here = grouping.finder(events, i64::MIN);
+        let mut turn = 0;
+        feed(partitioner, events, |tick| {
+            let Some(targets) = targets_of(tick) else { return };
+            let mut lookback = GRIDS.take(tick.lookback.len());
+            lookback.extend_from_slice(tick.lookback);
+            let mut job = Job { targets, t_end: tick.t_end, lookback };
+            // Round robin over the workers with room in their queue.
+            for k in 0..workers {
+                let worker = (turn + k) % workers;
+                match queues[worker].try_send(job) {
+                    Ok(()) => {
+                        turn = worker + 1;
+                        return;
+                    }
+                    Err(TrySendError::Full(back) | TrySendError::Disconnected(back)) => job = back,
+                }
+            }
+            job.render(&mut renderer, &mut here);
+        });
+        // Dropping the queues ends the workers' loops once they have rendered everything.
+        drop(queues);
+    });
+    Ok(())
+}
