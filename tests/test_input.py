@@ -551,3 +551,37 @@ def test_baseline_constructors() -> None:
     assert global_.grid == (1, 1) and global_.gamma == 0.5
     windows = list(astw.partition(scene_events(), global_))
     assert all(w.lookback.shape == (1, 1) for w in windows)
+
+
+def test_config_pickles_and_is_checked_again_when_unpickled() -> None:
+    import pickle
+
+    config = astw.Config(width=64, height=48, gamma=0.25, kernel=5)
+    restored = pickle.loads(pickle.dumps(config))
+    assert restored == config and hash(restored) == hash(config) and repr(restored) == repr(config)
+    assert config.to_dict()["gamma"] == 0.25 and astw.Config(**config.to_dict()) == config
+    # A tampered pickle (width -5) is refused as the constructor refuses it, naming the field.
+    cls, arguments = config.__reduce__()
+    with pytest.raises(ValueError, match="^width must be between 1 and 65535 pixels, got -5"):
+        cls(-5, *arguments[1:])
+    tampered = pickle.dumps(config).replace(pickle.dumps(64)[2:-1], pickle.dumps(-5)[2:-1], 1)
+    with pytest.raises(ValueError, match="^width "):
+        pickle.loads(tampered)
+    with pytest.raises(TypeError, match='Config has no parameter "colour"; the parameters are width, height'):
+        config.replace(colour=1)
+    with pytest.raises(ValueError, match="^dt_max must be <= 2\\^61"):
+        config.replace(dt_max=2**62)
+
+
+def test_release_memory_gives_back_the_kept_buffers() -> None:
+    events = scene_events()
+    for _ in range(3):  # dropped windows and partitioners leave their buffers to the pools
+        kept = [w.events for w in astw.partition(events, CONFIG)]
+    assert kept and astw.pooled_bytes() > 0
+    held = astw.pooled_bytes()
+    assert astw.release_memory() >= held > 0
+    assert astw.pooled_bytes() == 0
+    # Streams work as before after a release, and refill the pools.
+    assert [w.t_end for w in astw.partition(events, CONFIG)] == [
+        w.t_end for w in astw.partition(events, CONFIG)
+    ]

@@ -17,8 +17,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from ._astw import EVENT_DTYPE, Window, __version__, pooled_bytes, release_memory
-from ._config import Config
+from ._astw import EVENT_DTYPE, Config, Window, __version__, pooled_bytes, release_memory
 from ._events import Events
 from ._frames import KINDS, FrameStream, channels, frames
 from ._io import FORMATS, EventStream, Recording, read, stream

@@ -9,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _astw
-from ._config import Config
+from ._astw import Config
 from ._events import Events, prepare, times
 
 #: The representations of SPEC.md section 5.

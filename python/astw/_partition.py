@@ -6,8 +6,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 from . import _astw
-from ._astw import Window
-from ._config import Config
+from ._astw import Config, Window
 from ._events import Events, prepare
 
 

@@ -17,7 +17,7 @@ from bisect import bisect_left
 from collections.abc import Iterable
 from typing import Any
 
-from ._config import Config
+from ._astw import Config
 
 
 def reference_windows(

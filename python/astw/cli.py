@@ -18,8 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ._astw import __version__
-from ._config import Config
+from ._astw import Config, __version__
 from ._frames import KINDS, FrameStream, channels
 from ._io import FORMATS, EventStream, stream
 

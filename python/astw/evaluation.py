@@ -19,8 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ._astw import EVENT_DTYPE
-from ._config import Config
+from ._astw import EVENT_DTYPE, Config
 from ._io import read
 from ._partition import partition
 from .synthetic import Scene, bars

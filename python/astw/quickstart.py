@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._config import Config
+from ._astw import Config
 from ._partition import partition
 from .synthetic import bars
 

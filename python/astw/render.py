@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ._config import Config
+from ._astw import Config
 from ._frames import FrameStream
 from ._io import stream
 from .synthetic import bars

@@ -17,8 +17,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ._astw import _threads
-from ._config import Config
+from ._astw import Config, _threads
 from ._frames import channels, frames
 from ._partition import partition
 
