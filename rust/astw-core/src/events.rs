@@ -176,7 +176,7 @@ impl EventSource for RecordsView<'_> {
     }
 
     // The record-wise passes below read each record as one fixed-size slice, with no bounds
-    // check per field: 2.5x faster than reading it field by field (the check's folds).
+    // check per field, where reading it field by field would check each.
     fn for_each(&self, mut visit: impl FnMut(u16, u16, i64, u8)) {
         for record in self.bytes.chunks_exact(EVENT_RECORD_SIZE) {
             let (x, y, t, p) = unpack(record.try_into().expect("record width"));

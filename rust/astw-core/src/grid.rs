@@ -77,8 +77,8 @@ impl Grid {
     /// areas. Separable sliding sums, O(patches) whatever the kernel, in whole-row operations
     /// the compiler vectorizes; a row's sums are handed over as soon as they are known, and
     /// only the `2r + 1` rows of row-wise sums a column sum still needs are kept, so the
-    /// per-tick grid work streams through the counts once (the whole-grid scratch it used to
-    /// write and read again fell out of cache at 1280 x 720). The values are integer counts
+    /// per-tick grid work streams through the counts once, with no whole-grid scratch to fall
+    /// out of cache on large sensors. The values are integer counts
     /// held in doubles: every partial sum is an integer below 2^53, so each addition and
     /// subtraction is exact and the sums equal integer arithmetic bit for bit, while the
     /// division that follows needs no int-to-double conversion (which SSE2 cannot vectorize).

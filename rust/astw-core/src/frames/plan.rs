@@ -5,7 +5,7 @@ use super::*;
 
 /// A checked [`frames`] request whose output size is known before anything is rendered, so
 /// the caller can allocate the output where it wants it (the Python binding: in NumPy, whose
-/// allocator asks the kernel for huge pages and so takes 512 times fewer page faults).
+/// allocator asks the kernel for huge pages, so the output takes far fewer page faults).
 ///
 /// ```
 /// use astw_core::{Config, EventsView, FramePlan, Representation};

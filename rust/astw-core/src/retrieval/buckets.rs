@@ -281,8 +281,8 @@ impl Buckets {
     /// Patch `patch`'s selection for a window starting at `since`: its entered events with
     /// `t >= since`, found by stepping back from the newest. `end` is where the window's
     /// entered events end (see `Buckets::ends`); `None` for the pending tick's, all entered.
-    /// (A galloping search reads fewer timestamps but measured slower: the caller reads the
-    /// run next, and this sequential walk has already brought it into cache.)
+    /// (A sequential walk rather than a galloping search: the caller reads the run next, and
+    /// the walk has already brought it into cache.)
     #[inline]
     pub fn between(&self, patch: usize, since: i64, end: Option<u64>) -> &[Event] {
         if self.newest[patch] < since {
@@ -326,9 +326,9 @@ impl Buckets {
         let (events, entered) = (&mut self.events[patch], &mut self.entered[patch]);
         let dead = if self.newest[patch] < keep_from && 2 * *entered >= events.len() {
             // Every entered event is dead, and they are at least half: known from the dense
-            // arrays, without reading the bucket's middle event. At short `dt_max` on a large
+            // arrays, without reading the bucket's middle event: at short `dt_max` on a large
             // grid most buckets hold an event now and then, each dead by the next visit, and
-            // that cold load was a third of the trims' time (1280 x 720, 100 us windows).
+            // that cold load would dominate the trim.
             *entered
         } else {
             // O(1) when less than half is dead, which is most calls. (A middle event before

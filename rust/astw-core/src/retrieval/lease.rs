@@ -22,11 +22,10 @@ static ENDS: Pool<u64> = Pool::new();
 static BITS: Pool<u64> = Pool::new();
 
 /// A lease whose range ends among the last this many events appended is not copied,
-/// however old: one push of a short-window stream completes many windows (a 2^16-event chunk
-/// of `astw.partition` holds 64 windows of 100 us at 10 Mev/s), read and dropped once it
-/// returns, and copying each as it aged past `dt_max` within the push cost more than all the
-/// rest of their partitioning (1280 x 720, 100 us windows). Kept windows hold back at most
-/// this many more events in the buffer.
+/// however old: one push of a short-window stream completes many windows, read and dropped
+/// once it returns, and copying each as it aged past `dt_max` within the push would cost more
+/// than their partitioning. Kept windows hold back at most this many more events in the
+/// buffer.
 pub(crate) const HOLD_EVENTS: u64 = 1 << 16;
 
 /// A log's buckets, and the leases that still read them.
