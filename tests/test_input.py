@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import copy
 import pickle
+import subprocess
+import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -585,3 +587,31 @@ def test_release_memory_gives_back_the_kept_buffers() -> None:
     assert [w.t_end for w in astw.partition(events, CONFIG)] == [
         w.t_end for w in astw.partition(events, CONFIG)
     ]
+
+
+TAMPERED_INDICES = """
+import pickle, resource, sys
+import numpy as np
+import astw
+resource.setrlimit(resource.RLIMIT_AS, (1 << 31, 1 << 31))
+sys.path.insert(0, {tests!r})
+from test_input import first_window
+window = first_window()
+restore, parts = window.__reduce__()
+indices = np.frombuffer(parts[4], np.int64).copy()
+indices[-1] = {last}
+restored = restore(*parts[:4], indices.tobytes(), parts[5])
+assert restored.indices.tolist() == indices.tolist()
+assert restored.events.tobytes() == window.events.tobytes() and len(restored) == len(window)
+print("ok")
+"""
+
+
+@pytest.mark.parametrize("last", [2**34, 2**40, 2**62])
+def test_a_window_restored_with_a_huge_span_of_indices_stays_small(last: int) -> None:
+    """Tampered parts whose indices span 2^40 positions used to size a bitmap over the span
+    when `.indices` was read (137 GB: the interpreter aborted); a restored window answers with
+    the indices it was given, under a 2 GiB address-space limit."""
+    code = TAMPERED_INDICES.format(tests=str(Path(__file__).parent), last=last)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert result.returncode == 0 and result.stdout.strip() == "ok", result.stderr[-2000:]

@@ -67,6 +67,7 @@ impl Tick<'_> {
                 density
             },
             lease: Lease::new(self.shared, &self.selection, self.start),
+            given: None,
         }
     }
 }
@@ -83,6 +84,9 @@ pub struct Window {
     pub sensor: Sensor,
     density: Vec<f64>,
     lease: Arc<Lease>,
+    /// A restored window's indices and records as they were given: answered as they are, so
+    /// that what the parts claim (a span of stream positions) never sizes an allocation.
+    given: Option<Box<(Vec<i64>, Vec<u8>)>>,
 }
 
 /// Recycled density grids of dropped windows (see [`crate::recycle`]).
@@ -119,6 +123,22 @@ impl Window {
     /// of the events it reads wait until it returns).
     pub fn with_selection<R>(&self, visit: impl FnOnce(&Selection<'_>) -> R) -> R {
         self.lease.with_selection(visit)
+    }
+
+    /// Stream positions of the selected events, ascending (see [`Selection::indices`]).
+    pub fn indices(&self) -> Vec<i64> {
+        match &self.given {
+            Some(given) => given.0.clone(),
+            None => self.with_selection(|selection| selection.indices()),
+        }
+    }
+
+    /// The selected events in stream order as packed `EVENT_DTYPE` records.
+    pub fn records(&self) -> Vec<u8> {
+        match &self.given {
+            Some(given) => given.1.clone(),
+            None => self.with_selection(|selection| selection.records()),
+        }
     }
 
     /// True once the window's events are copied out of the partitioner's buffer.
@@ -194,7 +214,8 @@ impl Window {
         // Ascending indices as many as their span: every position of the range is selected.
         let whole = range.1 - range.0 == indices.len() as u64;
         let lease = Lease::restored(lookback.to_vec(), t_end, (range, whole), copy);
-        Ok(Window { index, t_end, t_prev, rows, cols, sensor, density: grid, lease })
+        let given = Some(Box::new((indices.to_vec(), records.to_vec())));
+        Ok(Window { index, t_end, t_prev, rows, cols, sensor, density: grid, lease, given })
     }
 }
 

@@ -78,7 +78,7 @@ impl Window {
     fn indices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
         let indices = self.indices.get_or_try_init(py, || -> PyResult<Py<PyArray1<i64>>> {
             // Handed to NumPy without a copy; read-only, as every access returns this array.
-            let array = py.detach(|| self.inner.with_selection(|selection| selection.indices())).into_pyarray(py);
+            let array = py.detach(|| self.inner.indices()).into_pyarray(py);
             array.call_method1("setflags", (false,))?;
             Ok(array.unbind())
         })?;
@@ -88,7 +88,7 @@ impl Window {
     /// `EVENT_DTYPE` `(S,)`: the selected events in stream order (polarity as 0/1).
     #[getter]
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let records = py.detach(|| self.inner.with_selection(|selection| selection.records()));
+        let records = py.detach(|| self.inner.records());
         records_array(py, records)
     }
 
@@ -119,8 +119,7 @@ impl Window {
     /// as a window holding its own copy of its events.
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
         let inner = &self.inner;
-        let (indices, records) =
-            py.detach(|| inner.with_selection(|selection| (selection.indices(), selection.records())));
+        let (indices, records) = py.detach(|| (inner.indices(), inner.records()));
         let bytes_of = |values: Vec<[u8; 8]>| PyBytes::new(py, values.as_flattened());
         let astw_core::Sensor { width, height, patch_size } = inner.sensor;
         let parts = (
