@@ -613,5 +613,6 @@ def test_a_window_restored_with_a_huge_span_of_indices_stays_small(last: int) ->
     when `.indices` was read (137 GB: the interpreter aborted); a restored window answers with
     the indices it was given, under a 2 GiB address-space limit."""
     code = TAMPERED_INDICES.format(tests=str(Path(__file__).parent), last=last)
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    command = [sys.executable, "-c", code]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 0 and result.stdout.strip() == "ok", result.stderr[-2000:]
