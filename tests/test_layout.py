@@ -96,6 +96,14 @@ def test_no_core_file_is_large() -> None:
 
 def test_the_python_layer_is_thin() -> None:
     package = ROOT / "python" / "astw"
-    apart = {"cli.py", "evaluation.py", "render.py", "tonic.py", "synthetic.py", "_reference.py"}
+    apart = {
+        "cli.py",
+        "_outputs.py",
+        "evaluation.py",
+        "render.py",
+        "tonic.py",
+        "synthetic.py",
+        "_reference.py",
+    }
     files = [path for path in package.glob("*.py") if path.name not in apart]
     assert sum(len(path.read_text().splitlines()) for path in files) < 800

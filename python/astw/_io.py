@@ -25,6 +25,8 @@ _RUST = ("dat", "evt2", "evt3")
 #: Above this many bytes, sizing a whole file's output for its worst case could ask the OS for
 #: more than it lends; such files are read into a growing buffer instead.
 _MAX_RESERVE = 1 << 33
+#: Timestamps lie within ±2^62 (the engine's limit).
+_LIMIT = 1 << 62
 
 
 def _backend(path: str, format: str | None) -> str | None:
@@ -56,6 +58,11 @@ class EventStream:
     with flat memory whatever the file's size. ``width``, ``height`` and ``format`` are known
     as soon as it is opened. One pass, like an open file: a second loop over the same stream
     yields nothing, so read the file again with a new ``astw.stream(...)``.
+
+    ``format``: one of ``FORMATS``, else from the content and the extension. Sensor size comes
+    from the file when it says so, else from ``width``/``height``. ``t_start``/``t_end`` keep
+    ``t_start <= t < t_end`` (DAT and DSEC HDF5 seek straight there). Out-of-order timestamps
+    raise ``ValueError`` naming the position unless ``monotonic="clamp"``.
 
     >>> events = astw.stream("drive.raw", chunk_events=1_000_000)
     >>> p = astw.Partitioner(astw.Config(width=events.width, height=events.height))
@@ -129,7 +136,9 @@ class EventStream:
     def _npy(self) -> Iterator[np.ndarray]:
         try:
             data = np.load(self.path, mmap_mode="r", allow_pickle=False)
-        except (ValueError, EOFError) as error:
+        except (FileNotFoundError, MemoryError):
+            raise
+        except Exception as error:  # NumPy's header parser raises what its tokenizer raises
             raise ValueError(f"{self.path}: not a readable .npy event array ({error})") from None
         if data.dtype.names is None or not {"x", "y", "t"} <= set(data.dtype.names) or data.ndim != 1:
             raise ValueError(
@@ -162,44 +171,79 @@ class EventStream:
             import hdf5plugin  # noqa: F401  (registers blosc/zstd/lz4 filters for DSEC files)
         except ImportError:
             pass
-        file = h5py.File(self.path, "r")
-        if "events" not in file or not all(k in file["events"] for k in "xytp"):
+        try:
+            file = h5py.File(self.path, "r")
+        except FileNotFoundError:
+            raise
+        except (OSError, ValueError) as error:
+            raise ValueError(f"{self.path}: not a readable HDF5 file ({error})") from None
+        try:
+            events, offset, found, start = self._hdf5_layout(file)
+            policy = self._policy(found)
+        except BaseException:
             file.close()
-            raise ValueError(
-                f"{self.path}: an HDF5 event file needs events/x, events/y, events/t, events/p (DSEC)"
-            )
-        events = file["events"]
-        offset = int(file["t_offset"][()]) if "t_offset" in file else 0
-        found = None
-        if "width" in file.attrs and "height" in file.attrs:
-            found = (int(file.attrs["width"]), int(file.attrs["height"]))
-        policy = self._policy(found)
+            raise
+        policy.skip(start)
         n = len(events["t"])
-        start = 0
-        t_start = self._options["t_start"]
-        if t_start is not None and "ms_to_idx" in file and len(file["ms_to_idx"]):
-            # ms_to_idx[m]: first event at or after m milliseconds (relative to t_offset).
-            table = file["ms_to_idx"]
-            m = (t_start - offset) // 1000
-            start = int(table[min(max(m, 0), len(table) - 1)]) if m >= 0 else 0
-            if not 0 <= start <= n:
-                file.close()
-                raise ValueError(f"{self.path}: ms_to_idx points at event {start}, outside the {n} events")
-            policy.skip(start)
 
         def read(a: int, b: int) -> tuple[np.ndarray, ...]:
-            return (
-                events["x"][a:b],
-                events["y"][a:b],
-                _integers(self.path, "t", events["t"][a:b]) + offset,
-                events["p"][a:b],
-            )
+            t = _integers(self.path, "t", events["t"][a:b])
+            if offset and t.size and not (-_LIMIT - offset <= t.min() and t.max() <= _LIMIT - offset):
+                raise ValueError(f"{self.path}: t_offset {offset} moves timestamps beyond ±2^62")
+            return events["x"][a:b], events["y"][a:b], t + offset, events["p"][a:b]
 
         def chunks() -> Iterator[np.ndarray]:
             with file:
                 yield from self._slices(policy, n, read, start)
 
         return chunks()
+
+    def _hdf5_layout(self, file: Any) -> tuple[Any, int, tuple[int, int] | None, int]:
+        """The DSEC/RVT layout of an open HDF5 file, checked: its event datasets, ``t_offset``,
+        the sensor size it gives, and the first event to read (``ms_to_idx`` for ``t_start``)."""
+        bad = f"{self.path}: an HDF5 event file needs 1-D integer datasets events/x, events/y, events/t, "
+        bad += "events/p"
+        if "events" not in file or not all(k in file["events"] for k in "xytp"):
+            raise ValueError(f"{bad} of one length (DSEC, RVT)")
+        events = file["events"]
+        shapes = {k: getattr(events[k], "shape", None) for k in "xytp"}
+        if (
+            any(shape is None or len(shape) != 1 for shape in shapes.values())
+            or len(set(shapes.values())) != 1
+        ):
+            raise ValueError(f"{bad} of one length; got shapes {shapes}")
+
+        def scalar(name: str, value: Any) -> int:
+            value = np.asarray(value)
+            if value.ndim != 0 or value.dtype.kind not in "iu" or not -_LIMIT <= int(value) <= _LIMIT:
+                raise ValueError(f"{self.path}: {name} must be an integer within ±2^62, got {value!r}")
+            return int(value)
+
+        offset = scalar("t_offset", file["t_offset"][()]) if "t_offset" in file else 0
+        found = None
+        if "width" in file.attrs and "height" in file.attrs:
+            found = (
+                scalar("the width attribute", file.attrs["width"]),
+                scalar("the height attribute", file.attrs["height"]),
+            )
+        elif "width" in events and "height" in events:  # RVT's layout: events/width, events/height
+            found = (
+                scalar("events/width", events["width"][()]),
+                scalar("events/height", events["height"][()]),
+            )
+        start, n, t_start = 0, len(events["t"]), self._options["t_start"]
+        if t_start is not None and "ms_to_idx" in file and len(file["ms_to_idx"]):
+            # ms_to_idx[m]: first event at or after m milliseconds (relative to t_offset).
+            table = file["ms_to_idx"]
+            if len(table.shape) != 1 or table.dtype.kind not in "iu":
+                raise ValueError(
+                    f"{self.path}: ms_to_idx must be a 1-D integer table, got {table.dtype} {table.shape}"
+                )
+            m = (t_start - offset) // 1000
+            start = int(table[min(max(m, 0), len(table) - 1)]) if m >= 0 else 0
+            if not 0 <= start <= n:
+                raise ValueError(f"{self.path}: ms_to_idx points at event {start}, outside the {n} events")
+        return events, offset, found, start
 
     def _aedat4(self) -> Iterator[np.ndarray]:
         try:
@@ -208,9 +252,11 @@ class EventStream:
             raise ImportError('reading AEDAT4 needs the aedat package: pip install "astw[aedat]"') from None
         try:
             decoder = aedat.Decoder(self.path)
-        except Exception as error:  # the decoder raises its own error types
-            raise ValueError(f"{self.path}: not a readable AEDAT4 file ({error})") from None
-        streams = {i: s for i, s in decoder.id_to_stream().items() if s.get("type") == "events"}
+            streams = {i: s for i, s in decoder.id_to_stream().items() if s.get("type") == "events"}
+        except FileNotFoundError:
+            raise
+        except BaseException as error:  # its own error types, and Rust panics (BaseException)
+            raise _aedat_error(self.path, error) from None
         if not streams:
             raise ValueError(f"{self.path}: the AEDAT4 file has no event stream")
         stream_id, info = next(iter(streams.items()))
@@ -230,8 +276,8 @@ class EventStream:
                         pending, size = [], 0
                         if policy.past_end:
                             return
-            except (RuntimeError, OSError) as error:
-                raise ValueError(f"{self.path}: corrupt AEDAT4 data ({error})") from None
+            except BaseException as error:  # its own error types, and Rust panics (BaseException)
+                raise _aedat_error(self.path, error) from None
             yield from self._flush(policy, pending)
 
         return chunks()
@@ -245,37 +291,17 @@ class EventStream:
             yield chunk
 
 
-def stream(
-    path: str | os.PathLike[str],
-    chunk_events: int = 1_000_000,
-    *,
-    format: str | None = None,
-    width: int | None = None,
-    height: int | None = None,
-    t_start: int | None = None,
-    t_end: int | None = None,
-    monotonic: str = "error",
-) -> EventStream:
-    """Opens an event file for reading in chunks (see :class:`EventStream`).
+def _aedat_error(path: str, error: BaseException) -> BaseException:
+    """What the aedat decoder raised, as the ValueError every decoder gives for a corrupt file;
+    KeyboardInterrupt and the like pass. The decoder reports no byte offset."""
+    if isinstance(error, (KeyboardInterrupt, SystemExit, GeneratorExit, MemoryError)):
+        return error
+    return ValueError(f"{path}: corrupt AEDAT4 data ({type(error).__name__}: {error})")
 
-    ``format``: one of ``FORMATS``, else from the content and the extension. Sensor size comes
-    from the file when it says so, else from ``width``/``height``. ``t_start``/``t_end`` keep
-    ``t_start <= t < t_end`` (DAT and DSEC HDF5 seek straight there). Out-of-order timestamps
-    raise ``ValueError`` naming the position unless ``monotonic="clamp"``.
 
-    >>> for chunk in astw.stream("drive.raw", chunk_events=500_000):
-    ...     print(len(chunk), chunk["t"][0])
-    """
-    return EventStream(
-        path,
-        chunk_events,
-        format=format,
-        width=width,
-        height=height,
-        t_start=t_start,
-        t_end=t_end,
-        monotonic=monotonic,
-    )
+#: Opens an event file for reading in chunks: ``astw.stream(path, chunk_events, **options)``
+#: is an :class:`EventStream`.
+stream = EventStream
 
 
 @dataclasses.dataclass(frozen=True)

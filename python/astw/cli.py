@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import contextlib
 import os
+import signal
 import sys
+import uuid
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -21,6 +24,16 @@ import numpy as np
 from ._astw import Config, __version__
 from ._frames import KINDS, FrameStream, channels
 from ._io import FORMATS, EventStream, stream
+from ._outputs import (
+    SETTINGS,
+    commit,
+    locked,
+    refuse_unsafe,
+    remove_partials,
+    settings_of,
+    temporary,
+    written_settings,
+)
 
 #: Files a folder given to ``partition`` is searched for.
 RECORDING_SUFFIXES = (".raw", ".dat", ".h5", ".hdf5", ".aedat4", ".npy")
@@ -106,13 +119,29 @@ def _labels(path: str) -> np.ndarray:
     return np.unique(data.astype(np.int64))
 
 
+def _settings(source: str, args: argparse.Namespace) -> str:
+    """What made an output: the options that change it, the label file, the input, astw."""
+    names = ("kind", "bins", "cutoff", "fixed", "patch_size", "t_ref", "dt_min", "dt_max", "kernel", "gamma")
+    values: dict[str, Any] = {name: getattr(args, name) for name in (*names, "alpha")}
+    values.update(_reader_options(args), astw=__version__)
+    if args.at:
+        stat = os.stat(args.at)
+        values["at"] = [os.path.abspath(args.at), stat.st_size, stat.st_mtime_ns]
+    return settings_of(source, values)
+
+
 def partition_file(
-    source: str | EventStream, target: str, args: argparse.Namespace, progress: Any = None
+    source: str | EventStream,
+    target: str,
+    args: argparse.Namespace,
+    progress: Any = None,
+    token: str | None = None,
 ) -> int:
     """Frames of ``source`` (a path, or a stream already opened) written to HDF5 ``target``
     laid out like RVT's preprocessed data: ``data`` (K, C, H, W) float32, one frame per chunk,
-    compressed; ``t_end`` (K,); ``lookback`` (K, gy, gx); the config and the representation as
-    attributes. Returns K.
+    compressed; ``t_end`` (K,); ``lookback`` (K, gy, gx); the config, the representation and
+    the settings that made it as attributes. Written under a temporary name (``token`` names
+    the run), read back and only then renamed to ``target``. Returns K.
 
     >>> args = build_parser().parse_args(["partition", "drive.raw", "-o", "drive.h5"])
     >>> partition_file(args.input, args.output, args)
@@ -134,7 +163,26 @@ def partition_file(
     config = _config(args, events.width, events.height)
     at = _labels(args.at) if args.at else None
     frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff, at=at)
-    partial = f"{target}.partial"
+    partial = temporary(Path(target), token)
+    try:
+        written = _write_frames(h5py, partial, events, config, frames, at, compression, args, progress)
+        commit(partial, Path(target))
+    finally:
+        partial.unlink(missing_ok=True)
+    return written
+
+
+def _write_frames(
+    h5py: Any,
+    partial: Path,
+    events: EventStream,
+    config: Config,
+    frames: FrameStream,
+    at: np.ndarray | None,
+    compression: dict[str, Any],
+    args: argparse.Namespace,
+    progress: Any,
+) -> int:
     written = 0
     with h5py.File(partial, "w") as out:
         gy, gx = config.grid
@@ -172,26 +220,26 @@ def partition_file(
         )
         if args.bins is not None:
             out.attrs["bins"] = args.bins
+        out.attrs[SETTINGS] = _settings(events.path, args)
         out.attrs["complete"] = True
-    os.replace(partial, target)
     return written
 
 
-def _complete(target: Path) -> bool:
-    if not target.is_file():
-        return False
-    try:
-        import h5py
-
-        with h5py.File(target, "r") as out:
-            return bool(out.attrs.get("complete", False))
-    except OSError:
-        return False
+def _partition_job(job: tuple[str, str, argparse.Namespace, str]) -> tuple[str, int]:
+    source, target, args, token = job
+    return source, partition_file(source, target, args, token=token)
 
 
-def _partition_job(job: tuple[str, str, argparse.Namespace]) -> tuple[str, int]:
-    source, target, args = job
-    return source, partition_file(source, target, args)
+def _ignore_interrupts() -> None:
+    """Workers leave Ctrl-C to the main process, which stops them and cleans up."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _targets(files: list[Path], out_dir: Path) -> list[Path]:
+    """One output per recording: ``STEM.h5``, or ``NAME.h5`` (extension kept) where two
+    recordings share a stem, so that no output is written twice."""
+    stems = [f.stem for f in files]
+    return [out_dir / (f"{f.name}.h5" if stems.count(f.stem) > 1 else f"{f.stem}.h5") for f in files]
 
 
 #: Errors reported as one line on stderr (exit status 2) rather than a traceback.
@@ -222,6 +270,8 @@ def _check_partition_arguments(args: argparse.Namespace, folder: bool) -> None:
         raise ValueError(f"cannot write {target}: it is a folder; give a file name, e.g. {target / 'out.h5'}")
     if not target.parent.is_dir():
         raise ValueError(f"cannot write {target}: the folder {target.parent} does not exist")
+    if target.suffix.lower() not in (".h5", ".hdf5"):
+        raise ValueError(f"cannot write {target}: partition writes HDF5; give an output ending in .h5")
 
 
 def partition(args: argparse.Namespace) -> str:
@@ -237,14 +287,25 @@ def partition(args: argparse.Namespace) -> str:
         files = sorted(p for p in source.iterdir() if p.suffix.lower() in RECORDING_SUFFIXES)
         if not files:
             raise ValueError(f"{source}: no recordings ({', '.join(RECORDING_SUFFIXES)}) in this folder")
-        jobs = [(str(f), str(out_dir / f"{f.stem}.h5"), args) for f in files]
-        todo = [job for job in jobs if not _complete(Path(job[1]))]
+        token = uuid.uuid4().hex
+        jobs = [(str(f), str(target), args, token) for f, target in zip(files, _targets(files, out_dir))]
+        for source_path, target_path, _, _ in jobs:
+            refuse_unsafe(Path(target_path), [Path(source_path)], args.overwrite)
+        todo = [job for job in jobs if written_settings(Path(job[1])) != _settings(job[0], args)]
         skipped = len(jobs) - len(todo)
         done, failed = 0, []
         # One bad recording does not stop the others: each failure is reported at the end, and
-        # a rerun redoes just the failed ones (the others are complete).
-        with tqdm(total=len(jobs), initial=skipped, unit="file", disable=args.quiet) as bar:
-            with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
+        # a rerun redoes just the failed ones and those whose settings changed.
+        with (
+            contextlib.ExitStack() as locks,
+            tqdm(total=len(jobs), initial=skipped, unit="file", disable=args.quiet) as bar,
+        ):
+            for job in todo:
+                locks.enter_context(locked(Path(job[1])))
+            pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=args.workers, initializer=_ignore_interrupts
+            )
+            try:
                 futures = {pool.submit(_partition_job, job): job[0] for job in todo}
                 for future in concurrent.futures.as_completed(futures):
                     try:
@@ -253,18 +314,34 @@ def partition(args: argparse.Namespace) -> str:
                         name, message = futures[future], str(error)
                         failed.append(message if name in message else f"{name}: {message}")
                     bar.update(1)
+            except BaseException:
+                _stop(pool)
+                remove_partials(out_dir, token)
+                raise
+            pool.shutdown()
         summary = (
             f"{len(todo) - len(failed)} recordings partitioned ({done:,} frames), {skipped} already "
-            f"complete, into {out_dir}"
+            f"complete with these settings, into {out_dir}"
         )
         if failed:
             raise FolderFailures(f"{summary}; {len(failed)} failed", sorted(failed))
         return summary
+    refuse_unsafe(Path(args.output), [source], args.overwrite)
     # Opened first, so that a file that cannot be read fails before the progress bar shows.
     events = stream(str(source), args.chunk_events, **_reader_options(args))
-    with tqdm(unit="ev", unit_scale=True, disable=args.quiet) as bar:
+    with locked(Path(args.output)), tqdm(unit="ev", unit_scale=True, disable=args.quiet) as bar:
         frames = partition_file(events, args.output, args, bar)
     return f"{frames:,} frames of {args.kind} written to {args.output}"
+
+
+def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Stops a pool at once: pending jobs cancelled, running workers terminated."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=1)
 
 
 def render(args: argparse.Namespace) -> str:
@@ -316,6 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--at", help="label times: a .npy with a 't' field (e.g. a Gen1 _bbox.npy) or of ints")
     p.add_argument("--workers", type=int, default=1, help="processes for a folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--overwrite", action="store_true", help="replace outputs that astw did not write")
     _add_reader_options(p)
     _add_config_options(p)
     p = commands.add_parser("render", help="frames with the per-patch lookback as a colour overlay")
@@ -358,6 +436,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _REPORTED as error:
         print(f"astw: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("astw: interrupted; no partial output is left, and a rerun resumes", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -20,7 +20,8 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from ._astw import EVENT_DTYPE
+from ._astw import EVENT_DTYPE, Config
+from ._partition import partition
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,3 +140,37 @@ def bars(
         speed=speed[order].astype(np.float64),
         lanes=lanes,
     )
+
+
+def summarize(seed: int = 7) -> str:
+    """The README's quickstart: ASTW on a two-speed scene (a bar at 4000 px/s, one at 200 px/s,
+    with noise, on a 128 x 96 sensor), summarized as a table of each lane's median lookback.
+
+    >>> "median lookback" in summarize()
+    True
+    """
+    scene = bars(128, 96, speeds=(4000, 200), duration=200_000, noise_rate=1.0, seed=seed)
+    config = Config(width=scene.width, height=scene.height, dt_min=1_000, dt_max=100_000, t_ref=50_000)
+    s = config.patch_size
+    lane_rows = [
+        slice(lane.top // s + 1, max(lane.top // s + 2, lane.bottom // s - 1)) for lane in scene.lanes
+    ]
+    lookbacks: list[list[float]] = [[] for _ in scene.lanes]
+    counts = []
+    for window in partition(scene.events, config):
+        counts.append(len(window))
+        for lane, rows in enumerate(lane_rows):
+            lookbacks[lane].append(float(np.median(window.lookback[rows])))
+    lines = [
+        f"astw quickstart: {scene.width} x {scene.height} sensor, {len(scene.events):,} events "
+        f"over {200} ms, bars at 4000 and 200 px/s",
+        "",
+        f"{'region':<22}{'median lookback (ms)':>22}",
+    ]
+    for bar, values in zip(scene.lanes, lookbacks):
+        lines.append(f"{f'bar at {bar.speed:.0f} px/s':<22}{np.median(values) / 1000:>22.1f}")
+    lines += [
+        "",
+        f"ticks: {len(counts)}   events per window: median {int(np.median(counts)):,}, max {max(counts):,}",
+    ]
+    return "\n".join(lines)

@@ -352,7 +352,9 @@ pub(super) fn check_first_time(
     times: &[i64],
 ) -> Result<(), FramesError> {
     let Some((position, &time)) = times.iter().enumerate().min_by_key(|&(_, &time)| time) else { return Ok(()) };
-    match t0.or_else(|| (!events.is_empty()).then(|| events.t(0))) {
+    // Without events no window ends, whatever t0: the clock stops at the first tick past the
+    // last event, and there is none.
+    match (!events.is_empty()).then(|| t0.unwrap_or(events.t(0))) {
         None => Err(FramesError::NoWindows { time, position }),
         Some(start) if time < start + config.dt_min => {
             Err(FramesError::BeforeFirstTick { time, position, first: start + config.dt_min })

@@ -69,7 +69,11 @@ pub fn parse_header(bytes: &[u8], path: &str) -> Result<Header, DecodeError> {
                 return Err(DecodeError::Corrupt {
                     path: path.to_string(),
                     offset: offset as u64,
-                    message: "header line without an end".into(),
+                    message: format!(
+                        "header line without an end in the first {} bytes (a Prophesee header line \
+                         ends with a newline, and the header fits in 1 MiB)",
+                        bytes.len()
+                    ),
                 })
             }
         };
@@ -112,6 +116,27 @@ pub fn parse_header(bytes: &[u8], path: &str) -> Result<Header, DecodeError> {
         }
         if lower.contains("event2d") || lower.contains("eventcd") || lower.starts_with("data file containing") {
             header.format.get_or_insert(Format::Dat);
+        }
+    }
+    for (name, key) in [("width", "width"), ("height", "height"), ("geometry", "geometry")] {
+        // A size the header states but no sensor has is a corrupt header, not a missing size.
+        let stated = header.lines.iter().find_map(|line| {
+            let lower = line.to_ascii_lowercase();
+            let (first, rest) = lower.split_once(char::is_whitespace)?;
+            (first == key).then(|| rest.trim().to_string())
+        });
+        let Some(stated) = stated else { continue };
+        let parts: Vec<&str> = if key == "geometry" { stated.split('x').collect() } else { vec![stated.as_str()] };
+        for part in parts {
+            let part = part.trim();
+            if !part.is_empty() && part.bytes().all(|b| b.is_ascii_digit()) && !matches!(number(part), Some(1..=65535))
+            {
+                return Err(DecodeError::Corrupt {
+                    path: path.to_string(),
+                    offset: 0,
+                    message: format!("the header's {name} {part} is outside 1..65535 pixels"),
+                });
+            }
         }
     }
     if header.width.is_none() || header.height.is_none() {

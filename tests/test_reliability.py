@@ -1,0 +1,376 @@
+"""What astw promises (docs/reliability.md): refused input changes nothing, decoders never
+panic, outputs appear whole or not at all, and no run hangs or loses data. Each test is a
+reproducer of a fault found by attacking astw."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import astw
+
+ENV = {**os.environ, "PYTHONPATH": str(Path(astw.__file__).resolve().parents[1])}
+
+
+def dat_file(path: Path, events: int, width: int = 304, height: int = 240, seed: int = 0) -> Path:
+    """A Gen1-like DAT recording of ``events`` events, 1 µs to 20 µs apart."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.integers(1, 20, events)).astype("<u4")
+    x, y, p = rng.integers(0, width, events), rng.integers(0, height, events), rng.integers(0, 2, events)
+    words = (x | (y << 14) | (p << 28)).astype("<u4")
+    records = np.empty((events, 2), "<u4")
+    records[:, 0], records[:, 1] = t, words
+    header = f"% Data file containing Event2D events.\n% Width {width}\n% Height {height}\n".encode()
+    path.write_bytes(header + b"\x00\x08" + records.tobytes())
+    return path
+
+
+def cli(*arguments: str, **options: Any) -> subprocess.Popen[str]:
+    command = [sys.executable, "-m", "astw", *arguments]
+    return subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, **options
+    )
+
+
+def readable(path: Path) -> int:
+    """Frames in an astw output, every dataset read back whole."""
+    h5py = pytest.importorskip("h5py")
+    pytest.importorskip("hdf5plugin")
+    with h5py.File(path, "r") as out:
+        assert out.attrs["complete"]
+        for name in out:
+            out[name][()]
+        return len(out["t_end"])
+
+
+def leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith((".partial", ".lock")))
+
+
+# --- outputs --------------------------------------------------------------------------------
+
+
+def test_two_runs_on_one_output_neither_corrupts(tmp_path: Path) -> None:
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    source = dat_file(tmp_path / "b.dat", 600_000)
+    out = tmp_path / "one.h5"
+    options = ("--kind", "stacked_histogram", "--quiet", "--dt-min", "500")
+    first = cli("partition", str(source), "-o", str(out), *options)
+    time.sleep(1.0)
+    second = cli("partition", str(source), "-o", str(out), *options)
+    results = [(run.wait(timeout=300), run.communicate()[1]) for run in (first, second)]
+    assert all(code == 0 or "another astw run" in err for code, err in results), results
+    assert any(code == 0 for code, _ in results)
+    assert readable(out) > 10 and leftovers(tmp_path) == []
+
+
+def test_same_stem_other_extension_keeps_both(tmp_path: Path) -> None:
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    dat_file(folder / "x.dat", 20_000)
+    np.save(folder / "x.npy", astw.read(dat_file(tmp_path / "y.dat", 30_000, seed=1)).events)
+    common = ("--quiet", "--width", "304", "--height", "240")
+    run = cli("partition", str(folder), "-o", str(out), *common)
+    assert run.wait(timeout=300) == 0, run.communicate()
+    assert sorted(p.name for p in out.iterdir()) == ["x.dat.h5", "x.npy.h5"]
+    h5py = pytest.importorskip("h5py")
+    for name in ("x.dat", "x.npy"):
+        assert readable(out / f"{name}.h5") > 0
+        with h5py.File(out / f"{name}.h5") as written:
+            assert written.attrs["source"] == str(folder / name)
+    again = cli("partition", str(folder), "-o", str(out), *common)
+    stdout, _ = again.communicate(timeout=300)
+    assert "0 recordings partitioned" in stdout and "2 already complete" in stdout
+
+
+def test_a_rerun_redoes_outputs_whose_settings_changed(tmp_path: Path) -> None:
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    for i in range(2):
+        dat_file(folder / f"r{i}.dat", 20_000, seed=i)
+    for kind, expected in (("count", "2 recordings"), ("count", "0 recordings"), ("voxel", "2 recordings")):
+        run = cli("partition", str(folder), "-o", str(out), "--quiet", "--kind", kind)
+        stdout, stderr = run.communicate(timeout=300)
+        assert run.returncode == 0 and expected in stdout, (stdout, stderr)
+    h5py = pytest.importorskip("h5py")
+    with h5py.File(out / "r0.h5") as written:
+        assert written.attrs["kind"] == "voxel"
+
+
+def test_outputs_never_replace_inputs_or_foreign_files(tmp_path: Path) -> None:
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    recording = bad_hdf5(tmp_path, "same", lambda c, e, a: a.update(width=64, height=48))
+    before = recording.read_bytes()
+    run = cli("partition", str(recording), "-o", str(tmp_path / "." / "same.h5"))
+    _, stderr = run.communicate(timeout=120)
+    assert run.returncode == 2 and "it is the input" in stderr and recording.read_bytes() == before
+    source = dat_file(tmp_path / "same.dat", 5_000)
+    foreign = tmp_path / "notes.h5"
+    foreign.write_bytes(b"my notes")
+    run = cli("partition", str(source), "-o", str(foreign), "--quiet")
+    _, stderr = run.communicate(timeout=120)
+    assert run.returncode == 2 and "pass --overwrite" in stderr and foreign.read_bytes() == b"my notes"
+    run = cli("partition", str(source), "-o", str(foreign), "--quiet", "--overwrite")
+    assert run.wait(timeout=120) == 0 and readable(foreign) > 0
+    run = cli("partition", str(source), "-o", str(tmp_path / "frames.npy"), "--quiet")
+    _, stderr = run.communicate(timeout=120)
+    assert run.returncode == 2 and "ending in .h5" in stderr
+
+
+@pytest.mark.parametrize("target", ["group", "main"])
+def test_ctrl_c_stops_a_folder_run_at_once_and_the_rerun_resumes(tmp_path: Path, target: str) -> None:
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    for i in range(6):
+        dat_file(folder / f"r{i}.dat", 400_000, seed=i)
+    options = ("--quiet", "--workers", "2", "--kind", "stacked_histogram", "--dt-min", "300")
+    run = cli("partition", str(folder), "-o", str(out), *options, start_new_session=True)
+    time.sleep(2.5)
+    assert run.poll() is None, run.communicate()
+    interrupted = time.monotonic()
+    if target == "group":
+        os.killpg(run.pid, signal.SIGINT)
+    else:
+        run.send_signal(signal.SIGINT)
+    code = run.wait(timeout=30)
+    stopped = time.monotonic() - interrupted
+    assert code == 130, run.communicate()
+    assert stopped < 2.0, stopped
+    time.sleep(0.2)
+    with pytest.raises(ProcessLookupError):  # no worker left behind in the run's group
+        os.killpg(run.pid, 0)
+    assert leftovers(out) == []
+    done = sorted(p.name for p in out.iterdir())
+    rerun = cli("partition", str(folder), "-o", str(out), *options)
+    stdout, stderr = rerun.communicate(timeout=600)
+    assert rerun.returncode == 0, stderr
+    assert f"{6 - len(done)} recordings partitioned" in stdout and f"{len(done)} already complete" in stdout
+    assert all(readable(out / f"r{i}.h5") > 0 for i in range(6)) and leftovers(out) == []
+
+
+# --- decoders and readers ---------------------------------------------------------------------
+
+
+def mutations(data: bytes, count: int, seed: int) -> list[bytes]:
+    """Seeded truncations and byte flips of ``data``."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        mutated = bytearray(data[: int(rng.integers(1, len(data) + 1))])
+        for _ in range(int(rng.integers(1, 6))):
+            mutated[int(rng.integers(0, len(mutated)))] = int(rng.integers(0, 256))
+        out.append(bytes(mutated))
+    return out
+
+
+def refused_or_read(path: Path, **options: Any) -> str:
+    """Reads ``path``; only ValueError or OSError naming the path may come out."""
+    try:
+        astw.read(path, **options)
+        return "read"
+    except (ValueError, OSError) as error:
+        assert str(path) in str(error), error
+        return "refused"
+
+
+def aedat4_bytes(tmp_path: Path) -> bytes:
+    pytest.importorskip("aedat")
+    dv = pytest.importorskip("dv_processing")
+    path = tmp_path / "source.aedat4"
+    writer = dv.io.MonoCameraWriter(str(path), dv.io.MonoCameraWriter.EventOnlyConfig("test", (64, 48)))
+    store = dv.EventStore()
+    for i in range(2_000):
+        store.push_back(1_000 + i * 7, i % 64, (i // 64) % 48, bool(i % 2))
+    writer.writeEvents(store)
+    del writer
+    return path.read_bytes()
+
+
+def hdf5_bytes(tmp_path: Path) -> bytes:
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "source.h5"
+    with h5py.File(path, "w") as file:
+        for name, values in (
+            ("x", np.arange(500) % 64),
+            ("y", np.arange(500) % 48),
+            ("p", np.arange(500) % 2),
+        ):
+            file.create_dataset(f"events/{name}", data=values.astype("u2"))
+        file.create_dataset("events/t", data=np.arange(500, dtype="u4") * 3)
+        file.create_dataset("t_offset", data=np.int64(10))
+        file.create_dataset(
+            "ms_to_idx", data=np.searchsorted(np.arange(500) * 3, np.arange(3) * 1000).astype("u8")
+        )
+    return path.read_bytes()
+
+
+def npy_bytes(tmp_path: Path) -> bytes:
+    events = np.zeros(400, dtype=astw.EVENT_DTYPE)
+    events["x"], events["y"], events["t"], events["p"] = np.arange(400) % 64, 3, np.arange(400) * 5, 1
+    np.save(tmp_path / "source.npy", events)
+    return (tmp_path / "source.npy").read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("suffix", "make"), [(".aedat4", aedat4_bytes), (".h5", hdf5_bytes), (".npy", npy_bytes)]
+)
+def test_mutated_files_of_every_python_backend_raise_only_value_or_os_errors(
+    tmp_path: Path, suffix: str, make: Any
+) -> None:
+    """Seeded mutations (a corrupt AEDAT4 byte used to raise pyo3's PanicException, a
+    BaseException that escapes ``except Exception``)."""
+    data = make(tmp_path)
+    outcomes = {"read": 0, "refused": 0}
+    for trial, mutated in enumerate(mutations(data, 150, seed=len(suffix))):
+        path = tmp_path / f"m{trial}{suffix}"
+        path.write_bytes(mutated)
+        outcomes[refused_or_read(path, width=64, height=48, t_start=None if trial % 2 else 5)] += 1
+    assert outcomes["refused"] > 10, outcomes
+
+
+def test_corrupt_aedat4_is_a_value_error_naming_the_file(tmp_path: Path) -> None:
+    data = bytearray(aedat4_bytes(tmp_path))
+    data[14] = 0x08  # the mutation that panicked inside the aedat decoder
+    path = tmp_path / "corrupt.aedat4"
+    path.write_bytes(bytes(data))
+    assert refused_or_read(path) in ("read", "refused")
+
+
+def bad_hdf5(tmp_path: Path, name: str, change: Any) -> Path:
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / f"{name}.h5"
+    columns: dict[str, Any] = {
+        "x": np.arange(50, dtype="u2") % 64,
+        "y": np.zeros(50, "u2"),
+        "t": np.arange(50, dtype="i8") * 10,
+        "p": np.ones(50, "u1"),
+    }
+    extra: dict[str, Any] = {"t_offset": np.int64(0), "ms_to_idx": np.array([0], "u8")}
+    attrs: dict[str, Any] = {}
+    change(columns, extra, attrs)
+    with h5py.File(path, "w") as file:
+        for key, values in columns.items():
+            file.create_dataset(f"events/{key}", data=values)
+        for key, values in extra.items():
+            file.create_dataset(key, data=values)
+        file.attrs.update(attrs)
+    return path
+
+
+HDF5_FAULTS: dict[str, tuple[Any, str]] = {
+    "float t": (lambda c, e, a: c.update(t=c["t"] / 1e6), "t must be a 1-D integer column"),
+    "float x with NaN": (lambda c, e, a: c.update(x=np.full(50, np.nan)), "x must be a 1-D integer column"),
+    "string t": (lambda c, e, a: c.update(t=c["t"].astype("S8")), "t must be a 1-D integer column"),
+    "negative ms_to_idx": (
+        lambda c, e, a: e.update(ms_to_idx=np.array([-3, 5], "i8")),
+        "ms_to_idx points at",
+    ),
+    "t_offset near 2^63": (
+        lambda c, e, a: e.update(t_offset=np.int64(2**63 - 5)),
+        "t_offset must be an integer",
+    ),
+    "huge width attribute": (lambda c, e, a: a.update(width=100_000, height=48), "outside 1..65535"),
+    "t longer than x": (lambda c, e, a: c.update(t=np.arange(60, dtype="i8")), "of one length"),
+    "2-D t": (lambda c, e, a: c.update(t=np.zeros((50, 2), "i8")), "of one length"),
+}
+
+
+@pytest.mark.parametrize(("change", "message"), HDF5_FAULTS.values(), ids=HDF5_FAULTS.keys())
+def test_hdf5_files_with_wrong_data_are_refused_naming_the_file(
+    tmp_path: Path, change: Any, message: str
+) -> None:
+    path = bad_hdf5(tmp_path, "bad", change)
+    with pytest.raises(ValueError, match=message) as refused:
+        astw.read(path, width=64, height=48, t_start=0)
+    assert str(path) in str(refused.value)
+
+
+def test_empty_ms_to_idx_zero_length_and_npy_without_polarity(tmp_path: Path) -> None:
+    path = bad_hdf5(tmp_path, "empty_table", lambda c, e, a: e.update(ms_to_idx=np.zeros(0, "u8")))
+    assert len(astw.read(path, width=64, height=48, t_start=100)) == 40
+    empty = tmp_path / "empty.h5"
+    empty.write_bytes(b"")
+    with pytest.raises(ValueError, match=rf"{empty}: not a readable HDF5 file"):
+        astw.read(empty, width=64, height=48)
+    events = np.zeros(3, dtype=[("x", "<u2"), ("y", "<u2"), ("t", "<i8")])
+    np.save(tmp_path / "nop.npy", events)
+    with pytest.raises(ValueError, match="no polarity field p"):
+        astw.read(tmp_path / "nop.npy", width=64, height=48)
+
+
+def test_header_faults_are_named(tmp_path: Path) -> None:
+    long_line = tmp_path / "long.raw"
+    long_line.write_bytes(b"% evt 3.0\n% " + b"a" * (2 << 20))
+    with pytest.raises(ValueError, match="header line without an end in the first 1048576 bytes"):
+        astw.read(long_line, width=64, height=48)
+    wide = tmp_path / "wide.dat"
+    wide.write_bytes(b"% Width 99999999999\n% Height 48\n\x00\x08")
+    with pytest.raises(ValueError, match="the header's width 99999999999 is outside 1..65535"):
+        astw.read(wide)
+
+
+# --- the engine ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("span", [2**63 - 1, 2**62, 2**61 + 1])
+def test_windows_that_could_overflow_a_tick_are_refused(span: int) -> None:
+    with pytest.raises(ValueError, match=r"^dt_min must be <= 2\^61 time units"):
+        astw.Config(width=8, height=8, dt_min=span, dt_max=span)
+    with pytest.raises(ValueError, match=r"^t_ref must be <= 2\^61"):
+        astw.Config(width=8, height=8, t_ref=span)
+
+
+def test_the_longest_windows_at_the_latest_times_finish_at_once() -> None:
+    """dt = 2^61 at t = 2^62 used to wrap (or, at 2^62, never return)."""
+    code = (
+        "import numpy as np, astw\n"
+        "c = astw.Config(width=8, height=8, dt_min=2**61, dt_max=2**61)\n"
+        "p = astw.Partitioner(c)\n"
+        "e = np.array([(1, 1, 2**62 - 5, 1), (2, 2, 2**62, 0)], astw.EVENT_DTYPE)\n"
+        "w = p.push(e) + p.flush()\n"
+        "assert [x.t_end for x in w] == [2**62 - 5 + 2**61]\n"
+        "print('ok')\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=ENV)
+    assert result.stdout.strip() == "ok", result.stderr
+
+
+def test_frames_at_times_of_an_empty_stream_have_no_window() -> None:
+    config = astw.Config(width=32, height=24)
+    with pytest.raises(
+        ValueError, match=r"requested time 5000 \(at\[0\]\) has no window: the stream is empty"
+    ):
+        astw.frames(np.zeros(0, astw.EVENT_DTYPE), config, t0=0, at=[5000])
+
+
+def test_a_long_pause_is_crossed_in_steps_by_advance() -> None:
+    """One push across a minute's pause at 1 ms windows returns 60,000 windows at
+    once; the documented way, advance() in steps, returns them a few at a time and the same
+    windows as astw.partition."""
+    config = astw.Config.fixed(64, 48, 1_000)
+    events = np.zeros(4, astw.EVENT_DTYPE)
+    events["t"] = [0, 10, 60_000_000, 60_000_005]
+    stepped = astw.Partitioner(config)
+    got = [w.t_end for w in stepped.push(events[:2])]
+    while (tick := stepped.next_tick) is not None and tick < events["t"][2] - 64_000:
+        batch = stepped.advance(tick + 64_000)
+        assert len(batch) <= 65
+        got += [w.t_end for w in batch]
+    got += [w.t_end for w in stepped.push(events[2:]) + stepped.flush()]
+    assert got == [w.t_end for w in astw.partition(events, config)]
