@@ -195,7 +195,7 @@ def aedat4_bytes(tmp_path: Path) -> bytes:
     path = tmp_path / "source.aedat4"
     writer = dv.io.MonoCameraWriter(str(path), dv.io.MonoCameraWriter.EventOnlyConfig("test", (64, 48)))
     store = dv.EventStore()
-    for i in range(2_000):
+    for i in range(20_000):  # two packets
         store.push_back(1_000 + i * 7, i % 64, (i // 64) % 48, bool(i % 2))
     writer.writeEvents(store)
     del writer
@@ -250,6 +250,12 @@ def test_corrupt_aedat4_is_a_value_error_naming_the_file(tmp_path: Path) -> None
     path = tmp_path / "corrupt.aedat4"
     path.write_bytes(bytes(data))
     assert refused_or_read(path) in ("read", "refused")
+    clean = aedat4_bytes(tmp_path)
+    second = 18 + int.from_bytes(clean[14:18], "little")
+    second += 8 + int.from_bytes(clean[second + 4 : second + 8], "little")
+    path.write_bytes(clean[: second + 100])  # cut inside the second packet
+    with pytest.raises(ValueError, match=rf"{path}: corrupt AEDAT4 data at byte {second} "):
+        astw.read(path)
 
 
 def bad_hdf5(tmp_path: Path, name: str, change: Any) -> Path:

@@ -256,7 +256,7 @@ class EventStream:
         except FileNotFoundError:
             raise
         except BaseException as error:  # its own error types, and Rust panics (BaseException)
-            raise _aedat_error(self.path, error) from None
+            raise _aedat_error(self.path, error, 14) from None
         if not streams:
             raise ValueError(f"{self.path}: the AEDAT4 file has no event stream")
         stream_id, info = next(iter(streams.items()))
@@ -264,9 +264,10 @@ class EventStream:
 
         def chunks() -> Iterator[np.ndarray]:
             pending: list[np.ndarray] = []
-            size = 0
+            size, packets = 0, 0
             try:
                 for packet in decoder:
+                    packets += 1
                     if packet.get("stream_id") != stream_id or "events" not in packet:
                         continue
                     pending.append(packet["events"])
@@ -277,7 +278,7 @@ class EventStream:
                         if policy.past_end:
                             return
             except BaseException as error:  # its own error types, and Rust panics (BaseException)
-                raise _aedat_error(self.path, error) from None
+                raise _aedat_error(self.path, error, _packet_offset(self.path, packets)) from None
             yield from self._flush(policy, pending)
 
         return chunks()
@@ -291,12 +292,26 @@ class EventStream:
             yield chunk
 
 
-def _aedat_error(path: str, error: BaseException) -> BaseException:
-    """What the aedat decoder raised, as the ValueError every decoder gives for a corrupt file;
-    KeyboardInterrupt and the like pass. The decoder reports no byte offset."""
+def _aedat_error(path: str, error: BaseException, offset: int) -> BaseException:
+    """What the aedat decoder raised, as the ValueError every decoder gives for a corrupt file,
+    with the byte offset of the packet it failed in; KeyboardInterrupt and the like pass."""
     if isinstance(error, (KeyboardInterrupt, SystemExit, GeneratorExit, MemoryError)):
         return error
-    return ValueError(f"{path}: corrupt AEDAT4 data ({type(error).__name__}: {error})")
+    return ValueError(f"{path}: corrupt AEDAT4 data at byte {offset} ({type(error).__name__}: {error})")
+
+
+def _packet_offset(path: str, index: int) -> int:
+    """The byte offset of packet ``index`` of an AEDAT4 file, from its framing: the 14-byte
+    magic, an int32-sized header, then packets of int32 stream id, int32 size and payload."""
+    with open(path, "rb") as file:
+        data = file.read()
+    position = 18 + max(0, int.from_bytes(data[14:18], "little", signed=True))
+    for _ in range(index):
+        size = int.from_bytes(data[position + 4 : position + 8], "little", signed=True)
+        if position + 8 + size > len(data) or size < 0:
+            break
+        position += 8 + size
+    return min(position, len(data))
 
 
 #: Opens an event file for reading in chunks: ``astw.stream(path, chunk_events, **options)``
