@@ -19,12 +19,16 @@ from typing import Any
 
 from ._astw import EVENT_DTYPE, Config, Window, __version__, pooled_bytes, release_memory
 from ._events import Events
-from ._frames import KINDS, FrameStream, channels, frames
+from ._frames import KINDS, FrameStream, channels, frames, rvt_stacked_histogram
 from ._io import FORMATS, EventStream, Recording, read, stream
 from ._partition import Partitioner, partition
 
 #: Modules and functions that load on first use: they import matplotlib, Tonic, h5py, ...
-_LAZY = {"synthetic": ("astw.synthetic", None), "evaluate": ("astw.evaluation", "evaluate")}
+_LAZY = {
+    "synthetic": ("astw.synthetic", None),
+    "evaluate": ("astw.evaluation", "evaluate"),
+    "preprocess": ("astw.rvt", "preprocess"),
+}
 
 __all__ = [
     "EVENT_DTYPE",
@@ -42,9 +46,11 @@ __all__ = [
     "evaluate",
     "frames",
     "partition",
+    "preprocess",
     "pooled_bytes",
     "read",
     "release_memory",
+    "rvt_stacked_histogram",
     "stream",
     "synthetic",
 ]

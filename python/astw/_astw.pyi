@@ -14,7 +14,7 @@ STEP_WINDOWS: int
 __version__: str
 
 Prepared = npt.NDArray[np.uint8] | tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]
+FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[Any]]
 
 class Config:
     """ASTW parameters (SPEC.md section 2): immutable, compared and hashed by value, pickled as
@@ -85,8 +85,8 @@ class Window:
     @property
     def events(self) -> np.ndarray[Any, np.dtype[np.void]]: ...
     def to_frame(
-        self, kind: str, *, bins: int | None = None, cutoff: int = 10
-    ) -> npt.NDArray[np.float32]: ...
+        self, kind: str, *, bins: int | None = None, cutoff: int = 10, dtype: Any = None
+    ) -> npt.NDArray[Any]: ...
     def __len__(self) -> int: ...
     def __reduce__(self) -> tuple[Callable[..., Window], tuple[Any, ...]]:
         """Pickles as its grids, indices and events; restored holding its own copy of them."""
@@ -130,6 +130,7 @@ class FrameStream:
         cutoff: int | None = None,
         t0: int | None = None,
         at: npt.NDArray[np.int64] | None = None,
+        dtype: Any = None,
     ) -> _Stream: ...
     def push(self, events: Prepared) -> FrameBatch: ...
     def advance(self, t: int) -> FrameBatch: ...
@@ -157,7 +158,11 @@ def frames(
     t0: int | None = None,
     at: npt.NDArray[np.int64] | None = None,
     threads: int | None = None,
+    dtype: Any = None,
 ) -> FrameBatch: ...
+def rvt_stacked_histogram(
+    events: Prepared, height: int, width: int, *, bins: int = 10, cutoff: int = 10
+) -> npt.NDArray[np.uint8]: ...
 def channels(kind: str, *, bins: int | None = None, cutoff: int | None = None) -> int: ...
 def release_memory() -> int: ...
 def pooled_bytes() -> int: ...

@@ -15,9 +15,9 @@ from ._events import Events, prepare, times
 #: The representations of SPEC.md section 5.
 KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
 
-FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]
+FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[Any]]
 
-__all__ = ["KINDS", "FrameStream", "channels", "frames"]
+__all__ = ["KINDS", "FrameStream", "channels", "frames", "rvt_stacked_histogram"]
 
 
 def channels(kind: str = "count", *, bins: int | None = None, cutoff: int = 10) -> int:
@@ -40,6 +40,7 @@ def frames(
     t0: int | None = None,
     at: Any = None,
     threads: int | None = None,
+    dtype: Any = None,
 ) -> FrameBatch:
     """Frames of a whole recording: ``(t_end (K,), frames (K, C, height, width))``.
 
@@ -48,7 +49,8 @@ def frames(
     "voxel" (C = bins, default 5) or "stacked_histogram" (C = 2 * bins, default 10, counts
     clipped at ``cutoff``). Windows render in parallel on ``threads`` threads (None = one per
     core; never more than there are frames) with the GIL released; the result is one
-    C-contiguous float32 array that ``torch.from_numpy`` takes without a copy. With more than
+    C-contiguous array (float32, or ``dtype="int16"``/``"uint8"``: rounded and saturated, RVT's
+    uint8 a quarter of the bytes) that ``torch.from_numpy`` takes without a copy. With more than
     one thread the recording is grouped by patch once (24 bytes per event) so that every thread
     can read any window, when that takes at most 1 GiB or no more than the frames themselves
     (else one thread renders); fixed windows (``Config.fixed``) and a single patch need no
@@ -66,14 +68,23 @@ def frames(
     """
     sample = None if at is None else times(at)
     return _astw.frames(
-        prepare(events), config, kind, bins=bins, cutoff=cutoff, t0=t0, at=sample, threads=threads
+        prepare(events),
+        config,
+        kind,
+        bins=bins,
+        cutoff=cutoff,
+        t0=t0,
+        at=sample,
+        threads=threads,
+        dtype=dtype,
     )
 
 
 class FrameStream(_astw.FrameStream):
     """Frames of a live stream, for camera loops: push chunks and get ``(t_end (k,), frames
     (k, C, height, width))`` for the windows each chunk completes, with no Python object per
-    window or event; ``lookback`` holds the grids of the frames the last call returned. With
+    window or event; ``lookback`` holds the grids of the frames the last call returned;
+    ``dtype`` as for :func:`frames`. With
     ``at`` (non-decreasing times), each requested time's frame comes out as soon as its window
     is settled, so a stream of label times is answered on the fly.
 
@@ -96,9 +107,10 @@ class FrameStream(_astw.FrameStream):
         cutoff: int = 10,
         t0: int | None = None,
         at: Any = None,
+        dtype: Any = None,
     ) -> FrameStream:
         sample = None if at is None else times(at)
-        return super().__new__(cls, config, kind, bins=bins, cutoff=cutoff, t0=t0, at=sample)
+        return super().__new__(cls, config, kind, bins=bins, cutoff=cutoff, t0=t0, at=sample, dtype=dtype)
 
     def push(self, events: Events) -> FrameBatch:
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes.
@@ -107,3 +119,17 @@ class FrameStream(_astw.FrameStream):
         >>> t_end, x = FrameStream(Config(width=8, height=8)).push(chunk)
         """
         return super().push(prepare(events))
+
+
+def rvt_stacked_histogram(
+    events: Events, height: int, width: int, *, bins: int = 10, cutoff: int = 10
+) -> npt.NDArray[np.uint8]:
+    """RVT's own stacked histogram of ``events`` (in time order), bit for bit: uint8
+    ``(2 * bins, height, width)``, channel ``p * bins + b`` with ``b`` from the events' own first
+    and last timestamps in float32, counts wrapping past 255 as RVT's fast mode does, then
+    clipped at ``cutoff``. The baseline to check a pipeline against (``docs/algorithm.md``).
+
+    >>> rvt_stacked_histogram(events[(t > t_label - 50_000) & (t <= t_label)], 480, 640).shape
+    (20, 480, 640)
+    """
+    return _astw.rvt_stacked_histogram(prepare(events), height, width, bins=bins, cutoff=cutoff)

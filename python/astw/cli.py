@@ -62,12 +62,30 @@ def _add_reader_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--chunk-events", type=int, default=1_000_000, help="events read at a time")
 
 
-def _add_config_options(parser: argparse.ArgumentParser) -> None:
+#: What each ASTW parameter's option means, with its unit.
+_PARAMETER_HELP = {
+    "patch_size": "side of the square patches (pixels)",
+    "t_ref": "reference window of the density (µs)",
+    "dt_min": "shortest window (µs)",
+    "dt_max": "longest window (µs)",
+    "kernel": "neighbourhood the density is smoothed over (patches, odd)",
+    "gamma": "target events per pixel in a window",
+    "alpha": "weight of the newest density in its running mean (0 < alpha <= 1)",
+}
+
+
+def _add_parameter_options(parser: argparse.ArgumentParser) -> None:
     defaults = Config(width=1, height=1)
-    for name in ("patch_size", "t_ref", "dt_min", "dt_max", "kernel"):
-        parser.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(defaults, name))
-    for name in ("gamma", "alpha"):
-        parser.add_argument(f"--{name}", type=float, default=getattr(defaults, name))
+    for name, help in _PARAMETER_HELP.items():
+        kind = float if name in ("gamma", "alpha") else int
+        default = getattr(defaults, name)
+        parser.add_argument(
+            f"--{name.replace('_', '-')}", type=kind, default=default, help=f"{help}; default {default}"
+        )
+
+
+def _add_config_options(parser: argparse.ArgumentParser) -> None:
+    _add_parameter_options(parser)
     parser.add_argument("--fixed", type=int, metavar="WINDOW", help="fixed windows of WINDOW (the baseline)")
     parser.add_argument("--kind", choices=KINDS, default="count", help="frame representation")
     parser.add_argument("--bins", type=int, help="time bins (voxel: 5, stacked_histogram: 10)")
@@ -378,6 +396,49 @@ def evaluate_command(args: argparse.Namespace) -> str:
     return f"report written to {Path(args.output) / 'report.md'}"
 
 
+def _shard(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    try:
+        index, count = (int(part) for part in text.split("/"))
+    except ValueError:
+        raise ValueError(f"--shard must be I/N (e.g. 0/4 for the first of four), got {text!r}") from None
+    return index, count
+
+
+def preprocess_command(args: argparse.Namespace) -> str:
+    from .rvt import preprocess
+
+    client = None
+    if args.scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise ImportError('--scheduler needs Dask: pip install "astw[dask]"') from None
+        client = Client(args.scheduler)  # type: ignore[no-untyped-call]
+    values = {name: getattr(args, name) for name in _PARAMETER_HELP}
+    config = None if args.representation == "fixed" else Config(width=1, height=1, **values)
+    try:
+        report = preprocess(
+            args.dataset_dir,
+            args.output,
+            dataset=args.dataset,
+            representation=args.representation,
+            config=config,
+            downsample=args.downsample,
+            workers=args.workers,
+            shard=_shard(args.shard),
+            client=client,
+            progress=not args.quiet,
+        )
+    finally:
+        if client is not None:
+            client.close()  # type: ignore[no-untyped-call]
+    if report.failures:
+        raise FolderFailures(str(report), report.failures)
+    return str(report)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="astw", description="Adaptive Spatial-Temporal Windows for event cameras."
@@ -396,6 +457,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace outputs that astw did not write")
     _add_reader_options(p)
     _add_config_options(p)
+    p = commands.add_parser(
+        "preprocess", help="a Gen1 / 1Mpx dataset to RVT's layout (ASTW or RVT's own frames)"
+    )
+    p.add_argument(
+        "dataset_dir", help="the dataset: train/, val/ and test/ of NAME_td.dat (or .h5) and NAME_bbox.npy"
+    )
+    p.add_argument("output", help="the folder RVT's layout is written to")
+    p.add_argument(
+        "--dataset", choices=("gen1", "gen4"), required=True, help="gen1 (304 x 240) or gen4 (1Mpx)"
+    )
+    p.add_argument("--representation", choices=("astw", "fixed"), default="astw", help="ASTW, or RVT's 50 ms")
+    p.add_argument("--downsample", type=int, choices=(1, 2), help="2: RVT's _ds2_nearest (default for gen4)")
+    p.add_argument("--workers", type=int, default=1, help="processes on this machine")
+    p.add_argument("--shard", help="I/N: this run's share of the sequences (SLURM arrays)")
+    p.add_argument("--scheduler", help="address of a dask.distributed scheduler to run the sequences on")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_parameter_options(p)
     p = commands.add_parser("render", help="frames with the per-patch lookback as a colour overlay")
     p.add_argument("input")
     p.add_argument("-o", "--output", required=True, help="OUT.mp4, OUT.gif or FOLDER/ (PNG files)")
@@ -426,6 +504,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(render(args))
         elif args.command == "evaluate":
             print(evaluate_command(args))
+        elif args.command == "preprocess":
+            print(preprocess_command(args))
         else:
             print(demo(args))
     except FolderFailures as failures:

@@ -3,10 +3,10 @@
 
 use std::sync::Mutex;
 
-use astw_core::{FramePlan, Representation};
+use astw_core::{FrameDtype, FramePlan, Representation};
 use numpy::ndarray::{Array3, Array4};
-use numpy::{IntoPyArray, PyArray1, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
-use pyo3::exceptions::PyTypeError;
+use numpy::{IntoPyArray, PyArray1, PyArray3, PyArray4, PyArrayDyn, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config::Config;
@@ -43,13 +43,54 @@ pub(crate) fn channels(
     Ok(representation(kind, bins, cutoff)?.channels())
 }
 
-type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>);
+/// The element type asked for: a NumPy dtype or its name; None is float32.
+pub(crate) fn dtype(value: Option<&Bound<'_, PyAny>>) -> PyResult<FrameDtype> {
+    let Some(value) = value.filter(|value| !value.is_none()) else { return Ok(FrameDtype::Float32) };
+    let refused = |error: String| PyValueError::new_err(error);
+    let name: String = match value.extract::<String>() {
+        Ok(name) => name,
+        Err(_) => value.py().import("numpy")?.getattr("dtype")?.call1((value,))?.getattr("name")?.extract()?,
+    };
+    FrameDtype::parse(&name).map_err(|error| refused(error.to_string()))
+}
+
+/// `frames` (float32, any shape) in `dtype`: itself for float32, else a new array of the
+/// same shape, narrowed with the GIL released.
+pub(crate) fn narrowed<'py>(frames: Bound<'py, PyAny>, dtype: FrameDtype) -> PyResult<Bound<'py, PyAny>> {
+    let py = frames.py();
+    if dtype == FrameDtype::Float32 {
+        return Ok(frames);
+    }
+    let source = frames.cast_into::<PyArrayDyn<f32>>()?;
+    let shape = source.getattr("shape")?;
+    let out = py.import("numpy")?.getattr("empty")?.call1((shape, dtype.name()))?;
+    let values = source.readonly();
+    let values = values.as_slice()?;
+    match dtype {
+        FrameDtype::Uint8 => {
+            let out = out.cast::<PyArrayDyn<u8>>()?;
+            let mut writable = out.readwrite();
+            let target = writable.as_slice_mut()?;
+            py.detach(|| astw_core::narrow_u8(values, target));
+        }
+        FrameDtype::Int16 => {
+            let out = out.cast::<PyArrayDyn<i16>>()?;
+            let mut writable = out.readwrite();
+            let target = writable.as_slice_mut()?;
+            py.detach(|| astw_core::narrow_i16(values, target));
+        }
+        FrameDtype::Float32 => unreachable!("returned above"),
+    }
+    Ok(out)
+}
+
+type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyAny>);
 
 /// Frames of a whole recording (see ``astw.frames``): planned with the GIL released, the
 /// output made by NumPy (whose allocator asks the kernel for huge pages, and whose failure
 /// raises ``MemoryError``), then rendered into it with the GIL released again.
 #[pyfunction]
-#[pyo3(signature = (events, config, kind, *, bins=None, cutoff=None, t0=None, at=None, threads=None))]
+#[pyo3(signature = (events, config, kind, *, bins=None, cutoff=None, t0=None, at=None, threads=None, dtype=None))]
 #[allow(clippy::too_many_arguments)] // the keywords of astw.frames
 pub(crate) fn frames<'py>(
     py: Python<'py>,
@@ -61,8 +102,10 @@ pub(crate) fn frames<'py>(
     t0: Option<&Bound<'py, PyAny>>,
     at: Option<PyReadonlyArray1<'py, i64>>,
     threads: Option<&Bound<'py, PyAny>>,
+    dtype: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<FramesOut<'py>> {
     let config = Config::of(config)?;
+    let dtype = self::dtype(dtype)?;
     let representation = representation(kind, bins, cutoff)?;
     let t0 = optional_time("t0", t0)?;
     let threads = self::threads(threads)?;
@@ -78,11 +121,11 @@ pub(crate) fn frames<'py>(
             let out = writable.as_slice_mut().expect("a fresh array is contiguous");
             py.detach(|| plan.render_into_zeroed(&view, out)).map_err(frames_error)?
         };
-        Ok((t_end.into_pyarray(py), data))
+        Ok((t_end.into_pyarray(py), narrowed(data.into_any(), dtype)?))
     })
 }
 
-type StreamOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>);
+type StreamOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyAny>);
 
 struct Live {
     stream: astw_core::FrameStream,
@@ -98,6 +141,7 @@ pub(crate) struct FrameStream {
     kind: String,
     shape: (usize, usize, usize),
     grid: (usize, usize),
+    dtype: FrameDtype,
 }
 
 impl FrameStream {
@@ -120,14 +164,15 @@ impl FrameStream {
         let data =
             Array4::from_shape_vec((frames.t_end.len(), channels, height, width), std::mem::take(&mut frames.data))
                 .expect("frames fill (K, C, H, W)");
-        Ok((frames.t_end.into_pyarray(py), data.into_pyarray(py)))
+        Ok((frames.t_end.into_pyarray(py), narrowed(data.into_pyarray(py).into_any(), self.dtype)?))
     }
 }
 
 #[pymethods]
 impl FrameStream {
     #[new]
-    #[pyo3(signature = (config, kind, *, bins=None, cutoff=None, t0=None, at=None))]
+    #[pyo3(signature = (config, kind, *, bins=None, cutoff=None, t0=None, at=None, dtype=None))]
+    #[allow(clippy::too_many_arguments)] // the keywords of astw.FrameStream
     fn new(
         py: Python<'_>,
         config: &Bound<'_, PyAny>,
@@ -136,8 +181,10 @@ impl FrameStream {
         cutoff: Option<&Bound<'_, PyAny>>,
         t0: Option<&Bound<'_, PyAny>>,
         at: Option<PyReadonlyArray1<'_, i64>>,
+        dtype: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let core = Config::of(config)?;
+        let dtype = self::dtype(dtype)?;
         let representation = representation(kind, bins, cutoff)?;
         let t0 = optional_time("t0", t0)?;
         let kind = kind.extract::<String>()?;
@@ -151,6 +198,7 @@ impl FrameStream {
             kind,
             shape,
             grid,
+            dtype,
         })
     }
 
@@ -227,4 +275,44 @@ impl FrameStream {
         let finished = if finished { "True" } else { "False" };
         Ok(format!("FrameStream({config}, {:?}, pushed={pushed}, buffered={buffered}, finished={finished})", self.kind))
     }
+}
+
+/// RVT's stacked histogram of a chunk of events (see ``astw.rvt_stacked_histogram``):
+/// uint8 ``(2 * bins, height, width)``.
+#[pyfunction]
+#[pyo3(signature = (events, height, width, *, bins=10, cutoff=10))]
+pub(crate) fn rvt_stacked_histogram<'py>(
+    py: Python<'py>,
+    events: Events<'py>,
+    height: usize,
+    width: usize,
+    bins: usize,
+    cutoff: u8,
+) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    if !(1..=1024).contains(&bins) || cutoff == 0 || height == 0 || width == 0 || height > 65535 || width > 65535 {
+        return Err(PyValueError::new_err(format!(
+            "bins must be 1..=1024, cutoff 1..=255 and the sensor 1..=65535 pixels each way, got bins={bins}, \
+             cutoff={cutoff}, {width} x {height}"
+        )));
+    }
+    let mut out = vec![0u8; 2 * bins * height * width];
+    let checked: PyResult<()> = with_view!(&events, |view| {
+        use astw_core::EventSource;
+        view.check_layout().map_err(crate::errors::input_error)?;
+        let n = view.len();
+        let outside = (0..n).find(|&i| usize::from(view.x(i)) >= width || usize::from(view.y(i)) >= height);
+        if let Some(i) = outside {
+            return Err(PyValueError::new_err(format!("event {i} lies outside the {width} x {height} sensor")));
+        }
+        if let Some(i) = (1..n).find(|&i| view.t(i) < view.t(i - 1)) {
+            return Err(PyValueError::new_err(format!(
+                "t[{i}] is below t[{}]: RVT's histogram needs events in time order",
+                i - 1
+            )));
+        }
+        py.detach(|| astw_core::rvt_stacked_histogram(&view, bins, cutoff, height, width, &mut out));
+        Ok(())
+    });
+    checked?;
+    Ok(Array3::from_shape_vec((2 * bins, height, width), out).expect("(2 * bins, H, W)").into_pyarray(py))
 }

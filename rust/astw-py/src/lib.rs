@@ -47,6 +47,7 @@ fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("FORMATS", astw_core::io::FORMATS.to_vec())?;
     module.add_function(wrap_pyfunction!(frames::frames, module)?)?;
     module.add_function(wrap_pyfunction!(frames::channels, module)?)?;
+    module.add_function(wrap_pyfunction!(frames::rvt_stacked_histogram, module)?)?;
     module.add_function(wrap_pyfunction!(window::_restore_window, module)?)?;
     module.add_function(wrap_pyfunction!(errors::integer_argument, module)?)?;
     module.add_function(wrap_pyfunction!(errors::threads_argument, module)?)?;

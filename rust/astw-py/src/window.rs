@@ -1,7 +1,7 @@
 //! `astw.Window`: one window's tick, grids and selected events, and its pickling.
 
 use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
+use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -92,27 +92,31 @@ impl Window {
         records_array(py, records)
     }
 
-    /// float32 `(C, height, width)`: this window as a frame, each patch over its own window
+    /// `(C, height, width)` in `dtype` (float32, or int16/uint8 rounded and saturated): this
+    /// window as a frame, each patch over its own window
     /// `[t_end - lookback, t_end)`. `kind`: "count", "binary", "time_surface", "voxel" (bins,
     /// default 5) or "stacked_histogram" (bins, default 10; counts clipped at `cutoff`).
     ///
     /// >>> w.to_frame("voxel", bins=5).shape
     /// (5, 480, 640)
-    #[pyo3(signature = (kind, *, bins=None, cutoff=None))]
+    #[pyo3(signature = (kind, *, bins=None, cutoff=None, dtype=None))]
     fn to_frame<'py>(
         &self,
         py: Python<'py>,
         kind: &str,
         bins: Option<&Bound<'py, PyAny>>,
         cutoff: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        dtype: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let dtype = crate::frames::dtype(dtype)?;
         let bins = bins.map(|bins| integer("bins", bins)).transpose()?;
         let cutoff = cutoff.map_or(Ok(10), |cutoff| integer("cutoff", cutoff))?;
         let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
         let frame = py.detach(|| self.inner.to_frame(representation)).map_err(representation_error)?;
         let sensor = self.inner.sensor;
         let shape = (representation.channels(), sensor.height as usize, sensor.width as usize);
-        Ok(Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py))
+        let frame = Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py);
+        crate::frames::narrowed(frame.into_any(), dtype)
     }
 
     /// Pickles as its public parts (grids, indices, events), restored by `_restore_window`
