@@ -380,3 +380,100 @@ def test_a_long_pause_is_crossed_in_steps_by_advance() -> None:
         got += [w.t_end for w in batch]
     got += [w.t_end for w in stepped.push(events[2:]) + stepped.flush()]
     assert got == [w.t_end for w in astw.partition(events, config)]
+
+
+# --- memory under adversarial input -----------------------------------------------------------
+
+
+HOT_SPOT = """
+import numpy as np, astw
+rng = np.random.default_rng(0)
+def hot_stream():
+    # 1280 x 720 for 150 ms: a hot 4 x 4 spot of 300,000 events (its patch's windows are
+    # dt_min, 1 ms: 150 frames of 7.4 MB in one chunk) over 150,000 background events.
+    n_hot, n_bg, span = 300_000, 150_000, 150_000
+    hot = np.zeros(n_hot, astw.EVENT_DTYPE)
+    hot["x"], hot["y"] = 600 + rng.integers(0, 4, n_hot), 300 + rng.integers(0, 4, n_hot)
+    hot["t"], hot["p"] = rng.integers(0, span, n_hot), 1
+    background = np.zeros(n_bg, astw.EVENT_DTYPE)
+    background["x"], background["y"] = rng.integers(0, 1280, n_bg), rng.integers(0, 720, n_bg)
+    background["t"] = rng.integers(0, span, n_bg)
+    events = np.concatenate([hot, background])
+    return events[np.argsort(events["t"], kind="stable")]
+"""
+
+
+def limited(code: str, megabytes: int) -> subprocess.CompletedProcess[str]:
+    """``code`` in a fresh interpreter under an address-space limit."""
+    prefix = (
+        f"import resource\nresource.setrlimit(resource.RLIMIT_AS, ({megabytes} << 20, {megabytes} << 20))\n"
+    )
+    command = [sys.executable, "-c", prefix + HOT_SPOT + code]
+    return subprocess.run(command, capture_output=True, text=True, timeout=300, env=ENV)
+
+
+def test_a_hot_pixel_chunk_is_refused_cleanly_or_taken_in_batches_under_a_memory_limit() -> None:
+    """One push of a chunk whose frames cannot all be held used to abort the process
+    (SIGABRT from a failed allocation while the output grew); now it raises MemoryError with
+    the stream unchanged, and ``batches`` takes the same chunk a bounded batch at a time."""
+    code = (
+        "stream = astw.FrameStream(astw.Config(width=1280, height=720), 'count')\n"
+        "events = hot_stream()\n"
+        "try:\n"
+        "    stream.push(events)\n"
+        "    print('pushed')\n"
+        "except MemoryError as error:\n"
+        "    assert 'batches' in str(error) or 'allocate' in str(error), error\n"
+        "    assert stream.pushed == 0\n"
+        "    print('refused')\n"
+        "count = 0\n"
+        "fresh = astw.FrameStream(astw.Config(width=1280, height=720), 'count')\n"
+        "for t_end, frames in fresh.batches(events):\n"
+        "    assert frames.nbytes <= 1 << 28\n"
+        "    count += len(t_end)\n"
+        "print(count)\n"
+    )
+    result = limited(code, 1_200)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split() == ["refused", "149"], result.stdout
+
+
+def test_the_cli_partitions_a_hot_pixel_recording_under_a_memory_limit(tmp_path: Path) -> None:
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    source, out = tmp_path / "hot.npy", tmp_path / "hot.h5"
+    code = (
+        f"np.save({str(source)!r}, hot_stream())\n"
+        "from astw.cli import main\n"
+        f"raise SystemExit(main(['partition', {str(source)!r}, '-o', {str(out)!r}, "
+        "'--width', '1280', '--height', '720', '--quiet']))\n"
+    )
+    result = limited(code, 1_500)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert readable(out) == 150  # with the window the flush completes
+
+
+def test_batches_equal_one_push_however_bounded() -> None:
+    rng = np.random.default_rng(11)
+    events = np.zeros(4_000, astw.EVENT_DTYPE)
+    events["x"], events["y"] = rng.integers(0, 32, 4_000), rng.integers(0, 24, 4_000)
+    events["t"] = np.sort(
+        np.concatenate([rng.integers(0, 20_000, 3_000), rng.integers(500_000, 520_000, 1_000)])
+    )
+    config = astw.Config(width=32, height=24, dt_min=100, dt_max=5_000, t_ref=5_000)
+    whole = astw.FrameStream(config, "count")
+    expected_t, expected = whole.push(events)
+    frame_bytes = 2 * 24 * 32 * 4
+    for budget in (1, 3 * frame_bytes, 40 * frame_bytes):
+        stream = astw.FrameStream(config, "count")
+        batches = list(stream.batches(events, max_bytes=budget))
+        assert all(len(t) <= max(1, 2 * ((budget // frame_bytes - 1) // 2) + 1) for t, _ in batches)
+        assert np.array_equal(np.concatenate([t for t, _ in batches]), expected_t)
+        assert np.array_equal(np.concatenate([f for _, f in batches]), expected)
+        assert stream.pushed == len(events)
+    refused = astw.FrameStream(config, "count")
+    with pytest.raises(ValueError, match="outside the sensor"):
+        bad = events.copy()
+        bad["x"][-1] = 99
+        refused.batches(bad)
+    assert refused.pushed == 0

@@ -3,6 +3,7 @@ engine (``rust/astw-py/src/frames.rs``)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -119,6 +120,17 @@ class FrameStream(_astw.FrameStream):
         >>> t_end, x = FrameStream(Config(width=8, height=8)).push(chunk)
         """
         return super().push(prepare(events))
+
+    def batches(self, events: Events, max_bytes: int = 1 << 28) -> Iterator[FrameBatch]:  # type: ignore[override]
+        """Appends a chunk a bounded batch at a time: ``(t_end, frames)`` batches of at most
+        ``max_bytes`` of float32 frames each (at least one frame), however many windows the
+        chunk completes (a hot pixel at short windows completes thousands). Checked whole
+        first: a refused chunk changes nothing. Push nothing else until it is done.
+
+        >>> for t_end, x in stream.batches(chunk):
+        ...     writer.append(x)
+        """
+        return super().batches(prepare(events), max_bytes)
 
 
 def rvt_stacked_histogram(

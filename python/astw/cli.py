@@ -224,7 +224,8 @@ def _write_frames(
             written += len(times)
 
         for chunk in events:
-            append(frames.push(chunk))
+            for batch in frames.batches(chunk):  # bounded, however many windows a chunk completes
+                append(batch)
             if progress is not None:
                 progress.update(len(chunk))
         append(frames.flush())

@@ -102,8 +102,8 @@ def _windows(
 
     def batches() -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         for chunk in chunks:
-            t_end, data = frames.push(chunk)
-            yield t_end, data, frames.lookback
+            for t_end, data in frames.batches(chunk):  # bounded, however many windows it completes
+                yield t_end, data, frames.lookback
         t_end, data = frames.flush()
         yield t_end, data, frames.lookback
 

@@ -268,7 +268,8 @@ def _frames(job: Job, times: np.ndarray, events: Iterable[np.ndarray]) -> Iterat
         config, "stacked_histogram", bins=BINS, cutoff=CUTOFF, t0=0, at=times[early:], dtype="uint8"
     )
     for chunk in events:
-        yield from stream.push(chunk)[1]
+        for _, batch in stream.batches(chunk):
+            yield from batch
     yield from stream.flush()[1]
 
 

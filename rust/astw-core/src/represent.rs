@@ -38,7 +38,8 @@ pub enum RepresentationError {
     Cutoff(i64),
     #[error(
         "the frames would take at least {frames} x {frame_bytes} bytes, more than this machine can \
-         allocate: sample fewer times with at=, or use longer windows (dt_max) or fewer bins"
+         allocate: sample fewer times with at=, use longer windows (dt_max) or fewer bins, or take \
+         a live stream's frames a bounded batch at a time (FrameStream.batches)"
     )]
     TooLarge { frames: usize, frame_bytes: usize },
 }

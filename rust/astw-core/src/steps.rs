@@ -32,6 +32,10 @@ pub struct Steps {
     next: usize,
     chunk: usize,
     flushed: bool,
+    /// Stream time a step covers at most, in units of `dt_min`.
+    windows: i64,
+    /// Whether the stream ends with these events (a recording) or goes on (a live chunk).
+    ends: bool,
 }
 
 impl Steps {
@@ -44,7 +48,13 @@ impl Steps {
 
     /// [`Steps::new`] of a recording its caller has checked already.
     pub(crate) fn checked(chunk: usize) -> Self {
-        Steps { next: 0, chunk: chunk.max(1), flushed: false }
+        Steps { next: 0, chunk: chunk.max(1), flushed: false, windows: STEP_WINDOWS, ends: true }
+    }
+
+    /// Steps over one chunk of a live stream that `partitioner` has checked: at most `chunk`
+    /// events and `windows * dt_min` of stream time per step, and no flush at the end.
+    pub(crate) fn live(chunk: usize, windows: i64) -> Self {
+        Steps { next: 0, chunk: chunk.max(1), flushed: false, windows: windows.max(1), ends: false }
     }
 
     /// Events pushed so far.
@@ -67,10 +77,13 @@ impl Steps {
         }
         if self.next >= events.len() {
             self.flushed = true;
+            if !self.ends {
+                return false;
+            }
             partitioner.flush_with(visit).expect("a checked stream is not finished before its flush");
             return true;
         }
-        let span = STEP_WINDOWS.saturating_mul(partitioner.config().dt_min);
+        let span = self.windows.saturating_mul(partitioner.config().dt_min);
         let first = events.t(self.next);
         if let Some(tick) = partitioner.next_tick() {
             // i128: a span past 2^62 from a tick near the time limit must not wrap.

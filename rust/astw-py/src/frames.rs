@@ -152,7 +152,7 @@ impl FrameStream {
         py: Python<'py>,
         work: impl FnOnce(&mut astw_core::FrameStream) -> Result<astw_core::Frames, astw_core::FramesError> + Send,
     ) -> PyResult<StreamOut<'py>> {
-        let mut frames = py
+        let frames = py
             .detach(|| {
                 let mut live = lock(&self.live);
                 let mut frames = work(&mut live.stream)?;
@@ -160,6 +160,11 @@ impl FrameStream {
                 Ok(frames)
             })
             .map_err(frames_error)?;
+        self.arrays(py, frames)
+    }
+
+    /// A call's frames as NumPy arrays `(t_end, frames)` in the stream's dtype.
+    fn arrays<'py>(&self, py: Python<'py>, mut frames: astw_core::Frames) -> PyResult<StreamOut<'py>> {
         let (channels, height, width) = self.shape;
         let data =
             Array4::from_shape_vec((frames.t_end.len(), channels, height, width), std::mem::take(&mut frames.data))
@@ -206,6 +211,19 @@ impl FrameStream {
     /// completes. A refused chunk changes nothing.
     fn push<'py>(&self, py: Python<'py>, events: Events<'py>) -> PyResult<StreamOut<'py>> {
         with_view!(&events, |view| self.call(py, |stream| stream.push(&view)))
+    }
+
+    /// Appends a chunk a bounded batch at a time: an iterator of ``(t_end, frames)`` batches of
+    /// at most ``max_bytes`` of float32 frames each (and at least one frame), however many
+    /// windows the chunk completes. The chunk is checked whole first; a refused chunk changes
+    /// nothing. The stream must not be pushed otherwise until the iterator is done.
+    #[pyo3(signature = (events, max_bytes=1 << 28))]
+    fn batches(slf: &Bound<'_, Self>, events: Events<'_>, max_bytes: usize) -> PyResult<FrameBatches> {
+        let py = slf.py();
+        let this = slf.get();
+        let steps = with_view!(&events, |view| py.detach(|| lock(&this.live).stream.batches(&view, max_bytes)))
+            .map_err(frames_error)?;
+        Ok(FrameBatches { stream: slf.clone().unbind(), events: events.hold(), steps: Mutex::new(steps) })
     }
 
     /// Declares that no event earlier than ``t`` will come; returns the frames that completes.
@@ -274,6 +292,34 @@ impl FrameStream {
         });
         let finished = if finished { "True" } else { "False" };
         Ok(format!("FrameStream({config}, {:?}, pushed={pushed}, buffered={buffered}, finished={finished})", self.kind))
+    }
+}
+
+/// The batches of one chunk pushed into a ``FrameStream`` (see ``FrameStream.batches``).
+#[pyclass(module = "astw._astw", frozen, name = "FrameBatches")]
+pub(crate) struct FrameBatches {
+    stream: Py<FrameStream>,
+    events: crate::events::HeldEvents,
+    steps: Mutex<astw_core::Steps>,
+}
+
+#[pymethods]
+impl FrameBatches {
+    fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __next__<'py>(&self, py: Python<'py>) -> PyResult<Option<StreamOut<'py>>> {
+        let stream = self.stream.bind(py).get();
+        let events = self.events.borrow(py)?;
+        let batch = with_view!(&events, |view| py.detach(|| {
+            let mut live = lock(&stream.live);
+            let mut steps = lock(&self.steps);
+            let mut frames = live.stream.next_batch(&mut steps, &view)?;
+            live.lookback = std::mem::take(&mut frames.lookback);
+            Some(frames)
+        }));
+        batch.map(|frames| stream.arrays(py, frames)).transpose()
     }
 }
 

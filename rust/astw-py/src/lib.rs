@@ -39,6 +39,7 @@ fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<partition::Partitioner>()?;
     module.add_class::<partition::Partition>()?;
     module.add_class::<frames::FrameStream>()?;
+    module.add_class::<frames::FrameBatches>()?;
     module.add_class::<window::Window>()?;
     module.add_class::<io::Reader>()?;
     module.add_class::<io::ColumnPolicy>()?;

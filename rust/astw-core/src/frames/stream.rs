@@ -28,6 +28,19 @@ impl Frames {
     pub(super) fn empty(frame_len: usize) -> Self {
         Frames { t_end: Vec::new(), data: Vec::new(), frame_len, lookback: Vec::new() }
     }
+
+    /// Room for `frames` frames reserved up front (address space, not yet touched): the output
+    /// then never moves while it grows, and a call whose frames could never fit is refused
+    /// before it changes anything, where growing the output would abort the process.
+    pub(super) fn with_room(frame_len: usize, frames: usize) -> Result<Self, FramesError> {
+        let mut out = Self::empty(frame_len);
+        let floats = frames.checked_mul(frame_len);
+        if floats.is_none_or(|floats| out.data.try_reserve_exact(floats).is_err()) {
+            let frame_bytes = frame_len * size_of::<f32>();
+            return Err(FramesError::Representation(RepresentationError::TooLarge { frames, frame_bytes }));
+        }
+        Ok(out)
+    }
 }
 
 impl FrameStream {
@@ -90,25 +103,77 @@ impl FrameStream {
         Ok(check_room(frames, self.frame_len() * size_of::<f32>())?)
     }
 
-    /// Appends a chunk; returns the frames it completes. A refused chunk changes nothing.
+    /// The most frames a call completing the ticks up to `t` can return: a window every
+    /// `dt_min` from the next tick on (with `at`, the requested times it may answer).
+    pub(super) fn most_frames_until(&self, t: i64, first: Option<i64>) -> usize {
+        let next = self.partitioner.next_tick().or_else(|| first.map(|first| first.saturating_add(self.dt_min)));
+        let windows = match next {
+            Some(next) if t >= next => {
+                usize::try_from((t - next) / self.dt_min).unwrap_or(usize::MAX).saturating_add(1)
+            }
+            _ => 0,
+        };
+        match &self.at {
+            None => windows,
+            Some(times) if windows > 0 => {
+                let reach = t.saturating_add(self.partitioner.config().dt_max);
+                times[self.answered..].partition_point(|&time| time < reach)
+            }
+            Some(_) => 0,
+        }
+    }
+
+    /// Appends a chunk; returns the frames it completes. A refused chunk changes nothing,
+    /// nor does one whose frames could not all be held at once: push it in
+    /// [`FrameStream::batches`] instead.
     pub fn push(&mut self, events: &impl EventSource) -> Result<Frames, FramesError> {
         self.partitioner.check(events)?;
         if self.partitioner.next_tick().is_none() && !events.is_empty() {
             self.check_first_tick(events.t(0))?;
         }
-        if !events.is_empty() {
-            self.check_room_until(events.t(events.len() - 1), Some(events.t(0)))?;
-        }
         let mut out = Frames::empty(self.frame_len());
+        if !events.is_empty() {
+            let (first, last) = (events.t(0), events.t(events.len() - 1));
+            self.check_room_until(last, Some(first))?;
+            out = Frames::with_room(self.frame_len(), self.most_frames_until(last, Some(first)))?;
+        }
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.push_with(events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)
     }
 
+    /// Checks a chunk as [`FrameStream::push`] would and prepares to push it in steps of at
+    /// most `max_bytes` of frames each ([`FrameStream::next_batch`]): a chunk may complete any
+    /// number of windows (a hot pixel at short windows), and a batch at a time keeps memory
+    /// bounded by the budget. A refused chunk changes nothing.
+    pub fn batches(&self, events: &impl EventSource, max_bytes: usize) -> Result<Steps, FramesError> {
+        self.partitioner.check(events)?;
+        if self.partitioner.next_tick().is_none() && !events.is_empty() {
+            self.check_first_tick(events.t(0))?;
+        }
+        // Each step completes at most 2 * windows + 1 windows (see `Steps`).
+        let frame_bytes = self.frame_len() * size_of::<f32>();
+        let windows = (max_bytes / frame_bytes.max(1)).saturating_sub(1) / 2;
+        Ok(Steps::live(STEP_EVENTS, i64::try_from(windows).unwrap_or(i64::MAX).max(1)))
+    }
+
+    /// The frames of the next step of a chunk prepared by [`FrameStream::batches`] (`events`
+    /// the same chunk), or `None` once the chunk is in.
+    pub fn next_batch(&mut self, steps: &mut Steps, events: &impl EventSource) -> Option<Frames> {
+        let mut out = Frames::empty(self.frame_len());
+        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
+        let stepped = steps
+            .step(&mut self.partitioner, events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out));
+        stepped.then_some(out)
+    }
+
     /// Declares that no event earlier than `t` will come; returns the frames that completes.
     pub fn advance(&mut self, t: i64) -> Result<Frames, FramesError> {
+        if self.partitioner.is_finished() {
+            return Err(InputError::Finished.into());
+        }
         self.check_room_until(t, None)?;
-        let mut out = Frames::empty(self.frame_len());
+        let mut out = Frames::with_room(self.frame_len(), self.most_frames_until(t, None))?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.advance_with(t, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)
