@@ -477,3 +477,13 @@ def test_batches_equal_one_push_however_bounded() -> None:
         bad["x"][-1] = 99
         refused.batches(bad)
     assert refused.pushed == 0
+
+
+def test_a_time_range_ending_at_the_last_int64_leaves_that_time_out(tmp_path: Path) -> None:
+    """``t_end`` is exclusive at every value: an end of 2^63 - 1 was read as "no end" by the
+    policy every reader shares (found by fuzzing it)."""
+    events = np.zeros(3, astw.EVENT_DTYPE)
+    events["t"] = [0, 2**63 - 2, 2**63 - 1]
+    np.save(tmp_path / "edge.npy", events)
+    kept = astw.read(tmp_path / "edge.npy", width=8, height=8, t_end=2**63 - 1).events
+    assert kept["t"].tolist() == [0, 2**63 - 2]

@@ -53,9 +53,10 @@ pub(crate) struct Sink<'a, R: Records> {
     /// The previous event's timestamp (`i64::MIN` before the first).
     pub last_t: i64,
     pub monotonic: Monotonic,
-    /// Keep `t_lo <= t < t_hi` (the whole `i64` range when no time range is asked for).
+    /// Keep `t_lo <= t < t_hi` (`i64::MIN` and no end when no time range is asked for: an
+    /// end of `i64::MAX` still leaves out events at `i64::MAX`).
     pub t_lo: i64,
-    pub t_hi: i64,
+    pub t_hi: Option<i64>,
     /// Events decoded so far in the file (before range filtering), for error messages.
     pub decoded: u64,
     /// Set once an event at or past `t_hi` was seen: nothing more is wanted.
@@ -82,7 +83,7 @@ impl<R: Records> Sink<'_, R> {
             self.overflow = true;
             return Ok(());
         };
-        if self.t_lo == i64::MIN && self.t_hi == i64::MAX {
+        if self.t_lo == i64::MIN && self.t_hi.is_none() {
             // The common case: no time range. Store every event, checking branch-free that all
             // lie inside the sensor and in order; only if one does not, the exact loop below
             // runs and overwrites these stores.
@@ -121,7 +122,7 @@ impl<R: Records> Sink<'_, R> {
             if t < self.t_lo {
                 continue;
             }
-            if t >= self.t_hi {
+            if self.t_hi.is_some_and(|t_hi| t >= t_hi) {
                 self.past_end = true;
                 break;
             }

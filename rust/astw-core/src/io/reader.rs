@@ -189,7 +189,7 @@ impl Reader {
                 last_t: self.last_t,
                 monotonic: self.options.monotonic,
                 t_lo: self.options.t_start.unwrap_or(i64::MIN),
-                t_hi: self.options.t_end.unwrap_or(i64::MAX),
+                t_hi: self.options.t_end,
                 decoded: self.decoded,
                 past_end: false,
                 emitted: 0,
