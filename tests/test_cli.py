@@ -210,7 +210,7 @@ def test_errors_are_one_line_with_status_2(tmp_path: Path) -> None:
     result = run("info", str(corrupt))
     assert result.returncode == 2 and "truncated" in result.stderr and result.stderr.count("\n") == 1
     geometry = run("partition", str(real_path("ncars_sample.dat")), "-o", str(tmp_path / "n.h5"))
-    assert geometry.returncode == 2 and "give width= and height=" in geometry.stderr
+    assert geometry.returncode == 2 and "give --width and --height" in geometry.stderr
     assert geometry.stderr.count("\n") == 1 and "ev/s" not in geometry.stderr  # before any progress bar
     assert "Traceback" not in missing.stderr + result.stderr + geometry.stderr
 
@@ -234,3 +234,32 @@ def test_import_astw_loads_only_the_engine_and_its_api() -> None:
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "[]"
+
+
+def test_options_that_mean_nothing_together_are_refused(tmp_path: Path) -> None:
+    source = str(real_path("ncars_sample.dat"))
+    size = ["--width", "120", "--height", "100", "-o", str(tmp_path / "x.h5")]
+    fixed = run("partition", source, *size, "--fixed", "5000", "--dt-min", "200")
+    assert fixed.returncode == 2 and "--fixed sets both window lengths; drop --dt-min" in fixed.stderr
+    cutoff = run("partition", source, *size, "--kind", "voxel", "--cutoff", "3")
+    assert cutoff.returncode == 2 and "--cutoff applies to --kind stacked_histogram only" in cutoff.stderr
+
+
+def test_info_reports_every_file_it_can(tmp_path: Path) -> None:
+    result = run("info", str(real_path("ncars_sample.dat")), str(real_path("sparklers_evt2.raw")))
+    assert result.returncode == 2 and "give --width and --height" in result.stderr
+    assert "sparklers_evt2.raw" in result.stdout and "640 x 480" in result.stdout
+
+
+@pytest.mark.parametrize(("width", "height"), [(304, 240), (1280, 720)])
+def test_mp4_of_sensors_whose_figures_have_odd_sides(tmp_path: Path, width: int, height: int) -> None:
+    pytest.importorskip("imageio_ffmpeg")
+    imageio = pytest.importorskip("imageio.v2")
+    scene = astw.synthetic.bars(width, height, speeds=(2000, 200), duration=40_000, seed=1)
+    np.save(tmp_path / "scene.npy", scene.events)
+    out = tmp_path / "windows.mp4"
+    size = ["--width", str(width), "--height", str(height)]
+    result = run("render", str(tmp_path / "scene.npy"), "-o", str(out), *size, "--max-frames", "4", "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert "the first windows only" in result.stdout
+    assert out.stat().st_size > 1000 and len(imageio.mimread(out, memtest=False)) == 4

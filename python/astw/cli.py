@@ -52,10 +52,10 @@ def _reader_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def _add_reader_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", choices=FORMATS, help="file format (default: from content and extension)")
-    parser.add_argument("--width", type=int, help="sensor width, when the file does not say")
-    parser.add_argument("--height", type=int, help="sensor height, when the file does not say")
-    parser.add_argument("--t-start", type=int, help="keep events with t >= T_START")
-    parser.add_argument("--t-end", type=int, help="keep events with t < T_END")
+    parser.add_argument("--width", type=int, help="sensor width in pixels, when the file does not say")
+    parser.add_argument("--height", type=int, help="sensor height in pixels, when the file does not say")
+    parser.add_argument("--t-start", type=int, help="keep events with t >= T_START (µs)")
+    parser.add_argument("--t-end", type=int, help="keep events with t < T_END (µs)")
     parser.add_argument(
         "--monotonic", choices=("error", "clamp"), default="error", help="out-of-order timestamps"
     )
@@ -79,24 +79,44 @@ def _add_parameter_options(parser: argparse.ArgumentParser) -> None:
     for name, help in _PARAMETER_HELP.items():
         kind = float if name in ("gamma", "alpha") else int
         default = getattr(defaults, name)
+        # Window lengths default to None, so that --fixed can tell them given from not.
+        given = None if name in ("dt_min", "dt_max") else default
         parser.add_argument(
-            f"--{name.replace('_', '-')}", type=kind, default=default, help=f"{help}; default {default}"
+            f"--{name.replace('_', '-')}", type=kind, default=given, help=f"{help}; default {default}"
         )
 
 
 def _add_config_options(parser: argparse.ArgumentParser) -> None:
     _add_parameter_options(parser)
-    parser.add_argument("--fixed", type=int, metavar="WINDOW", help="fixed windows of WINDOW (the baseline)")
+    parser.add_argument(
+        "--fixed", type=int, metavar="WINDOW", help="fixed windows of WINDOW µs (the baseline)"
+    )
     parser.add_argument("--kind", choices=KINDS, default="count", help="frame representation")
     parser.add_argument("--bins", type=int, help="time bins (voxel: 5, stacked_histogram: 10)")
-    parser.add_argument("--cutoff", type=int, default=10, help="stacked_histogram clip")
+    parser.add_argument("--cutoff", type=int, help="stacked_histogram: counts clipped at CUTOFF (default 10)")
 
 
 def _config(args: argparse.Namespace, width: int, height: int) -> Config:
     values = {name: getattr(args, name) for name in ("patch_size", "t_ref", "kernel", "gamma", "alpha")}
     if args.fixed is not None:
+        given = [
+            f"--{name.replace('_', '-')}" for name in ("dt_min", "dt_max") if getattr(args, name) is not None
+        ]
+        if given:
+            raise ValueError(f"--fixed sets both window lengths; drop {' and '.join(given)} or drop --fixed")
         return Config.fixed(width, height, args.fixed, **values)
-    return Config(width=width, height=height, dt_min=args.dt_min, dt_max=args.dt_max, **values)
+    windows = {name: getattr(args, name) for name in ("dt_min", "dt_max") if getattr(args, name) is not None}
+    return Config(width=width, height=height, **values, **windows)
+
+
+def _representation(args: argparse.Namespace) -> tuple[int | None, int]:
+    """``--bins`` and ``--cutoff`` as the representation takes them, refused where they mean
+    nothing (``--cutoff`` is the stacked histogram's)."""
+    if args.cutoff is not None and args.kind != "stacked_histogram":
+        raise ValueError(f"--cutoff applies to --kind stacked_histogram only, not to {args.kind}")
+    cutoff = 10 if args.cutoff is None else args.cutoff
+    channels(args.kind, bins=args.bins, cutoff=cutoff)
+    return args.bins, cutoff
 
 
 def info(path: str, options: dict[str, Any], chunk_events: int) -> str:
@@ -123,6 +143,19 @@ def info(path: str, options: dict[str, Any], chunk_events: int) -> str:
         f"  {count:,} events over {span / 1e3:,.1f} ms\n"
         f"  mean rate {mean:.3f} Mev/s, peak {peak:.3f} Mev/s (1 ms bins)"
     )
+
+
+def info_command(args: argparse.Namespace) -> str:
+    """``info`` of every file given: one that cannot be read is reported, the others still are."""
+    reports, failures = [], []
+    for path in args.files:
+        try:
+            reports.append(info(path, _reader_options(args), args.chunk_events))
+        except _REPORTED as error:
+            failures.append(str(error) if path in str(error) else f"{path}: {error}")
+    if failures:
+        raise FolderFailures("\n".join(reports), failures)
+    return "\n".join(reports)
 
 
 def _labels(path: str) -> np.ndarray:
@@ -374,7 +407,8 @@ def render(args: argparse.Namespace) -> str:
     channels(args.kind, bins=args.bins, cutoff=args.cutoff)
 
     count = render_file(args.input, args.output, args, _config, _reader_options(args))
-    return f"{count} frames rendered to {args.output}"
+    capped = " (the first windows only: --max-frames for more)" if count == args.max_frames else ""
+    return f"{count} frames rendered to {args.output}{capped}"
 
 
 def demo(args: argparse.Namespace) -> str:
@@ -393,7 +427,14 @@ def evaluate_command(args: argparse.Namespace) -> str:
     config = _config(args, 1, 1)
     options = {k: v for k, v in _reader_options(args).items() if v is not None and k != "monotonic"}
     options["monotonic"] = args.monotonic
-    evaluate(args.inputs, args.output, config, synthetic=not args.no_synthetic, read_options=options)
+    evaluate(
+        args.inputs,
+        args.output,
+        config,
+        synthetic=not args.no_synthetic,
+        read_options=options,
+        progress=not args.quiet,
+    )
     return f"report written to {Path(args.output) / 'report.md'}"
 
 
@@ -478,14 +519,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = commands.add_parser("render", help="frames with the per-patch lookback as a colour overlay")
     p.add_argument("input")
     p.add_argument("-o", "--output", required=True, help="OUT.mp4, OUT.gif or FOLDER/ (PNG files)")
-    p.add_argument("--max-frames", type=int, default=120)
-    p.add_argument("--fps", type=float, default=10.0)
+    p.add_argument("--max-frames", type=int, default=120, help="render the first MAX_FRAMES windows")
+    p.add_argument("--fps", type=float, default=10.0, help="frames per second of the video")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_reader_options(p)
     _add_config_options(p)
     p = commands.add_parser("evaluate", help="ASTW against fixed, global and event-count windows: a report")
     p.add_argument("inputs", nargs="*")
     p.add_argument("-o", "--output", required=True, help="REPORT_DIR (report.md and plots)")
     p.add_argument("--no-synthetic", action="store_true", help="skip the synthetic ground-truth scene")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_reader_options(p)
     _add_config_options(p)
     p = commands.add_parser("demo", help="the README's main job on a generated scene: a GIF and a summary")
@@ -493,12 +536,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Python keywords the engine's messages name, and the options they are on the command line.
+_OPTIONS = {"width=": "--width", "height=": "--height", 'monotonic="clamp"': "--monotonic clamp"}
+
+
+def _worded_for_the_command_line(message: str) -> str:
+    """An error's advice in the command's terms: ``give width=`` becomes ``give --width``."""
+    for keyword, option in _OPTIONS.items():
+        message = message.replace(keyword, option)
+    return message
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``astw`` console script; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
+        if hasattr(args, "kind"):
+            args.bins, args.cutoff = _representation(args)
         if args.command == "info":
-            print("\n".join(info(path, _reader_options(args), args.chunk_events) for path in args.files))
+            print(info_command(args))
         elif args.command == "partition":
             print(partition(args))
         elif args.command == "render":
@@ -510,12 +566,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             print(demo(args))
     except FolderFailures as failures:
-        print(failures.summary)
+        if failures.summary:
+            print(failures.summary)
         for failure in failures.failures:
-            print(f"astw: error: {failure}", file=sys.stderr)
+            print(f"astw: error: {_worded_for_the_command_line(failure)}", file=sys.stderr)
         return 2
     except _REPORTED as error:
-        print(f"astw: error: {error}", file=sys.stderr)
+        print(f"astw: error: {_worded_for_the_command_line(str(error))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("astw: interrupted; no partial output is left, and a rerun resumes", file=sys.stderr)

@@ -287,6 +287,15 @@ def _plots(events: np.ndarray, config: Config, name: str, rows: dict[str, Qualit
     return files
 
 
+def _shown(items: Any, progress: bool, name: str) -> Any:
+    """``items``, with a progress bar over them when asked for (the CLI's)."""
+    if not progress:
+        return items
+    from tqdm import tqdm
+
+    return tqdm(list(items), desc=name, unit="strategy")
+
+
 def evaluate(
     inputs: Sequence[str | Path],
     output: str | Path,
@@ -294,6 +303,7 @@ def evaluate(
     *,
     synthetic: bool = True,
     read_options: dict[str, Any] | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Compares the strategies on each input (and on the synthetic scene), writes
     ``output/report.md`` and the plots, and returns the figures.
@@ -314,7 +324,8 @@ def evaluate(
         cfg = base.replace(width=recording.width, height=recording.height)
         name = Path(source).name
         rows = {
-            label: quality(recording.events, cfg, strategy) for label, strategy in strategies(cfg).items()
+            label: quality(recording.events, cfg, strategy)
+            for label, strategy in _shown(strategies(cfg).items(), progress, name)
         }
         results[name] = rows
         lines += [
@@ -330,7 +341,10 @@ def evaluate(
         scene = synthetic_scene()
         cfg = base.replace(width=scene.width, height=scene.height)
         named = strategies(cfg)
-        rows = {label: quality(scene.events, cfg, strategy) for label, strategy in named.items()}
+        rows = {
+            label: quality(scene.events, cfg, strategy)
+            for label, strategy in _shown(named.items(), progress, "synthetic scene")
+        }
         objects = {label: object_figures(scene, cfg, strategy) for label, strategy in named.items()}
         results["synthetic"] = {"quality": rows, "objects": objects}
         speeds = [lane.speed for lane in scene.lanes]

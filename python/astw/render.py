@@ -86,6 +86,8 @@ def write_images(images: Iterator[np.ndarray], output: str, fps: float) -> int:
         writer = imageio.get_writer(output, mode="I", duration=1000 / fps, loop=0)
     elif suffix == ".mp4":
         writer = imageio.get_writer(output, fps=fps, macro_block_size=1)
+        # H.264 in yuv420p needs even sides; a figure for a 1280 x 720 or 304 x 240 sensor may not have them.
+        images = (image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2] for image in images)
     else:
         raise ValueError(f"{output}: render writes .mp4, .gif or a folder/ of PNG files")
     with writer:
@@ -129,6 +131,10 @@ def render_file(
     frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff)
     painter = Painter(config, Path(source).name)
     images = (painter.paint(*window) for window in _windows(frames, iter(events), args.max_frames))
+    if not getattr(args, "quiet", True):
+        from tqdm import tqdm
+
+        images = tqdm(images, total=args.max_frames, unit="frame", desc="rendering")
     return write_images(images, output, args.fps)
 
 
