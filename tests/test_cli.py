@@ -80,11 +80,14 @@ def test_partition_at_label_times_and_fixed(tmp_path: Path) -> None:
         "count",
         "--at",
         str(tmp_path / "x_bbox.npy"),
+        "--t0",
+        str(events["t"][0]),
         "--quiet",
     )
     assert result.returncode == 0, result.stderr
     times = np.unique(labels["t"].astype(np.int64))
-    t_end, frames = astw.frames(events, astw.Config.fixed(640, 480, 5000), "count", at=times)
+    config = astw.Config.fixed(640, 480, 5000)
+    t_end, frames = astw.frames(events, config, "count", at=times, t0=int(events["t"][0]))
     with h5py.File(out, "r") as file:
         np.testing.assert_array_equal(file["data"][:], frames)
         np.testing.assert_array_equal(file["t_end"][:], t_end)
@@ -263,3 +266,33 @@ def test_mp4_of_sensors_whose_figures_have_odd_sides(tmp_path: Path, width: int,
     assert result.returncode == 0, result.stderr
     assert "the first windows only" in result.stdout
     assert out.stat().st_size > 1000 and len(imageio.mimread(out, memtest=False)) == 4
+
+
+def test_fixed_windows_at_label_times_end_on_them(tmp_path: Path) -> None:
+    """--fixed with --at used to give frames of the windows of a grid from the first event,
+    up to a window stale at each label; the grid now ends on the label times (spaced by whole
+    windows), and --t0 sets the start by hand."""
+    events = astw.read(real_path("sparklers_evt2.raw")).events
+    first = int(events["t"][0])
+    labels = np.zeros(3, dtype=[("t", "<u8")])
+    labels["t"] = [first + 12_345, first + 32_345, first + 62_345]  # 20 and 30 ms apart: whole 5 ms windows
+    np.save(tmp_path / "labels.npy", labels)
+    out = tmp_path / "at.h5"
+    at = ["--fixed", "5000", "--kind", "count", "--at", str(tmp_path / "labels.npy"), "--quiet"]
+    result = run("partition", str(real_path("sparklers_evt2.raw")), "-o", str(out), *at)
+    assert result.returncode == 0, result.stderr
+    with h5py.File(out, "r") as file:
+        assert file["t_end"][:].tolist() == labels["t"].astype(np.int64).tolist()
+        for frame, end in zip(file["data"][:], labels["t"].astype(np.int64)):
+            window = events[(events["t"] >= end - 5_000) & (events["t"] < end)]
+            assert frame.sum() == len(window)
+    early = run(
+        "partition",
+        str(real_path("sparklers_evt2.raw")),
+        "-o",
+        str(tmp_path / "e.h5"),
+        *at,
+        "--t0",
+        str(first + 10_000),
+    )
+    assert early.returncode == 2 and "before the first tick" in early.stderr and "--t0" in early.stderr

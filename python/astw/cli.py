@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import contextlib
+import itertools
 import os
 import signal
 import sys
@@ -213,19 +214,39 @@ def partition_file(
     )
     config = _config(args, events.width, events.height)
     at = _labels(args.at) if args.at else None
-    frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff, at=at)
+    chunks = iter(events)
+    first = next(chunks, None)
+    t0 = _start(args, config, at, None if first is None or not len(first) else int(first["t"][0]))
+    frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff, t0=t0, at=at)
     partial = temporary(Path(target), token)
+    everything = itertools.chain([] if first is None else [first], chunks)
     try:
-        written = _write_frames(h5py, partial, events, config, frames, at, compression, args, progress)
+        written = _write_frames(
+            h5py, partial, everything, events, config, frames, at, compression, args, progress
+        )
         commit(partial, Path(target))
     finally:
         partial.unlink(missing_ok=True)
     return written
 
 
+def _start(args: argparse.Namespace, config: Config, at: np.ndarray | None, first: int | None) -> int | None:
+    """Where the clock starts: ``--t0``; for fixed windows sampled at label times, the grid
+    of windows that ends on the first label time (so that every label time a whole number of
+    windows after it gets the window just before it, not one up to a window stale); else the
+    first event."""
+    given: int | None = args.t0
+    if given is not None or at is None or not len(at) or config.dt_min != config.dt_max or first is None:
+        return given
+    window, label = config.dt_min, int(at[0])
+    steps = max(1, -(-(label - first) // window))  # whole windows back to the first event or before
+    return label - steps * window
+
+
 def _write_frames(
     h5py: Any,
     partial: Path,
+    chunks: Any,
     events: EventStream,
     config: Config,
     frames: FrameStream,
@@ -256,7 +277,7 @@ def _write_frames(
                 dataset[written:] = values
             written += len(times)
 
-        for chunk in events:
+        for chunk in chunks:
             for batch in frames.batches(chunk):  # bounded, however many windows a chunk completes
                 append(batch)
             if progress is not None:
@@ -264,6 +285,8 @@ def _write_frames(
         append(frames.flush())
         if at is not None:
             out.create_dataset("at", data=at)
+        if frames.t0 is not None:
+            out.attrs["t0"] = frames.t0
         for name, value in config.to_dict().items():
             if not name.startswith("_"):
                 out.attrs[name] = value
@@ -494,6 +517,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("input")
     p.add_argument("-o", "--output", required=True, help="OUT.h5, or a folder when INPUT is a folder")
     p.add_argument("--at", help="label times: a .npy with a 't' field (e.g. a Gen1 _bbox.npy) or of ints")
+    p.add_argument("--t0", type=int, help="start the clock at T0 µs (at or before the first event)")
     p.add_argument("--workers", type=int, default=1, help="processes for a folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--overwrite", action="store_true", help="replace outputs that astw did not write")
@@ -537,7 +561,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: Python keywords the engine's messages name, and the options they are on the command line.
-_OPTIONS = {"width=": "--width", "height=": "--height", 'monotonic="clamp"': "--monotonic clamp"}
+_OPTIONS = {
+    "width=": "--width",
+    "height=": "--height",
+    'monotonic="clamp"': "--monotonic clamp",
+    "an earlier t0": "an earlier --t0",
+    "drop earlier times": "drop earlier label times",
+}
 
 
 def _worded_for_the_command_line(message: str) -> str:

@@ -142,6 +142,7 @@ pub(crate) struct FrameStream {
     shape: (usize, usize, usize),
     grid: (usize, usize),
     dtype: FrameDtype,
+    t0: Option<i64>,
 }
 
 impl FrameStream {
@@ -204,6 +205,7 @@ impl FrameStream {
             shape,
             grid,
             dtype,
+            t0,
         })
     }
 
@@ -253,6 +255,12 @@ impl FrameStream {
     #[getter]
     fn config(&self, py: Python<'_>) -> Py<Config> {
         self.config.clone_ref(py)
+    }
+
+    /// Where the clock started, if given.
+    #[getter]
+    fn t0(&self) -> Option<i64> {
+        self.t0
     }
 
     /// The representation's name.
