@@ -314,7 +314,12 @@ def test_workers_shards_and_a_dask_cluster_equal_one_process(tmp_path: Path) -> 
         with distributed.Client(cluster) as client:
             assert len(client.scheduler_info()["workers"]) == 2
             report = rvt.preprocess(root, tmp_path / "dask", dataset="gen1", client=client)
+        from astw.cli import main
+
+        command = ["preprocess", str(root), str(tmp_path / "cli"), "--dataset", "gen1", "--quiet"]
+        assert main([*command, "--scheduler", cluster.scheduler_address]) == 0
     assert outputs(tmp_path / "dask") == expected
+    assert outputs(tmp_path / "cli") == expected
     assert [r["status"] for r in report.results] == [r["status"] for r in one.results]
 
 
