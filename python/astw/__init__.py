@@ -26,6 +26,7 @@ from ._partition import Partitioner, partition
 #: Modules and functions that load on first use: they import matplotlib, Tonic, h5py, ...
 _LAZY = {
     "synthetic": ("astw.synthetic", None),
+    "filters": ("astw.filters", None),
     "evaluate": ("astw.evaluation", "evaluate"),
     "preprocess": ("astw.rvt", "preprocess"),
 }
@@ -44,6 +45,7 @@ __all__ = [
     "__version__",
     "channels",
     "evaluate",
+    "filters",
     "frames",
     "partition",
     "preprocess",

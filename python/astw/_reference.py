@@ -17,6 +17,8 @@ from bisect import bisect_left
 from collections.abc import Iterable
 from typing import Any
 
+import numpy as np
+
 from ._astw import Config
 
 
@@ -143,3 +145,66 @@ def reference_frame(
         else:
             raise ValueError(f"unknown kind {kind!r}")
     return frame
+
+
+def reference_refractory(events: np.ndarray, period: int) -> np.ndarray:
+    """The refractory filter of docs/algorithm.md, event by event: positions kept."""
+    last: dict[tuple[int, int], int] = {}
+    kept = []
+    for i, (x, y, t) in enumerate(zip(events["x"].tolist(), events["y"].tolist(), events["t"].tolist())):
+        previous = last.get((x, y))
+        if previous is None or t - previous > period:
+            kept.append(i)
+        last[(x, y)] = t
+    return np.asarray(kept, dtype=np.int64)
+
+
+def reference_background_activity(events: np.ndarray, width: int, height: int, window: int) -> np.ndarray:
+    """The background-activity filter of docs/algorithm.md: positions kept."""
+    last: dict[tuple[int, int], int] = {}
+    kept = []
+    for i, (x, y, t) in enumerate(zip(events["x"].tolist(), events["y"].tolist(), events["t"].tolist())):
+        neighbours = [(x - 1, y), (x + 1, y), (x, y - 1), (x, y + 1)]
+        if any(
+            n in last and t - last[n] < window for n in neighbours if 0 <= n[0] < width and 0 <= n[1] < height
+        ):
+            kept.append(i)
+        last[(x, y)] = t
+    return np.asarray(kept, dtype=np.int64)
+
+
+def reference_hot_pixels(
+    events: np.ndarray, width: int, height: int, period: int, factor: float, min_events: int
+) -> tuple[np.ndarray, set[tuple[int, int]]]:
+    """The hot-pixel filter of docs/algorithm.md: positions kept, and the pixels dropped."""
+    counts: dict[int, dict[tuple[int, int], int]] = {}
+    for x, y, t in zip(events["x"].tolist(), events["y"].tolist(), events["t"].tolist()):
+        bin_counts = counts.setdefault(t // period, {})
+        bin_counts[(x, y)] = bin_counts.get((x, y), 0) + 1
+
+    def hot_after(bin_index: int) -> set[tuple[int, int]]:
+        bin_counts = counts.get(bin_index, {})
+        hot = set()
+        for (x, y), count in bin_counts.items():
+            around = [
+                bin_counts.get((nx, ny), 0)
+                for ny in range(max(y - 1, 0), min(y + 1, height - 1) + 1)
+                for nx in range(max(x - 1, 0), min(x + 1, width - 1) + 1)
+                if (nx, ny) != (x, y)
+            ]
+            mean = sum(around) / len(around) if around else 0.0
+            if count >= min_events and count >= factor * max(mean, 1.0):
+                hot.add((x, y))
+        return hot
+
+    judged: dict[int, set[tuple[int, int]]] = {}
+    kept, dropped = [], set()
+    for i, (x, y, t) in enumerate(zip(events["x"].tolist(), events["y"].tolist(), events["t"].tolist())):
+        previous = t // period - 1
+        if previous not in judged:
+            judged[previous] = hot_after(previous)
+        if (x, y) in judged[previous]:
+            dropped.add((x, y))
+        else:
+            kept.append(i)
+    return np.asarray(kept, dtype=np.int64), dropped

@@ -63,6 +63,16 @@ pub trait EventSource: Sync {
         }
     }
 
+    /// Calls `visit(index, x, y, t)` for every event, in order (a filter's pass).
+    fn for_each_indexed(&self, mut visit: impl FnMut(usize, u16, u16, i64))
+    where
+        Self: Sized,
+    {
+        for i in 0..self.len() {
+            visit(i, self.x(i), self.y(i), self.t(i));
+        }
+    }
+
     /// The maxima of x and y, and whether t decreases anywhere: branch-free folds over a
     /// non-empty chunk, all `check_chunk` needs to pass a valid one.
     fn folds(&self) -> Folds {

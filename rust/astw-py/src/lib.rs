@@ -5,6 +5,7 @@
 mod config;
 mod errors;
 mod events;
+mod filters;
 mod frames;
 mod io;
 mod partition;
@@ -41,6 +42,7 @@ fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<frames::FrameStream>()?;
     module.add_class::<frames::FrameBatches>()?;
     module.add_class::<window::Window>()?;
+    module.add_class::<filters::EventFilter>()?;
     module.add_class::<io::Reader>()?;
     module.add_class::<io::ColumnPolicy>()?;
     module.add_function(wrap_pyfunction!(io::check_options, module)?)?;

@@ -1,0 +1,101 @@
+"""Event filters, in Rust, applied before the clock: refractory periods per pixel, a
+background-activity filter (noise), and hot pixels. Each is a stream: push chunks in time
+order and get the kept events back in the layout given; the events kept are the same however
+the stream is split. The rules, exactly, are in ``docs/algorithm.md``.
+
+>>> hot = astw.filters.HotPixels(640, 480)
+>>> clean = hot.apply(events)            # the events of pixels judged hot are dropped
+>>> hot.dropped_pixels                   # (N, 2) x, y
+>>> denoised = astw.filters.BackgroundActivity(640, 480, window=10_000).apply(clean)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _astw
+from ._events import Events, prepare
+
+__all__ = ["BackgroundActivity", "HotPixels", "Refractory"]
+
+
+def _select(events: Any, kept: np.ndarray) -> Any:
+    """``events`` (any accepted layout) at positions ``kept``, in the same layout."""
+    if isinstance(events, np.ndarray):
+        return events[kept]
+    if isinstance(events, Mapping):
+        return {name: np.asarray(column)[kept] for name, column in events.items()}
+    return tuple(np.asarray(column)[kept] for column in events)
+
+
+class _Filter:
+    _engine: _astw.EventFilter
+
+    def apply(self, events: Events) -> Any:
+        """The kept events of a chunk, in its layout (a structured array, a mapping or a tuple
+        of columns). A refused chunk (outside the sensor, out of time order) changes nothing.
+
+        >>> kept = astw.filters.Refractory(640, 480, period=1_000).apply(events)
+        """
+        return _select(events, self._engine.kept(prepare(events)))
+
+    def kept(self, events: Events) -> npt.NDArray[np.int64]:
+        """The positions of the kept events of a chunk (int64, ascending).
+
+        >>> mask_positions = astw.filters.Refractory(640, 480, period=1_000).kept(events)
+        """
+        return self._engine.kept(prepare(events))
+
+    def __reduce__(self) -> Any:
+        return self._engine.__reduce__()
+
+
+class Refractory(_Filter):
+    """Drops an event when its pixel had an event, kept or not, at most ``period`` before it
+    (Tonic's ``RefractoryPeriod``, except that a pixel's first event is always kept).
+
+    >>> Refractory(640, 480, period=1_000).apply(events)
+    """
+
+    def __init__(self, width: int, height: int, period: int) -> None:
+        self._engine = _astw.EventFilter.refractory(width, height, period)
+
+
+class BackgroundActivity(_Filter):
+    """Keeps an event when one of its four neighbouring pixels had an event less than
+    ``window`` before it: isolated noise goes (Tonic's ``Denoise(filter_time=window)``, except
+    that events before the first ``window`` are judged like the others).
+
+    >>> BackgroundActivity(640, 480, window=10_000).apply(events)
+    """
+
+    def __init__(self, width: int, height: int, window: int) -> None:
+        self._engine = _astw.EventFilter.background_activity(width, height, window)
+
+
+class HotPixels(_Filter):
+    """Drops the events of hot pixels: at the end of each bin of ``period`` (bins
+    ``[k * period, (k + 1) * period)``), a pixel with at least ``min_events`` events there and
+    ``factor`` times the mean count of its neighbours (or 1, if more) is hot for the next bin.
+    ``dropped_pixels`` lists the pixels whose events were dropped.
+
+    The defaults (20 ms bins, 10 times the neighbours, 20 events) catch pixels firing above
+    1 kHz on their own.
+
+    >>> hot = HotPixels(640, 480, period=20_000, factor=10.0, min_events=20)
+    >>> hot.apply(events); hot.dropped_pixels
+    """
+
+    def __init__(
+        self, width: int, height: int, period: int = 20_000, factor: float = 10.0, min_events: int = 20
+    ) -> None:
+        self._engine = _astw.EventFilter.hot_pixels(width, height, period, factor, min_events)
+
+    @property
+    def dropped_pixels(self) -> npt.NDArray[np.uint16]:
+        """``(N, 2)`` ``(x, y)`` of the pixels whose events were dropped, row-major."""
+        return self._engine.dropped_pixels

@@ -1,0 +1,121 @@
+"""astw.filters against their pure-Python oracles (``astw._reference``), chunking
+invariance, refused chunks, and what the hot-pixel filter does to ASTW's clock."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import astw
+from astw._reference import reference_background_activity, reference_hot_pixels, reference_refractory
+from astw.evaluation import clock_figures, synthetic_scene, with_hot_pixels
+
+
+def random_events(
+    seed: int, n: int = 3_000, width: int = 24, height: int = 16, span: int = 200_000
+) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    events = np.zeros(n, astw.EVENT_DTYPE)
+    events["x"], events["y"] = rng.integers(0, width, n), rng.integers(0, height, n)
+    events["t"] = np.sort(rng.integers(0, span, n))
+    events["p"] = rng.integers(0, 2, n)
+    hot = rng.integers(0, n, n // 4)  # a few busy pixels
+    events["x"][hot], events["y"][hot] = 3, 5
+    return events
+
+
+FILTERS: dict[str, tuple[Any, Any]] = {
+    "refractory": (
+        lambda: astw.filters.Refractory(24, 16, period=2_000),
+        lambda e: reference_refractory(e, 2_000),
+    ),
+    "background": (
+        lambda: astw.filters.BackgroundActivity(24, 16, window=5_000),
+        lambda e: reference_background_activity(e, 24, 16, 5_000),
+    ),
+    "hot": (
+        lambda: astw.filters.HotPixels(24, 16, period=20_000, factor=4.0, min_events=10),
+        lambda e: reference_hot_pixels(e, 24, 16, 20_000, 4.0, 10)[0],
+    ),
+}
+
+
+@pytest.mark.parametrize(("make", "oracle"), FILTERS.values(), ids=FILTERS.keys())
+def test_filters_equal_their_oracles(make: Any, oracle: Any) -> None:
+    for seed in range(5):
+        events = random_events(seed)
+        kept = make().kept(events)
+        assert np.array_equal(kept, oracle(events)), seed
+        assert 0 < len(kept) < len(events)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), cuts=st.lists(st.integers(0, 3_000), max_size=8))
+@pytest.mark.parametrize("name", FILTERS)
+def test_chunking_never_changes_what_is_kept(name: str, seed: int, cuts: list[int]) -> None:
+    make, _ = FILTERS[name]
+    events = random_events(seed)
+    whole = events[make().kept(events)]
+    stream = make()
+    bounds = [0, *sorted(cuts), len(events)]
+    pieces = [stream.apply(events[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    assert np.concatenate(pieces).tobytes() == whole.tobytes()
+
+
+def test_layouts_come_back_as_given() -> None:
+    events = random_events(1)
+    refractory = astw.filters.Refractory(24, 16, period=2_000)
+    kept = refractory.kept(events)
+    columns = astw.filters.Refractory(24, 16, period=2_000).apply(
+        (events["x"], events["y"], events["t"], events["p"])
+    )
+    assert isinstance(columns, tuple) and np.array_equal(columns[2], events["t"][kept])
+    mapping = astw.filters.Refractory(24, 16, period=2_000).apply({n: events[n] for n in "xytp"})
+    assert set(mapping) == set("xytp") and np.array_equal(mapping["x"], events["x"][kept])
+
+
+def test_refused_chunks_change_nothing() -> None:
+    events = random_events(2)
+    stream = astw.filters.BackgroundActivity(24, 16, window=5_000)
+    first = stream.apply(events[:1_000])
+    outside = events[1_000:1_010].copy()
+    outside["x"][3] = 24
+    with pytest.raises(ValueError, match=r"x\[3\] = 24 is outside the sensor"):
+        stream.apply(outside)
+    with pytest.raises(ValueError, match="below the last accepted timestamp"):
+        stream.apply(events[:10])
+    rest = stream.apply(events[1_000:])
+    whole = astw.filters.BackgroundActivity(24, 16, window=5_000).apply(events)
+    assert np.concatenate([first, rest]).tobytes() == whole.tobytes()
+    refusals: list[tuple[Callable[[], Any], str]] = [
+        (lambda: astw.filters.Refractory(0, 16, period=1), "width must be between 1 and 65535"),
+        (lambda: astw.filters.Refractory(8, 8, period=0), "period must be >= 1"),
+        (lambda: astw.filters.HotPixels(8, 8, factor=0.5), "factor must be finite and >= 1"),
+    ]
+    for bad, message in refusals:
+        with pytest.raises(ValueError, match=message):
+            bad()
+
+
+def test_the_hot_pixel_filter_gives_the_clock_back() -> None:
+    """Three hot pixels at 5 kHz drag the synthetic scene's clock to short steps; with the
+    filter, its median step and overlap are within 10 % of the clean scene's."""
+    scene = synthetic_scene()
+    config = astw.Config(width=scene.width, height=scene.height)
+    clean = clock_figures(scene.events, config)
+    noisy_events = with_hot_pixels(scene)
+    noisy = clock_figures(noisy_events, config)
+    hot = astw.filters.HotPixels(scene.width, scene.height)
+    filtered = clock_figures(hot.apply(noisy_events), config)
+    assert noisy[1] < 0.7 * clean[1]  # the hot pixels did cut the median step
+    assert abs(filtered[1] - clean[1]) <= 0.1 * clean[1], (clean, noisy, filtered)
+    assert abs(filtered[2] - clean[2]) <= 0.1 * clean[2], (clean, noisy, filtered)
+    assert len(hot.dropped_pixels) == 3
+    untouched = astw.filters.HotPixels(scene.width, scene.height)
+    assert len(untouched.apply(scene.events)) == len(scene.events)  # nothing hot in the clean scene
+    assert len(untouched.dropped_pixels) == 0
