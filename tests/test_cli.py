@@ -296,3 +296,24 @@ def test_fixed_windows_at_label_times_end_on_them(tmp_path: Path) -> None:
         str(first + 10_000),
     )
     assert early.returncode == 2 and "before the first tick" in early.stderr and "--t0" in early.stderr
+
+
+def test_filters_on_the_command_line(tmp_path: Path) -> None:
+    scene = astw.synthetic.bars(64, 48, speeds=(2000, 200), duration=200_000, noise_rate=5.0, seed=2)
+    hot = np.zeros(2_000, astw.EVENT_DTYPE)
+    hot["x"], hot["y"], hot["t"], hot["p"] = 7, 9, np.linspace(0, 199_999, 2_000).astype(np.int64), 1
+    events = np.concatenate([scene.events, hot])
+    events = events[np.argsort(events["t"], kind="stable")]
+    np.save(tmp_path / "scene.npy", events)
+    size = ["--width", "64", "--height", "48", "--quiet", "--kind", "count"]
+    out = tmp_path / "clean.h5"
+    options = ["--hot-pixels", "--refractory", "500", "--denoise", "5000"]
+    result = run("partition", str(tmp_path / "scene.npy"), "-o", str(out), *size, *options)
+    assert result.returncode == 0, result.stderr
+    cleaned = astw.filters.HotPixels(64, 48).apply(events)
+    cleaned = astw.filters.Refractory(64, 48, 500).apply(cleaned)
+    cleaned = astw.filters.BackgroundActivity(64, 48, 5000).apply(cleaned)
+    _, expected = astw.frames(cleaned, astw.Config(width=64, height=48), "count")
+    with h5py.File(out, "r") as file:
+        np.testing.assert_array_equal(file["data"][:], expected)
+        assert file["data"][:, :, 9, 7].sum() < 100  # the hot pixel is gone after its first bin

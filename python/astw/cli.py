@@ -87,8 +87,44 @@ def _add_parameter_options(parser: argparse.ArgumentParser) -> None:
         )
 
 
+def _add_filter_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--hot-pixels", action="store_true", help="drop hot pixels' events (astw.filters.HotPixels)"
+    )
+    parser.add_argument(
+        "--refractory", type=int, metavar="PERIOD", help="drop events within PERIOD µs on a pixel"
+    )
+    parser.add_argument(
+        "--denoise", type=int, metavar="WINDOW", help="keep events with a neighbour within WINDOW µs"
+    )
+
+
+def _cleaning(args: argparse.Namespace, width: int, height: int) -> Any:
+    """The filters the options ask for, as one function of a chunk (None for none): hot
+    pixels, then refractory periods, then background activity, each a stream over chunks."""
+    from . import filters
+
+    chain: list[Any] = []
+    if getattr(args, "hot_pixels", False):
+        chain.append(filters.HotPixels(width, height))
+    if getattr(args, "refractory", None) is not None:
+        chain.append(filters.Refractory(width, height, args.refractory))
+    if getattr(args, "denoise", None) is not None:
+        chain.append(filters.BackgroundActivity(width, height, args.denoise))
+    if not chain:
+        return None
+
+    def clean(events: np.ndarray) -> np.ndarray:
+        for step in chain:
+            events = step.apply(events)
+        return events
+
+    return clean
+
+
 def _add_config_options(parser: argparse.ArgumentParser) -> None:
     _add_parameter_options(parser)
+    _add_filter_options(parser)
     parser.add_argument(
         "--fixed", type=int, metavar="WINDOW", help="fixed windows of WINDOW µs (the baseline)"
     )
@@ -219,7 +255,10 @@ def partition_file(
     t0 = _start(args, config, at, None if first is None or not len(first) else int(first["t"][0]))
     frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff, t0=t0, at=at)
     partial = temporary(Path(target), token)
-    everything = itertools.chain([] if first is None else [first], chunks)
+    everything: Any = itertools.chain([] if first is None else [first], chunks)
+    clean = _cleaning(args, config.width, config.height)
+    if clean is not None:
+        everything = (clean(chunk) for chunk in everything)
     try:
         written = _write_frames(
             h5py, partial, everything, events, config, frames, at, compression, args, progress
@@ -429,7 +468,7 @@ def render(args: argparse.Namespace) -> str:
     _config(args, 1, 1)
     channels(args.kind, bins=args.bins, cutoff=args.cutoff)
 
-    count = render_file(args.input, args.output, args, _config, _reader_options(args))
+    count = render_file(args.input, args.output, args, _config, _reader_options(args), _cleaning)
     capped = " (the first windows only: --max-frames for more)" if count == args.max_frames else ""
     return f"{count} frames rendered to {args.output}{capped}"
 
@@ -450,6 +489,11 @@ def evaluate_command(args: argparse.Namespace) -> str:
     config = _config(args, 1, 1)
     options = {k: v for k, v in _reader_options(args).items() if v is not None and k != "monotonic"}
     options["monotonic"] = args.monotonic
+
+    def clean(events: np.ndarray, width: int, height: int) -> np.ndarray:
+        filtering = _cleaning(args, width, height)
+        return events if filtering is None else filtering(events)
+
     evaluate(
         args.inputs,
         args.output,
@@ -457,6 +501,7 @@ def evaluate_command(args: argparse.Namespace) -> str:
         synthetic=not args.no_synthetic,
         read_options=options,
         progress=not args.quiet,
+        cleaning=clean,
     )
     return f"report written to {Path(args.output) / 'report.md'}"
 

@@ -304,12 +304,15 @@ def evaluate(
     synthetic: bool = True,
     read_options: dict[str, Any] | None = None,
     progress: bool = False,
+    cleaning: Any = None,
 ) -> dict[str, Any]:
     """Compares the strategies on each input (and on the synthetic scene), writes
     ``output/report.md`` and the plots, and returns the figures.
 
     ``config``: the ASTW config (its patch size is used for every strategy's entropy); the
     sensor size is taken from each input, the other parameters from ``config`` (defaults if None).
+    ``cleaning(events, width, height)``: filters applied to each recording first (the CLI's
+    ``--hot-pixels``, ``--refractory``, ``--denoise``).
 
     >>> figures = evaluate(["sparklers_evt2.raw"], "report")
     >>> figures["sparklers_evt2.raw"]["ASTW"].entropy
@@ -321,6 +324,10 @@ def evaluate(
     lines = ["# ASTW against fixed, global and event-count windows", ""]
     for source in inputs:
         recording = read(source, **(read_options or {}))
+        if cleaning is not None:
+            recording = dataclasses.replace(
+                recording, events=cleaning(recording.events, recording.width, recording.height)
+            )
         cfg = base.replace(width=recording.width, height=recording.height)
         name = Path(source).name
         rows = {
@@ -373,9 +380,17 @@ def evaluate(
                 + " | ".join(f"{c:,.0f}" for c in count)
                 + f" | {spread:.1f} |"
             )
+        from .filters import HotPixels
+
         clean = clock_figures(scene.events, cfg)
-        noisy = clock_figures(with_hot_pixels(scene), cfg)
-        results["synthetic"]["clock"] = {"clean": clean, "hot pixels": noisy}
+        noisy_events = with_hot_pixels(scene)
+        noisy = clock_figures(noisy_events, cfg)
+        filtered = clock_figures(HotPixels(scene.width, scene.height).apply(noisy_events), cfg)
+        results["synthetic"]["clock"] = {
+            "clean": clean,
+            "hot pixels": noisy,
+            "hot pixels, filtered": filtered,
+        }
         lines += [
             "",
             "### Hot pixels",
@@ -384,6 +399,8 @@ def evaluate(
             "|---|---:|---:|---:|",
             f"| scene | {clean[0]:,} | {clean[1]:,.0f} | {clean[2]:.2f} |",
             f"| scene + 3 hot pixels at 5 kHz | {noisy[0]:,} | {noisy[1]:,.0f} | {noisy[2]:.2f} |",
+            f"| the same through astw.filters.HotPixels | {filtered[0]:,} | {filtered[1]:,.0f} | "
+            f"{filtered[2]:.2f} |",
             "",
         ]
         if noisy[1] <= cfg.dt_min:

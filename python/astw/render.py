@@ -124,13 +124,18 @@ def render_file(
     args: Any,
     make_config: Callable[[Any, int, int], Config],
     options: dict[str, Any],
+    clean: Callable[[Any, int, int], Any] | None = None,
 ) -> int:
     """Renders the first ``args.max_frames`` windows of an event file; returns how many."""
     events = stream(source, args.chunk_events, **options)
     config = make_config(args, events.width, events.height)
     frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff)
     painter = Painter(config, Path(source).name)
-    images = (painter.paint(*window) for window in _windows(frames, iter(events), args.max_frames))
+    chunks: Any = iter(events)
+    if clean is not None:
+        filtering = clean(args, config.width, config.height)
+        chunks = chunks if filtering is None else (filtering(chunk) for chunk in chunks)
+    images = (painter.paint(*window) for window in _windows(frames, chunks, args.max_frames))
     if not getattr(args, "quiet", True):
         from tqdm import tqdm
 
