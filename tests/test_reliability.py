@@ -487,3 +487,26 @@ def test_a_time_range_ending_at_the_last_int64_leaves_that_time_out(tmp_path: Pa
     np.save(tmp_path / "edge.npy", events)
     kept = astw.read(tmp_path / "edge.npy", width=8, height=8, t_end=2**63 - 1).events
     assert kept["t"].tolist() == [0, 2**63 - 2]
+
+
+def test_a_partitioner_push_that_could_not_hold_its_windows_is_refused_unchanged() -> None:
+    """A push completes every window it reaches at once; a hot patch at dt_min makes them
+    thousands, and under a memory limit growing them aborted the process. Now the push is
+    refused with MemoryError and nothing changed, and astw.partition, which takes the same
+    events a few windows at a time, runs."""
+    code = (
+        "config = astw.Config(width=1280, height=720, patch_size=2)\n"
+        "events = hot_stream()\n"
+        "events['t'] = events['t'] * 20  # 3 s: 3,000 windows of 1.8 MB of grids\n"
+        "partitioner = astw.Partitioner(config)\n"
+        "try:\n"
+        "    partitioner.push(events)\n"
+        "    print('pushed')\n"
+        "except MemoryError as error:\n"
+        "    assert 'astw.partition' in str(error) and partitioner.pushed == 0, error\n"
+        "    print('refused')\n"
+        "print(sum(1 for _ in astw.partition(events, config)))\n"
+    )
+    result = limited(code, 2_000)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split()[0] == "refused" and int(result.stdout.split()[1]) > 1_000, result.stdout

@@ -280,6 +280,12 @@ pub enum InputError {
          first, or use astw.partition, which does"
     )]
     TooManyWindows { windows: usize, window_bytes: usize },
+    #[error(
+        "this call could complete up to {windows} windows of {window_bytes} bytes each (a patch \
+         at dt_min all along), more than this machine can allocate: push smaller chunks, or use \
+         astw.partition, which takes a recording a few windows at a time"
+    )]
+    MaybeTooManyWindows { windows: usize, window_bytes: usize },
 }
 
 /// Checks a chunk against the sensor and against what the stream already holds: the

@@ -134,10 +134,18 @@ impl Partitioner {
     /// short windows: advance through it in steps first).
     pub fn push(&mut self, events: &impl EventSource) -> Result<Vec<Window>, InputError> {
         self.check(events)?;
-        if !events.is_empty() {
-            self.check_room_until(events.t(events.len() - 1), Some(events.t(0)))?;
-        }
         let mut windows = Vec::new();
+        if !events.is_empty() {
+            let (first, last) = (events.t(0), events.t(events.len() - 1));
+            self.check_room_until(last, Some(first))?;
+            // The most this call can complete, one per dt_min: reserved as a test (a hot
+            // pixel's patch steps at dt_min), since running out mid-call would abort.
+            let most = self.most_windows_until(last, Some(first));
+            let window_bytes = 16 * self.grid.patches() + std::mem::size_of::<Window>();
+            if !can_allocate(most, window_bytes) || windows.try_reserve_exact(most.min(1 << 20)).is_err() {
+                return Err(InputError::MaybeTooManyWindows { windows: most, window_bytes });
+            }
+        }
         self.accept(events, |tick| windows.push(tick.to_window()));
         Ok(windows)
     }
@@ -159,6 +167,18 @@ impl Partitioner {
         match self.next_tick().or_else(|| first.map(|first| first.saturating_add(dt_min))) {
             Some(next) if t >= next => {
                 usize::try_from(t.saturating_sub(next) / self.config.dt_max).unwrap_or(usize::MAX).saturating_add(1)
+            }
+            _ => 0,
+        }
+    }
+
+    /// The most windows a call completing the ticks up to `t` emits: one per `dt_min` from the
+    /// next tick on.
+    fn most_windows_until(&self, t: i64, first: Option<i64>) -> usize {
+        let dt_min = self.config.dt_min;
+        match self.next_tick().or_else(|| first.map(|first| first.saturating_add(dt_min))) {
+            Some(next) if t >= next => {
+                usize::try_from(t.saturating_sub(next) / dt_min).unwrap_or(usize::MAX).saturating_add(1)
             }
             _ => 0,
         }

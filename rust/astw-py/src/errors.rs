@@ -17,7 +17,9 @@ pub(crate) fn config_error(error: ConfigError) -> PyErr {
 pub(crate) fn input_error(error: InputError) -> PyErr {
     match error {
         InputError::Finished => PyRuntimeError::new_err(error.to_string()),
-        InputError::TooManyWindows { .. } => PyMemoryError::new_err(error.to_string()),
+        InputError::TooManyWindows { .. } | InputError::MaybeTooManyWindows { .. } => {
+            PyMemoryError::new_err(error.to_string())
+        }
         _ => PyValueError::new_err(error.to_string()),
     }
 }
