@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 import astw
+from astw.rvt import LABEL_DTYPE
 
 SPARKLERS = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real" / "sparklers_evt2.npy"
 
@@ -49,19 +50,7 @@ def write_dataset(root: Path, events: np.ndarray, sequences: int) -> None:
     words = events["x"].astype("<u4") | (events["y"].astype("<u4") << 14) | (events["p"].astype("<u4") << 28)
     records = np.stack([events["t"].astype("<u4"), words], 1).astype("<u4").tobytes()
     span = int(events["t"][-1])
-    labels = np.zeros(
-        span // 250_000,
-        dtype=[
-            ("t", "<u8"),
-            ("x", "<f4"),
-            ("y", "<f4"),
-            ("w", "<f4"),
-            ("h", "<f4"),
-            ("class_id", "u1"),
-            ("class_confidence", "<f4"),
-            ("track_id", "<u4"),
-        ],
-    )
+    labels = np.zeros(span // 250_000, dtype=LABEL_DTYPE)
     labels["t"] = 100_000 + 250_000 * np.arange(len(labels))
     labels["x"], labels["y"], labels["w"], labels["h"] = 50, 50, 60, 40
     for split in ("train", "val", "test"):
@@ -150,7 +139,7 @@ def main() -> None:
                 command = [sys.executable, "-c", RUN, str(root), str(out), representation, str(workers)]
                 row = json.loads(subprocess.run(command, capture_output=True, text=True, check=True).stdout)
                 rate = row["events"] / row["wall"] / 1e6
-                share = row["writing"] / row["seconds"]
+                share = row["writing"] / row["seconds"] if row["seconds"] else 0.0
                 cells = [representation, workers, f"{row['wall']:.1f}", f"{rate:.2f}", f"{share:.0%}"]
                 print("| " + " | ".join(map(str, [*cells, f"{row['rss_mb']:.0f}"])) + " |")
     print()

@@ -20,18 +20,7 @@ from astw import rvt
 h5py = pytest.importorskip("h5py")
 pytest.importorskip("hdf5plugin")
 
-LABEL_DTYPE = np.dtype(
-    [
-        ("t", "<u8"),
-        ("x", "<f4"),
-        ("y", "<f4"),
-        ("w", "<f4"),
-        ("h", "<f4"),
-        ("class_id", "u1"),
-        ("class_confidence", "<f4"),
-        ("track_id", "<u4"),
-    ]
-)
+LABEL_DTYPE = rvt.LABEL_DTYPE
 
 
 def boxes(*rows: tuple[int, float, float, float, float, int]) -> np.ndarray:

@@ -65,6 +65,21 @@ JITTER_US = 2_000
 BLOSC = {"compression": 32001, "compression_opts": (0, 0, 0, 0, 1, 1, 5), "shuffle": False}
 
 
+#: The boxes of Gen1's and 1Mpx's ``NAME_bbox.npy`` files (Prophesee's layout, which RVT reads).
+LABEL_DTYPE = np.dtype(
+    [
+        ("t", "<u8"),
+        ("x", "<f4"),
+        ("y", "<f4"),
+        ("w", "<f4"),
+        ("h", "<f4"),
+        ("class_id", "u1"),
+        ("class_confidence", "<f4"),
+        ("track_id", "<u4"),
+    ]
+)
+
+
 class NoLabels(Exception):
     """Filtering removed every label of a sequence: RVT drops it."""
 

@@ -63,6 +63,21 @@ pub trait EventSource: Sync {
         }
     }
 
+    /// The position of the first event in `start..end` with `t >= limit` (`end` if none), the
+    /// events being in time order: a binary search.
+    fn lower_bound(&self, start: usize, end: usize, limit: i64) -> usize {
+        let (mut low, mut high) = (start, end);
+        while low < high {
+            let middle = low + (high - low) / 2;
+            if self.t(middle) < limit {
+                low = middle + 1;
+            } else {
+                high = middle;
+            }
+        }
+        low
+    }
+
     /// Calls `visit(index, x, y, t)` for every event, in order (a filter's pass).
     fn for_each_indexed(&self, mut visit: impl FnMut(usize, u16, u16, i64))
     where

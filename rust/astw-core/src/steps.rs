@@ -94,25 +94,9 @@ impl Steps {
         }
         let end = (self.next + self.chunk).min(events.len());
         let limit = first.saturating_add(span);
-        let stop =
-            if events.t(end - 1) < limit { end } else { self.next + first_at_or_after(events, self.next, end, limit) };
+        let stop = if events.t(end - 1) < limit { end } else { events.lower_bound(self.next, end, limit) };
         partitioner.accept(&EventRange::new(events, self.next, stop.max(self.next + 1)), visit);
         self.next = stop.max(self.next + 1);
         true
     }
-}
-
-/// The offset from `start` of the first event in `start..end` with `t >= limit` (events are
-/// in time order), at least 1 since the first lies below it.
-fn first_at_or_after(events: &impl EventSource, start: usize, end: usize, limit: i64) -> usize {
-    let (mut low, mut high) = (start, end);
-    while low < high {
-        let middle = low + (high - low) / 2;
-        if events.t(middle) < limit {
-            low = middle + 1;
-        } else {
-            high = middle;
-        }
-    }
-    low - start
 }

@@ -170,26 +170,13 @@ impl<'a, S: EventSource> RangeGroups<'a, S> {
     /// `lookback[0]`.
     pub(crate) fn select<'b>(&'b mut self, lookback: &'b [i64], t_end: i64) -> Selection<'b> {
         assert!(lookback.iter().all(|&value| value == lookback[0]), "one lookback for every patch");
-        let (lo, hi) = (first_at(self.events, t_end - lookback[0]), first_at(self.events, t_end));
+        let n = self.events.len();
+        let (lo, hi) = (self.events.lower_bound(0, n, t_end - lookback[0]), self.events.lower_bound(0, n, t_end));
         group_by_patch(self.events, lo..hi, self.grid, &mut self.group, &mut self.sorted);
         let patches = self.grid.patches();
         let (starts, ends) = (&self.group[..patches], &self.group[1..]);
         Selection::of_ranges(starts, ends, &self.sorted, lookback, t_end, (lo as u64, hi as u64))
     }
-}
-
-/// The position of the first of time-ordered `events` at or after `t`.
-fn first_at(events: &impl EventSource, t: i64) -> usize {
-    let (mut lo, mut hi) = (0, events.len());
-    while lo < hi {
-        let mid = lo + (hi - lo) / 2;
-        if events.t(mid) < t {
-            lo = mid + 1;
-        } else {
-            hi = mid;
-        }
-    }
-    lo
 }
 
 impl Drop for PatchIndex {
