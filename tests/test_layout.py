@@ -103,6 +103,7 @@ def test_the_python_layer_is_thin() -> None:
         "cli.py",
         "_outputs.py",
         "_readers.py",
+        "_aedat_child.py",
         "filters.py",
         "rvt.py",
         "evaluation.py",

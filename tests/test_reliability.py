@@ -510,3 +510,15 @@ def test_a_partitioner_push_that_could_not_hold_its_windows_is_refused_unchanged
     result = limited(code, 2_000)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split()[0] == "refused" and int(result.stdout.split()[1]) > 1_000, result.stdout
+
+
+def test_an_aedat4_file_that_aborts_the_aedat_decoder_is_a_value_error() -> None:
+    """The aedat package aborts its process on this file (a panic in a destructor, found by
+    fuzzing ``astw.read``, ``fuzz/python/aedat4.py``); astw runs that decoder in a process of
+    its own, so the file is refused like any corrupt one and this process goes on."""
+    pytest.importorskip("aedat")
+    seed = Path(__file__).resolve().parents[1] / "fuzz" / "seeds" / "aedat4" / "aborts-in-the-header"
+    with pytest.raises(
+        ValueError, match=rf"{seed}: corrupt AEDAT4 data at byte 14 \(the aedat decoder aborted"
+    ):
+        astw.read(seed, format="aedat4")

@@ -6,6 +6,11 @@ do; every failure is a ``ValueError`` naming the file."""
 
 from __future__ import annotations
 
+import json
+import os
+import struct
+import subprocess
+import sys
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
@@ -16,6 +21,8 @@ from . import _astw
 if TYPE_CHECKING:
     from ._io import EventStream
 
+#: Events as ``_aedat_child`` sends them.
+_AEDAT_EVENTS = np.dtype([("t", "<i8"), ("x", "<i2"), ("y", "<i2"), ("on", "?")])
 #: Timestamps lie within ±2^62 (the engine's limit).
 _LIMIT = 1 << 62
 
@@ -166,43 +173,89 @@ def _hdf5_layout(stream: EventStream, file: Any) -> tuple[Any, int, tuple[int, i
 
 
 def aedat4(stream: EventStream) -> Iterator[np.ndarray]:
-    """The chunks of an AEDAT4 file's first event stream."""
+    """The chunks of an AEDAT4 file's first event stream, decoded by the ``aedat`` package in
+    a process of its own (``_aedat_child``): it aborts its process on some corrupt files,
+    which then become a ``ValueError`` here like any other corrupt file."""
     try:
-        import aedat
+        import aedat  # noqa: F401  (only to say what to install)
     except ImportError:
         raise ImportError('reading AEDAT4 needs the aedat package: pip install "astw[aedat]"') from None
+    if not os.path.exists(stream.path):
+        raise FileNotFoundError(f"{stream.path}: no such file")
+    child = subprocess.Popen(
+        [sys.executable, "-m", "astw._aedat_child", stream.path],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+    )
+    pipe = child.stdout
+    assert pipe is not None
     try:
-        decoder = aedat.Decoder(stream.path)
-        streams = {i: s for i, s in decoder.id_to_stream().items() if s.get("type") == "events"}
-    except FileNotFoundError:
+        line = pipe.readline()
+        header: dict[str, Any] = (
+            json.loads(line) if line else {"error": "the aedat decoder aborted on its header"}
+        )
+        if "error" in header:
+            raise ValueError(f"{stream.path}: corrupt AEDAT4 data at byte 14 ({header['error']})")
+        if not header["streams"]:
+            raise ValueError(f"{stream.path}: the AEDAT4 file has no event stream")
+        info = header["streams"][0]
+        policy = _policy(stream, (int(info["width"]), int(info["height"])))
+    except BaseException:
+        _end(child)
         raise
-    except BaseException as error:  # its own error types, and Rust panics (BaseException)
-        raise _aedat_error(stream.path, error, 14) from None
-    if not streams:
-        raise ValueError(f"{stream.path}: the AEDAT4 file has no event stream")
-    stream_id, info = next(iter(streams.items()))
-    policy = _policy(stream, (int(info["width"]), int(info["height"])))
+    return _aedat_chunks(stream, child, policy)
 
-    def chunks() -> Iterator[np.ndarray]:
-        pending: list[np.ndarray] = []
-        size, packets = 0, 0
-        try:
-            for packet in decoder:
-                packets += 1
-                if packet.get("stream_id") != stream_id or "events" not in packet:
-                    continue
-                pending.append(packet["events"])
-                size += len(packet["events"])
-                if size >= stream.chunk_events:
-                    yield from _flush(stream, policy, pending)
-                    pending, size = [], 0
-                    if policy.past_end:
-                        return
-        except BaseException as error:  # its own error types, and Rust panics (BaseException)
-            raise _aedat_error(stream.path, error, _packet_offset(stream.path, packets)) from None
+
+def _aedat_chunks(
+    stream: EventStream, child: subprocess.Popen[bytes], policy: _astw.ColumnPolicy
+) -> Iterator[np.ndarray]:
+    pipe = child.stdout
+    assert pipe is not None
+    pending: list[np.ndarray] = []
+    size, last = 0, -1
+    try:
+        while True:
+            head = pipe.read(16)
+            if len(head) < 16:
+                offset = _packet_offset(stream.path, last + 1)
+                raise ValueError(
+                    f"{stream.path}: corrupt AEDAT4 data at byte {offset} (the aedat decoder aborted)"
+                )
+            index, count = struct.unpack("<qq", head)
+            if index == -2:
+                last = count - 1  # the packet it failed in comes next
+                continue
+            if index == -1:
+                failure = json.loads(pipe.readline() or "null")
+                if failure is not None:
+                    offset = _packet_offset(stream.path, last + 1)
+                    raise ValueError(f"{stream.path}: corrupt AEDAT4 data at byte {offset} ({failure})")
+                break
+            data = pipe.read(count)
+            if len(data) < count:
+                offset = _packet_offset(stream.path, index)
+                raise ValueError(
+                    f"{stream.path}: corrupt AEDAT4 data at byte {offset} (the aedat decoder aborted)"
+                )
+            last = index
+            pending.append(np.frombuffer(data, _AEDAT_EVENTS))
+            size += len(pending[-1])
+            if size >= stream.chunk_events:
+                yield from _flush(stream, policy, pending)
+                pending, size = [], 0
+                if policy.past_end:
+                    return
         yield from _flush(stream, policy, pending)
+    finally:
+        _end(child)
 
-    return chunks()
+
+def _end(child: subprocess.Popen[bytes]) -> None:
+    """Stops the decoder's process (it may be blocked writing what is no longer wanted)."""
+    child.kill()
+    child.wait()
+    if child.stdout is not None:
+        child.stdout.close()
 
 
 def _flush(
@@ -214,14 +267,6 @@ def _flush(
     chunk = _apply(stream, policy, events["x"], events["y"], events["t"], events["on"])
     if len(chunk):
         yield chunk
-
-
-def _aedat_error(path: str, error: BaseException, offset: int) -> BaseException:
-    """What the aedat decoder raised, as the ValueError every decoder gives for a corrupt file,
-    with the byte offset of the packet it failed in; KeyboardInterrupt and the like pass."""
-    if isinstance(error, (KeyboardInterrupt, SystemExit, GeneratorExit, MemoryError)):
-        return error
-    return ValueError(f"{path}: corrupt AEDAT4 data at byte {offset} ({type(error).__name__}: {error})")
 
 
 def _packet_offset(path: str, index: int) -> int:
