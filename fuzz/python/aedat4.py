@@ -1,7 +1,7 @@
 """Any bytes as an AEDAT4 file through ``astw.read`` (atheris): only ``ValueError`` or
 ``OSError`` naming the file may come out, never a panic or another exception.
 
-    python fuzz/python/aedat4.py CORPUS_DIR -max_total_time=600
+    pip install atheris && python fuzz/python/aedat4.py CORPUS_DIR -max_total_time=600
 
 Seed the corpus with real AEDAT4 files (for example written by dv-processing).
 """
