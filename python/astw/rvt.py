@@ -116,7 +116,11 @@ def filter_labels(labels: np.ndarray, split: str, dataset: str) -> np.ndarray:
 
 def base_step_us(unique_times: np.ndarray, dataset: str) -> int:
     """The step label frames lie on: 250 ms for gen1; for gen4, 6 or 3 label periods (about
-    100 ms) of its 60 or 30 Hz labels."""
+    100 ms) of its 60 or 30 Hz labels.
+
+    >>> base_step_us(np.arange(1, 100) * 16_667, "gen4")
+    100002
+    """
     if dataset == "gen1":
         return 250_000
     median = float(np.median(np.diff(unique_times)))
@@ -205,7 +209,11 @@ class Sequence:
 
 def sequences(root: Path, dataset: str) -> list[Sequence]:
     """The labelled recordings of each split, by name (RVT's ignored sequences left out):
-    ``NAME_bbox.npy`` with ``NAME_td.dat.h5``, ``NAME_td.h5`` or ``NAME_td.dat``."""
+    ``NAME_bbox.npy`` with ``NAME_td.dat.h5``, ``NAME_td.h5`` or ``NAME_td.dat``.
+
+    >>> [s.name for s in sequences(Path("gen1"), "gen1")][:2]
+    ['17-03-30_12-53-58_1037500000_1097500000', '17-03-30_12-53-58_122500000_182500000']
+    """
     found = []
     for split in SPLITS:
         folder = root / split
@@ -226,7 +234,11 @@ def sequences(root: Path, dataset: str) -> list[Sequence]:
 
 
 def shard_of(sequence: Sequence, shards: int) -> int:
-    """A sequence's shard: stable across runs and machines, whatever else the dataset holds."""
+    """A sequence's shard: stable across runs and machines, whatever else the dataset holds.
+
+    >>> shard_of(Sequence("train", "a", Path("a_td.dat"), Path("a_bbox.npy")), 4)
+    1
+    """
     return zlib.crc32(f"{sequence.split}/{sequence.name}".encode()) % shards
 
 
@@ -243,7 +255,11 @@ class Job:
 
 
 def representation_name(representation: str, config: Config | None) -> str:
-    """The representation folder: RVT's own name for ``fixed``; for ``astw`` every parameter."""
+    """The representation folder: RVT's own name for ``fixed``; for ``astw`` every parameter.
+
+    >>> representation_name("fixed", None)
+    'stacked_histogram_dt=50_nbins=10'
+    """
     if representation == "fixed":
         return f"stacked_histogram_dt={WINDOW_US // 1000}_nbins={BINS}"
     assert config is not None
@@ -324,7 +340,11 @@ def _settings(job: Job) -> str:
 
 def process(job: Job) -> dict[str, Any]:
     """One sequence: its labels, representation times and frames, written as RVT's layout.
-    Returns what was done (``status``: written, skipped, dropped), with counts and timings."""
+    Returns what was done (``status``: written, skipped, dropped), with counts and timings.
+
+    >>> process(Job(sequence, Path("out"), "gen1", "fixed", None, 1))["status"]
+    'written'
+    """
     sequence, started = job.sequence, time.perf_counter()
     summary: dict[str, Any] = {"sequence": f"{sequence.split}/{sequence.name}", "events": 0, "frames": 0}
     try:
