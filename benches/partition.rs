@@ -125,7 +125,7 @@ fn representations(c: &mut Criterion) {
     group.sample_size(10).measurement_time(Duration::from_secs(6));
     group.throughput(Throughput::Elements(stream.len() as u64));
     for kind in ["count", "binary", "time_surface", "voxel", "stacked_histogram"] {
-        let representation = Representation::parse(kind, None, 10).unwrap();
+        let representation = Representation::parse(kind, None, 10, None).unwrap();
         group.bench_function(kind, |b| b.iter(|| frames(&config, None, &events, representation, None, 1).unwrap()));
     }
     // Fixed windows: planned in closed form, each window grouped from its range of the stream.

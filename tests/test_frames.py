@@ -331,3 +331,51 @@ def test_frame_stream_answers_label_times_on_the_fly() -> None:
     with pytest.raises(ValueError, match="before the first tick"):
         early.push(SCENE[:10])
     assert early.pushed == 0
+
+
+@pytest.mark.parametrize(("name", "width", "height", "every", "changes"), REAL)
+def test_exponential_time_surface_equals_oracle(
+    name: str, width: int, height: int, every: int, changes: dict[str, Any]
+) -> None:
+    """``exp(-(t_end - t_last) / tau)`` of each pixel's latest event in its patch's window,
+    against the oracle's loops, on every thread count, whole and streamed."""
+    events = real_events(name)[::every]
+    config = astw.Config(width=width, height=height, **changes)
+    reference = reference_windows(events["x"], events["y"], events["t"], events["p"], config)
+    tau = 2 * config.dt_min
+    t_end, frames = astw.frames(events, config, "exp_time_surface", tau=tau)
+    picks = sorted({0, len(reference) // 2, len(reference) - 1})
+    for index in picks:
+        expected = reference_frame(
+            reference[index],
+            events["x"],
+            events["y"],
+            events["t"],
+            events["p"],
+            config,
+            "exp_time_surface",
+            tau=tau,
+        )
+        np.testing.assert_allclose(frames[index], np.array(expected, dtype=np.float32), atol=1e-6, rtol=0)
+    assert frames.max() <= 1.0 and frames.min() >= 0.0 and frames.any()
+    _, threaded = astw.frames(events, config, "exp_time_surface", tau=tau, threads=2)
+    assert threaded.tobytes() == frames.tobytes()
+    stream = astw.FrameStream(config, "exp_time_surface", tau=tau)
+    parts = [stream.push(events[i : i + 7_777])[1] for i in range(0, len(events), 7_777)] + [
+        stream.flush()[1]
+    ]
+    assert np.concatenate(parts).tobytes() == frames.tobytes()
+
+
+def test_exponential_time_surface_arguments() -> None:
+    window = next(iter(astw.partition(SCENE, CONFIG)))
+    assert window.to_frame("exp_time_surface", tau=1_000).shape == (2, 32, 48)
+    assert astw.channels("exp_time_surface", tau=5) == 2
+    with pytest.raises(ValueError, match='"exp_time_surface" needs tau'):
+        astw.frames(SCENE, CONFIG, "exp_time_surface")
+    with pytest.raises(ValueError, match="tau must be >= 1"):
+        astw.channels("exp_time_surface", tau=0)
+    with pytest.raises(ValueError, match='tau applies to "exp_time_surface" only, not to "count"'):
+        window.to_frame("count", tau=10)
+    with pytest.raises(TypeError, match="tau must be an integer"):
+        astw.FrameStream(CONFIG, "exp_time_surface", tau=2.5)  # type: ignore[arg-type]

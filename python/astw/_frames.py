@@ -13,7 +13,7 @@ from . import _astw
 from ._astw import Config
 from ._events import Events, prepare, times
 
-#: The representations of SPEC.md section 5.
+#: The representations of SPEC.md section 5 (``"exp_time_surface"``, with ``tau``, is one more).
 KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
 
 FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[Any]]
@@ -21,14 +21,16 @@ FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[Any]]
 __all__ = ["KINDS", "FrameStream", "channels", "frames", "rvt_stacked_histogram"]
 
 
-def channels(kind: str = "count", *, bins: int | None = None, cutoff: int = 10) -> int:
+def channels(
+    kind: str = "count", *, bins: int | None = None, cutoff: int = 10, tau: int | None = None
+) -> int:
     """The number of channels C of a representation's frames, once its arguments are checked
     (``ValueError``/``TypeError`` as :func:`frames` would raise them).
 
     >>> channels("stacked_histogram", bins=10)
     20
     """
-    return _astw.channels(kind, bins=bins, cutoff=cutoff)
+    return _astw.channels(kind, bins=bins, cutoff=cutoff, tau=tau)
 
 
 def frames(
@@ -42,11 +44,13 @@ def frames(
     at: Any = None,
     threads: int | None = None,
     dtype: Any = None,
+    tau: int | None = None,
 ) -> FrameBatch:
     """Frames of a whole recording: ``(t_end (K,), frames (K, C, height, width))``.
 
     Each patch of each window is rendered over its own window ``[t_end - lookback, t_end)``:
     ``kind`` is "count" (C = 2, per polarity), "binary" (C = 1), "time_surface" (C = 2),
+    "exp_time_surface" (C = 2, ``exp(-(t_end - t_last) / tau)``, ``tau`` in time units),
     "voxel" (C = bins, default 5) or "stacked_histogram" (C = 2 * bins, default 10, counts
     clipped at ``cutoff``). Windows render in parallel on ``threads`` threads (None = one per
     core; never more than there are frames) with the GIL released; the result is one
@@ -78,6 +82,7 @@ def frames(
         at=sample,
         threads=threads,
         dtype=dtype,
+        tau=tau,
     )
 
 
@@ -109,9 +114,12 @@ class FrameStream(_astw.FrameStream):
         t0: int | None = None,
         at: Any = None,
         dtype: Any = None,
+        tau: int | None = None,
     ) -> FrameStream:
         sample = None if at is None else times(at)
-        return super().__new__(cls, config, kind, bins=bins, cutoff=cutoff, t0=t0, at=sample, dtype=dtype)
+        return super().__new__(
+            cls, config, kind, bins=bins, cutoff=cutoff, t0=t0, at=sample, dtype=dtype, tau=tau
+        )
 
     def push(self, events: Events) -> FrameBatch:
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes.

@@ -112,6 +112,7 @@ def reference_frame(
     kind: str,
     bins: int | None = None,
     cutoff: int = 10,
+    tau: int | None = None,
 ) -> list[list[list[float]]]:
     """SPEC.md section 5 for one window of :func:`reference_windows`: ``(C, height, width)``
     as nested lists, each event placed by plain loops over the window's ``indices``."""
@@ -119,7 +120,9 @@ def reference_frame(
     on = [1 if int(v) > 0 else 0 for v in p]
     s, t_end = config.patch_size, window["t_end"]
     bins = bins if bins is not None else {"voxel": 5, "stacked_histogram": 10}.get(kind, 0)
-    channels = {"count": 2, "binary": 1, "time_surface": 2, "voxel": bins}.get(kind, 2 * bins)
+    channels = {"count": 2, "binary": 1, "time_surface": 2, "exp_time_surface": 2, "voxel": bins}.get(
+        kind, 2 * bins
+    )
     frame = [[[0.0] * config.width for _ in range(config.height)] for _ in range(channels)]
     for e in window["indices"]:
         lookback = window["lookback"][y[e] // s][x[e] // s]
@@ -131,6 +134,10 @@ def reference_frame(
         elif kind == "time_surface":
             value = (t[e] - start + 1) / lookback
             frame[on[e]][y[e]][x[e]] = max(frame[on[e]][y[e]][x[e]], value)
+        elif kind == "exp_time_surface":
+            assert tau is not None
+            value = math.exp(-(t_end - t[e]) / tau)  # the latest event's is the largest
+            frame[on[e]][y[e]][x[e]] = max(frame[on[e]][y[e]][x[e]], float(np.float32(value)))
         elif kind == "voxel":
             sign = 1.0 if on[e] else -1.0
             tau = (bins - 1) * (t[e] - start) / lookback

@@ -16,6 +16,9 @@ pub enum Representation {
     Binary,
     /// 2 channels (OFF, ON): `(t_last - (T - L) + 1) / L` of the pixel's latest event.
     TimeSurface,
+    /// 2 channels (OFF, ON): `exp(-(T - t_last) / tau)` of the pixel's latest event in its
+    /// patch's window (the decay of Tonic's `ToTimesurface`, over the window's events).
+    ExpTimeSurface { tau: i64 },
     /// `bins` channels: signed events split linearly between two time bins (float64 sums).
     Voxel { bins: u32 },
     /// `2 * bins` channels (RVT's input): channel `p * bins + b`, counts clipped at `cutoff`.
@@ -27,7 +30,7 @@ pub enum Representation {
 pub enum RepresentationError {
     #[error(
         "unknown frame kind {0:?}; choose one of \"count\", \"binary\", \"time_surface\", \
-         \"voxel\", \"stacked_histogram\""
+         \"exp_time_surface\", \"voxel\", \"stacked_histogram\""
     )]
     UnknownKind(String),
     #[error("bins applies to \"voxel\" and \"stacked_histogram\" only, not to {0:?}")]
@@ -36,6 +39,12 @@ pub enum RepresentationError {
     Bins(i64),
     #[error("cutoff must be >= 1, got {0}")]
     Cutoff(i64),
+    #[error("tau must be >= 1 (time units), got {0}")]
+    Tau(i64),
+    #[error("tau applies to \"exp_time_surface\" only, not to {0:?}")]
+    TauNotApplicable(String),
+    #[error("\"exp_time_surface\" needs tau, its decay time (time units, µs by convention)")]
+    TauMissing,
     #[error(
         "the frames would take at least {frames} x {frame_bytes} bytes, more than this machine can \
          allocate: sample fewer times with at=, use longer windows (dt_max) or fewer bins, or take \
@@ -45,14 +54,26 @@ pub enum RepresentationError {
 }
 
 impl Representation {
-    /// Parses the Python API's `kind`, `bins` (None = the kind's default) and `cutoff`.
+    /// Parses the Python API's `kind`, `bins` (None = the kind's default), `cutoff` and `tau`
+    /// (the exponential time surface's decay time).
     ///
     /// ```
     /// use astw_core::Representation;
-    /// assert_eq!(Representation::parse("voxel", None, 10).unwrap(), Representation::Voxel { bins: 5 });
-    /// assert_eq!(Representation::parse("stacked_histogram", Some(3), 4).unwrap().channels(), 6);
+    /// assert_eq!(Representation::parse("voxel", None, 10, None).unwrap(), Representation::Voxel { bins: 5 });
+    /// assert_eq!(Representation::parse("stacked_histogram", Some(3), 4, None).unwrap().channels(), 6);
+    /// assert_eq!(
+    ///     Representation::parse("exp_time_surface", None, 10, Some(5_000)).unwrap(),
+    ///     Representation::ExpTimeSurface { tau: 5_000 }
+    /// );
     /// ```
-    pub fn parse(kind: &str, bins: Option<i64>, cutoff: i64) -> Result<Self, RepresentationError> {
+    pub fn parse(kind: &str, bins: Option<i64>, cutoff: i64, tau: Option<i64>) -> Result<Self, RepresentationError> {
+        match (kind, tau) {
+            ("exp_time_surface", None) => return Err(RepresentationError::TauMissing),
+            ("exp_time_surface", Some(tau)) if tau < 1 => return Err(RepresentationError::Tau(tau)),
+            ("exp_time_surface", _) => {}
+            (other, Some(_)) => return Err(RepresentationError::TauNotApplicable(other.to_string())),
+            _ => {}
+        }
         let check_bins = |default: i64| {
             let bins = bins.unwrap_or(default);
             if (1..=1024).contains(&bins) {
@@ -72,6 +93,7 @@ impl Representation {
             "count" => no_bins(Representation::Count),
             "binary" => no_bins(Representation::Binary),
             "time_surface" => no_bins(Representation::TimeSurface),
+            "exp_time_surface" => no_bins(Representation::ExpTimeSurface { tau: tau.unwrap_or(1) }),
             "voxel" => Ok(Representation::Voxel { bins: check_bins(5)? }),
             "stacked_histogram" => Ok(Representation::StackedHistogram {
                 bins: check_bins(10)?,
@@ -83,7 +105,7 @@ impl Representation {
 
     pub fn channels(&self) -> usize {
         match *self {
-            Representation::Count | Representation::TimeSurface => 2,
+            Representation::Count | Representation::TimeSurface | Representation::ExpTimeSurface { .. } => 2,
             Representation::Binary => 1,
             Representation::Voxel { bins } => bins as usize,
             Representation::StackedHistogram { bins, .. } => 2 * bins as usize,
@@ -179,6 +201,14 @@ impl Renderer {
                     for event in events {
                         out[usize::from(event.p) * plane + pixel(event.x, event.y)] =
                             ((event.t - since + 1) as f64 / lookback as f64) as f32;
+                    }
+                }
+                Representation::ExpTimeSurface { tau } => {
+                    // exp(-(T - t) / tau), T = since + lookback; in time order, the latest wins.
+                    let (end, tau) = (since + lookback, tau as f64);
+                    for event in events {
+                        out[usize::from(event.p) * plane + pixel(event.x, event.y)] =
+                            (-((end - event.t) as f64) / tau).exp() as f32;
                     }
                 }
                 Representation::Voxel { bins } => self.voxel_patch(events, patch, since, lookback, bins as usize, out),

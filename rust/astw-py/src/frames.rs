@@ -16,31 +16,34 @@ use crate::partition::{lock, refuse_pickling};
 
 /// A representation from Python arguments: `kind` a string, `bins` and `cutoff` integers,
 /// their values checked by the core.
-fn representation(
+pub(crate) fn representation(
     kind: &Bound<'_, PyAny>,
     bins: Option<&Bound<'_, PyAny>>,
     cutoff: Option<&Bound<'_, PyAny>>,
+    tau: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Representation> {
     let kind: String = kind.extract().map_err(|_| {
         let shown = kind.repr().map_or_else(|_| "?".to_string(), |repr| repr.to_string());
         PyTypeError::new_err(format!(
-            "kind must be one of count, binary, time_surface, voxel, stacked_histogram; got {shown}"
+            "kind must be one of count, binary, time_surface, exp_time_surface, voxel, stacked_histogram; got {shown}"
         ))
     })?;
     let bins = bins.filter(|bins| !bins.is_none()).map(|bins| integer("bins", bins)).transpose()?;
     let cutoff = cutoff.filter(|cutoff| !cutoff.is_none()).map_or(Ok(10), |cutoff| integer("cutoff", cutoff))?;
-    Representation::parse(&kind, bins, cutoff).map_err(representation_error)
+    let tau = tau.filter(|tau| !tau.is_none()).map(|tau| integer("tau", tau)).transpose()?;
+    Representation::parse(&kind, bins, cutoff, tau).map_err(representation_error)
 }
 
 /// The number of channels C of a representation's frames (see ``astw.channels``).
 #[pyfunction]
-#[pyo3(signature = (kind, *, bins=None, cutoff=None))]
+#[pyo3(signature = (kind, *, bins=None, cutoff=None, tau=None))]
 pub(crate) fn channels(
     kind: &Bound<'_, PyAny>,
     bins: Option<&Bound<'_, PyAny>>,
     cutoff: Option<&Bound<'_, PyAny>>,
+    tau: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<usize> {
-    Ok(representation(kind, bins, cutoff)?.channels())
+    Ok(representation(kind, bins, cutoff, tau)?.channels())
 }
 
 /// The element type asked for: a NumPy dtype or its name; None is float32.
@@ -90,7 +93,7 @@ type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyAny>);
 /// output made by NumPy (whose allocator asks the kernel for huge pages, and whose failure
 /// raises ``MemoryError``), then rendered into it with the GIL released again.
 #[pyfunction]
-#[pyo3(signature = (events, config, kind, *, bins=None, cutoff=None, t0=None, at=None, threads=None, dtype=None))]
+#[pyo3(signature = (events, config, kind, *, bins=None, cutoff=None, t0=None, at=None, threads=None, dtype=None, tau=None))]
 #[allow(clippy::too_many_arguments)] // the keywords of astw.frames
 pub(crate) fn frames<'py>(
     py: Python<'py>,
@@ -103,10 +106,11 @@ pub(crate) fn frames<'py>(
     at: Option<PyReadonlyArray1<'py, i64>>,
     threads: Option<&Bound<'py, PyAny>>,
     dtype: Option<&Bound<'py, PyAny>>,
+    tau: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<FramesOut<'py>> {
     let config = Config::of(config)?;
     let dtype = self::dtype(dtype)?;
-    let representation = representation(kind, bins, cutoff)?;
+    let representation = representation(kind, bins, cutoff, tau)?;
     let t0 = optional_time("t0", t0)?;
     let threads = self::threads(threads)?;
     let at = at.as_ref().map(|times| times.as_slice()).transpose()?;
@@ -177,7 +181,7 @@ impl FrameStream {
 #[pymethods]
 impl FrameStream {
     #[new]
-    #[pyo3(signature = (config, kind, *, bins=None, cutoff=None, t0=None, at=None, dtype=None))]
+    #[pyo3(signature = (config, kind, *, bins=None, cutoff=None, t0=None, at=None, dtype=None, tau=None))]
     #[allow(clippy::too_many_arguments)] // the keywords of astw.FrameStream
     fn new(
         py: Python<'_>,
@@ -188,10 +192,11 @@ impl FrameStream {
         t0: Option<&Bound<'_, PyAny>>,
         at: Option<PyReadonlyArray1<'_, i64>>,
         dtype: Option<&Bound<'_, PyAny>>,
+        tau: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let core = Config::of(config)?;
         let dtype = self::dtype(dtype)?;
-        let representation = representation(kind, bins, cutoff)?;
+        let representation = representation(kind, bins, cutoff, tau)?;
         let t0 = optional_time("t0", t0)?;
         let kind = kind.extract::<String>()?;
         let shape = (representation.channels(), core.height as usize, core.width as usize);

@@ -7,9 +7,7 @@ use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyBytes, PyTuple};
 
-use astw_core::Representation;
-
-use crate::errors::{integer, representation_error, restore_error};
+use crate::errors::{representation_error, restore_error};
 use crate::events::records_array;
 
 /// One ASTW window: the tick `t_end` shared by all patches, each patch's `lookback`, the
@@ -99,19 +97,18 @@ impl Window {
     ///
     /// >>> w.to_frame("voxel", bins=5).shape
     /// (5, 480, 640)
-    #[pyo3(signature = (kind, *, bins=None, cutoff=None, dtype=None))]
+    #[pyo3(signature = (kind, *, bins=None, cutoff=None, dtype=None, tau=None))]
     fn to_frame<'py>(
         &self,
         py: Python<'py>,
-        kind: &str,
+        kind: &Bound<'py, PyAny>,
         bins: Option<&Bound<'py, PyAny>>,
         cutoff: Option<&Bound<'py, PyAny>>,
         dtype: Option<&Bound<'py, PyAny>>,
+        tau: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let dtype = crate::frames::dtype(dtype)?;
-        let bins = bins.map(|bins| integer("bins", bins)).transpose()?;
-        let cutoff = cutoff.map_or(Ok(10), |cutoff| integer("cutoff", cutoff))?;
-        let representation = Representation::parse(kind, bins, cutoff).map_err(representation_error)?;
+        let representation = crate::frames::representation(kind, bins, cutoff, tau)?;
         let frame = py.detach(|| self.inner.to_frame(representation)).map_err(representation_error)?;
         let sensor = self.inner.sensor;
         let shape = (representation.channels(), sensor.height as usize, sensor.width as usize);
