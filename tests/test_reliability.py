@@ -522,3 +522,24 @@ def test_an_aedat4_file_that_aborts_the_aedat_decoder_is_a_value_error() -> None
         ValueError, match=rf"{seed}: corrupt AEDAT4 data at byte 14 \(the aedat decoder aborted"
     ):
         astw.read(seed, format="aedat4")
+
+
+def test_batches_interrupted_by_another_call_refuse_to_go_on() -> None:
+    """A chunk's batches were checked against the stream as it was; a push between them would
+    let unchecked events in, so the iterator refuses to go on, and the stream stays whole."""
+    rng = np.random.default_rng(4)
+    events = np.zeros(2_000, astw.EVENT_DTYPE)
+    events["x"], events["y"] = rng.integers(0, 16, 2_000), rng.integers(0, 16, 2_000)
+    events["t"] = np.sort(rng.integers(0, 200_000, 2_000))
+    config = astw.Config(width=16, height=16, dt_min=100, dt_max=2_000, t_ref=2_000)
+    stream = astw.FrameStream(config, "count")
+    batches = stream.batches(events[:1_000], max_bytes=4 * 2 * 16 * 16 * 4)
+    first = next(batches)
+    stream.push(events[1_000:])  # goes on from where the batches stopped
+    with pytest.raises(RuntimeError, match="while these batches were taken"):
+        next(batches)
+    assert first[1].shape[1:] == (2, 16, 16)
+    later = stream.batches(np.zeros(0, astw.EVENT_DTYPE))
+    stream.flush()
+    with pytest.raises(RuntimeError, match="while these batches were taken"):
+        next(later)

@@ -133,7 +133,7 @@ class FrameStream(_astw.FrameStream):
         """Appends a chunk a bounded batch at a time: ``(t_end, frames)`` batches of at most
         ``max_bytes`` of float32 frames each (at least one frame), however many windows the
         chunk completes (a hot pixel at short windows completes thousands). Checked whole
-        first: a refused chunk changes nothing. Push nothing else until it is done.
+        first: a refused chunk changes nothing. Another call on the stream ends the batches (RuntimeError).
 
         >>> for t_end, x in stream.batches(chunk):
         ...     writer.append(x)

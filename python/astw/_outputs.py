@@ -18,6 +18,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 #: The HDF5 attribute that holds the settings an output was made with (JSON).
 SETTINGS = "astw_settings"
 
@@ -127,9 +129,13 @@ def verify(path: Path) -> None:
     with h5py.File(path, "r") as out:
         for name in out:
             dataset = out[name]
-            step = max(1, (1 << 26) // max(1, dataset.dtype.itemsize * int(max(1, dataset[0:1].size))))
-            for start in range(0, max(1, len(dataset) if dataset.shape else 1), step):
-                dataset[start : start + step] if dataset.shape else dataset[()]
+            if not dataset.shape:
+                dataset[()]
+                continue
+            row = dataset.dtype.itemsize * int(np.prod(dataset.shape[1:], dtype=np.int64))
+            step = max(1, (1 << 26) // max(1, row))  # rows of 64 MiB at a time
+            for start in range(0, len(dataset), step):
+                dataset[start : start + step]
 
 
 def commit(partial: Path, target: Path) -> None:

@@ -6,7 +6,7 @@ use std::sync::Mutex;
 use astw_core::{FrameDtype, FramePlan, Representation};
 use numpy::ndarray::{Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray3, PyArray4, PyArrayDyn, PyArrayMethods, PyReadonlyArray1};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config::Config;
@@ -135,6 +135,9 @@ struct Live {
     stream: astw_core::FrameStream,
     /// The lookback grids of the frames the last call returned, `(k, gy, gx)` row-major.
     lookback: Vec<i64>,
+    /// Counts the calls that change the stream: a batch iterator goes on only while no other
+    /// call has come between (its chunk was checked against the stream as it was).
+    generation: u64,
 }
 
 /// Frames of a live stream (see ``astw.FrameStream``): the core's stream behind a mutex.
@@ -160,6 +163,7 @@ impl FrameStream {
         let frames = py
             .detach(|| {
                 let mut live = lock(&self.live);
+                live.generation += 1;
                 let mut frames = work(&mut live.stream)?;
                 live.lookback = std::mem::take(&mut frames.lookback);
                 Ok(frames)
@@ -204,7 +208,7 @@ impl FrameStream {
         let at = at.map(|times| times.as_array().to_vec());
         let stream = astw_core::FrameStream::new(core.clone(), t0, representation, at).map_err(frames_error)?;
         Ok(FrameStream {
-            live: Mutex::new(Live { stream, lookback: Vec::new() }),
+            live: Mutex::new(Live { stream, lookback: Vec::new(), generation: 0 }),
             config: Py::new(py, Config { inner: core })?,
             kind,
             shape,
@@ -223,14 +227,19 @@ impl FrameStream {
     /// Appends a chunk a bounded batch at a time: an iterator of ``(t_end, frames)`` batches of
     /// at most ``max_bytes`` of float32 frames each (and at least one frame), however many
     /// windows the chunk completes. The chunk is checked whole first; a refused chunk changes
-    /// nothing. The stream must not be pushed otherwise until the iterator is done.
+    /// nothing. Another call on the stream (or another ``batches``) ends the iterator: its next
+    /// step raises ``RuntimeError``.
     #[pyo3(signature = (events, max_bytes=1 << 28))]
     fn batches(slf: &Bound<'_, Self>, events: Events<'_>, max_bytes: usize) -> PyResult<FrameBatches> {
         let py = slf.py();
         let this = slf.get();
-        let steps = with_view!(&events, |view| py.detach(|| lock(&this.live).stream.batches(&view, max_bytes)))
-            .map_err(frames_error)?;
-        Ok(FrameBatches { stream: slf.clone().unbind(), events: events.hold(), steps: Mutex::new(steps) })
+        let (steps, generation) = with_view!(&events, |view| py.detach(|| {
+            let mut live = lock(&this.live);
+            live.generation += 1;
+            live.stream.batches(&view, max_bytes).map(|steps| (steps, live.generation))
+        }))
+        .map_err(frames_error)?;
+        Ok(FrameBatches { stream: slf.clone().unbind(), events: events.hold(), steps: Mutex::new(steps), generation })
     }
 
     /// Declares that no event earlier than ``t`` will come; returns the frames that completes.
@@ -314,6 +323,7 @@ pub(crate) struct FrameBatches {
     stream: Py<FrameStream>,
     events: crate::events::HeldEvents,
     steps: Mutex<astw_core::Steps>,
+    generation: u64,
 }
 
 #[pymethods]
@@ -327,11 +337,20 @@ impl FrameBatches {
         let events = self.events.borrow(py)?;
         let batch = with_view!(&events, |view| py.detach(|| {
             let mut live = lock(&stream.live);
+            if live.generation != self.generation {
+                return Err(());
+            }
             let mut steps = lock(&self.steps);
-            let mut frames = live.stream.next_batch(&mut steps, &view)?;
+            let Some(mut frames) = live.stream.next_batch(&mut steps, &view) else { return Ok(None) };
             live.lookback = std::mem::take(&mut frames.lookback);
-            Some(frames)
+            Ok(Some(frames))
         }));
+        let batch = batch.map_err(|()| {
+            PyRuntimeError::new_err(
+                "the stream was pushed, advanced or flushed (or batched again) while these batches were taken; \
+                 take a chunk's batches to the end before the next call",
+            )
+        })?;
         batch.map(|frames| stream.arrays(py, frames)).transpose()
     }
 }
