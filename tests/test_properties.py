@@ -1,4 +1,5 @@
-"""Hypothesis properties over random streams, configs and chunkings (SPEC.md section 3)."""
+"""Hypothesis properties over random streams, configs and chunkings (SPEC.md section 3), for
+both controllers (the occupancy one of docs/algorithm.md)."""
 
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ def configs(draw: st.DrawFn) -> astw.Config:
         dt_max=draw(st.integers(dt_min, dt_min * 30)),
         alpha=draw(st.sampled_from([0.2, 0.5, 0.9, 1.0])),
         kernel=draw(st.sampled_from([1, 3, 5])),
+        controller=draw(st.sampled_from(["paper", "occupancy"])),
     )
 
 

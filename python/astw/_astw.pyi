@@ -1,7 +1,7 @@
 """Type stubs of the Rust extension (rust/astw-py)."""
 
 from collections.abc import Callable, Iterator
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -31,6 +31,7 @@ class Config:
         dt_max: int = 250_000,
         alpha: float = 0.5,
         kernel: int = 3,
+        controller: Literal["paper", "occupancy"] = "paper",
     ) -> None: ...
     @property
     def width(self) -> int: ...
@@ -50,6 +51,8 @@ class Config:
     def alpha(self) -> float: ...
     @property
     def kernel(self) -> int: ...
+    @property
+    def controller(self) -> Literal["paper", "occupancy"]: ...
     @property
     def grid(self) -> tuple[int, int]: ...
     def replace(self, **changes: Any) -> Config: ...

@@ -1,4 +1,5 @@
-"""The slow oracle: SPEC.md section 3 as plain Python loops, for checking the engine only.
+"""The slow oracle: SPEC.md section 3 (and the occupancy controller of docs/algorithm.md) as
+plain Python loops, for checking the engine only.
 
 Nothing here is clever on purpose: counts are recounted every tick, neighbourhoods are summed
 cell by cell, and each window's events are found by testing every candidate event. It is
@@ -53,7 +54,11 @@ def reference_windows(
     area_sum = [[neighbourhood_sum(area, i, j) for j in range(cols)] for i in range(rows)]
     patch_of = [(y[e] // s, x[e] // s) for e in range(len(t))]
     t_start = t[0] if t0 is None else t0
-    t_prev, t_end, k = t_start, t_start + config.dt_min, 0
+    occupancy = config.controller == "occupancy"
+    # Pixels a patch must light: half of its own, rounded up.
+    need = [[-(-a // 2) for a in row] for row in area]
+    first = _occupancy_start(x, y, t, config, need, t_start) if occupancy else t_start + config.dt_min
+    t_prev, t_end, k = t_start, first, 0
     smoothed: list[list[float]] = []
     windows = []
     while True:
@@ -79,6 +84,8 @@ def reference_windows(
                 else:
                     window = min(max(config.gamma / d, float(config.dt_min)), float(config.dt_max))
                     steps[i][j] = int(math.floor(window))
+        if occupancy:
+            steps = _occupancy_steps(x, y, t, config, need, t_end)
         lookback = [[max(g, t_end - t_prev) for g in row] for row in steps]
         longest = max(max(row) for row in lookback)
         indices = []
@@ -100,6 +107,51 @@ def reference_windows(
             return windows
         smoothed = density
         t_prev, t_end, k = t_end, t_end + min(min(row) for row in steps), k + 1
+
+
+def _occupancy_steps(
+    x: list[int], y: list[int], t: list[int], config: Config, need: list[list[int]], t_end: int
+) -> list[list[int]]:
+    """Each patch's window at ``t_end``: back to the latest event of its ``need``-th most
+    recently fired pixel (``t_end`` minus that time, clamped), ``dt_max`` with fewer pixels."""
+    s = config.patch_size
+    latest: dict[tuple[int, int], int] = {}
+    for e in range(len(t)):
+        if t[e] < t_end:
+            latest[(x[e], y[e])] = t[e]
+    per_patch: dict[tuple[int, int], list[int]] = {}
+    for (px, py), time in latest.items():
+        per_patch.setdefault((py // s, px // s), []).append(time)
+    steps: list[list[int]] = []
+    for i, row in enumerate(need):
+        steps.append([])
+        for j, m in enumerate(row):
+            times = sorted(per_patch.get((i, j), []), reverse=True)
+            if len(times) < m:
+                steps[i].append(config.dt_max)
+            else:
+                steps[i].append(min(max(t_end - times[m - 1], config.dt_min), config.dt_max))
+    return steps
+
+
+def _occupancy_start(
+    x: list[int], y: list[int], t: list[int], config: Config, need: list[list[int]], t_start: int
+) -> int:
+    """``T_0`` of the occupancy controller: just after the event that leaves at least half of
+    the active patches with ``need`` distinct pixels (and no earlier than ``t_start +
+    dt_min``), or ``t_start + dt_max`` if no event before then does."""
+    s = config.patch_size
+    cap = t_start + config.dt_max
+    fired: dict[tuple[int, int], set[tuple[int, int]]] = {}
+    for e in range(len(t)):
+        if t[e] >= cap:
+            break
+        patch = (y[e] // s, x[e] // s)
+        fired.setdefault(patch, set()).add((x[e], y[e]))
+        filled = sum(1 for (i, j), pixels in fired.items() if len(pixels) >= need[i][j])
+        if filled and 2 * filled >= len(fired):
+            return max(t[e] + 1, t_start + config.dt_min)
+    return cap
 
 
 def reference_frame(

@@ -23,6 +23,37 @@ fn invalid(name: &'static str, rule: impl Into<String>, value: impl ToString) ->
     ConfigError { name, rule: rule.into(), value: value.to_string() }
 }
 
+/// How each patch's window is chosen at a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Controller {
+    /// The paper's open-loop rule `G = floor(clamp(gamma / Db))` (SPEC.md section 3).
+    #[default]
+    Paper,
+    /// Closed loop: the shortest window lighting half of the patch's pixels, measured from
+    /// its events, and a first tick once half of the active patches are so filled
+    /// (docs/algorithm.md).
+    Occupancy,
+}
+
+impl Controller {
+    /// The name the Python API uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Controller::Paper => "paper",
+            Controller::Occupancy => "occupancy",
+        }
+    }
+
+    /// The controller of a name, as the Python API spells it.
+    pub fn parse(name: &str) -> Result<Self, ConfigError> {
+        match name {
+            "paper" => Ok(Controller::Paper),
+            "occupancy" => Ok(Controller::Occupancy),
+            other => Err(invalid("controller", "must be \"paper\" or \"occupancy\"", format!("{other:?}"))),
+        }
+    }
+}
+
 /// ASTW parameters. Build with [`Config::new`] so that every rule is checked.
 ///
 /// ```
@@ -40,6 +71,7 @@ pub struct Config {
     pub dt_max: i64,
     pub alpha: f64,
     pub kernel: u32,
+    pub controller: Controller,
 }
 
 /// The parameters of a [`Config`] before they are checked, in types wide enough for any
@@ -55,6 +87,7 @@ pub struct Parameters {
     pub dt_max: i64,
     pub alpha: f64,
     pub kernel: i64,
+    pub controller: Controller,
 }
 
 impl Parameters {
@@ -70,6 +103,7 @@ impl Parameters {
             dt_max: 250_000,
             alpha: 0.5,
             kernel: 3,
+            controller: Controller::Paper,
         }
     }
 }
@@ -77,6 +111,10 @@ impl Parameters {
 /// The longest `t_ref`, `dt_min` and `dt_max`: with timestamps within ±2^62 (`TIME_LIMIT`),
 /// every sum of a time and a window the engine forms stays inside an i64.
 pub const MAX_SPAN: i64 = 1 << 61;
+
+/// The most bytes the occupancy controller's per-patch lists may take (4 GiB holds those of a
+/// 16k x 16k sensor).
+const MAX_OCCUPANCY_BYTES: u128 = 1 << 32;
 
 /// `t_ref * (kernel * patch_size)^2` must stay below this so that `R * A` is an exact double.
 const EXACT_PRODUCT_LIMIT: u128 = 1 << 53;
@@ -114,6 +152,7 @@ impl Config {
             dt_max: raw.dt_max,
             alpha: raw.alpha,
             kernel: narrow("kernel", raw.kernel, "must be odd and >= 1 (1 = no spatial smoothing)")?,
+            controller: raw.controller,
         };
         config.validate()?;
         Ok(config)
@@ -131,6 +170,7 @@ impl Config {
             dt_max: self.dt_max,
             alpha: self.alpha,
             kernel: i64::from(self.kernel),
+            controller: self.controller,
         }
     }
 
@@ -193,7 +233,29 @@ impl Config {
                 self.t_ref,
             ));
         }
+        if self.controller == Controller::Occupancy && self.occupancy_bytes() > MAX_OCCUPANCY_BYTES {
+            return Err(invalid(
+                "controller",
+                format!(
+                    "\"occupancy\" keeps the latest time of half of each patch's pixels (12 bytes \
+                     each), {} GB on this {} x {} sensor, over its 4 GiB limit; use \
+                     controller=\"paper\" or crop the sensor",
+                    self.occupancy_bytes() / 1_000_000_000,
+                    self.width,
+                    self.height
+                ),
+                "\"occupancy\"",
+            ));
+        }
         Ok(())
+    }
+
+    /// Bytes of the occupancy controller's lists: half of each patch's pixels (rounded up),
+    /// a cell (u32) and a time (i64) each.
+    pub fn occupancy_bytes(&self) -> u128 {
+        let (rows, cols) = self.grid_shape();
+        let side = u128::from(self.patch_size);
+        (rows * cols) as u128 * (side * side).div_ceil(2) * 12
     }
 
     /// `(gy, gx)`: patch rows and columns, `ceil(height / s)` by `ceil(width / s)`.
@@ -230,6 +292,16 @@ mod tests {
             (Config { kernel: 2, ..base.clone() }, "kernel"),
             (Config { t_ref: 1 << 50, ..base.clone() }, "t_ref"),
             (Config { width: 65_535, height: 65_535, ..base.clone() }, "patch_size"),
+            (
+                Config {
+                    width: 65_535,
+                    height: 65_535,
+                    patch_size: 64,
+                    controller: Controller::Occupancy,
+                    ..base.clone()
+                },
+                "controller",
+            ),
         ];
         for (cfg, name) in cases {
             let err = cfg.validate().unwrap_err();

@@ -14,6 +14,7 @@ mod filters;
 mod frames;
 mod grid;
 pub mod io;
+mod occupancy;
 mod partition;
 mod recycle;
 mod represent;
@@ -25,7 +26,7 @@ mod testing;
 mod window;
 
 pub use clock::Clock;
-pub use config::{Config, ConfigError, Parameters, MAX_SPAN};
+pub use config::{Config, ConfigError, Controller, Parameters, MAX_SPAN};
 pub use density::Density;
 pub use dtype::{narrow_i16, narrow_u8, DtypeError, FrameDtype};
 pub use events::EVENT_RECORD_SIZE;

@@ -3,12 +3,13 @@
 use crate::clock::Clock;
 use crate::density::Density;
 use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
+use crate::occupancy::Occupancy;
 use crate::recycle::can_allocate;
 use crate::retrieval::lease::HOLD_EVENTS;
 use crate::retrieval::log::EventLog;
 use crate::retrieval::select::Selection;
 use crate::window::{Sensor, Tick, Window};
-use crate::{Config, ConfigError, EventSource, Grid};
+use crate::{Config, ConfigError, Controller, EventSource, Grid};
 
 /// ASTW over a stream pushed in chunks of any size. Every tick is emitted once all events
 /// before it are known, and the windows are the same however the stream is split.
@@ -41,6 +42,11 @@ pub struct Partitioner {
     /// Events with `t < T_k - R` already subtracted again.
     left: u64,
     lookback: Vec<i64>,
+    /// The closed-loop controller's state (`controller = "occupancy"`).
+    occupancy: Option<Occupancy>,
+    /// The clock has started but its first tick is not known yet (the occupancy start rule:
+    /// `clock.next` holds the latest it can be, `t_start + dt_max`).
+    starting: bool,
     finished: bool,
     /// Windows whose events lie among the last this many are not copied out of the buffer
     /// ([`HOLD_EVENTS`]; the tests lower it to see copies on short scenes).
@@ -81,8 +87,23 @@ impl Partitioner {
         }
         let grid = Grid::new(&config);
         let patches = grid.patches();
+        let occupancy = match config.controller {
+            Controller::Paper => None,
+            Controller::Occupancy => Some(Occupancy::new(&config).ok_or_else(|| {
+                ConfigError {
+                    name: "controller",
+                    rule: "\"occupancy\" could not allocate its per-patch lists (half of the sensor's pixels, \
+                       12 bytes each); use controller=\"paper\" or a smaller sensor"
+                        .into(),
+                    value: "\"occupancy\"".into(),
+                }
+            })?),
+        };
+        let starting = occupancy.is_some();
         Ok(Partitioner {
-            clock: t0.map(|t0| Clock::new(t0, config.dt_min)),
+            clock: t0.map(|t0| Self::start_clock(&config, t0)),
+            occupancy,
+            starting,
             density: Density::new(patches),
             log: EventLog::with_retrieval(patches, retrieval),
             lookback: vec![0; patches],
@@ -96,6 +117,15 @@ impl Partitioner {
             finished: false,
             hold: HOLD_EVENTS,
         })
+    }
+
+    /// The clock from `t_start`: `T_0 = t_start + dt_min`, or, while the occupancy start rule
+    /// waits, `t_start + dt_max` at the latest.
+    fn start_clock(config: &Config, start: i64) -> Clock {
+        match config.controller {
+            Controller::Paper => Clock::new(start, config.dt_min),
+            Controller::Occupancy => Clock::new(start, config.dt_max),
+        }
     }
 
     pub fn config(&self) -> &Config {
@@ -124,9 +154,21 @@ impl Partitioner {
         self.finished
     }
 
-    /// `T_k` of the next window to be emitted, once the clock has started.
+    /// `T_k` of the next window to be emitted, once it is known: after the first event (or
+    /// `t0`), and with `controller = "occupancy"` once its start rule has fixed `T_0`.
     pub fn next_tick(&self) -> Option<i64> {
-        self.clock.map(|clock| clock.next)
+        self.clock.filter(|_| !self.starting).map(|clock| clock.next)
+    }
+
+    /// The earliest the next tick can be: [`Partitioner::next_tick`], else `t_start +
+    /// dt_min` (`first`: the first event's time, if the clock has not started).
+    fn earliest_next(&self, first: Option<i64>) -> Option<i64> {
+        let dt_min = self.config.dt_min;
+        match self.clock {
+            Some(clock) if self.starting => Some(clock.start + dt_min),
+            Some(clock) => Some(clock.next),
+            None => first.map(|first| first.saturating_add(dt_min)),
+        }
     }
 
     /// Appends a chunk and returns the windows it completes. A refused chunk changes nothing;
@@ -163,8 +205,10 @@ impl Partitioner {
     /// The fewest windows a call completing the ticks up to `t` emits: one per `dt_max` from
     /// the next tick on (`first`: the first event's time, if the clock has not started).
     pub(crate) fn fewest_windows_until(&self, t: i64, first: Option<i64>) -> usize {
-        let dt_min = self.config.dt_min;
-        match self.next_tick().or_else(|| first.map(|first| first.saturating_add(dt_min))) {
+        let latest_start = self.config.controller == Controller::Occupancy;
+        let dt_first = if latest_start { self.config.dt_max } else { self.config.dt_min };
+        let next = self.clock.map(|clock| clock.next).or_else(|| first.map(|first| first.saturating_add(dt_first)));
+        match next {
             Some(next) if t >= next => {
                 usize::try_from(t.saturating_sub(next) / self.config.dt_max).unwrap_or(usize::MAX).saturating_add(1)
             }
@@ -176,7 +220,7 @@ impl Partitioner {
     /// next tick on.
     fn most_windows_until(&self, t: i64, first: Option<i64>) -> usize {
         let dt_min = self.config.dt_min;
-        match self.next_tick().or_else(|| first.map(|first| first.saturating_add(dt_min))) {
+        match self.earliest_next(first) {
             Some(next) if t >= next => {
                 usize::try_from(t.saturating_sub(next) / dt_min).unwrap_or(usize::MAX).saturating_add(1)
             }
@@ -225,8 +269,12 @@ impl Partitioner {
             return;
         }
         let (first, last) = (events.t(0), events.t(events.len() - 1));
-        self.clock.get_or_insert_with(|| Clock::new(first, self.config.dt_min));
+        let config = &self.config;
+        self.clock.get_or_insert_with(|| Self::start_clock(config, first));
         self.log.append(events, &self.grid);
+        if let Some(occupancy) = &mut self.occupancy {
+            occupancy.append(events, &self.grid);
+        }
         self.last_t = Some(last);
         self.run(Until::Known(last.max(self.watermark.unwrap_or(last))), visit);
     }
@@ -269,6 +317,10 @@ impl Partitioner {
 
     fn run(&mut self, until: Until, mut visit: impl FnMut(&Tick<'_>)) {
         let Some(mut clock) = self.clock else { return };
+        if self.starting && !self.start(&mut clock, until) {
+            self.clock = Some(clock);
+            return;
+        }
         loop {
             match until {
                 Until::Known(known) if clock.next > known => break,
@@ -287,8 +339,12 @@ impl Partitioner {
             self.left = self.log.scan_below(self.left, t_end - reference, |patch| density.leave(patch));
             // L = max(G, T_k - T_prev): a patch never looks back less than the clock moved.
             let moved = t_end - clock.previous;
-            let (min_step, longest) =
+            let (mut min_step, mut longest) =
                 self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback);
+            if let Some(occupancy) = &mut self.occupancy {
+                occupancy.enter_below(t_end);
+                (min_step, longest) = occupancy.steps(&self.config, t_end, moved, &mut self.lookback);
+            }
             self.log.select(t_end, &self.lookback, longest, t_end.saturating_add(min_step), self.config.dt_max);
             let last = matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last);
             let buckets = self.log.buckets();
@@ -327,6 +383,29 @@ impl Partitioner {
             }
         }
         self.clock = Some(clock);
+    }
+
+    /// The occupancy start rule: fixes `T_0` at `max(t + 1, t_start + dt_min)` once the event
+    /// at `t` has filled half of the active patches, or at `t_start + dt_max` once no event
+    /// before it can come. False while it cannot tell yet.
+    fn start(&mut self, clock: &mut Clock, until: Until) -> bool {
+        let Some(occupancy) = &mut self.occupancy else { return true };
+        let cap = clock.next;
+        match occupancy.enter_until_half_filled(cap) {
+            Some(t) => clock.next = (t + 1).max(clock.start + self.config.dt_min),
+            None => {
+                let seen_past_cap = occupancy.queued() > 0;
+                let known_past_cap = match until {
+                    Until::Known(known) => known >= cap,
+                    Until::End => true,
+                };
+                if !(seen_past_cap || known_past_cap) {
+                    return false;
+                }
+            }
+        }
+        self.starting = false;
+        true
     }
 
     /// Drops what no future tick can read: a future window looks back at most `dt_max` (both

@@ -1,8 +1,9 @@
-//! The spec vectors of `shared/data/vectors`, reproduced exactly (skipped when absent).
+//! The spec vectors of `shared/data/vectors` (skipped when absent) and the project's own
+//! vectors of the occupancy controller in `tests/vectors`, reproduced exactly.
 
 use std::path::PathBuf;
 
-use astw_core::{Config, EventsView, Partitioner, Window};
+use astw_core::{Config, Controller, EventsView, Partitioner, Window};
 use serde_json::Value;
 
 fn vectors_dir() -> Option<PathBuf> {
@@ -22,6 +23,9 @@ fn config_of(value: &Value) -> Config {
         dt_max: int("dt_max"),
         alpha: value["alpha"].as_f64().unwrap(),
         kernel: int("kernel") as u32,
+        controller: value
+            .get("controller")
+            .map_or(Controller::Paper, |name| Controller::parse(name.as_str().unwrap()).unwrap()),
     }
 }
 
@@ -69,9 +73,23 @@ fn every_vector_is_reproduced_bit_for_bit() {
         eprintln!("shared/data/vectors is absent: skipped");
         return;
     };
+    assert_eq!(reproduce(dir), 8);
+}
+
+#[test]
+fn the_occupancy_vectors_are_reproduced_bit_for_bit() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/vectors");
+    assert!(reproduce(dir) >= 4);
+}
+
+/// Checks every vector of `dir` on three chunkings; returns how many there were.
+fn reproduce(dir: PathBuf) -> usize {
     let mut checked = 0;
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
+        if path.extension().is_none_or(|extension| extension != "json") {
+            continue;
+        }
         let vector: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         let expected = vector["windows"].as_array().unwrap();
         for chunk in [1, 7, 1 << 20] {
@@ -93,5 +111,5 @@ fn every_vector_is_reproduced_bit_for_bit() {
         }
         checked += 1;
     }
-    assert_eq!(checked, 8);
+    checked
 }

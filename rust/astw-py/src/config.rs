@@ -1,6 +1,6 @@
 //! `astw.Config`: the ASTW parameters, one frozen object validated once, by the core's rules.
 
-use astw_core::Parameters;
+use astw_core::{Controller, Parameters};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat, PyTuple, PyType};
@@ -26,7 +26,8 @@ pub(crate) struct Config {
     pub(crate) inner: astw_core::Config,
 }
 
-const FIELDS: [&str; 9] = ["width", "height", "patch_size", "gamma", "t_ref", "dt_min", "dt_max", "alpha", "kernel"];
+const FIELDS: [&str; 10] =
+    ["width", "height", "patch_size", "gamma", "t_ref", "dt_min", "dt_max", "alpha", "kernel", "controller"];
 
 fn real(name: &str, value: &Bound<'_, PyAny>) -> PyResult<f64> {
     let refused = || {
@@ -51,6 +52,12 @@ fn set(parameters: &mut Parameters, name: &str, value: &Bound<'_, PyAny>) -> PyR
         "dt_max" => parameters.dt_max = integer(name, value)?,
         "alpha" => parameters.alpha = real(name, value)?,
         "kernel" => parameters.kernel = integer(name, value)?,
+        "controller" => {
+            let name = value
+                .extract::<String>()
+                .map_err(|_| PyTypeError::new_err("controller must be a string, \"paper\" or \"occupancy\""))?;
+            parameters.controller = Controller::parse(&name).map_err(config_error)?;
+        }
         other => {
             return Err(PyTypeError::new_err(format!(
                 "Config has no parameter {other:?}; the parameters are {}",
@@ -83,14 +90,15 @@ impl Config {
 
     fn values<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let c = &self.inner;
-        (c.width, c.height, c.patch_size, c.gamma, c.t_ref, c.dt_min, c.dt_max, c.alpha, c.kernel).into_pyobject(py)
+        (c.width, c.height, c.patch_size, c.gamma, c.t_ref, c.dt_min, c.dt_max, c.alpha, c.kernel, c.controller.name())
+            .into_pyobject(py)
     }
 }
 
 #[pymethods]
 impl Config {
     #[new]
-    #[pyo3(signature = (width, height, patch_size=None, gamma=None, t_ref=None, dt_min=None, dt_max=None, alpha=None, kernel=None))]
+    #[pyo3(signature = (width, height, patch_size=None, gamma=None, t_ref=None, dt_min=None, dt_max=None, alpha=None, kernel=None, controller=None))]
     #[allow(clippy::too_many_arguments)] // the Python constructor's keywords, one per parameter
     fn new(
         width: &Bound<'_, PyAny>,
@@ -102,9 +110,10 @@ impl Config {
         dt_max: Option<&Bound<'_, PyAny>>,
         alpha: Option<&Bound<'_, PyAny>>,
         kernel: Option<&Bound<'_, PyAny>>,
+        controller: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let mut parameters = Parameters::new(integer("width", width)?, integer("height", height)?);
-        let given = [patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel];
+        let given = [patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel, controller];
         for (name, value) in FIELDS[2..].iter().zip(given) {
             if let Some(value) = value {
                 set(&mut parameters, name, value)?;
@@ -149,6 +158,10 @@ impl Config {
     #[getter]
     fn kernel(&self) -> u32 {
         self.inner.kernel
+    }
+    #[getter]
+    fn controller(&self) -> &'static str {
+        self.inner.controller.name()
     }
 
     /// ``(gy, gx)``: patch rows ``ceil(height / patch_size)`` and columns
@@ -246,8 +259,12 @@ impl Config {
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
         let c = &self.inner;
         let float = |value: f64| PyFloat::new(py, value).repr().map(|repr| repr.to_string());
+        let controller = match c.controller {
+            Controller::Paper => String::new(),
+            other => format!(", controller='{}'", other.name()),
+        };
         Ok(format!(
-            "Config(width={}, height={}, patch_size={}, gamma={}, t_ref={}, dt_min={}, dt_max={}, alpha={}, kernel={})",
+            "Config(width={}, height={}, patch_size={}, gamma={}, t_ref={}, dt_min={}, dt_max={}, alpha={}, kernel={}{})",
             c.width,
             c.height,
             c.patch_size,
@@ -256,7 +273,8 @@ impl Config {
             c.dt_min,
             c.dt_max,
             float(c.alpha)?,
-            c.kernel
+            c.kernel,
+            controller
         ))
     }
 }
