@@ -198,8 +198,9 @@ def test_config_controller_api() -> None:
         astw.Config(width=64, height=48, controller="pid")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="controller must be a string"):
         astw.Config(width=64, height=48, controller=1)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="over its 4 GiB limit"):
-        astw.Config(width=65535, height=65535, patch_size=64, controller="occupancy")
+    huge = astw.Config(width=65535, height=65535, patch_size=64, controller="occupancy")
+    with pytest.raises(ValueError, match=r"controller needs 25\.8 GB .* over its 4 GiB limit"):
+        astw.Partitioner(huge)
 
 
 def test_refused_input_changes_nothing_while_starting() -> None:

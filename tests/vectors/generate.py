@@ -46,6 +46,11 @@ def scenes() -> dict[str, tuple[dict[str, object], np.ndarray]]:
     pause["t"] = np.sort(np.concatenate([rng.integers(0, 3_000, 200), rng.integers(40_000, 41_000, 200)]))
     pause["p"] = 1
     out["pause"] = ({"width": 12, "height": 9, **small, "patch_size": 3}, pause)
+    # Patch side 6 (m = 18 of 36 pixels): the wide lists, beyond the packed ones' 8 entries.
+    wide = np.zeros(1_200, dtype=EVENT_DTYPE)
+    wide["x"], wide["y"] = rng.integers(0, 20, 1_200), rng.integers(0, 14, 1_200)
+    wide["t"] = np.sort(rng.integers(0, 40_000, 1_200))
+    out["wide"] = ({"width": 20, "height": 14, **small, "patch_size": 6}, wide)
     return out
 
 

@@ -112,10 +112,6 @@ impl Parameters {
 /// every sum of a time and a window the engine forms stays inside an i64.
 pub const MAX_SPAN: i64 = 1 << 61;
 
-/// The most bytes the occupancy controller's per-patch lists may take (4 GiB holds those of a
-/// 16k x 16k sensor).
-const MAX_OCCUPANCY_BYTES: u128 = 1 << 32;
-
 /// `t_ref * (kernel * patch_size)^2` must stay below this so that `R * A` is an exact double.
 const EXACT_PRODUCT_LIMIT: u128 = 1 << 53;
 
@@ -233,29 +229,7 @@ impl Config {
                 self.t_ref,
             ));
         }
-        if self.controller == Controller::Occupancy && self.occupancy_bytes() > MAX_OCCUPANCY_BYTES {
-            return Err(invalid(
-                "controller",
-                format!(
-                    "\"occupancy\" keeps the latest time of half of each patch's pixels (12 bytes \
-                     each), {} GB on this {} x {} sensor, over its 4 GiB limit; use \
-                     controller=\"paper\" or crop the sensor",
-                    self.occupancy_bytes() / 1_000_000_000,
-                    self.width,
-                    self.height
-                ),
-                "\"occupancy\"",
-            ));
-        }
         Ok(())
-    }
-
-    /// Bytes of the occupancy controller's lists: half of each patch's pixels (rounded up),
-    /// a cell (u32) and a time (i64) each.
-    pub fn occupancy_bytes(&self) -> u128 {
-        let (rows, cols) = self.grid_shape();
-        let side = u128::from(self.patch_size);
-        (rows * cols) as u128 * (side * side).div_ceil(2) * 12
     }
 
     /// `(gy, gx)`: patch rows and columns, `ceil(height / s)` by `ceil(width / s)`.
@@ -292,16 +266,6 @@ mod tests {
             (Config { kernel: 2, ..base.clone() }, "kernel"),
             (Config { t_ref: 1 << 50, ..base.clone() }, "t_ref"),
             (Config { width: 65_535, height: 65_535, ..base.clone() }, "patch_size"),
-            (
-                Config {
-                    width: 65_535,
-                    height: 65_535,
-                    patch_size: 64,
-                    controller: Controller::Occupancy,
-                    ..base.clone()
-                },
-                "controller",
-            ),
         ];
         for (cfg, name) in cases {
             let err = cfg.validate().unwrap_err();

@@ -67,6 +67,24 @@ impl Density {
         moved: i64,
         lookback: &mut [i64],
     ) -> (i64, i64) {
+        self.update_with(grid, config, reference, moved, lookback, true)
+    }
+
+    /// Computes `Db_k` only (`lookback` is left as it is), for a controller that chooses the
+    /// windows otherwise.
+    pub fn smooth_only(&mut self, grid: &mut Grid, config: &Config, reference: i64, lookback: &mut [i64]) {
+        self.update_with(grid, config, reference, 0, lookback, false);
+    }
+
+    fn update_with(
+        &mut self,
+        grid: &mut Grid,
+        config: &Config,
+        reference: i64,
+        moved: i64,
+        lookback: &mut [i64],
+        windows: bool,
+    ) -> (i64, i64) {
         let gamma = config.gamma;
         let constants = Constants {
             first: self.ticks == 0,
@@ -85,6 +103,9 @@ impl Density {
             |counts: &[f64; LANES], area: &[f64; LANES], smoothed: &mut [f64; LANES], lookback: &mut [i64]| {
                 let (mut steps, mut low) = ([0.0; LANES], [false; LANES]);
                 constants.smooth(counts, area, smoothed);
+                if !windows {
+                    return;
+                }
                 constants.steps(smoothed, &mut steps, &mut low);
                 // G as int64: dt_max itself below the low clamp, else floor of the clamped value
                 // (which lies in [dt_min, dt_max] with dt_min >= 1: truncation is floor).

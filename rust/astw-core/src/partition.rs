@@ -89,14 +89,10 @@ impl Partitioner {
         let patches = grid.patches();
         let occupancy = match config.controller {
             Controller::Paper => None,
-            Controller::Occupancy => Some(Occupancy::new(&config).ok_or_else(|| {
-                ConfigError {
-                    name: "controller",
-                    rule: "\"occupancy\" could not allocate its per-patch lists (half of the sensor's pixels, \
-                       12 bytes each); use controller=\"paper\" or a smaller sensor"
-                        .into(),
-                    value: "\"occupancy\"".into(),
-                }
+            Controller::Occupancy => Some(Occupancy::new(&config).map_err(|rule| ConfigError {
+                name: "controller",
+                rule,
+                value: "\"occupancy\"".into(),
             })?),
         };
         let starting = occupancy.is_some();
@@ -339,12 +335,14 @@ impl Partitioner {
             self.left = self.log.scan_below(self.left, t_end - reference, |patch| density.leave(patch));
             // L = max(G, T_k - T_prev): a patch never looks back less than the clock moved.
             let moved = t_end - clock.previous;
-            let (mut min_step, mut longest) =
-                self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback);
-            if let Some(occupancy) = &mut self.occupancy {
-                occupancy.enter_below(t_end);
-                (min_step, longest) = occupancy.steps(&self.config, t_end, moved, &mut self.lookback);
-            }
+            let (min_step, longest) = match &mut self.occupancy {
+                None => self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback),
+                Some(occupancy) => {
+                    self.density.smooth_only(&mut self.grid, &self.config, reference, &mut self.lookback);
+                    occupancy.enter_below(t_end);
+                    occupancy.steps(&self.config, t_end, moved, &mut self.lookback)
+                }
+            };
             self.log.select(t_end, &self.lookback, longest, t_end.saturating_add(min_step), self.config.dt_max);
             let last = matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last);
             let buckets = self.log.buckets();
