@@ -95,3 +95,49 @@ def test_evaluate_command(tmp_path: Path) -> None:
 
     assert main(["evaluate", "-o", str(tmp_path), "--dt-max", "50000"]) == 0
     assert "Synthetic scene" in (tmp_path / "report.md").read_text()
+
+
+def test_the_summary_table_compares_every_strategy_across_recordings(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    sources = [REAL / "sparklers_evt2.raw", REAL / "ncars_sample.dat"]
+    if not all(source.is_file() for source in sources):
+        pytest.skip("the shared recordings are absent")
+    results = astw.evaluate(sources, tmp_path, read_options={"width": 120, "height": 100})
+    report = (tmp_path / "report.md").read_text()
+    table = report.split("## ")[0]
+    header = next(line for line in table.splitlines() if line.startswith("| strategy |"))
+    assert header == "| strategy | sparklers_evt2.raw | ncars_sample.dat | synthetic |"
+    rows = {line.split(" | ")[0][2:]: line for line in table.splitlines() if line.startswith("| ")}
+    for label in (
+        "ASTW",
+        "ASTW closed loop",
+        "mixed: 20,000 events or 10 ms",
+        "ASTW closed loop, hot pixels filtered",
+    ):
+        assert label in rows
+    # The best of each column is bold, and only the best.
+    for column, name in enumerate(["sparklers_evt2.raw", "ncars_sample.dat"], start=1):
+        found = results[name]
+        best = max(q.entropy for q in found.values())
+        for label, q in found.items():
+            cell = rows[label].strip("|").split("|")[column].strip()
+            assert cell == (f"**{q.entropy:.3f}**" if q.entropy == best else f"{q.entropy:.3f}")
+    assert (
+        results["sparklers_evt2.raw"]["ASTW closed loop"].entropy
+        > results["sparklers_evt2.raw"]["ASTW"].entropy
+    )
+
+
+def test_the_lookback_figure_has_no_empty_margins(tmp_path: Path) -> None:
+    plt = pytest.importorskip("matplotlib.pyplot")
+    scene = bars(160, 120, speeds=(200.0, 2000.0), duration=300_000, seed=1)
+    path = tmp_path / "scene.npy"
+    np.save(path, scene.events)
+    astw.evaluate([path], tmp_path, synthetic=False, read_options={"width": 160, "height": 120})
+    image = plt.imread(tmp_path / "scene_npy_lookback.png")[..., :3]
+    blank = np.all(image > 0.98, axis=2)
+    # Rows and columns that are white from edge to edge, at the borders: at most a few percent.
+    empty_rows = np.all(blank, axis=1)
+    empty_columns = np.all(blank, axis=0)
+    assert empty_rows[: len(empty_rows) // 10].mean() < 0.5 and empty_rows.mean() < 0.2
+    assert empty_columns.mean() < 0.2

@@ -194,7 +194,7 @@ def test_config_controller_api() -> None:
         config.replace(controller="paper")
     )
     assert config.to_dict()["controller"] == "occupancy" and astw.Config(**config.to_dict()) == config
-    with pytest.raises(ValueError, match=r'controller must be "paper" or "occupancy", got "pid"'):
+    with pytest.raises(ValueError, match=r'controller must be "paper", "occupancy" or "events", got "pid"'):
         astw.Config(width=64, height=48, controller="pid")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="controller must be a string"):
         astw.Config(width=64, height=48, controller=1)  # type: ignore[arg-type]

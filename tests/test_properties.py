@@ -1,9 +1,9 @@
 """Hypothesis properties over random streams, configs and chunkings (SPEC.md section 3), for
-both controllers (the occupancy one of docs/algorithm.md)."""
+every controller (the occupancy and event-count ones of docs/algorithm.md)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from conftest import assert_same_as_reference, window_record
@@ -15,6 +15,9 @@ from astw._reference import reference_windows
 
 settings.register_profile("astw", deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("astw")
+
+
+CONTROLLERS: list[Literal["paper", "occupancy", "events"]] = ["paper", "occupancy", "events"]
 
 
 @st.composite
@@ -30,7 +33,8 @@ def configs(draw: st.DrawFn) -> astw.Config:
         dt_max=draw(st.integers(dt_min, dt_min * 30)),
         alpha=draw(st.sampled_from([0.2, 0.5, 0.9, 1.0])),
         kernel=draw(st.sampled_from([1, 3, 5])),
-        controller=draw(st.sampled_from(["paper", "occupancy"])),
+        controller=(controller := draw(st.sampled_from(CONTROLLERS))),
+        events=draw(st.integers(1, 30)) if controller == "events" else None,
     )
 
 
@@ -138,7 +142,10 @@ def test_fixed_windows_are_fixed_slices(data: st.DataObject) -> None:
     """dt_min = dt_max = w: window k is exactly [t_start + k w, t_start + (k + 1) w)."""
     base = data.draw(configs())
     w = data.draw(st.integers(1, 200))
-    config = base.replace(dt_min=w, dt_max=w)
+    # Counted windows close early by design; the other controllers are fixed at one length.
+    config = base.replace(
+        dt_min=w, dt_max=w, controller="paper" if base.controller == "events" else base.controller
+    )
     events = data.draw(streams(config))
     windows = list(astw.partition(events, config))
     if not len(events):

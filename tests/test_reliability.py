@@ -453,7 +453,8 @@ def test_the_cli_partitions_a_hot_pixel_recording_under_a_memory_limit(tmp_path:
     assert readable(out) == 150  # with the window the flush completes
 
 
-def test_batches_equal_one_push_however_bounded() -> None:
+@pytest.mark.parametrize("events_per_window", [None, 1, 50])
+def test_batches_equal_one_push_however_bounded(events_per_window: int | None) -> None:
     rng = np.random.default_rng(11)
     events = np.zeros(4_000, astw.EVENT_DTYPE)
     events["x"], events["y"] = rng.integers(0, 32, 4_000), rng.integers(0, 24, 4_000)
@@ -461,13 +462,18 @@ def test_batches_equal_one_push_however_bounded() -> None:
         np.concatenate([rng.integers(0, 20_000, 3_000), rng.integers(500_000, 520_000, 1_000)])
     )
     config = astw.Config(width=32, height=24, dt_min=100, dt_max=5_000, t_ref=5_000)
+    if events_per_window is not None:
+        config = astw.Config.mixed(32, 24, events_per_window, 5_000)
     whole = astw.FrameStream(config, "count")
     expected_t, expected = whole.push(events)
     frame_bytes = 2 * 24 * 32 * 4
     for budget in (1, 3 * frame_bytes, 40 * frame_bytes):
         stream = astw.FrameStream(config, "count")
         batches = list(stream.batches(events, max_bytes=budget))
-        assert all(len(t) <= max(1, 2 * ((budget // frame_bytes - 1) // 2) + 1) for t, _ in batches)
+        # Below one frame a batch holds one window, or two with a count of events (a tick
+        # there is emitted with its successor's time known, which may close a second).
+        least = 1 if events_per_window is None else 2
+        assert all(len(t) <= max(least, 2 * ((budget // frame_bytes - 1) // 2) + 1) for t, _ in batches)
         assert np.array_equal(np.concatenate([t for t, _ in batches]), expected_t)
         assert np.array_equal(np.concatenate([f for _, f in batches]), expected)
         assert stream.pushed == len(events)

@@ -53,8 +53,8 @@ def partition(
     The input is checked completely before the first window is produced, so a bad recording
     fails at once rather than half-way; the arrays must not change while it runs. The engine
     takes the recording ``chunk_events`` events at a time, and crosses pauses in steps of at
-    most ``STEP_WINDOWS * dt_min`` of stream time, so a long gap at short windows does not
-    build up its windows in memory.
+    most ``STEP_WINDOWS * dt_min`` of stream time (``dt_max`` with ``controller="events"``),
+    so a long gap at short windows does not build up its windows in memory.
 
     >>> cfg = Config(width=640, height=480)
     >>> for w in partition(events, cfg):

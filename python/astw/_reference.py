@@ -57,7 +57,13 @@ def reference_windows(
     occupancy = config.controller == "occupancy"
     # Pixels a patch must light: half of its own, rounded up.
     need = [[-(-a // 2) for a in row] for row in area]
-    first = _occupancy_start(x, y, t, config, need, t_start) if occupancy else t_start + config.dt_min
+    counted = config.controller == "events"
+    if occupancy:
+        first = _occupancy_start(x, y, t, config, need, t_start)
+    elif counted:
+        first = _counted_tick(t, config, t_start)
+    else:
+        first = t_start + config.dt_min
     t_prev, t_end, k = t_start, first, 0
     smoothed: list[list[float]] = []
     windows = []
@@ -87,6 +93,10 @@ def reference_windows(
         if occupancy:
             steps = _occupancy_steps(x, y, t, config, need, t_end)
         lookback = [[max(g, t_end - t_prev) for g in row] for row in steps]
+        if counted:
+            # One window for all, [t_prev, t_end); the next tick counts events from t_end.
+            lookback = [[t_end - t_prev] * cols for _ in range(rows)]
+            steps = [[_counted_tick(t, config, t_end) - t_end] * cols for _ in range(rows)]
         longest = max(max(row) for row in lookback)
         indices = []
         for e in range(bisect_left(t, t_end - longest), bisect_left(t, t_end)):
@@ -132,6 +142,15 @@ def _occupancy_steps(
             else:
                 steps[i].append(min(max(t_end - times[m - 1], config.dt_min), config.dt_max))
     return steps
+
+
+def _counted_tick(t: list[int], config: Config, start: int) -> int:
+    """With ``controller="events"``, the tick after ``start``: just after its ``events``-th
+    event at or after ``start``, clamped to ``start + dt_min ..= start + dt_max``."""
+    at = bisect_left(t, start) + (config.events or 1) - 1
+    if at < len(t):
+        return min(max(t[at] + 1, start + config.dt_min), start + config.dt_max)
+    return start + config.dt_max
 
 
 def _occupancy_start(

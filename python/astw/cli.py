@@ -494,6 +494,7 @@ def evaluate_command(args: argparse.Namespace) -> str:
         filtering = _cleaning(args, width, height)
         return events if filtering is None else filtering(events)
 
+    filtered = _cleaning(args, 1, 1) is not None
     evaluate(
         args.inputs,
         args.output,
@@ -501,7 +502,7 @@ def evaluate_command(args: argparse.Namespace) -> str:
         synthetic=not args.no_synthetic,
         read_options=options,
         progress=not args.quiet,
-        cleaning=clean,
+        cleaning=clean if filtered else None,
     )
     return f"report written to {Path(args.output) / 'report.md'}"
 

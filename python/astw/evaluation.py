@@ -1,10 +1,12 @@
-"""Does ASTW help? Window quality of ASTW against fixed, global and event-count windows.
+"""Does ASTW help? Window quality of ASTW (the paper's rule and the closed loop) against fixed,
+global, event-count and mixed windows.
 
 Per strategy, on the same events: the mean patch entropy of the binary frame (what ASTW
 maximizes), the share of active patches with occupancy in [0.3, 0.7], window overlap (windows
 each event appears in), windows per second and events per window; on synthetic scenes with
 ground truth also each object's motion blur and events per window; and how hot pixels change
-the clock. ``evaluate`` writes ``report.md`` and plots.
+the clock. ``evaluate`` writes ``report.md`` (with a summary table across the recordings) and
+plots.
 
 >>> results = evaluate(["sparklers.raw"], "report/")
 """
@@ -28,6 +30,8 @@ from .synthetic import Scene, bars
 FIXED_WINDOWS = (1_000, 5_000, 10_000, 20_000, 50_000)
 #: Events per window of the fixed-count strategy.
 EVENT_COUNT = 50_000
+#: Metavision's mixed slicing compared: this many events or this long, whichever comes first.
+MIXED = (20_000, 10_000)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,7 +101,7 @@ def count_slices(events: np.ndarray, config: Config, count: int = EVENT_COUNT) -
 
 def strategies(config: Config) -> dict[str, Any]:
     """The compared strategies: name -> Config (or "count" for fixed event counts)."""
-    named: dict[str, Any] = {"ASTW": config}
+    named: dict[str, Any] = {"ASTW": config, "ASTW closed loop": config.replace(controller="occupancy")}
     for window in FIXED_WINDOWS:
         named[f"fixed {window // 1000} ms"] = Config.fixed(
             config.width, config.height, window, patch_size=config.patch_size
@@ -111,6 +115,10 @@ def strategies(config: Config) -> dict[str, Any]:
         dt_max=config.dt_max,
     )
     named[f"fixed {EVENT_COUNT:,} events"] = "count"
+    count, window = MIXED
+    named[f"mixed: {count:,} events or {window // 1000} ms"] = Config.mixed(
+        config.width, config.height, count, window, patch_size=config.patch_size
+    )
     named["ASTW kernel=1"] = config.replace(kernel=1)
     named["ASTW alpha=1"] = config.replace(alpha=1.0)
     return named
@@ -242,16 +250,28 @@ def _plots(events: np.ndarray, config: Config, name: str, rows: dict[str, Qualit
     files = []
     windows = list(partition(events, config))
     picks = [windows[i] for i in np.linspace(0, len(windows) - 1, min(8, len(windows))).astype(int)]
-    fig, axes = plt.subplots(1, len(picks), figsize=(2.2 * len(picks), 2.4), squeeze=False)
-    for ax, window in zip(axes[0], picks):
+    # Two rows of four (or one row for fewer), each panel the sensor's shape, no margins left.
+    columns = min(4, len(picks))
+    panel_rows = -(-len(picks) // columns)
+    aspect = config.height / config.width
+    fig, axes = plt.subplots(
+        panel_rows,
+        columns,
+        figsize=(2.4 * columns + 0.8, 2.4 * aspect * panel_rows + 0.35 * panel_rows),
+        squeeze=False,
+        layout="constrained",
+    )
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    start = int(events["t"][0])
+    for ax, window in zip(axes.ravel(), picks):
         image = ax.imshow(
             window.lookback / 1000, cmap="turbo", vmin=config.dt_min / 1000, vmax=config.dt_max / 1000
         )
-        ax.set_title(f"{window.t_end / 1000:.0f} ms", fontsize=8)
-        ax.set_axis_off()
-    fig.colorbar(image, ax=axes[0].tolist(), label="lookback (ms)", fraction=0.02)
+        ax.set_title(f"+{(window.t_end - start) / 1000:.1f} ms", fontsize=8)
+    fig.colorbar(image, ax=axes.ravel().tolist(), label="lookback (ms)", shrink=0.9)
     files.append(f"{stem}_lookback.png")
-    fig.savefig(out / files[-1], dpi=110)
+    fig.savefig(out / files[-1], dpi=110, bbox_inches="tight", pad_inches=0.05)
     plt.close(fig)
     instant = int(events["t"][0] + (events["t"][-1] - events["t"][0]) * 0.5)
     named = strategies(config)
@@ -271,7 +291,8 @@ def _plots(events: np.ndarray, config: Config, name: str, rows: dict[str, Qualit
                 break
         ax.imshow(frame, cmap="gray")
         ax.set_title(label, fontsize=8)
-    fig.suptitle(f"binary frame of the window covering t = {instant / 1000:.1f} ms", fontsize=9)
+    moment = (instant - int(events["t"][0])) / 1000
+    fig.suptitle(f"binary frame of the window covering the first event + {moment:.1f} ms", fontsize=9)
     fig.tight_layout()
     files.append(f"{stem}_frames.png")
     fig.savefig(out / files[-1], dpi=110, bbox_inches="tight")
@@ -321,7 +342,7 @@ def evaluate(
     out.mkdir(parents=True, exist_ok=True)
     base = config or Config(width=1, height=1)
     results: dict[str, Any] = {}
-    lines = ["# ASTW against fixed, global and event-count windows", ""]
+    lines = ["# ASTW against fixed, global, event-count and mixed windows", ""]
     for source in inputs:
         recording = read(source, **(read_options or {}))
         if cleaning is not None:
@@ -334,6 +355,8 @@ def evaluate(
             label: quality(recording.events, cfg, strategy)
             for label, strategy in _shown(strategies(cfg).items(), progress, name)
         }
+        if cleaning is None:
+            rows.update(filtered_rows(recording.events, cfg))
         results[name] = rows
         lines += [
             f"## {name}",
@@ -352,6 +375,7 @@ def evaluate(
             label: quality(scene.events, cfg, strategy)
             for label, strategy in _shown(named.items(), progress, "synthetic scene")
         }
+        rows.update(filtered_rows(scene.events, cfg))
         objects = {label: object_figures(scene, cfg, strategy) for label, strategy in named.items()}
         results["synthetic"] = {"quality": rows, "objects": objects}
         speeds = [lane.speed for lane in scene.lanes]
@@ -414,5 +438,44 @@ def evaluate(
                 f"changes from {clean[1]:,.0f} to {noisy[1]:,.0f} µs."
             )
         lines.append("")
+    lines[2:2] = summary_table(results) + [""]
     (out / "report.md").write_text("\n".join(lines))
     return results
+
+
+#: The strategies filtered events are also compared with.
+FILTERED = ("ASTW", "ASTW closed loop")
+
+
+def filtered_rows(events: np.ndarray, config: Config) -> dict[str, Quality]:
+    """The quality of the ASTW strategies on ``events`` through ``astw.filters.HotPixels``
+    (with its defaults), as extra rows."""
+    from .filters import HotPixels
+
+    cleaned = HotPixels(config.width, config.height).apply(events)
+    named = strategies(config)
+    return {f"{label}, hot pixels filtered": quality(cleaned, config, named[label]) for label in FILTERED}
+
+
+def summary_table(results: dict[str, Any]) -> list[str]:
+    """Mean patch entropy (bits) of every strategy (rows) on every recording (columns), the
+    best of each column in bold.
+
+    >>> summary_table({"a.raw": {"ASTW": Quality(entropy=0.6), "fixed 1 ms": Quality(entropy=0.5)}})[2:]
+    ['| ASTW | **0.600** |', '| fixed 1 ms | 0.500 |']
+    """
+    columns = {name: rows.get("quality", rows) for name, rows in results.items()}
+    strategies_ = list(dict.fromkeys(label for rows in columns.values() for label in rows))
+    best = {name: max(q.entropy for q in rows.values()) for name, rows in columns.items()}
+    lines = [
+        "| strategy | " + " | ".join(columns) + " |",
+        "|---|" + "---:|" * len(columns),
+    ]
+    for label in strategies_:
+        cells = []
+        for name, rows in columns.items():
+            q = rows.get(label)
+            text = "" if q is None else f"{q.entropy:.3f}"
+            cells.append(f"**{text}**" if q is not None and q.entropy == best[name] else text)
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return ["Mean patch entropy of the binary frame (bits; the best of each column in bold):", "", *lines]

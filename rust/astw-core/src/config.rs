@@ -33,6 +33,9 @@ pub enum Controller {
     /// its events, and a first tick once half of the active patches are so filled
     /// (docs/algorithm.md).
     Occupancy,
+    /// One window for the whole sensor that closes after this many events or `dt_max`,
+    /// whichever comes first (Metavision's mixed slicing; docs/algorithm.md).
+    Events(u64),
 }
 
 impl Controller {
@@ -41,15 +44,18 @@ impl Controller {
         match self {
             Controller::Paper => "paper",
             Controller::Occupancy => "occupancy",
+            Controller::Events(_) => "events",
         }
     }
 
-    /// The controller of a name, as the Python API spells it.
+    /// The controller of a name, as the Python API spells it (`"events"` with a count of 0,
+    /// set by [`Parameters::events`]).
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
         match name {
             "paper" => Ok(Controller::Paper),
             "occupancy" => Ok(Controller::Occupancy),
-            other => Err(invalid("controller", "must be \"paper\" or \"occupancy\"", format!("{other:?}"))),
+            "events" => Ok(Controller::Events(0)),
+            other => Err(invalid("controller", "must be \"paper\", \"occupancy\" or \"events\"", format!("{other:?}"))),
         }
     }
 }
@@ -88,6 +94,8 @@ pub struct Parameters {
     pub alpha: f64,
     pub kernel: i64,
     pub controller: Controller,
+    /// The window's event count with `controller = "events"`.
+    pub events: Option<i64>,
 }
 
 impl Parameters {
@@ -104,6 +112,7 @@ impl Parameters {
             alpha: 0.5,
             kernel: 3,
             controller: Controller::Paper,
+            events: None,
         }
     }
 }
@@ -148,7 +157,20 @@ impl Config {
             dt_max: raw.dt_max,
             alpha: raw.alpha,
             kernel: narrow("kernel", raw.kernel, "must be odd and >= 1 (1 = no spatial smoothing)")?,
-            controller: raw.controller,
+            controller: match (raw.controller, raw.events) {
+                (Controller::Events(_), Some(events)) if events >= 1 => Controller::Events(events as u64),
+                (Controller::Events(_), events) => {
+                    return Err(invalid(
+                        "events",
+                        "must be given, >= 1, with controller=\"events\" (the events a window closes after)",
+                        events.map_or("None".to_string(), |events| events.to_string()),
+                    ))
+                }
+                (other, None) => other,
+                (_, Some(events)) => {
+                    return Err(invalid("events", "is only for controller=\"events\"; leave it out", events))
+                }
+            },
         };
         config.validate()?;
         Ok(config)
@@ -167,6 +189,10 @@ impl Config {
             alpha: self.alpha,
             kernel: i64::from(self.kernel),
             controller: self.controller,
+            events: match self.controller {
+                Controller::Events(events) => Some(events as i64),
+                _ => None,
+            },
         }
     }
 

@@ -44,8 +44,9 @@ pub struct Partitioner {
     lookback: Vec<i64>,
     /// The closed-loop controller's state (`controller = "occupancy"`).
     occupancy: Option<Occupancy>,
-    /// The clock has started but its first tick is not known yet (the occupancy start rule:
-    /// `clock.next` holds the latest it can be, `t_start + dt_max`).
+    /// The clock has started but its first tick is not known yet (the occupancy start rule,
+    /// or the count of `controller = "events"`): `clock.next` holds the latest it can be,
+    /// `t_start + dt_max`.
     starting: bool,
     finished: bool,
     /// Windows whose events lie among the last this many are not copied out of the buffer
@@ -88,14 +89,14 @@ impl Partitioner {
         let grid = Grid::new(&config);
         let patches = grid.patches();
         let occupancy = match config.controller {
-            Controller::Paper => None,
+            Controller::Paper | Controller::Events(_) => None,
             Controller::Occupancy => Some(Occupancy::new(&config).map_err(|rule| ConfigError {
                 name: "controller",
                 rule,
                 value: "\"occupancy\"".into(),
             })?),
         };
-        let starting = occupancy.is_some();
+        let starting = config.controller != Controller::Paper;
         Ok(Partitioner {
             clock: t0.map(|t0| Self::start_clock(&config, t0)),
             occupancy,
@@ -120,7 +121,7 @@ impl Partitioner {
     fn start_clock(config: &Config, start: i64) -> Clock {
         match config.controller {
             Controller::Paper => Clock::new(start, config.dt_min),
-            Controller::Occupancy => Clock::new(start, config.dt_max),
+            Controller::Occupancy | Controller::Events(_) => Clock::new(start, config.dt_max),
         }
     }
 
@@ -156,6 +157,24 @@ impl Partitioner {
         self.clock.filter(|_| !self.starting).map(|clock| clock.next)
     }
 
+    /// How far past a tick the stream must be known before the tick is emitted: `dt_max`
+    /// with `controller = "events"` (the tick waits for its successor), else 0.
+    pub fn lookahead(&self) -> i64 {
+        match self.config.controller {
+            Controller::Events(_) => self.config.dt_max,
+            _ => 0,
+        }
+    }
+
+    /// The shortest window a stretch without events can have: `dt_max` with
+    /// `controller = "events"`, else `dt_min`.
+    pub fn idle_window(&self) -> i64 {
+        match self.config.controller {
+            Controller::Events(_) => self.config.dt_max,
+            _ => self.config.dt_min,
+        }
+    }
+
     /// The earliest the next tick can be: [`Partitioner::next_tick`], else `t_start +
     /// dt_min` (`first`: the first event's time, if the clock has not started).
     fn earliest_next(&self, first: Option<i64>) -> Option<i64> {
@@ -178,7 +197,7 @@ impl Partitioner {
             self.check_room_until(last, Some(first))?;
             // The most this call can complete, one per dt_min: reserved as a test (a hot
             // pixel's patch steps at dt_min), since running out mid-call would abort.
-            let most = self.most_windows_until(last, Some(first));
+            let most = self.most_windows_until(last, Some(first), events.len());
             let window_bytes = 16 * self.grid.patches() + std::mem::size_of::<Window>();
             if !can_allocate(most, window_bytes) || windows.try_reserve_exact(most.min(1 << 20)).is_err() {
                 return Err(InputError::MaybeTooManyWindows { windows: most, window_bytes });
@@ -201,7 +220,7 @@ impl Partitioner {
     /// The fewest windows a call completing the ticks up to `t` emits: one per `dt_max` from
     /// the next tick on (`first`: the first event's time, if the clock has not started).
     pub(crate) fn fewest_windows_until(&self, t: i64, first: Option<i64>) -> usize {
-        let latest_start = self.config.controller == Controller::Occupancy;
+        let latest_start = self.config.controller != Controller::Paper;
         let dt_first = if latest_start { self.config.dt_max } else { self.config.dt_min };
         let next = self.clock.map(|clock| clock.next).or_else(|| first.map(|first| first.saturating_add(dt_first)));
         match next {
@@ -213,14 +232,23 @@ impl Partitioner {
     }
 
     /// The most windows a call completing the ticks up to `t` emits: one per `dt_min` from the
-    /// next tick on.
-    fn most_windows_until(&self, t: i64, first: Option<i64>) -> usize {
+    /// next tick on, and with `controller = "events"` no more than one per `count` of the
+    /// events held ahead of the clock and the chunk's `events`, plus one per `dt_max`.
+    pub(crate) fn most_windows_until(&self, t: i64, first: Option<i64>, events: usize) -> usize {
         let dt_min = self.config.dt_min;
-        match self.earliest_next(first) {
+        let per_step = match self.earliest_next(first) {
             Some(next) if t >= next => {
                 usize::try_from(t.saturating_sub(next) / dt_min).unwrap_or(usize::MAX).saturating_add(1)
             }
             _ => 0,
+        };
+        match self.config.controller {
+            Controller::Events(count) => {
+                let ahead = (self.log.total() - self.entered) as usize + events;
+                let by_count = ahead / count.max(1) as usize + self.fewest_windows_until(t, first) + 1;
+                per_step.min(by_count)
+            }
+            _ => per_step,
         }
     }
 
@@ -329,19 +357,32 @@ impl Partitioner {
                 _ => {}
             }
             let t_end = clock.next;
+            // With a count of events, this tick waits for the next one (its t_next).
+            let counted = match self.config.controller {
+                Controller::Events(_) => match self.count_tick(t_end, until) {
+                    Some(next) => Some(next),
+                    None => break,
+                },
+                _ => None,
+            };
             let reference = clock.reference_span(self.config.t_ref);
             let density = &mut self.density;
             self.entered = self.log.enter_below(self.entered, t_end, |patch| density.enter(patch));
             self.left = self.log.scan_below(self.left, t_end - reference, |patch| density.leave(patch));
             // L = max(G, T_k - T_prev): a patch never looks back less than the clock moved.
             let moved = t_end - clock.previous;
-            let (min_step, longest) = match &mut self.occupancy {
-                None => self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback),
-                Some(occupancy) => {
+            let (min_step, longest) = match (&mut self.occupancy, counted) {
+                (Some(occupancy), _) => {
                     self.density.smooth_only(&mut self.grid, &self.config, reference, &mut self.lookback);
                     occupancy.enter_below(t_end);
                     occupancy.steps(&self.config, t_end, moved, &mut self.lookback)
                 }
+                (None, Some(next)) => {
+                    self.density.smooth_only(&mut self.grid, &self.config, reference, &mut self.lookback);
+                    self.lookback.fill(moved);
+                    (next - t_end, moved)
+                }
+                (None, None) => self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback),
             };
             self.log.select(t_end, &self.lookback, longest, t_end.saturating_add(min_step), self.config.dt_max);
             let last = matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last);
@@ -387,6 +428,12 @@ impl Partitioner {
     /// at `t` has filled half of the active patches, or at `t_start + dt_max` once no event
     /// before it can come. False while it cannot tell yet.
     fn start(&mut self, clock: &mut Clock, until: Until) -> bool {
+        if let Controller::Events(_) = self.config.controller {
+            let Some(first) = self.count_tick(clock.start, until) else { return false };
+            clock.next = first;
+            self.starting = false;
+            return true;
+        }
         let Some(occupancy) = &mut self.occupancy else { return true };
         let cap = clock.next;
         match occupancy.enter_until_half_filled(cap) {
@@ -404,6 +451,22 @@ impl Partitioner {
         }
         self.starting = false;
         true
+    }
+
+    /// With `controller = "events"`, the tick after `from`: just after the `count`-th event at
+    /// or after `from`, within `from + dt_min ..= from + dt_max`; `None` while that event may
+    /// still come before `from + dt_max`.
+    fn count_tick(&self, from: i64, until: Until) -> Option<i64> {
+        let Controller::Events(count) = self.config.controller else { return None };
+        let (earliest, latest) = (from + self.config.dt_min, from + self.config.dt_max);
+        let counted = self.log.lower_bound(from).saturating_add(count - 1);
+        if let Some(t) = self.log.time_of(counted) {
+            return Some((t + 1).clamp(earliest, latest));
+        }
+        match until {
+            Until::End => Some(latest),
+            Until::Known(known) => (known >= latest).then_some(latest),
+        }
     }
 
     /// Drops what no future tick can read: a future window looks back at most `dt_max` (both

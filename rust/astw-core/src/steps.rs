@@ -3,15 +3,17 @@
 
 use crate::events::{EventRange, InputError};
 use crate::window::Tick;
-use crate::{EventSource, Partitioner};
+use crate::{Controller, EventSource, Partitioner};
 
 /// Events handed to the partitioner per step: windows come out as they complete, so what one
 /// step returns stays bounded whatever the recording's length.
 pub const STEP_EVENTS: usize = 1 << 16;
 
-/// Stream time one step covers at most, in units of `dt_min`: a step returns every window it
+/// Stream time one step covers at most, in units of the shortest window a stretch without
+/// events can have (`dt_min`; `dt_max` for a count of events): a step returns every window it
 /// completes at once, each with its grids, and across a pause at short windows those would be
-/// millions. So a step returns at most `2 * STEP_WINDOWS + 1` windows.
+/// millions. So a step returns at most `2 * STEP_WINDOWS + 1` windows (plus, with a count of
+/// events, one per count of its events).
 pub const STEP_WINDOWS: i64 = 64;
 
 /// Where a recording's partitioning stands: the next event to push, and whether the stream
@@ -51,10 +53,21 @@ impl Steps {
         Steps { next: 0, chunk: chunk.max(1), flushed: false, windows: STEP_WINDOWS, ends: true }
     }
 
-    /// Steps over one chunk of a live stream that `partitioner` has checked: at most `chunk`
-    /// events and `windows * dt_min` of stream time per step, and no flush at the end.
-    pub(crate) fn live(chunk: usize, windows: i64) -> Self {
-        Steps { next: 0, chunk: chunk.max(1), flushed: false, windows: windows.max(1), ends: false }
+    /// Steps over one chunk of a live stream that `partitioner` has checked, each completing
+    /// at most `2 * windows + 1` windows (and no flush at the end): at most `STEP_EVENTS`
+    /// events and `windows` idle windows of stream time per step, and with a count of events
+    /// half of both, so that the windows the events close stay within the other half (for
+    /// `windows >= 2`; a step always takes one event at least).
+    pub(crate) fn live(partitioner: &Partitioner, windows: i64) -> Self {
+        let windows = windows.max(1);
+        let (chunk, windows) = match partitioner.config().controller {
+            Controller::Events(count) => {
+                let half = (windows / 2).max(1);
+                (usize::try_from(half.unsigned_abs().saturating_mul(count)).unwrap_or(usize::MAX), half)
+            }
+            _ => (STEP_EVENTS, windows),
+        };
+        Steps { next: 0, chunk: chunk.clamp(1, STEP_EVENTS), flushed: false, windows, ends: false }
     }
 
     /// Events pushed so far.
@@ -83,12 +96,14 @@ impl Steps {
             partitioner.flush_with(visit).expect("a checked stream is not finished before its flush");
             return true;
         }
-        let span = self.windows.saturating_mul(partitioner.config().dt_min);
+        let span = self.windows.saturating_mul(partitioner.idle_window());
         let first = events.t(self.next);
         if let Some(tick) = partitioner.next_tick() {
             // i128: a span past 2^62 from a tick near the time limit must not wrap.
-            if i128::from(first) - i128::from(tick) > i128::from(span) {
-                partitioner.advance_with(tick + span, visit).expect("a watermark before a checked event is valid");
+            // A tick that waits for its successor (a count of events) needs that known too.
+            let reach = span.saturating_add(partitioner.lookahead());
+            if i128::from(first) - i128::from(tick) > i128::from(reach) {
+                partitioner.advance_with(tick + reach, visit).expect("a watermark before a checked event is valid");
                 return true;
             }
         }

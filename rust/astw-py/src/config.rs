@@ -26,8 +26,8 @@ pub(crate) struct Config {
     pub(crate) inner: astw_core::Config,
 }
 
-const FIELDS: [&str; 10] =
-    ["width", "height", "patch_size", "gamma", "t_ref", "dt_min", "dt_max", "alpha", "kernel", "controller"];
+const FIELDS: [&str; 11] =
+    ["width", "height", "patch_size", "gamma", "t_ref", "dt_min", "dt_max", "alpha", "kernel", "controller", "events"];
 
 fn real(name: &str, value: &Bound<'_, PyAny>) -> PyResult<f64> {
     let refused = || {
@@ -53,11 +53,12 @@ fn set(parameters: &mut Parameters, name: &str, value: &Bound<'_, PyAny>) -> PyR
         "alpha" => parameters.alpha = real(name, value)?,
         "kernel" => parameters.kernel = integer(name, value)?,
         "controller" => {
-            let name = value
-                .extract::<String>()
-                .map_err(|_| PyTypeError::new_err("controller must be a string, \"paper\" or \"occupancy\""))?;
+            let name = value.extract::<String>().map_err(|_| {
+                PyTypeError::new_err("controller must be a string: \"paper\", \"occupancy\" or \"events\"")
+            })?;
             parameters.controller = Controller::parse(&name).map_err(config_error)?;
         }
+        "events" => parameters.events = if value.is_none() { None } else { Some(integer(name, value)?) },
         other => {
             return Err(PyTypeError::new_err(format!(
                 "Config has no parameter {other:?}; the parameters are {}",
@@ -90,7 +91,23 @@ impl Config {
 
     fn values<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let c = &self.inner;
-        (c.width, c.height, c.patch_size, c.gamma, c.t_ref, c.dt_min, c.dt_max, c.alpha, c.kernel, c.controller.name())
+        let events = match c.controller {
+            Controller::Events(events) => Some(events),
+            _ => None,
+        };
+        (
+            c.width,
+            c.height,
+            c.patch_size,
+            c.gamma,
+            c.t_ref,
+            c.dt_min,
+            c.dt_max,
+            c.alpha,
+            c.kernel,
+            c.controller.name(),
+            events,
+        )
             .into_pyobject(py)
     }
 }
@@ -98,7 +115,7 @@ impl Config {
 #[pymethods]
 impl Config {
     #[new]
-    #[pyo3(signature = (width, height, patch_size=None, gamma=None, t_ref=None, dt_min=None, dt_max=None, alpha=None, kernel=None, controller=None))]
+    #[pyo3(signature = (width, height, patch_size=None, gamma=None, t_ref=None, dt_min=None, dt_max=None, alpha=None, kernel=None, controller=None, events=None))]
     #[allow(clippy::too_many_arguments)] // the Python constructor's keywords, one per parameter
     fn new(
         width: &Bound<'_, PyAny>,
@@ -111,9 +128,10 @@ impl Config {
         alpha: Option<&Bound<'_, PyAny>>,
         kernel: Option<&Bound<'_, PyAny>>,
         controller: Option<&Bound<'_, PyAny>>,
+        events: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let mut parameters = Parameters::new(integer("width", width)?, integer("height", height)?);
-        let given = [patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel, controller];
+        let given = [patch_size, gamma, t_ref, dt_min, dt_max, alpha, kernel, controller, events];
         for (name, value) in FIELDS[2..].iter().zip(given) {
             if let Some(value) = value {
                 set(&mut parameters, name, value)?;
@@ -163,6 +181,14 @@ impl Config {
     fn controller(&self) -> &'static str {
         self.inner.controller.name()
     }
+    /// The events a window closes after with ``controller="events"``, else None.
+    #[getter]
+    fn events(&self) -> Option<u64> {
+        match self.inner.controller {
+            Controller::Events(events) => Some(events),
+            _ => None,
+        }
+    }
 
     /// ``(gy, gx)``: patch rows ``ceil(height / patch_size)`` and columns
     /// ``ceil(width / patch_size)``.
@@ -180,7 +206,14 @@ impl Config {
     /// 1
     #[pyo3(signature = (**changes))]
     fn replace(&self, changes: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        with_changes(self.inner.parameters(), changes)
+        let mut parameters = self.inner.parameters();
+        // A new controller does not inherit the old one's event count.
+        if let Some(changes) = changes {
+            if changes.contains("controller")? && !changes.contains("events")? {
+                parameters.events = None;
+            }
+        }
+        with_changes(parameters, changes)
     }
 
     /// The fixed-window baseline (the paper's comparison): ``dt_min = dt_max = window``, so
@@ -232,14 +265,45 @@ impl Config {
         with_changes(parameters, changes)
     }
 
-    /// The parameters by name, as the constructor takes them.
+    /// Metavision's mixed slicing: one window for the whole sensor that closes just after its
+    /// ``events``-th event or ``window`` after it opened, whichever comes first
+    /// (``controller="events"``, ``dt_min=1``, ``dt_max=window``). Events sharing the
+    /// closing event's timestamp fall in the same window.
+    ///
+    /// >>> Config.mixed(640, 480, events=20_000, window=10_000).events
+    /// 20000
+    #[classmethod]
+    #[pyo3(signature = (width, height, events, window, **changes))]
+    fn mixed(
+        _class: &Bound<'_, PyType>,
+        width: &Bound<'_, PyAny>,
+        height: &Bound<'_, PyAny>,
+        events: &Bound<'_, PyAny>,
+        window: &Bound<'_, PyAny>,
+        changes: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let parameters = Parameters {
+            controller: Controller::Events(0),
+            events: Some(integer("events", events)?),
+            dt_min: 1,
+            dt_max: integer("window", window)?,
+            ..Parameters::new(integer("width", width)?, integer("height", height)?)
+        };
+        with_changes(parameters, changes)
+    }
+
+    /// The parameters by name, as the constructor takes them (``events`` only with
+    /// ``controller="events"``).
     ///
     /// >>> Config(width=64, height=48).to_dict()["patch_size"]
     /// 4
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let dict = PyDict::new(py);
         for (name, value) in FIELDS.iter().zip(self.values(py)?.iter()) {
-            dict.set_item(name, value)?;
+            // `events` belongs to controller="events" only.
+            if !value.is_none() {
+                dict.set_item(name, value)?;
+            }
         }
         Ok(dict)
     }
@@ -261,6 +325,7 @@ impl Config {
         let float = |value: f64| PyFloat::new(py, value).repr().map(|repr| repr.to_string());
         let controller = match c.controller {
             Controller::Paper => String::new(),
+            Controller::Events(events) => format!(", controller='events', events={events}"),
             other => format!(", controller='{}'", other.name()),
         };
         Ok(format!(

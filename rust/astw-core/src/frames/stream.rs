@@ -105,14 +105,8 @@ impl FrameStream {
 
     /// The most frames a call completing the ticks up to `t` can return: a window every
     /// `dt_min` from the next tick on (with `at`, the requested times it may answer).
-    pub(super) fn most_frames_until(&self, t: i64, first: Option<i64>) -> usize {
-        let next = self.partitioner.next_tick().or_else(|| first.map(|first| first.saturating_add(self.dt_min)));
-        let windows = match next {
-            Some(next) if t >= next => {
-                usize::try_from((t - next) / self.dt_min).unwrap_or(usize::MAX).saturating_add(1)
-            }
-            _ => 0,
-        };
+    pub(super) fn most_frames_until(&self, t: i64, first: Option<i64>, events: usize) -> usize {
+        let windows = self.partitioner.most_windows_until(t, first, events);
         match &self.at {
             None => windows,
             Some(times) if windows > 0 => {
@@ -135,7 +129,7 @@ impl FrameStream {
         if !events.is_empty() {
             let (first, last) = (events.t(0), events.t(events.len() - 1));
             self.check_room_until(last, Some(first))?;
-            out = Frames::with_room(self.frame_len(), self.most_frames_until(last, Some(first)))?;
+            out = Frames::with_room(self.frame_len(), self.most_frames_until(last, Some(first), events.len()))?;
         }
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.push_with(events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
@@ -154,7 +148,7 @@ impl FrameStream {
         // Each step completes at most 2 * windows + 1 windows (see `Steps`).
         let frame_bytes = self.frame_len() * size_of::<f32>();
         let windows = (max_bytes / frame_bytes.max(1)).saturating_sub(1) / 2;
-        Ok(Steps::live(STEP_EVENTS, i64::try_from(windows).unwrap_or(i64::MAX).max(1)))
+        Ok(Steps::live(&self.partitioner, i64::try_from(windows).unwrap_or(i64::MAX)))
     }
 
     /// The frames of the next step of a chunk prepared by [`FrameStream::batches`] (`events`
@@ -173,7 +167,7 @@ impl FrameStream {
             return Err(InputError::Finished.into());
         }
         self.check_room_until(t, None)?;
-        let mut out = Frames::with_room(self.frame_len(), self.most_frames_until(t, None))?;
+        let mut out = Frames::with_room(self.frame_len(), self.most_frames_until(t, None, 0))?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.advance_with(t, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)

@@ -211,6 +211,12 @@ impl EventLog {
         }
     }
 
+    /// Timestamp of the held event of global index `global`, if it is held.
+    pub fn time_of(&self, global: u64) -> Option<i64> {
+        let at = usize::try_from(global.checked_sub(self.offset)?).ok()?;
+        (at >= self.start).then(|| self.t.get(at).copied()).flatten()
+    }
+
     /// Global index of the first held event with `t >= value` (`total` if none).
     pub fn lower_bound(&self, value: i64) -> u64 {
         self.offset + (self.start + self.t[self.start..].partition_point(|&t| t < value)) as u64
