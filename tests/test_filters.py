@@ -119,3 +119,55 @@ def test_the_hot_pixel_filter_gives_the_clock_back() -> None:
     untouched = astw.filters.HotPixels(scene.width, scene.height)
     assert len(untouched.apply(scene.events)) == len(scene.events)  # nothing hot in the clean scene
     assert len(untouched.dropped_pixels) == 0
+
+
+def hot_scene() -> np.ndarray:
+    rng = np.random.default_rng(4)
+    events = np.zeros(20_000, dtype=astw.EVENT_DTYPE)
+    events["x"], events["y"] = rng.integers(0, 64, 20_000), rng.integers(0, 48, 20_000)
+    events["t"] = np.sort(rng.integers(0, 2_000_000, 20_000))
+    events["x"][::3], events["y"][::3] = 5, 5  # one pixel with a third of the events
+    return events
+
+
+def test_filters_in_partition_partitioner_frames_and_frame_stream() -> None:
+    from astw.filters import HotPixels, Refractory, through
+
+    events = hot_scene()
+    config = astw.Config(width=64, height=48)
+    chain = lambda: [HotPixels(64, 48), Refractory(64, 48, period=500)]  # noqa: E731
+    kept = through(chain(), events)
+    assert 0 < len(kept) < len(events) * 0.7
+    expected = [w.indices.tobytes() for w in astw.partition(kept, config)]
+    assert [w.indices.tobytes() for w in astw.partition(events, config, filters=chain())] == expected
+    streamed = astw.Partitioner(config, filters=chain())
+    windows = []
+    for start in range(0, len(events), 777):
+        windows += streamed.push(events[start : start + 777])
+    windows += streamed.flush()
+    assert [w.indices.tobytes() for w in windows] == expected
+    t_end, frames = astw.frames(kept, config, "count")
+    got_t, got = astw.frames(events, config, "count", filters=chain())
+    np.testing.assert_array_equal(got_t, t_end)
+    np.testing.assert_array_equal(got, frames)
+    stream = astw.FrameStream(config, "count", filters=chain())
+    parts = [stream.push(events[:9_000]), *stream.batches(events[9_000:]), stream.flush()]
+    np.testing.assert_array_equal(np.concatenate([t for t, _ in parts]), t_end)
+    np.testing.assert_array_equal(np.concatenate([f for _, f in parts]), frames)
+
+
+def test_a_chunk_refused_by_the_partitioner_leaves_its_filters_untouched() -> None:
+    from astw.filters import HotPixels
+
+    events = hot_scene()
+    config = astw.Config(width=64, height=48)
+    hot = HotPixels(64, 48)
+    partitioner = astw.Partitioner(config, filters=[hot])
+    partitioner.push(events[:5_000])
+    partitioner.advance(int(events["t"][6_000]))  # a watermark the filter does not know of
+    with pytest.raises(ValueError, match="watermark"):
+        partitioner.push(events[5_000:6_000])
+    # The filter never saw the refused chunk: the rest goes on as one stream would.
+    rest = partitioner.push(events[6_000:]) + partitioner.flush()
+    alone = HotPixels(64, 48).apply(np.concatenate([events[:5_000], events[6_000:]]))
+    assert rest and partitioner.pushed == len(alone)

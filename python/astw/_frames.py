@@ -3,7 +3,7 @@ engine (``rust/astw-py/src/frames.rs``)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -45,6 +45,7 @@ def frames(
     threads: int | None = None,
     dtype: Any = None,
     tau: int | None = None,
+    filters: Sequence[Any] = (),
 ) -> FrameBatch:
     """Frames of a whole recording: ``(t_end (K,), frames (K, C, height, width))``.
 
@@ -65,13 +66,17 @@ def frames(
     ``i`` is the latest window with ``t_end <= at[i]``, and ``t_end[i]`` says which; memory is
     proportional to ``len(at)``, not to the number of windows. A time before the first tick
     raises ``ValueError``. Frames that could not be allocated raise ``MemoryError`` before any
-    work, naming their size.
+    work, naming their size. ``filters`` (``astw.filters`` objects) take the recording first.
 
     >>> t_end, x = frames(events, Config(width=640, height=480), "voxel", bins=5)
     >>> x.shape                                     # (K, 5, 480, 640)
     >>> _, x = frames(events, cfg, "stacked_histogram", at=labels["t"])
     """
     sample = None if at is None else times(at)
+    if filters:
+        from .filters import through
+
+        events = through(filters, events)
     return _astw.frames(
         prepare(events),
         config,
@@ -99,6 +104,9 @@ class FrameStream(_astw.FrameStream):
     and changes nothing: ``advance`` through the pause in steps, taking its frames a few at a
     time. Any thread may call it; calls take turns.
 
+    ``filters`` (``astw.filters`` objects) take every chunk first, in order; a chunk is
+    checked before they see it, so a refused chunk changes neither.
+
     >>> stream = FrameStream(Config(width=640, height=480), "stacked_histogram")
     >>> t_end, x = stream.push(chunk)      # frames completed by this chunk (maybe none)
     >>> t_end, x = stream.flush()          # the rest, at end of stream
@@ -115,11 +123,25 @@ class FrameStream(_astw.FrameStream):
         at: Any = None,
         dtype: Any = None,
         tau: int | None = None,
+        filters: Sequence[Any] = (),
     ) -> FrameStream:
         sample = None if at is None else times(at)
-        return super().__new__(
+        self = super().__new__(
             cls, config, kind, bins=bins, cutoff=cutoff, t0=t0, at=sample, dtype=dtype, tau=tau
         )
+        self._filters = tuple(filters)
+        return self
+
+    _filters: tuple[Any, ...]
+
+    def _kept(self, events: Events) -> Any:
+        """``events`` prepared, through the stream's filters once the stream accepts it."""
+        if not self._filters:
+            return prepare(events)
+        from .filters import through
+
+        self.check(prepare(events))
+        return prepare(through(self._filters, events))
 
     def push(self, events: Events) -> FrameBatch:
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes.
@@ -127,7 +149,7 @@ class FrameStream(_astw.FrameStream):
 
         >>> t_end, x = FrameStream(Config(width=8, height=8)).push(chunk)
         """
-        return super().push(prepare(events))
+        return super().push(self._kept(events))
 
     def batches(self, events: Events, max_bytes: int = 1 << 28) -> Iterator[FrameBatch]:  # type: ignore[override]
         """Appends a chunk a bounded batch at a time: ``(t_end, frames)`` batches of at most
@@ -138,7 +160,7 @@ class FrameStream(_astw.FrameStream):
         >>> for t_end, x in stream.batches(chunk):
         ...     writer.append(x)
         """
-        return super().batches(prepare(events), max_bytes)
+        return super().batches(self._kept(events), max_bytes)
 
 
 def rvt_stacked_histogram(

@@ -3,7 +3,8 @@ engine's own (``rust/astw-py/src/partition.rs``) behind the event layouts of ``_
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
+from typing import Any
 
 from . import _astw
 from ._astw import Config, Window
@@ -22,11 +23,23 @@ class Partitioner(_astw.Partitioner):
     A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again.
     Any thread may call it; calls take turns.
 
+    ``filters`` (``astw.filters`` objects, applied in order to every chunk before the clock):
+    the windows are those of the kept events, and ``indices`` count kept events. A chunk is
+    checked before the filters see it, so a refused chunk changes neither.
+
     >>> p = Partitioner(Config(width=640, height=480))
     >>> windows = p.push(chunk)        # windows completed by this chunk
     >>> windows += p.advance(t_now)    # no event earlier than t_now will come
     >>> windows += p.flush()           # end of stream
+    >>> clean = Partitioner(Config(width=640, height=480), filters=[astw.filters.HotPixels(640, 480)])
     """
+
+    _filters: tuple[Any, ...]
+
+    def __new__(cls, config: Config, t0: int | None = None, *, filters: Sequence[Any] = ()) -> Partitioner:
+        self = super().__new__(cls, config, t0)
+        self._filters = tuple(filters)
+        return self
 
     def push(self, events: Events) -> list[Window]:
         """Appends a chunk of events and returns the windows it completes (all at once: after a
@@ -42,11 +55,21 @@ class Partitioner(_astw.Partitioner):
         >>> [w.t_end for w in p.push((x, y, t, pol))]
         [1000]
         """
-        return super().push(prepare(events))
+        if not self._filters:
+            return super().push(prepare(events))
+        from .filters import through
+
+        self.check(prepare(events))
+        return super().push(prepare(through(self._filters, events)))
 
 
 def partition(
-    events: Events, config: Config, *, t0: int | None = None, chunk_events: int = _astw.STEP_EVENTS
+    events: Events,
+    config: Config,
+    *,
+    t0: int | None = None,
+    chunk_events: int = _astw.STEP_EVENTS,
+    filters: Sequence[Any] = (),
 ) -> Iterator[Window]:
     """ASTW windows of a whole recording, as an iterator (memory bounded, GIL released).
 
@@ -54,10 +77,16 @@ def partition(
     fails at once rather than half-way; the arrays must not change while it runs. The engine
     takes the recording ``chunk_events`` events at a time, and crosses pauses in steps of at
     most ``STEP_WINDOWS * dt_min`` of stream time (``dt_max`` with ``controller="events"``),
-    so a long gap at short windows does not build up its windows in memory.
+    so a long gap at short windows does not build up its windows in memory. ``filters``
+    (``astw.filters`` objects) take the recording first, in order: the windows are those of the
+    kept events, and ``indices`` index ``astw.filters.through(filters, events)``.
 
     >>> cfg = Config(width=640, height=480)
     >>> for w in partition(events, cfg):
     ...     w.t_end, w.lookback, w.indices, w.events
     """
+    if filters:
+        from .filters import through
+
+        events = through(filters, events)
     return _astw.Partition(prepare(events), config, t0, chunk_events)

@@ -11,7 +11,7 @@ the stream is split. The rules, exactly, are in ``docs/algorithm.md``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -20,7 +20,7 @@ import numpy.typing as npt
 from . import _astw
 from ._events import Events, prepare
 
-__all__ = ["BackgroundActivity", "HotPixels", "Refractory"]
+__all__ = ["BackgroundActivity", "HotPixels", "Refractory", "through"]
 
 
 def _select(events: Any, kept: np.ndarray) -> Any:
@@ -30,6 +30,17 @@ def _select(events: Any, kept: np.ndarray) -> Any:
     if isinstance(events, Mapping):
         return {name: np.asarray(column)[kept] for name, column in events.items()}
     return tuple(np.asarray(column)[kept] for column in events)
+
+
+def through(filters: Sequence[_Filter], events: Events) -> Any:
+    """``events`` through each of ``filters`` in turn, in their layout (what ``filters=`` of
+    ``Partitioner``, ``partition``, ``frames`` and ``FrameStream`` does to every chunk).
+
+    >>> kept = through([HotPixels(640, 480), Refractory(640, 480, period=1_000)], events)
+    """
+    for step in filters:
+        events = step.apply(events)
+    return events
 
 
 class _Filter:

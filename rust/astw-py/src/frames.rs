@@ -10,7 +10,7 @@ use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config::Config;
-use crate::errors::{frames_error, integer, optional_time, representation_error, threads};
+use crate::errors::{frames_error, input_error, integer, optional_time, representation_error, threads};
 use crate::events::{with_view, Events};
 use crate::partition::{lock, refuse_pickling};
 
@@ -222,6 +222,12 @@ impl FrameStream {
     /// completes. A refused chunk changes nothing.
     fn push<'py>(&self, py: Python<'py>, events: Events<'py>) -> PyResult<StreamOut<'py>> {
         with_view!(&events, |view| self.call(py, |stream| stream.push(&view)))
+    }
+
+    /// Checks a chunk as ``push`` would, without taking it: raises what ``push`` would raise.
+    fn check(&self, py: Python<'_>, events: Events<'_>) -> PyResult<()> {
+        with_view!(&events, |view| py.detach(|| lock(&self.live).stream.partitioner().check(&view)))
+            .map_err(input_error)
     }
 
     /// Appends a chunk a bounded batch at a time: an iterator of ``(t_end, frames)`` batches of

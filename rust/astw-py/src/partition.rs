@@ -59,6 +59,11 @@ impl Partitioner {
         Ok(windows(completed.map_err(input_error)?))
     }
 
+    /// Checks a chunk as ``push`` would, without taking it: raises what ``push`` would raise.
+    fn check(&self, py: Python<'_>, events: Events<'_>) -> PyResult<()> {
+        with_view!(&events, |view| py.detach(|| lock(&self.inner).check(&view))).map_err(input_error)
+    }
+
     /// Declares that no event earlier than ``t`` will come (a watermark, for live cameras in
     /// quiet scenes) and returns the windows that completes. Later chunks must not go below
     /// ``t``.
