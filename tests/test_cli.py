@@ -317,3 +317,31 @@ def test_filters_on_the_command_line(tmp_path: Path) -> None:
     with h5py.File(out, "r") as file:
         np.testing.assert_array_equal(file["data"][:], expected)
         assert file["data"][:, :, 9, 7].sum() < 100  # the hot pixel is gone after its first bin
+
+
+@pytest.mark.parametrize(
+    ("options", "config"),
+    [
+        (["--controller", "occupancy"], astw.Config(width=120, height=100, controller="occupancy")),
+        (["--mixed", "300", "--dt-max", "5000"], astw.Config.mixed(120, 100, 300, 5_000)),
+    ],
+)
+def test_partition_with_another_controller(tmp_path: Path, options: list[str], config: astw.Config) -> None:
+    out = tmp_path / "c.h5"
+    size = ["--width", "120", "--height", "100"]
+    result = run("partition", str(real_path("ncars_sample.dat")), "-o", str(out), *options, *size, "--quiet")
+    assert result.returncode == 0, result.stderr
+    events = astw.read(real_path("ncars_sample.dat"), width=120, height=100).events
+    t_end, frames = astw.frames(events, config, "count")
+    with h5py.File(out, "r") as file:
+        np.testing.assert_array_equal(file["t_end"][:], t_end)
+        np.testing.assert_array_equal(file["data"][:], frames)
+
+
+def test_window_choices_that_conflict_are_refused(tmp_path: Path) -> None:
+    source = str(real_path("ncars_sample.dat"))
+    size = ["--width", "120", "--height", "100", "-o", str(tmp_path / "x.h5")]
+    result = run("partition", source, "--fixed", "1000", "--controller", "occupancy", *size)
+    assert result.returncode != 0 and "--fixed and --controller occupancy" in result.stderr
+    result = run("partition", source, "--mixed", "100", "--dt-min", "5", *size)
+    assert result.returncode != 0 and "drop --dt-min" in result.stderr

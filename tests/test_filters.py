@@ -135,7 +135,10 @@ def test_filters_in_partition_partitioner_frames_and_frame_stream() -> None:
 
     events = hot_scene()
     config = astw.Config(width=64, height=48)
-    chain = lambda: [HotPixels(64, 48), Refractory(64, 48, period=500)]  # noqa: E731
+
+    def chain() -> list[Any]:
+        return [HotPixels(64, 48), Refractory(64, 48, period=500)]
+
     kept = through(chain(), events)
     assert 0 < len(kept) < len(events) * 0.7
     expected = [w.indices.tobytes() for w in astw.partition(kept, config)]

@@ -128,6 +128,20 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--fixed", type=int, metavar="WINDOW", help="fixed windows of WINDOW µs (the baseline)"
     )
+    parser.add_argument(
+        "--controller",
+        choices=("paper", "occupancy"),
+        default="paper",
+        help="each patch's window: the paper's rule γ / D, or the closed loop lighting half of "
+        "the patch (docs/algorithm.md); default paper",
+    )
+    parser.add_argument(
+        "--mixed",
+        type=int,
+        metavar="EVENTS",
+        help="Metavision's mixed slicing: one window for all, closed after EVENTS events or "
+        "--dt-max µs (default 10000)",
+    )
     parser.add_argument("--kind", choices=KINDS, default="count", help="frame representation")
     parser.add_argument("--bins", type=int, help="time bins (voxel: 5, stacked_histogram: 10)")
     parser.add_argument("--cutoff", type=int, help="stacked_histogram: counts clipped at CUTOFF (default 10)")
@@ -135,6 +149,24 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
 
 def _config(args: argparse.Namespace, width: int, height: int) -> Config:
     values = {name: getattr(args, name) for name in ("patch_size", "t_ref", "kernel", "gamma", "alpha")}
+    chosen = [
+        option
+        for option, given in (
+            ("--fixed", args.fixed is not None),
+            ("--mixed", getattr(args, "mixed", None) is not None),
+            ("--controller occupancy", getattr(args, "controller", "paper") != "paper"),
+        )
+        if given
+    ]
+    if len(chosen) > 1:
+        raise ValueError(f"{' and '.join(chosen)} choose the windows each their own way; give one of them")
+    if getattr(args, "mixed", None) is not None:
+        if args.dt_min is not None:
+            raise ValueError("--mixed windows close on their events or --dt-max; drop --dt-min")
+        window = 10_000 if args.dt_max is None else args.dt_max
+        return Config.mixed(width, height, args.mixed, window, **values)
+    if getattr(args, "controller", "paper") != "paper":
+        values["controller"] = args.controller
     if args.fixed is not None:
         given = [
             f"--{name.replace('_', '-')}" for name in ("dt_min", "dt_max") if getattr(args, name) is not None
