@@ -89,7 +89,7 @@ fn density_tick(c: &mut Criterion) {
         group.throughput(Throughput::Elements(grid.patches() as u64));
         let mut lookback = vec![0; grid.patches()];
         group.bench_function(format!("{width}x{height}"), |b| {
-            b.iter(|| density.update(&mut grid, &config, 250_000, 1_000, &mut lookback))
+            b.iter(|| density.update(&mut grid, &config, 250_000, 1_000, &mut lookback, true))
         });
     }
     group.finish();

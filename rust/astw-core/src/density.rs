@@ -59,24 +59,10 @@ impl Density {
     /// shortcuts give the same bits: with `C = 0` the EMA is `(1 - alpha) * Db` (adding
     /// `alpha * 0 = +0` changes no non-negative double), and `gamma / Db` is only computed for
     /// chunks with a patch between the two clamps.
+    ///
+    /// With `windows` false only `Db_k` is computed (`lookback` is left as it is), for a
+    /// controller that chooses the windows otherwise; the result is then meaningless.
     pub fn update(
-        &mut self,
-        grid: &mut Grid,
-        config: &Config,
-        reference: i64,
-        moved: i64,
-        lookback: &mut [i64],
-    ) -> (i64, i64) {
-        self.update_with(grid, config, reference, moved, lookback, true)
-    }
-
-    /// Computes `Db_k` only (`lookback` is left as it is), for a controller that chooses the
-    /// windows otherwise.
-    pub fn smooth_only(&mut self, grid: &mut Grid, config: &Config, reference: i64, lookback: &mut [i64]) {
-        self.update_with(grid, config, reference, 0, lookback, false);
-    }
-
-    fn update_with(
         &mut self,
         grid: &mut Grid,
         config: &Config,
@@ -278,7 +264,7 @@ mod tests {
             let (want_smoothed, want_steps) =
                 naive(&config, &sums, grid.neighbourhood_area(), previous.as_deref(), reference);
             let mut lookback = vec![0; patches];
-            let (min_step, longest) = density.update(&mut grid, &config, reference, 700, &mut lookback);
+            let (min_step, longest) = density.update(&mut grid, &config, reference, 700, &mut lookback, true);
             assert!(density.smoothed().iter().zip(&want_smoothed).all(|(a, b)| a.to_bits() == b.to_bits()));
             let want_lookback: Vec<i64> = want_steps.iter().map(|&g| g.max(700)).collect();
             assert_eq!(lookback, want_lookback, "tick {tick}");
@@ -298,7 +284,7 @@ mod tests {
         let mut grid = Grid::new(&config);
         let mut density = Density::new(grid.patches());
         let mut lookback = vec![0; grid.patches()];
-        assert_eq!(density.update(&mut grid, &config, 1000, 1000, &mut lookback), (config.dt_max, config.dt_max));
+        assert_eq!(density.update(&mut grid, &config, 1000, 1000, &mut lookback, true), (config.dt_max, config.dt_max));
         assert!(density.smoothed().iter().all(|&d| d == 0.0));
     }
 
@@ -312,7 +298,7 @@ mod tests {
             density.enter(0);
         }
         let mut lookback = [0];
-        let (step, _) = density.update(&mut grid, &config, 10_000, 1, &mut lookback);
+        let (step, _) = density.update(&mut grid, &config, 10_000, 1, &mut lookback, true);
         let d = 100.0 / (10_000.0 * 16.0);
         assert_eq!(density.smoothed()[0], d);
         assert_eq!(step, (1.7 / d).floor() as i64);
@@ -320,7 +306,7 @@ mod tests {
         for _ in 0..100 {
             density.leave(0);
         }
-        density.update(&mut grid, &config, 10_000, 1, &mut lookback);
+        density.update(&mut grid, &config, 10_000, 1, &mut lookback, true);
         assert_eq!(density.smoothed()[0], 0.5 * 0.0 + 0.5 * d);
     }
 }

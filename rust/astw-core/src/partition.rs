@@ -373,16 +373,18 @@ impl Partitioner {
             let moved = t_end - clock.previous;
             let (min_step, longest) = match (&mut self.occupancy, counted) {
                 (Some(occupancy), _) => {
-                    self.density.smooth_only(&mut self.grid, &self.config, reference, &mut self.lookback);
+                    self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback, false);
                     occupancy.enter_below(t_end);
                     occupancy.steps(&self.config, t_end, moved, &mut self.lookback)
                 }
                 (None, Some(next)) => {
-                    self.density.smooth_only(&mut self.grid, &self.config, reference, &mut self.lookback);
+                    self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback, false);
                     self.lookback.fill(moved);
                     (next - t_end, moved)
                 }
-                (None, None) => self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback),
+                (None, None) => {
+                    self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback, true)
+                }
             };
             self.log.select(t_end, &self.lookback, longest, t_end.saturating_add(min_step), self.config.dt_max);
             let last = matches!(until, Until::End) && self.last_t.is_some_and(|last| t_end > last);

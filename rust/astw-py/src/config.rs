@@ -77,6 +77,15 @@ fn with_changes(mut parameters: Parameters, changes: Option<&Bound<'_, PyDict>>)
     Ok(Config { inner })
 }
 
+/// A `window=` argument: an integer length of time, at least 1.
+fn window_length(window: &Bound<'_, PyAny>) -> PyResult<i64> {
+    let window = integer_as("window", window, "an integer length of time (µs by convention)", "")?;
+    if window < 1 {
+        return Err(PyValueError::new_err(format!("window must be >= 1 (time units), got {window}")));
+    }
+    Ok(window)
+}
+
 impl Config {
     /// The config behind a Python argument, refused with advice unless it is an `astw.Config`.
     pub(crate) fn of(value: &Bound<'_, PyAny>) -> PyResult<astw_core::Config> {
@@ -232,10 +241,7 @@ impl Config {
         window: &Bound<'_, PyAny>,
         changes: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let window = integer_as("window", window, "an integer length of time (µs by convention)", "")?;
-        if window < 1 {
-            return Err(PyValueError::new_err(format!("window must be >= 1 (time units), got {window}")));
-        }
+        let window = window_length(window)?;
         let parameters = Parameters {
             dt_min: window,
             dt_max: window,
@@ -286,7 +292,7 @@ impl Config {
             controller: Controller::Events(0),
             events: Some(integer("events", events)?),
             dt_min: 1,
-            dt_max: integer("window", window)?,
+            dt_max: window_length(window)?,
             ..Parameters::new(integer("width", width)?, integer("height", height)?)
         };
         with_changes(parameters, changes)
