@@ -426,9 +426,10 @@ impl Partitioner {
         self.clock = Some(clock);
     }
 
-    /// The occupancy start rule: fixes `T_0` at `max(t + 1, t_start + dt_min)` once the event
-    /// at `t` has filled half of the active patches, or at `t_start + dt_max` once no event
-    /// before it can come. False while it cannot tell yet.
+    /// Fixes `T_0` where it waits: with a count of events at [`Partitioner::count_tick`] of
+    /// `t_start`; with the occupancy start rule at `max(t + 1, t_start + dt_min)` once the
+    /// event at `t` has filled half of the active patches, or at `t_start + dt_max` once no
+    /// event before it can come. False while it cannot tell yet.
     fn start(&mut self, clock: &mut Clock, until: Until) -> bool {
         if let Controller::Events(_) = self.config.controller {
             let Some(first) = self.count_tick(clock.start, until) else { return false };
