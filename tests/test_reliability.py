@@ -549,3 +549,58 @@ def test_batches_interrupted_by_another_call_refuse_to_go_on() -> None:
     stream.flush()
     with pytest.raises(RuntimeError, match="while these batches were taken"):
         next(later)
+
+
+def test_the_new_controllers_stay_bounded_on_bursts_pauses_and_hot_pixels() -> None:
+    """The closed loop and the event count on 1280 x 720, streamed in 1 ms chunks with every
+    window's indices read: a hot spot, a burst, a 60 s pause, then more; under a 1 GiB address
+    limit, and the buffer never holds more than twice the densest 0.5 s of events (the last
+    max(t_ref, dt_max) plus a step, trimmed at half dead)."""
+    code = """
+span = 2_000_000
+for config in (astw.Config(width=1280, height=720, controller="occupancy"),
+               astw.Config.mixed(1280, 720, 50_000, 10_000)):
+    partitioner, peak, windows, pushed, densest = astw.Partitioner(config), 0, 0, 0, 0
+    for part, offset in ((0, 0), (1, 60_000_000 + span)):
+        events = hot_stream()
+        events["t"] = events["t"] * (span // 150_000) + offset
+        burst = np.zeros(100_000, astw.EVENT_DTYPE)
+        burst["x"], burst["y"] = rng.integers(0, 1280, 100_000), rng.integers(0, 720, 100_000)
+        burst["t"] = offset + span // 2 + np.sort(rng.integers(0, 1_000, 100_000))
+        events = np.concatenate([events, burst])
+        events = events[np.argsort(events["t"], kind="stable")]
+        t = events["t"]
+        densest = max(densest, int((np.searchsorted(t, t + 500_000) - np.arange(len(t))).max()))
+        edges = np.searchsorted(t, np.arange(offset, offset + span + 1_000, 1_000))
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            for window in partitioner.push(events[lo:hi]):
+                windows += len(window.indices) > -1
+            peak = max(peak, partitioner.buffered)
+            pushed += hi - lo
+        if part == 0:
+            for t in range(offset + span, offset + span + 60_000_000, 100_000):
+                windows += len(partitioner.advance(t))
+                peak = max(peak, partitioner.buffered)
+    windows += len(partitioner.flush())
+    print(config.controller, windows > 100, peak <= 2 * densest, peak, densest)
+"""
+    result = limited(code, 1_024)
+    assert result.returncode == 0, result.stderr[-3000:]
+    lines = result.stdout.split("\n")
+    assert lines[0].startswith("occupancy True True") and lines[1].startswith("events True True"), (
+        result.stdout
+    )
+
+
+def test_a_sensor_whose_lists_cannot_be_allocated_is_refused_not_aborted() -> None:
+    # 16384 x 16384 at patch_size 4: 2^24 patches, 2.5 GB of closed-loop lists, under 1 GiB.
+    code = """
+config = astw.Config(width=16384, height=16384, controller="occupancy")
+try:
+    astw.Partitioner(config)
+except (ValueError, MemoryError) as error:
+    print(type(error).__name__, "occupancy" in str(error))
+"""
+    result = limited(code, 1_024)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split() in (["ValueError", "True"], ["MemoryError", "True"]), result.stdout
