@@ -207,8 +207,9 @@ impl Occupancy {
                     let grown = span.max(len);
                     list.order = word;
                     list.len = grown as u32;
-                    counts.active += usize::from(len == 0);
-                    counts.filled += usize::from(!found && len + 1 == need);
+                    if !found {
+                        counts.grew(len, need);
+                    }
                     if grown == need {
                         fill[at] = times[base + ((word >> (8 * (need - 1))) & 0xff) as usize];
                     }
