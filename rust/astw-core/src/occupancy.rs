@@ -7,7 +7,7 @@
 //! move-to-front list per patch, updated per event in stream order as events enter the
 //! clock's span (events pushed ahead of the clock wait in a queue).
 
-use crate::{Config, EventSource, Grid};
+use crate::{Config, EventSource};
 
 /// An event waiting to enter: its patch, its cell in the patch (`(y % s) * s + x % s`), its
 /// time.
@@ -155,8 +155,8 @@ impl Occupancy {
         })
     }
 
-    /// Queues a checked chunk, in stream order.
-    pub fn append(&mut self, events: &impl EventSource, grid: &Grid) {
+    /// Queues a checked chunk, in stream order, with its events' `patches` (the log's).
+    pub fn append(&mut self, events: &impl EventSource, patches: &[u32]) {
         // The entered prefix goes once it is the larger half: amortized O(1) per event.
         if 2 * self.head > self.queue.len() {
             self.queue.drain(..self.head);
@@ -164,9 +164,11 @@ impl Occupancy {
         }
         self.queue.reserve(events.len());
         let (of_x, of_y) = (&self.cell_of_x, &self.cell_of_y);
+        let mut patches = patches.iter();
         events.for_each(|x, y, t, _| {
             let cell = of_y[usize::from(y)] + of_x[usize::from(x)];
-            self.queue.push((grid.patch_of(x, y), cell, t));
+            let patch = *patches.next().expect("one patch per event");
+            self.queue.push((patch, cell, t));
         });
     }
 
@@ -280,7 +282,7 @@ impl Occupancy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::EventsView;
+    use crate::{EventsView, Grid};
 
     fn fed(config: &Config, events: &[(u16, u16, i64)]) -> Occupancy {
         let grid = Grid::new(config);
@@ -291,7 +293,9 @@ mod tests {
             events.iter().map(|e| e.2).collect(),
         );
         let p = vec![1u8; x.len()];
-        occupancy.append(&EventsView::from_slices(&x, &y, &t, &p), &grid);
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        let patches: Vec<u32> = (0..x.len()).map(|i| grid.patch_of(x[i], y[i])).collect();
+        occupancy.append(&events, &patches);
         occupancy
     }
 

@@ -297,7 +297,7 @@ impl Partitioner {
         self.clock.get_or_insert_with(|| Self::start_clock(config, first));
         self.log.append(events, &self.grid);
         if let Some(occupancy) = &mut self.occupancy {
-            occupancy.append(events, &self.grid);
+            occupancy.append(events, self.log.last_patches(events.len()));
         }
         self.last_t = Some(last);
         self.run(Until::Known(last.max(self.watermark.unwrap_or(last))), visit);

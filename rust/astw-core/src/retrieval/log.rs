@@ -211,6 +211,11 @@ impl EventLog {
         }
     }
 
+    /// The patches of the last `count` events appended, in stream order.
+    pub fn last_patches(&self, count: usize) -> &[u32] {
+        &self.patch[self.patch.len() - count..]
+    }
+
     /// Timestamp of the held event of global index `global`, if it is held.
     pub fn time_of(&self, global: u64) -> Option<i64> {
         let at = usize::try_from(global.checked_sub(self.offset)?).ok()?;
