@@ -25,7 +25,7 @@ use std::time::Duration;
 
 use astw_core::io::{Reader, ReaderOptions};
 use astw_core::{frames, ticks, Config, Density, Grid, PatchIndex, Representation};
-use common::{real_path, run, sparklers, uniform, windows, Stream};
+use common::{real_path, run, run_on, sparklers, uniform, windows, Stream};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
 fn looped(copies: i64) -> Stream {
@@ -91,6 +91,28 @@ fn density_tick(c: &mut Criterion) {
         group.bench_function(format!("{width}x{height}"), |b| {
             b.iter(|| density.update(&mut grid, &config, 250_000, 1_000, &mut lookback, true))
         });
+    }
+    group.finish();
+}
+
+/// Partitioning with every window's indices on 1 and 2 threads: the looped sparklers, and a
+/// uniform 1280 x 720 stream at 20 Mev/s.
+fn threads(c: &mut Criterion) {
+    let mut group = c.benchmark_group("threads");
+    group.sample_size(10).measurement_time(Duration::from_secs(6));
+    for stream in [looped(10), uniform(1280, 720, 20e6, 4_000_000)] {
+        let config = Config::new(stream.width, stream.height).unwrap();
+        let name = if stream.name.starts_with("uniform") { "uniform_1280x720_20Mevs" } else { "sparklers_x10" };
+        group.throughput(Throughput::Elements(stream.len() as u64));
+        for threads in [1, 2] {
+            group.bench_function(format!("{name}/with_indices/{threads}"), |b| {
+                b.iter(|| {
+                    let mut selected = 0;
+                    run_on(threads, &config, &stream, |tick| selected += tick.selection.indices().len());
+                    selected
+                })
+            });
+        }
     }
     group.finish();
 }
@@ -213,5 +235,5 @@ fn floor(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, partition, density_tick, synthetic, representations, decode, floor);
+criterion_group!(benches, partition, threads, density_tick, synthetic, representations, decode, floor);
 criterion_main!(benches);

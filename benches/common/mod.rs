@@ -95,8 +95,18 @@ pub fn uniform(width: u32, height: u32, rate: f64, events: usize) -> Stream {
 
 /// Runs a partitioner over `stream` in 65,536-event chunks and flushes, calling `visit` on
 /// every tick.
-pub fn run(config: &astw_core::Config, stream: &Stream, mut visit: impl FnMut(&astw_core::Tick<'_>)) {
-    let mut partitioner = astw_core::Partitioner::new(config.clone(), None).unwrap();
+pub fn run(config: &astw_core::Config, stream: &Stream, visit: impl FnMut(&astw_core::Tick<'_>)) {
+    run_on(1, config, stream, visit)
+}
+
+/// [`run`] on a partitioner working its buckets on `threads` threads.
+pub fn run_on(
+    threads: usize,
+    config: &astw_core::Config,
+    stream: &Stream,
+    mut visit: impl FnMut(&astw_core::Tick<'_>),
+) {
+    let mut partitioner = astw_core::Partitioner::with_threads(config.clone(), None, threads).unwrap();
     let chunk = 1 << 16;
     for start in (0..stream.len()).step_by(chunk) {
         let end = (start + chunk).min(stream.len());

@@ -66,16 +66,32 @@ enum Until {
 impl Partitioner {
     /// A partitioner for `config`; with `t0` the clock starts there (else at the first event).
     pub fn new(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
-        Self::with_retrieval(config, t0, true)
+        Self::with_retrieval(config, t0, true, 1)
+    }
+
+    /// [`Partitioner::new`] working its buckets on `threads` threads (bands of patches; see
+    /// [`crate::retrieval::bands`]): the same windows, indices and frames on any number.
+    ///
+    /// ```
+    /// use astw_core::{Config, EventsView, Partitioner};
+    /// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+    /// let events = EventsView::from_slices(&x, &y, &t, &p);
+    /// let mut one = Partitioner::new(Config::new(8, 8).unwrap(), None).unwrap();
+    /// let mut two = Partitioner::with_threads(Config::new(8, 8).unwrap(), None, 2).unwrap();
+    /// let ends = |windows: Vec<astw_core::Window>| windows.iter().map(|w| w.t_end).collect::<Vec<_>>();
+    /// assert_eq!(ends(one.push(&events).unwrap()), ends(two.push(&events).unwrap()));
+    /// ```
+    pub fn with_threads(config: Config, t0: Option<i64>, threads: usize) -> Result<Self, ConfigError> {
+        Self::with_retrieval(config, t0, true, threads)
     }
 
     /// A partitioner that runs the clock only: its ticks carry empty selections, and it
     /// spends nothing on the per-patch buckets (counting the windows of a recording).
     pub(crate) fn clock_only(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
-        Self::with_retrieval(config, t0, false)
+        Self::with_retrieval(config, t0, false, 1)
     }
 
-    fn with_retrieval(config: Config, t0: Option<i64>, retrieval: bool) -> Result<Self, ConfigError> {
+    fn with_retrieval(config: Config, t0: Option<i64>, retrieval: bool, threads: usize) -> Result<Self, ConfigError> {
         config.validate()?;
         if let Some(t0) = t0 {
             if !(-TIME_LIMIT..=TIME_LIMIT).contains(&t0) {
@@ -97,12 +113,17 @@ impl Partitioner {
             })?),
         };
         let starting = config.controller != Controller::Paper;
+        let log = EventLog::with_threads(patches, retrieval, threads).map_err(|reason| ConfigError {
+            name: "threads",
+            rule: format!("be a number of threads this machine can start ({reason})"),
+            value: threads.to_string(),
+        })?;
         Ok(Partitioner {
             clock: t0.map(|t0| Self::start_clock(&config, t0)),
             occupancy,
             starting,
             density: Density::new(patches),
-            log: EventLog::with_retrieval(patches, retrieval),
+            log,
             lookback: vec![0; patches],
             config,
             grid,

@@ -69,75 +69,74 @@ pub(crate) struct Selected {
     /// window start lies in between, which is checked from these two dense arrays alone.
     pub(super) first: Vec<i64>,
     pub(super) before: Vec<i64>,
-    /// Bit `g - base` is set iff the event of global index `g` is selected (`base` is a
-    /// multiple of 64; the bits of events before it are gone, none of them can be selected).
-    pub(super) bits: Vec<u64>,
+    pub(super) bits: Bits,
+}
+
+/// One bit per held event in stream order: bit `g - base` is set iff the event of global
+/// index `g` is selected (`base` is a multiple of 64; the bits of events before it are gone,
+/// none of them can be selected).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Bits {
+    pub(super) words: Vec<u64>,
     pub(super) base: u64,
 }
 
-impl Selected {
-    pub(super) fn new(patches: usize, bits: Vec<u64>) -> Self {
-        Selected {
-            starts: vec![0; patches],
-            first: vec![i64::MAX; patches],
-            before: vec![i64::MIN; patches],
-            bits,
-            base: 0,
-        }
-    }
-
+impl Bits {
     #[inline]
     pub(super) fn set(&mut self, global: u64) {
         let bit = global - self.base;
-        self.bits[(bit / 64) as usize] |= 1 << (bit % 64);
+        self.words[(bit / 64) as usize] |= 1 << (bit % 64);
     }
 
     /// Clears an event's bit; the bits before `base` are gone already.
     #[inline]
     pub(super) fn clear(&mut self, global: u64) {
         if let Some(bit) = global.checked_sub(self.base) {
-            self.bits[(bit / 64) as usize] &= !(1 << (bit % 64));
+            self.words[(bit / 64) as usize] &= !(1 << (bit % 64));
         }
     }
 
-    /// A patch's first `dead` entered events (of `entered`, counted from `dropped`) are about
-    /// to be trimmed, none of them selected by a later tick: its start moves past those still
-    /// selected now, and nothing before it is held any more.
-    pub(super) fn forget(&mut self, patch: usize, entered: &[Event], dropped: u64, dead: usize) {
-        let start = (self.starts[patch] - dropped) as usize;
-        if start < dead {
-            entered[start..dead].iter().for_each(|event| self.clear(event.global));
-            self.starts[patch] = dropped + dead as u64;
-            self.first[patch] = entered.get(dead).map_or(i64::MAX, |event| event.t);
-        }
-        if start <= dead {
-            self.before[patch] = i64::MIN;
-        }
-    }
-
-    /// Puts a patch's window start at position `start` of its `entered` events (counted from
-    /// `dropped`), with the timestamps at and before it.
+    /// Sets or clears a bit as a [`Band`] asked: `flip = global << 1 | set`.
     #[inline]
-    pub(super) fn place(&mut self, patch: usize, entered: &[Event], dropped: u64, start: usize) {
-        self.starts[patch] = dropped + start as u64;
-        self.first[patch] = entered.get(start).map_or(i64::MAX, |event| event.t);
-        self.before[patch] = if start > 0 { entered[start - 1].t } else { i64::MIN };
+    pub(super) fn apply(&mut self, flip: u64) {
+        match flip & 1 {
+            1 => self.set(flip >> 1),
+            _ => self.clear(flip >> 1),
+        }
+    }
+
+    /// Sets the bits of global indices `[lo, hi)` (all held).
+    pub(super) fn set_range(&mut self, lo: u64, hi: u64) {
+        let (lo, hi) = (lo - self.base, hi - self.base);
+        if lo >= hi {
+            return;
+        }
+        let (first, last) = ((lo / 64) as usize, ((hi - 1) / 64) as usize);
+        let low_mask = u64::MAX << (lo % 64);
+        let high_mask = u64::MAX >> (63 - (hi - 1) % 64);
+        if first == last {
+            self.words[first] |= low_mask & high_mask;
+            return;
+        }
+        self.words[first] |= low_mask;
+        self.words[first + 1..last].fill(u64::MAX);
+        self.words[last] |= high_mask;
     }
 
     /// Room for the bits of the events before global index `total`.
     pub(super) fn cover(&mut self, total: u64) {
         let words = (total - self.base).div_ceil(64) as usize;
-        if words > self.bits.len() {
-            self.bits.resize(words, 0);
+        if words > self.words.len() {
+            self.words.resize(words, 0);
         }
     }
 
     /// Forgets the bits of the events before global index `keep` (none of which a future
     /// tick selects) once they are the larger half: amortized O(1) per event, as the log.
     pub(super) fn forget_before(&mut self, keep: u64) {
-        let dead = ((keep.saturating_sub(self.base) / 64) as usize).min(self.bits.len());
-        if dead > 64 && 2 * dead > self.bits.len() {
-            self.bits.drain(..dead);
+        let dead = ((keep.saturating_sub(self.base) / 64) as usize).min(self.words.len());
+        if dead > 64 && 2 * dead > self.words.len() {
+            self.words.drain(..dead);
             self.base += 64 * dead as u64;
         }
     }
@@ -147,9 +146,209 @@ impl Selected {
     /// is selected (and a clock-only log, which selects nothing, has no bits at all). Bits
     /// below the first word may be stale (see [`Buckets::select`]): no window reads them.
     pub(crate) fn words(&self, lo: u64, hi: u64) -> (&[u64], u64) {
-        let word = |global: u64| ((global.max(self.base) - self.base).div_ceil(64) as usize).min(self.bits.len());
+        let word = |global: u64| ((global.max(self.base) - self.base).div_ceil(64) as usize).min(self.words.len());
         let (first, last) = (word(lo - lo % 64), word(hi));
-        (&self.bits[first.min(last)..last], self.base + 64 * first.min(last) as u64)
+        (&self.words[first.min(last)..last], self.base + 64 * first.min(last) as u64)
+    }
+}
+
+impl Selected {
+    pub(super) fn new(patches: usize, words: Vec<u64>) -> Self {
+        Selected {
+            starts: vec![0; patches],
+            first: vec![i64::MAX; patches],
+            before: vec![i64::MIN; patches],
+            bits: Bits { words, base: 0 },
+        }
+    }
+}
+
+/// The per-patch state of the patches `first..first + len` (a band of the grid), borrowed
+/// from [`Buckets`] so that bands can be worked on by several threads at once. A band never
+/// touches the bits itself: it hands each bit to change to `flip` (`global << 1 | set`),
+/// written at once on one thread, collected and written after the bands on several.
+pub(super) struct Band<'a> {
+    pub(super) first: usize,
+    events: &'a mut [Vec<Event>],
+    entered: &'a mut [usize],
+    newest: &'a mut [i64],
+    dropped: &'a mut [u64],
+    middle: &'a mut [i64],
+    starts: &'a mut [u64],
+    start_t: &'a mut [i64],
+    before: &'a mut [i64],
+}
+
+impl<'a> Band<'a> {
+    pub(super) fn len(&self) -> usize {
+        self.entered.len()
+    }
+
+    /// The band's first `len` patches, and the rest.
+    fn split_at(self, len: usize) -> (Band<'a>, Band<'a>) {
+        let Band { first, events, entered, newest, dropped, middle, starts, start_t, before } = self;
+        let (events, events_rest) = events.split_at_mut(len);
+        let (entered, entered_rest) = entered.split_at_mut(len);
+        let (newest, newest_rest) = newest.split_at_mut(len);
+        let (dropped, dropped_rest) = dropped.split_at_mut(len);
+        let (middle, middle_rest) = middle.split_at_mut(len);
+        let (starts, starts_rest) = starts.split_at_mut(len);
+        let (start_t, start_t_rest) = start_t.split_at_mut(len);
+        let (before, before_rest) = before.split_at_mut(len);
+        (
+            Band { first, events, entered, newest, dropped, middle, starts, start_t, before },
+            Band {
+                first: first + len,
+                events: events_rest,
+                entered: entered_rest,
+                newest: newest_rest,
+                dropped: dropped_rest,
+                middle: middle_rest,
+                starts: starts_rest,
+                start_t: start_t_rest,
+                before: before_rest,
+            },
+        )
+    }
+
+    /// The band's patches, as a range of the grid's.
+    pub(super) fn patches(&self) -> std::ops::Range<usize> {
+        self.first..self.first + self.len()
+    }
+
+    /// Appends events to the band's local patch `patch`'s bucket.
+    #[inline]
+    pub(super) fn bucket(&mut self, patch: usize) -> &mut Vec<Event> {
+        &mut self.events[patch]
+    }
+
+    /// An event of local patch `patch` at `t` enters: it lies before the tick `T_k` being
+    /// computed, and at or after `T_{k-1}`, so every window start of tick k (at most
+    /// `T_k - (T_k - T_{k-1})`) has it selected (its bit is set by the caller).
+    #[inline]
+    pub(super) fn enter(&mut self, patch: usize, t: i64, tracking: bool) {
+        self.entered[patch] += 1;
+        self.newest[patch] = t;
+        if tracking {
+            // The first selected event, unless the patch's window was empty until now.
+            self.start_t[patch] = self.start_t[patch].min(t);
+        }
+    }
+
+    /// Puts a patch's window start at position `start` of its entered events, with the
+    /// timestamps at and before it.
+    #[inline]
+    fn place(&mut self, patch: usize, start: usize) {
+        let events = &self.events[patch][..self.entered[patch]];
+        self.starts[patch] = self.dropped[patch] + start as u64;
+        self.start_t[patch] = events.get(start).map_or(i64::MAX, |event| event.t);
+        self.before[patch] = if start > 0 { events[start - 1].t } else { i64::MIN };
+    }
+
+    /// Moves each of the band's patches' window start to `t_end - lookback[patch]` (tick
+    /// `t_end`, after its events entered; `lookback`: the band's part of the grid), flipping
+    /// the bits of the events that join or leave the selection. `unread_before`: the bits of
+    /// events older than this are read by no window again, so a run leaving whole below it
+    /// moves its start without reading its events.
+    pub(super) fn select(&mut self, t_end: i64, lookback: &[i64], unread_before: i64, flip: &mut impl FnMut(u64)) {
+        for (patch, &lookback) in lookback.iter().enumerate() {
+            let since = t_end - lookback;
+            if self.start_t[patch] >= since && self.before[patch] < since {
+                continue;
+            }
+            let newest = self.newest[patch];
+            if newest < since && newest < unread_before {
+                // Every entered event leaves, and their bits are never read again: the start
+                // goes past them from the dense arrays alone (at short windows on a large grid
+                // most runs leave whole, and reading each leaving event was a cache miss).
+                let entered = self.entered[patch];
+                self.starts[patch] = self.dropped[patch] + entered as u64;
+                self.start_t[patch] = i64::MAX;
+                self.before[patch] = if entered > 0 { newest } else { i64::MIN };
+                continue;
+            }
+            let events = &self.events[patch][..self.entered[patch]];
+            let mut start = (self.starts[patch] - self.dropped[patch]) as usize;
+            while start < events.len() && events[start].t < since {
+                flip(events[start].global << 1);
+                start += 1;
+            }
+            while start > 0 && events[start - 1].t >= since {
+                start -= 1;
+                flip(events[start].global << 1 | 1);
+            }
+            self.place(patch, start);
+        }
+    }
+
+    /// Starts keeping the band's selection with tick `t_end`'s: each patch's run found by
+    /// stepping back, and its bits set.
+    fn start_tracking(&mut self, t_end: i64, lookback: &[i64], bits: &mut Bits) {
+        for (patch, &lookback) in lookback.iter().enumerate() {
+            let since = t_end - lookback;
+            let events = &self.events[patch][..self.entered[patch]];
+            let start = events.len() - events.iter().rev().take_while(|event| event.t >= since).count();
+            events[start..].iter().for_each(|event| bits.set(event.global));
+            self.place(patch, start);
+        }
+    }
+
+    /// Forgets local patch `patch`'s events before `keep_from` once they are at least half of
+    /// its bucket, so the memmove is paid at most once per event; a bucket that grew in a
+    /// burst gives back most of its memory once the burst is over. Returns the events
+    /// forgotten; `tracking`: the selection is kept, and the bits of forgotten selected events
+    /// go to `flip`.
+    pub(super) fn trim(&mut self, patch: usize, keep_from: i64, tracking: bool, flip: &mut impl FnMut(u64)) -> u64 {
+        // Nothing entered, nothing dead (every event before `keep_from` is entered): an
+        // emptied bucket is skipped without touching it.
+        if keep_from <= self.middle[patch] || self.entered[patch] == 0 {
+            return 0;
+        }
+        let (events, entered) = (&mut self.events[patch], &mut self.entered[patch]);
+        let dead = if self.newest[patch] < keep_from && 2 * *entered >= events.len() {
+            // Every entered event is dead, and they are at least half: known from the dense
+            // arrays, without reading the bucket's middle event: at short `dt_max` on a large
+            // grid most buckets hold an event now and then, each dead by the next visit, and
+            // that cold load would dominate the trim.
+            *entered
+        } else {
+            // O(1) when less than half is dead, which is most calls. (A middle event before
+            // `keep_from` is entered: `keep_from` is at most the `T_k` of the tick just emitted.)
+            match events.get(events.len() / 2) {
+                Some(middle) if middle.t < keep_from => {}
+                Some(middle) => {
+                    self.middle[patch] = middle.t;
+                    return 0;
+                }
+                None => return 0,
+            }
+            events[..*entered].partition_point(|event| event.t < keep_from)
+        };
+        if tracking {
+            // The first `dead` entered events are about to go, none of them selected by a
+            // later tick: the start moves past those still selected now, and nothing before
+            // it is held any more.
+            let start = (self.starts[patch] - self.dropped[patch]) as usize;
+            if start < dead {
+                events[start..dead].iter().for_each(|event| flip(event.global << 1));
+                self.starts[patch] = self.dropped[patch] + dead as u64;
+                self.start_t[patch] = events[..*entered].get(dead).map_or(i64::MAX, |event| event.t);
+            }
+            if start <= dead {
+                self.before[patch] = i64::MIN;
+            }
+        }
+        events.drain(..dead);
+        // The events left are all at or after `keep_from`.
+        self.middle[patch] = events.get(events.len() / 2).map_or(i64::MIN, |event| event.t);
+        *entered -= dead;
+        self.dropped[patch] += dead as u64;
+        // Wide hysteresis: a bucket whose size swings between a few and a few dozen events
+        // (most, at 1280 x 720) would otherwise shrink and regrow, a realloc each way.
+        if events.capacity() > 4 * events.len() + 4 * FIRST_ROOM {
+            events.shrink_to(2 * events.len() + FIRST_ROOM);
+        }
+        dead as u64
     }
 }
 
@@ -171,6 +370,27 @@ impl Buckets {
         }
     }
 
+    /// Every patch as one band, and the bits.
+    pub(super) fn whole(&mut self) -> (Band<'_>, &mut Bits) {
+        let Buckets { events, entered, newest, dropped, middle, selected, .. } = self;
+        let Selected { starts, first, before, bits } = selected;
+        let band = Band { first: 0, events, entered, newest, dropped, middle, starts, start_t: first, before };
+        (band, bits)
+    }
+
+    /// The patches split into bands at `bounds` (ascending patch indices from 0 to the
+    /// number of patches), and the bits.
+    pub(super) fn bands(&mut self, bounds: &[usize]) -> (Vec<Band<'_>>, &mut Bits) {
+        let (mut rest, bits) = self.whole();
+        let mut bands = Vec::with_capacity(bounds.len());
+        for pair in bounds.windows(2) {
+            let (band, after) = rest.split_at(pair[1] - pair[0]);
+            bands.push(band);
+            rest = after;
+        }
+        (bands, bits)
+    }
+
     /// The pending tick's selection of `patch`, whose window starts at `since`: its entered
     /// events from its kept start on, or found by stepping back.
     #[inline]
@@ -183,9 +403,9 @@ impl Buckets {
     }
 
     /// The pending tick's selection as bits over global indices `[lo, hi)` if they are kept
-    /// (see [`Selected::words`]).
+    /// (see [`Bits::words`]).
     pub(crate) fn selected_words(&self, lo: u64, hi: u64) -> Option<(&[u64], u64)> {
-        self.tracking.then(|| self.selected.words(lo, hi))
+        self.tracking.then(|| self.selected.bits.words(lo, hi))
     }
 
     /// Someone read a selection of these buckets whose bits were not kept: keep them from the
@@ -196,85 +416,20 @@ impl Buckets {
         }
     }
 
-    /// An event of `patch` at `t` (global index `global`) enters: it lies before the tick
-    /// `T_k` being computed, and at or after `T_{k-1}`, so every window start of tick k (at
-    /// most `T_k - (T_k - T_{k-1})`) has it selected.
-    #[inline]
-    pub(super) fn enter(&mut self, patch: usize, t: i64, global: u64) {
-        self.entered[patch] += 1;
-        self.newest[patch] = t;
-        if self.tracking {
-            // The first selected event, unless the patch's window was empty until now.
-            self.selected.first[patch] = self.selected.first[patch].min(t);
-            self.selected.set(global);
-        }
-    }
-
-    /// Moves each patch's window start to `t_end - lookback[patch]` (tick `t_end`, after its
-    /// events entered), flipping the bits of the events that join or leave the selection; or,
-    /// if the bits are wanted and not kept yet, starts keeping them with this tick's selection
-    /// (`floor`: a global index no later tick selects anything below, a multiple of 64;
-    /// `total`: the events appended so far).
-    /// (`unread_before`: the bits of events older than this are read by no window again, so
-    /// a run leaving whole below it moves its start without reading its events.)
-    pub(crate) fn select(
-        &mut self,
-        t_end: i64,
-        lookback: &[i64],
-        unread_before: i64,
-        floor: impl FnOnce() -> (u64, u64),
-    ) {
-        if !self.tracking {
-            if self.wanted.load(Ordering::Relaxed) {
-                self.start_tracking(t_end, lookback, floor());
-            }
-            return;
-        }
-        let Buckets { events, entered, dropped, newest, selected, .. } = self;
-        for (patch, &lookback) in lookback.iter().enumerate() {
-            let since = t_end - lookback;
-            if selected.first[patch] >= since && selected.before[patch] < since {
-                continue;
-            }
-            let newest = newest[patch];
-            if newest < since && newest < unread_before {
-                // Every entered event leaves, and their bits are never read again: the start
-                // goes past them from the dense arrays alone (at short windows on a large grid
-                // most runs leave whole, and reading each leaving event was a cache miss).
-                let entered = entered[patch];
-                selected.starts[patch] = dropped[patch] + entered as u64;
-                selected.first[patch] = i64::MAX;
-                selected.before[patch] = if entered > 0 { newest } else { i64::MIN };
-                continue;
-            }
-            let events = &events[patch][..entered[patch]];
-            let mut start = (selected.starts[patch] - dropped[patch]) as usize;
-            while start < events.len() && events[start].t < since {
-                selected.clear(events[start].global);
-                start += 1;
-            }
-            while start > 0 && events[start - 1].t >= since {
-                start -= 1;
-                selected.set(events[start].global);
-            }
-            selected.place(patch, events, dropped[patch], start);
-        }
+    /// Whether the bits are not kept yet but wanted: the next [`Buckets::select`] starts them.
+    pub(super) fn starts_tracking(&self) -> bool {
+        !self.tracking && self.wanted.load(Ordering::Relaxed)
     }
 
     /// Starts keeping the selection with tick `t_end`'s: each patch's run found by stepping
-    /// back, and its bits set.
+    /// back, and its bits set (`floor`: a global index no later tick selects anything below, a
+    /// multiple of 64; `total`: the events appended so far).
     pub(super) fn start_tracking(&mut self, t_end: i64, lookback: &[i64], (floor, total): (u64, u64)) {
-        let Buckets { events, entered, dropped, selected, .. } = self;
-        selected.bits.clear();
-        selected.base = floor;
-        selected.cover(total);
-        for (patch, &lookback) in lookback.iter().enumerate() {
-            let since = t_end - lookback;
-            let events = &events[patch][..entered[patch]];
-            let start = events.len() - events.iter().rev().take_while(|event| event.t >= since).count();
-            events[start..].iter().for_each(|event| selected.set(event.global));
-            selected.place(patch, events, dropped[patch], start);
-        }
+        let (mut band, bits) = self.whole();
+        bits.words.clear();
+        bits.base = floor;
+        bits.cover(total);
+        band.start_tracking(t_end, lookback, bits);
         self.tracking = true;
     }
 
@@ -312,50 +467,5 @@ impl Buckets {
     /// events' end there, without searching for it.
     pub(crate) fn ends(&self, out: &mut Vec<u64>) {
         out.extend(self.dropped.iter().zip(&self.entered).map(|(&dropped, &entered)| dropped + entered as u64));
-    }
-
-    /// Forgets a patch's events before `keep_from` once they are at least half of its bucket,
-    /// so the memmove is paid at most once per event; a bucket that grew in a burst gives back
-    /// most of its memory once the burst is over.
-    pub(super) fn trim(&mut self, patch: usize, keep_from: i64) {
-        // Nothing entered, nothing dead (every event before `keep_from` is entered): an
-        // emptied bucket is skipped without touching it.
-        if keep_from <= self.middle[patch] || self.entered[patch] == 0 {
-            return;
-        }
-        let (events, entered) = (&mut self.events[patch], &mut self.entered[patch]);
-        let dead = if self.newest[patch] < keep_from && 2 * *entered >= events.len() {
-            // Every entered event is dead, and they are at least half: known from the dense
-            // arrays, without reading the bucket's middle event: at short `dt_max` on a large
-            // grid most buckets hold an event now and then, each dead by the next visit, and
-            // that cold load would dominate the trim.
-            *entered
-        } else {
-            // O(1) when less than half is dead, which is most calls. (A middle event before
-            // `keep_from` is entered: `keep_from` is at most the `T_k` of the tick just emitted.)
-            match events.get(events.len() / 2) {
-                Some(middle) if middle.t < keep_from => {}
-                Some(middle) => {
-                    self.middle[patch] = middle.t;
-                    return;
-                }
-                None => return,
-            }
-            events[..*entered].partition_point(|event| event.t < keep_from)
-        };
-        if self.tracking {
-            self.selected.forget(patch, &events[..*entered], self.dropped[patch], dead);
-        }
-        events.drain(..dead);
-        // The events left are all at or after `keep_from`.
-        self.middle[patch] = events.get(events.len() / 2).map_or(i64::MIN, |event| event.t);
-        *entered -= dead;
-        self.dropped[patch] += dead as u64;
-        self.held -= dead as u64;
-        // Wide hysteresis: a bucket whose size swings between a few and a few dozen events
-        // (most, at 1280 x 720) would otherwise shrink and regrow, a realloc each way.
-        if events.capacity() > 4 * events.len() + 4 * FIRST_ROOM {
-            events.shrink_to(2 * events.len() + FIRST_ROOM);
-        }
     }
 }

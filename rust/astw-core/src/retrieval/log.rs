@@ -8,7 +8,8 @@
 
 use std::sync::{Arc, RwLockReadGuard};
 
-use super::buckets::{Buckets, Event, FIRST_ROOM};
+use super::bands::Split;
+use super::buckets::{Buckets, Event};
 use super::lease::Shared;
 use crate::recycle::Spare;
 #[cfg(test)]
@@ -31,20 +32,28 @@ pub struct EventLog {
     retrieval: bool,
     /// The next bucket the round-robin trim visits.
     sweep: usize,
-    /// Scratch of [`EventLog::append`], kept between calls: a chunk's events grouped by patch,
-    /// and per patch a count, then a cursor.
-    grouped: Vec<Event>,
-    cursor: Vec<u32>,
+    patches: usize,
+    /// Where the buckets' work runs: on the calling thread, or in bands on workers.
+    split: Split,
 }
 
 impl EventLog {
     /// A log that only feeds the clock's counts (`retrieval = false`) or also the windows.
+    #[cfg(test)]
     pub fn with_retrieval(patches: usize, retrieval: bool) -> Self {
-        Self::in_storage(patches, retrieval, SPARE.take().unwrap_or_default())
+        Self::in_storage(patches, retrieval, SPARE.take().unwrap_or_default(), Split::One(Default::default()))
     }
 
-    fn in_storage(patches: usize, retrieval: bool, storage: Storage) -> Self {
+    /// [`EventLog::with_retrieval`] whose buckets are worked on `threads` threads (see
+    /// [`super::bands`]); the error says why the threads could not start.
+    pub fn with_threads(patches: usize, retrieval: bool, threads: usize) -> Result<Self, String> {
+        let split = Split::new(if retrieval { threads } else { 1 }, patches)?;
+        Ok(Self::in_storage(patches, retrieval, SPARE.take().unwrap_or_default(), split))
+    }
+
+    fn in_storage(patches: usize, retrieval: bool, storage: Storage, mut split: Split) -> Self {
         let Storage { t, patch, buckets, grouped, bits } = storage;
+        split.give_grouped(grouped);
         EventLog {
             retrieval,
             t,
@@ -53,8 +62,8 @@ impl EventLog {
             start: 0,
             shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits))),
             sweep: 0,
-            grouped,
-            cursor: vec![0; patches],
+            patches,
+            split,
         }
     }
 
@@ -80,73 +89,22 @@ impl EventLog {
     /// Appends a checked chunk in stream order.
     pub fn append(&mut self, events: &impl EventSource, grid: &Grid) {
         let first = self.t.len();
-        let patches = grid.patches();
-        // Small chunk: straight into the buckets. Large chunk: a counting sort by patch into
-        // scratch, then one copy per patch. Writing each event to its own bucket's tail would
-        // make every event wait for a load of that bucket's header, out of cache on a large
-        // grid; here the per-event work hits the small count array only.
-        let sort = self.retrieval && events.len() >= patches / 4;
         self.t.reserve(events.len());
         self.patch.reserve(events.len());
-        let cursor = &mut self.cursor;
         events.for_each(|x, y, t, _| {
-            let patch = grid.patch_of(x, y);
             self.t.push(t);
-            self.patch.push(patch);
-            if sort {
-                cursor[patch as usize] += 1;
-            }
+            self.patch.push(grid.patch_of(x, y));
         });
         if !self.retrieval {
             return;
         }
         let global = self.offset + first as u64;
-        let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
         let mut shared = self.shared.write();
         shared.held += events.len() as u64;
         if shared.tracking {
-            shared.selected.cover(global + events.len() as u64);
+            shared.selected.bits.cover(global + events.len() as u64);
         }
-        let patches = &self.patch[first..];
-        let buckets = &mut shared.events;
-        let mut i = 0;
-        if !sort {
-            events.for_each(|x, y, t, p| {
-                buckets[patches[i] as usize].push(event(i, x, y, t, p));
-                i += 1;
-            });
-            return;
-        }
-        let mut running = 0;
-        for slot in cursor.iter_mut() {
-            let count = *slot;
-            *slot = running;
-            running += count;
-        }
-        self.grouped.clear();
-        self.grouped.resize(patches.len(), Event::default());
-        let grouped = &mut self.grouped;
-        events.for_each(|x, y, t, p| {
-            let slot = &mut cursor[patches[i] as usize];
-            grouped[*slot as usize] = event(i, x, y, t, p);
-            *slot += 1;
-            i += 1;
-        });
-        // cursor[p] is now the end of patch p's group, and the start of patch p + 1's.
-        let mut start = 0;
-        for (bucket, end) in buckets.iter_mut().zip(cursor.iter_mut()) {
-            let stop = *end as usize;
-            if stop > start {
-                if bucket.capacity() == 0 {
-                    // Room for a few chunks at once: growing 4, 8, 16, ... from empty costs a
-                    // realloc per doubling, for tens of thousands of buckets.
-                    bucket.reserve(FIRST_ROOM.max(2 * (stop - start)));
-                }
-                bucket.extend_from_slice(&self.grouped[start..stop]);
-            }
-            start = stop;
-            *end = 0;
-        }
+        self.split.append(&mut shared, events, &self.patch[first..], global);
     }
 
     /// Positions in the stream-ordered log of the events from global index `from` on whose
@@ -173,11 +131,13 @@ impl EventLog {
             self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
             return from + run.len() as u64;
         }
+        self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
         let mut buckets = self.shared.write();
-        for ((&patch, &t), global) in self.patch[run.clone()].iter().zip(&self.t[run.clone()]).zip(from..) {
-            buckets.enter(patch as usize, t, global);
-            visit(patch);
+        // Every entering event is selected (see [`super::buckets::Band::enter`]).
+        if buckets.tracking {
+            buckets.selected.bits.set_range(from, from + run.len() as u64);
         }
+        self.split.enter(&mut buckets, &self.patch[run.clone()], &self.t[run.clone()]);
         from + run.len() as u64
     }
 
@@ -197,7 +157,12 @@ impl EventLog {
                 let floor = self.lower_bound(t_end.saturating_sub(dt_max));
                 (floor - floor % 64, self.total())
             };
-            self.shared.write().select(t_end, lookback, unread_before, floor);
+            let mut buckets = self.shared.write();
+            if buckets.starts_tracking() {
+                buckets.start_tracking(t_end, lookback, floor());
+            } else if buckets.tracking {
+                self.split.select(&mut buckets, t_end, lookback, unread_before);
+            }
         }
     }
 
@@ -242,15 +207,17 @@ impl EventLog {
         if !self.retrieval {
             return;
         }
-        let share = self.cursor.len().div_ceil(8).max(self.cursor.len().min(1024));
+        let patches = self.patches;
+        let share = patches.div_ceil(8).max(patches.min(1024));
         let mut buckets = self.shared.write();
         if buckets.tracking {
-            buckets.selected.forget_before(keep);
+            buckets.selected.bits.forget_before(keep);
         }
-        for _ in 0..share {
-            buckets.trim(self.sweep, keep_from);
-            self.sweep = (self.sweep + 1) % self.cursor.len();
-        }
+        let (from, to) = (self.sweep, self.sweep + share);
+        let sweep = [from..to.min(patches), 0..to.saturating_sub(patches)];
+        let dead = self.split.trim(&mut buckets, sweep, keep_from);
+        buckets.held -= dead;
+        self.sweep = to % patches;
     }
 }
 
@@ -298,8 +265,8 @@ impl EventLog {
             t: std::mem::take(&mut self.t),
             patch: std::mem::take(&mut self.patch),
             buckets: std::mem::take(&mut buckets.events),
-            grouped: std::mem::take(&mut self.grouped),
-            bits: std::mem::take(&mut buckets.selected.bits),
+            grouped: self.split.take_grouped(),
+            bits: std::mem::take(&mut buckets.selected.bits.words),
         };
         drop(buckets);
         storage.t.clear();
@@ -357,11 +324,11 @@ mod tests {
         // A grid of another size: buckets are added or dropped to fit.
         for patches in [grid.patches(), 3, grid.patches() + 5] {
             let storage = Storage { buckets: storage.buckets.clone(), ..Storage::default() };
-            let recycled = EventLog::in_storage(patches, true, storage);
+            let recycled = EventLog::in_storage(patches, true, storage, Split::One(Default::default()));
             assert_eq!((recycled.total(), recycled.held(), recycled.buckets().events.len()), (0, 0, patches));
             assert!((0..patches).all(|patch| recycled.buckets().between(patch, i64::MIN, None).is_empty()));
         }
-        let mut recycled = EventLog::in_storage(grid.patches(), true, storage);
+        let mut recycled = EventLog::in_storage(grid.patches(), true, storage, Split::One(Default::default()));
         let mut fresh = EventLog::with_retrieval(grid.patches(), true);
         fill(&mut recycled);
         fill(&mut fresh);

@@ -1,0 +1,358 @@
+//! The buckets' work split over bands of patches, for a partitioner on several threads.
+//!
+//! Every per-patch step of the buckets (appending a chunk, entering the events before a tick,
+//! moving each patch's window start, trimming) touches only its own patch's state, so the
+//! grid is cut into contiguous bands of patches and each band is one task: the same steps in
+//! the same order per patch, hence the same buckets, windows and indices on any number of
+//! threads. What is shared stays on the calling thread: the stream-ordered log, the clock's
+//! counts, and the selection's bits (a band hands over the bits it would flip, applied after
+//! the bands; different patches' events are different bits, so their order is free). Bands
+//! are cut where they balance the events of the latest large chunk.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock, PoisonError};
+
+use rayon::prelude::*;
+
+use super::buckets::{Band, Buckets, Event, FIRST_ROOM};
+use crate::EventSource;
+
+/// Below this much work (events, plus a quarter per patch) a step runs as one band on the
+/// calling thread: waking the workers would cost more than it saves. (The tests split
+/// nearly every step, on small scenes.)
+#[cfg(not(test))]
+const PARALLEL_WORK: usize = 1 << 14;
+#[cfg(test)]
+const PARALLEL_WORK: usize = 16;
+
+/// A band's scratch, kept between calls: a chunk's events of the band grouped by patch, per
+/// patch a count then a cursor, and the bits its step would flip.
+#[derive(Debug, Default)]
+pub(super) struct Scratch {
+    grouped: Vec<Event>,
+    cursor: Vec<u32>,
+    flips: Vec<u64>,
+    dead: u64,
+}
+
+/// The threads a partitioner's buckets are worked on, and where its bands are cut.
+#[derive(Debug)]
+pub(super) struct Workers {
+    pool: Arc<rayon::ThreadPool>,
+    /// Band `i` is the patches `bounds[i]..bounds[i + 1]`.
+    bounds: Vec<usize>,
+    scratch: Vec<Scratch>,
+}
+
+/// One pool per thread count, shared by every partitioner asking for it: a partitioner is
+/// cheap to make, and a stream of them does not start threads each time.
+fn pool(threads: usize) -> Result<Arc<rayon::ThreadPool>, String> {
+    static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
+    let mut pools = POOLS.get_or_init(Default::default).lock().unwrap_or_else(PoisonError::into_inner);
+    if let Some(pool) = pools.get(&threads) {
+        return Ok(Arc::clone(pool));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("astw-partition-{i}"))
+        .build()
+        .map_err(|error| error.to_string())?;
+    let pool = Arc::new(pool);
+    pools.insert(threads, Arc::clone(&pool));
+    Ok(pool)
+}
+
+impl Workers {
+    /// Workers for `threads` threads over `patches` patches; `None` on one thread (or fewer
+    /// patches than threads), where every step runs on the calling thread.
+    pub(super) fn new(threads: usize, patches: usize) -> Result<Option<Self>, String> {
+        if threads <= 1 || patches < threads {
+            return Ok(None);
+        }
+        let bounds = (0..=threads).map(|band| band * patches / threads).collect();
+        let scratch = (0..threads).map(|_| Scratch::default()).collect();
+        Ok(Some(Workers { pool: pool(threads)?, bounds, scratch }))
+    }
+
+    /// Cuts the bands where they hold equal shares of `patches` (a chunk's events' patches;
+    /// each patch also weighs one event).
+    fn rebalance(&mut self, patches: &[u32], counts: &mut Vec<u32>) {
+        let total = *self.bounds.last().expect("bands");
+        counts.clear();
+        counts.resize(total, 1);
+        patches.iter().for_each(|&patch| counts[patch as usize] += 1);
+        let bands = self.scratch.len();
+        let weight = (patches.len() + total) as u64;
+        let (mut running, mut band) = (0u64, 1);
+        for (patch, &count) in counts.iter().enumerate() {
+            while band < bands && running >= weight * band as u64 / bands as u64 {
+                self.bounds[band] = patch.max(self.bounds[band - 1]);
+                band += 1;
+            }
+            running += u64::from(count);
+        }
+        for rest in band..bands {
+            self.bounds[rest] = total;
+        }
+        counts.iter_mut().for_each(|count| *count = 0);
+    }
+
+    /// Runs `work` on every band (on the pool when there is `work_size` enough), then applies
+    /// the bits the bands flipped; returns the events the bands report dead.
+    fn run(
+        &mut self,
+        buckets: &mut Buckets,
+        work_size: usize,
+        work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync,
+    ) -> u64 {
+        let parallel = work_size >= PARALLEL_WORK;
+        let (bands, bits) = match parallel {
+            true => buckets.bands(&self.bounds),
+            false => {
+                let (band, bits) = buckets.whole();
+                (vec![band], bits)
+            }
+        };
+        let scratch = &mut self.scratch[..bands.len()];
+        let step = |(mut band, scratch): (Band<'_>, &mut Scratch)| work(&mut band, scratch);
+        match parallel {
+            true => self.pool.install(|| bands.into_par_iter().zip(scratch.par_iter_mut()).for_each(step)),
+            false => bands.into_iter().zip(scratch.iter_mut()).for_each(step),
+        }
+        let mut dead = 0;
+        for scratch in scratch {
+            scratch.flips.drain(..).for_each(|flip| bits.apply(flip));
+            dead += std::mem::take(&mut scratch.dead);
+        }
+        dead
+    }
+}
+
+/// How the log works its buckets: on the calling thread, or in bands on workers.
+#[derive(Debug)]
+pub(super) enum Split {
+    One(Scratch),
+    Bands(Workers),
+}
+
+impl Split {
+    pub(super) fn new(threads: usize, patches: usize) -> Result<Self, String> {
+        Ok(match Workers::new(threads, patches)? {
+            Some(workers) => Split::Bands(workers),
+            None => Split::One(Scratch::default()),
+        })
+    }
+
+    /// The scratch grouping buffer of one thread, to recycle.
+    pub(super) fn take_grouped(&mut self) -> Vec<Event> {
+        match self {
+            Split::One(scratch) => std::mem::take(&mut scratch.grouped),
+            Split::Bands(workers) => std::mem::take(&mut workers.scratch[0].grouped),
+        }
+    }
+
+    pub(super) fn give_grouped(&mut self, grouped: Vec<Event>) {
+        match self {
+            Split::One(scratch) => scratch.grouped = grouped,
+            Split::Bands(workers) => workers.scratch[0].grouped = grouped,
+        }
+    }
+
+    fn run(
+        &mut self,
+        buckets: &mut Buckets,
+        work_size: usize,
+        work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync,
+    ) -> u64 {
+        match self {
+            Split::Bands(workers) => workers.run(buckets, work_size, work),
+            Split::One(scratch) => {
+                let (mut band, bits) = buckets.whole();
+                work(&mut band, scratch);
+                scratch.flips.drain(..).for_each(|flip| bits.apply(flip));
+                std::mem::take(&mut scratch.dead)
+            }
+        }
+    }
+
+    /// Appends checked `events` (global indices from `global` on, `patches` theirs) to their
+    /// buckets.
+    pub(super) fn append(&mut self, buckets: &mut Buckets, events: &impl EventSource, patches: &[u32], global: u64) {
+        if let Split::Bands(workers) = self {
+            if patches.len() >= PARALLEL_WORK {
+                let mut counts = std::mem::take(&mut workers.scratch[0].cursor);
+                workers.rebalance(patches, &mut counts);
+                workers.scratch[0].cursor = counts;
+            }
+        }
+        self.run(buckets, patches.len(), |band, scratch| append_band(band, scratch, events, patches, global));
+    }
+
+    /// Enters the events of the stream-ordered `patches` and `t` into their buckets' entered
+    /// parts (their bits are set by the caller).
+    pub(super) fn enter(&mut self, buckets: &mut Buckets, patches: &[u32], t: &[i64]) {
+        let tracking = buckets.tracking;
+        self.run(buckets, patches.len(), |band, _| {
+            let patch_range = band.patches();
+            let (lo, len) = (patch_range.start as u32, band.len() as u32);
+            for (&patch, &t) in patches.iter().zip(t) {
+                let local = patch.wrapping_sub(lo);
+                if local < len {
+                    band.enter(local as usize, t, tracking);
+                }
+            }
+        });
+    }
+
+    /// [`Buckets::select`] on the bands.
+    pub(super) fn select(&mut self, buckets: &mut Buckets, t_end: i64, lookback: &[i64], unread_before: i64) {
+        let patches = lookback.len();
+        self.run(buckets, patches / 4, |band, scratch| {
+            let flips = &mut scratch.flips;
+            band.select(t_end, &lookback[band.patches()], unread_before, &mut |flip| flips.push(flip));
+        });
+    }
+
+    /// Trims the buckets of the patches `sweep` (at most two ranges) before `keep_from`;
+    /// returns the events forgotten.
+    pub(super) fn trim(&mut self, buckets: &mut Buckets, sweep: [std::ops::Range<usize>; 2], keep_from: i64) -> u64 {
+        let tracking = buckets.tracking;
+        let size = (sweep[0].len() + sweep[1].len()) / 4;
+        self.run(buckets, size, |band, scratch| {
+            let own = band.patches();
+            let (flips, mut dead) = (&mut scratch.flips, 0);
+            for range in &sweep {
+                for patch in range.start.max(own.start)..range.end.min(own.end) {
+                    dead += band.trim(patch - own.start, keep_from, tracking, &mut |flip| flips.push(flip));
+                }
+            }
+            scratch.dead = dead;
+        })
+    }
+}
+
+/// Appends the events of a chunk whose patch lies in `band` to their buckets. Small chunk:
+/// straight into the buckets. Large chunk: a counting sort by patch into scratch, then one
+/// copy per patch. Writing each event to its own bucket's tail would make every event wait
+/// for a load of that bucket's header, out of cache on a large grid; here the per-event work
+/// hits the small count array only.
+fn append_band(band: &mut Band<'_>, scratch: &mut Scratch, events: &impl EventSource, patches: &[u32], global: u64) {
+    let own = band.patches();
+    let (lo, len) = (own.start as u32, band.len() as u32);
+    let local = |patch: u32| {
+        let local = patch.wrapping_sub(lo);
+        (local < len).then_some(local as usize)
+    };
+    let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
+    let mut i = 0;
+    if patches.len() < band.len() / 4 {
+        events.for_each(|x, y, t, p| {
+            if let Some(patch) = local(patches[i]) {
+                band.bucket(patch).push(event(i, x, y, t, p));
+            }
+            i += 1;
+        });
+        return;
+    }
+    let Scratch { grouped, cursor, .. } = scratch;
+    cursor.clear();
+    cursor.resize(band.len(), 0);
+    patches.iter().filter_map(|&patch| local(patch)).for_each(|patch| cursor[patch] += 1);
+    let mut running = 0;
+    for slot in cursor.iter_mut() {
+        let count = *slot;
+        *slot = running;
+        running += count;
+    }
+    grouped.clear();
+    grouped.resize(running as usize, Event::default());
+    events.for_each(|x, y, t, p| {
+        if let Some(patch) = local(patches[i]) {
+            let slot = &mut cursor[patch];
+            grouped[*slot as usize] = event(i, x, y, t, p);
+            *slot += 1;
+        }
+        i += 1;
+    });
+    // cursor[p] is now the end of patch p's group, and the start of patch p + 1's.
+    let mut start = 0;
+    for (patch, &end) in cursor.iter().enumerate() {
+        let stop = end as usize;
+        if stop > start {
+            let bucket = band.bucket(patch);
+            if bucket.capacity() == 0 {
+                // Room for a few chunks at once: growing 4, 8, 16, ... from empty costs a
+                // realloc per doubling, for tens of thousands of buckets.
+                bucket.reserve(FIRST_ROOM.max(2 * (stop - start)));
+            }
+            bucket.extend_from_slice(&grouped[start..stop]);
+        }
+        start = stop;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::testing::{config, Scene};
+    use crate::{Config, Controller, Partitioner};
+
+    /// What a run shows of every window: its tick, lookback grid and indices read at the
+    /// tick, the events it holds, then every owned window's indices read after the stream.
+    fn run(config: &Config, scene: &Scene, chunk: usize, threads: usize) -> (Vec<(i64, Vec<i64>, Vec<i64>)>, Vec<u64>) {
+        let mut partitioner = Partitioner::with_threads(config.clone(), None, threads).unwrap();
+        let (mut ticks, mut held) = (Vec::new(), Vec::new());
+        let mut visit =
+            |tick: &crate::Tick<'_>| ticks.push((tick.t_end, tick.lookback.to_vec(), tick.selection.indices()));
+        for chunk in scene.chunks(0, chunk) {
+            partitioner.push_with(&chunk, &mut visit).unwrap();
+            held.push(partitioner.buffered());
+        }
+        partitioner.flush_with(&mut visit).unwrap();
+        (ticks, held)
+    }
+
+    /// On 2 and 3 threads (bands cut anew at every large chunk) the windows, their indices and
+    /// the events held equal one thread's, for the paper's rule, the closed loop and fixed
+    /// windows, on a grid trimmed whole at each tick and one trimmed round robin.
+    #[test]
+    fn bands_on_any_number_of_threads_give_one_threads_windows() {
+        let scene = Scene::new(600_000, true);
+        let configs = [
+            config(),
+            Config { patch_size: 1, ..config() },
+            Config { controller: Controller::Occupancy, ..config() },
+            Config { dt_min: 2_000, dt_max: 2_000, ..config() },
+        ];
+        for config in configs {
+            for chunk in [97, 5_000, 1 << 16] {
+                let one = run(&config, &scene, chunk, 1);
+                assert!(one.0.len() > 20 && one.0.iter().any(|tick| !tick.2.is_empty()));
+                for threads in [2, 3] {
+                    assert_eq!(run(&config, &scene, chunk, threads), one, "{threads} threads, chunks of {chunk}");
+                }
+            }
+        }
+    }
+
+    /// Owned windows read long after their tick (leased, then copied out) select the same on
+    /// two threads as on one.
+    #[test]
+    fn owned_windows_on_two_threads_select_as_on_one() {
+        let scene = Scene::new(800_000, false);
+        let windows = |threads| {
+            let mut partitioner = Partitioner::with_threads(config(), None, threads).unwrap();
+            partitioner.hold = 0;
+            let mut windows = Vec::new();
+            for chunk in scene.chunks(0, 1_499) {
+                windows.extend(partitioner.push(&chunk).unwrap());
+            }
+            windows.extend(partitioner.flush().unwrap());
+            let copied = windows.iter().filter(|window| window.is_copied()).count();
+            let indices: Vec<Vec<i64>> = windows.iter().map(|w| w.with_selection(|s| s.indices())).collect();
+            (indices, copied)
+        };
+        let (one, two) = (windows(1), windows(2));
+        assert!(one.1 > 0, "some windows were copied out");
+        assert_eq!(two, one);
+    }
+}
