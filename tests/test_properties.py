@@ -213,3 +213,38 @@ def test_frames_agree_on_every_thread_count(data: st.DataObject) -> None:
     if at is None:
         windows = list(astw.partition(events, config))
         np.testing.assert_array_equal(one[1], np.stack([w.to_frame(kind) for w in windows]))
+
+
+def large_stream(seed: int, width: int, height: int, n: int) -> np.ndarray:
+    """A uniform stream over a large sensor with a dense moving bar, 8 Mev/s."""
+    rng = np.random.default_rng(seed)
+    events = np.zeros(n, dtype=astw.EVENT_DTYPE)
+    events["t"] = np.sort(rng.integers(0, n // 8, n))
+    bar = rng.random(n) < 0.3
+    events["x"] = np.where(bar, (events["t"] // 50 + rng.integers(0, 16, n)) % width, rng.integers(0, width, n))
+    events["y"] = rng.integers(0, height, n)
+    events["p"] = rng.integers(0, 2, n)
+    return events
+
+
+@settings(max_examples=6)
+@given(st.data())
+def test_threads_change_no_window(data: st.DataObject) -> None:
+    """On 2 and 3 threads (bands of patches, large enough chunks and grids for the workers to
+    take them) the windows, their indices and events equal one thread's, however the stream
+    is split, read at once or kept to the end."""
+    patch_size = data.draw(st.sampled_from([2, 4]))
+    config = astw.Config(width=1280, height=720, patch_size=patch_size, dt_max=8_000, t_ref=8_000)
+    events = large_stream(data.draw(st.integers(0, 2**32)), 1280, 720, 240_000)
+    one = [window_record(w) for w in astw.partition(events, config, threads=1)]
+    assert len(one) >= 4
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(events)), max_size=6)))
+    for threads in (2, 3):
+        assert [window_record(w) for w in astw.partition(events, config, threads=threads)] == one
+        partitioner = astw.Partitioner(config, threads=threads)
+        assert partitioner.threads == threads
+        kept: list[astw.Window] = []
+        for start, stop in zip([0, *cuts], [*cuts, len(events)]):
+            kept += partitioner.push(events[start:stop])
+        kept += partitioner.flush()
+        assert [window_record(w) for w in kept] == one

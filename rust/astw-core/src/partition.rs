@@ -69,8 +69,9 @@ impl Partitioner {
         Self::with_retrieval(config, t0, true, 1)
     }
 
-    /// [`Partitioner::new`] working its buckets on `threads` threads (bands of patches; see
-    /// [`crate::retrieval::bands`]): the same windows, indices and frames on any number.
+    /// [`Partitioner::new`] working its buckets on `threads` threads (0: one per core; bands
+    /// of patches, see [`crate::retrieval::bands`]): the same windows, indices and frames on
+    /// any number.
     ///
     /// ```
     /// use astw_core::{Config, EventsView, Partitioner};
@@ -82,6 +83,10 @@ impl Partitioner {
     /// assert_eq!(ends(one.push(&events).unwrap()), ends(two.push(&events).unwrap()));
     /// ```
     pub fn with_threads(config: Config, t0: Option<i64>, threads: usize) -> Result<Self, ConfigError> {
+        let threads = match threads {
+            0 => std::thread::available_parallelism().map_or(1, usize::from),
+            threads => threads,
+        };
         Self::with_retrieval(config, t0, true, threads)
     }
 
@@ -148,6 +153,11 @@ impl Partitioner {
 
     pub fn config(&self) -> &Config {
         &self.config
+    }
+
+    /// The threads the buckets are worked on.
+    pub fn threads(&self) -> usize {
+        self.log.threads()
     }
 
     /// `(gy, gx)`

@@ -13,6 +13,9 @@ mod window;
 
 use pyo3::prelude::*;
 
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Frees the buffers astw keeps for reuse (of dropped windows, partitioners and frame
 /// plans) and returns how many bytes that gave back; what they may hold is bounded (see
 /// ``astw_core::memory``), and they refill as streams run again.

@@ -9,7 +9,7 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 
 use crate::config::Config;
-use crate::errors::{config_error, input_error, optional_time, time};
+use crate::errors::{config_error, input_error, optional_time, threads, time};
 use crate::events::{with_view, Events, HeldEvents};
 use crate::window::Window;
 
@@ -44,11 +44,16 @@ pub(crate) struct Partitioner {
 #[pymethods]
 impl Partitioner {
     #[new]
-    #[pyo3(signature = (config, t0=None))]
-    fn new(config: &Bound<'_, PyAny>, t0: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    #[pyo3(signature = (config, t0=None, *, threads=None))]
+    fn new(
+        config: &Bound<'_, PyAny>,
+        t0: Option<&Bound<'_, PyAny>>,
+        threads: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let core = Config::of(config)?;
         let t0 = optional_time("t0", t0)?;
-        let inner = astw_core::Partitioner::new(core.clone(), t0).map_err(config_error)?;
+        let inner =
+            astw_core::Partitioner::with_threads(core.clone(), t0, self::threads(threads)?).map_err(config_error)?;
         Ok(Partitioner { inner: Mutex::new(inner), config: Py::new(config.py(), Config { inner: core })?, t0 })
     }
 
@@ -117,6 +122,12 @@ impl Partitioner {
         py.detach(|| lock(&self.inner).is_finished())
     }
 
+    /// The threads its buckets are worked on (``threads=``; None made it one per core).
+    #[getter]
+    fn threads(&self, py: Python<'_>) -> usize {
+        py.detach(|| lock(&self.inner).threads())
+    }
+
     /// ``T_k`` of the next window to come, once the clock has started (else None).
     #[getter]
     fn next_tick(&self, py: Python<'_>) -> Option<i64> {
@@ -158,16 +169,17 @@ pub(crate) struct Partition {
 #[pymethods]
 impl Partition {
     #[new]
-    #[pyo3(signature = (events, config, t0=None, chunk_events=astw_core::STEP_EVENTS))]
+    #[pyo3(signature = (events, config, t0=None, chunk_events=astw_core::STEP_EVENTS, threads=None))]
     fn new(
         py: Python<'_>,
         events: Events<'_>,
         config: &Bound<'_, PyAny>,
         t0: Option<&Bound<'_, PyAny>>,
         chunk_events: usize,
+        threads: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let partitioner =
-            astw_core::Partitioner::new(Config::of(config)?, optional_time("t0", t0)?).map_err(config_error)?;
+        let (config, t0, threads) = (Config::of(config)?, optional_time("t0", t0)?, self::threads(threads)?);
+        let partitioner = astw_core::Partitioner::with_threads(config, t0, threads).map_err(config_error)?;
         let steps = with_view!(&events, |view| py.detach(|| Steps::new(&partitioner, &view, chunk_events)))
             .map_err(input_error)?;
         let progress = Progress { partitioner, steps, pending: VecDeque::new() };

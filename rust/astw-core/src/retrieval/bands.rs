@@ -12,8 +12,6 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
-use rayon::prelude::*;
-
 use super::buckets::{Band, Buckets, Event, FIRST_ROOM};
 use crate::EventSource;
 
@@ -24,6 +22,10 @@ use crate::EventSource;
 const PARALLEL_WORK: usize = 1 << 14;
 #[cfg(test)]
 const PARALLEL_WORK: usize = 16;
+
+/// Large chunks between two cuts of the bands: the events' layout drifts slowly, and a cut
+/// reads the chunk again.
+const RECUT_EVERY: usize = 4;
 
 /// A band's scratch, kept between calls: a chunk's events of the band grouped by patch, per
 /// patch a count then a cursor, and the bits its step would flip.
@@ -42,6 +44,10 @@ pub(super) struct Workers {
     /// Band `i` is the patches `bounds[i]..bounds[i + 1]`.
     bounds: Vec<usize>,
     scratch: Vec<Scratch>,
+    /// Per patch a count (zero between calls), to cut the bands by.
+    counts: Vec<u32>,
+    /// Large chunks appended since the bands were last cut.
+    since_cut: usize,
 }
 
 /// One pool per thread count, shared by every partitioner asking for it: a partitioner is
@@ -69,32 +75,46 @@ impl Workers {
         if threads <= 1 || patches < threads {
             return Ok(None);
         }
+        // Bands are numbered in a byte.
+        let threads = threads.min(u8::MAX as usize);
         let bounds = (0..=threads).map(|band| band * patches / threads).collect();
         let scratch = (0..threads).map(|_| Scratch::default()).collect();
-        Ok(Some(Workers { pool: pool(threads)?, bounds, scratch }))
+        let counts = vec![0; patches];
+        Ok(Some(Workers { pool: pool(threads)?, bounds, scratch, counts, since_cut: 0 }))
     }
 
-    /// Cuts the bands where they hold equal shares of `patches` (a chunk's events' patches;
-    /// each patch also weighs one event).
-    fn rebalance(&mut self, patches: &[u32], counts: &mut Vec<u32>) {
-        let total = *self.bounds.last().expect("bands");
-        counts.clear();
-        counts.resize(total, 1);
-        patches.iter().for_each(|&patch| counts[patch as usize] += 1);
+    /// Cuts the bands where they hold equal shares of `patches` (a chunk's events' patches,
+    /// every 8th of them counted; each patch also weighs one).
+    fn cut(&mut self, patches: &[u32]) {
+        let total = self.counts.len();
+        let counts = &mut self.counts;
+        patches.iter().step_by(8).for_each(|&patch| counts[patch as usize] += 1);
         let bands = self.scratch.len();
-        let weight = (patches.len() + total) as u64;
-        let (mut running, mut band) = (0u64, 1);
-        for (patch, &count) in counts.iter().enumerate() {
-            while band < bands && running >= weight * band as u64 / bands as u64 {
-                self.bounds[band] = patch.max(self.bounds[band - 1]);
+        let weight = (patches.len().div_ceil(8) + total) as u64;
+        let share = |band: usize| weight * band as u64 / bands as u64;
+        let (mut running, mut band, mut next) = (0u64, 0, share(1));
+        for (patch, count) in counts.iter_mut().enumerate() {
+            while band + 1 < bands && running >= next {
                 band += 1;
+                self.bounds[band] = patch;
+                next = share(band + 1);
             }
-            running += u64::from(count);
+            running += u64::from(*count) + 1;
+            *count = 0;
         }
-        for rest in band..bands {
+        for rest in band + 1..bands {
             self.bounds[rest] = total;
         }
-        counts.iter_mut().for_each(|count| *count = 0);
+    }
+
+    /// Appends a large chunk, each band finding its own events in it (the bands cut anew
+    /// every few chunks).
+    fn append(&mut self, buckets: &mut Buckets, events: &impl EventSource, patches: &[u32], global: u64) {
+        if self.since_cut.is_multiple_of(RECUT_EVERY) {
+            self.cut(patches);
+        }
+        self.since_cut += 1;
+        self.run(buckets, usize::MAX, |band, scratch| append_band(band, scratch, events, patches, global));
     }
 
     /// Runs `work` on every band (on the pool when there is `work_size` enough), then applies
@@ -105,27 +125,48 @@ impl Workers {
         work_size: usize,
         work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync,
     ) -> u64 {
-        let parallel = work_size >= PARALLEL_WORK;
-        let (bands, bits) = match parallel {
-            true => buckets.bands(&self.bounds),
-            false => {
-                let (band, bits) = buckets.whole();
-                (vec![band], bits)
-            }
-        };
-        let scratch = &mut self.scratch[..bands.len()];
-        let step = |(mut band, scratch): (Band<'_>, &mut Scratch)| work(&mut band, scratch);
-        match parallel {
-            true => self.pool.install(|| bands.into_par_iter().zip(scratch.par_iter_mut()).for_each(step)),
-            false => bands.into_iter().zip(scratch.iter_mut()).for_each(step),
-        }
-        let mut dead = 0;
-        for scratch in scratch {
-            scratch.flips.drain(..).for_each(|flip| bits.apply(flip));
-            dead += std::mem::take(&mut scratch.dead);
-        }
-        dead
+        run_bands(&self.pool, &self.bounds, &mut self.scratch, buckets, work_size >= PARALLEL_WORK, work)
     }
+}
+
+/// [`Workers::run`] on the fields it needs.
+fn run_bands(
+    pool: &rayon::ThreadPool,
+    bounds: &[usize],
+    scratch: &mut [Scratch],
+    buckets: &mut Buckets,
+    parallel: bool,
+    work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync,
+) -> u64 {
+    let (bands, bits) = match parallel {
+        true => buckets.bands(bounds),
+        false => {
+            let (band, bits) = buckets.whole();
+            (vec![band], bits)
+        }
+    };
+    let scratch = &mut scratch[..bands.len()];
+    let mut tasks = bands.into_iter().zip(scratch.iter_mut());
+    match parallel {
+        // The calling thread takes the first band itself: one wake-up fewer to wait for.
+        true => pool.in_place_scope(|scope| {
+            let first = tasks.next();
+            let work = &work;
+            for (mut band, scratch) in tasks {
+                scope.spawn(move |_| work(&mut band, scratch));
+            }
+            if let Some((mut band, scratch)) = first {
+                work(&mut band, scratch);
+            }
+        }),
+        false => tasks.for_each(|(mut band, scratch)| work(&mut band, scratch)),
+    }
+    let mut dead = 0;
+    for scratch in scratch {
+        scratch.flips.drain(..).for_each(|flip| bits.apply(flip));
+        dead += std::mem::take(&mut scratch.dead);
+    }
+    dead
 }
 
 /// How the log works its buckets: on the calling thread, or in bands on workers.
@@ -141,6 +182,13 @@ impl Split {
             Some(workers) => Split::Bands(workers),
             None => Split::One(Scratch::default()),
         })
+    }
+
+    pub(super) fn threads(&self) -> usize {
+        match self {
+            Split::One(_) => 1,
+            Split::Bands(workers) => workers.scratch.len(),
+        }
     }
 
     /// The scratch grouping buffer of one thread, to recycle.
@@ -180,34 +228,28 @@ impl Split {
     pub(super) fn append(&mut self, buckets: &mut Buckets, events: &impl EventSource, patches: &[u32], global: u64) {
         if let Split::Bands(workers) = self {
             if patches.len() >= PARALLEL_WORK {
-                let mut counts = std::mem::take(&mut workers.scratch[0].cursor);
-                workers.rebalance(patches, &mut counts);
-                workers.scratch[0].cursor = counts;
+                return workers.append(buckets, events, patches, global);
             }
         }
-        self.run(buckets, patches.len(), |band, scratch| append_band(band, scratch, events, patches, global));
+        self.run(buckets, 0, |band, scratch| append_band(band, scratch, events, patches, global));
     }
 
     /// Enters the events of the stream-ordered `patches` and `t` into their buckets' entered
-    /// parts (their bits are set by the caller).
-    pub(super) fn enter(&mut self, buckets: &mut Buckets, patches: &[u32], t: &[i64]) {
+    /// parts (their bits are set by the caller). On the calling thread: a band would have to
+    /// pass over every entering event to find its own, which costs about what entering them
+    /// does.
+    pub(super) fn enter(buckets: &mut Buckets, patches: &[u32], t: &[i64]) {
         let tracking = buckets.tracking;
-        self.run(buckets, patches.len(), |band, _| {
-            let patch_range = band.patches();
-            let (lo, len) = (patch_range.start as u32, band.len() as u32);
-            for (&patch, &t) in patches.iter().zip(t) {
-                let local = patch.wrapping_sub(lo);
-                if local < len {
-                    band.enter(local as usize, t, tracking);
-                }
-            }
-        });
+        let (mut band, _) = buckets.whole();
+        for (&patch, &t) in patches.iter().zip(t) {
+            band.enter(patch as usize, t, tracking);
+        }
     }
 
-    /// [`Buckets::select`] on the bands.
+    /// Moves every patch's window start (see [`Band::select`]), on the bands.
     pub(super) fn select(&mut self, buckets: &mut Buckets, t_end: i64, lookback: &[i64], unread_before: i64) {
-        let patches = lookback.len();
-        self.run(buckets, patches / 4, |band, scratch| {
+        // Per patch a few loads unless its start moves: worth the workers on large grids only.
+        self.run(buckets, lookback.len() / 4, |band, scratch| {
             let flips = &mut scratch.flips;
             band.select(t_end, &lookback[band.patches()], unread_before, &mut |flip| flips.push(flip));
         });
@@ -231,23 +273,22 @@ impl Split {
     }
 }
 
-/// Appends the events of a chunk whose patch lies in `band` to their buckets. Small chunk:
+/// Appends the chunk's events whose patch lies in `band` to their buckets. Small chunk:
 /// straight into the buckets. Large chunk: a counting sort by patch into scratch, then one
 /// copy per patch. Writing each event to its own bucket's tail would make every event wait
 /// for a load of that bucket's header, out of cache on a large grid; here the per-event work
-/// hits the small count array only.
+/// hits the small count array only. Another band's event goes to a spare last slot of the
+/// counts and of the groups: no branch to mispredict, where bands' events interleave.
 fn append_band(band: &mut Band<'_>, scratch: &mut Scratch, events: &impl EventSource, patches: &[u32], global: u64) {
-    let own = band.patches();
-    let (lo, len) = (own.start as u32, band.len() as u32);
-    let local = |patch: u32| {
-        let local = patch.wrapping_sub(lo);
-        (local < len).then_some(local as usize)
-    };
+    let (lo, len) = (band.patches().start as u32, band.len() as u32);
+    // Another band's patch wraps past `len` (below `lo`) or lies at or past it.
+    let local = |patch: u32| patch.wrapping_sub(lo).min(len) as usize;
     let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
     let mut i = 0;
     if patches.len() < band.len() / 4 {
         events.for_each(|x, y, t, p| {
-            if let Some(patch) = local(patches[i]) {
+            let patch = local(patches[i]);
+            if patch < len as usize {
                 band.bucket(patch).push(event(i, x, y, t, p));
             }
             i += 1;
@@ -256,27 +297,28 @@ fn append_band(band: &mut Band<'_>, scratch: &mut Scratch, events: &impl EventSo
     }
     let Scratch { grouped, cursor, .. } = scratch;
     cursor.clear();
-    cursor.resize(band.len(), 0);
-    patches.iter().filter_map(|&patch| local(patch)).for_each(|patch| cursor[patch] += 1);
+    cursor.resize(len as usize + 1, 0);
+    patches.iter().for_each(|&patch| cursor[local(patch)] += 1);
     let mut running = 0;
-    for slot in cursor.iter_mut() {
+    for slot in cursor[..len as usize].iter_mut() {
         let count = *slot;
         *slot = running;
         running += count;
     }
+    // The spare slot stays put: every other band's event overwrites the one spare group slot.
+    cursor[len as usize] = running;
     grouped.clear();
-    grouped.resize(running as usize, Event::default());
+    grouped.resize(running as usize + 1, Event::default());
     events.for_each(|x, y, t, p| {
-        if let Some(patch) = local(patches[i]) {
-            let slot = &mut cursor[patch];
-            grouped[*slot as usize] = event(i, x, y, t, p);
-            *slot += 1;
-        }
+        let patch = local(patches[i]);
+        let slot = &mut cursor[patch];
+        grouped[*slot as usize] = event(i, x, y, t, p);
+        *slot += u32::from(patch < len as usize);
         i += 1;
     });
     // cursor[p] is now the end of patch p's group, and the start of patch p + 1's.
     let mut start = 0;
-    for (patch, &end) in cursor.iter().enumerate() {
+    for (patch, &end) in cursor[..len as usize].iter().enumerate() {
         let stop = end as usize;
         if stop > start {
             let bucket = band.bucket(patch);
@@ -296,9 +338,11 @@ mod tests {
     use crate::testing::{config, Scene};
     use crate::{Config, Controller, Partitioner};
 
-    /// What a run shows of every window: its tick, lookback grid and indices read at the
-    /// tick, the events it holds, then every owned window's indices read after the stream.
-    fn run(config: &Config, scene: &Scene, chunk: usize, threads: usize) -> (Vec<(i64, Vec<i64>, Vec<i64>)>, Vec<u64>) {
+    /// Each tick's end, lookback grid and indices read at the tick.
+    type Ticks = Vec<(i64, Vec<i64>, Vec<i64>)>;
+
+    /// What a run shows: every tick, and the events held after each push.
+    fn run(config: &Config, scene: &Scene, chunk: usize, threads: usize) -> (Ticks, Vec<u64>) {
         let mut partitioner = Partitioner::with_threads(config.clone(), None, threads).unwrap();
         let (mut ticks, mut held) = (Vec::new(), Vec::new());
         let mut visit =

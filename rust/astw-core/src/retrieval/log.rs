@@ -71,6 +71,11 @@ impl EventLog {
         self.shared.read()
     }
 
+    /// The threads the buckets are worked on.
+    pub fn threads(&self) -> usize {
+        self.split.threads()
+    }
+
     pub(crate) fn shared(&self) -> &Arc<Shared> {
         &self.shared
     }
@@ -137,7 +142,7 @@ impl EventLog {
         if buckets.tracking {
             buckets.selected.bits.set_range(from, from + run.len() as u64);
         }
-        self.split.enter(&mut buckets, &self.patch[run.clone()], &self.t[run.clone()]);
+        Split::enter(&mut buckets, &self.patch[run.clone()], &self.t[run.clone()]);
         from + run.len() as u64
     }
 
