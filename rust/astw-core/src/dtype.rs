@@ -50,6 +50,70 @@ impl FrameDtype {
     }
 }
 
+/// An element frames are rendered into: float32 as computed, or int16/uint8 holding each
+/// value rounded to the nearest integer (ties away from zero) and saturated, exactly what
+/// rendering in float32 and narrowing ([`narrow_u8`]) gives: counts and clipped counts are
+/// integers (exact in float32 below 2^24, far past either integer type's range), and every
+/// other value is stored once (voxel cells add zero on later visits).
+pub trait Cell: Copy + Default + PartialEq + Send + Sync + std::fmt::Debug + 'static {
+    const DTYPE: FrameDtype;
+    /// One more event.
+    fn increment(&mut self);
+    /// One more event, at most `cutoff`.
+    fn increment_to(&mut self, cutoff: f32);
+    fn store(&mut self, value: f32);
+    /// `self + value`, computed in float32.
+    fn add(&mut self, value: f32);
+}
+
+impl Cell for f32 {
+    const DTYPE: FrameDtype = FrameDtype::Float32;
+    #[inline]
+    fn increment(&mut self) {
+        *self += 1.0;
+    }
+    #[inline]
+    fn increment_to(&mut self, cutoff: f32) {
+        *self = (*self + 1.0).min(cutoff);
+    }
+    #[inline]
+    fn store(&mut self, value: f32) {
+        *self = value;
+    }
+    #[inline]
+    fn add(&mut self, value: f32) {
+        *self += value;
+    }
+}
+
+macro_rules! integer_cell {
+    ($type:ty, $dtype:expr) => {
+        impl Cell for $type {
+            const DTYPE: FrameDtype = $dtype;
+            #[inline]
+            fn increment(&mut self) {
+                *self = self.saturating_add(1);
+            }
+            #[inline]
+            fn increment_to(&mut self, cutoff: f32) {
+                self.store((f32::from(*self) + 1.0).min(cutoff));
+            }
+            #[inline]
+            fn store(&mut self, value: f32) {
+                // `as` saturates float-to-int casts (and sends NaN to 0).
+                *self = value.round() as $type;
+            }
+            #[inline]
+            fn add(&mut self, value: f32) {
+                self.store(f32::from(*self) + value);
+            }
+        }
+    };
+}
+
+integer_cell!(i16, FrameDtype::Int16);
+integer_cell!(u8, FrameDtype::Uint8);
+
 /// `values` rounded and saturated into `out` (equal lengths).
 ///
 /// ```
@@ -59,8 +123,7 @@ impl FrameDtype {
 /// ```
 pub fn narrow_u8(values: &[f32], out: &mut [u8]) {
     assert_eq!(values.len(), out.len(), "one output per value");
-    // `as` saturates float-to-int casts (and sends NaN to 0).
-    out.iter_mut().zip(values).for_each(|(out, &value)| *out = value.round() as u8);
+    out.iter_mut().zip(values).for_each(|(out, &value)| out.store(value));
 }
 
 /// [`narrow_u8`] into int16.
@@ -72,5 +135,5 @@ pub fn narrow_u8(values: &[f32], out: &mut [u8]) {
 /// ```
 pub fn narrow_i16(values: &[f32], out: &mut [i16]) {
     assert_eq!(values.len(), out.len(), "one output per value");
-    out.iter_mut().zip(values).for_each(|(out, &value)| *out = value.round() as i16);
+    out.iter_mut().zip(values).for_each(|(out, &value)| out.store(value));
 }

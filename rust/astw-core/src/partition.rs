@@ -173,6 +173,11 @@ impl Partitioner {
         self.log.held()
     }
 
+    /// The timestamp of the last event accepted, if any.
+    pub fn last_event(&self) -> Option<i64> {
+        self.last_t
+    }
+
     /// Events accepted so far.
     pub fn pushed(&self) -> u64 {
         self.log.total()

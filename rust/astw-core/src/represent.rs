@@ -3,6 +3,7 @@
 
 use thiserror::Error;
 
+use crate::dtype::Cell;
 use crate::recycle::can_allocate;
 use crate::retrieval::buckets::Event;
 use crate::retrieval::select::Selection;
@@ -173,7 +174,13 @@ impl Renderer {
     }
 
     /// Adds the window's events to `out`, which must be zeroed and [`Renderer::frame_len`] long.
-    pub fn render(&mut self, selection: &Selection<'_>, out: &mut [f32]) {
+    pub fn render<C: Cell>(&mut self, selection: &Selection<'_>, out: &mut [C]) {
+        self.render_noting(selection, out, |_| {});
+    }
+
+    /// [`Renderer::render`] that calls `wrote(patch)` for each patch it wrote to (those with
+    /// events), so that a reused frame can be cleared patch by patch ([`Renderer::clear`]).
+    pub fn render_noting<C: Cell>(&mut self, selection: &Selection<'_>, out: &mut [C], mut wrote: impl FnMut(u32)) {
         assert_eq!(out.len(), self.frame_len(), "frame buffer of the wrong size");
         let plane = self.height * self.width;
         let width = self.width;
@@ -183,32 +190,33 @@ impl Renderer {
             if events.is_empty() {
                 continue;
             }
+            wrote(patch as u32);
             let since = selection.since(patch);
             let lookback = selection.lookback()[patch];
             match self.representation {
                 Representation::Count => {
                     for event in events {
-                        out[usize::from(event.p) * plane + pixel(event.x, event.y)] += 1.0;
+                        out[usize::from(event.p) * plane + pixel(event.x, event.y)].increment();
                     }
                 }
                 Representation::Binary => {
                     for event in events {
-                        out[pixel(event.x, event.y)] = 1.0;
+                        out[pixel(event.x, event.y)].store(1.0);
                     }
                 }
                 Representation::TimeSurface => {
                     // In time order: the last value written at a pixel is its latest event's.
                     for event in events {
-                        out[usize::from(event.p) * plane + pixel(event.x, event.y)] =
-                            ((event.t - since + 1) as f64 / lookback as f64) as f32;
+                        out[usize::from(event.p) * plane + pixel(event.x, event.y)]
+                            .store(((event.t - since + 1) as f64 / lookback as f64) as f32);
                     }
                 }
                 Representation::ExpTimeSurface { tau } => {
                     // exp(-(T - t) / tau), T = since + lookback; in time order, the latest wins.
                     let (end, tau) = (since + lookback, tau as f64);
                     for event in events {
-                        out[usize::from(event.p) * plane + pixel(event.x, event.y)] =
-                            (-((end - event.t) as f64) / tau).exp() as f32;
+                        out[usize::from(event.p) * plane + pixel(event.x, event.y)]
+                            .store((-((end - event.t) as f64) / tau).exp() as f32);
                     }
                 }
                 Representation::Voxel { bins } => self.voxel_patch(events, patch, since, lookback, bins as usize, out),
@@ -218,16 +226,43 @@ impl Renderer {
                         // b = (bins * (t - (T - L))) // L in integers (i128: no overflow).
                         let b = (bins * i128::from(event.t - since) / i128::from(lookback)) as usize;
                         let channel = usize::from(event.p) * bins as usize + b;
-                        let cell = &mut out[channel * plane + pixel(event.x, event.y)];
-                        *cell = (*cell + 1.0).min(cutoff);
+                        out[channel * plane + pixel(event.x, event.y)].increment_to(cutoff);
                     }
                 }
             }
         }
     }
 
+    /// Zeroes what [`Renderer::render_noting`] wrote into `out`: the pixels of the patches
+    /// `wrote`, in every channel (all of `out` when that is most of it).
+    pub fn clear<C: Cell>(&self, out: &mut [C], wrote: &[u32]) {
+        let (s, width, plane) = (self.patch_size, self.width, self.height * self.width);
+        let patches = self.cols * self.height.div_ceil(s);
+        if 2 * wrote.len() >= patches {
+            out.fill(C::default());
+            return;
+        }
+        for channel in out.chunks_exact_mut(plane) {
+            for &patch in wrote {
+                let (left, top) = ((patch as usize % self.cols) * s, (patch as usize / self.cols) * s);
+                let (right, bottom) = ((left + s).min(width), (top + s).min(self.height));
+                for row in top..bottom {
+                    channel[row * width + left..row * width + right].fill(C::default());
+                }
+            }
+        }
+    }
+
     /// One patch of a voxel grid: sums in float64 over the patch's pixels, then stores float32.
-    fn voxel_patch(&mut self, events: &[Event], patch: usize, since: i64, lookback: i64, bins: usize, out: &mut [f32]) {
+    fn voxel_patch<C: Cell>(
+        &mut self,
+        events: &[Event],
+        patch: usize,
+        since: i64,
+        lookback: i64,
+        bins: usize,
+        out: &mut [C],
+    ) {
         let (s, plane, width) = (self.patch_size, self.height * self.width, self.width);
         let (left, top) = ((patch % self.cols) * s, (patch / self.cols) * s);
         let (sw, area) = (self.scratch_width, self.scratch_height * self.scratch_width);
@@ -257,7 +292,7 @@ impl Renderer {
                 let local = (y - top) * sw + (x - left);
                 for b in 0..bins {
                     let cell = &mut scratch[b * area + local];
-                    out[b * plane + y * width + x] += *cell as f32;
+                    out[b * plane + y * width + x].add(*cell as f32);
                     *cell = 0.0;
                 }
             }
@@ -267,7 +302,7 @@ impl Renderer {
             for row in 0..rows {
                 for col in 0..cols {
                     let cell = &mut scratch[b * area + row * sw + col];
-                    out[b * plane + (top + row) * width + left + col] = *cell as f32;
+                    out[b * plane + (top + row) * width + left + col].store(*cell as f32);
                     *cell = 0.0;
                 }
             }

@@ -11,7 +11,7 @@ use crate::represent::{renderer_for, Representation, RepresentationError};
 use crate::retrieval::buckets::Event;
 use crate::retrieval::lease::{Lease, Shared};
 use crate::retrieval::select::{CopiedRuns, Selection};
-use crate::{EventSource, RecordsView};
+use crate::{Cell, EventSource, RecordsView};
 
 /// A tick as the partitioner computes it, borrowed: valid during the visit only. Frames and
 /// statistics are computed straight from it, without copying events.
@@ -111,12 +111,27 @@ impl Window {
 
     /// The window as a frame of `representation`, `(channels, height, width)` row-major; a
     /// frame too large to allocate is refused ([`RepresentationError::TooLarge`]).
-    pub fn to_frame(&self, representation: Representation) -> Result<Vec<f32>, RepresentationError> {
+    pub fn to_frame<C: Cell>(&self, representation: Representation) -> Result<Vec<C>, RepresentationError> {
         let Sensor { width, height, patch_size } = self.sensor;
         let mut renderer = renderer_for(representation, width, height, patch_size)?;
-        let mut frame = vec![0.0; renderer.frame_len()];
+        let mut frame = vec![C::default(); renderer.frame_len()];
         self.with_selection(|selection| renderer.render(selection, &mut frame));
         Ok(frame)
+    }
+
+    /// [`Window::to_frame`] into `out` (`(C, H, W)` of the representation, any contents:
+    /// cleared first).
+    pub fn render_into<C: Cell>(
+        &self,
+        representation: Representation,
+        out: &mut [C],
+    ) -> Result<(), RepresentationError> {
+        let Sensor { width, height, patch_size } = self.sensor;
+        let mut renderer = renderer_for(representation, width, height, patch_size)?;
+        assert_eq!(out.len(), renderer.frame_len(), "out holds one frame");
+        out.fill(C::default());
+        self.with_selection(|selection| renderer.render(selection, out));
+        Ok(())
     }
 
     /// Calls `visit` with the window's selection (held for the call: the partitioner's trims
@@ -268,7 +283,7 @@ mod tests {
                 assert_eq!(restored.with_selection(|s| s.count()), window.with_selection(|s| s.count()));
                 assert_eq!((restored.lookback(), restored.density()), (window.lookback(), window.density()));
                 for kind in kinds {
-                    assert_eq!(restored.to_frame(kind).unwrap(), window.to_frame(kind).unwrap());
+                    assert_eq!(restored.to_frame::<f32>(kind).unwrap(), window.to_frame::<f32>(kind).unwrap());
                 }
             }
         }

@@ -18,10 +18,13 @@ use crate::retrieval::index::{Cursor, PatchIndex, RangeGroups};
 use crate::retrieval::select::{Selection, GRIDS};
 use crate::steps::{Steps, STEP_EVENTS};
 use crate::window::Tick;
-use crate::{Config, ConfigError, EventSource, Grid, InputError, Partitioner};
+use crate::{Cell, Config, ConfigError, EventSource, Grid, InputError, Partitioner};
 
-/// Floats in a 4 KiB page.
-pub(super) const PAGE_FLOATS: usize = 4096 / std::mem::size_of::<f32>();
+/// Bytes in a page.
+pub(super) const PAGE_BYTES: usize = 4096;
+
+/// Floats in a page.
+pub(super) const PAGE_FLOATS: usize = PAGE_BYTES / std::mem::size_of::<f32>();
 
 /// Windows waiting in each worker's queue: enough to ride out an uneven window, few enough
 /// that a worker falling behind soon hands work back to the calling thread.
@@ -42,6 +45,12 @@ pub enum FramesError {
     NoWindows { time: i64, position: usize },
     #[error("at must be non-decreasing for a stream: at[{position}] = {time} is below the time before it")]
     Unsorted { position: usize, time: i64 },
+    #[error(
+        "out= holds {capacity} frames, and this call may complete up to {most}: pass an out= of at least \
+         {most} frames (a chunk completes at most one window per dt_min of its span, plus one), or push \
+         shorter chunks"
+    )]
+    OutTooSmall { capacity: usize, most: usize },
     #[error("could not start {threads} rendering threads: {reason}")]
     Threads { threads: usize, reason: String },
     #[error(transparent)]
@@ -50,9 +59,9 @@ pub enum FramesError {
 
 /// Frames `(K, C, H, W)` row-major in `data`, and the `t_end` of the window behind each.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Frames {
+pub struct Frames<C = f32> {
     pub t_end: Vec<i64>,
-    pub data: Vec<f32>,
+    pub data: Vec<C>,
     pub frame_len: usize,
     /// Each frame's lookback grid `(gy, gx)`, row-major (filled by [`FrameStream`] only).
     pub lookback: Vec<i64>,
@@ -105,7 +114,7 @@ mod tests;
 pub use plan::FramePlan;
 use plan::*;
 use render::*;
-pub use stream::FrameStream;
+pub use stream::{FrameSlots, FrameStream};
 
 /// The frames of a whole recording, or (`at`) for each requested time the frame of the latest
 /// window with `t_end <= time`. `threads`: 1 partitions and renders on the calling thread, in

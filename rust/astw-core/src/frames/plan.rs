@@ -255,13 +255,17 @@ impl FramePlan {
     /// plan was made from; where they are read again (one thread, lookbacks too large to
     /// keep, or windows found in the stream's ranges) they are checked again, cheaply, since
     /// a mismatch would be silent.
-    pub fn render_into_zeroed(&self, events: &impl EventSource, out: &mut [f32]) -> Result<Vec<i64>, FramesError> {
-        assert_eq!(out.len(), self.len() * self.frame_len(), "out holds len() frames of frame_len() floats");
+    pub fn render_into_zeroed<C: Cell>(
+        &self,
+        events: &impl EventSource,
+        out: &mut [C],
+    ) -> Result<Vec<i64>, FramesError> {
+        assert_eq!(out.len(), self.len() * self.frame_len(), "out holds len() frames of frame_len() cells");
         let mut t_end = vec![0i64; self.len()];
-        let mut slots: Vec<Option<&mut [f32]>> = out.chunks_mut(self.frame_len()).map(Some).collect();
+        let mut slots: Vec<Option<&mut [C]>> = out.chunks_mut(self.frame_len()).map(Some).collect();
         let order = &self.order;
         // The slots of the requests `order[answers]`: a window's frame, then its repeats.
-        let mut targets = |answers: std::ops::Range<usize>, end: i64| -> Option<Targets<'_>> {
+        let mut targets = |answers: std::ops::Range<usize>, end: i64| -> Option<Targets<'_, C>> {
             let mut slots = order[answers].iter().map(|&position| {
                 t_end[position] = end;
                 slots[position].take().expect("each slot once")

@@ -4,12 +4,12 @@ use super::*;
 
 /// The slots a window's frame goes to: rendered into the first, copied into the others
 /// (repeated requested times).
-pub(super) struct Targets<'a> {
-    pub(super) first: &'a mut [f32],
-    pub(super) copies: Vec<&'a mut [f32]>,
+pub(super) struct Targets<'a, C> {
+    pub(super) first: &'a mut [C],
+    pub(super) copies: Vec<&'a mut [C]>,
 }
 
-impl Targets<'_> {
+impl<C: Cell> Targets<'_, C> {
     /// `prefault`: write one zero per 4 KiB page of the (calloc-zeroed, untouched) slot before
     /// rendering. With several rendering threads, a first read (`+= 1`) maps the shared zero
     /// page and the write after it copies the page and shoots down every thread's TLB entry;
@@ -19,8 +19,9 @@ impl Targets<'_> {
     /// prefaulted either, since most of its pages would otherwise never be touched (sparse
     /// frames keep their untouched pages out of memory).
     pub(super) fn render(self, renderer: &mut Renderer, selection: &Selection<'_>, prefault: bool) {
-        if prefault && selection.count() >= self.first.len() / PAGE_FLOATS {
-            self.first.iter_mut().step_by(PAGE_FLOATS).for_each(|value| *value = 0.0);
+        let page = PAGE_BYTES / std::mem::size_of::<C>();
+        if prefault && selection.count() >= self.first.len() / page {
+            self.first.iter_mut().step_by(page).for_each(|value| *value = C::default());
         }
         renderer.render(selection, self.first);
         for copy in self.copies {
@@ -30,11 +31,11 @@ impl Targets<'_> {
 }
 
 /// Partitions and renders on the calling thread, each frame straight from its tick.
-pub(super) fn render_here<'a>(
+pub(super) fn render_here<'a, C: Cell>(
     partitioner: &mut Partitioner,
     events: &impl EventSource,
     mut renderer: Renderer,
-    mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a>>,
+    mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a, C>>,
 ) {
     feed(partitioner, events, |tick| {
         if let Some(targets) = targets_of(tick) {
@@ -44,13 +45,13 @@ pub(super) fn render_here<'a>(
 }
 
 /// A window for a worker: its slots, and what a [`Cursor`] needs to find its events.
-pub(super) struct Job<'a> {
-    pub(super) targets: Targets<'a>,
+pub(super) struct Job<'a, C> {
+    pub(super) targets: Targets<'a, C>,
     pub(super) t_end: i64,
     pub(super) lookback: Vec<i64>,
 }
 
-impl Job<'_> {
+impl<C: Cell> Job<'_, C> {
     pub(super) fn render<S: EventSource>(self, renderer: &mut Renderer, finder: &mut Finder<'_, S>) {
         self.targets.render(renderer, &finder.select(&self.lookback, self.t_end), true);
         GRIDS.give(self.lookback);
@@ -60,14 +61,14 @@ impl Job<'_> {
 /// Renders planned windows on `threads` rayon threads (one: on the calling thread): the
 /// windows in a few contiguous runs per thread, each run with a finder placed at its first
 /// window.
-pub(super) fn render_planned(
-    jobs: Vec<(Targets<'_>, &Planned)>,
+pub(super) fn render_planned<C: Cell>(
+    jobs: Vec<(Targets<'_, C>, &Planned)>,
     renderer: Renderer,
     threads: usize,
     grouping: &Grouping,
     events: &impl EventSource,
 ) -> Result<(), FramesError> {
-    let render_run = |jobs: Vec<(Targets<'_>, &Planned)>, prefault: bool| {
+    let render_run = |jobs: Vec<(Targets<'_, C>, &Planned)>, prefault: bool| {
         let Some(&(_, first)) = jobs.first() else { return };
         let (mut renderer, mut lookback) = (renderer.clone(), Vec::new());
         let mut finder = grouping.finder(events, first.t_end);
@@ -93,13 +94,13 @@ pub(super) fn render_planned(
 /// Runs the clock on the calling thread (`partitioner` is clock-only) and renders each window
 /// from `index` on `threads - 1` workers, each with its own cursor and a short queue of
 /// windows in time order; a window whose workers are all behind is rendered here.
-pub(super) fn render_parallel<'a>(
+pub(super) fn render_parallel<'a, C: Cell>(
     partitioner: &mut Partitioner,
     events: &impl EventSource,
     mut renderer: Renderer,
     threads: usize,
     grouping: &Grouping,
-    mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a>>,
+    mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a, C>>,
 ) -> Result<(), FramesError> {
     let workers = threads.saturating_sub(1).max(1);
     let pool = rayon::ThreadPoolBuilder::new()
@@ -107,9 +108,9 @@ pub(super) fn render_parallel<'a>(
         .build()
         .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
     pool.in_place_scope(|scope| {
-        let queues: Vec<SyncSender<Job<'a>>> = (0..workers)
+        let queues: Vec<SyncSender<Job<'a, C>>> = (0..workers)
             .map(|_| {
-                let (queue, jobs) = sync_channel::<Job<'a>>(QUEUED);
+                let (queue, jobs) = sync_channel::<Job<'a, C>>(QUEUED);
                 let mut renderer = renderer.clone();
                 scope.spawn(move |_| {
                     let mut finder = grouping.finder(events, i64::MIN);

@@ -9,7 +9,7 @@ use super::*;
 /// use astw_core::{Config, EventsView, FrameStream, Representation};
 /// let mut stream = FrameStream::new(Config::new(8, 8).unwrap(), None, Representation::Binary, None).unwrap();
 /// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
-/// let frames = stream.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
+/// let frames = stream.push::<f32>(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
 /// assert_eq!(frames.t_end, vec![1_000]);
 /// assert_eq!(frames.data.iter().sum::<f32>(), 1.0); // the event at t = 0, at pixel (1, 1)
 /// ```
@@ -23,8 +23,8 @@ pub struct FrameStream {
     pub(super) dt_min: i64,
 }
 
-/// What a stream call returns: frames in order, `frame_len` floats each.
-impl Frames {
+/// What a stream call returns: frames in order, `frame_len` cells each.
+impl<C: Cell> Frames<C> {
     pub(super) fn empty(frame_len: usize) -> Self {
         Frames { t_end: Vec::new(), data: Vec::new(), frame_len, lookback: Vec::new() }
     }
@@ -34,12 +34,97 @@ impl Frames {
     /// before it changes anything, where growing the output would abort the process.
     pub(super) fn with_room(frame_len: usize, frames: usize) -> Result<Self, FramesError> {
         let mut out = Self::empty(frame_len);
-        let floats = frames.checked_mul(frame_len);
-        if floats.is_none_or(|floats| out.data.try_reserve_exact(floats).is_err()) {
-            let frame_bytes = frame_len * size_of::<f32>();
+        let cells = frames.checked_mul(frame_len);
+        if cells.is_none_or(|cells| out.data.try_reserve_exact(cells).is_err()) {
+            let frame_bytes = frame_len * size_of::<C>();
             return Err(FramesError::Representation(RepresentationError::TooLarge { frames, frame_bytes }));
         }
         Ok(out)
+    }
+}
+
+/// Frames rendered into memory the caller owns, `capacity` frames of `frame_len` cells,
+/// filled from the first: a NumPy array or pinned tensor given as `out=`, or one buffer of a
+/// stream's ring. Each slot is cleared before its frame is rendered: whole, unless `wrote`
+/// says which patches the slot's last frame wrote (astw's own reused buffers), so that
+/// clearing costs what that frame wrote.
+///
+/// ```
+/// use astw_core::{Config, EventsView, FrameSlots, FrameStream, Representation};
+/// let mut stream = FrameStream::new(Config::new(8, 8).unwrap(), None, Representation::Count, None).unwrap();
+/// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+/// let mut out = vec![7i16; 2 * 2 * 8 * 8]; // room for two frames, not zeroed
+/// let mut slots = FrameSlots::new(&mut out, stream.frame_len(), None);
+/// stream.push_into(&EventsView::from_slices(&x, &y, &t, &p), &mut slots).unwrap();
+/// assert_eq!((slots.filled(), slots.t_end.clone()), (1, vec![1_000]));
+/// assert_eq!(out[..2 * 64].iter().map(|&c| i32::from(c)).sum::<i32>(), 1);
+/// ```
+#[derive(Debug)]
+pub struct FrameSlots<'a, C> {
+    data: &'a mut [C],
+    frame_len: usize,
+    filled: usize,
+    pub t_end: Vec<i64>,
+    /// Each frame's lookback grid `(gy, gx)`, row-major.
+    pub lookback: Vec<i64>,
+    wrote: Option<&'a mut Vec<Vec<u32>>>,
+}
+
+impl<'a, C: Cell> FrameSlots<'a, C> {
+    /// Slots over `data` (a whole number of frames); `wrote`: per slot, the patches its last
+    /// frame wrote, kept here from call to call, slots past its length zeroed memory never
+    /// written (`None`: the memory is the caller's and may hold anything).
+    pub fn new(data: &'a mut [C], frame_len: usize, wrote: Option<&'a mut Vec<Vec<u32>>>) -> Self {
+        assert!(frame_len > 0 && data.len() % frame_len == 0, "a whole number of frames");
+        FrameSlots { data, frame_len, filled: 0, t_end: Vec::new(), lookback: Vec::new(), wrote }
+    }
+
+    pub fn capacity(&self) -> usize {
+        self.data.len() / self.frame_len
+    }
+
+    /// Frames written so far.
+    pub fn filled(&self) -> usize {
+        self.filled
+    }
+
+    /// Renders `tick` into the next slot (cleared first) and copies it into `repeats - 1`
+    /// more.
+    fn render(&mut self, renderer: &mut Renderer, tick: &Tick<'_>, repeats: usize) {
+        let len = self.frame_len;
+        let first = self.filled;
+        for slot in first..first + repeats {
+            let frame = &mut self.data[slot * len..(slot + 1) * len];
+            match self.wrote.as_deref_mut() {
+                Some(wrote) => {
+                    // A slot past the lists was never written: zeroed memory.
+                    wrote.resize_with(wrote.len().max(slot + 1), Vec::new);
+                    renderer.clear(frame, &wrote[slot]);
+                    wrote[slot].clear();
+                }
+                None => frame.fill(C::default()),
+            }
+        }
+        let (before, rest) = self.data.split_at_mut((first + 1) * len);
+        let frame = &mut before[first * len..];
+        match self.wrote.as_deref_mut() {
+            Some(wrote) => {
+                let noted = &mut wrote[first];
+                renderer.render_noting(&tick.selection, frame, |patch| noted.push(patch));
+                for slot in first + 1..first + repeats {
+                    wrote[slot] = wrote[first].clone();
+                }
+            }
+            None => renderer.render(&tick.selection, frame),
+        }
+        for copy in rest.chunks_exact_mut(len).take(repeats - 1) {
+            copy.copy_from_slice(frame);
+        }
+        self.filled += repeats;
+        self.t_end.extend(std::iter::repeat_n(tick.t_end, repeats));
+        for _ in 0..repeats {
+            self.lookback.extend_from_slice(tick.lookback);
+        }
     }
 }
 
@@ -104,8 +189,10 @@ impl FrameStream {
     }
 
     /// The most frames a call completing the ticks up to `t` can return: a window every
-    /// `dt_min` from the next tick on (with `at`, the requested times it may answer).
-    pub(super) fn most_frames_until(&self, t: i64, first: Option<i64>, events: usize) -> usize {
+    /// `dt_min` from the next tick on (with `at`, the requested times it may answer); for a
+    /// chunk (`first`: its first event's time, if the clock has not started; `events`: its
+    /// length), the room `out=` needs.
+    pub fn most_frames_until(&self, t: i64, first: Option<i64>, events: usize) -> usize {
         let windows = self.partitioner.most_windows_until(t, first, events);
         match &self.at {
             None => windows,
@@ -120,7 +207,7 @@ impl FrameStream {
     /// Appends a chunk; returns the frames it completes. A refused chunk changes nothing,
     /// nor does one whose frames could not all be held at once: push it in
     /// [`FrameStream::batches`] instead.
-    pub fn push(&mut self, events: &impl EventSource) -> Result<Frames, FramesError> {
+    pub fn push<C: Cell>(&mut self, events: &impl EventSource) -> Result<Frames<C>, FramesError> {
         self.partitioner.check(events)?;
         if self.partitioner.next_tick().is_none() && !events.is_empty() {
             self.check_first_tick(events.t(0))?;
@@ -153,7 +240,7 @@ impl FrameStream {
 
     /// The frames of the next step of a chunk prepared by [`FrameStream::batches`] (`events`
     /// the same chunk), or `None` once the chunk is in.
-    pub fn next_batch(&mut self, steps: &mut Steps, events: &impl EventSource) -> Option<Frames> {
+    pub fn next_batch<C: Cell>(&mut self, steps: &mut Steps, events: &impl EventSource) -> Option<Frames<C>> {
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         let stepped = steps
@@ -162,7 +249,7 @@ impl FrameStream {
     }
 
     /// Declares that no event earlier than `t` will come; returns the frames that completes.
-    pub fn advance(&mut self, t: i64) -> Result<Frames, FramesError> {
+    pub fn advance<C: Cell>(&mut self, t: i64) -> Result<Frames<C>, FramesError> {
         if self.partitioner.is_finished() {
             return Err(InputError::Finished.into());
         }
@@ -174,7 +261,7 @@ impl FrameStream {
     }
 
     /// Ends the stream: the remaining frames (every requested time left takes the last window).
-    pub fn flush(&mut self) -> Result<Frames, FramesError> {
+    pub fn flush<C: Cell>(&mut self) -> Result<Frames<C>, FramesError> {
         if let Some(times) = &self.at {
             check_room(times.len() - self.answered, self.frame_len() * size_of::<f32>())?;
         }
@@ -183,17 +270,69 @@ impl FrameStream {
         self.partitioner.flush_with(|tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)
     }
+
+    /// [`FrameStream::push`] into `out`, refused unchanged when the chunk may complete more
+    /// frames than `out` has room for.
+    pub fn push_into<C: Cell>(
+        &mut self,
+        events: &impl EventSource,
+        out: &mut FrameSlots<'_, C>,
+    ) -> Result<(), FramesError> {
+        self.partitioner.check(events)?;
+        if events.is_empty() {
+            return Ok(());
+        }
+        if self.partitioner.next_tick().is_none() {
+            self.check_first_tick(events.t(0))?;
+        }
+        let (first, last) = (events.t(0), events.t(events.len() - 1));
+        self.check_slots(out, self.most_frames_until(last, Some(first), events.len()))?;
+        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
+        self.partitioner.push_with(events, |tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
+        Ok(())
+    }
+
+    /// [`FrameStream::advance`] into `out` (see [`FrameStream::push_into`]).
+    pub fn advance_into<C: Cell>(&mut self, t: i64, out: &mut FrameSlots<'_, C>) -> Result<(), FramesError> {
+        if self.partitioner.is_finished() {
+            return Err(InputError::Finished.into());
+        }
+        self.check_slots(out, self.most_frames_until(t, None, 0))?;
+        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
+        self.partitioner.advance_with(t, |tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
+        Ok(())
+    }
+
+    /// [`FrameStream::flush`] into `out` (see [`FrameStream::push_into`]).
+    pub fn flush_into<C: Cell>(&mut self, out: &mut FrameSlots<'_, C>) -> Result<(), FramesError> {
+        if self.partitioner.is_finished() {
+            return Err(InputError::Finished.into());
+        }
+        let most = match (&self.at, self.partitioner.last_event()) {
+            (Some(times), _) => times.len() - self.answered,
+            // The ticks up to the last event, and the one past it.
+            (None, Some(last)) => self.partitioner.most_windows_until(last, None, 0) + 1,
+            (None, None) => 0,
+        };
+        self.check_slots(out, most)?;
+        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
+        self.partitioner.flush_with(|tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
+        Ok(())
+    }
+
+    /// Refuses a call that may complete `most` frames into `out` with room for fewer.
+    fn check_slots<C: Cell>(&self, out: &FrameSlots<'_, C>, most: usize) -> Result<(), FramesError> {
+        let capacity = out.capacity() - out.filled();
+        match most > capacity {
+            true => Err(FramesError::OutTooSmall { capacity, most }),
+            false => Ok(()),
+        }
+    }
 }
 
-/// Renders `tick` into `out` once for every requested time it answers (once, without `at`).
-pub(super) fn collect(
-    renderer: &mut Renderer,
-    at: Option<&[i64]>,
-    answered: &mut usize,
-    tick: &Tick<'_>,
-    out: &mut Frames,
-) {
-    let repeats = match at {
+/// How many frames `tick` gives: one for every requested time it answers (one, without `at`).
+fn repeats(at: Option<&[i64]>, answered: &mut usize, tick: &Tick<'_>) -> usize {
+    match at {
         None => 1,
         Some(times) => {
             let first = *answered;
@@ -202,13 +341,24 @@ pub(super) fn collect(
             }
             *answered - first
         }
-    };
+    }
+}
+
+/// Renders `tick` into `out` once for every requested time it answers (once, without `at`).
+pub(super) fn collect<C: Cell>(
+    renderer: &mut Renderer,
+    at: Option<&[i64]>,
+    answered: &mut usize,
+    tick: &Tick<'_>,
+    out: &mut Frames<C>,
+) {
+    let repeats = repeats(at, answered, tick);
     if repeats == 0 {
         return;
     }
     let len = out.frame_len;
     let start = out.data.len();
-    out.data.resize(start + len, 0.0);
+    out.data.resize(start + len, C::default());
     renderer.render(&tick.selection, &mut out.data[start..]);
     for _ in 1..repeats {
         out.data.extend_from_within(start..start + len);
@@ -216,5 +366,19 @@ pub(super) fn collect(
     out.t_end.extend(std::iter::repeat_n(tick.t_end, repeats));
     for _ in 0..repeats {
         out.lookback.extend_from_slice(tick.lookback);
+    }
+}
+
+/// [`collect`] into slots the caller owns.
+fn collect_into<C: Cell>(
+    renderer: &mut Renderer,
+    at: Option<&[i64]>,
+    answered: &mut usize,
+    tick: &Tick<'_>,
+    out: &mut FrameSlots<'_, C>,
+) {
+    let repeats = repeats(at, answered, tick);
+    if repeats > 0 {
+        out.render(renderer, tick, repeats);
     }
 }

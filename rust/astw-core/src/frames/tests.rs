@@ -1,5 +1,5 @@
 use super::*;
-use crate::EventsView;
+use crate::{narrow_i16, narrow_u8, EventsView};
 
 /// A bursty pseudo-random stream: dense clusters and quiet stretches, so windows vary.
 fn stream(n: usize) -> (Vec<u16>, Vec<u16>, Vec<i64>, Vec<u8>) {
@@ -46,7 +46,7 @@ fn every_rendering_path_gives_the_same_frames() {
     ] {
         // The reference: every window rendered at its tick from the streaming buckets.
         let mut stream = FrameStream::new(config.clone(), None, representation, None).unwrap();
-        let (mut all, rest) = (stream.push(&events).unwrap(), stream.flush().unwrap());
+        let (mut all, rest) = (stream.push::<f32>(&events).unwrap(), stream.flush::<f32>().unwrap());
         all.t_end.extend(rest.t_end);
         all.data.extend(rest.data);
         assert!(all.data.iter().any(|&value| value != 0.0));
@@ -131,15 +131,18 @@ fn frames_too_large_to_allocate_are_refused_before_the_clock_runs() {
     let config = Config::new(640, 480).unwrap();
     let mut stream = FrameStream::new(config.clone(), None, Representation::Count, None).unwrap();
     let one = |i: usize| EventsView::from_slices(&x[i..i + 1], &y[i..i + 1], &t[i..i + 1], &p[i..i + 1]);
-    assert!(stream.push(&one(0)).unwrap().t_end.is_empty());
+    assert!(stream.push::<f32>(&one(0)).unwrap().t_end.is_empty());
     let frames_at_least = ((1usize << 50) - config.dt_min as usize) / config.dt_max as usize + 1;
     assert_eq!(
-        stream.push(&one(1)),
+        stream.push::<f32>(&one(1)),
         Err(FramesError::Representation(RepresentationError::TooLarge { frames: frames_at_least, frame_bytes }))
     );
-    assert!(matches!(stream.advance(1 << 50), Err(FramesError::Representation(RepresentationError::TooLarge { .. }))));
+    assert!(matches!(
+        stream.advance::<f32>(1 << 50),
+        Err(FramesError::Representation(RepresentationError::TooLarge { .. }))
+    ));
     assert_eq!(stream.partitioner().pushed(), 1);
-    let later = stream.push(&EventsView::from_slices(&[3], &[4], &[3 * config.dt_min], &[1])).unwrap();
+    let later = stream.push::<f32>(&EventsView::from_slices(&[3], &[4], &[3 * config.dt_min], &[1])).unwrap();
     assert_eq!(later.t_end, vec![config.dt_min], "the first window, T_0 = t_start + dt_min");
     assert!(check_room(usize::MAX / 2, 3).is_err(), "the product overflows");
     assert!(check_room(1 << 18, 4096).is_ok(), "1 GiB of address space");
@@ -166,26 +169,26 @@ fn one_frame_too_large_to_allocate_is_refused() {
     let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
     let mut partitioner = Partitioner::new(huge, None).unwrap();
     let windows = partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
-    assert_eq!(windows[0].to_frame(stacked), Err(RepresentationError::TooLarge { frames: 1, frame_bytes }));
+    assert_eq!(windows[0].to_frame::<f32>(stacked), Err(RepresentationError::TooLarge { frames: 1, frame_bytes }));
     // 2^24 requested times, one per ms: 400 GB of frames, all below the second event.
     let config = Config::new(64, 48).unwrap();
     let at: Vec<i64> = (0..1 << 24).map(|i| 1_000 + 1_000 * i).collect();
     let mut stream = FrameStream::new(config.clone(), None, Representation::Count, Some(at)).unwrap();
     let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 1 << 35], [1u8, 0]);
-    assert!(stream.push(&EventsView::from_slices(&x[..1], &y[..1], &t[..1], &p[..1])).unwrap().t_end.is_empty());
+    assert!(stream.push::<f32>(&EventsView::from_slices(&x[..1], &y[..1], &t[..1], &p[..1])).unwrap().t_end.is_empty());
     let frame_bytes = 2 * 64 * 48 * 4;
-    let refused = stream.push(&EventsView::from_slices(&x[1..], &y[1..], &t[1..], &p[1..]));
+    let refused = stream.push::<f32>(&EventsView::from_slices(&x[1..], &y[1..], &t[1..], &p[1..]));
     assert_eq!(
         refused,
         Err(FramesError::Representation(RepresentationError::TooLarge { frames: 1 << 24, frame_bytes }))
     );
     assert_eq!(
-        stream.flush(),
+        stream.flush::<f32>(),
         Err(FramesError::Representation(RepresentationError::TooLarge { frames: 1 << 24, frame_bytes }))
     );
     assert_eq!(stream.partitioner().pushed(), 1, "refused unchanged");
     // Through the pause in steps: each answers the times its ticks reach, a few at a time.
-    let few = stream.advance(101_000).unwrap();
+    let few = stream.advance::<f32>(101_000).unwrap();
     let most = (101_000 + config.dt_max - 1_000) as usize / 1_000;
     assert!((100..=most).contains(&few.t_end.len()), "{} frames", few.t_end.len());
     assert_eq!(few.data.len(), few.t_end.len() * 2 * 64 * 48);
@@ -215,4 +218,113 @@ fn clock_only_ticks_equal_the_full_partitioners() {
     feed(&mut full, &events, |tick| expected.push(tick.t_end));
     assert!(expected.len() > 50);
     assert_eq!(ticks(&config, None, &events).unwrap(), expected);
+}
+
+/// Every representation rendered straight into int16 and uint8 (counts past both ranges,
+/// clipped counts with a cutoff past uint8's, sparse and dense voxel patches) equals the
+/// float32 frames narrowed, bit for bit, on one thread and on two.
+#[test]
+fn frames_in_integers_equal_float32_narrowed() {
+    let (x, y, t, p) = stream(30_000);
+    let events = EventsView::from_slices(&x, &y, &t, &p);
+    let config = Config { patch_size: 4, dt_min: 200, t_ref: 20_000, dt_max: 400_000, ..Config::new(48, 32).unwrap() };
+    for representation in [
+        Representation::Count,
+        Representation::Binary,
+        Representation::TimeSurface,
+        Representation::ExpTimeSurface { tau: 300 },
+        Representation::Voxel { bins: 4 },
+        Representation::StackedHistogram { bins: 2, cutoff: 300 },
+        Representation::StackedHistogram { bins: 3, cutoff: 2 },
+    ] {
+        for threads in [1, 2] {
+            let plan = FramePlan::new(&config, None, &events, representation, None, threads).unwrap();
+            let mut floats = vec![0.0f32; plan.len() * plan.frame_len()];
+            plan.render_into_zeroed(&events, &mut floats).unwrap();
+            let (mut wide, mut narrow) = (vec![0i16; floats.len()], vec![0u8; floats.len()]);
+            plan.render_into_zeroed(&events, &mut wide).unwrap();
+            plan.render_into_zeroed(&events, &mut narrow).unwrap();
+            let (mut want_wide, mut want_narrow) = (vec![0i16; floats.len()], vec![0u8; floats.len()]);
+            narrow_i16(&floats, &mut want_wide);
+            narrow_u8(&floats, &mut want_narrow);
+            assert_eq!(wide, want_wide, "{representation:?} int16, {threads} threads");
+            assert_eq!(narrow, want_narrow, "{representation:?} uint8, {threads} threads");
+        }
+    }
+    // A hot pixel in one long window: counts past both integer ranges saturate alike.
+    let hot: Vec<u16> = x.iter().enumerate().map(|(i, &x)| if i % 4 == 0 { x } else { 5 }).collect();
+    let (hot_y, ones) = (vec![5u16; hot.len()], vec![1u8; hot.len()]);
+    let (mut long_x, mut long_y, mut long_t, mut long_p) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for copy in 0..2 {
+        long_x.extend(&hot);
+        long_y.extend(&hot_y);
+        long_t.extend(t.iter().map(|&time| time + copy * (t[t.len() - 1] + 1)));
+        long_p.extend(&ones);
+    }
+    let hot = EventsView::from_slices(&long_x, &long_y, &long_t, &long_p);
+    let long = Config { dt_min: 1 << 40, dt_max: 1 << 40, t_ref: 1 << 40, ..config };
+    let plan = FramePlan::new(&long, None, &hot, Representation::Count, None, 1).unwrap();
+    let mut floats = vec![0.0f32; plan.len() * plan.frame_len()];
+    plan.render_into_zeroed(&hot, &mut floats).unwrap();
+    let mut wide = vec![0i16; floats.len()];
+    plan.render_into_zeroed(&hot, &mut wide).unwrap();
+    let mut want = vec![0i16; floats.len()];
+    narrow_i16(&floats, &mut want);
+    assert!(floats.iter().any(|&count| count > 32_767.0), "a count saturates int16");
+    assert_eq!(wide, want);
+}
+
+/// A stream's frames rendered into slots the caller owns (garbage in them), and into a ring
+/// of reused buffers cleared patch by patch, equal the frames it returns; a call with too
+/// little room is refused and changes nothing.
+#[test]
+fn frames_into_caller_slots_and_a_reused_ring_equal_returned_frames() {
+    let (x, y, t, p) = stream(30_000);
+    let config = Config { patch_size: 4, dt_min: 200, t_ref: 20_000, dt_max: 20_000, ..Config::new(48, 32).unwrap() };
+    for (representation, at) in [
+        (Representation::Count, None),
+        (Representation::Voxel { bins: 3 }, None),
+        (Representation::StackedHistogram { bins: 2, cutoff: 3 }, Some((0..60).map(|i| 2_000 + i * 9_000).collect())),
+    ] {
+        let mut reference = FrameStream::new(config.clone(), None, representation, at.clone()).unwrap();
+        let mut into = FrameStream::new(config.clone(), None, representation, at.clone()).unwrap();
+        let len = reference.frame_len();
+        let (mut ring, mut wrote) = (vec![vec![0i16; 64 * len]; 3], vec![Vec::new(); 3]);
+        let (mut calls, mut cleared_less) = (0, false);
+        let compare = |expected: Frames<i16>, slots_data: &[i16], filled: usize, t_end: &[i64]| {
+            assert_eq!(t_end, &expected.t_end[..]);
+            assert_eq!(&slots_data[..filled * len], &expected.data[..]);
+        };
+        for start in (0..x.len()).step_by(997) {
+            let end = (start + 997).min(x.len());
+            let chunk = EventsView::from_slices(&x[start..end], &y[start..end], &t[start..end], &p[start..end]);
+            let expected = reference.push::<i16>(&chunk).unwrap();
+            // A slot buffer too small for what the chunk may complete is refused, unchanged.
+            let most = into.most_frames_until(t[end - 1], (start == 0).then_some(t[0]), end - start);
+            if most > 1 {
+                let mut small = vec![0i16; (most - 1) * len];
+                let mut slots = FrameSlots::new(&mut small, len, None);
+                assert!(matches!(into.push_into(&chunk, &mut slots), Err(FramesError::OutTooSmall { .. })));
+                assert_eq!(into.partitioner().pushed(), start as u64);
+            }
+            let slot = calls % 3;
+            if ring[slot].len() < most * len {
+                // Grown as the binding grows a ring buffer: new zeroed memory, nothing written.
+                (ring[slot], wrote[slot]) = (vec![0; most * len], Vec::new());
+            }
+            let mut slots = FrameSlots::new(&mut ring[slot], len, Some(&mut wrote[slot]));
+            into.push_into(&chunk, &mut slots).unwrap();
+            let (filled, t_end) = (slots.filled(), slots.t_end.clone());
+            cleared_less |= wrote[slot].iter().take(filled).any(|patches| !patches.is_empty() && patches.len() < 48);
+            compare(expected, &ring[slot], filled, &t_end);
+            calls += 1;
+        }
+        let expected = reference.flush::<i16>().unwrap();
+        let mut garbage = vec![i16::MAX; 64 * len];
+        let mut slots = FrameSlots::new(&mut garbage, len, None);
+        into.flush_into(&mut slots).unwrap();
+        let (filled, t_end) = (slots.filled(), slots.t_end.clone());
+        compare(expected, &garbage, filled, &t_end);
+        assert!(calls > 20 && cleared_less, "{calls} calls; a slot was cleared patch by patch: {cleared_less}");
+    }
 }
