@@ -3,11 +3,6 @@
 
 #![allow(dead_code)]
 
-/// The allocator the Python package links (see `rust/astw-py/src/lib.rs`), so that the
-/// benches meet the page faults users do.
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 use std::path::PathBuf;
 
 use astw_core::{EventsView, EVENT_RECORD_SIZE};

@@ -46,6 +46,7 @@ def frames(
     dtype: Any = None,
     tau: int | None = None,
     filters: Sequence[Any] = (),
+    out: Any = None,
 ) -> FrameBatch:
     """Frames of a whole recording: ``(t_end (K,), frames (K, C, height, width))``.
 
@@ -68,6 +69,11 @@ def frames(
     raises ``ValueError``. Frames that could not be allocated raise ``MemoryError`` before any
     work, naming their size. ``filters`` (``astw.filters`` objects) take the recording first.
 
+    ``out``: memory to render into instead of a new array, reused from call to call: a
+    C-contiguous writable array ``(K', C, height, width)`` with ``K' >= K`` (a NumPy array, a
+    PyTorch tensor, pinned or not, through DLPack, or any buffer), in ``dtype`` (or giving
+    it). Its first ``K`` frames are cleared and written; the result is a NumPy view of them.
+
     >>> t_end, x = frames(events, Config(width=640, height=480), "voxel", bins=5)
     >>> x.shape                                     # (K, 5, 480, 640)
     >>> _, x = frames(events, cfg, "stacked_histogram", at=labels["t"])
@@ -88,6 +94,7 @@ def frames(
         threads=threads,
         dtype=dtype,
         tau=tau,
+        out=out,
     )
 
 
@@ -107,6 +114,14 @@ class FrameStream(_astw.FrameStream):
     ``filters`` (``astw.filters`` objects) take every chunk first, in order; a chunk is
     checked before they see it, so a refused chunk changes neither.
 
+    Frames into memory that is reused: ``push``, ``advance`` and ``flush`` take ``out=``, an
+    array ``(K', C, height, width)`` of the stream's dtype (NumPy, a PyTorch tensor through
+    DLPack, any writable buffer) that is cleared and written from its first frame, refused
+    unchanged if the call may complete more than ``K'`` frames (``most_frames(chunk)`` says
+    how many); or ``ring=N`` keeps N buffers of its own and writes each call's frames into the
+    next, clearing only what its last frames wrote: a frame a call returns stays valid until
+    N more calls have been made, then it is overwritten.
+
     >>> stream = FrameStream(Config(width=640, height=480), "stacked_histogram")
     >>> t_end, x = stream.push(chunk)      # frames completed by this chunk (maybe none)
     >>> t_end, x = stream.flush()          # the rest, at end of stream
@@ -123,11 +138,12 @@ class FrameStream(_astw.FrameStream):
         at: Any = None,
         dtype: Any = None,
         tau: int | None = None,
+        ring: int | None = None,
         filters: Sequence[Any] = (),
     ) -> FrameStream:
         sample = None if at is None else times(at)
         self = super().__new__(
-            cls, config, kind, bins=bins, cutoff=cutoff, t0=t0, at=sample, dtype=dtype, tau=tau
+            cls, config, kind, bins=bins, cutoff=cutoff, t0=t0, at=sample, dtype=dtype, tau=tau, ring=ring
         )
         self._filters = tuple(filters)
         return self
@@ -143,13 +159,21 @@ class FrameStream(_astw.FrameStream):
         self.check(prepare(events))
         return prepare(through(self._filters, events))
 
-    def push(self, events: Events) -> FrameBatch:
-        """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes.
-        A refused chunk changes nothing.
+    def push(self, events: Events, out: Any = None) -> FrameBatch:  # type: ignore[override]
+        """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes
+        (into ``out`` if given). A refused chunk changes nothing.
 
         >>> t_end, x = FrameStream(Config(width=8, height=8)).push(chunk)
         """
-        return super().push(self._kept(events))
+        return super().push(self._kept(events), out)
+
+    def most_frames(self, events: Events) -> int:  # type: ignore[override]
+        """The most frames ``push(events)`` may complete: the first dimension an ``out=``
+        for it needs.
+
+        >>> out = np.zeros((stream.most_frames(chunk), 2, 480, 640), np.int16)
+        """
+        return super().most_frames(prepare(events))
 
     def batches(self, events: Events, max_bytes: int = 1 << 28) -> Iterator[FrameBatch]:  # type: ignore[override]
         """Appends a chunk a bounded batch at a time: ``(t_end, frames)`` batches of at most

@@ -5,13 +5,14 @@ use std::sync::Mutex;
 
 use astw_core::{FrameDtype, FramePlan, Representation};
 use numpy::ndarray::{Array3, Array4};
-use numpy::{IntoPyArray, PyArray1, PyArray3, PyArray4, PyArrayDyn, PyArrayMethods, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArray3, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyUntypedArray};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config::Config;
 use crate::errors::{frames_error, input_error, integer, optional_time, representation_error, threads};
 use crate::events::{with_view, Events};
+use crate::out::{frame_dtype, with_cell};
 use crate::partition::{lock, refuse_pickling};
 
 /// A representation from Python arguments: `kind` a string, `bins` and `cutoff` integers,
@@ -57,43 +58,14 @@ pub(crate) fn dtype(value: Option<&Bound<'_, PyAny>>) -> PyResult<FrameDtype> {
     FrameDtype::parse(&name).map_err(|error| refused(error.to_string()))
 }
 
-/// `frames` (float32, any shape) in `dtype`: itself for float32, else a new array of the
-/// same shape, narrowed with the GIL released.
-pub(crate) fn narrowed<'py>(frames: Bound<'py, PyAny>, dtype: FrameDtype) -> PyResult<Bound<'py, PyAny>> {
-    let py = frames.py();
-    if dtype == FrameDtype::Float32 {
-        return Ok(frames);
-    }
-    let source = frames.cast_into::<PyArrayDyn<f32>>()?;
-    let shape = source.getattr("shape")?;
-    let out = py.import("numpy")?.getattr("empty")?.call1((shape, dtype.name()))?;
-    let values = source.readonly();
-    let values = values.as_slice()?;
-    match dtype {
-        FrameDtype::Uint8 => {
-            let out = out.cast::<PyArrayDyn<u8>>()?;
-            let mut writable = out.readwrite();
-            let target = writable.as_slice_mut()?;
-            py.detach(|| astw_core::narrow_u8(values, target));
-        }
-        FrameDtype::Int16 => {
-            let out = out.cast::<PyArrayDyn<i16>>()?;
-            let mut writable = out.readwrite();
-            let target = writable.as_slice_mut()?;
-            py.detach(|| astw_core::narrow_i16(values, target));
-        }
-        FrameDtype::Float32 => unreachable!("returned above"),
-    }
-    Ok(out)
-}
-
 type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyAny>);
 
 /// Frames of a whole recording (see ``astw.frames``): planned with the GIL released, the
 /// output made by NumPy (whose allocator asks the kernel for huge pages, and whose failure
-/// raises ``MemoryError``), then rendered into it with the GIL released again.
+/// raises ``MemoryError``) or given as ``out=``, then rendered into it in its own element
+/// type with the GIL released again.
 #[pyfunction]
-#[pyo3(signature = (events, config, kind, *, bins=None, cutoff=None, t0=None, at=None, threads=None, dtype=None, tau=None))]
+#[pyo3(signature = (events, config, kind, *, bins=None, cutoff=None, t0=None, at=None, threads=None, dtype=None, tau=None, out=None))]
 #[allow(clippy::too_many_arguments)] // the keywords of astw.frames
 pub(crate) fn frames<'py>(
     py: Python<'py>,
@@ -107,29 +79,55 @@ pub(crate) fn frames<'py>(
     threads: Option<&Bound<'py, PyAny>>,
     dtype: Option<&Bound<'py, PyAny>>,
     tau: Option<&Bound<'py, PyAny>>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<FramesOut<'py>> {
     let config = Config::of(config)?;
-    let dtype = self::dtype(dtype)?;
+    let dtype = frame_dtype(dtype, out)?;
     let representation = representation(kind, bins, cutoff, tau)?;
     let t0 = optional_time("t0", t0)?;
     let threads = self::threads(threads)?;
     let at = at.as_ref().map(|times| times.as_slice()).transpose()?;
-    let (height, width) = (config.height as usize, config.width as usize);
+    let frame = (representation.channels(), config.height as usize, config.width as usize);
     with_view!(&events, |view| {
         let plan =
             py.detach(|| FramePlan::new(&config, t0, &view, representation, at, threads)).map_err(frames_error)?;
-        let shape = (plan.len(), representation.channels(), height, width);
-        let data = py.import("numpy")?.getattr("zeros")?.call1((shape, "float32"))?.cast_into::<PyArray4<f32>>()?;
-        let t_end = {
-            let mut writable = data.readwrite();
-            let out = writable.as_slice_mut().expect("a fresh array is contiguous");
-            py.detach(|| plan.render_into_zeroed(&view, out)).map_err(frames_error)?
+        let frames = plan.len();
+        let (array, given) = match out {
+            Some(out) => (crate::out::checked(out, frame, Some(frames))?, true),
+            None => {
+                let shape = (frames, frame.0, frame.1, frame.2);
+                let zeros = py.import("numpy")?.getattr("zeros")?.call1((shape, dtype.name()))?;
+                (zeros.cast_into::<PyUntypedArray>()?, false)
+            }
         };
-        Ok((t_end.into_pyarray(py), narrowed(data.into_any(), dtype)?))
+        let t_end = with_cell!(dtype, C => {
+            let typed = array.cast::<PyArrayDyn<C>>()?;
+            let mut writable = typed.try_readwrite()?;
+            let cells = &mut writable.as_slice_mut()?[..frames * plan.frame_len()];
+            py.detach(|| {
+                if given {
+                    cells.fill(C::default());
+                }
+                plan.render_into_zeroed(&view, cells)
+            })
+            .map_err(frames_error)?
+        });
+        Ok((t_end.into_pyarray(py), crate::out::first(&array, frames)?))
     })
 }
 
 type StreamOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyAny>);
+
+/// A stream's ring of reused output buffers (``ring=``): each call renders into the next,
+/// cleared patch by patch from what its last frames wrote.
+struct Ring {
+    /// NumPy arrays `(capacity, C, H, W)`, made on first use and grown when a call needs more.
+    buffers: Vec<Option<Py<PyUntypedArray>>>,
+    capacity: Vec<usize>,
+    /// Per buffer, per frame slot, the patches its last frame wrote.
+    wrote: Vec<Vec<Vec<u32>>>,
+    next: usize,
+}
 
 struct Live {
     stream: astw_core::FrameStream,
@@ -138,6 +136,7 @@ struct Live {
     /// Counts the calls that change the stream: a batch iterator goes on only while no other
     /// call has come between (its chunk was checked against the stream as it was).
     generation: u64,
+    ring: Option<Ring>,
 }
 
 /// Frames of a live stream (see ``astw.FrameStream``): the core's stream behind a mutex.
@@ -152,40 +151,182 @@ pub(crate) struct FrameStream {
     t0: Option<i64>,
 }
 
+/// How many frames a stream call may complete, asked of the stream before the call.
+type Most<'a> = dyn Fn(&astw_core::FrameStream) -> Result<usize, astw_core::FramesError> + Sync + 'a;
+
 impl FrameStream {
-    /// Runs `work` on the stream with the GIL released, keeping the lookback grids of what it
-    /// returns under the same lock.
+    /// Runs a stream call: into `out=` if given, else into the ring's next buffer if the stream
+    /// has one, else into new arrays; the lookback grids of its frames are kept under the
+    /// same lock. `fresh` makes new frames; `into` renders into slots, after `most` said how
+    /// many the call may complete.
     fn call<'py>(
         &self,
         py: Python<'py>,
-        work: impl FnOnce(&mut astw_core::FrameStream) -> Result<astw_core::Frames, astw_core::FramesError> + Send,
+        out: Option<&Bound<'py, PyAny>>,
+        most: &Most<'_>,
+        fresh: impl FnOnce(&mut astw_core::FrameStream, FrameDtype) -> Result<AnyFrames, astw_core::FramesError> + Send,
+        into: &(dyn Fn(&mut astw_core::FrameStream, &mut AnySlots<'_, '_>) -> Result<(), astw_core::FramesError>
+              + Sync),
     ) -> PyResult<StreamOut<'py>> {
-        let frames = py
-            .detach(|| {
-                let mut live = lock(&self.live);
-                live.generation += 1;
-                let mut frames = work(&mut live.stream)?;
-                live.lookback = std::mem::take(&mut frames.lookback);
-                Ok(frames)
+        let frame_len = self.shape.0 * self.shape.1 * self.shape.2;
+        if let Some(out) = out {
+            if frame_dtype(None, Some(out))? != self.dtype {
+                return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                    "out= must be {} like the stream's frames (dtype= of the FrameStream)",
+                    self.dtype.name()
+                )));
+            }
+            let array = crate::out::checked(out, self.shape, Some(0))?;
+            let (filled, t_end) = with_cell!(self.dtype, C => {
+                let typed = array.cast::<PyArrayDyn<C>>()?;
+                let mut writable = typed.try_readwrite()?;
+                let cells = writable.as_slice_mut()?;
+                py.detach(|| {
+                    let mut live = lock(&self.live);
+                    live.generation += 1;
+                    let mut slots = astw_core::FrameSlots::new(cells, frame_len, None);
+                    into(&mut live.stream, &mut <C as Slotted>::slots(&mut slots))?;
+                    live.lookback = std::mem::take(&mut slots.lookback);
+                    Ok((slots.filled(), std::mem::take(&mut slots.t_end)))
+                })
+                .map_err(frames_error)?
+            });
+            return Ok((t_end.into_pyarray(py), crate::out::first(&array, filled)?));
+        }
+        let ringed = py.detach(|| lock(&self.live).ring.is_some());
+        if !ringed {
+            let frames = py
+                .detach(|| {
+                    let mut live = lock(&self.live);
+                    live.generation += 1;
+                    let mut frames = fresh(&mut live.stream, self.dtype)?;
+                    live.lookback = frames.take_lookback();
+                    Ok(frames)
+                })
+                .map_err(frames_error)?;
+            return frames.arrays(py, self.shape);
+        }
+        let done: PyResult<(Vec<i64>, Py<PyAny>)> = py.detach(|| {
+            let mut live = lock(&self.live);
+            live.generation += 1;
+            let needed = most(&live.stream).map_err(frames_error)?;
+            Python::attach(|py| {
+                let Live { stream, ring, lookback, .. } = &mut *live;
+                let ring = ring.as_mut().expect("a ring");
+                let slot = ring.next;
+                ring.next = (slot + 1) % ring.buffers.len();
+                if ring.buffers[slot].is_none() || ring.capacity[slot] < needed {
+                    // New zeroed memory, nothing written in it yet; room to spare, so that a
+                    // slightly longer chunk does not make it again.
+                    let capacity = needed.max(ring.capacity[slot]).max(1).saturating_mul(2);
+                    let shape = (capacity, self.shape.0, self.shape.1, self.shape.2);
+                    let zeros = py.import("numpy")?.getattr("zeros")?.call1((shape, self.dtype.name()))?;
+                    ring.buffers[slot] = Some(zeros.cast_into::<PyUntypedArray>()?.unbind());
+                    ring.capacity[slot] = capacity;
+                    ring.wrote[slot].clear();
+                }
+                let array = ring.buffers[slot].as_ref().expect("made above").bind(py).clone();
+                let wrote = &mut ring.wrote[slot];
+                let (filled, t_end) = with_cell!(self.dtype, C => {
+                    let typed = array.cast::<PyArrayDyn<C>>()?;
+                    let mut writable = typed.try_readwrite()?;
+                    let cells = writable.as_slice_mut()?;
+                    py.detach(|| {
+                        let mut slots = astw_core::FrameSlots::new(cells, frame_len, Some(wrote));
+                        into(stream, &mut <C as Slotted>::slots(&mut slots))?;
+                        *lookback = std::mem::take(&mut slots.lookback);
+                        Ok((slots.filled(), std::mem::take(&mut slots.t_end)))
+                    })
+                    .map_err(frames_error)?
+                });
+                Ok((t_end, crate::out::first(&array, filled)?.unbind()))
             })
-            .map_err(frames_error)?;
-        self.arrays(py, frames)
+        });
+        let (t_end, frames) = done?;
+        Ok((t_end.into_pyarray(py), frames.into_bound(py)))
+    }
+}
+
+/// A stream call's new frames, in the stream's element type.
+pub(crate) enum AnyFrames {
+    Float32(astw_core::Frames<f32>),
+    Int16(astw_core::Frames<i16>),
+    Uint8(astw_core::Frames<u8>),
+}
+
+/// Slots a stream call renders into, in the stream's element type.
+pub(crate) enum AnySlots<'r, 'd> {
+    Float32(&'r mut astw_core::FrameSlots<'d, f32>),
+    Int16(&'r mut astw_core::FrameSlots<'d, i16>),
+    Uint8(&'r mut astw_core::FrameSlots<'d, u8>),
+}
+
+/// The element types frames come in, as the binding dispatches over them.
+pub(crate) trait Slotted: astw_core::Cell + numpy::Element {
+    fn slots<'r, 'd>(slots: &'r mut astw_core::FrameSlots<'d, Self>) -> AnySlots<'r, 'd>;
+    fn frames(frames: astw_core::Frames<Self>) -> AnyFrames;
+}
+
+macro_rules! slotted {
+    ($type:ty, $variant:ident) => {
+        impl Slotted for $type {
+            fn slots<'r, 'd>(slots: &'r mut astw_core::FrameSlots<'d, Self>) -> AnySlots<'r, 'd> {
+                AnySlots::$variant(slots)
+            }
+            fn frames(frames: astw_core::Frames<Self>) -> AnyFrames {
+                AnyFrames::$variant(frames)
+            }
+        }
+    };
+}
+
+slotted!(f32, Float32);
+slotted!(i16, Int16);
+slotted!(u8, Uint8);
+
+/// `$body` with `$name` bound to the typed slots inside `$slots`.
+macro_rules! on_slots {
+    ($slots:expr, $name:ident => $body:expr) => {
+        match $slots {
+            AnySlots::Float32($name) => $body,
+            AnySlots::Int16($name) => $body,
+            AnySlots::Uint8($name) => $body,
+        }
+    };
+}
+
+impl AnyFrames {
+    fn take_lookback(&mut self) -> Vec<i64> {
+        match self {
+            AnyFrames::Float32(frames) => std::mem::take(&mut frames.lookback),
+            AnyFrames::Int16(frames) => std::mem::take(&mut frames.lookback),
+            AnyFrames::Uint8(frames) => std::mem::take(&mut frames.lookback),
+        }
     }
 
-    /// A call's frames as NumPy arrays `(t_end, frames)` in the stream's dtype.
-    fn arrays<'py>(&self, py: Python<'py>, mut frames: astw_core::Frames) -> PyResult<StreamOut<'py>> {
-        let (channels, height, width) = self.shape;
-        let data =
-            Array4::from_shape_vec((frames.t_end.len(), channels, height, width), std::mem::take(&mut frames.data))
-                .expect("frames fill (K, C, H, W)");
-        Ok((frames.t_end.into_pyarray(py), narrowed(data.into_pyarray(py).into_any(), self.dtype)?))
+    /// The frames as NumPy arrays `(t_end, frames (k, C, H, W))`.
+    fn arrays(self, py: Python<'_>, shape: (usize, usize, usize)) -> PyResult<StreamOut<'_>> {
+        fn typed<'py, C: numpy::Element>(
+            py: Python<'py>,
+            frames: astw_core::Frames<C>,
+            (c, h, w): (usize, usize, usize),
+        ) -> StreamOut<'py> {
+            let data =
+                Array4::from_shape_vec((frames.t_end.len(), c, h, w), frames.data).expect("frames fill (K, C, H, W)");
+            (frames.t_end.into_pyarray(py), data.into_pyarray(py).into_any())
+        }
+        Ok(match self {
+            AnyFrames::Float32(frames) => typed(py, frames, shape),
+            AnyFrames::Int16(frames) => typed(py, frames, shape),
+            AnyFrames::Uint8(frames) => typed(py, frames, shape),
+        })
     }
 }
 
 #[pymethods]
 impl FrameStream {
     #[new]
-    #[pyo3(signature = (config, kind, *, bins=None, cutoff=None, t0=None, at=None, dtype=None, tau=None))]
+    #[pyo3(signature = (config, kind, *, bins=None, cutoff=None, t0=None, at=None, dtype=None, tau=None, ring=None))]
     #[allow(clippy::too_many_arguments)] // the keywords of astw.FrameStream
     fn new(
         py: Python<'_>,
@@ -197,18 +338,36 @@ impl FrameStream {
         at: Option<PyReadonlyArray1<'_, i64>>,
         dtype: Option<&Bound<'_, PyAny>>,
         tau: Option<&Bound<'_, PyAny>>,
+        ring: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let core = Config::of(config)?;
         let dtype = self::dtype(dtype)?;
         let representation = representation(kind, bins, cutoff, tau)?;
         let t0 = optional_time("t0", t0)?;
+        let ring = ring
+            .filter(|ring| !ring.is_none())
+            .map(|ring| {
+                let size = integer("ring", ring)?;
+                match usize::try_from(size) {
+                    Ok(size @ 1..=1024) => Ok(Ring {
+                        buffers: (0..size).map(|_| None).collect(),
+                        capacity: vec![0; size],
+                        wrote: vec![Vec::new(); size],
+                        next: 0,
+                    }),
+                    _ => Err(pyo3::exceptions::PyValueError::new_err(format!(
+                        "ring must be a number of buffers from 1 to 1024 (or None for new arrays each call), got {size}"
+                    ))),
+                }
+            })
+            .transpose()?;
         let kind = kind.extract::<String>()?;
         let shape = (representation.channels(), core.height as usize, core.width as usize);
         let grid = core.grid_shape();
         let at = at.map(|times| times.as_array().to_vec());
         let stream = astw_core::FrameStream::new(core.clone(), t0, representation, at).map_err(frames_error)?;
         Ok(FrameStream {
-            live: Mutex::new(Live { stream, lookback: Vec::new(), generation: 0 }),
+            live: Mutex::new(Live { stream, lookback: Vec::new(), generation: 0, ring }),
             config: Py::new(py, Config { inner: core })?,
             kind,
             shape,
@@ -219,9 +378,27 @@ impl FrameStream {
     }
 
     /// Appends a chunk (as ``astw._events.prepare`` lays it out); returns the frames it
-    /// completes. A refused chunk changes nothing.
-    fn push<'py>(&self, py: Python<'py>, events: Events<'py>) -> PyResult<StreamOut<'py>> {
-        with_view!(&events, |view| self.call(py, |stream| stream.push(&view)))
+    /// completes, into ``out`` if given. A refused chunk changes nothing.
+    #[pyo3(signature = (events, out=None))]
+    fn push<'py>(
+        &self,
+        py: Python<'py>,
+        events: Events<'py>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<StreamOut<'py>> {
+        with_view!(&events, |view| {
+            let most = |stream: &astw_core::FrameStream| {
+                stream.partitioner().check(&view)?;
+                use astw_core::EventSource;
+                Ok(match view.len() {
+                    0 => 0,
+                    n => stream.most_frames_until(view.t(n - 1), Some(view.t(0)), n),
+                })
+            };
+            let fresh = |stream: &mut astw_core::FrameStream, dtype| with_cell!(dtype, C => stream.push::<C>(&view).map(C::frames));
+            let into = |stream: &mut astw_core::FrameStream, slots: &mut AnySlots<'_, '_>| on_slots!(slots, slots => stream.push_into(&view, slots));
+            self.call(py, out, &most, fresh, &into)
+        })
     }
 
     /// Checks a chunk as ``push`` would, without taking it: raises what ``push`` would raise.
@@ -248,19 +425,49 @@ impl FrameStream {
         Ok(FrameBatches { stream: slf.clone().unbind(), events: events.hold(), steps: Mutex::new(steps), generation })
     }
 
-    /// Declares that no event earlier than ``t`` will come; returns the frames that completes.
+    /// Declares that no event earlier than ``t`` will come; returns the frames that completes
+    /// (into ``out`` if given).
     ///
     /// >>> t_end, x = FrameStream(Config(width=8, height=8), t0=0).advance(1_000)
-    fn advance<'py>(&self, py: Python<'py>, t: &Bound<'py, PyAny>) -> PyResult<StreamOut<'py>> {
+    #[pyo3(signature = (t, out=None))]
+    fn advance<'py>(
+        &self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<StreamOut<'py>> {
         let t = crate::errors::time("t", t)?;
-        self.call(py, |stream| stream.advance(t))
+        let most = move |stream: &astw_core::FrameStream| Ok(stream.most_frames_until(t, None, 0));
+        let fresh = move |stream: &mut astw_core::FrameStream, dtype| with_cell!(dtype, C => stream.advance::<C>(t).map(C::frames));
+        let into = move |stream: &mut astw_core::FrameStream, slots: &mut AnySlots<'_, '_>| on_slots!(slots, slots => stream.advance_into(t, slots));
+        self.call(py, out, &most, fresh, &into)
     }
 
-    /// Ends the stream and returns the remaining frames.
+    /// Ends the stream and returns the remaining frames (into ``out`` if given).
     ///
     /// >>> t_end, x = stream.flush()
-    fn flush<'py>(&self, py: Python<'py>) -> PyResult<StreamOut<'py>> {
-        self.call(py, |stream| stream.flush())
+    #[pyo3(signature = (out=None))]
+    fn flush<'py>(&self, py: Python<'py>, out: Option<&Bound<'py, PyAny>>) -> PyResult<StreamOut<'py>> {
+        let most = |stream: &astw_core::FrameStream| Ok(stream.most_frames_of_flush());
+        let fresh =
+            |stream: &mut astw_core::FrameStream, dtype| with_cell!(dtype, C => stream.flush::<C>().map(C::frames));
+        let into = |stream: &mut astw_core::FrameStream, slots: &mut AnySlots<'_, '_>| on_slots!(slots, slots => stream.flush_into(slots));
+        self.call(py, out, &most, fresh, &into)
+    }
+
+    /// The most frames a ``push`` of ``events`` may complete: the first dimension an ``out=``
+    /// for it needs (raises what ``push`` would raise for a refused chunk).
+    fn most_frames(&self, py: Python<'_>, events: Events<'_>) -> PyResult<usize> {
+        with_view!(&events, |view| py.detach(|| {
+            use astw_core::EventSource;
+            let live = lock(&self.live);
+            live.stream.partitioner().check(&view)?;
+            Ok(match view.len() {
+                0 => 0,
+                n => live.stream.most_frames_until(view.t(n - 1), Some(view.t(0)), n),
+            })
+        }))
+        .map_err(input_error)
     }
 
     /// Lookback grids ``(k, gy, gx)`` of the frames the last call returned.
@@ -347,8 +554,14 @@ impl FrameBatches {
                 return Err(());
             }
             let mut steps = lock(&self.steps);
-            let Some(mut frames) = live.stream.next_batch(&mut steps, &view) else { return Ok(None) };
-            live.lookback = std::mem::take(&mut frames.lookback);
+            let stream_live = &mut live.stream;
+            let batch = match stream.dtype {
+                FrameDtype::Float32 => stream_live.next_batch(&mut steps, &view).map(f32::frames),
+                FrameDtype::Int16 => stream_live.next_batch(&mut steps, &view).map(i16::frames),
+                FrameDtype::Uint8 => stream_live.next_batch(&mut steps, &view).map(u8::frames),
+            };
+            let Some(mut frames) = batch else { return Ok(None) };
+            live.lookback = frames.take_lookback();
             Ok(Some(frames))
         }));
         let batch = batch.map_err(|()| {
@@ -357,7 +570,7 @@ impl FrameBatches {
                  take a chunk's batches to the end before the next call",
             )
         })?;
-        batch.map(|frames| stream.arrays(py, frames)).transpose()
+        batch.map(|frames| frames.arrays(py, stream.shape)).transpose()
     }
 }
 

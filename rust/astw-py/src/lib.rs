@@ -8,13 +8,11 @@ mod events;
 mod filters;
 mod frames;
 mod io;
+mod out;
 mod partition;
 mod window;
 
 use pyo3::prelude::*;
-
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Frees the buffers astw keeps for reuse (of dropped windows, partitioners and frame
 /// plans) and returns how many bytes that gave back; what they may hold is bounded (see

@@ -1,7 +1,7 @@
 //! `astw.Window`: one window's tick, grids and selected events, and its pickling.
 
 use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -9,6 +9,7 @@ use pyo3::types::{PyBytes, PyTuple};
 
 use crate::errors::{representation_error, restore_error};
 use crate::events::records_array;
+use crate::out::with_cell;
 
 /// One ASTW window: the tick `t_end` shared by all patches, each patch's `lookback`, the
 /// smoothed `density`, and the selected events (`indices` and `events` are made on first
@@ -97,7 +98,8 @@ impl Window {
     ///
     /// >>> w.to_frame("voxel", bins=5).shape
     /// (5, 480, 640)
-    #[pyo3(signature = (kind, *, bins=None, cutoff=None, dtype=None, tau=None))]
+    #[pyo3(signature = (kind, *, bins=None, cutoff=None, dtype=None, tau=None, out=None))]
+    #[allow(clippy::too_many_arguments)] // the keywords of Window.to_frame
     fn to_frame<'py>(
         &self,
         py: Python<'py>,
@@ -106,14 +108,28 @@ impl Window {
         cutoff: Option<&Bound<'py, PyAny>>,
         dtype: Option<&Bound<'py, PyAny>>,
         tau: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let dtype = crate::frames::dtype(dtype)?;
+        let dtype = crate::out::frame_dtype(dtype, out)?;
         let representation = crate::frames::representation(kind, bins, cutoff, tau)?;
-        let frame = py.detach(|| self.inner.to_frame(representation)).map_err(representation_error)?;
         let sensor = self.inner.sensor;
         let shape = (representation.channels(), sensor.height as usize, sensor.width as usize);
-        let frame = Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py);
-        crate::frames::narrowed(frame.into_any(), dtype)
+        let inner = &self.inner;
+        if let Some(out) = out {
+            let array = crate::out::checked(out, shape, None)?;
+            with_cell!(dtype, C => {
+                let typed = array.cast::<numpy::PyArrayDyn<C>>()?;
+                let mut writable = typed.try_readwrite()?;
+                let cells = writable.as_slice_mut()?;
+                py.detach(|| inner.render_into(representation, cells)).map_err(representation_error)?;
+            });
+            return Ok(array.into_any());
+        }
+        with_cell!(dtype, C => {
+            let frame = py.detach(|| inner.to_frame::<C>(representation)).map_err(representation_error)?;
+            let frame = Array3::from_shape_vec(shape, frame).expect("frame is (C, H, W)").into_pyarray(py);
+            Ok(frame.into_any())
+        })
     }
 
     /// Pickles as its public parts (grids, indices, events), restored by `_restore_window`

@@ -308,16 +308,20 @@ impl FrameStream {
         if self.partitioner.is_finished() {
             return Err(InputError::Finished.into());
         }
-        let most = match (&self.at, self.partitioner.last_event()) {
-            (Some(times), _) => times.len() - self.answered,
-            // The ticks up to the last event, and the one past it.
-            (None, Some(last)) => self.partitioner.most_windows_until(last, None, 0) + 1,
-            (None, None) => 0,
-        };
-        self.check_slots(out, most)?;
+        self.check_slots(out, self.most_frames_of_flush())?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.flush_with(|tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
         Ok(())
+    }
+
+    /// The most frames [`FrameStream::flush`] may return: the requested times left, or the
+    /// ticks up to the last event and the one past it.
+    pub fn most_frames_of_flush(&self) -> usize {
+        match (&self.at, self.partitioner.last_event()) {
+            (Some(times), _) => times.len() - self.answered,
+            (None, Some(last)) => self.partitioner.most_windows_until(last, None, 0) + 1,
+            (None, None) => 0,
+        }
     }
 
     /// Refuses a call that may complete `most` frames into `out` with room for fewer.
