@@ -303,6 +303,25 @@ def main() -> None:
             ),
             lambda out: f"{len(out):,} nonzero cells",
         )
+    rvt = astw.Config.fixed(width, height, 50_000)
+    add(
+        "astw stacked_histogram, fixed 50 ms x 10 bins, uint8 (new frames)",
+        lambda: astw.frames(events, rvt, "stacked_histogram", dtype="uint8")[1].shape[0],
+        lambda k: f"{k} frames",
+    )
+    reused_rvt = np.zeros_like(astw.frames(events, rvt, "stacked_histogram", dtype="uint8")[1])
+    add(
+        "astw stacked_histogram, fixed 50 ms x 10 bins, uint8 into a reused out=",
+        lambda: astw.frames(events, rvt, "stacked_histogram", out=reused_rvt)[1].shape[0],
+        lambda k: f"{k} frames",
+    )
+    reused_counts = np.zeros_like(astw.frames(events, fixed, "count", dtype="int16")[1])
+    for threads in (1, 2):
+        add(
+            f"astw count frames, fixed 1 ms, int16 into a reused out=, {threads} thread(s)",
+            lambda threads=threads: astw.frames(events, fixed, "count", threads=threads, out=reused_counts)[1].shape[0],
+            lambda k: f"{k} frames",
+        )
     add(
         "astw stacked_histogram, fixed 50 ms x 10 bins (dense frames out)",
         lambda: astw.frames(events, astw.Config.fixed(width, height, 50_000), "stacked_histogram")[1].shape[

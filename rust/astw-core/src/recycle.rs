@@ -113,6 +113,14 @@ impl<T: Send> Pool<T> {
         self.take_kept(capacity).unwrap_or_else(|| Vec::with_capacity(capacity))
     }
 
+    /// The largest kept buffer with the items it held (for a caller that overwrites them and
+    /// cannot tell how much it will need), or an empty one.
+    pub(crate) fn take_largest(&self) -> Vec<T> {
+        let mut buffers = self.lock();
+        let largest = (0..buffers.len()).max_by_key(|&i| buffers[i].capacity());
+        largest.map(|i| buffers.swap_remove(i)).unwrap_or_default()
+    }
+
     /// Keeps `buffer` (and what it holds, for [`Pool::take_as_given`]) for a later take; when the
     /// pool is full, the smallest buffer (this one or a kept one) is freed.
     pub(crate) fn give(&'static self, buffer: Vec<T>) {

@@ -221,11 +221,15 @@ impl Renderer {
                 }
                 Representation::Voxel { bins } => self.voxel_patch(events, patch, since, lookback, bins as usize, out),
                 Representation::StackedHistogram { bins, cutoff } => {
-                    let (bins, cutoff) = (i128::from(bins), cutoff as f32);
+                    let cutoff = cutoff as f32;
+                    // b = (bins * (t - (T - L))) // L in integers: in i64 when the product
+                    // cannot overflow (any lookback below 2^53), else in i128.
+                    let bin = |t: i64| match lookback <= i64::MAX / 1024 {
+                        true => (i64::from(bins) * (t - since) / lookback) as usize,
+                        false => (i128::from(bins) * i128::from(t - since) / i128::from(lookback)) as usize,
+                    };
                     for event in events {
-                        // b = (bins * (t - (T - L))) // L in integers (i128: no overflow).
-                        let b = (bins * i128::from(event.t - since) / i128::from(lookback)) as usize;
-                        let channel = usize::from(event.p) * bins as usize + b;
+                        let channel = usize::from(event.p) * bins as usize + bin(event.t);
                         out[channel * plane + pixel(event.x, event.y)].increment_to(cutoff);
                     }
                 }

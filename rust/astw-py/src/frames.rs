@@ -104,11 +104,9 @@ pub(crate) fn frames<'py>(
             let typed = array.cast::<PyArrayDyn<C>>()?;
             let mut writable = typed.try_readwrite()?;
             let cells = &mut writable.as_slice_mut()?[..frames * plan.frame_len()];
-            py.detach(|| {
-                if given {
-                    cells.fill(C::default());
-                }
-                plan.render_into_zeroed(&view, cells)
+            py.detach(|| match given {
+                true => plan.render_into(&view, cells),
+                false => plan.render_into_zeroed(&view, cells),
             })
             .map_err(frames_error)?
         });

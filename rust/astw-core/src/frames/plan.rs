@@ -260,6 +260,16 @@ impl FramePlan {
         events: &impl EventSource,
         out: &mut [C],
     ) -> Result<Vec<i64>, FramesError> {
+        self.render(events, out, false)
+    }
+
+    /// [`FramePlan::render_into_zeroed`] into `out` holding anything (memory the caller owns
+    /// and reuses): each frame is cleared just before it is rendered, on its rendering thread.
+    pub fn render_into<C: Cell>(&self, events: &impl EventSource, out: &mut [C]) -> Result<Vec<i64>, FramesError> {
+        self.render(events, out, true)
+    }
+
+    fn render<C: Cell>(&self, events: &impl EventSource, out: &mut [C], clear: bool) -> Result<Vec<i64>, FramesError> {
         assert_eq!(out.len(), self.len() * self.frame_len(), "out holds len() frames of frame_len() cells");
         let mut t_end = vec![0i64; self.len()];
         let mut slots: Vec<Option<&mut [C]>> = out.chunks_mut(self.frame_len()).map(Some).collect();
@@ -271,7 +281,7 @@ impl FramePlan {
                 slots[position].take().expect("each slot once")
             });
             let first = slots.next()?;
-            Some(Targets { first, copies: slots.collect() })
+            Some(Targets { first, copies: slots.collect(), clear })
         };
         match (&self.grouping, &self.windows) {
             (Some(grouping), Some(windows)) => {

@@ -7,6 +7,9 @@ use super::*;
 pub(super) struct Targets<'a, C> {
     pub(super) first: &'a mut [C],
     pub(super) copies: Vec<&'a mut [C]>,
+    /// The slot may hold anything (memory the caller owns): cleared just before its frame is
+    /// rendered, on the thread rendering it, while the frame is in cache.
+    pub(super) clear: bool,
 }
 
 impl<C: Cell> Targets<'_, C> {
@@ -20,7 +23,9 @@ impl<C: Cell> Targets<'_, C> {
     /// frames keep their untouched pages out of memory).
     pub(super) fn render(self, renderer: &mut Renderer, selection: &Selection<'_>, prefault: bool) {
         let page = PAGE_BYTES / std::mem::size_of::<C>();
-        if prefault && selection.count() >= self.first.len() / page {
+        if self.clear {
+            self.first.fill(C::default());
+        } else if prefault && selection.count() >= self.first.len() / page {
             self.first.iter_mut().step_by(page).for_each(|value| *value = C::default());
         }
         renderer.render(selection, self.first);

@@ -248,6 +248,10 @@ fn frames_in_integers_equal_float32_narrowed() {
             narrow_i16(&floats, &mut want_wide);
             narrow_u8(&floats, &mut want_narrow);
             assert_eq!(wide, want_wide, "{representation:?} int16, {threads} threads");
+            // Into memory holding anything: each frame cleared before it is rendered.
+            let mut reused = vec![99i16; floats.len()];
+            plan.render_into(&events, &mut reused).unwrap();
+            assert_eq!(reused, want_wide, "{representation:?} int16 into reused memory");
             assert_eq!(narrow, want_narrow, "{representation:?} uint8, {threads} threads");
         }
     }

@@ -161,9 +161,10 @@ pub(crate) struct RangeGroups<'a, S> {
 }
 
 impl<'a, S: EventSource> RangeGroups<'a, S> {
-    /// Groups of checked `events` on `grid`'s patches.
+    /// Groups of checked `events` on `grid`'s patches, in a recycled buffer when one is kept
+    /// (frames of one recording after another then group into warm pages).
     pub(crate) fn new(events: &'a S, grid: &'a Grid) -> Self {
-        RangeGroups { events, grid, group: Vec::new(), sorted: Vec::new() }
+        RangeGroups { events, grid, group: Vec::new(), sorted: EVENTS.take_largest() }
     }
 
     /// The selection of the window ending at `t_end` whose patches all have the lookback
@@ -176,6 +177,12 @@ impl<'a, S: EventSource> RangeGroups<'a, S> {
         let patches = self.grid.patches();
         let (starts, ends) = (&self.group[..patches], &self.group[1..]);
         Selection::of_ranges(starts, ends, &self.sorted, lookback, t_end, (lo as u64, hi as u64))
+    }
+}
+
+impl<S> Drop for RangeGroups<'_, S> {
+    fn drop(&mut self) {
+        EVENTS.give(std::mem::take(&mut self.sorted));
     }
 }
 

@@ -1,0 +1,114 @@
+"""Sustained live rate: a stream pushed in 1 ms chunks at rising rates, engine time over the
+stream's real time for each rate, on 1 and 2 threads; the highest rate kept up with (ratio < 1).
+
+    OPENBLAS_NUM_THREADS=1 python benches/sustained.py [--seconds 0.5] [--rates 5 10 20 30 40]
+
+Streams: a uniform 1280 x 720 stream (IMX636-sized) at each rate, and the looped sparklers
+recording of ``compare.py`` replayed at each rate (its timestamps scaled). Two jobs per chunk:
+every completed window's indices read (``Partitioner.push``, then ``w.indices``), and 1 ms
+count frames in int16 into a ring of reused buffers (``FrameStream(ring=4)``). The events are
+made before the clock starts; only the pushes and the reads are timed. Page faults are those
+of the timed loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+from collections.abc import Callable
+
+import numpy as np
+from compare import looped
+
+import astw
+
+
+def uniform(width: int, height: int, rate: float, seconds: float, seed: int = 5) -> np.ndarray:
+    """Uniformly random events at `rate` events per second for `seconds`."""
+    n = int(rate * seconds)
+    rng = np.random.default_rng(seed)
+    events = np.zeros(n, dtype=astw.EVENT_DTYPE)
+    events["x"] = rng.integers(0, width, n)
+    events["y"] = rng.integers(0, height, n)
+    events["t"] = (np.arange(n) * (1e6 / rate)).astype(np.int64)
+    events["p"] = rng.integers(0, 2, n)
+    return events
+
+
+def replayed(recording: np.ndarray, rate: float, seconds: float) -> np.ndarray:
+    """`recording` looped and its timestamps scaled so that it runs at `rate` for `seconds`."""
+    n = int(rate * seconds)
+    copies = -(-n // len(recording))
+    events = np.concatenate([recording] * copies)[:n].copy()
+    events["t"] = (np.arange(n) * (1e6 / rate)).astype(np.int64)
+    return events
+
+
+def chunks(events: np.ndarray, width_us: int = 1_000) -> list[np.ndarray]:
+    """Consecutive 1 ms chunks."""
+    edges = np.searchsorted(events["t"], np.arange(0, int(events["t"][-1]) + width_us + 1, width_us))
+    return [events[a:b] for a, b in zip(edges[:-1], edges[1:])]
+
+
+def timed(job: Callable[[], None]) -> tuple[float, int]:
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    start = time.perf_counter()
+    job()
+    return time.perf_counter() - start, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
+
+
+def with_indices(config: astw.Config, parts: list[np.ndarray], threads: int) -> Callable[[], None]:
+    def job() -> None:
+        partitioner = astw.Partitioner(config, threads=threads)
+        for part in parts:
+            for window in partitioner.push(part):
+                window.indices  # noqa: B018  (reading them is the job)
+
+    return job
+
+
+def count_frames(config: astw.Config, parts: list[np.ndarray], threads: int) -> Callable[[], None]:
+    # Frames render on the calling thread; `threads` has no say for a stream's frames.
+    def job() -> None:
+        stream = astw.FrameStream(config, "count", dtype="int16", ring=4)
+        for part in parts:
+            stream.push(part)
+
+    return job
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seconds", type=float, default=0.5)
+    parser.add_argument("--rates", type=float, nargs="+", default=[5, 10, 20, 30, 40])
+    args = parser.parse_args()
+    recording, width, height, name = looped(1)
+    streams = {
+        "uniform 1280 x 720": (astw.Config(width=1280, height=720), lambda rate: uniform(1280, 720, rate, args.seconds)),
+        f"{name} replayed": (
+            astw.Config(width=width, height=height),
+            lambda rate: replayed(recording, rate, args.seconds),
+        ),
+    }
+    jobs = {"indices": with_indices, "count frames 1 ms int16 (ring)": count_frames}
+    print(f"{args.seconds} s of stream per rate, 1 ms chunks; ratio = engine time / stream time\n")
+    print("| stream | job | threads | " + " | ".join(f"{r:g} Mev/s" for r in args.rates) + " | kept up to |")
+    print("|---|---|---:|" + "---:|" * len(args.rates) + "---:|")
+    for label, (config, make) in streams.items():
+        parts_by_rate = {rate: chunks(make(rate * 1e6)) for rate in args.rates}
+        for job_name, job in jobs.items():
+            for threads in (1, 2) if job is with_indices else (1,):
+                cells, kept = [], 0.0
+                for rate, parts in parts_by_rate.items():
+                    job(config, parts[: len(parts) // 10], threads)()  # warm the pools
+                    seconds, faults = timed(job(config, parts, threads))
+                    ratio = seconds / args.seconds
+                    cells.append(f"{ratio:.2f} ({faults:,} pf)")
+                    if ratio < 1:
+                        kept = max(kept, rate)
+                print(f"| {label} | {job_name} | {threads} | " + " | ".join(cells) + f" | {kept:g} Mev/s |")
+
+
+if __name__ == "__main__":
+    main()

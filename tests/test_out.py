@@ -1,0 +1,152 @@
+"""Frames into memory the caller owns: ``out=`` on ``frames``, ``FrameStream.push/advance/flush``
+and ``Window.to_frame``, and a ``FrameStream`` ring of reused buffers."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+import astw
+from astw.synthetic import bars
+
+CONFIG = astw.Config(width=96, height=64, dt_max=20_000, t_ref=20_000)
+
+
+def scene() -> np.ndarray:
+    return bars(96, 64, speeds=(300, 3000), duration=120_000, noise_rate=30.0, seed=3).events
+
+
+class DLPackOnly:
+    """A tensor-like object that shares its memory through DLPack only, as a PyTorch tensor does."""
+
+    def __init__(self, array: np.ndarray) -> None:
+        self.array = array
+
+    def __dlpack__(self, **kwargs: Any) -> Any:
+        return self.array.__dlpack__(**kwargs)
+
+    def __dlpack_device__(self) -> Any:
+        return self.array.__dlpack_device__()
+
+
+@pytest.mark.parametrize("dtype", ["float32", "int16", "uint8"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_frames_into_out_equal_new_frames_and_reuse_it(dtype: str, threads: int) -> None:
+    events = scene()
+    t_end, expected = astw.frames(events, CONFIG, "count", dtype=dtype, threads=threads)
+    out = np.full((len(t_end) + 3, *expected.shape[1:]), 77, dtype=dtype)  # garbage, 3 to spare
+    for _ in range(2):
+        got_t, got = astw.frames(events, CONFIG, "count", threads=threads, out=out)  # dtype from out
+        assert np.shares_memory(got, out) and got.shape == expected.shape
+        np.testing.assert_array_equal(got_t, t_end)
+        assert got.tobytes() == expected.tobytes()
+    assert (out[len(t_end) :] == 77).all(), "frames past K are left alone"
+    # Through DLPack (a tensor), written in place.
+    shared = np.zeros_like(out)
+    _, got = astw.frames(events, CONFIG, "count", threads=threads, out=DLPackOnly(shared))
+    assert shared[: len(t_end)].tobytes() == expected.tobytes() and np.shares_memory(got, shared)
+
+
+def test_frames_out_is_checked_with_advice() -> None:
+    events = scene()
+    t_end, frames = astw.frames(events, CONFIG, "count")
+    k = len(t_end)
+    cases: list[tuple[Any, dict[str, Any], type[Exception], str]] = [
+        (np.zeros((k - 1, 2, 64, 96), np.float32), {}, ValueError, rf"shape \(K, 2, 64, 96\) with K >= {k}"),
+        (np.zeros((k, 1, 64, 96), np.float32), {}, ValueError, "must have shape"),
+        (np.zeros((k, 2, 96, 64), np.float32).transpose(0, 1, 3, 2), {}, ValueError, "C-contiguous"),
+        (np.zeros((k, 2, 64, 96), np.int16), {"dtype": "uint8"}, ValueError, 'out= is int16 but dtype="uint8"'),
+        (np.zeros((k, 2, 64, 96), np.float64), {}, TypeError, "float32, int16 or uint8"),
+        ([0.0] * 10, {}, TypeError, "NumPy array, a tensor"),
+    ]
+    readonly = np.zeros((k, 2, 64, 96), np.float32)
+    readonly.flags.writeable = False
+    cases.append((readonly, {}, ValueError, "writable"))
+    for out, options, error, message in cases:
+        with pytest.raises(error, match=message):
+            astw.frames(events, CONFIG, "count", out=out, **options)
+    assert frames.sum() > 0
+
+
+@pytest.mark.parametrize("kind", ["count", "voxel", "stacked_histogram"])
+def test_stream_frames_into_out_and_a_ring_equal_new_frames(kind: str) -> None:
+    events = scene()
+    t_end, expected = astw.frames(events, CONFIG, kind, dtype="int16")
+    into = astw.FrameStream(CONFIG, kind, dtype="int16")
+    ringed = astw.FrameStream(CONFIG, kind, dtype="int16", ring=2)
+    got: list[np.ndarray] = []
+    ring_frames: list[np.ndarray] = []
+    cuts = np.linspace(0, len(events), 40).astype(int)
+    for start, stop in zip(cuts[:-1], cuts[1:]):
+        chunk = events[start:stop]
+        out = np.full((into.most_frames(chunk), *expected.shape[1:]), -5, np.int16)
+        got.append(into.push(chunk, out=out)[1].copy())
+        ring_frames.append(ringed.push(chunk)[1].copy())
+    out = np.zeros((64, *expected.shape[1:]), np.int16)
+    got.append(into.flush(out=out)[1].copy())
+    ring_frames.append(ringed.flush()[1].copy())
+    assert np.concatenate(got).tobytes() == expected.tobytes()
+    assert np.concatenate(ring_frames).tobytes() == expected.tobytes()
+
+
+def test_a_ring_reuses_its_buffers_and_a_returned_frame_lasts_until_it_comes_round() -> None:
+    events = scene()
+    stream = astw.FrameStream(CONFIG, "count", ring=2)
+    chunks = np.array_split(events, 30)
+    calls = [stream.push(chunk)[1] for chunk in chunks]
+    with_frames = [(i, frames) for i, frames in enumerate(calls) if len(frames)]
+    bases = {id(frames.base) for _, frames in with_frames}
+    assert len(bases) <= 4, "two buffers (each grown at most once)"
+    # The latest call's frames are intact; one made N calls earlier shares its buffer.
+    expected = astw.FrameStream(CONFIG, "count")
+    fresh = [expected.push(chunk)[1] for chunk in chunks]
+    last = with_frames[-1][0]
+    assert calls[last].tobytes() == fresh[last].tobytes()
+    assert np.shares_memory(calls[last], calls[last - 2]) or len(calls[last - 2]) == 0
+
+
+def test_stream_out_too_small_is_refused_unchanged() -> None:
+    events = scene()
+    stream = astw.FrameStream(CONFIG, "count")
+    reference = astw.FrameStream(CONFIG, "count")
+    chunk = events[: len(events) // 2]
+    most = stream.most_frames(chunk)
+    assert most >= 2
+    with pytest.raises(ValueError, match=rf"out= holds {most - 1} frames, and this call may complete up to {most}"):
+        stream.push(chunk, out=np.zeros((most - 1, 2, 64, 96), np.float32))
+    assert stream.pushed == 0
+    with pytest.raises(ValueError, match="out= must be float32 like the stream's frames"):
+        stream.push(chunk, out=np.zeros((most, 2, 64, 96), np.int16))
+    t_end, frames = stream.push(chunk, out=np.zeros((most, 2, 64, 96), np.float32))
+    expected_t, expected = reference.push(chunk)
+    np.testing.assert_array_equal(t_end, expected_t)
+    assert frames.tobytes() == expected.tobytes()
+    with pytest.raises(ValueError, match="ring must be a number of buffers from 1 to 1024"):
+        astw.FrameStream(CONFIG, "count", ring=0)
+
+
+@pytest.mark.parametrize("dtype", ["float32", "int16", "uint8"])
+def test_window_to_frame_into_out(dtype: str) -> None:
+    window = max(astw.partition(scene(), CONFIG), key=len)
+    expected = window.to_frame("stacked_histogram", dtype=dtype)
+    out = np.full(expected.shape, 9, dtype)
+    got = window.to_frame("stacked_histogram", out=out)
+    assert np.shares_memory(got, out) and out.tobytes() == expected.tobytes()
+    with pytest.raises(ValueError, match=r"out= must have shape \(20, 64, 96\)"):
+        window.to_frame("stacked_histogram", out=np.zeros((2, 64, 96), dtype))
+    buffer = bytearray(expected.nbytes)  # any writable buffer, as uint8
+    if dtype == "uint8":
+        view = np.frombuffer(buffer, np.uint8).reshape(expected.shape)
+        window.to_frame("stacked_histogram", out=view)
+        assert bytes(buffer) == expected.tobytes()
+
+
+def test_pinned_torch_tensor_takes_the_frames_in_place() -> None:
+    torch = pytest.importorskip("torch")
+    events = scene()
+    t_end, expected = astw.frames(events, CONFIG, "count", dtype="int16")
+    tensor = torch.zeros((len(t_end), *expected.shape[1:]), dtype=torch.int16)
+    astw.frames(events, CONFIG, "count", out=tensor)
+    assert tensor.numpy().tobytes() == expected.tobytes()
