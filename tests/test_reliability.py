@@ -137,11 +137,16 @@ def test_ctrl_c_stops_a_folder_run_at_once_and_the_rerun_resumes(tmp_path: Path,
     pytest.importorskip("tqdm")
     folder, out = tmp_path / "in", tmp_path / "out"
     folder.mkdir()
-    for i in range(6):
+    recordings = 16
+    for i in range(recordings):
         dat_file(folder / f"r{i}.dat", 400_000, seed=i)
     options = ("--quiet", "--workers", "2", "--kind", "stacked_histogram", "--dt-min", "300")
     run = cli("partition", str(folder), "-o", str(out), *options, start_new_session=True)
-    time.sleep(2.5)
+    # Interrupted once the run is under way (its first output is written), not after a fixed
+    # time that a faster engine finishes within.
+    started = time.monotonic()
+    while not (out.is_dir() and any(p.suffix == ".h5" for p in out.iterdir())) and time.monotonic() - started < 120:
+        time.sleep(0.02)
     assert run.poll() is None, run.communicate()
     interrupted = time.monotonic()
     if target == "group":
@@ -160,8 +165,8 @@ def test_ctrl_c_stops_a_folder_run_at_once_and_the_rerun_resumes(tmp_path: Path,
     rerun = cli("partition", str(folder), "-o", str(out), *options)
     stdout, stderr = rerun.communicate(timeout=600)
     assert rerun.returncode == 0, stderr
-    assert f"{6 - len(done)} recordings partitioned" in stdout and f"{len(done)} already complete" in stdout
-    assert all(readable(out / f"r{i}.h5") > 0 for i in range(6)) and leftovers(out) == []
+    assert f"{recordings - len(done)} recordings partitioned" in stdout and f"{len(done)} already complete" in stdout
+    assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings)) and leftovers(out) == []
 
 
 # --- decoders and readers ---------------------------------------------------------------------

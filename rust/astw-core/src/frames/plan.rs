@@ -264,9 +264,14 @@ impl FramePlan {
     }
 
     /// [`FramePlan::render_into_zeroed`] into `out` holding anything (memory the caller owns
-    /// and reuses): each frame is cleared just before it is rendered, on its rendering thread.
+    /// and reuses). On several threads each frame is cleared by the thread rendering it, just
+    /// before; on one, all of `out` at once, which a large memset does with stores that bypass
+    /// the cache, where clearing frame by frame evicts the events about to be rendered.
     pub fn render_into<C: Cell>(&self, events: &impl EventSource, out: &mut [C]) -> Result<Vec<i64>, FramesError> {
-        self.render(events, out, true)
+        if self.threads == 1 {
+            out.fill(C::default());
+        }
+        self.render(events, out, self.threads > 1)
     }
 
     fn render<C: Cell>(&self, events: &impl EventSource, out: &mut [C], clear: bool) -> Result<Vec<i64>, FramesError> {
