@@ -319,7 +319,9 @@ def main() -> None:
     for threads in (1, 2):
         add(
             f"astw count frames, fixed 1 ms, int16 into a reused out=, {threads} thread(s)",
-            lambda threads=threads: astw.frames(events, fixed, "count", threads=threads, out=reused_counts)[1].shape[0],
+            lambda threads=threads: astw.frames(events, fixed, "count", threads=threads, out=reused_counts)[
+                1
+            ].shape[0],
             lambda k: f"{k} frames",
         )
     add(

@@ -1,14 +1,16 @@
 """Sustained live rate: a stream pushed in 1 ms chunks at rising rates, engine time over the
 stream's real time for each rate, on 1 and 2 threads; the highest rate kept up with (ratio < 1).
 
-    OPENBLAS_NUM_THREADS=1 python benches/sustained.py [--seconds 0.5] [--rates 5 10 20 30 40]
+    OPENBLAS_NUM_THREADS=1 python benches/sustained.py [--seconds 1] [--rates 5 10 20 30 40]
 
 Streams: a uniform 1280 x 720 stream (IMX636-sized) at each rate, and the looped sparklers
 recording of ``compare.py`` replayed at each rate (its timestamps scaled). Two jobs per chunk:
 every completed window's indices read (``Partitioner.push``, then ``w.indices``), and 1 ms
 count frames in int16 into a ring of reused buffers (``FrameStream(ring=4)``). The events are
-made before the clock starts; only the pushes and the reads are timed. Page faults are those
-of the timed loop.
+made before the clock starts. Each run first pushes ``max(t_ref, dt_max)`` plus a little of
+the stream untimed, so that the buffer has grown to what it holds in steady state (a live
+camera runs for minutes; the first quarter second only faults in the buffer's pages), then
+times ``--seconds`` of pushes and reads. Page faults are those of the timed part.
 """
 
 from __future__ import annotations
@@ -58,51 +60,58 @@ def timed(job: Callable[[], None]) -> tuple[float, int]:
     return time.perf_counter() - start, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
 
 
-def with_indices(config: astw.Config, parts: list[np.ndarray], threads: int) -> Callable[[], None]:
-    def job() -> None:
-        partitioner = astw.Partitioner(config, threads=threads)
-        for part in parts:
-            for window in partitioner.push(part):
-                window.indices  # noqa: B018  (reading them is the job)
+def with_indices(config: astw.Config, threads: int) -> Callable[[np.ndarray], None]:
+    partitioner = astw.Partitioner(config, threads=threads)
 
-    return job
+    def push(part: np.ndarray) -> None:
+        for window in partitioner.push(part):
+            window.indices  # noqa: B018  (reading them is the job)
+
+    return push
 
 
-def count_frames(config: astw.Config, parts: list[np.ndarray], threads: int) -> Callable[[], None]:
-    # Frames render on the calling thread; `threads` has no say for a stream's frames.
-    def job() -> None:
-        stream = astw.FrameStream(config, "count", dtype="int16", ring=4)
-        for part in parts:
-            stream.push(part)
+def count_frames(config: astw.Config, threads: int) -> Callable[[np.ndarray], None]:
+    # A stream's frames render on the calling thread; `threads` has no say there.
+    stream = astw.FrameStream(config, "count", dtype="int16", ring=4)
+    return lambda part: stream.push(part)
 
-    return job
+
+def run(job: Callable[[np.ndarray], None], parts: list[np.ndarray], warm: int) -> tuple[float, int]:
+    """Pushes the first `warm` parts untimed, then times the rest."""
+    for part in parts[:warm]:
+        job(part)
+    return timed(lambda: [job(part) for part in parts[warm:]])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seconds", type=float, default=0.5)
+    parser.add_argument("--seconds", type=float, default=1.0)
     parser.add_argument("--rates", type=float, nargs="+", default=[5, 10, 20, 30, 40])
     args = parser.parse_args()
     recording, width, height, name = looped(1)
     streams = {
-        "uniform 1280 x 720": (astw.Config(width=1280, height=720), lambda rate: uniform(1280, 720, rate, args.seconds)),
+        "uniform 1280 x 720": (
+            astw.Config(width=1280, height=720),
+            lambda rate, span: uniform(1280, 720, rate, span),
+        ),
         f"{name} replayed": (
             astw.Config(width=width, height=height),
-            lambda rate: replayed(recording, rate, args.seconds),
+            lambda rate, span: replayed(recording, rate, span),
         ),
     }
     jobs = {"indices": with_indices, "count frames 1 ms int16 (ring)": count_frames}
-    print(f"{args.seconds} s of stream per rate, 1 ms chunks; ratio = engine time / stream time\n")
+    print(f"{args.seconds} s of stream per rate after a warm-up, 1 ms chunks; ratio = engine / stream time\n")
     print("| stream | job | threads | " + " | ".join(f"{r:g} Mev/s" for r in args.rates) + " | kept up to |")
     print("|---|---|---:|" + "---:|" * len(args.rates) + "---:|")
     for label, (config, make) in streams.items():
-        parts_by_rate = {rate: chunks(make(rate * 1e6)) for rate in args.rates}
+        warm_ms = (max(config.t_ref, config.dt_max) + 100_000) // 1_000
+        span = args.seconds + warm_ms / 1e3
+        parts_by_rate = {rate: chunks(make(rate * 1e6, span)) for rate in args.rates}
         for job_name, job in jobs.items():
             for threads in (1, 2) if job is with_indices else (1,):
                 cells, kept = [], 0.0
                 for rate, parts in parts_by_rate.items():
-                    job(config, parts[: len(parts) // 10], threads)()  # warm the pools
-                    seconds, faults = timed(job(config, parts, threads))
+                    seconds, faults = run(job(config, threads), parts, warm_ms)
                     ratio = seconds / args.seconds
                     cells.append(f"{ratio:.2f} ({faults:,} pf)")
                     if ratio < 1:

@@ -57,7 +57,12 @@ def test_frames_out_is_checked_with_advice() -> None:
         (np.zeros((k - 1, 2, 64, 96), np.float32), {}, ValueError, rf"shape \(K, 2, 64, 96\) with K >= {k}"),
         (np.zeros((k, 1, 64, 96), np.float32), {}, ValueError, "must have shape"),
         (np.zeros((k, 2, 96, 64), np.float32).transpose(0, 1, 3, 2), {}, ValueError, "C-contiguous"),
-        (np.zeros((k, 2, 64, 96), np.int16), {"dtype": "uint8"}, ValueError, 'out= is int16 but dtype="uint8"'),
+        (
+            np.zeros((k, 2, 64, 96), np.int16),
+            {"dtype": "uint8"},
+            ValueError,
+            'out= is int16 but dtype="uint8"',
+        ),
         (np.zeros((k, 2, 64, 96), np.float64), {}, TypeError, "float32, int16 or uint8"),
         ([0.0] * 10, {}, TypeError, "NumPy array, a tensor"),
     ]
@@ -114,7 +119,9 @@ def test_stream_out_too_small_is_refused_unchanged() -> None:
     chunk = events[: len(events) // 2]
     most = stream.most_frames(chunk)
     assert most >= 2
-    with pytest.raises(ValueError, match=rf"out= holds {most - 1} frames, and this call may complete up to {most}"):
+    with pytest.raises(
+        ValueError, match=rf"out= holds {most - 1} frames, and this call may complete up to {most}"
+    ):
         stream.push(chunk, out=np.zeros((most - 1, 2, 64, 96), np.float32))
     assert stream.pushed == 0
     with pytest.raises(ValueError, match="out= must be float32 like the stream's frames"):

@@ -221,7 +221,9 @@ def large_stream(seed: int, width: int, height: int, n: int) -> np.ndarray:
     events = np.zeros(n, dtype=astw.EVENT_DTYPE)
     events["t"] = np.sort(rng.integers(0, n // 8, n))
     bar = rng.random(n) < 0.3
-    events["x"] = np.where(bar, (events["t"] // 50 + rng.integers(0, 16, n)) % width, rng.integers(0, width, n))
+    events["x"] = np.where(
+        bar, (events["t"] // 50 + rng.integers(0, 16, n)) % width, rng.integers(0, width, n)
+    )
     events["y"] = rng.integers(0, height, n)
     events["p"] = rng.integers(0, 2, n)
     return events

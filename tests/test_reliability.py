@@ -145,7 +145,10 @@ def test_ctrl_c_stops_a_folder_run_at_once_and_the_rerun_resumes(tmp_path: Path,
     # Interrupted once the run is under way (its first output is written), not after a fixed
     # time that a faster engine finishes within.
     started = time.monotonic()
-    while not (out.is_dir() and any(p.suffix == ".h5" for p in out.iterdir())) and time.monotonic() - started < 120:
+    while (
+        not (out.is_dir() and any(p.suffix == ".h5" for p in out.iterdir()))
+        and time.monotonic() - started < 120
+    ):
         time.sleep(0.02)
     assert run.poll() is None, run.communicate()
     interrupted = time.monotonic()
@@ -165,7 +168,10 @@ def test_ctrl_c_stops_a_folder_run_at_once_and_the_rerun_resumes(tmp_path: Path,
     rerun = cli("partition", str(folder), "-o", str(out), *options)
     stdout, stderr = rerun.communicate(timeout=600)
     assert rerun.returncode == 0, stderr
-    assert f"{recordings - len(done)} recordings partitioned" in stdout and f"{len(done)} already complete" in stdout
+    assert (
+        f"{recordings - len(done)} recordings partitioned" in stdout
+        and f"{len(done)} already complete" in stdout
+    )
     assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings)) and leftovers(out) == []
 
 

@@ -159,7 +159,7 @@ class FrameStream(_astw.FrameStream):
         self.check(prepare(events))
         return prepare(through(self._filters, events))
 
-    def push(self, events: Events, out: Any = None) -> FrameBatch:  # type: ignore[override]
+    def push(self, events: Events, out: Any = None) -> FrameBatch:
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes
         (into ``out`` if given). A refused chunk changes nothing.
 
@@ -167,7 +167,7 @@ class FrameStream(_astw.FrameStream):
         """
         return super().push(self._kept(events), out)
 
-    def most_frames(self, events: Events) -> int:  # type: ignore[override]
+    def most_frames(self, events: Events) -> int:
         """The most frames ``push(events)`` may complete: the first dimension an ``out=``
         for it needs.
 
