@@ -75,7 +75,7 @@ impl<'a, C: Cell> FrameSlots<'a, C> {
     /// frame wrote, kept here from call to call, slots past its length zeroed memory never
     /// written (`None`: the memory is the caller's and may hold anything).
     pub fn new(data: &'a mut [C], frame_len: usize, wrote: Option<&'a mut Vec<Vec<u32>>>) -> Self {
-        assert!(frame_len > 0 && data.len() % frame_len == 0, "a whole number of frames");
+        assert!(frame_len > 0 && data.len().is_multiple_of(frame_len), "a whole number of frames");
         FrameSlots { data, frame_len, filled: 0, t_end: Vec::new(), lookback: Vec::new(), wrote }
     }
 
