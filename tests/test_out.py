@@ -157,3 +157,19 @@ def test_pinned_torch_tensor_takes_the_frames_in_place() -> None:
     tensor = torch.zeros((len(t_end), *expected.shape[1:]), dtype=torch.int16)
     astw.frames(events, CONFIG, "count", out=tensor)
     assert tensor.numpy().tobytes() == expected.tobytes()
+
+
+def test_a_refused_chunk_leaves_the_ring_where_it_was() -> None:
+    events = scene()
+    half = len(events) // 2
+    ringed = astw.FrameStream(CONFIG, "count", ring=1)
+    reference = astw.FrameStream(CONFIG, "count")
+    first = ringed.push(events[:half])[1]
+    kept = first.copy()
+    late = events[half:].copy()
+    late["t"][0] = late["t"][-1] + 10  # out of time order
+    with pytest.raises(ValueError, match="time order|below"):
+        ringed.push(late)
+    assert first.tobytes() == kept.tobytes(), "the refused call wrote nothing"
+    assert reference.push(events[:half])[1].tobytes() == kept.tobytes()
+    assert ringed.push(events[half:])[1].tobytes() == reference.push(events[half:])[1].tobytes()

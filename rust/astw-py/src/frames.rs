@@ -212,7 +212,6 @@ impl FrameStream {
                 let Live { stream, ring, lookback, .. } = &mut *live;
                 let ring = ring.as_mut().expect("a ring");
                 let slot = ring.next;
-                ring.next = (slot + 1) % ring.buffers.len();
                 if ring.buffers[slot].is_none() || ring.capacity[slot] < needed {
                     // New zeroed memory, nothing written in it yet; room to spare, so that a
                     // slightly longer chunk does not make it again.
@@ -237,6 +236,8 @@ impl FrameStream {
                     })
                     .map_err(frames_error)?
                 });
+                // A refused call leaves the ring where it was.
+                ring.next = (slot + 1) % ring.buffers.len();
                 Ok((t_end, crate::out::first(&array, filled)?.unbind()))
             })
         });

@@ -95,9 +95,13 @@ impl Window {
     /// window as a frame, each patch over its own window
     /// `[t_end - lookback, t_end)`. `kind`: "count", "binary", "time_surface", "voxel" (bins,
     /// default 5) or "stacked_histogram" (bins, default 10; counts clipped at `cutoff`).
+    /// `out`: a `(C, height, width)` array to write into instead (NumPy, a tensor through
+    /// DLPack, any writable buffer; cleared first, its dtype the frame's), returned as a NumPy
+    /// view of it.
     ///
     /// >>> w.to_frame("voxel", bins=5).shape
     /// (5, 480, 640)
+    /// >>> w.to_frame("count", out=buffer)  # reused from window to window
     #[pyo3(signature = (kind, *, bins=None, cutoff=None, dtype=None, tau=None, out=None))]
     #[allow(clippy::too_many_arguments)] // the keywords of Window.to_frame
     fn to_frame<'py>(

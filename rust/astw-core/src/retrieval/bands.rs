@@ -1,13 +1,14 @@
 //! The buckets' work split over bands of patches, for a partitioner on several threads.
 //!
-//! Every per-patch step of the buckets (appending a chunk, entering the events before a tick,
-//! moving each patch's window start, trimming) touches only its own patch's state, so the
-//! grid is cut into contiguous bands of patches and each band is one task: the same steps in
-//! the same order per patch, hence the same buckets, windows and indices on any number of
-//! threads. What is shared stays on the calling thread: the stream-ordered log, the clock's
-//! counts, and the selection's bits (a band hands over the bits it would flip, applied after
-//! the bands; different patches' events are different bits, so their order is free). Bands
-//! are cut where they balance the events of the latest large chunk.
+//! The per-patch steps of the buckets (appending a chunk, moving each patch's window start,
+//! trimming) touch only their own patch's state, so the grid is cut into contiguous bands of
+//! patches and each band is one task: the same steps in the same order per patch, hence the
+//! same buckets, windows and indices on any number of threads. What is shared stays on the
+//! calling thread: the stream-ordered log, the clock's counts, entering the events before a
+//! tick (a band would have to pass over all of them to find its own), and the selection's
+//! bits (a band hands over the bits it would flip, applied after the bands; different
+//! patches' events are different bits, so their order is free). Bands are cut where they
+//! balance the events of a recent large chunk.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock, PoisonError};
@@ -75,8 +76,6 @@ impl Workers {
         if threads <= 1 || patches < threads {
             return Ok(None);
         }
-        // Bands are numbered in a byte.
-        let threads = threads.min(u8::MAX as usize);
         let bounds = (0..=threads).map(|band| band * patches / threads).collect();
         let scratch = (0..threads).map(|_| Scratch::default()).collect();
         let counts = vec![0; patches];

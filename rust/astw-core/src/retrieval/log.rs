@@ -32,6 +32,7 @@ pub struct EventLog {
     retrieval: bool,
     /// The next bucket the round-robin trim visits.
     sweep: usize,
+    /// Patches of the grid.
     patches: usize,
     /// Where the buckets' work runs: on the calling thread, or in bands on workers.
     split: Split,
