@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import assert_same_as_reference, real_events
+from conftest import assert_same_as_reference, real_events, window_record
 
 import astw
 from astw._reference import reference_windows
@@ -113,6 +113,26 @@ def test_whole_recording_streams_like_one_shot() -> None:
     streamed += [w.t_end for w in partitioner.flush()]
     assert streamed == whole
     assert len(whole) > 20
+
+
+@pytest.mark.parametrize("name", ["sparklers_evt2", "driving_evt3"])
+def test_threads_give_the_same_windows_on_real_recordings(name: str) -> None:
+    # Patches of 1 and 2 make grids large enough for the window starts to run in bands too.
+    events = real_events(name)
+    width, height = (640, 480) if name == "sparklers_evt2" else (1280, 720)
+    for patch_size in (1, 2, 4):
+        config = astw.Config(
+            width=width, height=height, patch_size=patch_size, dt_min=200, dt_max=5_000, t_ref=5_000
+        )
+        one = [window_record(w) for w in astw.partition(events, config, threads=1)]
+        assert len(one) >= 4
+        assert [window_record(w) for w in astw.partition(events, config, threads=2)] == one
+        partitioner = astw.Partitioner(config, threads=2)
+        streamed = []
+        for start in range(0, len(events), 30_000):
+            streamed += partitioner.push(events[start : start + 30_000])
+        streamed += partitioner.flush()
+        assert [window_record(w) for w in streamed] == one
 
 
 def test_partitions_in_a_row_give_the_same_windows() -> None:
