@@ -113,42 +113,33 @@ impl Workers {
             self.cut(patches);
         }
         self.since_cut += 1;
-        self.run(buckets, usize::MAX, |band, scratch| append_band(band, scratch, events, patches, global));
-    }
-
-    /// Runs `work` on every band (on the pool when there is `work_size` enough), then applies
-    /// the bits the bands flipped; returns the events the bands report dead.
-    fn run(
-        &mut self,
-        buckets: &mut Buckets,
-        work_size: usize,
-        work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync,
-    ) -> u64 {
-        run_bands(&self.pool, &self.bounds, &mut self.scratch, buckets, work_size >= PARALLEL_WORK, work)
+        run_bands(Some((&self.pool, &self.bounds)), &mut self.scratch, buckets, |band, scratch| {
+            append_band(band, scratch, events, patches, global)
+        });
     }
 }
 
-/// [`Workers::run`] on the fields it needs.
+/// Runs `work` on every band, on `pool` when given (with the band bounds), else as one band
+/// on the calling thread; then applies the bits the bands flipped, and returns the events the
+/// bands report dead.
 fn run_bands(
-    pool: &rayon::ThreadPool,
-    bounds: &[usize],
+    pool: Option<(&rayon::ThreadPool, &[usize])>,
     scratch: &mut [Scratch],
     buckets: &mut Buckets,
-    parallel: bool,
     work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync,
 ) -> u64 {
-    let (bands, bits) = match parallel {
-        true => buckets.bands(bounds),
-        false => {
+    let (bands, bits) = match pool {
+        Some((_, bounds)) => buckets.bands(bounds),
+        None => {
             let (band, bits) = buckets.whole();
             (vec![band], bits)
         }
     };
     let scratch = &mut scratch[..bands.len()];
     let mut tasks = bands.into_iter().zip(scratch.iter_mut());
-    match parallel {
+    match pool {
         // The calling thread takes the first band itself: one wake-up fewer to wait for.
-        true => pool.in_place_scope(|scope| {
+        Some((pool, _)) => pool.in_place_scope(|scope| {
             let first = tasks.next();
             let work = &work;
             for (mut band, scratch) in tasks {
@@ -158,7 +149,7 @@ fn run_bands(
                 work(&mut band, scratch);
             }
         }),
-        false => tasks.for_each(|(mut band, scratch)| work(&mut band, scratch)),
+        None => tasks.for_each(|(mut band, scratch)| work(&mut band, scratch)),
     }
     let mut dead = 0;
     for scratch in scratch {
@@ -205,6 +196,8 @@ impl Split {
         }
     }
 
+    /// Runs `work` on the bands when there is `work_size` enough for the workers (see
+    /// [`run_bands`]), else as one band on the calling thread.
     fn run(
         &mut self,
         buckets: &mut Buckets,
@@ -212,13 +205,11 @@ impl Split {
         work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync,
     ) -> u64 {
         match self {
-            Split::Bands(workers) => workers.run(buckets, work_size, work),
-            Split::One(scratch) => {
-                let (mut band, bits) = buckets.whole();
-                work(&mut band, scratch);
-                scratch.flips.drain(..).for_each(|flip| bits.apply(flip));
-                std::mem::take(&mut scratch.dead)
+            Split::Bands(workers) if work_size >= PARALLEL_WORK => {
+                run_bands(Some((&workers.pool, &workers.bounds)), &mut workers.scratch, buckets, work)
             }
+            Split::Bands(workers) => run_bands(None, &mut workers.scratch, buckets, work),
+            Split::One(scratch) => run_bands(None, std::slice::from_mut(scratch), buckets, work),
         }
     }
 
