@@ -53,7 +53,9 @@ impl<C: Cell> Frames<C> {
 /// use astw_core::{Config, EventsView, FrameSlots, FrameStream, Representation};
 /// let mut stream = FrameStream::new(Config::new(8, 8).unwrap(), None, Representation::Count, None).unwrap();
 /// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
-/// let mut out = vec![7i16; 2 * 2 * 8 * 8]; // room for two frames, not zeroed
+/// // Room for 8 frames (a chunk spanning 5 ms completes at most one per dt_min = 1 ms, and
+/// // one more), holding anything.
+/// let mut out = vec![7i16; 8 * 2 * 8 * 8];
 /// let mut slots = FrameSlots::new(&mut out, stream.frame_len(), None);
 /// stream.push_into(&EventsView::from_slices(&x, &y, &t, &p), &mut slots).unwrap();
 /// assert_eq!((slots.filled(), slots.t_end.clone()), (1, vec![1_000]));
