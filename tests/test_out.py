@@ -173,3 +173,12 @@ def test_a_refused_chunk_leaves_the_ring_where_it_was() -> None:
     assert first.tobytes() == kept.tobytes(), "the refused call wrote nothing"
     assert reference.push(events[:half])[1].tobytes() == kept.tobytes()
     assert ringed.push(events[half:])[1].tobytes() == reference.push(events[half:])[1].tobytes()
+
+
+def test_batches_come_in_the_streams_dtype() -> None:
+    events = scene()
+    batched = astw.FrameStream(CONFIG, "count", dtype="uint8")
+    pushed = astw.FrameStream(CONFIG, "count", dtype="uint8")
+    frames = [x for _, x in batched.batches(events, max_bytes=3 * 2 * 64 * 96 * 4)]
+    assert len(frames) > 1 and all(x.dtype == np.uint8 for x in frames)
+    assert np.concatenate(frames).tobytes() == pushed.push(events)[1].tobytes()
