@@ -238,8 +238,9 @@ impl Split {
 
     /// Moves every patch's window start (see [`Band::select`]), on the bands.
     pub(super) fn select(&mut self, buckets: &mut Buckets, t_end: i64, lookback: &[i64], unread_before: i64) {
-        // Per patch a few loads unless its start moves: worth the workers on large grids only.
-        self.run(buckets, lookback.len() / 4, |band, scratch| {
+        // Per patch a few loads unless its start moves: worth the workers from about 32,768
+        // patches (1280 x 720 in patches of 4) on.
+        self.run(buckets, lookback.len() / 2, |band, scratch| {
             let flips = &mut scratch.flips;
             band.select(t_end, &lookback[band.patches()], unread_before, &mut |flip| flips.push(flip));
         });
