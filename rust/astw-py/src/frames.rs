@@ -4,15 +4,15 @@
 use std::sync::Mutex;
 
 use astw_core::{FrameDtype, FramePlan, Representation};
-use numpy::ndarray::{Array3, Array4};
-use numpy::{IntoPyArray, PyArray1, PyArray3, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyUntypedArray};
+use numpy::ndarray::Array3;
+use numpy::{IntoPyArray, PyArray3, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyUntypedArray};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config::Config;
 use crate::errors::{frames_error, input_error, integer, optional_time, representation_error, threads};
 use crate::events::{with_view, Events};
-use crate::out::{frame_dtype, with_cell};
+use crate::out::{frame_dtype, on_slots, with_cell, AnyFrames, AnySlots, FramesOut, Slotted};
 use crate::partition::{lock, refuse_pickling};
 
 /// A representation from Python arguments: `kind` a string, `bins` and `cutoff` integers,
@@ -57,8 +57,6 @@ pub(crate) fn dtype(value: Option<&Bound<'_, PyAny>>) -> PyResult<FrameDtype> {
     };
     FrameDtype::parse(&name).map_err(|error| refused(error.to_string()))
 }
-
-type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyAny>);
 
 /// Frames of a whole recording (see ``astw.frames``): planned with the GIL released, the
 /// output made by NumPy (whose allocator asks the kernel for huge pages, and whose failure
@@ -114,8 +112,6 @@ pub(crate) fn frames<'py>(
     })
 }
 
-type StreamOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyAny>);
-
 /// A stream's ring of reused output buffers (``ring=``): each call renders into the next,
 /// cleared patch by patch from what its last frames wrote.
 struct Ring {
@@ -165,7 +161,7 @@ impl FrameStream {
         fresh: impl FnOnce(&mut astw_core::FrameStream, FrameDtype) -> Result<AnyFrames, astw_core::FramesError> + Send,
         into: &(dyn Fn(&mut astw_core::FrameStream, &mut AnySlots<'_, '_>) -> Result<(), astw_core::FramesError>
               + Sync),
-    ) -> PyResult<StreamOut<'py>> {
+    ) -> PyResult<FramesOut<'py>> {
         let frame_len = self.shape.0 * self.shape.1 * self.shape.2;
         if let Some(out) = out {
             if frame_dtype(None, Some(out))? != self.dtype {
@@ -246,82 +242,6 @@ impl FrameStream {
     }
 }
 
-/// A stream call's new frames, in the stream's element type.
-pub(crate) enum AnyFrames {
-    Float32(astw_core::Frames<f32>),
-    Int16(astw_core::Frames<i16>),
-    Uint8(astw_core::Frames<u8>),
-}
-
-/// Slots a stream call renders into, in the stream's element type.
-pub(crate) enum AnySlots<'r, 'd> {
-    Float32(&'r mut astw_core::FrameSlots<'d, f32>),
-    Int16(&'r mut astw_core::FrameSlots<'d, i16>),
-    Uint8(&'r mut astw_core::FrameSlots<'d, u8>),
-}
-
-/// The element types frames come in, as the binding dispatches over them.
-pub(crate) trait Slotted: astw_core::Cell + numpy::Element {
-    fn slots<'r, 'd>(slots: &'r mut astw_core::FrameSlots<'d, Self>) -> AnySlots<'r, 'd>;
-    fn frames(frames: astw_core::Frames<Self>) -> AnyFrames;
-}
-
-macro_rules! slotted {
-    ($type:ty, $variant:ident) => {
-        impl Slotted for $type {
-            fn slots<'r, 'd>(slots: &'r mut astw_core::FrameSlots<'d, Self>) -> AnySlots<'r, 'd> {
-                AnySlots::$variant(slots)
-            }
-            fn frames(frames: astw_core::Frames<Self>) -> AnyFrames {
-                AnyFrames::$variant(frames)
-            }
-        }
-    };
-}
-
-slotted!(f32, Float32);
-slotted!(i16, Int16);
-slotted!(u8, Uint8);
-
-/// `$body` with `$name` bound to the typed slots inside `$slots`.
-macro_rules! on_slots {
-    ($slots:expr, $name:ident => $body:expr) => {
-        match $slots {
-            AnySlots::Float32($name) => $body,
-            AnySlots::Int16($name) => $body,
-            AnySlots::Uint8($name) => $body,
-        }
-    };
-}
-
-impl AnyFrames {
-    fn take_lookback(&mut self) -> Vec<i64> {
-        match self {
-            AnyFrames::Float32(frames) => std::mem::take(&mut frames.lookback),
-            AnyFrames::Int16(frames) => std::mem::take(&mut frames.lookback),
-            AnyFrames::Uint8(frames) => std::mem::take(&mut frames.lookback),
-        }
-    }
-
-    /// The frames as NumPy arrays `(t_end, frames (k, C, H, W))`.
-    fn arrays(self, py: Python<'_>, shape: (usize, usize, usize)) -> PyResult<StreamOut<'_>> {
-        fn typed<'py, C: numpy::Element>(
-            py: Python<'py>,
-            frames: astw_core::Frames<C>,
-            (c, h, w): (usize, usize, usize),
-        ) -> StreamOut<'py> {
-            let data =
-                Array4::from_shape_vec((frames.t_end.len(), c, h, w), frames.data).expect("frames fill (K, C, H, W)");
-            (frames.t_end.into_pyarray(py), data.into_pyarray(py).into_any())
-        }
-        Ok(match self {
-            AnyFrames::Float32(frames) => typed(py, frames, shape),
-            AnyFrames::Int16(frames) => typed(py, frames, shape),
-            AnyFrames::Uint8(frames) => typed(py, frames, shape),
-        })
-    }
-}
-
 #[pymethods]
 impl FrameStream {
     #[new]
@@ -384,7 +304,7 @@ impl FrameStream {
         py: Python<'py>,
         events: Events<'py>,
         out: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<StreamOut<'py>> {
+    ) -> PyResult<FramesOut<'py>> {
         with_view!(&events, |view| {
             let most = |stream: &astw_core::FrameStream| {
                 stream.partitioner().check(&view)?;
@@ -434,7 +354,7 @@ impl FrameStream {
         py: Python<'py>,
         t: &Bound<'py, PyAny>,
         out: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<StreamOut<'py>> {
+    ) -> PyResult<FramesOut<'py>> {
         let t = crate::errors::time("t", t)?;
         let most = move |stream: &astw_core::FrameStream| Ok(stream.most_frames_until(t, None, 0));
         let fresh = move |stream: &mut astw_core::FrameStream, dtype| with_cell!(dtype, C => stream.advance::<C>(t).map(C::frames));
@@ -446,7 +366,7 @@ impl FrameStream {
     ///
     /// >>> t_end, x = stream.flush()
     #[pyo3(signature = (out=None))]
-    fn flush<'py>(&self, py: Python<'py>, out: Option<&Bound<'py, PyAny>>) -> PyResult<StreamOut<'py>> {
+    fn flush<'py>(&self, py: Python<'py>, out: Option<&Bound<'py, PyAny>>) -> PyResult<FramesOut<'py>> {
         let most = |stream: &astw_core::FrameStream| Ok(stream.most_frames_of_flush());
         let fresh =
             |stream: &mut astw_core::FrameStream, dtype| with_cell!(dtype, C => stream.flush::<C>().map(C::frames));
@@ -544,7 +464,7 @@ impl FrameBatches {
         slf
     }
 
-    fn __next__<'py>(&self, py: Python<'py>) -> PyResult<Option<StreamOut<'py>>> {
+    fn __next__<'py>(&self, py: Python<'py>) -> PyResult<Option<FramesOut<'py>>> {
         let stream = self.stream.bind(py).get();
         let events = self.events.borrow(py)?;
         let batch = with_view!(&events, |view| py.detach(|| {

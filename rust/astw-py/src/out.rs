@@ -1,9 +1,11 @@
-//! `out=`: frames written into memory the caller owns (a NumPy array, a tensor through
-//! DLPack, or any writable buffer, seen as a NumPy array sharing its memory), and the element
-//! type the frames take from it.
+//! Where frames go and in which element type: `out=`, memory the caller owns (a NumPy array,
+//! a tensor through DLPack, or any writable buffer, seen as a NumPy array sharing its
+//! memory), the element type the frames take from it, and a stream call's frames or slots in
+//! whichever element type the stream has.
 
 use astw_core::FrameDtype;
-use numpy::{PyUntypedArray, PyUntypedArrayMethods};
+use numpy::ndarray::Array4;
+use numpy::{IntoPyArray, PyArray1, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -99,3 +101,83 @@ pub(crate) fn checked<'py>(
 pub(crate) fn first<'py>(array: &Bound<'py, PyUntypedArray>, frames: usize) -> PyResult<Bound<'py, PyAny>> {
     array.get_item(pyo3::types::PySlice::new(array.py(), 0, frames as isize, 1))
 }
+
+/// What a frames call returns: `(t_end, frames)`.
+pub(crate) type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyAny>);
+
+/// A stream call's new frames, in the stream's element type.
+pub(crate) enum AnyFrames {
+    Float32(astw_core::Frames<f32>),
+    Int16(astw_core::Frames<i16>),
+    Uint8(astw_core::Frames<u8>),
+}
+
+/// Slots a stream call renders into, in the stream's element type.
+pub(crate) enum AnySlots<'r, 'd> {
+    Float32(&'r mut astw_core::FrameSlots<'d, f32>),
+    Int16(&'r mut astw_core::FrameSlots<'d, i16>),
+    Uint8(&'r mut astw_core::FrameSlots<'d, u8>),
+}
+
+/// The element types frames come in, as the binding dispatches over them.
+pub(crate) trait Slotted: astw_core::Cell + numpy::Element {
+    fn slots<'r, 'd>(slots: &'r mut astw_core::FrameSlots<'d, Self>) -> AnySlots<'r, 'd>;
+    fn frames(frames: astw_core::Frames<Self>) -> AnyFrames;
+}
+
+macro_rules! slotted {
+    ($type:ty, $variant:ident) => {
+        impl Slotted for $type {
+            fn slots<'r, 'd>(slots: &'r mut astw_core::FrameSlots<'d, Self>) -> AnySlots<'r, 'd> {
+                AnySlots::$variant(slots)
+            }
+            fn frames(frames: astw_core::Frames<Self>) -> AnyFrames {
+                AnyFrames::$variant(frames)
+            }
+        }
+    };
+}
+
+slotted!(f32, Float32);
+slotted!(i16, Int16);
+slotted!(u8, Uint8);
+
+/// `$body` with `$name` bound to the typed slots inside `$slots`.
+macro_rules! on_slots {
+    ($slots:expr, $name:ident => $body:expr) => {
+        match $slots {
+            AnySlots::Float32($name) => $body,
+            AnySlots::Int16($name) => $body,
+            AnySlots::Uint8($name) => $body,
+        }
+    };
+}
+
+impl AnyFrames {
+    pub(crate) fn take_lookback(&mut self) -> Vec<i64> {
+        match self {
+            AnyFrames::Float32(frames) => std::mem::take(&mut frames.lookback),
+            AnyFrames::Int16(frames) => std::mem::take(&mut frames.lookback),
+            AnyFrames::Uint8(frames) => std::mem::take(&mut frames.lookback),
+        }
+    }
+
+    /// The frames as NumPy arrays `(t_end, frames (k, C, H, W))`.
+    pub(crate) fn arrays(self, py: Python<'_>, shape: (usize, usize, usize)) -> PyResult<FramesOut<'_>> {
+        fn typed<'py, C: numpy::Element>(
+            py: Python<'py>,
+            frames: astw_core::Frames<C>,
+            (c, h, w): (usize, usize, usize),
+        ) -> FramesOut<'py> {
+            let data =
+                Array4::from_shape_vec((frames.t_end.len(), c, h, w), frames.data).expect("frames fill (K, C, H, W)");
+            (frames.t_end.into_pyarray(py), data.into_pyarray(py).into_any())
+        }
+        Ok(match self {
+            AnyFrames::Float32(frames) => typed(py, frames, shape),
+            AnyFrames::Int16(frames) => typed(py, frames, shape),
+            AnyFrames::Uint8(frames) => typed(py, frames, shape),
+        })
+    }
+}
+pub(crate) use on_slots;
