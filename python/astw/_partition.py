@@ -25,7 +25,7 @@ class Partitioner(_astw.Partitioner):
 
     ``threads``: the threads its buckets are worked on (None: one per core), each taking a band
     of patches; the windows are the same on any number. It pays on large sensors and large
-    chunks (a 1280 x 720 stream at 20 Mev/s partitions about 1.7x faster on two cores);
+    chunks (a 1280 x 720 stream at 20 Mev/s partitions 1.3-1.6x faster on two cores);
     ``threads=1`` keeps every step on the calling thread.
 
     ``filters`` (``astw.filters`` objects, applied in order to every chunk before the clock):
