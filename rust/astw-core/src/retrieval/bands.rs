@@ -264,19 +264,21 @@ impl Split {
     }
 }
 
-/// Appends the chunk's events whose patch lies in `band` to their buckets. Small chunk:
-/// straight into the buckets. Large chunk: a counting sort by patch into scratch, then one
-/// copy per patch. Writing each event to its own bucket's tail would make every event wait
-/// for a load of that bucket's header, out of cache on a large grid; here the per-event work
-/// hits the small count array only. Another band's event goes to a spare last slot of the
-/// counts and of the groups: no branch to mispredict, where bands' events interleave.
+/// Appends the chunk's events whose patch lies in `band` to their buckets. A chunk with
+/// fewer events than the band has patches (a live camera's 1 ms on a large sensor): straight
+/// into the buckets, since the counting sort's passes over every patch would cost more than
+/// the events. Larger chunks: a counting sort by patch into scratch, then one copy per patch.
+/// Writing each event to its own bucket's tail would make every event wait for a load of
+/// that bucket's header, out of cache on a large grid; here the per-event work hits the small
+/// count array only. Another band's event goes to a spare last slot of the counts and of
+/// the groups: no branch to mispredict, where bands' events interleave.
 fn append_band(band: &mut Band<'_>, scratch: &mut Scratch, events: &impl EventSource, patches: &[u32], global: u64) {
     let (lo, len) = (band.patches().start as u32, band.len() as u32);
     // Another band's patch wraps past `len` (below `lo`) or lies at or past it.
     let local = |patch: u32| patch.wrapping_sub(lo).min(len) as usize;
     let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
     let mut i = 0;
-    if patches.len() < band.len() / 4 {
+    if patches.len() < band.len() {
         events.for_each(|x, y, t, p| {
             let patch = local(patches[i]);
             if patch < len as usize {
