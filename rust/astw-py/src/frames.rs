@@ -306,14 +306,7 @@ impl FrameStream {
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<FramesOut<'py>> {
         with_view!(&events, |view| {
-            let most = |stream: &astw_core::FrameStream| {
-                stream.partitioner().check(&view)?;
-                use astw_core::EventSource;
-                Ok(match view.len() {
-                    0 => 0,
-                    n => stream.most_frames_until(view.t(n - 1), Some(view.t(0)), n),
-                })
-            };
+            let most = |stream: &astw_core::FrameStream| stream.most_frames_of_push(&view);
             let fresh = |stream: &mut astw_core::FrameStream, dtype| with_cell!(dtype, C => stream.push::<C>(&view).map(C::frames));
             let into = |stream: &mut astw_core::FrameStream, slots: &mut AnySlots<'_, '_>| on_slots!(slots, slots => stream.push_into(&view, slots));
             self.call(py, out, &most, fresh, &into)
@@ -377,16 +370,8 @@ impl FrameStream {
     /// The most frames a ``push`` of ``events`` may complete: the first dimension an ``out=``
     /// for it needs (raises what ``push`` would raise for a refused chunk).
     fn most_frames(&self, py: Python<'_>, events: Events<'_>) -> PyResult<usize> {
-        with_view!(&events, |view| py.detach(|| {
-            use astw_core::EventSource;
-            let live = lock(&self.live);
-            live.stream.partitioner().check(&view)?;
-            Ok(match view.len() {
-                0 => 0,
-                n => live.stream.most_frames_until(view.t(n - 1), Some(view.t(0)), n),
-            })
-        }))
-        .map_err(input_error)
+        with_view!(&events, |view| py.detach(|| lock(&self.live).stream.most_frames_of_push(&view)))
+            .map_err(frames_error)
     }
 
     /// Lookback grids ``(k, gy, gx)`` of the frames the last call returned.

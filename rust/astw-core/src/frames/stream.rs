@@ -280,18 +280,23 @@ impl FrameStream {
         events: &impl EventSource,
         out: &mut FrameSlots<'_, C>,
     ) -> Result<(), FramesError> {
+        self.check_slots(out, self.most_frames_of_push(events)?)?;
+        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
+        self.partitioner.push_with(events, |tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
+        Ok(())
+    }
+
+    /// The most frames a push of `events` may complete (the room `out=` needs), once the
+    /// chunk is checked as [`FrameStream::push`] checks it.
+    pub fn most_frames_of_push(&self, events: &impl EventSource) -> Result<usize, FramesError> {
         self.partitioner.check(events)?;
         if events.is_empty() {
-            return Ok(());
+            return Ok(0);
         }
         if self.partitioner.next_tick().is_none() {
             self.check_first_tick(events.t(0))?;
         }
-        let (first, last) = (events.t(0), events.t(events.len() - 1));
-        self.check_slots(out, self.most_frames_until(last, Some(first), events.len()))?;
-        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
-        self.partitioner.push_with(events, |tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
-        Ok(())
+        Ok(self.most_frames_until(events.t(events.len() - 1), Some(events.t(0)), events.len()))
     }
 
     /// [`FrameStream::advance`] into `out` (see [`FrameStream::push_into`]).
