@@ -5,31 +5,56 @@
 //! patch needs only its `m = ceil(A / 2)` most recently fired distinct pixels: the window
 //! reaching the oldest of them lights exactly `m` pixels or more (ties). They are kept as a
 //! move-to-front list per patch, updated per event in stream order as events enter the
-//! clock's span (events pushed ahead of the clock wait in a queue).
+//! clock's span. Events pushed ahead of the clock wait as their cells only: their times and
+//! patches are read from the partitioner's stream-ordered log when they enter.
 
 use crate::{Config, EventSource};
 
-/// An event waiting to enter: its patch, its cell in the patch (`(y % s) * s + x % s`), its
-/// time.
-type Pending = (u32, u32, i64);
-
-/// The move-to-front lists, in one of two layouts.
+/// Each patch's recently fired pixels, in one of two layouts.
 #[derive(Debug)]
 enum Lists {
-    /// Up to 8 entries of cells below 256 (patch sides up to 4, the default among them): a
-    /// list is the bytes of one word, searched and moved without a branch, and each pixel's
-    /// latest time sits in its own slot (`times[patch * 2^cell_bits + cell]`).
-    Packed { patches: Vec<Packed>, times: Vec<i64> },
-    /// Any patch side: `stride` cells and their times per patch, in list order.
+    /// Patch sides up to 4 (the default among them): each pixel's latest time in its own slot
+    /// (`times[patch << cell_bits | cell]`, `i64::MIN` before it fires), one store per event;
+    /// a patch's fill is found again, from its at most 16 slots, at the first tick after it
+    /// had events (on the sparklers, once per 20 of them; a move-to-front list cost a
+    /// dependent load per event).
+    Pixels { times: Vec<i64>, cell_bits: u32, need: Vec<u8>, distinct: Vec<u8>, touched: Touched },
+    /// Larger patches: a move-to-front list of `stride` cells and their times per patch.
     Wide { heads: Vec<Head>, cells: Vec<u32>, times: Vec<i64> },
+}
+
+/// The patches whose fill may lie within `dt_max` of the clock: the others' window is
+/// `dt_max`, written once when they leave (on the sparklers about one patch in eight is live,
+/// and a pass over the whole grid at every tick cost more than the events).
+#[derive(Debug, Default)]
+struct Live {
+    is: Vec<bool>,
+    list: Vec<u32>,
+    /// The grid passed to [`Occupancy::steps`] holds `dt_max` for every patch not live.
+    written: bool,
+}
+
+impl Live {
+    #[inline]
+    fn add(&mut self, patch: usize) {
+        if !self.is[patch] {
+            self.is[patch] = true;
+            self.list.push(patch as u32);
+        }
+    }
+}
+
+/// The patches with events entered since their fill was last found.
+#[derive(Debug, Default)]
+struct Touched {
+    is: Vec<bool>,
+    list: Vec<u32>,
 }
 
 #[derive(Debug)]
 pub struct Occupancy {
     /// List slots per patch: `ceil(s^2 / 2)`.
     stride: usize,
-    /// Bits of a cell index (`ceil(log2(s^2))`), the packed layout's time slots per patch.
-    cell_bits: u32,
     /// `x % s` and `(y % s) * s` by coordinate: a cell without a division per event.
     cell_of_x: Vec<u32>,
     cell_of_y: Vec<u32>,
@@ -37,23 +62,19 @@ pub struct Occupancy {
     /// Latest time of each patch's `m`-th most recent distinct pixel; `i64::MIN` until `m`
     /// distinct pixels fired.
     fill: Vec<i64>,
+    live: Live,
     counts: Counts,
-    /// Events pushed and not yet entered, from `queue[head]` on.
-    queue: Vec<Pending>,
-    head: usize,
+    /// The cells (`(y % s) * s + x % s`) of the events appended and not yet entered: that of
+    /// global index `next` is `waiting[next - waiting_from]`.
+    waiting: Vec<u32>,
+    waiting_from: u64,
+    /// Global index of the next event to enter.
+    next: u64,
 }
 
 /// A wide list's length and `m` (edge patches have fewer pixels).
 #[derive(Debug, Clone, Copy, Default)]
 struct Head {
-    len: u32,
-    need: u32,
-}
-
-/// A packed list (its cells, most recent first, as the bytes of `order`), its length and `m`.
-#[derive(Debug, Clone, Copy, Default)]
-struct Packed {
-    order: u64,
     len: u32,
     need: u32,
 }
@@ -72,31 +93,105 @@ impl Counts {
         self.active += usize::from(len == 0);
         self.filled += usize::from(len + 1 == need);
     }
+
+    /// The start rule's condition: half of the active patches (at least one) have filled.
+    fn half(&self) -> bool {
+        self.filled > 0 && 2 * self.filled >= self.active
+    }
 }
 
-/// A zeroed vector of `len` items, or `None` if it cannot be allocated.
-fn zeroed<T: Clone + Default>(len: usize) -> Option<Vec<T>> {
+/// A vector of `len` copies of `value`, or `None` if it cannot be allocated.
+fn filled<T: Clone>(len: usize, value: T) -> Option<Vec<T>> {
     let mut items = Vec::new();
     items.try_reserve_exact(len).ok()?;
-    items.resize(len, T::default());
+    items.resize(len, value);
     Some(items)
 }
 
-/// [`Occupancy::enter`] on a packed list (bytes of `word`, `len` of them valid): returns the
-/// span of entries that moved, whether `cell` was there, and the new word.
+fn zeroed<T: Clone + Default>(len: usize) -> Option<Vec<T>> {
+    filled(len, T::default())
+}
+
+/// The `need`-th latest of a patch's pixel times (`need` of 1 to 8, at most 16 slots).
 #[inline]
-fn packed_enter(word: u64, len: usize, need: usize, cell: u8) -> (usize, bool, u64) {
-    const ONES: u64 = 0x0101_0101_0101_0101;
-    const HIGHS: u64 = 0x8080_8080_8080_8080;
-    let valid = if len >= 8 { u64::MAX } else { (1u64 << (8 * len)) - 1 };
-    // Bytes equal to `cell` become zero; the lowest flagged zero byte is exact (a false flag
-    // needs a borrow from a true zero below it).
-    let x = word ^ (ONES * u64::from(cell));
-    let zeros = x.wrapping_sub(ONES) & !x & HIGHS & valid;
-    let found = zeros != 0;
-    let span = if found { zeros.trailing_zeros() as usize / 8 + 1 } else { (len + 1).min(need) };
-    let moved = if span >= 8 { u64::MAX } else { (1u64 << (8 * span)) - 1 };
-    ((span), found, ((word << 8) & moved) | (word & !moved) | u64::from(cell))
+fn nth_latest(slots: &[i64], need: usize) -> i64 {
+    let mut times = [i64::MIN; 16];
+    times[..slots.len()].copy_from_slice(slots);
+    // Batcher's odd-even merge sort of 16, latest first: straight-line compare-exchanges on
+    // registers, no branch (a comparison sort took 160 ns per patch, most of a tick's work).
+    macro_rules! latest_first {
+        ($(($a:literal, $b:literal)),*) => {$(
+            let (x, y) = (times[$a], times[$b]);
+            times[$a] = x.max(y);
+            times[$b] = x.min(y);
+        )*};
+    }
+    latest_first!(
+        (0, 1),
+        (2, 3),
+        (4, 5),
+        (6, 7),
+        (8, 9),
+        (10, 11),
+        (12, 13),
+        (14, 15),
+        (0, 2),
+        (1, 3),
+        (4, 6),
+        (5, 7),
+        (8, 10),
+        (9, 11),
+        (12, 14),
+        (13, 15),
+        (1, 2),
+        (5, 6),
+        (9, 10),
+        (13, 14),
+        (0, 4),
+        (1, 5),
+        (2, 6),
+        (3, 7),
+        (8, 12),
+        (9, 13),
+        (10, 14),
+        (11, 15),
+        (2, 4),
+        (3, 5),
+        (10, 12),
+        (11, 13),
+        (1, 2),
+        (3, 4),
+        (5, 6),
+        (9, 10),
+        (11, 12),
+        (13, 14),
+        (0, 8),
+        (1, 9),
+        (2, 10),
+        (3, 11),
+        (4, 12),
+        (5, 13),
+        (6, 14),
+        (7, 15),
+        (4, 8),
+        (5, 9),
+        (6, 10),
+        (7, 11),
+        (2, 4),
+        (3, 5),
+        (6, 8),
+        (7, 9),
+        (10, 12),
+        (11, 13),
+        (1, 2),
+        (3, 4),
+        (5, 6),
+        (7, 8),
+        (9, 10),
+        (11, 12),
+        (13, 14)
+    );
+    times[(need - 1) & 15]
 }
 
 /// The most bytes the lists may take (4 GiB holds those of a 16k x 16k sensor).
@@ -112,8 +207,9 @@ impl Occupancy {
         let stride = (s * s).div_ceil(2);
         let cell_bits = (s * s).next_power_of_two().trailing_zeros();
         let packed = s <= 4;
-        let per_patch = if packed { (8u128 << cell_bits) + 8 } else { stride as u128 * 12 };
-        let bytes = patches as u128 * (per_patch + 24);
+        // Its pixels' times or its list's, its counts and touched flag, its fill.
+        let per_patch = if packed { (8u128 << cell_bits) + 3 + 8 } else { stride as u128 * 12 + 8 + 8 };
+        let bytes = patches as u128 * per_patch;
         let refused = || {
             format!(
                 "needs {:.1} GB for its per-patch lists on this {} x {} sensor (patch_size {s}), over \
@@ -133,9 +229,13 @@ impl Occupancy {
             (s.min(height - i * s) * s.min(width - j * s)).div_ceil(2) as u32
         });
         let lists = if packed {
-            let mut lists: Vec<Packed> = zeroed(patches).ok_or_else(refused)?;
-            lists.iter_mut().zip(needs).for_each(|(list, need)| list.need = need);
-            Lists::Packed { patches: lists, times: zeroed(patches << cell_bits).ok_or_else(refused)? }
+            Lists::Pixels {
+                times: filled(patches << cell_bits, i64::MIN).ok_or_else(refused)?,
+                cell_bits,
+                need: needs.map(|need| need as u8).collect(),
+                distinct: zeroed(patches).ok_or_else(refused)?,
+                touched: Touched { is: zeroed(patches).ok_or_else(refused)?, list: Vec::new() },
+            }
         } else {
             let mut heads: Vec<Head> = zeroed(patches).ok_or_else(refused)?;
             heads.iter_mut().zip(needs).for_each(|(head, need)| head.need = need);
@@ -144,76 +244,91 @@ impl Occupancy {
         };
         Ok(Occupancy {
             stride,
-            cell_bits,
             cell_of_x: (0..config.width).map(|x| x % config.patch_size).collect(),
             cell_of_y: (0..config.height).map(|y| y % config.patch_size * config.patch_size).collect(),
             lists,
-            fill: vec![i64::MIN; patches],
+            fill: filled(patches, i64::MIN).ok_or_else(refused)?,
+            live: Live { is: zeroed(patches).ok_or_else(refused)?, ..Live::default() },
             counts: Counts::default(),
-            queue: Vec::new(),
-            head: 0,
+            waiting: Vec::new(),
+            waiting_from: 0,
+            next: 0,
         })
     }
 
-    /// Queues a checked chunk, in stream order, with its events' `patches` (the log's).
-    pub fn append(&mut self, events: &impl EventSource, patches: &[u32]) {
+    /// Notes the cells of a checked chunk, appended to the log after the events before it.
+    pub fn append(&mut self, events: &impl EventSource) {
         // The entered prefix goes once it is the larger half: amortized O(1) per event.
-        if 2 * self.head > self.queue.len() {
-            self.queue.drain(..self.head);
-            self.head = 0;
+        let entered = (self.next - self.waiting_from) as usize;
+        if 2 * entered > self.waiting.len() {
+            self.waiting.drain(..entered);
+            self.waiting_from = self.next;
         }
-        self.queue.reserve(events.len());
+        self.waiting.reserve(events.len());
         let (of_x, of_y) = (&self.cell_of_x, &self.cell_of_y);
-        let mut patches = patches.iter();
-        events.for_each(|x, y, t, _| {
-            let cell = of_y[usize::from(y)] + of_x[usize::from(x)];
-            let patch = *patches.next().expect("one patch per event");
-            self.queue.push((patch, cell, t));
-        });
+        events.for_each(|x, y, _, _| self.waiting.push(of_y[usize::from(y)] + of_x[usize::from(x)]));
     }
 
-    /// Enters the queued events with `t < limit`.
-    pub fn enter_below(&mut self, limit: i64) {
-        let pending = &self.queue[self.head..];
-        let run = pending.partition_point(|&(_, _, t)| t < limit);
-        self.enter(run, |_| false);
+    /// Global index of the next event to enter: `t` and `patches` passed to the calls that
+    /// enter are the log's from there on.
+    pub fn next(&self) -> u64 {
+        self.next
     }
 
-    /// The start rule: enters queued events with `t < cap` one at a time until half of the
+    /// Enters the waiting events with `t < limit`, and finds the fills they changed.
+    pub fn enter_below(&mut self, t: &[i64], patches: &[u32], limit: i64) {
+        let run = t.partition_point(|&t| t < limit);
+        self.enter(&t[..run], patches, false);
+        if let Lists::Pixels { times, cell_bits, need, touched, .. } = &mut self.lists {
+            let slots = 1 << *cell_bits;
+            for &patch in &touched.list {
+                let at = patch as usize;
+                let base = at << *cell_bits;
+                self.fill[at] = nth_latest(&times[base..base + slots], usize::from(need[at]));
+                self.live.add(at);
+                touched.is[at] = false;
+            }
+            touched.list.clear();
+        }
+    }
+
+    /// The start rule: enters waiting events with `t < cap` one at a time until half of the
     /// active patches (at least one) have filled; returns the time of the event that made it.
-    pub fn enter_until_half_filled(&mut self, cap: i64) -> Option<i64> {
-        let pending = &self.queue[self.head..];
-        let run = pending.partition_point(|&(_, _, t)| t < cap);
-        let half = |counts: &Counts| counts.filled > 0 && 2 * counts.filled >= counts.active;
-        let entered = self.enter(run, half);
-        (entered > 0 && half(&self.counts)).then(|| self.queue[self.head - 1].2)
+    pub fn enter_until_half_filled(&mut self, t: &[i64], patches: &[u32], cap: i64) -> Option<i64> {
+        let run = t.partition_point(|&t| t < cap);
+        let entered = self.enter(&t[..run], patches, true);
+        (entered > 0 && self.counts.half()).then(|| t[entered - 1])
     }
 
-    /// Enters the next `run` queued events in order, each moved to the front of its patch's
-    /// list (inserted, dropping the oldest entry of a full list, if it is not there), until
-    /// `stop` holds after one; returns how many were entered.
-    fn enter(&mut self, run: usize, stop: impl Fn(&Counts) -> bool) -> usize {
-        let events = &self.queue[self.head..self.head + run];
-        let (fill, counts) = (&mut self.fill, &mut self.counts);
+    /// Enters the next waiting events (their times `t` and `patches`, in order): each its
+    /// pixel's latest time, or moved to the front of its patch's list (inserted, dropping the
+    /// oldest entry of a full list, if it is not there). With the start rule (`starting`),
+    /// counts the active and filled patches and stops after the event that fills half of the
+    /// active ones; returns how many were entered.
+    fn enter(&mut self, t: &[i64], patches: &[u32], starting: bool) -> usize {
+        let stop = |counts: &Counts| starting && counts.half();
+        let from = (self.next - self.waiting_from) as usize;
+        let cells = &self.waiting[from..from + t.len()];
+        let events = t.iter().zip(&patches[..t.len()]).zip(cells);
+        let (fill, live, counts) = (&mut self.fill, &mut self.live, &mut self.counts);
         let mut entered = 0;
         match &mut self.lists {
-            Lists::Packed { patches, times } => {
-                let bits = self.cell_bits;
-                for &(patch, cell, t) in events {
+            Lists::Pixels { times, cell_bits, need, distinct, touched } => {
+                let bits = *cell_bits;
+                for ((&t, &patch), &cell) in events {
                     let at = patch as usize;
-                    let list = &mut patches[at];
-                    let (len, need) = (list.len as usize, list.need as usize);
-                    let base = at << bits;
-                    times[base + cell as usize] = t;
-                    let (span, found, word) = packed_enter(list.order, len, need, cell as u8);
-                    let grown = span.max(len);
-                    list.order = word;
-                    list.len = grown as u32;
-                    if !found {
-                        counts.grew(len, need);
+                    let slot = &mut times[at << bits | cell as usize];
+                    if starting {
+                        // Only the start rule counts distinct pixels.
+                        if *slot == i64::MIN {
+                            distinct[at] += 1;
+                            counts.grew(usize::from(distinct[at] - 1), usize::from(need[at]));
+                        }
                     }
-                    if grown == need {
-                        fill[at] = times[base + ((word >> (8 * (need - 1))) & 0xff) as usize];
+                    *slot = t;
+                    if !touched.is[at] {
+                        touched.is[at] = true;
+                        touched.list.push(patch);
                     }
                     entered += 1;
                     if stop(counts) {
@@ -223,7 +338,7 @@ impl Occupancy {
             }
             Lists::Wide { heads, cells, times } => {
                 let stride = self.stride;
-                for &(patch, cell, t) in events {
+                for ((&t, &patch), &cell) in events {
                     let patch = patch as usize;
                     let Head { len, need } = heads[patch];
                     let (len, need) = (len as usize, need as usize);
@@ -244,6 +359,7 @@ impl Occupancy {
                     }
                     if span.max(len) == need {
                         fill[patch] = times[need - 1];
+                        live.add(patch);
                     }
                     entered += 1;
                     if stop(counts) {
@@ -252,30 +368,46 @@ impl Occupancy {
                 }
             }
         }
-        self.head += entered;
+        self.next += entered as u64;
         entered
     }
 
     /// Each patch's window at tick `t_end`, `clamp(t_end - fill, dt_min, dt_max)` (dt_max for
     /// a patch not yet filled), written as the lookback `max(G, moved)`; returns `(min G,
-    /// max L)`.
-    pub fn steps(&self, config: &Config, t_end: i64, moved: i64, lookback: &mut [i64]) -> (i64, i64) {
+    /// max L)`. `lookback` is the grid of the last call (untouched since), and `moved` at
+    /// most `dt_max` (the clock never steps further): only live patches are written.
+    pub fn steps(&mut self, config: &Config, t_end: i64, moved: i64, lookback: &mut [i64]) -> (i64, i64) {
+        debug_assert!(moved <= config.dt_max);
+        let live = &mut self.live;
+        if !live.written {
+            lookback.fill(config.dt_max);
+            live.written = true;
+        }
         // G = t_end - clamp(fill, t_end - dt_max, t_end - dt_min): the clamp on the time
         // instead of the gap, so an unfilled patch (i64::MIN) lands on dt_max with no overflow.
         let (low, high) = (t_end - config.dt_max, t_end - config.dt_min);
         let (mut latest_fill, mut longest) = (low, 0);
-        for (lookback, &fill) in lookback.iter_mut().zip(&self.fill) {
-            let fill = fill.max(low).min(high);
+        let mut at = 0;
+        while let Some(&patch) = live.list.get(at) {
+            let patch = patch as usize;
+            let fill = self.fill[patch];
+            if fill <= low {
+                // G = dt_max from now on, until the patch fills again.
+                lookback[patch] = config.dt_max;
+                live.is[patch] = false;
+                live.list.swap_remove(at);
+                continue;
+            }
+            let fill = fill.min(high);
             latest_fill = latest_fill.max(fill);
-            *lookback = (t_end - fill).max(moved);
-            longest = longest.max(*lookback);
+            lookback[patch] = (t_end - fill).max(moved);
+            longest = longest.max(lookback[patch]);
+            at += 1;
+        }
+        if live.list.len() < lookback.len() {
+            longest = config.dt_max;
         }
         (t_end - latest_fill, longest)
-    }
-
-    /// Events queued, not yet entered.
-    pub fn queued(&self) -> usize {
-        self.queue.len() - self.head
     }
 }
 
@@ -284,19 +416,46 @@ mod tests {
     use super::*;
     use crate::{EventsView, Grid};
 
-    fn fed(config: &Config, events: &[(u16, u16, i64)]) -> Occupancy {
-        let grid = Grid::new(config);
-        let mut occupancy = Occupancy::new(config).unwrap();
-        let (x, y, t): (Vec<u16>, Vec<u16>, Vec<i64>) = (
-            events.iter().map(|e| e.0).collect(),
-            events.iter().map(|e| e.1).collect(),
-            events.iter().map(|e| e.2).collect(),
-        );
-        let p = vec![1u8; x.len()];
-        let events = EventsView::from_slices(&x, &y, &t, &p);
-        let patches: Vec<u32> = (0..x.len()).map(|i| grid.patch_of(x[i], y[i])).collect();
-        occupancy.append(&events, &patches);
-        occupancy
+    /// An occupancy fed `events`, with the stream-ordered times and patches a log keeps.
+    struct Fed {
+        occupancy: Occupancy,
+        t: Vec<i64>,
+        patches: Vec<u32>,
+    }
+
+    impl Fed {
+        fn new(config: &Config, events: &[(u16, u16, i64)]) -> Self {
+            let grid = Grid::new(config);
+            let mut occupancy = Occupancy::new(config).unwrap();
+            let (x, y, t): (Vec<u16>, Vec<u16>, Vec<i64>) = (
+                events.iter().map(|e| e.0).collect(),
+                events.iter().map(|e| e.1).collect(),
+                events.iter().map(|e| e.2).collect(),
+            );
+            let p = vec![1u8; x.len()];
+            occupancy.append(&EventsView::from_slices(&x, &y, &t, &p));
+            let patches = (0..x.len()).map(|i| grid.patch_of(x[i], y[i])).collect();
+            Fed { occupancy, t, patches }
+        }
+
+        fn waiting(&self) -> (&[i64], &[u32]) {
+            let next = self.occupancy.next() as usize;
+            (&self.t[next..], &self.patches[next..])
+        }
+
+        fn enter_below(&mut self, limit: i64) {
+            let next = self.occupancy.next() as usize;
+            self.occupancy.enter_below(&self.t[next..], &self.patches[next..], limit);
+        }
+
+        fn enter_until_half_filled(&mut self, cap: i64) -> Option<i64> {
+            let next = self.occupancy.next() as usize;
+            self.occupancy.enter_until_half_filled(&self.t[next..], &self.patches[next..], cap)
+        }
+
+        fn steps(&mut self, config: &Config, t_end: i64, moved: i64, lookback: &mut [i64]) -> (i64, i64) {
+            self.occupancy.steps(config, t_end, moved, lookback)
+        }
     }
 
     /// One 2 x 2 patch (m = 2): the window reaches the second most recent distinct pixel; a
@@ -304,7 +463,7 @@ mod tests {
     #[test]
     fn window_reaches_the_mth_most_recent_distinct_pixel() {
         let config = Config { patch_size: 2, dt_min: 1, dt_max: 1_000, ..Config::new(2, 2).unwrap() };
-        let mut occupancy = fed(&config, &[(0, 0, 10), (0, 0, 20), (1, 0, 30), (1, 0, 40), (0, 0, 50)]);
+        let mut occupancy = Fed::new(&config, &[(0, 0, 10), (0, 0, 20), (1, 0, 30), (1, 0, 40), (0, 0, 50)]);
         let mut lookback = [0];
         occupancy.enter_below(21);
         // One distinct pixel only: not filled, dt_max.
@@ -315,9 +474,9 @@ mod tests {
         occupancy.enter_below(51);
         // (0,0) at 50, (1,0) at 40.
         assert_eq!(occupancy.steps(&config, 51, 1, &mut lookback), (11, 11));
-        // The clamps, and moved as the floor of the lookback.
-        assert_eq!(occupancy.steps(&config, 5_000, 1, &mut lookback), (1_000, 1_000));
+        // Moved as the floor of the lookback, and the clamps (ticks only move forward).
         assert_eq!(occupancy.steps(&config, 51, 30, &mut lookback), (11, 30));
+        assert_eq!(occupancy.steps(&config, 5_000, 1, &mut lookback), (1_000, 1_000));
     }
 
     /// A full list drops its oldest pixel; edge patches need half of their own pixels.
@@ -325,7 +484,7 @@ mod tests {
     fn full_lists_drop_the_oldest_and_edges_need_half_their_pixels() {
         // 3 x 2 sensor, patch 2: patches of 4 px (m = 2) and an edge patch of 2 px (m = 1).
         let config = Config { patch_size: 2, kernel: 1, dt_min: 1, dt_max: 1_000, ..Config::new(3, 2).unwrap() };
-        let mut occupancy = fed(&config, &[(0, 0, 1), (1, 0, 2), (0, 1, 3), (2, 1, 4)]);
+        let mut occupancy = Fed::new(&config, &[(0, 0, 1), (1, 0, 2), (0, 1, 3), (2, 1, 4)]);
         occupancy.enter_below(5);
         let mut lookback = [0, 0];
         // Patch 0 holds (0,1)@3 and (1,0)@2; (0,0)@1 was dropped. The edge patch: (2,1)@4.
@@ -333,16 +492,40 @@ mod tests {
         assert_eq!(lookback, [3, 1]);
     }
 
+    /// The sorting network gives the `need`-th latest of any slots, ties and unfired
+    /// pixels included.
+    #[test]
+    fn nth_latest_is_the_sorted_slots_need_th() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for round in 0..20_000 {
+            let len = [1, 4, 16][round % 3];
+            // Few distinct values, so that ties are common; some pixels never fired.
+            let slots: Vec<i64> =
+                (0..len).map(|_| if next() % 5 == 0 { i64::MIN } else { (next() % 12) as i64 - 3 }).collect();
+            let mut sorted = slots.clone();
+            sorted.sort_unstable_by(|a, b| b.cmp(a));
+            for need in 1..=len.min(8) {
+                assert_eq!(nth_latest(&slots, need), sorted[need - 1], "{slots:?}, need {need}");
+            }
+        }
+    }
+
     #[test]
     fn start_rule_waits_for_half_of_the_active_patches() {
         let config = Config { patch_size: 2, kernel: 1, ..Config::new(4, 2).unwrap() };
         // Patch 0 fills at t = 2 while patch 1 is active: 1 of 2 is half.
-        let mut occupancy = fed(&config, &[(0, 0, 1), (2, 0, 1), (1, 0, 2), (3, 0, 9)]);
+        let mut occupancy = Fed::new(&config, &[(0, 0, 1), (2, 0, 1), (1, 0, 2), (3, 0, 9)]);
         assert_eq!(occupancy.enter_until_half_filled(100), Some(2));
-        assert_eq!(occupancy.queued(), 1);
+        assert_eq!(occupancy.waiting().0.len(), 1);
         // Nothing fills before the cap.
-        let mut occupancy = fed(&config, &[(0, 0, 1), (2, 0, 1), (1, 0, 200)]);
+        let mut occupancy = Fed::new(&config, &[(0, 0, 1), (2, 0, 1), (1, 0, 200)]);
         assert_eq!(occupancy.enter_until_half_filled(100), None);
-        assert_eq!(occupancy.queued(), 1);
+        assert_eq!(occupancy.waiting().0.len(), 1);
     }
 }

@@ -333,7 +333,7 @@ impl Partitioner {
         self.clock.get_or_insert_with(|| Self::start_clock(config, first));
         self.log.append(events, &self.grid);
         if let Some(occupancy) = &mut self.occupancy {
-            occupancy.append(events, self.log.last_patches(events.len()));
+            occupancy.append(events);
         }
         self.last_t = Some(last);
         self.run(Until::Known(last.max(self.watermark.unwrap_or(last))), visit);
@@ -410,7 +410,8 @@ impl Partitioner {
             let (min_step, longest) = match (&mut self.occupancy, counted) {
                 (Some(occupancy), _) => {
                     self.density.update(&mut self.grid, &self.config, reference, moved, &mut self.lookback, false);
-                    occupancy.enter_below(t_end);
+                    let (t, patches) = self.log.stream_from(occupancy.next());
+                    occupancy.enter_below(t, patches, t_end);
                     occupancy.steps(&self.config, t_end, moved, &mut self.lookback)
                 }
                 (None, Some(next)) => {
@@ -475,10 +476,11 @@ impl Partitioner {
         }
         let Some(occupancy) = &mut self.occupancy else { return true };
         let cap = clock.next;
-        match occupancy.enter_until_half_filled(cap) {
+        let (t, patches) = self.log.stream_from(occupancy.next());
+        match occupancy.enter_until_half_filled(t, patches, cap) {
             Some(t) => clock.next = (t + 1).max(clock.start + self.config.dt_min),
             None => {
-                let seen_past_cap = occupancy.queued() > 0;
+                let seen_past_cap = occupancy.next() < self.log.total();
                 let known_past_cap = match until {
                     Until::Known(known) => known >= cap,
                     Until::End => true,

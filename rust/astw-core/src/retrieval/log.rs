@@ -182,9 +182,11 @@ impl EventLog {
         }
     }
 
-    /// The patches of the last `count` events appended, in stream order.
-    pub fn last_patches(&self, count: usize) -> &[u32] {
-        &self.patch[self.patch.len() - count..]
+    /// The timestamps and patches of the events from global index `from` on (held: at or
+    /// after every `keep` given to [`EventLog::drop_before`]).
+    pub fn stream_from(&self, from: u64) -> (&[i64], &[u32]) {
+        let at = (from - self.offset) as usize;
+        (&self.t[at..], &self.patch[at..])
     }
 
     /// Timestamp of the held event of global index `global`, if it is held.
