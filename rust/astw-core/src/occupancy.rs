@@ -3,10 +3,10 @@
 //!
 //! A pixel is lit in `[T - L, T)` iff its latest event before `T` is at or after `T - L`, so a
 //! patch needs only its `m = ceil(A / 2)` most recently fired distinct pixels: the window
-//! reaching the oldest of them lights exactly `m` pixels or more (ties). They are kept as a
-//! move-to-front list per patch, updated per event in stream order as events enter the
-//! clock's span. Events pushed ahead of the clock wait as their cells only: their times and
-//! patches are read from the partitioner's stream-ordered log when they enter.
+//! reaching the oldest of them lights exactly `m` pixels or more (ties). Events enter in
+//! stream order as they enter the clock's span; those pushed ahead of the clock wait as their
+//! cells only, their times and patches read from the partitioner's stream-ordered log when
+//! they enter.
 
 use crate::{Config, EventSource};
 
@@ -14,27 +14,27 @@ use crate::{Config, EventSource};
 #[derive(Debug)]
 enum Lists {
     /// Patch sides up to 4 (the default among them): each pixel's latest time in its own slot
-    /// (`times[patch << cell_bits | cell]`, `i64::MIN` before it fires), one store per event;
-    /// a patch's fill is found again, from its at most 16 slots, at the first tick after it
-    /// had events (on the sparklers, once per 20 of them; a move-to-front list cost a
-    /// dependent load per event).
-    Pixels { times: Vec<i64>, cell_bits: u32, need: Vec<u8>, distinct: Vec<u8>, touched: Touched },
+    /// (`times[patch << cell_bits | cell]`, `i64::MIN` before it fires), one independent
+    /// store per event where a list costs a dependent load; a patch's fill is found again
+    /// from its at most 16 slots at the first tick after it had events, and a patch has many
+    /// events between two ticks wherever events are dense.
+    Pixels { times: Vec<i64>, cell_bits: u32, need: Vec<u8>, distinct: Vec<u8>, touched: Patches },
     /// Larger patches: a move-to-front list of `stride` cells and their times per patch.
     Wide { heads: Vec<Head>, cells: Vec<u32>, times: Vec<i64> },
 }
 
-/// The patches whose fill may lie within `dt_max` of the clock: the others' window is
-/// `dt_max`, written once when they leave (on the sparklers about one patch in eight is live,
-/// and a pass over the whole grid at every tick cost more than the events).
+/// A set of patches, listed in the order they joined.
 #[derive(Debug, Default)]
-struct Live {
+struct Patches {
     is: Vec<bool>,
     list: Vec<u32>,
-    /// The grid passed to [`Occupancy::steps`] holds `dt_max` for every patch not live.
-    written: bool,
 }
 
-impl Live {
+impl Patches {
+    fn new(patches: usize) -> Option<Self> {
+        Some(Patches { is: zeroed(patches)?, list: Vec::new() })
+    }
+
     #[inline]
     fn add(&mut self, patch: usize) {
         if !self.is[patch] {
@@ -42,13 +42,6 @@ impl Live {
             self.list.push(patch as u32);
         }
     }
-}
-
-/// The patches with events entered since their fill was last found.
-#[derive(Debug, Default)]
-struct Touched {
-    is: Vec<bool>,
-    list: Vec<u32>,
 }
 
 #[derive(Debug)]
@@ -62,7 +55,12 @@ pub struct Occupancy {
     /// Latest time of each patch's `m`-th most recent distinct pixel; `i64::MIN` until `m`
     /// distinct pixels fired.
     fill: Vec<i64>,
-    live: Live,
+    /// The patches whose fill may lie within `dt_max` of the clock: the others' window is
+    /// `dt_max`, written once as they leave, so that a tick costs its live patches rather
+    /// than the grid (most patches are idle at any time on a real scene).
+    live: Patches,
+    /// The grid passed to [`Occupancy::steps`] holds `dt_max` for every patch not live.
+    grid_written: bool,
     counts: Counts,
     /// The cells (`(y % s) * s + x % s`) of the events appended and not yet entered: that of
     /// global index `next` is `waiting[next - waiting_from]`.
@@ -118,7 +116,7 @@ fn nth_latest(slots: &[i64], need: usize) -> i64 {
     let mut times = [i64::MIN; 16];
     times[..slots.len()].copy_from_slice(slots);
     // Batcher's odd-even merge sort of 16, latest first: straight-line compare-exchanges on
-    // registers, no branch (a comparison sort took 160 ns per patch, most of a tick's work).
+    // registers, with no branch to mispredict.
     macro_rules! latest_first {
         ($(($a:literal, $b:literal)),*) => {$(
             let (x, y) = (times[$a], times[$b]);
@@ -234,7 +232,7 @@ impl Occupancy {
                 cell_bits,
                 need: needs.map(|need| need as u8).collect(),
                 distinct: zeroed(patches).ok_or_else(refused)?,
-                touched: Touched { is: zeroed(patches).ok_or_else(refused)?, list: Vec::new() },
+                touched: Patches::new(patches).ok_or_else(refused)?,
             }
         } else {
             let mut heads: Vec<Head> = zeroed(patches).ok_or_else(refused)?;
@@ -248,7 +246,8 @@ impl Occupancy {
             cell_of_y: (0..config.height).map(|y| y % config.patch_size * config.patch_size).collect(),
             lists,
             fill: filled(patches, i64::MIN).ok_or_else(refused)?,
-            live: Live { is: zeroed(patches).ok_or_else(refused)?, ..Live::default() },
+            live: Patches::new(patches).ok_or_else(refused)?,
+            grid_written: false,
             counts: Counts::default(),
             waiting: Vec::new(),
             waiting_from: 0,
@@ -379,9 +378,9 @@ impl Occupancy {
     pub fn steps(&mut self, config: &Config, t_end: i64, moved: i64, lookback: &mut [i64]) -> (i64, i64) {
         debug_assert!(moved <= config.dt_max);
         let live = &mut self.live;
-        if !live.written {
+        if !self.grid_written {
             lookback.fill(config.dt_max);
-            live.written = true;
+            self.grid_written = true;
         }
         // G = t_end - clamp(fill, t_end - dt_max, t_end - dt_min): the clamp on the time
         // instead of the gap, so an unfilled patch (i64::MIN) lands on dt_max with no overflow.
