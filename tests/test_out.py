@@ -31,6 +31,13 @@ class DLPackOnly:
         return self.array.__dlpack_device__()
 
 
+class Tensor(DLPackOnly):
+    """DLPack and views by slicing, as a PyTorch tensor has: what comes back is a tensor too."""
+
+    def __getitem__(self, item: Any) -> "Tensor":
+        return Tensor(self.array[item])
+
+
 @pytest.mark.parametrize("dtype", ["float32", "int16", "uint8"])
 @pytest.mark.parametrize("threads", [1, 2])
 def test_frames_into_out_equal_new_frames_and_reuse_it(dtype: str, threads: int) -> None:
@@ -47,6 +54,11 @@ def test_frames_into_out_equal_new_frames_and_reuse_it(dtype: str, threads: int)
     shared = np.zeros_like(out)
     _, got = astw.frames(events, CONFIG, "count", threads=threads, out=DLPackOnly(shared))
     assert shared[: len(t_end)].tobytes() == expected.tobytes() and np.shares_memory(got, shared)
+    # A tensor that slices comes back as itself, its first K frames.
+    tensor = Tensor(np.zeros_like(out))
+    _, got = astw.frames(events, CONFIG, "count", threads=threads, out=tensor)
+    assert isinstance(got, Tensor) and got.array.shape == expected.shape
+    assert np.shares_memory(got.array, tensor.array) and got.array.tobytes() == expected.tobytes()
 
 
 def test_frames_out_is_checked_with_advice() -> None:
@@ -130,6 +142,10 @@ def test_stream_out_too_small_is_refused_unchanged() -> None:
     expected_t, expected = reference.push(chunk)
     np.testing.assert_array_equal(t_end, expected_t)
     assert frames.tobytes() == expected.tobytes()
+    rest = events[len(events) // 2 :]
+    _, expected = reference.push(rest)
+    _, frames = stream.push(rest, out=Tensor(np.zeros((stream.most_frames(rest), 2, 64, 96), np.float32)))
+    assert isinstance(frames, Tensor) and frames.array.tobytes() == expected.tobytes()
     with pytest.raises(ValueError, match="ring must be a number of buffers from 1 to 1024"):
         astw.FrameStream(CONFIG, "count", ring=0)
 
@@ -141,6 +157,9 @@ def test_window_to_frame_into_out(dtype: str) -> None:
     out = np.full(expected.shape, 9, dtype)
     got = window.to_frame("stacked_histogram", out=out)
     assert np.shares_memory(got, out) and out.tobytes() == expected.tobytes()
+    tensor = Tensor(np.zeros_like(out))
+    assert window.to_frame("stacked_histogram", out=tensor) is tensor
+    assert tensor.array.tobytes() == expected.tobytes()
     with pytest.raises(ValueError, match=r"out= must have shape \(20, 64, 96\)"):
         window.to_frame("stacked_histogram", out=np.zeros((2, 64, 96), dtype))
     buffer = bytearray(expected.nbytes)  # any writable buffer, as uint8

@@ -72,7 +72,8 @@ def frames(
     ``out``: memory to render into instead of a new array, reused from call to call: a
     C-contiguous writable array ``(K', C, height, width)`` with ``K' >= K`` (a NumPy array, a
     PyTorch tensor, pinned or not, through DLPack, or any buffer), in ``dtype`` (or giving
-    it). Its first ``K`` frames are cleared and written; the result is a NumPy view of them.
+    it). Its first ``K`` frames are cleared and written; the result is ``out[:K]``, a view of
+    out's own type (a tensor for a tensor), or a NumPy view for other buffers.
 
     >>> t_end, x = frames(events, Config(width=640, height=480), "voxel", bins=5)
     >>> x.shape                                     # (K, 5, 480, 640)
@@ -118,7 +119,7 @@ class FrameStream(_astw.FrameStream):
     array ``(K', C, height, width)`` of the stream's dtype (NumPy, a PyTorch tensor through
     DLPack, any writable buffer) that is cleared and written from its first frame, refused
     unchanged if the call may complete more than ``K'`` frames (``most_frames(chunk)`` says
-    how many); or ``ring=N`` keeps N buffers of its own and writes each call's frames into the
+    how many), and returned as ``out[:k]`` like ``frames(out=)``; or ``ring=N`` keeps N buffers of its own and writes each call's frames into the
     next, clearing only what its last frames wrote: a frame a call returns stays valid until
     N more calls have been made, then it is overwritten.
 

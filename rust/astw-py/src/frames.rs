@@ -108,7 +108,11 @@ pub(crate) fn frames<'py>(
             })
             .map_err(frames_error)?
         });
-        Ok((t_end.into_pyarray(py), crate::out::first(&array, frames)?))
+        let frames = match out {
+            Some(out) => crate::out::written(out, &array, Some(frames))?,
+            None => array.into_any(),
+        };
+        Ok((t_end.into_pyarray(py), frames))
     })
 }
 
@@ -185,7 +189,7 @@ impl FrameStream {
                 })
                 .map_err(frames_error)?
             });
-            return Ok((t_end.into_pyarray(py), crate::out::first(&array, filled)?));
+            return Ok((t_end.into_pyarray(py), crate::out::written(out, &array, Some(filled))?));
         }
         let ringed = py.detach(|| lock(&self.live).ring.is_some());
         if !ringed {
@@ -234,7 +238,7 @@ impl FrameStream {
                 });
                 // A refused call leaves the ring where it was.
                 ring.next = (slot + 1) % ring.buffers.len();
-                Ok((t_end, crate::out::first(&array, filled)?.unbind()))
+                Ok((t_end, crate::out::first(array.as_any(), filled)?.unbind()))
             })
         });
         let (t_end, frames) = done?;

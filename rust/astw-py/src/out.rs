@@ -98,8 +98,22 @@ pub(crate) fn checked<'py>(
 }
 
 /// `array[:frames]`, a view.
-pub(crate) fn first<'py>(array: &Bound<'py, PyUntypedArray>, frames: usize) -> PyResult<Bound<'py, PyAny>> {
+pub(crate) fn first<'py>(array: &Bound<'py, PyAny>, frames: usize) -> PyResult<Bound<'py, PyAny>> {
     array.get_item(pyo3::types::PySlice::new(array.py(), 0, frames as isize, 1))
+}
+
+/// What a call that wrote into `out` (seen as `array`) returns: `out` itself where it is a
+/// NumPy array or a tensor that slices (DLPack and `__getitem__`), so that a PyTorch caller
+/// gets a tensor back, else the NumPy view of its memory; its first `frames` frames as a view
+/// (`None`: `out` is one frame).
+pub(crate) fn written<'py>(
+    out: &Bound<'py, PyAny>,
+    array: &Bound<'py, PyUntypedArray>,
+    frames: Option<usize>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let own = out.is_instance_of::<PyUntypedArray>() || (out.hasattr("__dlpack__")? && out.hasattr("__getitem__")?);
+    let whole = if own { out.clone() } else { array.clone().into_any() };
+    frames.map_or(Ok(whole.clone()), |frames| first(&whole, frames))
 }
 
 /// What a frames call returns: `(t_end, frames)`.

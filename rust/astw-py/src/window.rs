@@ -96,8 +96,8 @@ impl Window {
     /// `[t_end - lookback, t_end)`. `kind`: "count", "binary", "time_surface", "voxel" (bins,
     /// default 5) or "stacked_histogram" (bins, default 10; counts clipped at `cutoff`).
     /// `out`: a `(C, height, width)` array to write into instead (NumPy, a tensor through
-    /// DLPack, any writable buffer; cleared first, its dtype the frame's), returned as a NumPy
-    /// view of it.
+    /// DLPack, any writable buffer; cleared first, its dtype the frame's), returned itself (a
+    /// NumPy view for a buffer that is neither an array nor a tensor).
     ///
     /// >>> w.to_frame("voxel", bins=5).shape
     /// (5, 480, 640)
@@ -127,7 +127,7 @@ impl Window {
                 let cells = writable.as_slice_mut()?;
                 py.detach(|| inner.render_into(representation, cells)).map_err(representation_error)?;
             });
-            return Ok(array.into_any());
+            return crate::out::written(out, &array, None);
         }
         with_cell!(dtype, C => {
             let frame = py.detach(|| inner.to_frame::<C>(representation)).map_err(representation_error)?;
