@@ -189,6 +189,41 @@ def test_label_times() -> None:
         astw.frames(SCENE, CONFIG, at=[0.5])
 
 
+@pytest.mark.parametrize(
+    "config",
+    [CONFIG.replace(controller="occupancy"), astw.Config.mixed(CONFIG.width, CONFIG.height, 400, 20_000)],
+    ids=["occupancy", "events"],
+)
+def test_times_before_a_waiting_first_tick_take_empty_frames(config: astw.Config) -> None:
+    """A controller whose first tick waits for its events (docs/algorithm.md) answers a time
+    between t_start + dt_min and that tick with an empty frame ending at t_start, never with a
+    later window (which would hold events from after the time), whoever renders it."""
+    windows = list(astw.partition(SCENE, config, t0=0))
+    first = windows[0].t_end
+    assert first > config.dt_min + 1, "the scene must make the first tick wait"
+    at = np.array([config.dt_min, first - 1, first, windows[1].t_end + 5])
+    expected_t = [0, 0, first, windows[1].t_end]
+    expected = np.stack(
+        [np.zeros_like(windows[0].to_frame("count"))] * 2
+        + [windows[0].to_frame("count"), windows[1].to_frame("count")]
+    )
+    garbage = np.full((len(at), *expected.shape[1:]), 7, np.float32)
+    for threads in (1, 2):
+        for out in (None, garbage.copy()):
+            t_end, frames = astw.frames(SCENE, config, "count", t0=0, at=at, threads=threads, out=out)
+            np.testing.assert_array_equal(t_end, expected_t)
+            assert frames.tobytes() == expected.tobytes()
+    for ring in (None, 2):
+        stream = astw.FrameStream(config, "count", t0=0, at=at, ring=ring)
+        pieces = [stream.push(chunk) for chunk in np.array_split(SCENE, 7)] + [stream.flush()]
+        np.testing.assert_array_equal(np.concatenate([t for t, _ in pieces]), expected_t)
+        assert np.concatenate([f for _, f in pieces]).tobytes() == expected.tobytes()
+    stream = astw.FrameStream(config, "count", t0=0, at=at)
+    t_end, frames = stream.push(SCENE, out=garbage.copy())
+    assert t_end.tolist() == expected_t[: len(t_end)] and len(t_end) >= 3
+    assert frames.tobytes() == expected[: len(t_end)].tobytes()
+
+
 def test_empty_windows_are_zero_frames() -> None:
     events = np.zeros(2, dtype=astw.EVENT_DTYPE)
     events["t"] = [0, 100_000]

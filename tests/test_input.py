@@ -313,10 +313,10 @@ def test_integers_beyond_64_bits_are_refused_naming_them(call: Callable[[], Any]
 def test_window_to_frame_checks_argument_types() -> None:
     window = first_window()
     with pytest.raises(TypeError, match="bins must be an integer, got 2.5"):
-        window.to_frame("voxel", bins=2.5)  # type: ignore[arg-type]
+        window.to_frame("voxel", bins=2.5)  # type: ignore[call-overload]
     with pytest.raises(TypeError, match="cutoff must be an integer, got True"):
         window.to_frame("stacked_histogram", cutoff=True)
-    assert window.to_frame("stacked_histogram", bins=2, cutoff=np.int32(1)).shape == (4, 24, 32)  # type: ignore[arg-type]
+    assert window.to_frame("stacked_histogram", bins=2, cutoff=np.int32(1)).shape == (4, 24, 32)  # type: ignore[call-overload]
 
 
 def test_partition_checks_the_whole_stream_first() -> None:

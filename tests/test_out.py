@@ -34,7 +34,7 @@ class DLPackOnly:
 class Tensor(DLPackOnly):
     """DLPack and views by slicing, as a PyTorch tensor has: what comes back is a tensor too."""
 
-    def __getitem__(self, item: Any) -> "Tensor":
+    def __getitem__(self, item: Any) -> Tensor:
         return Tensor(self.array[item])
 
 

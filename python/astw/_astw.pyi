@@ -1,7 +1,7 @@
 """Type stubs of the Rust extension (rust/astw-py)."""
 
 from collections.abc import Callable, Iterator
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal, TypeVar, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -92,6 +92,7 @@ class Window:
         accesses (``.copy()`` it to modify it)."""
     @property
     def events(self) -> np.ndarray[Any, np.dtype[np.void]]: ...
+    @overload
     def to_frame(
         self,
         kind: str,
@@ -100,8 +101,21 @@ class Window:
         cutoff: int = 10,
         dtype: Any = None,
         tau: int | None = None,
-        out: Any = None,
+        out: None = None,
     ) -> npt.NDArray[Any]: ...
+    @overload
+    def to_frame(
+        self,
+        kind: str,
+        *,
+        bins: int | None = None,
+        cutoff: int = 10,
+        dtype: Any = None,
+        tau: int | None = None,
+        out: Any,
+    ) -> Any:
+        """With ``out``: ``out`` itself (a NumPy array or a tensor), or a NumPy view of another
+        buffer."""
     def __len__(self) -> int: ...
     def __reduce__(self) -> tuple[Callable[..., Window], tuple[Any, ...]]:
         """Pickles as its grids, indices and events; restored holding its own copy of them."""

@@ -65,8 +65,10 @@ def frames(
 
     ``at``: times (int64) to sample at, e.g. a detection dataset's label timestamps. Then frame
     ``i`` is the latest window with ``t_end <= at[i]``, and ``t_end[i]`` says which; memory is
-    proportional to ``len(at)``, not to the number of windows. A time before the first tick
-    raises ``ValueError``. Frames that could not be allocated raise ``MemoryError`` before any
+    proportional to ``len(at)``, not to the number of windows. A time before ``t_start +
+    dt_min`` raises ``ValueError``; one before the first tick of a controller that waits for
+    its events (occupancy, events) takes an empty frame with ``t_end = t_start``, never a later
+    window (docs/algorithm.md). Frames that could not be allocated raise ``MemoryError`` before any
     work, naming their size. ``filters`` (``astw.filters`` objects) take the recording first.
 
     ``out``: memory to render into instead of a new array, reused from call to call: a
@@ -105,7 +107,8 @@ class FrameStream(_astw.FrameStream):
     window or event; ``lookback`` holds the grids of the frames the last call returned;
     ``dtype`` as for :func:`frames`. With
     ``at`` (non-decreasing times), each requested time's frame comes out as soon as its window
-    is settled, so a stream of label times is answered on the fly.
+    is settled, so a stream of label times is answered on the fly (a time before a waiting
+    first tick takes an empty frame, as in :func:`frames`).
 
     The frames equal those of :func:`frames` on the whole stream, however it is split. A push
     (or ``advance``) past a pause whose frames could not be allocated raises ``MemoryError``
@@ -119,9 +122,10 @@ class FrameStream(_astw.FrameStream):
     array ``(K', C, height, width)`` of the stream's dtype (NumPy, a PyTorch tensor through
     DLPack, any writable buffer) that is cleared and written from its first frame, refused
     unchanged if the call may complete more than ``K'`` frames (``most_frames(chunk)`` says
-    how many), and returned as ``out[:k]`` like ``frames(out=)``; or ``ring=N`` keeps N buffers of its own and writes each call's frames into the
-    next, clearing only what its last frames wrote: a frame a call returns stays valid until
-    N more calls have been made, then it is overwritten.
+    how many), and returned as ``out[:k]`` like ``frames(out=)``; or ``ring=N`` keeps N
+    buffers of its own and writes each call's frames into the next, clearing only what its
+    last frames wrote: a frame a call returns stays valid until N more calls have been made,
+    then it is overwritten.
 
     >>> stream = FrameStream(Config(width=640, height=480), "stacked_histogram")
     >>> t_end, x = stream.push(chunk)      # frames completed by this chunk (maybe none)

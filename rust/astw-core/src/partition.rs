@@ -193,6 +193,11 @@ impl Partitioner {
         self.clock.filter(|_| !self.starting).map(|clock| clock.next)
     }
 
+    /// `t_start`, once the clock has started (at `t0`, or at the first event).
+    pub fn clock_start(&self) -> Option<i64> {
+        self.clock.map(|clock| clock.start)
+    }
+
     /// How far past a tick the stream must be known before the tick is emitted: `dt_max`
     /// with `controller = "events"` (the tick waits for its successor), else 0.
     pub fn lookahead(&self) -> i64 {

@@ -105,6 +105,24 @@ pub fn prefault_while(out: &mut [f32], busy: &(dyn Fn() -> bool + Sync)) {
     }
 }
 
+/// The requests from `*next` on (`count` in all, the `i`-th at `time(i)`, in time order)
+/// that `tick` finds unanswered and before it: at the first tick only, those between
+/// `t_start + dt_min` and a first tick that waited for its events (docs/algorithm.md). No
+/// window ends by them; each takes an empty frame ending at `t_start` (`tick.t_prev`), never
+/// a later window, which would hold events from after the requested time.
+pub(super) fn before_first_tick(
+    tick: &Tick<'_>,
+    next: &mut usize,
+    count: usize,
+    time: impl Fn(usize) -> i64,
+) -> std::ops::Range<usize> {
+    let first = *next;
+    while tick.index == 0 && *next < count && time(*next) < tick.t_end {
+        *next += 1;
+    }
+    first..*next
+}
+
 mod plan;
 mod render;
 mod stream;

@@ -288,6 +288,14 @@ impl FramePlan {
             let first = slots.next()?;
             Some(Targets { first, copies: slots.collect(), clear })
         };
+        // Requests before the first tick, their frames left empty (see `before_first_tick`).
+        let empty = |targets: Option<Targets<'_, C>>| {
+            for frame in targets.into_iter().flat_map(|targets| std::iter::once(targets.first).chain(targets.copies)) {
+                if clear {
+                    frame.fill(C::default());
+                }
+            }
+        };
         match (&self.grouping, &self.windows) {
             (Some(grouping), Some(windows)) => {
                 if let Grouping::Ranges(_) = grouping {
@@ -302,6 +310,8 @@ impl FramePlan {
             (grouping, _) => {
                 let mut next = 0;
                 let targets_of = |tick: &Tick<'_>| {
+                    let early = before_first_tick(tick, &mut next, order.len(), |i| self.times[order[i]]);
+                    empty(targets(early, tick.t_prev));
                     targets(answered(tick.last, tick.t_next, &self.times, order, &mut next), tick.t_end)
                 };
                 let mut partitioner = match grouping {
@@ -405,10 +415,10 @@ pub(super) fn planned_windows(
 ) -> Plan {
     let mut windows = Some(Vec::new());
     let (mut kept, mut allowed) = (0, 0);
-    let mut keep = |tick: &Tick<'_>, answers: std::ops::Range<usize>| {
+    let mut keep = |answers: std::ops::Range<usize>, window: &dyn Fn(std::ops::Range<usize>) -> Planned| {
         let Some(planned) = windows.as_mut().filter(|_| !answers.is_empty()) else { return };
         allowed += budget * answers.len();
-        let window = Planned::new(tick.t_end, tick.lookback.iter().copied(), answers);
+        let window = window(answers);
         kept += window.bytes();
         if kept > allowed {
             windows = None;
@@ -421,14 +431,19 @@ pub(super) fn planned_windows(
             let order = time_order(times);
             let mut next = 0;
             feed(&mut partitioner, events, |tick| {
-                keep(tick, answered(tick.last, tick.t_next, times, &order, &mut next))
+                // Times before the first tick: an empty window (lookbacks 0) at t_start.
+                let early = before_first_tick(tick, &mut next, order.len(), |i| times[order[i]]);
+                keep(early, &|answers| Planned::uniform(tick.t_prev, tick.lookback.len(), 0, answers));
+                let answers = answered(tick.last, tick.t_next, times, &order, &mut next);
+                keep(answers, &|answers| Planned::new(tick.t_end, tick.lookback.iter().copied(), answers));
             });
             (times.to_vec(), order, windows)
         }
         None => {
             let mut times = Vec::new();
             feed(&mut partitioner, events, |tick| {
-                keep(tick, times.len()..times.len() + 1);
+                let answers = times.len()..times.len() + 1;
+                keep(answers, &|answers| Planned::new(tick.t_end, tick.lookback.iter().copied(), answers));
                 times.push(tick.t_end);
             });
             let order = (0..times.len()).collect();

@@ -90,12 +90,10 @@ impl<'a, C: Cell> FrameSlots<'a, C> {
         self.filled
     }
 
-    /// Renders `tick` into the next slot (cleared first) and copies it into `repeats - 1`
-    /// more.
-    fn render(&mut self, renderer: &mut Renderer, tick: &Tick<'_>, repeats: usize) {
-        let len = self.frame_len;
-        let first = self.filled;
-        for slot in first..first + repeats {
+    /// Clears the `count` slots from the next one on.
+    fn clear(&mut self, renderer: &Renderer, count: usize) {
+        let (len, first) = (self.frame_len, self.filled);
+        for slot in first..first + count {
             let frame = &mut self.data[slot * len..(slot + 1) * len];
             match self.wrote.as_deref_mut() {
                 Some(wrote) => {
@@ -107,6 +105,22 @@ impl<'a, C: Cell> FrameSlots<'a, C> {
                 None => frame.fill(C::default()),
             }
         }
+    }
+
+    /// `count` empty frames ending at `t_end`, of zero lookbacks over `patches` patches:
+    /// requested times before the first tick (see [`early`]).
+    fn empty(&mut self, renderer: &Renderer, t_end: i64, count: usize, patches: usize) {
+        self.clear(renderer, count);
+        self.filled += count;
+        self.t_end.extend(std::iter::repeat_n(t_end, count));
+        self.lookback.resize(self.lookback.len() + count * patches, 0);
+    }
+
+    /// Renders `tick` into the next slot (cleared first) and copies it into `repeats - 1`
+    /// more.
+    fn render(&mut self, renderer: &mut Renderer, tick: &Tick<'_>, repeats: usize) {
+        let (len, first) = (self.frame_len, self.filled);
+        self.clear(renderer, repeats);
         let (before, rest) = self.data.split_at_mut((first + 1) * len);
         let frame = &mut before[first * len..];
         match self.wrote.as_deref_mut() {
@@ -161,7 +175,16 @@ impl FrameStream {
         self.renderer.frame_len()
     }
 
-    /// A requested time before the first tick can never be answered.
+    /// [`FrameStream::check_first_tick`] before the first tick, from the clock's start (or
+    /// `events`' first time, for a clock that starts with them).
+    fn check_first_tick_of(&self, events: &impl EventSource) -> Result<(), FramesError> {
+        match (self.partitioner.next_tick(), events.is_empty()) {
+            (None, false) => self.check_first_tick(self.partitioner.clock_start().unwrap_or(events.t(0))),
+            _ => Ok(()),
+        }
+    }
+
+    /// A requested time before `start + dt_min` can never be answered.
     pub(super) fn check_first_tick(&self, start: i64) -> Result<(), FramesError> {
         let first = start + self.dt_min;
         match self.at.as_deref().and_then(|times| times.first()) {
@@ -211,9 +234,7 @@ impl FrameStream {
     /// [`FrameStream::batches`] instead.
     pub fn push<C: Cell>(&mut self, events: &impl EventSource) -> Result<Frames<C>, FramesError> {
         self.partitioner.check(events)?;
-        if self.partitioner.next_tick().is_none() && !events.is_empty() {
-            self.check_first_tick(events.t(0))?;
-        }
+        self.check_first_tick_of(events)?;
         let mut out = Frames::empty(self.frame_len());
         if !events.is_empty() {
             let (first, last) = (events.t(0), events.t(events.len() - 1));
@@ -231,9 +252,7 @@ impl FrameStream {
     /// bounded by the budget. A refused chunk changes nothing.
     pub fn batches(&self, events: &impl EventSource, max_bytes: usize) -> Result<Steps, FramesError> {
         self.partitioner.check(events)?;
-        if self.partitioner.next_tick().is_none() && !events.is_empty() {
-            self.check_first_tick(events.t(0))?;
-        }
+        self.check_first_tick_of(events)?;
         // Each step completes at most 2 * windows + 1 windows (see `Steps`).
         let frame_bytes = self.frame_len() * size_of::<f32>();
         let windows = (max_bytes / frame_bytes.max(1)).saturating_sub(1) / 2;
@@ -290,11 +309,9 @@ impl FrameStream {
     /// chunk is checked as [`FrameStream::push`] checks it.
     pub fn most_frames_of_push(&self, events: &impl EventSource) -> Result<usize, FramesError> {
         self.partitioner.check(events)?;
+        self.check_first_tick_of(events)?;
         if events.is_empty() {
             return Ok(0);
-        }
-        if self.partitioner.next_tick().is_none() {
-            self.check_first_tick(events.t(0))?;
         }
         Ok(self.most_frames_until(events.t(events.len() - 1), Some(events.t(0)), events.len()))
     }
@@ -341,6 +358,11 @@ impl FrameStream {
     }
 }
 
+/// How many requested times [`before_first_tick`] `tick`.
+fn early(at: Option<&[i64]>, answered: &mut usize, tick: &Tick<'_>) -> usize {
+    at.map_or(0, |times| before_first_tick(tick, answered, times.len(), |i| times[i]).len())
+}
+
 /// How many frames `tick` gives: one for every requested time it answers (one, without `at`).
 fn repeats(at: Option<&[i64]>, answered: &mut usize, tick: &Tick<'_>) -> usize {
     match at {
@@ -363,6 +385,12 @@ pub(super) fn collect<C: Cell>(
     tick: &Tick<'_>,
     out: &mut Frames<C>,
 ) {
+    let early = early(at, answered, tick);
+    if early > 0 {
+        out.data.resize(out.data.len() + early * out.frame_len, C::default());
+        out.t_end.extend(std::iter::repeat_n(tick.t_prev, early));
+        out.lookback.resize(out.lookback.len() + early * tick.lookback.len(), 0);
+    }
     let repeats = repeats(at, answered, tick);
     if repeats == 0 {
         return;
@@ -388,6 +416,10 @@ fn collect_into<C: Cell>(
     tick: &Tick<'_>,
     out: &mut FrameSlots<'_, C>,
 ) {
+    let early = early(at, answered, tick);
+    if early > 0 {
+        out.empty(renderer, tick.t_prev, early, tick.lookback.len());
+    }
     let repeats = repeats(at, answered, tick);
     if repeats > 0 {
         out.render(renderer, tick, repeats);

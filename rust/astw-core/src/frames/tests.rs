@@ -88,8 +88,9 @@ fn fixed_windows_in_closed_form_equal_the_clocks() {
         let view = EventsView::from_slices(&x[..events], &y[..events], &t[..events], &p[..events]);
         let config = Config { dt_min: dt, dt_max: dt, t_ref: 20_000, ..Config::new(48, 32).unwrap() };
         let (first, last) = (t0.unwrap_or(t[0]) + dt, t[events - 1]);
-        // Unsorted, repeated, on and between ticks, and past the end.
-        let at = [last, first, first + 3 * dt, first + dt - 1, last + 5 * dt, first];
+        // Unsorted, repeated, on and between ticks, and past the end (none before the first
+        // tick, which the requests' check refuses).
+        let at = [last.max(first), first, first + 3 * dt, first + dt - 1, last + 5 * dt, first];
         for times in [None, Some(&at[..])] {
             let clock = Partitioner::clock_only(config.clone(), t0).unwrap();
             let expected = planned_windows(clock, &view, times, 1 << 30);
