@@ -135,6 +135,22 @@ def test_threads_give_the_same_windows_on_real_recordings(name: str) -> None:
         assert [window_record(w) for w in streamed] == one
 
 
+@pytest.mark.parametrize("name", ["sparklers_evt2", "driving_evt3"])
+def test_frame_streams_on_two_threads_give_the_same_frames(name: str) -> None:
+    events = real_events(name)
+    width, height = (640, 480) if name == "sparklers_evt2" else (1280, 720)
+    config = astw.Config(width=width, height=height, patch_size=2, dt_min=500, dt_max=5_000, t_ref=5_000)
+    _, expected = astw.frames(events, config, "count", dtype="int16", threads=1)
+    for ring in (None, 2):
+        stream = astw.FrameStream(config, "count", dtype="int16", threads=2, ring=ring)
+        assert stream.threads == 2
+        got = [
+            stream.push(events[start : start + 30_000])[1].copy() for start in range(0, len(events), 30_000)
+        ]
+        got.append(stream.flush()[1])
+        assert np.concatenate(got).tobytes() == expected.tobytes()
+
+
 def test_partitions_in_a_row_give_the_same_windows() -> None:
     # Each partitioner takes over the (emptied) buffers the last dropped one left, sized for
     # another grid in between: nothing of the earlier recording may reach the windows.

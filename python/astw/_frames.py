@@ -110,7 +110,9 @@ class FrameStream(_astw.FrameStream):
     is settled, so a stream of label times is answered on the fly (a time before a waiting
     first tick takes an empty frame, as in :func:`frames`).
 
-    The frames equal those of :func:`frames` on the whole stream, however it is split. A push
+    The frames equal those of :func:`frames` on the whole stream, however it is split, and on
+    any number of ``threads`` (None: one per core), over which the partitioner's buffer is
+    worked as ``Partitioner(threads=)`` does; the frames render on the calling thread. A push
     (or ``advance``) past a pause whose frames could not be allocated raises ``MemoryError``
     and changes nothing: ``advance`` through the pause in steps, taking its frames a few at a
     time. Any thread may call it; calls take turns.
@@ -144,11 +146,22 @@ class FrameStream(_astw.FrameStream):
         dtype: Any = None,
         tau: int | None = None,
         ring: int | None = None,
+        threads: int | None = None,
         filters: Sequence[Any] = (),
     ) -> FrameStream:
         sample = None if at is None else times(at)
         self = super().__new__(
-            cls, config, kind, bins=bins, cutoff=cutoff, t0=t0, at=sample, dtype=dtype, tau=tau, ring=ring
+            cls,
+            config,
+            kind,
+            bins=bins,
+            cutoff=cutoff,
+            t0=t0,
+            at=sample,
+            dtype=dtype,
+            tau=tau,
+            ring=ring,
+            threads=threads,
         )
         self._filters = tuple(filters)
         return self

@@ -249,7 +249,7 @@ impl FrameStream {
 #[pymethods]
 impl FrameStream {
     #[new]
-    #[pyo3(signature = (config, kind, *, bins=None, cutoff=None, t0=None, at=None, dtype=None, tau=None, ring=None))]
+    #[pyo3(signature = (config, kind, *, bins=None, cutoff=None, t0=None, at=None, dtype=None, tau=None, ring=None, threads=None))]
     #[allow(clippy::too_many_arguments)] // the keywords of astw.FrameStream
     fn new(
         py: Python<'_>,
@@ -262,8 +262,10 @@ impl FrameStream {
         dtype: Option<&Bound<'_, PyAny>>,
         tau: Option<&Bound<'_, PyAny>>,
         ring: Option<&Bound<'_, PyAny>>,
+        threads: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let core = Config::of(config)?;
+        let threads = self::threads(threads)?;
         let dtype = self::dtype(dtype)?;
         let representation = representation(kind, bins, cutoff, tau)?;
         let t0 = optional_time("t0", t0)?;
@@ -288,7 +290,8 @@ impl FrameStream {
         let shape = (representation.channels(), core.height as usize, core.width as usize);
         let grid = core.grid_shape();
         let at = at.map(|times| times.as_array().to_vec());
-        let stream = astw_core::FrameStream::new(core.clone(), t0, representation, at).map_err(frames_error)?;
+        let stream = astw_core::FrameStream::with_threads(core.clone(), t0, representation, at, threads)
+            .map_err(frames_error)?;
         Ok(FrameStream {
             live: Mutex::new(Live { stream, lookback: Vec::new(), generation: 0, ring }),
             config: Py::new(py, Config { inner: core })?,
@@ -402,6 +405,13 @@ impl FrameStream {
     #[getter]
     fn kind(&self) -> &str {
         &self.kind
+    }
+
+    /// The threads its partitioner's buckets are worked on (``threads=``; None made it one
+    /// per core). Frames render on the calling thread.
+    #[getter]
+    fn threads(&self, py: Python<'_>) -> usize {
+        py.detach(|| lock(&self.live).stream.partitioner().threads())
     }
 
     /// Events held in the buffer now.

@@ -151,6 +151,18 @@ impl FrameStream {
         representation: Representation,
         at: Option<Vec<i64>>,
     ) -> Result<Self, FramesError> {
+        Self::with_threads(config, t0, representation, at, 1)
+    }
+
+    /// [`FrameStream::new`] whose partitioner works its buckets on `threads` threads (0: one
+    /// per core; see [`Partitioner::with_threads`]); the frames render on the calling thread.
+    pub fn with_threads(
+        config: Config,
+        t0: Option<i64>,
+        representation: Representation,
+        at: Option<Vec<i64>>,
+        threads: usize,
+    ) -> Result<Self, FramesError> {
         if let Some(times) = &at {
             if let Some(position) = times.windows(2).position(|pair| pair[1] < pair[0]) {
                 return Err(FramesError::Unsorted { position: position + 1, time: times[position + 1] });
@@ -159,7 +171,8 @@ impl FrameStream {
         // A stream that could not hold even one frame is refused at once.
         let renderer = renderer_for(representation, config.width, config.height, config.patch_size)?;
         let dt_min = config.dt_min;
-        let stream = FrameStream { partitioner: Partitioner::new(config, t0)?, renderer, at, answered: 0, dt_min };
+        let partitioner = Partitioner::with_threads(config, t0, threads)?;
+        let stream = FrameStream { partitioner, renderer, at, answered: 0, dt_min };
         if let Some(start) = t0 {
             stream.check_first_tick(start)?;
         }
