@@ -252,6 +252,9 @@ class Job:
     representation: str
     config: Config | None
     downsample: int
+    #: The partitioner's threads: one per core for a run in this process alone, one where
+    #: processes or Dask workers already take a sequence each (more would oversubscribe).
+    threads: int | None = None
 
 
 def representation_name(representation: str, config: Config | None) -> str:
@@ -296,7 +299,14 @@ def _frames(job: Job, times: np.ndarray, events: Iterable[np.ndarray]) -> Iterat
     for _ in range(early):
         yield np.zeros((2 * BINS, height, width), np.uint8)
     stream = FrameStream(
-        config, "stacked_histogram", bins=BINS, cutoff=CUTOFF, t0=0, at=times[early:], dtype="uint8"
+        config,
+        "stacked_histogram",
+        bins=BINS,
+        cutoff=CUTOFF,
+        t0=0,
+        at=times[early:],
+        dtype="uint8",
+        threads=job.threads,
     )
     for chunk in events:
         for _, batch in stream.batches(chunk):
@@ -513,7 +523,8 @@ def preprocess(
     found = sequences(Path(root), dataset)
     if shard is not None:
         found = [s for s in found if shard_of(s, shard[1]) == shard[0]]
-    jobs = [Job(s, Path(out), dataset, representation, config, downsample) for s in found]
+    threads = None if workers == 1 and client is None else 1
+    jobs = [Job(s, Path(out), dataset, representation, config, downsample, threads) for s in found]
     Path(out).mkdir(parents=True, exist_ok=True)
     results, failures = [], []
     for job, outcome in _run(jobs, workers, client, progress):
