@@ -70,8 +70,7 @@ impl Partitioner {
     }
 
     /// [`Partitioner::new`] working its buckets on `threads` threads (0: one per core; bands
-    /// of patches, see [`crate::retrieval::bands`]): the same windows, indices and frames on
-    /// any number.
+    /// of patches, see docs/design.md): the same windows, indices and frames on any number.
     ///
     /// ```
     /// use astw_core::{Config, EventsView, Partitioner};

@@ -28,9 +28,9 @@ fn keepers() -> Vec<&'static dyn Kept> {
     KEEPERS.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).clone()
 }
 
-/// Frees every buffer astw keeps for reuse (at most [`KEPT`] buffers of [`KEPT_BYTES`] per
-/// pool of window and selection buffers, and one dropped partitioner's buffers of at most
-/// [`SPARE_BYTES`]); returns the bytes freed. Streams running meanwhile are unaffected: they
+/// Frees every buffer astw keeps for reuse (a few bounded buffers per pool of window and
+/// selection buffers, and one dropped partitioner's buffers, bounded: `KEPT`, `KEPT_BYTES`
+/// and `SPARE_BYTES` in this module); returns the bytes freed. Streams running meanwhile are unaffected: they
 /// allocate afresh where a kept buffer would have served.
 ///
 /// ```
