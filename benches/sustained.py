@@ -7,9 +7,9 @@ Streams: a uniform 1280 x 720 stream (IMX636-sized) at each rate, and the looped
 recording of ``compare.py`` replayed at each rate (its timestamps scaled). Two jobs per chunk:
 every completed window's indices read (``Partitioner.push``, then ``w.indices``), and 1 ms
 count frames in int16 into a ring of reused buffers (``FrameStream(ring=4)``). The events are
-made before the clock starts. Each run first pushes ``max(t_ref, dt_max)`` plus a little of
+made before the clock starts. Each run first pushes ``WARM_SPANS * max(t_ref, dt_max)`` of
 the stream untimed, so that the buffer has grown to what it holds in steady state (a live
-camera runs for minutes; the first quarter second only faults in the buffer's pages), then
+camera runs for minutes; its first second or so only faults in the buffer's pages), then
 times ``--seconds`` of pushes and reads. Page faults are those of the timed part.
 """
 
@@ -24,6 +24,12 @@ import numpy as np
 from compare import looped
 
 import astw
+
+
+#: The untimed lead-in, in spans of the longest lookback: the buckets keep up to two spans of
+#: events (a bucket is trimmed once half of it is dead), leases hold back another, and the
+#: process's memory (the buffer's pages, its allocator's heap) settles only after about five.
+WARM_SPANS = 6
 
 
 def uniform(width: int, height: int, rate: float, seconds: float, seed: int = 5) -> np.ndarray:
@@ -71,8 +77,8 @@ def with_indices(config: astw.Config, threads: int) -> Callable[[np.ndarray], No
 
 
 def count_frames(config: astw.Config, threads: int) -> Callable[[np.ndarray], None]:
-    # A stream's frames render on the calling thread; `threads` has no say there.
-    stream = astw.FrameStream(config, "count", dtype="int16", ring=4)
+    # The partitioner's buffer on `threads` threads; the frames render on the calling thread.
+    stream = astw.FrameStream(config, "count", dtype="int16", ring=4, threads=threads)
     return lambda part: stream.push(part)
 
 
@@ -104,11 +110,11 @@ def main() -> None:
     print("| stream | job | threads | " + " | ".join(f"{r:g} Mev/s" for r in args.rates) + " | kept up to |")
     print("|---|---|---:|" + "---:|" * len(args.rates) + "---:|")
     for label, (config, make) in streams.items():
-        warm_ms = (max(config.t_ref, config.dt_max) + 100_000) // 1_000
+        warm_ms = WARM_SPANS * max(config.t_ref, config.dt_max) // 1_000
         span = args.seconds + warm_ms / 1e3
         parts_by_rate = {rate: chunks(make(rate * 1e6, span)) for rate in args.rates}
         for job_name, job in jobs.items():
-            for threads in (1, 2) if job is with_indices else (1,):
+            for threads in (1, 2):
                 cells, kept = [], 0.0
                 for rate, parts in parts_by_rate.items():
                     seconds, faults = run(job(config, threads), parts, warm_ms)
