@@ -25,7 +25,6 @@ from compare import looped
 
 import astw
 
-
 #: The untimed lead-in, in spans of the longest lookback: the buckets keep up to two spans of
 #: events (a bucket is trimmed once half of it is dead), leases hold back another, and the
 #: process's memory (the buffer's pages, its allocator's heap) settles only after about five.
