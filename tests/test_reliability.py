@@ -485,6 +485,7 @@ def test_batches_equal_one_push_however_bounded(events_per_window: int | None) -
         # there is emitted with its successor's time known, which may close a second).
         least = 1 if events_per_window is None else 2
         assert all(len(t) <= max(least, 2 * ((budget // frame_bytes - 1) // 2) + 1) for t, _ in batches)
+        assert all(len(t) == len(f) > 0 for t, f in batches), "no batch is empty"
         assert np.array_equal(np.concatenate([t for t, _ in batches]), expected_t)
         assert np.array_equal(np.concatenate([f for _, f in batches]), expected)
         assert stream.pushed == len(events)
@@ -494,6 +495,8 @@ def test_batches_equal_one_push_however_bounded(events_per_window: int | None) -
         bad["x"][-1] = 99
         refused.batches(bad)
     assert refused.pushed == 0
+    quiet = astw.FrameStream(config, "count")
+    assert list(quiet.batches(events[:1])) == [] and quiet.pushed == 1, "a chunk completing no frame has no batch"
 
 
 def test_a_time_range_ending_at_the_last_int64_leaves_that_time_out(tmp_path: Path) -> None:

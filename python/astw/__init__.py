@@ -7,9 +7,12 @@ bounded memory. ``import astw`` loads the engine and its API; the CLI, ``evaluat
 ``render``, ``synthetic`` and ``tonic`` load when first used.
 
 >>> import astw
+>>> events = astw.synthetic.bars(640, 480, duration=100_000).events  # or astw.read(path).events
 >>> cfg = astw.Config(width=640, height=480)
 >>> for w in astw.partition(events, cfg):
-...     w.t_end, w.lookback, w.indices, w.events
+...     t_end, lookback, indices = w.t_end, w.lookback, w.indices  # lookback: (120, 160) µs
+>>> t_end, len(indices), lookback.shape
+(125521, 124769, (120, 160))
 """
 
 from __future__ import annotations

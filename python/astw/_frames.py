@@ -77,9 +77,15 @@ def frames(
     it). Its first ``K`` frames are cleared and written; the result is ``out[:K]``, a view of
     out's own type (a tensor for a tensor), or a NumPy view for other buffers.
 
-    >>> t_end, x = frames(events, Config(width=640, height=480), "voxel", bins=5)
-    >>> x.shape                                     # (K, 5, 480, 640)
-    >>> _, x = frames(events, cfg, "stacked_histogram", at=labels["t"])
+    >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
+    >>> cfg = Config(width=640, height=480)
+    >>> t_end, x = frames(events, cfg, "voxel", bins=5)
+    >>> x.shape, x.dtype
+    ((8, 5, 480, 640), dtype('float32'))
+    >>> label_times = np.array([20_000, 45_000])
+    >>> t_end, x = frames(events, cfg, "stacked_histogram", at=label_times, dtype="uint8")
+    >>> t_end.tolist(), x.shape
+    ([17043, 38691], (2, 20, 480, 640))
     """
     sample = None if at is None else times(at)
     if filters:
@@ -129,9 +135,13 @@ class FrameStream(_astw.FrameStream):
     last frames wrote: a frame a call returns stays valid until N more calls have been made,
     then it is overwritten.
 
-    >>> stream = FrameStream(Config(width=640, height=480), "stacked_histogram")
-    >>> t_end, x = stream.push(chunk)      # frames completed by this chunk (maybe none)
-    >>> t_end, x = stream.flush()          # the rest, at end of stream
+    >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
+    >>> stream = FrameStream(Config(width=640, height=480), "stacked_histogram", dtype="uint8")
+    >>> for chunk in np.array_split(events, 4):  # a camera's chunks
+    ...     t_end, x = stream.push(chunk)  # the frames this chunk completes (maybe none)
+    >>> t_end, x = stream.flush()  # the rest, at end of stream
+    >>> t_end.tolist(), x.shape
+    ([57072], (1, 20, 480, 640))
     """
 
     def __new__(
@@ -181,7 +191,10 @@ class FrameStream(_astw.FrameStream):
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes
         (into ``out`` if given). A refused chunk changes nothing.
 
-        >>> t_end, x = FrameStream(Config(width=8, height=8)).push(chunk)
+        >>> stream = FrameStream(Config(width=8, height=8))
+        >>> t_end, x = stream.push((np.array([3, 4]), np.array([4, 4]), np.array([0, 2_500]), np.array([1, 0])))
+        >>> t_end.tolist(), x.shape, x[:, 1, 4, 3].tolist()  # channel 1: ON events
+        ([1000], (1, 2, 8, 8), [1.0])
         """
         return super().push(self._kept(events), out)
 
@@ -189,7 +202,13 @@ class FrameStream(_astw.FrameStream):
         """The most frames ``push(events)`` may complete: the first dimension an ``out=``
         for it needs.
 
-        >>> out = np.zeros((stream.most_frames(chunk), 2, 480, 640), np.int16)
+        >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
+        >>> stream = FrameStream(Config(width=640, height=480), dtype="int16")
+        >>> chunk = events[:100_000]
+        >>> out = np.empty((stream.most_frames(chunk), 2, 480, 640), np.int16)  # reused
+        >>> t_end, x = stream.push(chunk, out=out)
+        >>> x.base is out, len(x) <= len(out)
+        (True, True)
         """
         return super().most_frames(prepare(events))
 
@@ -199,8 +218,11 @@ class FrameStream(_astw.FrameStream):
         chunk completes (a hot pixel at short windows completes thousands). Checked whole
         first: a refused chunk changes nothing. Another call on the stream ends the batches (RuntimeError).
 
-        >>> for t_end, x in stream.batches(chunk):
-        ...     writer.append(x)
+        >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
+        >>> stream = FrameStream(Config(width=640, height=480))
+        >>> budget = 3 * 2 * 480 * 640 * 4  # three float32 count frames
+        >>> [len(x) for t_end, x in stream.batches(events, max_bytes=budget)]
+        [1, 1, 1, 1, 1, 1, 1]
         """
         return super().batches(self._kept(events), max_bytes)
 
@@ -213,6 +235,8 @@ def rvt_stacked_histogram(
     and last timestamps in float32, counts wrapping past 255 as RVT's fast mode does, then
     clipped at ``cutoff``. The baseline to check a pipeline against (``docs/algorithm.md``).
 
+    >>> events = astw.synthetic.bars(640, 480, duration=100_000).events
+    >>> t, t_label = events["t"], 80_000
     >>> rvt_stacked_histogram(events[(t > t_label - 50_000) & (t <= t_label)], 480, 640).shape
     (20, 480, 640)
     """

@@ -47,10 +47,12 @@ class EventStream:
     ``t_start <= t < t_end`` (DAT and DSEC HDF5 seek straight there). Out-of-order timestamps
     raise ``ValueError`` naming the position unless ``monotonic="clamp"``.
 
-    >>> events = astw.stream("drive.raw", chunk_events=1_000_000)
+    >>> np.save("scene.npy", astw.synthetic.bars(640, 480, duration=50_000).events)  # or a .raw, .dat, ...
+    >>> events = astw.stream("scene.npy", chunk_events=30_000, width=640, height=480)
     >>> p = astw.Partitioner(astw.Config(width=events.width, height=events.height))
-    >>> for chunk in events:
-    ...     windows = p.push(chunk)
+    >>> windows = [w for chunk in events for w in p.push(chunk)] + p.flush()
+    >>> events.format, len(windows)
+    ('npy', 8)
     """
 
     def __init__(
@@ -117,9 +119,10 @@ stream = EventStream
 class Recording:
     """A whole recording: ``events`` (``EVENT_DTYPE``), sensor size, format and path.
 
-    >>> rec = astw.read("drive.raw")
+    >>> np.save("scene.npy", astw.synthetic.bars(640, 480, duration=50_000).events)
+    >>> rec = astw.read("scene.npy", width=640, height=480)
     >>> rec.width, rec.height, rec.format, len(rec)
-    (1280, 720, 'evt3', 4218843)
+    (640, 480, 'npy', 100800)
     """
 
     events: np.ndarray
@@ -151,8 +154,12 @@ def read(
 ) -> Recording:
     """Reads a whole event file (same options as :func:`stream`).
 
-    >>> rec = astw.read("drive.raw")
-    >>> rec.events, rec.width, rec.height, rec.format
+    >>> np.save("scene.npy", astw.synthetic.bars(640, 480, duration=50_000).events)
+    >>> rec = astw.read("scene.npy", width=640, height=480, t_start=10_000, t_end=20_000)
+    >>> rec
+    Recording('scene.npy', format='npy', 640 x 480, 20,160 events over 9,800 µs)
+    >>> int(rec.events["t"].min()), int(rec.events["t"].max())
+    (10000, 19800)
     """
     path = os.fspath(path)
     _astw.check_options(format, width, height, monotonic, t_start, t_end)

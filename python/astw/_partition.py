@@ -32,10 +32,13 @@ class Partitioner(_astw.Partitioner):
     the windows are those of the kept events, and ``indices`` count kept events. A chunk is
     checked before the filters see it, so a refused chunk changes neither.
 
+    >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
     >>> p = Partitioner(Config(width=640, height=480))
-    >>> windows = p.push(chunk)        # windows completed by this chunk
-    >>> windows += p.advance(t_now)    # no event earlier than t_now will come
-    >>> windows += p.flush()           # end of stream
+    >>> windows = p.push(events[:60_000])  # the windows this chunk completes
+    >>> windows += p.push(events[60_000:])  # (p.advance(t): no event before t will come)
+    >>> windows += p.flush()  # end of stream
+    >>> [w.t_end for w in windows] == [w.t_end for w in astw.partition(events, p.config)]
+    True
     >>> clean = Partitioner(Config(width=640, height=480), filters=[astw.filters.HotPixels(640, 480)])
     """
 
@@ -63,6 +66,7 @@ class Partitioner(_astw.Partitioner):
         0/1, -1/+1 or bool) or a tuple/mapping of four 1-D arrays. Columns of the engine's
         dtypes (x, y uint16, t int64, p uint8/bool) are read in place; others are converted once.
 
+        >>> x, y, t, pol = np.array([1, 2]), np.array([1, 1]), np.array([0, 1_500]), np.array([1, -1])
         >>> p = Partitioner(Config(width=8, height=8))
         >>> [w.t_end for w in p.push((x, y, t, pol))]
         [1000]
@@ -95,9 +99,11 @@ def partition(
     kept events, and ``indices`` index ``astw.filters.through(filters, events)``. ``threads``
     as for :class:`Partitioner`: the same windows on any number.
 
-    >>> cfg = Config(width=640, height=480)
-    >>> for w in partition(events, cfg):
-    ...     w.t_end, w.lookback, w.indices, w.events
+    >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
+    >>> windows = list(partition(events, Config(width=640, height=480)))
+    >>> w = windows[3]
+    >>> w.t_end, w.lookback.shape, len(w.indices), w.events.dtype == astw.EVENT_DTYPE
+    (10963, (120, 160), 16868, True)
     """
     if filters:
         from .filters import through

@@ -3,7 +3,16 @@
 Errors print one line on stderr and exit with status 2 (for a folder, one line per recording
 that failed, after the others were written).
 
->>> main(["info", "drive.raw"])
+>>> np.save("scene.npy", astw.synthetic.bars(640, 480, duration=50_000).events)
+>>> main(["info", "scene.npy", "--width", "640", "--height", "480"])
+scene.npy
+  format npy, 640 x 480
+  100,800 events over 49.8 ms
+  mean rate 2.024 Mev/s, peak 2.400 Mev/s (1 ms bins)
+0
+>>> main(["partition", "scene.npy", "--width", "640", "--height", "480", "-o", "scene.h5", "--quiet"])
+8 frames of count written to scene.h5
+0
 """
 
 from __future__ import annotations
@@ -191,7 +200,12 @@ def _representation(args: argparse.Namespace) -> tuple[int | None, int]:
 def info(path: str, options: dict[str, Any], chunk_events: int) -> str:
     """One paragraph about an event file: format, geometry, events, span, mean and peak rate.
 
-    >>> print(info("drive.raw", {}, 1_000_000))
+    >>> np.save("scene.npy", astw.synthetic.bars(640, 480, duration=50_000).events)
+    >>> print(info("scene.npy", {"width": 640, "height": 480}, 1_000_000))
+    scene.npy
+      format npy, 640 x 480
+      100,800 events over 49.8 ms
+      mean rate 2.024 Mev/s, peak 2.400 Mev/s (1 ms bins)
     """
     events = stream(path, chunk_events, **options)
     count, first, last = 0, None, None
@@ -263,9 +277,13 @@ def partition_file(
     the settings that made it as attributes. Written under a temporary name (``token`` names
     the run), read back and only then renamed to ``target``. Returns K.
 
-    >>> args = build_parser().parse_args(["partition", "drive.raw", "-o", "drive.h5"])
-    >>> partition_file(args.input, args.output, args)
-    1342
+    The ``astw partition`` command's work for one file, after ``main`` checked and completed
+    ``args``:
+
+    >>> np.save("scene.npy", astw.synthetic.bars(640, 480, duration=50_000).events)
+    >>> main(["partition", "scene.npy", "--width", "640", "--height", "480", "-o", "scene.h5", "--quiet"])
+    8 frames of count written to scene.h5
+    0
     """
     import h5py
 

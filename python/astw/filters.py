@@ -3,10 +3,17 @@ background-activity filter (noise), and hot pixels. Each is a stream: push chunk
 order and get the kept events back in the layout given; the events kept are the same however
 the stream is split. The rules, exactly, are in ``docs/algorithm.md``.
 
+>>> events = astw.synthetic.bars(640, 480, duration=100_000, noise_rate=1.0).events
+>>> hot_pixel = np.zeros(500, astw.EVENT_DTYPE)  # pixel (10, 20) firing at 5 kHz
+>>> hot_pixel["x"], hot_pixel["y"], hot_pixel["t"] = 10, 20, np.arange(500) * 200
+>>> events = np.sort(np.concatenate([events, hot_pixel]), order="t", kind="stable")
 >>> hot = astw.filters.HotPixels(640, 480)
->>> clean = hot.apply(events)            # the events of pixels judged hot are dropped
->>> hot.dropped_pixels                   # (N, 2) x, y
+>>> clean = hot.apply(events)  # the events of pixels judged hot are dropped
+>>> hot.dropped_pixels.tolist(), len(events) - len(clean)  # (N, 2) x, y
+([[10, 20]], 400)
 >>> denoised = astw.filters.BackgroundActivity(640, 480, window=10_000).apply(clean)
+>>> len(denoised)
+203554
 """
 
 from __future__ import annotations
@@ -36,7 +43,10 @@ def through(filters: Sequence[_Filter], events: Events) -> Any:
     """``events`` through each of ``filters`` in turn, in their layout (what ``filters=`` of
     ``Partitioner``, ``partition``, ``frames`` and ``FrameStream`` does to every chunk).
 
+    >>> events = astw.synthetic.bars(640, 480, duration=50_000, noise_rate=1.0).events
     >>> kept = through([HotPixels(640, 480), Refractory(640, 480, period=1_000)], events)
+    >>> len(events), len(kept)
+    (116169, 92020)
     """
     for step in filters:
         events = step.apply(events)
@@ -50,14 +60,20 @@ class _Filter:
         """The kept events of a chunk, in its layout (a structured array, a mapping or a tuple
         of columns). A refused chunk (outside the sensor, out of time order) changes nothing.
 
+        >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
         >>> kept = astw.filters.Refractory(640, 480, period=1_000).apply(events)
+        >>> kept.dtype == events.dtype, len(events), len(kept)
+        (True, 100800, 76830)
         """
         return _select(events, self._engine.kept(prepare(events)))
 
     def kept(self, events: Events) -> npt.NDArray[np.int64]:
         """The positions of the kept events of a chunk (int64, ascending).
 
-        >>> mask_positions = astw.filters.Refractory(640, 480, period=1_000).kept(events)
+        >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
+        >>> positions = astw.filters.Refractory(640, 480, period=1_000).kept(events)
+        >>> positions.dtype, len(positions)
+        (dtype('int64'), 76830)
         """
         return self._engine.kept(prepare(events))
 
@@ -69,7 +85,9 @@ class Refractory(_Filter):
     """Drops an event when its pixel had an event, kept or not, at most ``period`` before it
     (Tonic's ``RefractoryPeriod``, except that a pixel's first event is always kept).
 
-    >>> Refractory(640, 480, period=1_000).apply(events)
+    >>> x, y, t, p = np.array([5, 5, 5]), np.array([7, 7, 7]), np.array([0, 600, 1_700]), np.array([1, 1, 0])
+    >>> Refractory(640, 480, period=1_000).apply((x, y, t, p))[2]  # 600 is 600 after 0; 1700 is 1100 after 600
+    array([   0, 1700])
     """
 
     def __init__(self, width: int, height: int, period: int) -> None:
@@ -81,7 +99,9 @@ class BackgroundActivity(_Filter):
     ``window`` before it: isolated noise goes (Tonic's ``Denoise(filter_time=window)``, except
     that events before the first ``window`` are judged like the others).
 
-    >>> BackgroundActivity(640, 480, window=10_000).apply(events)
+    >>> x, y, t, p = np.array([5, 6, 300]), np.array([7, 7, 9]), np.array([0, 2_000, 3_000]), np.array([1, 1, 0])
+    >>> BackgroundActivity(640, 480, window=10_000).apply((x, y, t, p))[0]  # (6, 7) has a neighbour
+    array([6])
     """
 
     def __init__(self, width: int, height: int, window: int) -> None:
@@ -97,8 +117,12 @@ class HotPixels(_Filter):
     The defaults (20 ms bins, 10 times the neighbours, 20 events) catch pixels firing above
     1 kHz on their own.
 
+    >>> t = np.arange(0, 100_000, 200)  # one pixel at 5 kHz for 100 ms
     >>> hot = HotPixels(640, 480, period=20_000, factor=10.0, min_events=20)
-    >>> hot.apply(events); hot.dropped_pixels
+    >>> len(hot.apply((np.full(len(t), 3), np.full(len(t), 4), t, np.ones(len(t), np.uint8)))[2])
+    100
+    >>> hot.dropped_pixels.tolist()  # hot from the first bin's end on: its first 20 ms kept
+    [[3, 4]]
     """
 
     def __init__(

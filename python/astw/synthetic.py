@@ -59,7 +59,10 @@ class Scene:
     def rows_of(self, lane: int) -> slice:
         """The rows of a lane, for slicing frames or masks.
 
-        >>> frame[:, scene.rows_of(1)]   # the fast bar's lane of a (C, H, W) frame
+        >>> scene = bars(128, 96, speeds=(200, 4000), duration=50_000)
+        >>> frame = astw.frames(scene.events, astw.Config(width=128, height=96))[1][-1]
+        >>> frame[:, scene.rows_of(1)].shape  # the fast bar's lane of a (C, H, W) frame
+        (2, 48, 128)
         """
         return slice(self.lanes[lane].top, self.lanes[lane].bottom)
 

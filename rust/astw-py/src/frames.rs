@@ -347,7 +347,9 @@ impl FrameStream {
     /// Declares that no event earlier than ``t`` will come; returns the frames that completes
     /// (into ``out`` if given).
     ///
-    /// >>> t_end, x = FrameStream(Config(width=8, height=8), t0=0).advance(1_000)
+    /// >>> t_end, x = astw.FrameStream(astw.Config(width=8, height=8), t0=0).advance(1_000)
+    /// >>> t_end.tolist(), x.shape
+    /// ([1000], (1, 2, 8, 8))
     #[pyo3(signature = (t, out=None))]
     fn advance<'py>(
         &self,
@@ -364,7 +366,11 @@ impl FrameStream {
 
     /// Ends the stream and returns the remaining frames (into ``out`` if given).
     ///
+    /// >>> stream = astw.FrameStream(astw.Config(width=8, height=8), "binary")
+    /// >>> _ = stream.push((np.array([3]), np.array([4]), np.array([0]), np.array([1])))
     /// >>> t_end, x = stream.flush()
+    /// >>> t_end.tolist(), x.shape, float(x[0, 0, 4, 3])
+    /// ([1000], (1, 1, 8, 8), 1.0)
     #[pyo3(signature = (out=None))]
     fn flush<'py>(&self, py: Python<'py>, out: Option<&Bound<'py, PyAny>>) -> PyResult<FramesOut<'py>> {
         let most = |stream: &astw_core::FrameStream| Ok(stream.most_frames_of_flush());

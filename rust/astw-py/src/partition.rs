@@ -73,7 +73,7 @@ impl Partitioner {
     /// quiet scenes) and returns the windows that completes. Later chunks must not go below
     /// ``t``.
     ///
-    /// >>> p = Partitioner(Config(width=8, height=8), t0=0)
+    /// >>> p = astw.Partitioner(astw.Config(width=8, height=8), t0=0)
     /// >>> [w.t_end for w in p.advance(1000)]
     /// [1000]
     fn advance(&self, py: Python<'_>, t: &Bound<'_, PyAny>) -> PyResult<Vec<Window>> {
@@ -84,8 +84,11 @@ impl Partitioner {
     /// Ends the stream: returns the remaining windows, up to and including the first tick
     /// past the last event. The partitioner is finished afterwards (push raises RuntimeError).
     ///
-    /// >>> p = Partitioner(Config(width=8, height=8))
-    /// >>> _ = p.push(chunk); last = p.flush()
+    /// >>> p = astw.Partitioner(astw.Config(width=8, height=8))
+    /// >>> [w.t_end for w in p.push((np.array([1, 2]), np.array([1, 1]), np.array([0, 1_500]), np.array([1, 0])))]
+    /// [1000]
+    /// >>> [(w.t_end, len(w)) for w in p.flush()]
+    /// [(109800, 2)]
     fn flush(&self, py: Python<'_>) -> PyResult<Vec<Window>> {
         Ok(windows(py.detach(|| lock(&self.inner).flush()).map_err(input_error)?))
     }

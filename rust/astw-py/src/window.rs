@@ -17,8 +17,10 @@ use crate::out::with_cell;
 /// and 65,536 events holds a copy of its events instead). Windows pickle, as their grids,
 /// indices and events.
 ///
-/// >>> w = next(astw.partition(events, cfg))
+/// >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
+/// >>> w = next(astw.partition(events, astw.Config(width=640, height=480)))
 /// >>> w.t_end, w.lookback.shape, len(w.indices) == len(w)
+/// (1000, (120, 160), True)
 #[pyclass(module = "astw", frozen, name = "Window")]
 pub(crate) struct Window {
     inner: astw_core::Window,
@@ -99,9 +101,13 @@ impl Window {
     /// DLPack, any writable buffer; cleared first, its dtype the frame's), returned itself (a
     /// NumPy view for a buffer that is neither an array nor a tensor).
     ///
+    /// >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
+    /// >>> w = next(astw.partition(events, astw.Config(width=640, height=480)))
     /// >>> w.to_frame("voxel", bins=5).shape
     /// (5, 480, 640)
-    /// >>> w.to_frame("count", out=buffer)  # reused from window to window
+    /// >>> buffer = np.empty((2, 480, 640), np.int16)  # reused from window to window
+    /// >>> w.to_frame("count", out=buffer) is buffer, int(buffer.sum()) == len(w)
+    /// (True, True)
     #[pyo3(signature = (kind, *, bins=None, cutoff=None, dtype=None, tau=None, out=None))]
     #[allow(clippy::too_many_arguments)] // the keywords of Window.to_frame
     fn to_frame<'py>(

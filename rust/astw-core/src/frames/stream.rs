@@ -272,14 +272,20 @@ impl FrameStream {
         Ok(Steps::live(&self.partitioner, i64::try_from(windows).unwrap_or(i64::MAX)))
     }
 
-    /// The frames of the next step of a chunk prepared by [`FrameStream::batches`] (`events`
-    /// the same chunk), or `None` once the chunk is in.
+    /// The frames of the next steps of a chunk prepared by [`FrameStream::batches`] (`events`
+    /// the same chunk) up to the first that completes any (each step completes at most the
+    /// budget's), or `None` once the chunk is in: no batch is empty.
     pub fn next_batch<C: Cell>(&mut self, steps: &mut Steps, events: &impl EventSource) -> Option<Frames<C>> {
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
-        let stepped = steps
-            .step(&mut self.partitioner, events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out));
-        stepped.then_some(out)
+        while out.t_end.is_empty() {
+            let stepped = steps
+                .step(&mut self.partitioner, events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out));
+            if !stepped {
+                return (!out.t_end.is_empty()).then_some(out);
+            }
+        }
+        Some(out)
     }
 
     /// Declares that no event earlier than `t` will come; returns the frames that completes.
