@@ -496,7 +496,9 @@ def test_batches_equal_one_push_however_bounded(events_per_window: int | None) -
         refused.batches(bad)
     assert refused.pushed == 0
     quiet = astw.FrameStream(config, "count")
-    assert list(quiet.batches(events[:1])) == [] and quiet.pushed == 1, "a chunk completing no frame has no batch"
+    assert list(quiet.batches(events[:1])) == [] and quiet.pushed == 1, (
+        "a chunk completing no frame has no batch"
+    )
 
 
 def test_a_time_range_ending_at_the_last_int64_leaves_that_time_out(tmp_path: Path) -> None:

@@ -348,3 +348,56 @@ def test_the_command_line_preprocesses_a_dataset(tmp_path: Path) -> None:
     written = list((tmp_path / "out").rglob("event_representations.h5"))
     assert len(written) == 4 and all("dtmin=2000" in str(path) for path in written)
     assert main(["preprocess", str(root), str(tmp_path / "out"), "--dataset", "gen1", "--shard", "x"]) == 2
+
+
+@pytest.mark.parametrize(
+    ("dataset", "size", "downsample"), [("gen1", (240, 304), 1), ("gen4", (720, 1280), 2)]
+)
+def test_a_generated_dataset_preprocesses_to_what_rvt_reads(
+    tmp_path: Path, dataset: str, size: tuple[int, int], downsample: int
+) -> None:
+    """``astw.synthetic.detection_dataset`` is a dataset ``preprocess`` takes whole: every
+    sequence written, its boxes following the bars (inside the sensor, on the label times)."""
+    root = astw.synthetic.detection_dataset(
+        tmp_path / dataset, dataset, per_split=2, duration=500_000, seed=4
+    )
+    report = rvt.preprocess(root, tmp_path / "out", dataset=dataset, downsample=downsample)
+    assert report.failures == [] and len([r for r in report.results if r["status"] == "written"]) == 6
+    for split in rvt.SPLITS:
+        for index in range(2):
+            name = f"{split}_{index}"
+            boxes = np.load(root / split / f"{name}_bbox.npy")
+            height, width = size
+            assert np.all(
+                (boxes["x"] >= 0) & (boxes["x"] + boxes["w"] <= width) & (boxes["y"] + boxes["h"] <= height)
+            )
+            # Each box covers the columns its bar's events were at, within a column crossing
+            # or two of the box's time (the slow bar is class 0, at width / 2 px/s; the fast
+            # one 4 * width).
+            events = astw.read(root / split / f"{name}_td.dat").events
+            assert events["t"].max() < 500_000 and len(events) > 10_000
+            for box in boxes[boxes["x"] > 0]:  # (a bar wrapping round fires past its cut box)
+                crossing = 1e6 / (width / 2 if box["class_id"] == 0 else 4 * width)
+                near = events[
+                    (np.abs(events["t"] - int(box["t"])) < 1.5 * crossing) & (events["y"] >= box["y"])
+                ]
+                near = near[near["y"] < box["y"] + box["h"]]
+                inside = (near["x"] >= box["x"] - 2) & (near["x"] <= box["x"] + box["w"] + 2)
+                assert inside.mean() > 0.5, (name, box)
+            folder = rvt.representation_name("astw", astw.Config(width=width, height=height))
+            loaded = load_like_rvt(tmp_path / "out" / split / name, folder, downsample == 2, size)
+            assert loaded["data"].any() and len(loaded["labels"]) > 0
+
+
+def test_dat_written_reads_back_and_refuses_times_dat_cannot_hold(tmp_path: Path) -> None:
+    scene = astw.synthetic.bars(304, 240, duration=60_000, noise_rate=1.0)
+    back = astw.read(astw.synthetic.write_dat(tmp_path / "a_td.dat", scene.events, 304, 240))
+    assert (back.width, back.height, back.format) == (304, 240, "dat")
+    assert np.array_equal(back.events, scene.events)
+    late = scene.events.copy()
+    late["t"] += 1 << 32
+    with pytest.raises(ValueError, match="DAT holds timestamps"):
+        astw.synthetic.write_dat(tmp_path / "late.dat", late, 304, 240)
+    assert not (tmp_path / "late.dat").exists()
+    with pytest.raises(ValueError, match="dataset must be 'gen1' or 'gen4'"):
+        astw.synthetic.detection_dataset(tmp_path / "x", "dsec")

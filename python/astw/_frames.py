@@ -192,7 +192,8 @@ class FrameStream(_astw.FrameStream):
         (into ``out`` if given). A refused chunk changes nothing.
 
         >>> stream = FrameStream(Config(width=8, height=8))
-        >>> t_end, x = stream.push((np.array([3, 4]), np.array([4, 4]), np.array([0, 2_500]), np.array([1, 0])))
+        >>> x, y, t, p = np.array([3, 4]), np.array([4, 4]), np.array([0, 2_500]), np.array([1, 0])
+        >>> t_end, x = stream.push((x, y, t, p))
         >>> t_end.tolist(), x.shape, x[:, 1, 4, 3].tolist()  # channel 1: ON events
         ([1000], (1, 2, 8, 8), [1.0])
         """

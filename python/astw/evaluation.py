@@ -8,7 +8,12 @@ ground truth also each object's motion blur and events per window; and how hot p
 the clock. ``evaluate`` writes ``report.md`` (with a summary table across the recordings) and
 plots.
 
->>> results = evaluate(["sparklers.raw"], "report/")
+>>> events = astw.synthetic.bars(160, 120, duration=100_000, noise_rate=1.0).events
+>>> cfg = astw.Config(width=160, height=120)
+>>> closed_loop = quality(events, cfg, cfg.replace(controller="occupancy")).entropy
+>>> fixed = [quality(events, cfg, astw.Config.fixed(160, 120, w)).entropy for w in (1_000, 10_000, 50_000)]
+>>> round(closed_loop, 3), round(max(fixed), 3)
+(0.775, 0.503)
 """
 
 from __future__ import annotations
@@ -335,8 +340,14 @@ def evaluate(
     ``cleaning(events, width, height)``: filters applied to each recording first (the CLI's
     ``--hot-pixels``, ``--refractory``, ``--denoise``).
 
-    >>> figures = evaluate(["sparklers_evt2.raw"], "report")
-    >>> figures["sparklers_evt2.raw"]["ASTW"].entropy
+    >>> np.save("scene.npy", astw.synthetic.bars(160, 120, duration=100_000, noise_rate=1.0).events)
+    >>> sensor = {"width": 160, "height": 120}
+    >>> figures = evaluate(["scene.npy"], "report", read_options=sensor, synthetic=False)
+    >>> rows = figures["scene.npy"]
+    >>> round(rows["ASTW closed loop"].entropy, 3), rows["fixed 1 ms"].windows
+    (0.775, 100)
+    >>> sorted(path.name for path in Path("report").iterdir())
+    ['report.md', 'scene_npy_entropy.png', 'scene_npy_frames.png', 'scene_npy_lookback.png']
     """
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
@@ -461,8 +472,15 @@ def summary_table(results: dict[str, Any]) -> list[str]:
     """Mean patch entropy (bits) of every strategy (rows) on every recording (columns), the
     best of each column in bold.
 
-    >>> summary_table({"a.raw": {"ASTW": Quality(entropy=0.6), "fixed 1 ms": Quality(entropy=0.5)}})[2:]
-    ['| ASTW | **0.600** |', '| fixed 1 ms | 0.500 |']
+    >>> rows = {"ASTW": Quality(entropy=0.6), "fixed 1 ms": Quality(entropy=0.5)}
+    >>> for line in summary_table({"a.raw": rows}):
+    ...     print(line)
+    Mean patch entropy of the binary frame (bits; the best of each column in bold):
+    <BLANKLINE>
+    | strategy | a.raw |
+    |---|---:|
+    | ASTW | **0.600** |
+    | fixed 1 ms | 0.500 |
     """
     columns = {name: rows.get("quality", rows) for name, rows in results.items()}
     strategies_ = list(dict.fromkeys(label for rows in columns.values() for label in rows))

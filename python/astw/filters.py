@@ -86,7 +86,7 @@ class Refractory(_Filter):
     (Tonic's ``RefractoryPeriod``, except that a pixel's first event is always kept).
 
     >>> x, y, t, p = np.array([5, 5, 5]), np.array([7, 7, 7]), np.array([0, 600, 1_700]), np.array([1, 1, 0])
-    >>> Refractory(640, 480, period=1_000).apply((x, y, t, p))[2]  # 600 is 600 after 0; 1700 is 1100 after 600
+    >>> Refractory(640, 480, period=1_000).apply((x, y, t, p))[2]  # 600 follows 0 by 600 µs
     array([   0, 1700])
     """
 
@@ -99,7 +99,7 @@ class BackgroundActivity(_Filter):
     ``window`` before it: isolated noise goes (Tonic's ``Denoise(filter_time=window)``, except
     that events before the first ``window`` are judged like the others).
 
-    >>> x, y, t, p = np.array([5, 6, 300]), np.array([7, 7, 9]), np.array([0, 2_000, 3_000]), np.array([1, 1, 0])
+    >>> x, y, t, p = np.array([5, 6, 300]), np.array([7, 7, 9]), np.array([0, 2_000, 3_000]), np.ones(3, int)
     >>> BackgroundActivity(640, 480, window=10_000).apply((x, y, t, p))[0]  # (6, 7) has a neighbour
     array([6])
     """

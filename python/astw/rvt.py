@@ -18,8 +18,11 @@ at or before each representation time, as a per-patch stacked histogram) or ``fi
 own 50 ms stacked histogram, bit for bit), uint8, one frame per HDF5 chunk, Blosc-compressed
 as RVT writes it.
 
->>> report = astw.preprocess("gen1/", "gen1_astw/", dataset="gen1")
->>> print(report)
+>>> root = astw.synthetic.detection_dataset("gen1_demo", "gen1", duration=400_000)  # or your Gen1 copy
+>>> print(astw.preprocess(root, "gen1_astw", dataset="gen1", workers=1))  # doctest: +ELLIPSIS
+3 sequences written (436,903 events, ... Mev/s per worker), 0 already complete with these settings, ...
+>>> sorted(path.name for path in Path("gen1_astw/val/val_0").rglob("*.h5"))
+['event_representations.h5']
 """
 
 from __future__ import annotations
@@ -90,7 +93,10 @@ def filter_labels(labels: np.ndarray, split: str, dataset: str) -> np.ndarray:
     Prophesee's size filter (gen1: diagonal >= 30 and sides >= 10; gen4 by RVT's config: the
     conservative sides >= 5 instead), and on ``train`` boxes wider than 9/10 of the sensor go.
 
-    >>> filter_labels(np.load("a_bbox.npy"), "train", "gen1")
+    >>> root = astw.synthetic.detection_dataset("gen1_demo", "gen1", duration=400_000)
+    >>> boxes = np.load(root / "train" / "train_0_bbox.npy")
+    >>> len(boxes), len(filter_labels(boxes, "train", "gen1"))  # a box cut short at the edge goes
+    (12, 11)
     """
     height, width = SIZES[dataset]
     prophesee, faulty = FILTERS[dataset]
@@ -150,8 +156,12 @@ def label_frames(labels: np.ndarray, split: str, dataset: str) -> LabelFrames:
     earliest), then ``2 * steps`` evenly between consecutive frames (integer-truncated), the
     last frame included. Raises :class:`NoLabels` when filtering keeps no label.
 
-    >>> frames = label_frames(np.load("a_bbox.npy"), "val", "gen1")
-    >>> frames.repr_times[frames.objframe_idx_2_repr_idx] == frames.frame_times
+    >>> root = astw.synthetic.detection_dataset("gen1_demo", "gen1", duration=400_000)
+    >>> frames = label_frames(np.load(root / "val" / "val_0_bbox.npy"), "val", "gen1")
+    >>> frames.frame_times.tolist(), frames.repr_times.tolist()
+    ([100000, 350000], [100000, 225000, 350000])
+    >>> bool(np.array_equal(frames.repr_times[frames.objframe_idx_2_repr_idx], frames.frame_times))
+    True
     """
     if len(labels) == 0:
         raise NoLabels
@@ -211,8 +221,9 @@ def sequences(root: Path, dataset: str) -> list[Sequence]:
     """The labelled recordings of each split, by name (RVT's ignored sequences left out):
     ``NAME_bbox.npy`` with ``NAME_td.dat.h5``, ``NAME_td.h5`` or ``NAME_td.dat``.
 
-    >>> [s.name for s in sequences(Path("gen1"), "gen1")][:2]
-    ['17-03-30_12-53-58_1037500000_1097500000', '17-03-30_12-53-58_122500000_182500000']
+    >>> root = astw.synthetic.detection_dataset("gen1_demo", "gen1", duration=400_000)
+    >>> [(s.split, s.name, s.recording.name) for s in sequences(root, "gen1")][:2]
+    [('train', 'train_0', 'train_0_td.dat'), ('val', 'val_0', 'val_0_td.dat')]
     """
     found = []
     for split in SPLITS:
@@ -352,8 +363,10 @@ def process(job: Job) -> dict[str, Any]:
     """One sequence: its labels, representation times and frames, written as RVT's layout.
     Returns what was done (``status``: written, skipped, dropped), with counts and timings.
 
-    >>> process(Job(sequence, Path("out"), "gen1", "fixed", None, 1))["status"]
-    'written'
+    >>> root = astw.synthetic.detection_dataset("gen1_demo", "gen1", duration=400_000)
+    >>> job = Job(sequences(root, "gen1")[0], Path("out"), "gen1", "fixed", None, 1)
+    >>> process(job)["status"], process(job)["status"]  # the second finds it written
+    ('written', 'skipped')
     """
     sequence, started = job.sequence, time.perf_counter()
     summary: dict[str, Any] = {"sequence": f"{sequence.split}/{sequence.name}", "events": 0, "frames": 0}
@@ -498,7 +511,12 @@ def preprocess(
     already written with the same settings and redoes the others; failures are listed in the
     report and do not stop the run.
 
-    >>> print(astw.preprocess("gen1/", "out/", dataset="gen1", representation="fixed", workers=2))
+    >>> root = astw.synthetic.detection_dataset("gen1_demo", "gen1", duration=400_000)
+    >>> print(astw.preprocess(root, "out", dataset="gen1", representation="fixed", workers=2))
+    ... # doctest: +ELLIPSIS
+    3 sequences written (436,903 events, ... Mev/s per worker), 0 already complete with these settings, ...
+    >>> print(astw.preprocess(root, "out", dataset="gen1", representation="fixed"))  # a rerun
+    0 sequences written (0 events), 3 already complete with these settings, 0 dropped as RVT drops them, ...
     """
     if dataset not in SIZES:
         raise ValueError(f"dataset must be 'gen1' or 'gen4', got {dataset!r}")

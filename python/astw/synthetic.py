@@ -15,7 +15,9 @@ sensor's does. Optional uniform noise adds background activity.
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -29,13 +31,26 @@ class Lane:
     """Rows ``[top, bottom)`` where one bar moves at ``speed`` px/s.
 
     >>> bars(128, 96, speeds=(200, 4000)).lanes[1]
-    Lane(top=48, bottom=96, speed=4000.0, bar_width=4)
+    Lane(top=48, bottom=96, speed=4000.0, bar_width=4, start=94)
     """
 
     top: int
     bottom: int
     speed: float
     bar_width: int
+    #: The column the bar's leading edge starts from (it wraps round at the sensor's width).
+    start: int = 0
+
+    def box_at(self, t: int, width: int, t_start: int = 0) -> tuple[int, int]:
+        """``(x, w)``: the columns the bar covers at time ``t`` (cut at the sensor's left edge
+        while it wraps round).
+
+        >>> Lane(0, 10, speed=1_000.0, bar_width=4, start=20).box_at(5_000, 64)  # lead at 25
+        (21, 4)
+        """
+        lead = (self.start + int(self.speed * (t - t_start) / 1e6)) % width
+        left = lead - self.bar_width
+        return (left, self.bar_width) if left >= 0 else (0, lead)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,20 +110,20 @@ def bars(
         raise ValueError("duration and bar_width must be >= 1, noise_rate and jitter >= 0")
     rng = np.random.default_rng(seed)
     edges = np.linspace(0, height, len(speeds) + 1).astype(int)
-    lanes = tuple(
+    lanes = [
         Lane(int(edges[i]), int(edges[i + 1]), float(speed), bar_width) for i, speed in enumerate(speeds)
-    )
+    ]
     parts: list[tuple[np.ndarray, ...]] = []
     for index, lane in enumerate(lanes):
         crossings = int(lane.speed * duration / 1e6)
         if crossings == 0:
             continue
-        start = int(rng.integers(0, width))
+        lane = lanes[index] = dataclasses.replace(lane, start=int(rng.integers(0, width)))
         step = np.arange(crossings)
         # Crossing m happens when the leading edge reaches column start + m.
         times = t_start + np.floor(step * 1e6 / lane.speed).astype(np.int64)
-        lead = (start + step) % width
-        trail = (start + step - lane.bar_width) % width
+        lead = (lane.start + step) % width
+        trail = (lane.start + step - lane.bar_width) % width
         rows = np.arange(lane.top, lane.bottom)
         for columns, polarity in ((lead, 1), (trail, 0)):
             x = np.repeat(columns, len(rows))
@@ -141,8 +156,81 @@ def bars(
         events=events,
         object=obj[order].astype(np.int16),
         speed=speed[order].astype(np.float64),
-        lanes=lanes,
+        lanes=tuple(lanes),
     )
+
+
+def write_dat(path: str | os.PathLike[str], events: np.ndarray, width: int, height: int) -> Path:
+    """Writes ``events`` (``EVENT_DTYPE``, times in ``[0, 2^32)`` µs) as a Prophesee DAT file
+    of 2D events, the layout of Gen1's and 1Mpx's ``_td.dat`` recordings.
+
+    >>> path = write_dat("bars_td.dat", bars(64, 48).events, 64, 48)
+    >>> len(astw.read(path)), astw.read(path).format
+    (20160, 'dat')
+    """
+    t = events["t"].astype(np.int64)
+    if len(t) and (t.min() < 0 or t.max() >= 1 << 32):
+        raise ValueError("DAT holds timestamps 0 <= t < 2^32 µs; shift or cut the events first")
+    words = events["x"].astype("<u4") | (events["y"].astype("<u4") << 14) | (events["p"].astype("<u4") << 28)
+    header = f"% Data file containing Event2D events.\n% Width {width}\n% Height {height}\n".encode()
+    path = Path(path)
+    path.write_bytes(header + b"\x00\x08" + np.stack([t.astype("<u4"), words], 1).tobytes())
+    return path
+
+
+def detection_dataset(
+    root: str | os.PathLike[str],
+    dataset: str = "gen1",
+    *,
+    per_split: int = 1,
+    duration: int = 1_100_000,
+    seed: int = 0,
+) -> Path:
+    """A generated detection dataset laid out as Gen1 (``dataset="gen1"``, 304 x 240) or 1Mpx
+    (``"gen4"``, 1280 x 720) is on disk, to try ``astw.preprocess`` without the real one:
+    ``per_split`` sequences in each of ``train/``, ``val/`` and ``test/``, each a recording
+    ``NAME_td.dat`` of two bars with background noise (``duration`` µs) beside its boxes
+    ``NAME_bbox.npy`` (Prophesee's layout), one box per bar at every label time (gen1 every
+    50 ms, gen4 at 60 Hz, from 100 ms on; class 0 for the slow bar, 2 for the fast one).
+
+    >>> root = detection_dataset("gen1_demo", "gen1", duration=400_000)
+    >>> sorted(path.name for path in (root / "val").iterdir())
+    ['val_0_bbox.npy', 'val_0_td.dat']
+    >>> np.load(root / "val" / "val_0_bbox.npy")[["t", "x", "w", "class_id"]][:2].tolist()
+    [(100000, 223.0, 25.0, 0), (100000, 146.0, 25.0, 2)]
+    """
+    from .rvt import LABEL_DTYPE, SIZES, SPLITS
+
+    if dataset not in SIZES:
+        raise ValueError(f"dataset must be 'gen1' or 'gen4', got {dataset!r}")
+    if per_split < 1 or not 100_000 < duration < 1 << 32:
+        raise ValueError("per_split must be >= 1 and duration in (100 ms, 2^32 µs)")
+    height, width = SIZES[dataset]
+    period = 50_000 if dataset == "gen1" else 16_667
+    root = Path(root)
+    for split_index, split in enumerate(SPLITS):
+        (root / split).mkdir(parents=True, exist_ok=True)
+        for index in range(per_split):
+            scene = bars(
+                width,
+                height,
+                speeds=(width / 2, 4 * width),
+                duration=duration,
+                bar_width=max(12, width // 12),
+                noise_rate=0.5,
+                seed=seed * 1_000 + split_index * 100 + index,
+            )
+            name = f"{split}_{index}"
+            write_dat(root / split / f"{name}_td.dat", scene.events, width, height)
+            times = range(100_000, duration, period)
+            boxes = np.zeros(len(times) * len(scene.lanes), LABEL_DTYPE)
+            for row, (t, (lane_index, lane)) in enumerate(
+                (t, lane) for t in times for lane in enumerate(scene.lanes)
+            ):
+                x, w = lane.box_at(t, width)
+                boxes[row] = (t, x, lane.top, w, lane.bottom - lane.top, 2 * lane_index, 1.0, lane_index)
+            np.save(root / split / f"{name}_bbox.npy", boxes)
+    return root
 
 
 def summarize(seed: int = 7) -> str:

@@ -4,9 +4,14 @@ Neither needs Tonic to be imported; they follow its protocols (install the ``ton
 use them with Tonic datasets). Both take Tonic's ``sensor_size`` order, ``(W, H, P)``.
 
 >>> import tonic
+>>> dataset = [(astw.synthetic.bars(34, 34, seed=seed).events, seed % 2) for seed in range(3)]  # or NMNIST
 >>> slicer = SliceByASTW(sensor_size=(34, 34, 2), dt_min=1_000)
->>> sliced = tonic.SlicedDataset(dataset, slicer=slicer)          # one sample per ASTW window
+>>> sliced = tonic.SlicedDataset(dataset, slicer=slicer)  # one sample per ASTW window
+>>> len(sliced), sliced[0][0].dtype.names
+(54, ('x', 'y', 't', 'p'))
 >>> transform = ToASTWFrames(sensor_size=(34, 34, 2), kind="voxel")  # events -> (K, 5, H, W)
+>>> transform(dataset[0][0]).shape
+(18, 5, 34, 34)
 """
 
 from __future__ import annotations
@@ -46,7 +51,10 @@ class SliceByASTW:
     Metadata per sample is one int64 row per window, ``[start, stop, t_end, lookback...]``, a
     rectangular array so ``SlicedDataset(metadata_path=...)`` can store it.
 
-    >>> slices, targets = SliceByASTW(sensor_size=(34, 34, 2)).slice(events, target)
+    >>> events = astw.synthetic.bars(34, 34).events
+    >>> slices, target = SliceByASTW(sensor_size=(34, 34, 2)).slice(events, 7)
+    >>> len(slices), len(slices[0]), target
+    (18, 170, 7)
     """
 
     def __init__(
@@ -64,8 +72,9 @@ class SliceByASTW:
         """One row per window: candidate range ``[start, stop)`` of the sample, ``t_end``, and
         the lookback grid flattened.
 
-        >>> SliceByASTW(sensor_size=(34, 34, 2)).get_slice_metadata(events, target).shape
-        (K, 3 + gy * gx)
+        >>> events = astw.synthetic.bars(34, 34).events
+        >>> SliceByASTW(sensor_size=(34, 34, 2)).get_slice_metadata(events, None).shape  # 3 + 9 x 9
+        (18, 84)
         """
         t = np.asarray(data["t"])
         gy, gx = self.config.grid
@@ -84,8 +93,12 @@ class SliceByASTW:
     ) -> tuple[list[np.ndarray], Any]:
         """The events of the windows described by ``metadata`` rows.
 
-        >>> slicer.slice_with_metadata(events, target, metadata[:1])
-        ([array([...])], target)
+        >>> events = astw.synthetic.bars(34, 34).events
+        >>> slicer = SliceByASTW(sensor_size=(34, 34, 2))
+        >>> metadata = slicer.get_slice_metadata(events, None)
+        >>> slices, target = slicer.slice_with_metadata(events, 7, metadata[:1])
+        >>> len(slices), len(slices[0]), target
+        (1, 170, 7)
         """
         s = self.config.patch_size
         gy, gx = self.config.grid
@@ -101,7 +114,10 @@ class SliceByASTW:
     def slice(self, data: np.ndarray, targets: Any) -> tuple[list[np.ndarray], Any]:
         """All windows' slices at once.
 
+        >>> events = astw.synthetic.bars(34, 34).events
         >>> slices, _ = SliceByASTW(sensor_size=(34, 34, 2)).slice(events, None)
+        >>> len(slices)
+        18
         """
         return self.slice_with_metadata(data, targets, self.get_slice_metadata(data, targets))
 
@@ -110,8 +126,9 @@ class ToASTWFrames:
     """A Tonic-style transform: a structured event array in, ASTW frames
     ``(K, C, H, W)`` float32 out (``at=`` for frames at given times instead of every window).
 
+    >>> events = astw.synthetic.bars(34, 34).events
     >>> ToASTWFrames(sensor_size=(34, 34, 2), kind="count")(events).shape
-    (K, 2, 34, 34)
+    (18, 2, 34, 34)
     """
 
     def __init__(
