@@ -398,6 +398,10 @@ def test_dat_written_reads_back_and_refuses_times_dat_cannot_hold(tmp_path: Path
     late["t"] += 1 << 32
     with pytest.raises(ValueError, match="DAT holds timestamps"):
         astw.synthetic.write_dat(tmp_path / "late.dat", late, 304, 240)
+    with pytest.raises(ValueError, match="outside the 300 x 240 sensor"):
+        astw.synthetic.write_dat(tmp_path / "late.dat", scene.events, 300, 240)
+    with pytest.raises(ValueError, match="up to 16384 x 16384"):
+        astw.synthetic.write_dat(tmp_path / "late.dat", scene.events, 20_000, 240)
     assert not (tmp_path / "late.dat").exists()
     with pytest.raises(ValueError, match="dataset must be 'gen1' or 'gen4'"):
         astw.synthetic.detection_dataset(tmp_path / "x", "dsec")

@@ -168,9 +168,13 @@ def write_dat(path: str | os.PathLike[str], events: np.ndarray, width: int, heig
     >>> len(astw.read(path)), astw.read(path).format
     (20160, 'dat')
     """
+    if not (0 < width <= 1 << 14 and 0 < height <= 1 << 14):
+        raise ValueError(f"DAT holds sensors of up to 16384 x 16384 pixels, not {width} x {height}")
     t = events["t"].astype(np.int64)
     if len(t) and (t.min() < 0 or t.max() >= 1 << 32):
         raise ValueError("DAT holds timestamps 0 <= t < 2^32 µs; shift or cut the events first")
+    if len(t) and (int(events["x"].max()) >= width or int(events["y"].max()) >= height):
+        raise ValueError(f"an event lies outside the {width} x {height} sensor; give the sensor's size")
     words = events["x"].astype("<u4") | (events["y"].astype("<u4") << 14) | (events["p"].astype("<u4") << 28)
     header = f"% Data file containing Event2D events.\n% Width {width}\n% Height {height}\n".encode()
     path = Path(path)
