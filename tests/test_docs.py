@@ -33,14 +33,16 @@ def examples(name: str) -> list[doctest.DocTest]:
     module = importlib.import_module(name)
     finder = doctest.DocTestFinder()
     if name == "astw._astw":
-        # What the package does not show as the same object (subclassed classes, functions
-        # whose module is the extension).
-        hidden = [value for key, value in vars(module).items() if getattr(astw, key, None) is not value]
-        hidden += [value for value in vars(module).values() if inspect.isbuiltin(value)]
+        # What a search of the package misses: classes it shows only subclassed, and the
+        # extension's functions (their module is the extension).
+        hidden = [
+            value
+            for key, value in vars(module).items()
+            if inspect.isbuiltin(value) or (isinstance(value, type) and getattr(astw, key, None) is not value)
+        ]
         found = [
             test
             for value in hidden
-            if isinstance(value, type) or inspect.isbuiltin(value)
             for test in finder.find(value, f"astw._astw.{value.__name__}", module=False, globs={})
         ]
     else:
