@@ -371,6 +371,41 @@ mod tests {
         }
     }
 
+    /// Chunks smaller than the grid wait in the log's staging buffer, larger ones go straight
+    /// to the buckets, and a large chunk after staged small ones goes after them: the windows
+    /// and their indices are those of one whole push, on one thread and two.
+    #[test]
+    fn staged_small_chunks_give_the_windows_of_one_push() {
+        let scene = Scene::new(600_000, true);
+        for config in [config(), Config { patch_size: 1, ..config() }] {
+            let windows = |sizes: &[usize], threads| {
+                let mut partitioner = Partitioner::with_threads(config.clone(), None, threads).unwrap();
+                let mut ticks = Vec::new();
+                let mut visit = |tick: &crate::Tick<'_>| ticks.push((tick.t_end, tick.selection.indices()));
+                let mut start = 0;
+                for &size in sizes.iter().cycle() {
+                    let stop = (start + size).min(scene.len());
+                    partitioner.push_with(&scene.view(start..stop), &mut visit).unwrap();
+                    start = stop;
+                    if start == scene.len() {
+                        break;
+                    }
+                }
+                partitioner.flush_with(&mut visit).unwrap();
+                ticks
+            };
+            let whole = windows(&[scene.len()], 1);
+            assert!(whole.len() > 20);
+            // Below and above the grid's patches (192, and 3,072 at patch size 1) and its
+            // staging threshold (four per patch).
+            for sizes in [&[1][..], &[97], &[50, 3_000, 7, 900, 13_000]] {
+                for threads in [1, 2] {
+                    assert_eq!(windows(sizes, threads), whole, "chunks of {sizes:?}, {threads} threads");
+                }
+            }
+        }
+    }
+
     /// Owned windows read long after their tick (leased, then copied out) select the same on
     /// two threads as on one.
     #[test]

@@ -36,6 +36,9 @@ pub struct EventLog {
     patches: usize,
     /// Where the buckets' work runs: on the calling thread, or in bands on workers.
     split: Split,
+    /// Appended events not yet in their buckets, in stream order: small chunks wait here
+    /// until there are enough of them to group by patch (see [`EventLog::append`]).
+    staged: Vec<Event>,
 }
 
 impl EventLog {
@@ -53,7 +56,7 @@ impl EventLog {
     }
 
     fn in_storage(patches: usize, retrieval: bool, storage: Storage, mut split: Split) -> Self {
-        let Storage { t, patch, buckets, grouped, bits } = storage;
+        let Storage { t, patch, buckets, grouped, bits, staged } = storage;
         split.give_grouped(grouped);
         EventLog {
             retrieval,
@@ -65,6 +68,7 @@ impl EventLog {
             sweep: 0,
             patches,
             split,
+            staged,
         }
     }
 
@@ -105,12 +109,43 @@ impl EventLog {
             return;
         }
         let global = self.offset + first as u64;
+        if self.staged.is_empty() && events.len() >= self.patches {
+            return self.fill_buckets(events, first, global);
+        }
+        // A chunk smaller than the grid (a live camera's millisecond on a large sensor) would
+        // put nearly every event into a bucket of its own, a cache miss each into memory the
+        // size of the buffer; staged until a tick enters them or there are a few per patch,
+        // they are grouped by patch in one pass and copied a run per patch.
+        let mut global = global;
+        events.for_each(|x, y, t, p| {
+            self.staged.push(Event { t, global, x, y, p: u8::from(p > 0) });
+            global += 1;
+        });
+        if self.staged.len() >= (STAGED_PER_PATCH * self.patches).min(STAGED_MOST) {
+            self.unstage();
+        }
+    }
+
+    /// Moves the staged events into their buckets (every bucket read or trimmed holds only
+    /// events the tick entered: it is done before each tick's events enter).
+    fn unstage(&mut self) {
+        let Some(first) = self.staged.first() else { return };
+        let global = first.global;
+        let staged = std::mem::take(&mut self.staged);
+        self.fill_buckets(&Staged(&staged), (global - self.offset) as usize, global);
+        self.staged = staged;
+        self.staged.clear();
+    }
+
+    /// Appends `events` (the log's from position `first` on, global index `global`) to their
+    /// buckets.
+    fn fill_buckets(&mut self, events: &impl EventSource, first: usize, global: u64) {
         let mut shared = self.shared.write();
         shared.held += events.len() as u64;
         if shared.tracking {
             shared.selected.bits.cover(global + events.len() as u64);
         }
-        self.split.append(&mut shared, events, &self.patch[first..], global);
+        self.split.append(&mut shared, events, &self.patch[first..first + events.len()], global);
     }
 
     /// Positions in the stream-ordered log of the events from global index `from` on whose
@@ -138,6 +173,7 @@ impl EventLog {
             return from + run.len() as u64;
         }
         self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
+        self.unstage();
         let mut buckets = self.shared.write();
         // Every entering event is selected (see [`super::buckets::Band::enter`]).
         if buckets.tracking {
@@ -238,14 +274,46 @@ struct Storage {
     buckets: Vec<Vec<Event>>,
     grouped: Vec<Event>,
     bits: Vec<u64>,
+    staged: Vec<Event>,
 }
 
 static SPARE: Spare<Storage> = Spare::new();
 
+/// Small chunks are staged until they hold this many events per patch of the grid, or
+/// `STAGED_MOST` (the staging buffer stays small on a huge grid; past it, small flushes go
+/// straight into the buckets as small chunks did).
+const STAGED_PER_PATCH: usize = 4;
+const STAGED_MOST: usize = 1 << 18;
+
+/// Staged events as a source for the buckets' append.
+struct Staged<'a>(&'a [Event]);
+
+impl EventSource for Staged<'_> {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn x(&self, index: usize) -> u16 {
+        self.0[index].x
+    }
+    fn y(&self, index: usize) -> u16 {
+        self.0[index].y
+    }
+    fn t(&self, index: usize) -> i64 {
+        self.0[index].t
+    }
+    fn p(&self, index: usize) -> u8 {
+        self.0[index].p
+    }
+    fn for_each(&self, mut visit: impl FnMut(u16, u16, i64, u8)) {
+        self.0.iter().for_each(|event| visit(event.x, event.y, event.t, event.p));
+    }
+}
+
 impl Storage {
     fn bytes(&self) -> usize {
         use std::mem::size_of;
-        let events = self.buckets.iter().map(Vec::capacity).sum::<usize>() + self.grouped.capacity();
+        let events =
+            self.buckets.iter().map(Vec::capacity).sum::<usize>() + self.grouped.capacity() + self.staged.capacity();
         let headers = self.buckets.capacity() * size_of::<Vec<Event>>();
         self.t.capacity() * 8
             + self.patch.capacity() * 4
@@ -274,11 +342,13 @@ impl EventLog {
             patch: std::mem::take(&mut self.patch),
             buckets: std::mem::take(&mut buckets.events),
             grouped: self.split.take_grouped(),
+            staged: std::mem::take(&mut self.staged),
             bits: std::mem::take(&mut buckets.selected.bits.words),
         };
         drop(buckets);
         storage.t.clear();
         storage.patch.clear();
+        storage.staged.clear();
         storage.buckets.iter_mut().for_each(Vec::clear);
         storage
     }
