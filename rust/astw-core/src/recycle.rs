@@ -146,7 +146,7 @@ impl<T: Send> Pool<T> {
 }
 
 /// Bytes a [`Spare`] keeps at most.
-const SPARE_BYTES: usize = 128 << 20;
+const SPARE_BYTES: usize = 256 << 20;
 
 /// One dropped value's buffers, kept whole for the next value of its kind.
 pub(crate) struct Spare<T> {
