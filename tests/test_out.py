@@ -124,6 +124,23 @@ def test_a_ring_reuses_its_buffers_and_a_returned_frame_lasts_until_it_comes_rou
     assert np.shares_memory(calls[last], calls[last - 2]) or len(calls[last - 2]) == 0
 
 
+def test_a_ring_buffer_too_small_for_a_call_is_made_anew_and_the_call_completes() -> None:
+    events = scene()
+    stream = astw.FrameStream(CONFIG, "count", ring=1)
+    reference = astw.FrameStream(CONFIG, "count")
+    cut = len(events) // 20
+    small, large = events[:cut], events[cut:]
+    first = stream.push(small)[1]
+    assert first.tobytes() == reference.push(small)[1].tobytes() and len(first) > 0
+    room = first.base.shape[0]
+    assert stream.most_frames(large) > room, "the second call needs a larger buffer"
+    t_end, frames = stream.push(large)
+    expected_t, expected = reference.push(large)
+    np.testing.assert_array_equal(t_end, expected_t)
+    assert frames.tobytes() == expected.tobytes()
+    assert frames.base.shape[0] > room and not np.shares_memory(frames, first)
+
+
 def test_stream_out_too_small_is_refused_unchanged() -> None:
     events = scene()
     stream = astw.FrameStream(CONFIG, "count")

@@ -207,12 +207,19 @@ impl FrameStream {
         let done: PyResult<(Vec<i64>, Py<PyAny>)> = py.detach(|| {
             let mut live = lock(&self.live);
             live.generation += 1;
-            let needed = most(&live.stream).map_err(frames_error)?;
-            Python::attach(|py| {
+            // A slot's buffer is tried as it is: the call refuses one too small before it
+            // changes anything (saying how many frames it needs), and only then is it made
+            // anew, so a chunk is checked once unless its slot grows.
+            let ring = live.ring.as_ref().expect("a ring");
+            let mut needed = match ring.buffers[ring.next] {
+                None => Some(most(&live.stream).map_err(frames_error)?),
+                Some(_) => None,
+            };
+            Python::attach(|py| loop {
                 let Live { stream, ring, lookback, .. } = &mut *live;
                 let ring = ring.as_mut().expect("a ring");
                 let slot = ring.next;
-                if ring.buffers[slot].is_none() || ring.capacity[slot] < needed {
+                if let Some(needed) = needed.take() {
                     // New zeroed memory, nothing written in it yet; room to spare, so that a
                     // slightly longer chunk does not make it again.
                     let capacity = needed.max(ring.capacity[slot]).max(1).saturating_mul(2);
@@ -224,7 +231,7 @@ impl FrameStream {
                 }
                 let array = ring.buffers[slot].as_ref().expect("made above").bind(py).clone();
                 let wrote = &mut ring.wrote[slot];
-                let (filled, t_end) = with_cell!(self.dtype, C => {
+                let written = with_cell!(self.dtype, C => {
                     let typed = array.cast::<PyArrayDyn<C>>()?;
                     let mut writable = typed.try_readwrite()?;
                     let cells = writable.as_slice_mut()?;
@@ -234,11 +241,17 @@ impl FrameStream {
                         *lookback = std::mem::take(&mut slots.lookback);
                         Ok((slots.filled(), std::mem::take(&mut slots.t_end)))
                     })
-                    .map_err(frames_error)?
                 });
+                let (filled, t_end) = match written {
+                    Err(astw_core::FramesError::OutTooSmall { most, .. }) => {
+                        needed = Some(most);
+                        continue;
+                    }
+                    written => written.map_err(frames_error)?,
+                };
                 // A refused call leaves the ring where it was.
                 ring.next = (slot + 1) % ring.buffers.len();
-                Ok((t_end, crate::out::first(array.as_any(), filled)?.unbind()))
+                return Ok((t_end, crate::out::first(array.as_any(), filled)?.unbind()));
             })
         });
         let (t_end, frames) = done?;

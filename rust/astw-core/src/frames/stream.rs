@@ -255,7 +255,8 @@ impl FrameStream {
             out = Frames::with_room(self.frame_len(), self.most_frames_until(last, Some(first), events.len()))?;
         }
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
-        self.partitioner.push_with(events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
+        // Checked above: taken in without a second pass.
+        self.partitioner.accept(events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out));
         Ok(out)
     }
 
@@ -318,9 +319,10 @@ impl FrameStream {
         events: &impl EventSource,
         out: &mut FrameSlots<'_, C>,
     ) -> Result<(), FramesError> {
+        // `most_frames_of_push` checks the chunk as `push` does.
         self.check_slots(out, self.most_frames_of_push(events)?)?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
-        self.partitioner.push_with(events, |tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
+        self.partitioner.accept(events, |tick| collect_into(renderer, at.as_deref(), answered, tick, out));
         Ok(())
     }
 
