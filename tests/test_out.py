@@ -132,13 +132,15 @@ def test_a_ring_buffer_too_small_for_a_call_is_made_anew_and_the_call_completes(
     small, large = events[:cut], events[cut:]
     first = stream.push(small)[1]
     assert first.tobytes() == reference.push(small)[1].tobytes() and len(first) > 0
+    assert first.base is not None
     room = first.base.shape[0]
     assert stream.most_frames(large) > room, "the second call needs a larger buffer"
     t_end, frames = stream.push(large)
     expected_t, expected = reference.push(large)
     np.testing.assert_array_equal(t_end, expected_t)
     assert frames.tobytes() == expected.tobytes()
-    assert frames.base.shape[0] > room and not np.shares_memory(frames, first)
+    assert frames.base is not None and frames.base.shape[0] > room
+    assert not np.shares_memory(frames, first)
 
 
 def test_stream_out_too_small_is_refused_unchanged() -> None:
@@ -161,8 +163,11 @@ def test_stream_out_too_small_is_refused_unchanged() -> None:
     assert frames.tobytes() == expected.tobytes()
     rest = events[len(events) // 2 :]
     _, expected = reference.push(rest)
-    _, frames = stream.push(rest, out=Tensor(np.zeros((stream.most_frames(rest), 2, 64, 96), np.float32)))
-    assert isinstance(frames, Tensor) and frames.array.tobytes() == expected.tobytes()
+    # With out=, the frames are out's own type (the stubs say so: mypy checks this line).
+    tensor: Tensor = stream.push(
+        rest, out=Tensor(np.zeros((stream.most_frames(rest), 2, 64, 96), np.float32))
+    )[1]
+    assert isinstance(tensor, Tensor) and tensor.array.tobytes() == expected.tobytes()
     with pytest.raises(ValueError, match="ring must be a number of buffers from 1 to 1024"):
         astw.FrameStream(CONFIG, "count", ring=0)
 

@@ -4,7 +4,7 @@ engine (``rust/astw-py/src/frames.rs``)."""
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -16,7 +16,8 @@ from ._events import Events, prepare, times
 #: The representations of SPEC.md section 5 (``"exp_time_surface"``, with ``tau``, is one more).
 KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
 
-FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[Any]]
+if TYPE_CHECKING:
+    from ._astw import FrameBatch, OutBatch
 
 __all__ = ["KINDS", "FrameStream", "channels", "frames", "rvt_stacked_histogram"]
 
@@ -33,6 +34,42 @@ def channels(
     return _astw.channels(kind, bins=bins, cutoff=cutoff, tau=tau)
 
 
+@overload
+def frames(
+    events: Events,
+    config: Config,
+    kind: str = "count",
+    *,
+    bins: int | None = None,
+    cutoff: int = 10,
+    t0: int | None = None,
+    at: Any = None,
+    threads: int | None = None,
+    dtype: Any = None,
+    tau: int | None = None,
+    filters: Sequence[Any] = (),
+    out: None = None,
+) -> FrameBatch: ...
+
+
+@overload
+def frames(
+    events: Events,
+    config: Config,
+    kind: str = "count",
+    *,
+    bins: int | None = None,
+    cutoff: int = 10,
+    t0: int | None = None,
+    at: Any = None,
+    threads: int | None = None,
+    dtype: Any = None,
+    tau: int | None = None,
+    filters: Sequence[Any] = (),
+    out: Any,
+) -> OutBatch: ...
+
+
 def frames(
     events: Events,
     config: Config,
@@ -47,7 +84,7 @@ def frames(
     tau: int | None = None,
     filters: Sequence[Any] = (),
     out: Any = None,
-) -> FrameBatch:
+) -> FrameBatch | OutBatch:
     """Frames of a whole recording: ``(t_end (K,), frames (K, C, height, width))``.
 
     Each patch of each window is rendered over its own window ``[t_end - lookback, t_end)``:
@@ -187,7 +224,11 @@ class FrameStream(_astw.FrameStream):
         self.check(prepare(events))
         return prepare(through(self._filters, events))
 
-    def push(self, events: Events, out: Any = None) -> FrameBatch:
+    @overload
+    def push(self, events: Events, out: None = None) -> FrameBatch: ...
+    @overload
+    def push(self, events: Events, out: Any) -> OutBatch: ...
+    def push(self, events: Events, out: Any = None) -> FrameBatch | OutBatch:
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes
         (into ``out`` if given). A refused chunk changes nothing.
 
