@@ -224,6 +224,11 @@ impl Split {
         self.run(buckets, 0, |band, scratch| append_band(band, scratch, events, patches, global));
     }
 
+    /// Appends checked `events` one at a time on the calling thread (see [`push_each`]).
+    pub(super) fn append_each(buckets: &mut Buckets, events: &impl EventSource, patches: &[u32], global: u64) {
+        push_each(&mut buckets.whole().0, events, patches, global);
+    }
+
     /// Enters the events of the stream-ordered `patches` and `t` into their buckets' entered
     /// parts (their bits are set by the caller). On the calling thread: a band would have to
     /// pass over every entering event to find its own, which costs about what entering them
@@ -273,21 +278,13 @@ impl Split {
 /// count array only. Another band's event goes to a spare last slot of the counts and of
 /// the groups: no branch to mispredict, where bands' events interleave.
 fn append_band(band: &mut Band<'_>, scratch: &mut Scratch, events: &impl EventSource, patches: &[u32], global: u64) {
+    if patches.len() < band.len() {
+        return push_each(band, events, patches, global);
+    }
     let (lo, len) = (band.patches().start as u32, band.len() as u32);
-    // Another band's patch wraps past `len` (below `lo`) or lies at or past it.
     let local = |patch: u32| patch.wrapping_sub(lo).min(len) as usize;
     let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
     let mut i = 0;
-    if patches.len() < band.len() {
-        events.for_each(|x, y, t, p| {
-            let patch = local(patches[i]);
-            if patch < len as usize {
-                band.bucket(patch).push(event(i, x, y, t, p));
-            }
-            i += 1;
-        });
-        return;
-    }
     let Scratch { grouped, cursor, .. } = scratch;
     cursor.clear();
     cursor.resize(len as usize + 1, 0);
@@ -324,6 +321,22 @@ fn append_band(band: &mut Band<'_>, scratch: &mut Scratch, events: &impl EventSo
         }
         start = stop;
     }
+}
+
+/// Appends the chunk's events whose patch lies in `band` one at a time, each straight to its
+/// bucket's tail.
+fn push_each(band: &mut Band<'_>, events: &impl EventSource, patches: &[u32], global: u64) {
+    let (lo, len) = (band.patches().start as u32, band.len() as u32);
+    // Another band's patch wraps past `len` (below `lo`) or lies at or past it.
+    let local = |patch: u32| patch.wrapping_sub(lo).min(len) as usize;
+    let mut i = 0;
+    events.for_each(|x, y, t, p| {
+        let patch = local(patches[i]);
+        if patch < len as usize {
+            band.bucket(patch).push(Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) });
+        }
+        i += 1;
+    });
 }
 
 #[cfg(test)]
