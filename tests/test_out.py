@@ -163,11 +163,11 @@ def test_stream_out_too_small_is_refused_unchanged() -> None:
     assert frames.tobytes() == expected.tobytes()
     rest = events[len(events) // 2 :]
     _, expected = reference.push(rest)
-    # With out=, the frames are out's own type (the stubs say so: mypy checks this line).
-    tensor: Tensor = stream.push(
-        rest, out=Tensor(np.zeros((stream.most_frames(rest), 2, 64, 96), np.float32))
-    )[1]
-    assert isinstance(tensor, Tensor) and tensor.array.tobytes() == expected.tobytes()
+    _, frames = stream.push(rest, out=Tensor(np.zeros((stream.most_frames(rest), 2, 64, 96), np.float32)))
+    assert isinstance(frames, Tensor) and frames.array.tobytes() == expected.tobytes()
+    # flush(out=) gives out's own type back (the stubs say so: mypy checks this line).
+    tensor: Tensor = stream.flush(out=Tensor(np.zeros((8, 2, 64, 96), np.float32)))[1]
+    assert isinstance(tensor, Tensor)
     with pytest.raises(ValueError, match="ring must be a number of buffers from 1 to 1024"):
         astw.FrameStream(CONFIG, "count", ring=0)
 

@@ -4,7 +4,7 @@ engine (``rust/astw-py/src/frames.rs``)."""
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from typing import TYPE_CHECKING, Any, overload
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -16,8 +16,7 @@ from ._events import Events, prepare, times
 #: The representations of SPEC.md section 5 (``"exp_time_surface"``, with ``tau``, is one more).
 KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
 
-if TYPE_CHECKING:
-    from ._astw import FrameBatch, OutBatch
+FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[Any]]
 
 __all__ = ["KINDS", "FrameStream", "channels", "frames", "rvt_stacked_histogram"]
 
@@ -34,42 +33,6 @@ def channels(
     return _astw.channels(kind, bins=bins, cutoff=cutoff, tau=tau)
 
 
-@overload
-def frames(
-    events: Events,
-    config: Config,
-    kind: str = "count",
-    *,
-    bins: int | None = None,
-    cutoff: int = 10,
-    t0: int | None = None,
-    at: Any = None,
-    threads: int | None = None,
-    dtype: Any = None,
-    tau: int | None = None,
-    filters: Sequence[Any] = (),
-    out: None = None,
-) -> FrameBatch: ...
-
-
-@overload
-def frames(
-    events: Events,
-    config: Config,
-    kind: str = "count",
-    *,
-    bins: int | None = None,
-    cutoff: int = 10,
-    t0: int | None = None,
-    at: Any = None,
-    threads: int | None = None,
-    dtype: Any = None,
-    tau: int | None = None,
-    filters: Sequence[Any] = (),
-    out: Any,
-) -> OutBatch: ...
-
-
 def frames(
     events: Events,
     config: Config,
@@ -84,7 +47,7 @@ def frames(
     tau: int | None = None,
     filters: Sequence[Any] = (),
     out: Any = None,
-) -> FrameBatch | OutBatch:
+) -> FrameBatch:
     """Frames of a whole recording: ``(t_end (K,), frames (K, C, height, width))``.
 
     Each patch of each window is rendered over its own window ``[t_end - lookback, t_end)``:
@@ -224,11 +187,7 @@ class FrameStream(_astw.FrameStream):
         self.check(prepare(events))
         return prepare(through(self._filters, events))
 
-    @overload
-    def push(self, events: Events, out: None = None) -> FrameBatch: ...
-    @overload
-    def push(self, events: Events, out: Any) -> OutBatch: ...
-    def push(self, events: Events, out: Any = None) -> FrameBatch | OutBatch:
+    def push(self, events: Events, out: Any = None) -> FrameBatch:
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes
         (into ``out`` if given). A refused chunk changes nothing.
 
