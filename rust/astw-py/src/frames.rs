@@ -209,7 +209,7 @@ impl FrameStream {
             live.generation += 1;
             // A slot's buffer is tried as it is: the call refuses one too small before it
             // changes anything (saying how many frames it needs), and only then is it made
-            // anew, so a chunk is checked once unless its slot grows.
+            // anew, so a chunk is checked once unless its slot is new or grows.
             let ring = live.ring.as_ref().expect("a ring");
             let mut needed = match ring.buffers[ring.next] {
                 None => Some(most(&live.stream).map_err(frames_error)?),

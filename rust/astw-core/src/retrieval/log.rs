@@ -114,8 +114,8 @@ impl EventLog {
         }
         // A chunk smaller than the grid (a live camera's millisecond on a large sensor) would
         // put nearly every event into a bucket of its own, a cache miss each into memory the
-        // size of the buffer; staged until a tick enters them or there are a few per patch,
-        // they are grouped by patch in one pass and copied a run per patch.
+        // size of the buffer; staged until there are a few per patch, they are grouped by
+        // patch in one pass and copied a run per patch (see `unstage` for a tick before).
         let mut global = global;
         events.for_each(|x, y, t, p| {
             self.staged.push(Event { t, global, x, y, p: u8::from(p > 0) });
@@ -293,8 +293,8 @@ struct Storage {
 static SPARE: Spare<Storage> = Spare::new();
 
 /// Small chunks are staged until they hold this many events per patch of the grid, or
-/// `STAGED_MOST` (the staging buffer stays small on a huge grid; past it, small flushes go
-/// straight into the buckets as small chunks did).
+/// `STAGED_MOST` (the staging buffer stays small on a huge grid, where that many still go in
+/// one by one, by the buckets' own rule for chunks smaller than the grid).
 const STAGED_PER_PATCH: usize = 4;
 const STAGED_MOST: usize = 1 << 18;
 
