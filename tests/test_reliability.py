@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import astw
+from astw.synthetic import write_dat
 
 ENV = {**os.environ, "PYTHONPATH": str(Path(astw.__file__).resolve().parents[1])}
 
@@ -23,14 +24,11 @@ ENV = {**os.environ, "PYTHONPATH": str(Path(astw.__file__).resolve().parents[1])
 def dat_file(path: Path, events: int, width: int = 304, height: int = 240, seed: int = 0) -> Path:
     """A Gen1-like DAT recording of ``events`` events, 1 µs to 20 µs apart."""
     rng = np.random.default_rng(seed)
-    t = np.cumsum(rng.integers(1, 20, events)).astype("<u4")
-    x, y, p = rng.integers(0, width, events), rng.integers(0, height, events), rng.integers(0, 2, events)
-    words = (x | (y << 14) | (p << 28)).astype("<u4")
-    records = np.empty((events, 2), "<u4")
-    records[:, 0], records[:, 1] = t, words
-    header = f"% Data file containing Event2D events.\n% Width {width}\n% Height {height}\n".encode()
-    path.write_bytes(header + b"\x00\x08" + records.tobytes())
-    return path
+    columns = np.zeros(events, astw.EVENT_DTYPE)
+    columns["t"] = np.cumsum(rng.integers(1, 20, events))
+    columns["x"], columns["y"] = rng.integers(0, width, events), rng.integers(0, height, events)
+    columns["p"] = rng.integers(0, 2, events)
+    return write_dat(path, columns, width, height)
 
 
 def cli(*arguments: str, **options: Any) -> subprocess.Popen[str]:

@@ -16,6 +16,7 @@ import pytest
 
 import astw
 from astw import rvt
+from astw.synthetic import write_dat
 
 h5py = pytest.importorskip("h5py")
 pytest.importorskip("hdf5plugin")
@@ -152,11 +153,14 @@ def test_sequences_left_without_labels_are_dropped() -> None:
 def dat_recording(path: Path, width: int, height: int, duration: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
     n = duration // 25
-    t = np.sort(rng.integers(0, duration, n)).astype("<u4")
-    x, y, p = rng.integers(0, width, n), rng.integers(0, height, n), rng.integers(0, 2, n)
-    words = (x | (y << 14) | (p << 28)).astype("<u4")
-    header = f"% Data file containing Event2D events.\n% Width {width}\n% Height {height}\n".encode()
-    path.write_bytes(header + b"\x00\x08" + np.stack([t, words], 1).astype("<u4").tobytes())
+    events = np.zeros(n, astw.EVENT_DTYPE)
+    events["t"] = np.sort(rng.integers(0, duration, n))
+    events["x"], events["y"], events["p"] = (
+        rng.integers(0, width, n),
+        rng.integers(0, height, n),
+        rng.integers(0, 2, n),
+    )
+    write_dat(path, events, width, height)
 
 
 def h5_recording(path: Path, width: int, height: int, duration: int, seed: int) -> None:
