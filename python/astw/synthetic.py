@@ -226,14 +226,13 @@ def detection_dataset(
             )
             name = f"{split}_{index}"
             write_dat(root / split / f"{name}_td.dat", scene.events, width, height)
-            times = range(100_000, duration, period)
-            boxes = np.zeros(len(times) * len(scene.lanes), LABEL_DTYPE)
-            for row, (t, (lane_index, lane)) in enumerate(
-                (t, lane) for t in times for lane in enumerate(scene.lanes)
-            ):
-                x, w = lane.box_at(t, width)
-                boxes[row] = (t, x, lane.top, w, lane.bottom - lane.top, 2 * lane_index, 1.0, lane_index)
-            np.save(root / split / f"{name}_bbox.npy", boxes)
+            boxes = [
+                (t, x, lane.top, w, lane.bottom - lane.top, 2 * track, 1.0, track)
+                for t in range(100_000, duration, period)
+                for track, lane in enumerate(scene.lanes)
+                for x, w in [lane.box_at(t, width)]
+            ]
+            np.save(root / split / f"{name}_bbox.npy", np.array(boxes, LABEL_DTYPE))
     return root
 
 
