@@ -283,7 +283,7 @@ impl FrameStream {
             let stepped = steps
                 .step(&mut self.partitioner, events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out));
             if !stepped {
-                return (!out.t_end.is_empty()).then_some(out);
+                return None;
             }
         }
         Some(out)
