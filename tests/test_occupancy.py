@@ -90,16 +90,18 @@ def numpy_windows(events: np.ndarray, config: astw.Config) -> list[tuple[int, np
     t_start = int(t[0])
     cap = t_start + config.dt_max
     seen: dict[int, set[int]] = {}
-    first, filled = cap, 0
+    pending: dict[int, int] = {}
+    first, in_filled = cap, 0
     for e in range(len(t)):
         if t[e] >= cap:
             break
         patch = int(y[e] // s * cols + x[e] // s)
         pixels = seen.setdefault(patch, set())
-        before = len(pixels)
         pixels.add(int(y[e] * width + x[e]))
-        filled += before < need.flat[patch] <= len(pixels)
-        if filled and 2 * filled >= len(seen):
+        pending[patch] = pending.get(patch, 0) + 1
+        if len(pixels) >= need.flat[patch]:
+            in_filled += pending.pop(patch)
+        if in_filled and 2 * in_filled >= e + 1:
             first = max(int(t[e]) + 1, t_start + config.dt_min)
             break
     out, t_end, t_prev, entered = [], first, t_start, 0
@@ -162,14 +164,7 @@ def entropies(events: np.ndarray, config: astw.Config) -> dict[str, float]:
 def test_the_closed_loop_beats_the_paper_and_every_fixed_window(name: str) -> None:
     events, width, height = recording(name)
     found = entropies(events, astw.Config(width=width, height=height))
-    best_other = max(v for k, v in found.items() if k != "occupancy")
-    if name == "driving_evt3":
-        # An 8.8 ms clip shorter than its median patch takes to fill: the first tick is past
-        # its end, so the one window is the whole clip, as for fixed windows of 10-50 ms.
-        assert found["occupancy"] == pytest.approx(best_other, abs=1e-12)
-        assert found["occupancy"] > found["paper"]
-    else:
-        assert found["occupancy"] > best_other
+    assert found["occupancy"] > max(v for k, v in found.items() if k != "occupancy")
 
 
 def test_the_closed_loop_on_the_synthetic_scene() -> None:

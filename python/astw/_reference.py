@@ -156,19 +156,21 @@ def _counted_tick(t: list[int], config: Config, start: int) -> int:
 def _occupancy_start(
     x: list[int], y: list[int], t: list[int], config: Config, need: list[list[int]], t_start: int
 ) -> int:
-    """``T_0`` of the occupancy controller: just after the event that leaves at least half of
-    the active patches with ``need`` distinct pixels (and no earlier than ``t_start +
-    dt_min``), or ``t_start + dt_max`` if no event before then does."""
+    """``T_0`` of the occupancy controller: just after the event after which the patches with
+    ``need`` distinct pixels hold at least half of the events (and no earlier than ``t_start +
+    dt_min``), or ``t_start + dt_max`` if no event before then gets there."""
     s = config.patch_size
     cap = t_start + config.dt_max
     fired: dict[tuple[int, int], set[tuple[int, int]]] = {}
+    events: dict[tuple[int, int], int] = {}
     for e in range(len(t)):
         if t[e] >= cap:
             break
         patch = (y[e] // s, x[e] // s)
         fired.setdefault(patch, set()).add((x[e], y[e]))
-        filled = sum(1 for (i, j), pixels in fired.items() if len(pixels) >= need[i][j])
-        if filled and 2 * filled >= len(fired):
+        events[patch] = events.get(patch, 0) + 1
+        in_filled = sum(events[(i, j)] for (i, j), pixels in fired.items() if len(pixels) >= need[i][j])
+        if in_filled and 2 * in_filled >= e + 1:
             return max(t[e] + 1, t_start + config.dt_min)
     return cap
 

@@ -13,7 +13,7 @@ plots.
 >>> closed_loop = quality(events, cfg, cfg.replace(controller="occupancy")).entropy
 >>> fixed = [quality(events, cfg, astw.Config.fixed(160, 120, w)).entropy for w in (1_000, 10_000, 50_000)]
 >>> round(closed_loop, 3), round(max(fixed), 3)
-(0.775, 0.503)
+(0.762, 0.503)
 """
 
 from __future__ import annotations
@@ -345,7 +345,7 @@ def evaluate(
     >>> figures = evaluate(["scene.npy"], "report", read_options=sensor, synthetic=False)
     >>> rows = figures["scene.npy"]
     >>> round(rows["ASTW closed loop"].entropy, 3), rows["fixed 1 ms"].windows
-    (0.775, 100)
+    (0.762, 100)
     >>> sorted(path.name for path in Path("report").iterdir())
     ['report.md', 'scene_npy_entropy.png', 'scene_npy_frames.png', 'scene_npy_lookback.png']
     """

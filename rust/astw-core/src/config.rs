@@ -30,7 +30,7 @@ pub enum Controller {
     #[default]
     Paper,
     /// Closed loop: the shortest window lighting half of the patch's pixels, measured from
-    /// its events, and a first tick once half of the active patches are so filled
+    /// its events, and a first tick once the patches so filled hold half of the events
     /// (docs/algorithm.md).
     Occupancy,
     /// One window for the whole sensor that closes after this many events or `dt_max`,

@@ -77,24 +77,30 @@ struct Head {
     need: u32,
 }
 
-/// Patches with at least one event, and with `m` distinct pixels: the start rule's counts.
-#[derive(Debug, Clone, Copy, Default)]
+/// The start rule's counts: the events entered, those in filled patches (with `m` distinct
+/// pixels), and per patch the events not yet counted as filled.
+#[derive(Debug, Clone, Default)]
 struct Counts {
-    active: usize,
-    filled: usize,
+    seen: u64,
+    in_filled: u64,
+    pending: Vec<u64>,
 }
 
 impl Counts {
-    /// A list of length `len` grew by one entry.
+    /// One event entered in patch `at`, which now has `distinct` of its `need` pixels.
     #[inline(always)]
-    fn grew(&mut self, len: usize, need: usize) {
-        self.active += usize::from(len == 0);
-        self.filled += usize::from(len + 1 == need);
+    fn entered(&mut self, at: usize, distinct: usize, need: usize) {
+        self.seen += 1;
+        self.pending[at] += 1;
+        if distinct >= need {
+            self.in_filled += std::mem::take(&mut self.pending[at]);
+        }
     }
 
-    /// The start rule's condition: half of the active patches (at least one) have filled.
+    /// The start rule's condition: the filled patches hold at least half of the events (and
+    /// at least one).
     fn half(&self) -> bool {
-        self.filled > 0 && 2 * self.filled >= self.active
+        self.in_filled > 0 && 2 * self.in_filled >= self.seen
     }
 }
 
@@ -206,7 +212,7 @@ impl Occupancy {
         let cell_bits = (s * s).next_power_of_two().trailing_zeros();
         let packed = s <= 4;
         // Its pixels' times or its list's, its counts and touched flag, its fill.
-        let per_patch = if packed { (8u128 << cell_bits) + 3 + 8 } else { stride as u128 * 12 + 8 + 8 };
+        let per_patch = if packed { (8u128 << cell_bits) + 3 + 8 + 8 } else { stride as u128 * 12 + 8 + 8 + 8 };
         let bytes = patches as u128 * per_patch;
         let refused = || {
             format!(
@@ -248,7 +254,7 @@ impl Occupancy {
             fill: filled(patches, i64::MIN).ok_or_else(refused)?,
             live: Patches::new(patches).ok_or_else(refused)?,
             grid_written: false,
-            counts: Counts::default(),
+            counts: Counts { pending: zeroed(patches).ok_or_else(refused)?, ..Counts::default() },
             waiting: Vec::new(),
             waiting_from: 0,
             next: 0,
@@ -291,8 +297,8 @@ impl Occupancy {
         }
     }
 
-    /// The start rule: enters waiting events with `t < cap` one at a time until half of the
-    /// active patches (at least one) have filled; returns the time of the event that made it.
+    /// The start rule: enters waiting events with `t < cap` one at a time until the filled
+    /// patches hold half of the events entered; returns the time of the event that made it.
     pub fn enter_until_half_filled(&mut self, t: &[i64], patches: &[u32], cap: i64) -> Option<i64> {
         let run = t.partition_point(|&t| t < cap);
         let entered = self.enter(&t[..run], patches, true);
@@ -302,8 +308,8 @@ impl Occupancy {
     /// Enters the next waiting events (their times `t` and `patches`, in order): each its
     /// pixel's latest time, or moved to the front of its patch's list (inserted, dropping the
     /// oldest entry of a full list, if it is not there). With the start rule (`starting`),
-    /// counts the active and filled patches and stops after the event that fills half of the
-    /// active ones; returns how many were entered.
+    /// counts the events in filled patches and stops after the event that makes them half of
+    /// those entered; returns how many were entered.
     fn enter(&mut self, t: &[i64], patches: &[u32], starting: bool) -> usize {
         let stop = |counts: &Counts| starting && counts.half();
         let from = (self.next - self.waiting_from) as usize;
@@ -319,10 +325,8 @@ impl Occupancy {
                     let slot = &mut times[at << bits | cell as usize];
                     if starting {
                         // Only the start rule counts distinct pixels.
-                        if *slot == i64::MIN {
-                            distinct[at] += 1;
-                            counts.grew(usize::from(distinct[at] - 1), usize::from(need[at]));
-                        }
+                        distinct[at] += u8::from(*slot == i64::MIN);
+                        counts.entered(at, usize::from(distinct[at]), usize::from(need[at]));
                     }
                     *slot = t;
                     if !touched.is[at] {
@@ -353,8 +357,10 @@ impl Occupancy {
                     cells[0] = cell;
                     times[0] = t;
                     if at.is_none() {
-                        counts.grew(len, need);
                         heads[patch].len = span as u32;
+                    }
+                    if starting {
+                        counts.entered(patch, span.max(len), need);
                     }
                     if span.max(len) == need {
                         fill[patch] = times[need - 1];
@@ -516,11 +522,13 @@ mod tests {
     }
 
     #[test]
-    fn start_rule_waits_for_half_of_the_active_patches() {
+    fn start_rule_waits_until_the_filled_patches_hold_half_of_the_events() {
         let config = Config { patch_size: 2, kernel: 1, ..Config::new(4, 2).unwrap() };
-        // Patch 0 fills at t = 2 while patch 1 is active: 1 of 2 is half.
-        let mut occupancy = Fed::new(&config, &[(0, 0, 1), (2, 0, 1), (1, 0, 2), (3, 0, 9)]);
-        assert_eq!(occupancy.enter_until_half_filled(100), Some(2));
+        // Patch 1 repeats one pixel (never filled); patch 0 fills at t = 3 with 2 of 5 events,
+        // and holds 3 of 6 after t = 4.
+        let events = [(2, 0, 1), (2, 0, 1), (2, 0, 1), (0, 0, 2), (1, 0, 3), (0, 0, 4), (3, 0, 9)];
+        let mut occupancy = Fed::new(&config, &events);
+        assert_eq!(occupancy.enter_until_half_filled(100), Some(4));
         assert_eq!(occupancy.waiting().0.len(), 1);
         // Nothing fills before the cap.
         let mut occupancy = Fed::new(&config, &[(0, 0, 1), (2, 0, 1), (1, 0, 200)]);

@@ -468,8 +468,8 @@ impl Partitioner {
     }
 
     /// Fixes `T_0` where it waits: with a count of events at [`Partitioner::count_tick`] of
-    /// `t_start`; with the occupancy start rule at `max(t + 1, t_start + dt_min)` once the
-    /// event at `t` has filled half of the active patches, or at `t_start + dt_max` once no
+    /// `t_start`; with the occupancy start rule at `max(t + 1, t_start + dt_min)` once after
+    /// the event at `t` the filled patches hold half of the events, or at `t_start + dt_max` once no
     /// event before it can come. False while it cannot tell yet.
     fn start(&mut self, clock: &mut Clock, until: Until) -> bool {
         if let Controller::Events(_) = self.config.controller {
