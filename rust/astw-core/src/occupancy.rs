@@ -119,8 +119,15 @@ fn zeroed<T: Clone + Default>(len: usize) -> Option<Vec<T>> {
 /// The `need`-th latest of a patch's pixel times (`need` of 1 to 8, at most 16 slots).
 #[inline]
 fn nth_latest(slots: &[i64], need: usize) -> i64 {
-    let mut times = [i64::MIN; 16];
-    times[..slots.len()].copy_from_slice(slots);
+    // Sixteen slots (patch sides 3 and 4) copy as a fixed-size array: registers, not a call.
+    let mut times = match <[i64; 16]>::try_from(slots) {
+        Ok(all) => all,
+        Err(_) => {
+            let mut times = [i64::MIN; 16];
+            times[..slots.len()].copy_from_slice(slots);
+            times
+        }
+    };
     // Batcher's odd-even merge sort of 16, latest first: straight-line compare-exchanges on
     // registers, with no branch to mispredict.
     macro_rules! latest_first {
@@ -269,9 +276,9 @@ impl Occupancy {
             self.waiting.drain(..entered);
             self.waiting_from = self.next;
         }
-        self.waiting.reserve(events.len());
         let (of_x, of_y) = (&self.cell_of_x, &self.cell_of_y);
-        events.for_each(|x, y, _, _| self.waiting.push(of_y[usize::from(y)] + of_x[usize::from(x)]));
+        let cells = (0..events.len()).map(|i| of_y[usize::from(events.y(i))] + of_x[usize::from(events.x(i))]);
+        self.waiting.extend(cells);
     }
 
     /// Global index of the next event to enter: `t` and `patches` passed to the calls that
