@@ -5,8 +5,8 @@
 //! patch needs only its `m = ceil(A / 2)` most recently fired distinct pixels: the window
 //! reaching the oldest of them lights exactly `m` pixels or more (ties). Events enter in
 //! stream order as they enter the clock's span; those pushed ahead of the clock wait as their
-//! cells only, their times and patches read from the partitioner's stream-ordered log when
-//! they enter.
+//! pixels' slots (or cells) only, their times (and patches) read from the partitioner's
+//! stream-ordered log when they enter.
 
 use crate::{Config, EventSource};
 
@@ -48,9 +48,11 @@ impl Patches {
 pub struct Occupancy {
     /// List slots per patch: `ceil(s^2 / 2)`.
     stride: usize,
-    /// `x % s` and `(y % s) * s` by coordinate: a cell without a division per event.
-    cell_of_x: Vec<u32>,
-    cell_of_y: Vec<u32>,
+    /// An event's waiting entry is `of_y[y] + of_x[x]`, no division per event: its pixel's
+    /// slot `patch << cell_bits | cell` with the packed times (so that entering it needs no
+    /// patch), else its cell `(y % s) * s + x % s`.
+    of_x: Vec<u32>,
+    of_y: Vec<u32>,
     lists: Lists,
     /// Latest time of each patch's `m`-th most recent distinct pixel; `i64::MIN` until `m`
     /// distinct pixels fired.
@@ -62,7 +64,7 @@ pub struct Occupancy {
     /// The grid passed to [`Occupancy::steps`] holds `dt_max` for every patch not live.
     grid_written: bool,
     counts: Counts,
-    /// The cells (`(y % s) * s + x % s`) of the events appended and not yet entered: that of
+    /// The slots or cells (see `of_x`) of the events appended and not yet entered: that of
     /// global index `next` is `waiting[next - waiting_from]`.
     waiting: Vec<u32>,
     waiting_from: u64,
@@ -218,6 +220,7 @@ impl Occupancy {
         let stride = (s * s).div_ceil(2);
         let cell_bits = (s * s).next_power_of_two().trailing_zeros();
         let packed = s <= 4;
+        let side = config.patch_size;
         // Its pixels' times or its list's, its counts and touched flag, its fill.
         let per_patch = if packed { (8u128 << cell_bits) + 3 + 8 + 8 } else { stride as u128 * 12 + 8 + 8 + 8 };
         let bytes = patches as u128 * per_patch;
@@ -255,8 +258,11 @@ impl Occupancy {
         };
         Ok(Occupancy {
             stride,
-            cell_of_x: (0..config.width).map(|x| x % config.patch_size).collect(),
-            cell_of_y: (0..config.height).map(|y| y % config.patch_size * config.patch_size).collect(),
+            // Slots fit u32: the packed times of 4 GiB hold at most 2^29 of them.
+            of_x: (0..config.width).map(|x| ((u32::from(packed) * (x / side)) << cell_bits) + x % side).collect(),
+            of_y: (0..config.height)
+                .map(|y| ((u32::from(packed) * (y / side * cols as u32)) << cell_bits) + y % side * side)
+                .collect(),
             lists,
             fill: filled(patches, i64::MIN).ok_or_else(refused)?,
             live: Patches::new(patches).ok_or_else(refused)?,
@@ -276,7 +282,7 @@ impl Occupancy {
             self.waiting.drain(..entered);
             self.waiting_from = self.next;
         }
-        let (of_x, of_y) = (&self.cell_of_x, &self.cell_of_y);
+        let (of_x, of_y) = (&self.of_x, &self.of_y);
         let cells = (0..events.len()).map(|i| of_y[usize::from(events.y(i))] + of_x[usize::from(events.x(i))]);
         self.waiting.extend(cells);
     }
@@ -327,9 +333,9 @@ impl Occupancy {
         match &mut self.lists {
             Lists::Pixels { times, cell_bits, need, distinct, touched } => {
                 let bits = *cell_bits;
-                for ((&t, &patch), &cell) in events {
-                    let at = patch as usize;
-                    let slot = &mut times[at << bits | cell as usize];
+                for ((&t, _), &slot) in events {
+                    let (at, patch) = ((slot >> bits) as usize, slot >> bits);
+                    let slot = &mut times[slot as usize];
                     if starting {
                         // Only the start rule counts distinct pixels.
                         distinct[at] += u8::from(*slot == i64::MIN);
