@@ -334,7 +334,8 @@ impl Occupancy {
             Lists::Pixels { times, cell_bits, need, distinct, touched } => {
                 let bits = *cell_bits;
                 for ((&t, _), &slot) in events {
-                    let (at, patch) = ((slot >> bits) as usize, slot >> bits);
+                    let patch = slot >> bits;
+                    let at = patch as usize;
                     let slot = &mut times[slot as usize];
                     if starting {
                         // Only the start rule counts distinct pixels.
