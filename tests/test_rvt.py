@@ -367,30 +367,38 @@ def test_a_generated_dataset_preprocesses_to_what_rvt_reads(
     )
     report = rvt.preprocess(root, tmp_path / "out", dataset=dataset, downsample=downsample)
     assert report.failures == [] and len([r for r in report.results if r["status"] == "written"]) == 6
+    wrapped = 0
     for split in rvt.SPLITS:
         for index in range(2):
             name = f"{split}_{index}"
             boxes = np.load(root / split / f"{name}_bbox.npy")
             height, width = size
             assert np.all(
-                (boxes["x"] >= 0) & (boxes["x"] + boxes["w"] <= width) & (boxes["y"] + boxes["h"] <= height)
+                (boxes["x"] >= 0)
+                & (boxes["w"] >= 1)
+                & (boxes["x"] + boxes["w"] <= width)
+                & (boxes["y"] + boxes["h"] <= height)
             )
-            # Each box covers the columns its bar's events were at, within a column crossing
-            # or two of the box's time (the slow bar is class 0, at width / 2 px/s; the fast
-            # one 4 * width).
+            # A bar's boxes at a label time (two pieces while it wraps round the edge) cover
+            # the columns its events were at, within a column crossing or two of that time
+            # (the slow bar is class 0, at width / 2 px/s; the fast one 4 * width).
             events = astw.read(root / split / f"{name}_td.dat").events
             assert events["t"].max() < 500_000 and len(events) > 10_000
-            for box in boxes[boxes["x"] > 0]:  # (a bar wrapping round fires past its cut box)
-                crossing = 1e6 / (width / 2 if box["class_id"] == 0 else 4 * width)
-                near = events[
-                    (np.abs(events["t"] - int(box["t"])) < 1.5 * crossing) & (events["y"] >= box["y"])
-                ]
-                near = near[near["y"] < box["y"] + box["h"]]
-                inside = (near["x"] >= box["x"] - 2) & (near["x"] <= box["x"] + box["w"] + 2)
-                assert inside.mean() > 0.5, (name, box)
+            for t, track in sorted({(int(b["t"]), int(b["track_id"])) for b in boxes}):
+                pieces = boxes[(boxes["t"] == t) & (boxes["track_id"] == track)]
+                wrapped += len(pieces) == 2
+                top, bottom = int(pieces["y"][0]), int(pieces["y"][0] + pieces["h"][0])
+                crossing = 1e6 / (width / 2 if pieces["class_id"][0] == 0 else 4 * width)
+                near = events[(np.abs(events["t"] - t) < 1.5 * crossing) & (events["y"] >= top)]
+                near = near[near["y"] < bottom]
+                inside = np.zeros(len(near), bool)
+                for box in pieces:
+                    inside |= (near["x"] >= box["x"] - 2) & (near["x"] <= box["x"] + box["w"] + 2)
+                assert inside.mean() > 0.5, (name, t, track, pieces)
             folder = rvt.representation_name("astw", astw.Config(width=width, height=height))
             loaded = load_like_rvt(tmp_path / "out" / split / name, folder, downsample == 2, size)
             assert loaded["data"].any() and len(loaded["labels"]) > 0
+    assert wrapped > 0  # some label time finds a bar wrapping round: both its pieces checked
 
 
 def test_dat_written_reads_back_and_refuses_times_dat_cannot_hold(tmp_path: Path) -> None:

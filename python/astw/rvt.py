@@ -95,8 +95,8 @@ def filter_labels(labels: np.ndarray, split: str, dataset: str) -> np.ndarray:
 
     >>> root = astw.synthetic.detection_dataset("gen1_demo", "gen1", duration=400_000)
     >>> boxes = np.load(root / "train" / "train_0_bbox.npy")
-    >>> len(boxes), len(filter_labels(boxes, "train", "gen1"))  # a box cut short at the edge goes
-    (12, 11)
+    >>> len(boxes), len(filter_labels(boxes, "train", "gen1"))  # a wrapping bar's 7 px piece goes
+    (13, 12)
     """
     height, width = SIZES[dataset]
     prophesee, faulty = FILTERS[dataset]

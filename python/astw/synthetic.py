@@ -41,16 +41,20 @@ class Lane:
     #: The column the bar's leading edge starts from (it wraps round at the sensor's width).
     start: int = 0
 
-    def box_at(self, t: int, width: int, t_start: int = 0) -> tuple[int, int]:
-        """``(x, w)``: the columns the bar covers at time ``t`` (cut at the sensor's left edge
-        while it wraps round).
+    def boxes_at(self, t: int, width: int, t_start: int = 0) -> list[tuple[int, int]]:
+        """``[(x, w), ...]``: the columns the bar covers at time ``t``, one piece, or two while
+        it wraps round the sensor's edge (its part at the right edge first).
 
-        >>> Lane(0, 10, speed=1_000.0, bar_width=4, start=20).box_at(5_000, 64)  # lead at 25
-        (21, 4)
+        >>> Lane(0, 10, speed=1_000.0, bar_width=4, start=20).boxes_at(5_000, 64)  # lead at 25
+        [(21, 4)]
+        >>> Lane(0, 10, speed=1_000.0, bar_width=4, start=62).boxes_at(3_000, 64)  # lead at 1
+        [(61, 3), (0, 1)]
         """
         lead = (self.start + int(self.speed * (t - t_start) / 1e6)) % width
         left = lead - self.bar_width
-        return (left, self.bar_width) if left >= 0 else (0, lead)
+        if left >= 0:
+            return [(left, self.bar_width)]
+        return [(width + left, -left)] + ([(0, lead)] if lead else [])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -194,8 +198,9 @@ def detection_dataset(
     (``"gen4"``, 1280 x 720) is on disk, to try ``astw.preprocess`` without the real one:
     ``per_split`` sequences in each of ``train/``, ``val/`` and ``test/``, each a recording
     ``NAME_td.dat`` of two bars with background noise (``duration`` µs) beside its boxes
-    ``NAME_bbox.npy`` (Prophesee's layout), one box per bar at every label time (gen1 every
-    50 ms, gen4 at 60 Hz, from 100 ms on; class 0 for the slow bar, 2 for the fast one).
+    ``NAME_bbox.npy`` (Prophesee's layout), one box per bar at every label time (two, with
+    the bar's track id, while it wraps round the sensor's edge; gen1 every 50 ms, gen4 at 60
+    Hz, from 100 ms on; class 0 for the slow bar, 2 for the fast one).
 
     >>> root = detection_dataset("gen1_demo", "gen1", duration=400_000)
     >>> sorted(path.name for path in (root / "val").iterdir())
@@ -230,7 +235,7 @@ def detection_dataset(
                 (t, x, lane.top, w, lane.bottom - lane.top, 2 * track, 1.0, track)
                 for t in range(100_000, duration, period)
                 for track, lane in enumerate(scene.lanes)
-                for x, w in [lane.box_at(t, width)]
+                for x, w in lane.boxes_at(t, width)
             ]
             np.save(root / split / f"{name}_bbox.npy", np.array(boxes, LABEL_DTYPE))
     return root
