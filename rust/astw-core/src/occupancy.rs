@@ -318,6 +318,11 @@ impl Occupancy {
         (entered > 0 && self.counts.half()).then(|| t[entered - 1])
     }
 
+    /// The first tick is fixed: the start rule's per-patch counts go.
+    pub fn started(&mut self) {
+        self.counts = Counts::default();
+    }
+
     /// Enters the next waiting events (their times `t` and `patches`, in order): each its
     /// pixel's latest time, or moved to the front of its patch's list (inserted, dropping the
     /// oldest entry of a full list, if it is not there). With the start rule (`starting`),

@@ -494,6 +494,7 @@ impl Partitioner {
                 }
             }
         }
+        occupancy.started();
         self.starting = false;
         true
     }
