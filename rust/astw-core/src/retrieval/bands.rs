@@ -24,6 +24,15 @@ const PARALLEL_WORK: usize = 1 << 14;
 #[cfg(test)]
 const PARALLEL_WORK: usize = 16;
 
+/// The smallest grid (patches) whose appends and window starts run in bands (32,768: 1280 x
+/// 720 in patches of 4). Below it a window start costs a few loads per patch, the buckets fit
+/// one core's cache, and the calling thread reading buckets a worker wrote costs more than the
+/// split saves.
+#[cfg(not(test))]
+const BANDED_GRID: usize = 2 * PARALLEL_WORK;
+#[cfg(test)]
+const BANDED_GRID: usize = 1;
+
 /// Large chunks between two cuts of the bands: the events' layout drifts slowly, and a cut
 /// reads the chunk again.
 const RECUT_EVERY: usize = 4;
@@ -34,6 +43,8 @@ const RECUT_EVERY: usize = 4;
 pub(super) struct Scratch {
     grouped: Vec<Event>,
     cursor: Vec<u32>,
+    /// On bands: the positions in the chunk of the band's own events.
+    own: Vec<u32>,
     flips: Vec<u64>,
     dead: u64,
 }
@@ -114,7 +125,7 @@ impl Workers {
         }
         self.since_cut += 1;
         run_bands(Some((&self.pool, &self.bounds)), &mut self.scratch, buckets, |band, scratch| {
-            append_band(band, scratch, events, patches, global)
+            append_band(band, scratch, events, patches, global, true)
         });
     }
 }
@@ -196,16 +207,11 @@ impl Split {
         }
     }
 
-    /// Runs `work` on the bands when there is `work_size` enough for the workers (see
-    /// [`run_bands`]), else as one band on the calling thread.
-    fn run(
-        &mut self,
-        buckets: &mut Buckets,
-        work_size: usize,
-        work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync,
-    ) -> u64 {
+    /// Runs `work` on the bands when `banded` (see [`run_bands`]), else as one band on the
+    /// calling thread.
+    fn run(&mut self, buckets: &mut Buckets, banded: bool, work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync) -> u64 {
         match self {
-            Split::Bands(workers) if work_size >= PARALLEL_WORK => {
+            Split::Bands(workers) if banded => {
                 run_bands(Some((&workers.pool, &workers.bounds)), &mut workers.scratch, buckets, work)
             }
             Split::Bands(workers) => run_bands(None, &mut workers.scratch, buckets, work),
@@ -217,11 +223,11 @@ impl Split {
     /// buckets.
     pub(super) fn append(&mut self, buckets: &mut Buckets, events: &impl EventSource, patches: &[u32], global: u64) {
         if let Split::Bands(workers) = self {
-            if patches.len() >= PARALLEL_WORK {
+            if patches.len() >= PARALLEL_WORK && buckets.events.len() >= BANDED_GRID {
                 return workers.append(buckets, events, patches, global);
             }
         }
-        self.run(buckets, 0, |band, scratch| append_band(band, scratch, events, patches, global));
+        self.run(buckets, false, |band, scratch| append_band(band, scratch, events, patches, global, false));
     }
 
     /// Appends checked `events` one at a time on the calling thread (see [`push_each`]).
@@ -243,9 +249,7 @@ impl Split {
 
     /// Moves every patch's window start (see [`Band::select`]), on the bands.
     pub(super) fn select(&mut self, buckets: &mut Buckets, t_end: i64, lookback: &[i64], unread_before: i64) {
-        // Per patch a few loads unless its start moves: worth the workers from about 32,768
-        // patches (1280 x 720 in patches of 4) on.
-        self.run(buckets, lookback.len() / 2, |band, scratch| {
+        self.run(buckets, lookback.len() >= BANDED_GRID, |band, scratch| {
             let flips = &mut scratch.flips;
             band.select(t_end, &lookback[band.patches()], unread_before, &mut |flip| flips.push(flip));
         });
@@ -256,7 +260,7 @@ impl Split {
     pub(super) fn trim(&mut self, buckets: &mut Buckets, sweep: [std::ops::Range<usize>; 2], keep_from: i64) -> u64 {
         let tracking = buckets.tracking;
         let size = (sweep[0].len() + sweep[1].len()) / 4;
-        self.run(buckets, size, |band, scratch| {
+        self.run(buckets, size >= PARALLEL_WORK, |band, scratch| {
             let own = band.patches();
             let (flips, mut dead) = (&mut scratch.flips, 0);
             for range in &sweep {
@@ -275,20 +279,41 @@ impl Split {
 /// the events. Larger chunks: a counting sort by patch into scratch, then one copy per patch.
 /// Writing each event to its own bucket's tail would make every event wait for a load of
 /// that bucket's header, out of cache on a large grid; here the per-event work hits the small
-/// count array only. Another band's event goes to a spare last slot of the counts and of
-/// the groups: no branch to mispredict, where bands' events interleave.
-fn append_band(band: &mut Band<'_>, scratch: &mut Scratch, events: &impl EventSource, patches: &[u32], global: u64) {
+/// count array only. Another band's event counts in a spare last slot (no branch to
+/// mispredict where bands' events interleave); `banded`: one of several bands, whose own
+/// events' positions are noted in that pass, so that only they are read and grouped.
+fn append_band(
+    band: &mut Band<'_>,
+    scratch: &mut Scratch,
+    events: &impl EventSource,
+    patches: &[u32],
+    global: u64,
+    banded: bool,
+) {
     if patches.len() < band.len() {
         return push_each(band, events, patches, global);
     }
     let (lo, len) = (band.patches().start as u32, band.len() as u32);
     let local = |patch: u32| patch.wrapping_sub(lo).min(len) as usize;
     let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
-    let mut i = 0;
-    let Scratch { grouped, cursor, .. } = scratch;
+    let Scratch { grouped, cursor, own, .. } = scratch;
     cursor.clear();
     cursor.resize(len as usize + 1, 0);
-    patches.iter().for_each(|&patch| cursor[local(patch)] += 1);
+    let banded = banded && u32::try_from(patches.len()).is_ok();
+    own.clear();
+    if banded {
+        own.resize(patches.len(), 0);
+        let mut mine = 0;
+        for (i, &patch) in patches.iter().enumerate() {
+            let patch = local(patch);
+            cursor[patch] += 1;
+            own[mine] = i as u32;
+            mine += usize::from(patch < len as usize);
+        }
+        own.truncate(mine);
+    } else {
+        patches.iter().for_each(|&patch| cursor[local(patch)] += 1);
+    }
     let mut running = 0;
     for slot in cursor[..len as usize].iter_mut() {
         let count = *slot;
@@ -299,13 +324,24 @@ fn append_band(band: &mut Band<'_>, scratch: &mut Scratch, events: &impl EventSo
     cursor[len as usize] = running;
     grouped.clear();
     grouped.resize(running as usize + 1, Event::default());
-    events.for_each(|x, y, t, p| {
+    let mut place = |i: usize, event: Event| {
         let patch = local(patches[i]);
         let slot = &mut cursor[patch];
-        grouped[*slot as usize] = event(i, x, y, t, p);
+        grouped[*slot as usize] = event;
         *slot += u32::from(patch < len as usize);
-        i += 1;
-    });
+    };
+    if banded {
+        for &i in own.iter() {
+            let i = i as usize;
+            place(i, event(i, events.x(i), events.y(i), events.t(i), events.p(i)));
+        }
+    } else {
+        let mut i = 0;
+        events.for_each(|x, y, t, p| {
+            place(i, event(i, x, y, t, p));
+            i += 1;
+        });
+    }
     // cursor[p] is now the end of patch p's group, and the start of patch p + 1's.
     let mut start = 0;
     for (patch, &end) in cursor[..len as usize].iter().enumerate() {
