@@ -14,7 +14,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
 use super::buckets::{Band, Buckets, Event, FIRST_ROOM};
-use crate::EventSource;
+use crate::{EventRange, EventSource};
 
 /// Below this much work (events, plus a quarter per patch) a step runs as one band on the
 /// calling thread: waking the workers would cost more than it saves. (The tests split
@@ -32,6 +32,14 @@ const PARALLEL_WORK: usize = 16;
 const BANDED_GRID: usize = 2 * PARALLEL_WORK;
 #[cfg(test)]
 const BANDED_GRID: usize = 1;
+
+/// The most events of a chunk the bands group at once, so that a band's scratch (4 bytes per
+/// event of the piece for its own events' positions, and those events grouped) stays bounded
+/// however large a push is. (The tests cut their small scenes into several pieces.)
+#[cfg(not(test))]
+const PIECE: usize = 1 << 20;
+#[cfg(test)]
+const PIECE: usize = 40;
 
 /// Large chunks between two cuts of the bands: the events' layout drifts slowly, and a cut
 /// reads the chunk again.
@@ -118,15 +126,19 @@ impl Workers {
     }
 
     /// Appends a large chunk, each band finding its own events in it (the bands cut anew
-    /// every few chunks).
+    /// every few chunks), [`PIECE`] events at a time.
     fn append(&mut self, buckets: &mut Buckets, events: &impl EventSource, patches: &[u32], global: u64) {
         if self.since_cut.is_multiple_of(RECUT_EVERY) {
             self.cut(patches);
         }
         self.since_cut += 1;
-        run_bands(Some((&self.pool, &self.bounds)), &mut self.scratch, buckets, |band, scratch| {
-            append_band(band, scratch, events, patches, global, true)
-        });
+        for start in (0..patches.len()).step_by(PIECE) {
+            let stop = (start + PIECE).min(patches.len());
+            let (piece, patches) = (EventRange::new(events, start, stop), &patches[start..stop]);
+            run_bands(Some((&self.pool, &self.bounds)), &mut self.scratch, buckets, |band, scratch| {
+                append_band(band, scratch, &piece, patches, global + start as u64, true)
+            });
+        }
     }
 }
 
@@ -299,7 +311,6 @@ fn append_band(
     let Scratch { grouped, cursor, own, .. } = scratch;
     cursor.clear();
     cursor.resize(len as usize + 1, 0);
-    let banded = banded && u32::try_from(patches.len()).is_ok();
     own.clear();
     if banded {
         own.resize(patches.len(), 0);
@@ -307,6 +318,7 @@ fn append_band(
         for (i, &patch) in patches.iter().enumerate() {
             let patch = local(patch);
             cursor[patch] += 1;
+            // A piece holds at most PIECE events: its positions fit u32.
             own[mine] = i as u32;
             mine += usize::from(patch < len as usize);
         }
