@@ -302,6 +302,7 @@ fn append_band(
     global: u64,
     banded: bool,
 ) {
+    debug_assert!(banded || band.patches().start == 0, "one band alone is the whole grid");
     if patches.len() < band.len() {
         return push_each(band, events, patches, global);
     }
@@ -332,15 +333,14 @@ fn append_band(
         *slot = running;
         running += count;
     }
-    // The spare slot stays put: every other band's event overwrites the one spare group slot.
-    cursor[len as usize] = running;
+    // Only the band's own events are placed: its noted ones, or every event of a band that
+    // is the whole grid.
     grouped.clear();
-    grouped.resize(running as usize + 1, Event::default());
+    grouped.resize(running as usize, Event::default());
     let mut place = |i: usize, event: Event| {
-        let patch = local(patches[i]);
-        let slot = &mut cursor[patch];
+        let slot = &mut cursor[local(patches[i])];
         grouped[*slot as usize] = event;
-        *slot += u32::from(patch < len as usize);
+        *slot += 1;
     };
     if banded {
         for &i in own.iter() {
