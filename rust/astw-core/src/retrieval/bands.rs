@@ -242,11 +242,6 @@ impl Split {
         self.run(buckets, false, |band, scratch| append_band(band, scratch, events, patches, global, false));
     }
 
-    /// Appends checked `events` one at a time on the calling thread (see [`push_each`]).
-    pub(super) fn append_each(buckets: &mut Buckets, events: &impl EventSource, patches: &[u32], global: u64) {
-        push_each(&mut buckets.whole().0, events, patches, global);
-    }
-
     /// Enters the events of the stream-ordered `patches` and `t` into their buckets' entered
     /// parts (their bits are set by the caller). On the calling thread: a band would have to
     /// pass over every entering event to find its own, which costs about what entering them

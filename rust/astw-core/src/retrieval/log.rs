@@ -110,7 +110,7 @@ impl EventLog {
         }
         let global = self.offset + first as u64;
         if self.staged.is_empty() && events.len() >= self.patches {
-            return self.fill_buckets(events, first, global, false);
+            return self.fill_buckets(events, first, global);
         }
         // A chunk smaller than the grid (a live camera's millisecond on a large sensor) would
         // put nearly every event into a bucket of its own, a cache miss each into memory the
@@ -132,33 +132,28 @@ impl EventLog {
     }
 
     /// Moves the staged events into their buckets (every bucket read or trimmed holds only
-    /// events the tick entered: it is done before each tick's events enter). Until they are
-    /// as many as `append` waits for (a tick came first), they go in one at a time on this
-    /// thread, as their chunks would have: at a few events per patch, grouping them costs a
-    /// pass over every patch, more than the misses it saves where events cluster in a few.
+    /// events the tick entered: it is done before each tick's events enter). A tick that comes
+    /// before `append`'s limit takes them as one chunk, by the buckets' rule for any chunk:
+    /// grouped by patch from one event per patch on, else one at a time.
     fn unstage(&mut self) {
         let Some(first) = self.staged.first() else { return };
         let global = first.global;
         let staged = std::mem::take(&mut self.staged);
-        let one_by_one = staged.len() < self.stage_limit();
-        self.fill_buckets(&Staged(&staged), (global - self.offset) as usize, global, one_by_one);
+        self.fill_buckets(&Staged(&staged), (global - self.offset) as usize, global);
         self.staged = staged;
         self.staged.clear();
     }
 
     /// Appends `events` (the log's from position `first` on, global index `global`) to their
-    /// buckets, grouped by patch (on the bands) or `one_by_one`.
-    fn fill_buckets(&mut self, events: &impl EventSource, first: usize, global: u64, one_by_one: bool) {
+    /// buckets (see [`Split::append`]).
+    fn fill_buckets(&mut self, events: &impl EventSource, first: usize, global: u64) {
         let mut shared = self.shared.write();
         shared.held += events.len() as u64;
         if shared.tracking {
             shared.selected.bits.cover(global + events.len() as u64);
         }
         let patches = &self.patch[first..first + events.len()];
-        match one_by_one {
-            true => Split::append_each(&mut shared, events, patches, global),
-            false => self.split.append(&mut shared, events, patches, global),
-        }
+        self.split.append(&mut shared, events, patches, global);
     }
 
     /// Positions in the stream-ordered log of the events from global index `from` on whose
