@@ -262,21 +262,43 @@ impl Split {
         });
     }
 
-    /// Trims the buckets of the patches `sweep` (at most two ranges) before `keep_from`;
-    /// returns the events forgotten.
-    pub(super) fn trim(&mut self, buckets: &mut Buckets, sweep: [std::ops::Range<usize>; 2], keep_from: i64) -> u64 {
+    /// Trims the buckets of the patches `sweep` visits before `keep_from`; returns the events
+    /// forgotten. On the bands from [`BANDED_GRID`] patches on: a sweep of a large grid moves
+    /// the live part of thousands of buckets.
+    pub(super) fn trim(&mut self, buckets: &mut Buckets, sweep: Sweep, keep_from: i64) -> u64 {
         let tracking = buckets.tracking;
-        let size = (sweep[0].len() + sweep[1].len()) / 4;
-        self.run(buckets, size >= PARALLEL_WORK, |band, scratch| {
+        self.run(buckets, buckets.events.len() >= BANDED_GRID, |band, scratch| {
             let own = band.patches();
             let (flips, mut dead) = (&mut scratch.flips, 0);
-            for range in &sweep {
-                for patch in range.start.max(own.start)..range.end.min(own.end) {
-                    dead += band.trim(patch - own.start, keep_from, tracking, &mut |flip| flips.push(flip));
-                }
+            for patch in sweep.patches(own.clone()) {
+                dead += band.trim(patch - own.start, keep_from, tracking, &mut |flip| flips.push(flip));
             }
             scratch.dead = dead;
         })
+    }
+}
+
+/// The patches one trim visits: the blocks of [`Sweep::BLOCK`] patches whose index is
+/// `phase` modulo `phases`, so that each patch is visited once every `phases` trims, and each
+/// band (a contiguous range of patches) finds its share of them whatever its bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Sweep {
+    pub(super) phase: usize,
+    pub(super) phases: usize,
+}
+
+impl Sweep {
+    const BLOCK: usize = 64;
+
+    /// The patches of `range` this sweep visits, ascending.
+    fn patches(self, range: std::ops::Range<usize>) -> impl Iterator<Item = usize> {
+        let first = range.start / Self::BLOCK;
+        let first = first + (self.phase + self.phases - first % self.phases) % self.phases;
+        (first..)
+            .step_by(self.phases)
+            .map(|block| block * Self::BLOCK)
+            .take_while(move |&start| start < range.end)
+            .flat_map(move |start| start.max(range.start)..(start + Self::BLOCK).min(range.end))
     }
 }
 
@@ -384,6 +406,7 @@ fn push_each(band: &mut Band<'_>, events: &impl EventSource, patches: &[u32], gl
 
 #[cfg(test)]
 mod tests {
+    use super::Sweep;
     use crate::testing::{config, Scene};
     use crate::{Config, Controller, Partitioner};
 
@@ -402,6 +425,30 @@ mod tests {
         }
         partitioner.flush_with(&mut visit).unwrap();
         (ticks, held)
+    }
+
+    /// Over `phases` trims every patch is visited exactly once, whichever bands the grid is
+    /// cut into, and a trim visits the same patches on any cut.
+    #[test]
+    fn a_sweep_visits_each_patch_once_per_round_on_any_bands() {
+        for (patches, phases) in [(1, 1), (700, 1), (1_000, 3), (57_600, 8), (10_000, 8)] {
+            for cuts in [vec![0, patches], vec![0, patches / 3, patches], vec![0, 63, 64, 65, 129, patches]] {
+                let cuts: Vec<usize> = cuts.into_iter().filter(|&cut| cut <= patches).collect();
+                let mut seen = vec![0; patches];
+                for phase in 0..phases {
+                    let sweep = Sweep { phase, phases };
+                    let visited: Vec<usize> =
+                        cuts.windows(2).flat_map(|band| sweep.patches(band[0]..band[1])).collect();
+                    assert_eq!(
+                        visited,
+                        sweep.patches(0..patches).collect::<Vec<_>>(),
+                        "{patches} patches, cuts {cuts:?}"
+                    );
+                    visited.iter().for_each(|&patch| seen[patch] += 1);
+                }
+                assert!(seen.iter().all(|&count| count == 1), "{patches} patches in {phases} phases, cuts {cuts:?}");
+            }
+        }
     }
 
     /// On 2 and 3 threads (bands cut anew at every large chunk) the windows, their indices and

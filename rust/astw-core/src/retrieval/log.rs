@@ -8,7 +8,7 @@
 
 use std::sync::{Arc, RwLockReadGuard};
 
-use super::bands::Split;
+use super::bands::{Split, Sweep};
 use super::buckets::{Buckets, Event};
 use super::lease::Shared;
 use crate::recycle::Spare;
@@ -30,8 +30,8 @@ pub struct EventLog {
     /// False for a clock-only log (counting ticks): the buckets stay empty, since no window
     /// of it is ever read.
     retrieval: bool,
-    /// The next bucket the round-robin trim visits.
-    sweep: usize,
+    /// The next trim's share of the buckets.
+    sweep: Sweep,
     /// Patches of the grid.
     patches: usize,
     /// Where the buckets' work runs: on the calling thread, or in bands on workers.
@@ -65,7 +65,7 @@ impl EventLog {
             offset: 0,
             start: 0,
             shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits))),
-            sweep: 0,
+            sweep: Sweep { phase: 0, phases: patches.div_ceil(SWEEP_SHARE).clamp(1, SWEEP_PHASES) },
             patches,
             split,
             staged,
@@ -245,8 +245,9 @@ impl EventLog {
     }
 
     /// Forgets the events before global index `keep` in stream order, and before time
-    /// `keep_from` in a share of the buckets: all of them on grids up to 1024 patches, else
-    /// round robin, every bucket once per 8 calls (a check is O(1) but touches the bucket).
+    /// `keep_from` in a share of the buckets: all of them on grids up to [`SWEEP_SHARE`]
+    /// patches, else about that many, and at least every bucket once per [`SWEEP_PHASES`] calls
+    /// (a check is O(1) but touches the bucket).
     pub fn drop_before(&mut self, keep: u64, keep_from: i64) {
         self.start = self.start.max((keep.saturating_sub(self.offset) as usize).min(self.t.len()));
         // Compact once the dead prefix is the larger half: amortized O(1) per event.
@@ -259,17 +260,13 @@ impl EventLog {
         if !self.retrieval {
             return;
         }
-        let patches = self.patches;
-        let share = patches.div_ceil(8).max(patches.min(1024));
         let mut buckets = self.shared.write();
         if buckets.tracking {
             buckets.selected.bits.forget_before(keep);
         }
-        let (from, to) = (self.sweep, self.sweep + share);
-        let sweep = [from..to.min(patches), 0..to.saturating_sub(patches)];
-        let dead = self.split.trim(&mut buckets, sweep, keep_from);
+        let dead = self.split.trim(&mut buckets, self.sweep, keep_from);
         buckets.held -= dead;
-        self.sweep = to % patches;
+        self.sweep.phase = (self.sweep.phase + 1) % self.sweep.phases;
     }
 }
 
@@ -286,6 +283,11 @@ struct Storage {
 }
 
 static SPARE: Spare<Storage> = Spare::new();
+
+/// A trim visits about this many patches of a larger grid, in at most [`SWEEP_PHASES`]
+/// turns (see [`Sweep`]).
+const SWEEP_SHARE: usize = 1024;
+const SWEEP_PHASES: usize = 8;
 
 /// Small chunks are staged until they hold this many events per patch of the grid, or
 /// `STAGED_MOST` (the staging buffer stays small on a huge grid, where that many still go in
