@@ -38,7 +38,16 @@ pub struct EventLog {
     split: Split,
     /// Appended events not yet in their buckets, in stream order: small chunks wait here
     /// until there are enough of them to group by patch (see [`EventLog::append`]).
-    staged: Vec<Event>,
+    staged: Vec<Pixel>,
+}
+
+/// A staged event's pixel and polarity: its timestamp and patch are the log's, and its
+/// global index its place there (the staged events are always the log's newest).
+#[derive(Debug, Clone, Copy, Default)]
+struct Pixel {
+    x: u16,
+    y: u16,
+    p: u8,
 }
 
 impl EventLog {
@@ -110,17 +119,13 @@ impl EventLog {
         }
         let global = self.offset + first as u64;
         if self.staged.is_empty() && events.len() >= self.patches {
-            return self.fill_buckets(events, first, global);
+            return fill_buckets(&self.shared, &mut self.split, events, &self.patch[first..], global);
         }
         // A chunk smaller than the grid (a live camera's millisecond on a large sensor) would
         // put nearly every event into a bucket of its own, a cache miss each into memory the
         // size of the buffer; staged until there are a few per patch, they are grouped by
         // patch in one pass and copied a run per patch (see `unstage` for a tick before).
-        let mut global = global;
-        events.for_each(|x, y, t, p| {
-            self.staged.push(Event { t, global, x, y, p: u8::from(p > 0) });
-            global += 1;
-        });
+        events.for_each(|x, y, _, p| self.staged.push(Pixel { x, y, p: u8::from(p > 0) }));
         if self.staged.len() >= self.stage_limit() {
             self.unstage();
         }
@@ -136,24 +141,14 @@ impl EventLog {
     /// before `append`'s limit takes them as one chunk, by the buckets' rule for any chunk:
     /// grouped by patch from one event per patch on, else one at a time.
     fn unstage(&mut self) {
-        let Some(first) = self.staged.first() else { return };
-        let global = first.global;
-        let staged = std::mem::take(&mut self.staged);
-        self.fill_buckets(&Staged(&staged), (global - self.offset) as usize, global);
-        self.staged = staged;
-        self.staged.clear();
-    }
-
-    /// Appends `events` (the log's from position `first` on, global index `global`) to their
-    /// buckets (see [`Split::append`]).
-    fn fill_buckets(&mut self, events: &impl EventSource, first: usize, global: u64) {
-        let mut shared = self.shared.write();
-        shared.held += events.len() as u64;
-        if shared.tracking {
-            shared.selected.bits.cover(global + events.len() as u64);
+        if self.staged.is_empty() {
+            return;
         }
-        let patches = &self.patch[first..first + events.len()];
-        self.split.append(&mut shared, events, patches, global);
+        let first = self.t.len() - self.staged.len();
+        let staged = Staged { pixels: &self.staged, t: &self.t[first..] };
+        fill_buckets(&self.shared, &mut self.split, &staged, &self.patch[first..], self.offset + first as u64);
+        self.staged.clear();
+        self.staged.clear();
     }
 
     /// Positions in the stream-ordered log of the events from global index `from` on whose
@@ -279,7 +274,7 @@ struct Storage {
     buckets: Vec<Vec<Event>>,
     grouped: Vec<Event>,
     bits: Vec<u64>,
-    staged: Vec<Event>,
+    staged: Vec<Pixel>,
 }
 
 static SPARE: Spare<Storage> = Spare::new();
@@ -295,41 +290,56 @@ const SWEEP_PHASES: usize = 8;
 const STAGED_PER_PATCH: usize = 4;
 const STAGED_MOST: usize = 1 << 18;
 
-/// Staged events as a source for the buckets' append.
-struct Staged<'a>(&'a [Event]);
+/// Appends `events` (global indices from `global` on, `patches` theirs) to their buckets (see
+/// [`Split::append`]).
+fn fill_buckets(shared: &Shared, split: &mut Split, events: &impl EventSource, patches: &[u32], global: u64) {
+    let mut buckets = shared.write();
+    buckets.held += events.len() as u64;
+    if buckets.tracking {
+        buckets.selected.bits.cover(global + events.len() as u64);
+    }
+    split.append(&mut buckets, events, patches, global);
+}
+
+/// Staged events as a source for the buckets' append: their pixels, and their timestamps in
+/// the log.
+struct Staged<'a> {
+    pixels: &'a [Pixel],
+    t: &'a [i64],
+}
 
 impl EventSource for Staged<'_> {
     fn len(&self) -> usize {
-        self.0.len()
+        self.pixels.len()
     }
     fn x(&self, index: usize) -> u16 {
-        self.0[index].x
+        self.pixels[index].x
     }
     fn y(&self, index: usize) -> u16 {
-        self.0[index].y
+        self.pixels[index].y
     }
     fn t(&self, index: usize) -> i64 {
-        self.0[index].t
+        self.t[index]
     }
     fn p(&self, index: usize) -> u8 {
-        self.0[index].p
+        self.pixels[index].p
     }
     fn for_each(&self, mut visit: impl FnMut(u16, u16, i64, u8)) {
-        self.0.iter().for_each(|event| visit(event.x, event.y, event.t, event.p));
+        self.pixels.iter().zip(self.t).for_each(|(pixel, &t)| visit(pixel.x, pixel.y, t, pixel.p));
     }
 }
 
 impl Storage {
     fn bytes(&self) -> usize {
         use std::mem::size_of;
-        let events =
-            self.buckets.iter().map(Vec::capacity).sum::<usize>() + self.grouped.capacity() + self.staged.capacity();
+        let events = self.buckets.iter().map(Vec::capacity).sum::<usize>() + self.grouped.capacity();
         let headers = self.buckets.capacity() * size_of::<Vec<Event>>();
         self.t.capacity() * 8
             + self.patch.capacity() * 4
             + events * size_of::<Event>()
             + headers
             + self.bits.capacity() * 8
+            + self.staged.capacity() * size_of::<Pixel>()
     }
 }
 
