@@ -148,7 +148,6 @@ impl EventLog {
         let staged = Staged { pixels: &self.staged, t: &self.t[first..] };
         fill_buckets(&self.shared, &mut self.split, &staged, &self.patch[first..], self.offset + first as u64);
         self.staged.clear();
-        self.staged.clear();
     }
 
     /// Positions in the stream-ordered log of the events from global index `from` on whose
