@@ -16,16 +16,15 @@ use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 use super::buckets::{Band, Buckets, Event, FIRST_ROOM};
 use crate::{EventRange, EventSource};
 
-/// Below this much work (events, plus a quarter per patch) a step runs as one band on the
-/// calling thread: waking the workers would cost more than it saves. (The tests split
-/// nearly every step, on small scenes.)
+/// A chunk of fewer events is appended as one band on the calling thread: waking the workers
+/// would cost more than it saves. (The tests split nearly every chunk, on small scenes.)
 #[cfg(not(test))]
 const PARALLEL_WORK: usize = 1 << 14;
 #[cfg(test)]
 const PARALLEL_WORK: usize = 16;
 
-/// The smallest grid (patches) whose appends and window starts run in bands (32,768: 1280 x
-/// 720 in patches of 4). Below it a window start costs a few loads per patch, the buckets fit
+/// The smallest grid (patches) whose bucket work runs in bands (32,768: 1280 x 720 in
+/// patches of 4). Below it a window start costs a few loads per patch, the buckets fit
 /// one core's cache, and the calling thread reading buckets a worker wrote costs more than the
 /// split saves.
 #[cfg(not(test))]
@@ -68,6 +67,9 @@ pub(super) struct Workers {
     counts: Vec<u32>,
     /// Large chunks appended since the bands were last cut.
     since_cut: usize,
+    /// The grid is large enough for bands (see [`BANDED_GRID`]); else every step runs on the
+    /// calling thread.
+    banded: bool,
 }
 
 /// One pool per thread count, shared by every partitioner asking for it: a partitioner is
@@ -98,7 +100,8 @@ impl Workers {
         let bounds = (0..=threads).map(|band| band * patches / threads).collect();
         let scratch = (0..threads).map(|_| Scratch::default()).collect();
         let counts = vec![0; patches];
-        Ok(Some(Workers { pool: pool(threads)?, bounds, scratch, counts, since_cut: 0 }))
+        let banded = patches >= BANDED_GRID;
+        Ok(Some(Workers { pool: pool(threads)?, bounds, scratch, counts, since_cut: 0, banded }))
     }
 
     /// Cuts the bands where they hold equal shares of `patches` (a chunk's events' patches,
@@ -219,11 +222,11 @@ impl Split {
         }
     }
 
-    /// Runs `work` on the bands when `banded` (see [`run_bands`]), else as one band on the
-    /// calling thread.
-    fn run(&mut self, buckets: &mut Buckets, banded: bool, work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync) -> u64 {
+    /// Runs `work` on the bands when the step is `large` and the grid banded (see
+    /// [`run_bands`]), else as one band on the calling thread.
+    fn run(&mut self, buckets: &mut Buckets, large: bool, work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync) -> u64 {
         match self {
-            Split::Bands(workers) if banded => {
+            Split::Bands(workers) if large && workers.banded => {
                 run_bands(Some((&workers.pool, &workers.bounds)), &mut workers.scratch, buckets, work)
             }
             Split::Bands(workers) => run_bands(None, &mut workers.scratch, buckets, work),
@@ -235,7 +238,7 @@ impl Split {
     /// buckets.
     pub(super) fn append(&mut self, buckets: &mut Buckets, events: &impl EventSource, patches: &[u32], global: u64) {
         if let Split::Bands(workers) = self {
-            if patches.len() >= PARALLEL_WORK && buckets.events.len() >= BANDED_GRID {
+            if patches.len() >= PARALLEL_WORK && workers.banded {
                 return workers.append(buckets, events, patches, global);
             }
         }
@@ -256,18 +259,18 @@ impl Split {
 
     /// Moves every patch's window start (see [`Band::select`]), on the bands.
     pub(super) fn select(&mut self, buckets: &mut Buckets, t_end: i64, lookback: &[i64], unread_before: i64) {
-        self.run(buckets, lookback.len() >= BANDED_GRID, |band, scratch| {
+        self.run(buckets, true, |band, scratch| {
             let flips = &mut scratch.flips;
             band.select(t_end, &lookback[band.patches()], unread_before, &mut |flip| flips.push(flip));
         });
     }
 
     /// Trims the buckets of the patches `sweep` visits before `keep_from`; returns the events
-    /// forgotten. On the bands from [`BANDED_GRID`] patches on: a sweep of a large grid moves
-    /// the live part of thousands of buckets.
+    /// forgotten. On the bands of a banded grid: a sweep of a large grid moves the live part
+    /// of thousands of buckets.
     pub(super) fn trim(&mut self, buckets: &mut Buckets, sweep: Sweep, keep_from: i64) -> u64 {
         let tracking = buckets.tracking;
-        self.run(buckets, buckets.events.len() >= BANDED_GRID, |band, scratch| {
+        self.run(buckets, true, |band, scratch| {
             let own = band.patches();
             let (flips, mut dead) = (&mut scratch.flips, 0);
             for patch in sweep.patches(own.clone()) {
