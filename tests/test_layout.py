@@ -3,6 +3,7 @@ no core file grows past about 500 lines of code, and the Python layer stays thin
 
 from __future__ import annotations
 
+import ast
 import re
 from pathlib import Path
 
@@ -113,4 +114,20 @@ def test_the_python_layer_is_thin() -> None:
         "_reference.py",
     }
     files = [path for path in package.glob("*.py") if path.name not in apart]
-    assert sum(len(path.read_text().splitlines()) for path in files) < 800
+    assert sum(logic_lines(path) for path in files) < 800
+
+
+def logic_lines(path: Path) -> int:
+    """Lines of a module, less its ``@overload`` signatures and the blank lines after them
+    (types for checkers, no logic)."""
+    lines = path.read_text().splitlines()
+    typing_only: set[int] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.FunctionDef) and any(
+            getattr(d, "id", getattr(d, "attr", "")) == "overload" for d in node.decorator_list
+        ):
+            end = node.end_lineno or node.lineno
+            while end < len(lines) and not lines[end].strip():
+                end += 1
+            typing_only.update(range(node.decorator_list[0].lineno, end + 1))
+    return len(lines) - len(typing_only)

@@ -215,6 +215,7 @@ class FrameBatches(Iterator[FrameBatch]):
     def __iter__(self) -> FrameBatches: ...
     def __next__(self) -> FrameBatch: ...
 
+@overload
 def frames(
     events: Prepared,
     config: Config,
@@ -227,8 +228,23 @@ def frames(
     threads: int | None = None,
     dtype: Any = None,
     tau: int | None = None,
-    out: Any = None,
+    out: None = None,
 ) -> FrameBatch: ...
+@overload
+def frames(
+    events: Prepared,
+    config: Config,
+    kind: str,
+    *,
+    bins: int | None = None,
+    cutoff: int | None = None,
+    t0: int | None = None,
+    at: npt.NDArray[np.int64] | None = None,
+    threads: int | None = None,
+    dtype: Any = None,
+    tau: int | None = None,
+    out: Any,
+) -> OutBatch: ...
 def rvt_stacked_histogram(
     events: Prepared, height: int, width: int, *, bins: int = 10, cutoff: int = 10
 ) -> npt.NDArray[np.uint8]: ...

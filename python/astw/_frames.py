@@ -4,7 +4,7 @@ engine (``rust/astw-py/src/frames.rs``)."""
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -17,6 +17,8 @@ from ._events import Events, prepare, times
 KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
 
 FrameBatch = tuple[npt.NDArray[np.int64], npt.NDArray[Any]]
+#: With ``out=``: out[:K] as its own type (a tensor for a tensor), else a NumPy view.
+OutBatch = tuple[npt.NDArray[np.int64], Any]
 
 __all__ = ["KINDS", "FrameStream", "channels", "frames", "rvt_stacked_histogram"]
 
@@ -33,6 +35,42 @@ def channels(
     return _astw.channels(kind, bins=bins, cutoff=cutoff, tau=tau)
 
 
+@overload
+def frames(
+    events: Events,
+    config: Config,
+    kind: str = "count",
+    *,
+    bins: int | None = None,
+    cutoff: int = 10,
+    t0: int | None = None,
+    at: Any = None,
+    threads: int | None = None,
+    dtype: Any = None,
+    tau: int | None = None,
+    filters: Sequence[Any] = (),
+    out: None = None,
+) -> FrameBatch: ...
+
+
+@overload
+def frames(
+    events: Events,
+    config: Config,
+    kind: str = "count",
+    *,
+    bins: int | None = None,
+    cutoff: int = 10,
+    t0: int | None = None,
+    at: Any = None,
+    threads: int | None = None,
+    dtype: Any = None,
+    tau: int | None = None,
+    filters: Sequence[Any] = (),
+    out: Any,
+) -> OutBatch: ...
+
+
 def frames(
     events: Events,
     config: Config,
@@ -47,7 +85,7 @@ def frames(
     tau: int | None = None,
     filters: Sequence[Any] = (),
     out: Any = None,
-) -> FrameBatch:
+) -> FrameBatch | OutBatch:
     """Frames of a whole recording: ``(t_end (K,), frames (K, C, height, width))``.
 
     Each patch of each window is rendered over its own window ``[t_end - lookback, t_end)``:
@@ -187,7 +225,11 @@ class FrameStream(_astw.FrameStream):
         self.check(prepare(events))
         return prepare(through(self._filters, events))
 
-    def push(self, events: Events, out: Any = None) -> FrameBatch:
+    @overload
+    def push(self, events: Events, out: None = None) -> FrameBatch: ...
+    @overload
+    def push(self, events: Events, out: Any) -> OutBatch: ...
+    def push(self, events: Events, out: Any = None) -> FrameBatch | OutBatch:
         """Appends a chunk (any layout ``astw.partition`` takes); returns the frames it completes
         (into ``out`` if given). A refused chunk changes nothing.
 
