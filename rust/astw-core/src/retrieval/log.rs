@@ -108,12 +108,10 @@ impl EventLog {
     /// Appends a checked chunk in stream order.
     pub fn append(&mut self, events: &impl EventSource, grid: &Grid) {
         let first = self.t.len();
-        self.t.reserve(events.len());
-        self.patch.reserve(events.len());
-        events.for_each(|x, y, t, _| {
-            self.t.push(t);
-            self.patch.push(grid.patch_of(x, y));
-        });
+        // One column at a time over an exact-size range: each loop keeps its length in a
+        // register, where one loop pushing to both vectors reloaded both from memory.
+        self.t.extend((0..events.len()).map(|i| events.t(i)));
+        self.patch.extend((0..events.len()).map(|i| grid.patch_of(events.x(i), events.y(i))));
         if !self.retrieval {
             return;
         }
@@ -125,7 +123,11 @@ impl EventLog {
         // put nearly every event into a bucket of its own, a cache miss each into memory the
         // size of the buffer; staged until there are a few per patch, they are grouped by
         // patch in one pass and copied a run per patch (see `unstage` for a tick before).
-        events.for_each(|x, y, _, p| self.staged.push(Pixel { x, y, p: u8::from(p > 0) }));
+        self.staged.extend((0..events.len()).map(|i| Pixel {
+            x: events.x(i),
+            y: events.y(i),
+            p: u8::from(events.p(i) > 0),
+        }));
         if self.staged.len() >= self.stage_limit() {
             self.unstage();
         }
