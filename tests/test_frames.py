@@ -325,6 +325,54 @@ def test_frame_stream_refuses_a_pause_too_long_for_memory_and_goes_on() -> None:
     assert t_end.tolist() == [1_000, 2_000] and frames.sum() == 1.0
 
 
+def burst_then(pause: int, width: int, height: int, per_ms: int) -> tuple[np.ndarray, np.ndarray]:
+    """50 ms of uniform events at `per_ms` per millisecond, then a few after `pause` µs."""
+    rng = np.random.default_rng(8)
+    n = 50 * per_ms
+    busy = np.zeros(n, astw.EVENT_DTYPE)
+    busy["x"], busy["y"] = rng.integers(0, width, n), rng.integers(0, height, n)
+    busy["t"], busy["p"] = np.sort(rng.integers(0, 50_000, n)), rng.integers(0, 2, n)
+    late = busy[:5].copy()
+    late["t"] = 50_000 + pause + np.arange(5)
+    return busy, late
+
+
+def test_a_push_after_a_minute_without_events_fits_the_frames_it_completes() -> None:
+    """A camera that saw nothing for a minute: the bound of a frame per dt_min (59,989) is
+    far above the 512 frames of out=, so the push counts the frames it completes (an empty
+    stretch's windows grow to dt_max) and takes them: the frames of a stream that advanced
+    through the pause in steps."""
+    config = astw.Config(width=64, height=48)
+    busy, late = burst_then(60_000_000, 64, 48, 300)
+    into, stepped = (astw.FrameStream(config, "count", dtype="int16") for _ in range(2))
+    out = np.zeros((512, 2, 48, 64), np.int16)
+    expected: list[tuple[np.ndarray, np.ndarray]] = []
+    for part in np.array_split(busy, 50):
+        into.push(part, out=out)
+        expected.append(stepped.push(part))
+    assert into.most_frames(late) > 59_000
+    expected = [stepped.advance(t) for t in range(1_000_000, 60_050_000, 1_000_000)]
+    expected.append(stepped.push(late))
+    t_end, frames = into.push(late, out=out)
+    assert 60 < len(t_end) < 512 and frames.base is out
+    np.testing.assert_array_equal(t_end, np.concatenate([t for t, _ in expected]))
+    assert frames.tobytes() == np.concatenate([x for _, x in expected]).tobytes()
+
+
+def test_a_push_after_ten_minutes_without_events_is_taken_on_a_large_sensor() -> None:
+    """1280 x 720: the bound (600,001 windows of 0.9 MB grids) cannot be reserved, so the push
+    counts its windows first; they are few (dt_max = 10 s) and the push takes them."""
+    config = astw.Config(width=1280, height=720, dt_max=10_000_000)
+    busy, late = burst_then(600_000_000, 1280, 720, 20_000)
+    direct, stepped = astw.Partitioner(config), astw.Partitioner(config)
+    for part in np.array_split(busy, 50):
+        direct.push(part)
+        stepped.push(part)
+    ends = [w.t_end for t in range(10_000_000, 600_050_000, 10_000_000) for w in stepped.advance(t)]
+    ends += [w.t_end for w in stepped.push(late)]
+    assert [w.t_end for w in direct.push(late)] == ends and 60 < len(ends) < 200
+
+
 def test_torch_takes_frames_without_copy() -> None:
     torch = pytest.importorskip("torch")
     _, frames = astw.frames(SCENE, CONFIG, "count")

@@ -128,15 +128,15 @@ def test_a_ring_buffer_too_small_for_a_call_is_made_anew_and_the_call_completes(
     events = scene()
     stream = astw.FrameStream(CONFIG, "count", ring=1)
     reference = astw.FrameStream(CONFIG, "count")
-    cut = len(events) // 20
+    cut = len(events) // 40
     small, large = events[:cut], events[cut:]
     first = stream.push(small)[1]
     assert first.tobytes() == reference.push(small)[1].tobytes() and len(first) > 0
     assert first.base is not None
     room = first.base.shape[0]
-    assert stream.most_frames(large) > room, "the second call needs a larger buffer"
-    t_end, frames = stream.push(large)
     expected_t, expected = reference.push(large)
+    assert len(expected_t) > room, "the second call needs a larger buffer"
+    t_end, frames = stream.push(large)
     np.testing.assert_array_equal(t_end, expected_t)
     assert frames.tobytes() == expected.tobytes()
     assert frames.base is not None and frames.base.shape[0] > room
@@ -148,17 +148,18 @@ def test_stream_out_too_small_is_refused_unchanged() -> None:
     stream = astw.FrameStream(CONFIG, "count")
     reference = astw.FrameStream(CONFIG, "count")
     chunk = events[: len(events) // 2]
-    most = stream.most_frames(chunk)
-    assert most >= 2
+    expected_t, expected = reference.push(chunk)
+    # Where out= is below the bound of a frame per dt_min, the frames are counted first.
+    most, needed = stream.most_frames(chunk), len(expected_t)
+    assert most >= needed >= 2
     with pytest.raises(
-        ValueError, match=rf"out= holds {most - 1} frames, and this call may complete up to {most}"
+        ValueError, match=rf"out= holds {needed - 1} frames, and this call may complete up to {needed}"
     ):
-        stream.push(chunk, out=np.zeros((most - 1, 2, 64, 96), np.float32))
+        stream.push(chunk, out=np.zeros((needed - 1, 2, 64, 96), np.float32))
     assert stream.pushed == 0
     with pytest.raises(ValueError, match="out= must be float32 like the stream's frames"):
         stream.push(chunk, out=np.zeros((most, 2, 64, 96), np.int16))
-    t_end, frames = stream.push(chunk, out=np.zeros((most, 2, 64, 96), np.float32))
-    expected_t, expected = reference.push(chunk)
+    t_end, frames = stream.push(chunk, out=np.zeros((needed, 2, 64, 96), np.float32))
     np.testing.assert_array_equal(t_end, expected_t)
     assert frames.tobytes() == expected.tobytes()
     rest = events[len(events) // 2 :]

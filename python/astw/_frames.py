@@ -156,10 +156,10 @@ class FrameStream(_astw.FrameStream):
 
     The frames equal those of :func:`frames` on the whole stream, however it is split, and on
     any number of ``threads`` (None: one per core), over which the partitioner's buffer is
-    worked as ``Partitioner(threads=)`` does; the frames render on the calling thread. A push
-    (or ``advance``) past a pause whose frames could not be allocated raises ``MemoryError``
-    and changes nothing: ``advance`` through the pause in steps, taking its frames a few at a
-    time. Any thread may call it; calls take turns.
+    worked as ``Partitioner(threads=)`` does; the frames render on the calling thread. A call's
+    room is a frame per ``dt_min``, or where that does not fit (after a long pause), the frames
+    it completes, counted first; past a pause whose frames could not be allocated it raises
+    ``MemoryError`` and changes nothing. Any thread may call it; calls take turns.
 
     ``filters`` (``astw.filters`` objects) take every chunk first, in order; a chunk is
     checked before they see it, so a refused chunk changes neither.
@@ -243,7 +243,7 @@ class FrameStream(_astw.FrameStream):
 
     def most_frames(self, events: Events) -> int:
         """The most frames ``push(events)`` may complete: the first dimension an ``out=``
-        for it needs.
+        for it needs (a frame per ``dt_min``; counted, where those could not be allocated).
 
         >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
         >>> stream = FrameStream(Config(width=640, height=480), dtype="int16")

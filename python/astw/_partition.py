@@ -58,9 +58,9 @@ class Partitioner(_astw.Partitioner):
 
     def push(self, events: Events) -> list[Window]:
         """Appends a chunk of events and returns the windows it completes (all at once: after a
-        long pause at short windows, call ``advance`` in steps first to take them a few at a
-        time, as ``astw.partition`` does; a chunk completing more windows than could be
-        allocated raises ``MemoryError`` and changes nothing).
+        long pause, call ``advance`` in steps first to take them a few at a time, as
+        ``astw.partition`` does; a chunk completing more windows than could be allocated
+        raises ``MemoryError`` and changes nothing).
 
         ``events``: a structured array with fields x, y, t, p (any order, integer dtypes, p as
         0/1, -1/+1 or bool) or a tuple/mapping of four 1-D arrays. Columns of the engine's

@@ -11,7 +11,7 @@
 use crate::{Config, EventSource};
 
 /// Each patch's recently fired pixels, in one of two layouts.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 enum Lists {
     /// Patch sides up to 4 (the default among them): each pixel's latest time in its own slot
     /// (`times[patch << cell_bits | cell]`, `i64::MIN` before it fires), one independent
@@ -24,7 +24,7 @@ enum Lists {
 }
 
 /// A set of patches, listed in the order they joined.
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Default)]
 struct Patches {
     is: Vec<bool>,
     list: Vec<u32>,
@@ -44,7 +44,7 @@ impl Patches {
     }
 }
 
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Occupancy {
     /// List slots per patch: `ceil(s^2 / 2)`.
     stride: usize,

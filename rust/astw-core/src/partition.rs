@@ -11,6 +11,8 @@ use crate::retrieval::select::Selection;
 use crate::window::{Sensor, Tick, Window};
 use crate::{Config, ConfigError, Controller, EventSource, Grid};
 
+mod dry;
+
 /// ASTW over a stream pushed in chunks of any size. Every tick is emitted once all events
 /// before it are known, and the windows are the same however the stream is split.
 ///
@@ -235,12 +237,25 @@ impl Partitioner {
         if !events.is_empty() {
             let (first, last) = (events.t(0), events.t(events.len() - 1));
             self.check_room_until(last, Some(first))?;
-            // The most this call can complete, one per dt_min: reserved as a test (a hot
-            // pixel's patch steps at dt_min), since running out mid-call would abort.
-            let most = self.most_windows_until(last, Some(first), events.len());
+            // The most this call can complete, one per dt_min, reserved as a test (a hot
+            // pixel's patch steps at dt_min), since running out mid-call would abort; where
+            // that cannot be had (after a long pause), the windows it really completes.
             let window_bytes = 16 * self.grid.patches() + std::mem::size_of::<Window>();
-            if !can_allocate(most, window_bytes) || windows.try_reserve_exact(most.min(1 << 20)).is_err() {
-                return Err(InputError::MaybeTooManyWindows { windows: most, window_bytes });
+            let fits = |most| can_allocate(most, window_bytes);
+            let most = self.most_windows_until(last, Some(first), events.len());
+            let (most, counted) = match fits(most) {
+                true => (most, false),
+                false => {
+                    let mut windows = 0;
+                    self.dry_push(events, |_| windows += 1);
+                    (windows, true)
+                }
+            };
+            if !fits(most) || windows.try_reserve_exact(most.min(1 << 20)).is_err() {
+                return Err(match counted {
+                    true => InputError::TooManyWindows { windows: most, window_bytes },
+                    false => InputError::MaybeTooManyWindows { windows: most, window_bytes },
+                });
             }
         }
         self.accept(events, |tick| windows.push(tick.to_window()));

@@ -371,7 +371,7 @@ impl FrameStream {
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<FramesOut<'py>> {
         let t = crate::errors::time("t", t)?;
-        let most = move |stream: &astw_core::FrameStream| Ok(stream.most_frames_until(t, None, 0));
+        let most = move |stream: &astw_core::FrameStream| Ok(stream.most_frames_of_advance(t));
         let fresh = move |stream: &mut astw_core::FrameStream, dtype| with_cell!(dtype, C => stream.advance::<C>(t).map(C::frames));
         let into = move |stream: &mut astw_core::FrameStream, slots: &mut AnySlots<'_, '_>| on_slots!(slots, slots => stream.advance_into(t, slots));
         self.call(py, out, &most, fresh, &into)

@@ -211,27 +211,15 @@ impl FrameStream {
     /// `first`: the first event's time, if the clock has not started). After a long pause,
     /// advance in steps first.
     pub(super) fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), FramesError> {
-        let windows = self.partitioner.fewest_windows_until(t, first);
-        let frames = match &self.at {
-            None => windows,
-            // The call answers the requested times below the last emitted tick's successor,
-            // at most `dt_max` past `t`: all of those are counted (a call answering fewer may
-            // be refused too; the times within one `dt_max` all take one tick's frame).
-            Some(times) if windows > 0 => {
-                let reach = t.saturating_add(self.partitioner.config().dt_max);
-                times[self.answered..].partition_point(|&time| time < reach)
-            }
-            Some(_) => 0,
-        };
+        let frames = self.frames_of(self.partitioner.fewest_windows_until(t, first), t);
         Ok(check_room(frames, self.frame_len() * size_of::<f32>())?)
     }
 
-    /// The most frames a call completing the ticks up to `t` can return: a window every
-    /// `dt_min` from the next tick on (with `at`, the requested times it may answer); for a
-    /// chunk (`first`: its first event's time, if the clock has not started; `events`: its
-    /// length), the room `out=` needs.
-    pub fn most_frames_until(&self, t: i64, first: Option<i64>, events: usize) -> usize {
-        let windows = self.partitioner.most_windows_until(t, first, events);
+    /// The frames a call completing `windows` windows up to `t` returns: one per window, or
+    /// with `at` the requested times it may answer, all those below the last emitted tick's
+    /// successor, at most `dt_max` past `t` (a call answering fewer is counted as answering
+    /// those too: the times within one `dt_max` all take one tick's frame).
+    fn frames_of(&self, windows: usize, t: i64) -> usize {
         match &self.at {
             None => windows,
             Some(times) if windows > 0 => {
@@ -240,6 +228,51 @@ impl FrameStream {
             }
             Some(_) => 0,
         }
+    }
+
+    /// The most frames a call completing the ticks up to `t` can return: a window every
+    /// `dt_min` from the next tick on (with `at`, the requested times it may answer); for a
+    /// chunk (`first`: its first event's time, if the clock has not started; `events`: its
+    /// length).
+    pub fn most_frames_until(&self, t: i64, first: Option<i64>, events: usize) -> usize {
+        self.frames_of(self.partitioner.most_windows_until(t, first, events), t)
+    }
+
+    /// The frames a push of the checked `events` returns at most: the bound of
+    /// [`FrameStream::most_frames_until`] where it `fits`, else the frames the push really
+    /// returns, counted on a dry run of the push. The bound is loose across a pause
+    /// (a window per `dt_min`, where the windows of an empty stretch grow to `dt_max`), and a
+    /// live camera that saw nothing for a minute must not be refused for it.
+    fn frames_of_push(&self, events: &impl EventSource, fits: impl Fn(usize) -> bool) -> usize {
+        if events.is_empty() {
+            return 0;
+        }
+        let last = events.t(events.len() - 1);
+        match self.most_frames_until(last, Some(events.t(0)), events.len()) {
+            most if fits(most) => most,
+            _ => self.counted(|count| self.partitioner.dry_push(events, count)),
+        }
+    }
+
+    /// [`FrameStream::frames_of_push`] for [`FrameStream::advance`] to `t`.
+    fn frames_of_advance(&self, t: i64, fits: impl Fn(usize) -> bool) -> usize {
+        match self.most_frames_until(t, None, 0) {
+            most if fits(most) => most,
+            _ => self.counted(|count| self.partitioner.dry_advance(t, count)),
+        }
+    }
+
+    /// The frames the ticks of a dry run (`run`, calling its visitor on each) would give.
+    fn counted(&self, run: impl FnOnce(&mut dyn FnMut(&Tick<'_>))) -> usize {
+        let (at, mut answered, mut frames) = (self.at.as_deref(), self.answered, 0);
+        run(&mut |tick| frames += early(at, &mut answered, tick) + repeats(at, &mut answered, tick));
+        frames
+    }
+
+    /// Whether a call's frames could be allocated (in float32, the widest cell).
+    fn allocatable(&self) -> impl Fn(usize) -> bool {
+        let frame_bytes = self.frame_len() * size_of::<f32>();
+        move |frames| check_room(frames, frame_bytes).is_ok()
     }
 
     /// Appends a chunk; returns the frames it completes. A refused chunk changes nothing,
@@ -252,7 +285,7 @@ impl FrameStream {
         if !events.is_empty() {
             let (first, last) = (events.t(0), events.t(events.len() - 1));
             self.check_room_until(last, Some(first))?;
-            out = Frames::with_room(self.frame_len(), self.most_frames_until(last, Some(first), events.len()))?;
+            out = Frames::with_room(self.frame_len(), self.frames_of_push(events, self.allocatable()))?;
         }
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         // Checked above: taken in without a second pass.
@@ -295,7 +328,7 @@ impl FrameStream {
             return Err(InputError::Finished.into());
         }
         self.check_room_until(t, None)?;
-        let mut out = Frames::with_room(self.frame_len(), self.most_frames_until(t, None, 0))?;
+        let mut out = Frames::with_room(self.frame_len(), self.frames_of_advance(t, self.allocatable()))?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.advance_with(t, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)
@@ -319,22 +352,26 @@ impl FrameStream {
         events: &impl EventSource,
         out: &mut FrameSlots<'_, C>,
     ) -> Result<(), FramesError> {
-        // `most_frames_of_push` checks the chunk as `push` does.
-        self.check_slots(out, self.most_frames_of_push(events)?)?;
+        self.partitioner.check(events)?;
+        self.check_first_tick_of(events)?;
+        self.check_slots(out, |room| self.frames_of_push(events, |frames| frames <= room))?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.accept(events, |tick| collect_into(renderer, at.as_deref(), answered, tick, out));
         Ok(())
     }
 
     /// The most frames a push of `events` may complete (the room `out=` needs), once the
-    /// chunk is checked as [`FrameStream::push`] checks it.
+    /// chunk is checked as [`FrameStream::push`] checks it: a frame per `dt_min`, or where
+    /// those could not be allocated (after a long pause), the frames it completes.
     pub fn most_frames_of_push(&self, events: &impl EventSource) -> Result<usize, FramesError> {
         self.partitioner.check(events)?;
         self.check_first_tick_of(events)?;
-        if events.is_empty() {
-            return Ok(0);
-        }
-        Ok(self.most_frames_until(events.t(events.len() - 1), Some(events.t(0)), events.len()))
+        Ok(self.frames_of_push(events, self.allocatable()))
+    }
+
+    /// [`FrameStream::most_frames_of_push`] for [`FrameStream::advance`] to `t`.
+    pub fn most_frames_of_advance(&self, t: i64) -> usize {
+        self.frames_of_advance(t, self.allocatable())
     }
 
     /// [`FrameStream::advance`] into `out` (see [`FrameStream::push_into`]).
@@ -342,7 +379,7 @@ impl FrameStream {
         if self.partitioner.is_finished() {
             return Err(InputError::Finished.into());
         }
-        self.check_slots(out, self.most_frames_until(t, None, 0))?;
+        self.check_slots(out, |room| self.frames_of_advance(t, |frames| frames <= room))?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.advance_with(t, |tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
         Ok(())
@@ -353,7 +390,7 @@ impl FrameStream {
         if self.partitioner.is_finished() {
             return Err(InputError::Finished.into());
         }
-        self.check_slots(out, self.most_frames_of_flush())?;
+        self.check_slots(out, |_| self.most_frames_of_flush())?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.flush_with(|tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
         Ok(())
@@ -369,9 +406,14 @@ impl FrameStream {
         }
     }
 
-    /// Refuses a call that may complete `most` frames into `out` with room for fewer.
-    fn check_slots<C: Cell>(&self, out: &FrameSlots<'_, C>, most: usize) -> Result<(), FramesError> {
+    /// Refuses a call into `out` whose frames (`most`, given the room left in `out`) do not fit.
+    fn check_slots<C: Cell>(
+        &self,
+        out: &FrameSlots<'_, C>,
+        most: impl FnOnce(usize) -> usize,
+    ) -> Result<(), FramesError> {
         let capacity = out.capacity() - out.filled();
+        let most = most(capacity);
         match most > capacity {
             true => Err(FramesError::OutTooSmall { capacity, most }),
             false => Ok(()),

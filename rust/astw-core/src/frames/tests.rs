@@ -295,7 +295,7 @@ fn frames_into_caller_slots_and_a_reused_ring_equal_returned_frames() {
         let mut into = FrameStream::new(config.clone(), None, representation, at.clone()).unwrap();
         let len = reference.frame_len();
         let (mut ring, mut wrote) = (vec![vec![0i16; 64 * len]; 3], vec![Vec::new(); 3]);
-        let (mut calls, mut cleared_less) = (0, false);
+        let (mut calls, mut cleared_less, mut below_bound) = (0, false, 0);
         let compare = |expected: Frames<i16>, slots_data: &[i16], filled: usize, t_end: &[i64]| {
             assert_eq!(t_end, &expected.t_end[..]);
             assert_eq!(&slots_data[..filled * len], &expected.data[..]);
@@ -304,13 +304,25 @@ fn frames_into_caller_slots_and_a_reused_ring_equal_returned_frames() {
             let end = (start + 997).min(x.len());
             let chunk = EventsView::from_slices(&x[start..end], &y[start..end], &t[start..end], &p[start..end]);
             let expected = reference.push::<i16>(&chunk).unwrap();
-            // A slot buffer too small for what the chunk may complete is refused, unchanged.
+            // A slot buffer too small for what the chunk completes is refused, unchanged; one
+            // with room for just those, below the bound, is taken (they are counted).
             let most = into.most_frames_until(t[end - 1], (start == 0).then_some(t[0]), end - start);
-            if most > 1 {
-                let mut small = vec![0i16; (most - 1) * len];
+            let needed = expected.t_end.len();
+            assert!(needed <= most);
+            if needed > 0 {
+                let mut small = vec![0i16; (needed - 1) * len];
                 let mut slots = FrameSlots::new(&mut small, len, None);
                 assert!(matches!(into.push_into(&chunk, &mut slots), Err(FramesError::OutTooSmall { .. })));
                 assert_eq!(into.partitioner().pushed(), start as u64);
+            }
+            if calls % 2 == 1 && needed < most {
+                let mut exact = vec![0i16; needed * len];
+                let mut slots = FrameSlots::new(&mut exact, len, None);
+                into.push_into(&chunk, &mut slots).unwrap();
+                let (filled, t_end) = (slots.filled(), slots.t_end.clone());
+                compare(expected, &exact, filled, &t_end);
+                (calls, below_bound) = (calls + 1, below_bound + 1);
+                continue;
             }
             let slot = calls % 3;
             if ring[slot].len() < most * len {
@@ -331,5 +343,6 @@ fn frames_into_caller_slots_and_a_reused_ring_equal_returned_frames() {
         let (filled, t_end) = (slots.filled(), slots.t_end.clone());
         compare(expected, &garbage, filled, &t_end);
         assert!(calls > 20 && cleared_less, "{calls} calls; a slot was cleared patch by patch: {cleared_less}");
+        assert!(below_bound > 0, "{below_bound} pushes into room below the bound");
     }
 }

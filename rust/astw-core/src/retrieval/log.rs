@@ -39,6 +39,9 @@ pub struct EventLog {
     /// Appended events not yet in their buckets, in stream order: small chunks wait here
     /// until there are enough of them to group by patch (see [`EventLog::append`]).
     staged: Vec<Pixel>,
+    /// Whether its memory goes to the next log once it is dropped (not a short-lived copy's,
+    /// which would take the place of a real log's).
+    recycled: bool,
 }
 
 /// A staged event's pixel and polarity: its timestamp and patch are the log's, and its
@@ -78,7 +81,21 @@ impl EventLog {
             patches,
             split,
             staged,
+            recycled: true,
         }
+    }
+
+    /// A log that only feeds the clock's counts, holding this log's events from global index
+    /// `from` on (held): what a clock-only copy of a partitioner reads (see
+    /// [`crate::Partitioner`]'s `windows_of_push`).
+    pub(crate) fn clock_copy(&self, from: u64) -> Self {
+        let at = (from - self.offset) as usize;
+        let mut log = Self::in_storage(self.patches, false, Storage::default(), Split::One(Default::default()));
+        log.t.extend_from_slice(&self.t[at..]);
+        log.patch.extend_from_slice(&self.patch[at..]);
+        log.offset = from;
+        log.recycled = false;
+        log
     }
 
     pub fn buckets(&self) -> RwLockReadGuard<'_, Buckets> {
@@ -348,9 +365,11 @@ impl Drop for EventLog {
     fn drop(&mut self) {
         // Windows still reading the buckets copy their events out first.
         self.shared.release(i64::MAX, u64::MAX);
-        let storage = self.take_storage();
-        let bytes = storage.bytes();
-        SPARE.give(storage, bytes);
+        if self.recycled {
+            let storage = self.take_storage();
+            let bytes = storage.bytes();
+            SPARE.give(storage, bytes);
+        }
     }
 }
 
