@@ -247,8 +247,10 @@ impl Partitioner {
                 true => (most, false),
                 false => {
                     let mut windows = 0;
-                    self.dry_push(events, |_| windows += 1);
-                    (windows, true)
+                    match self.dry_push(events, |_| windows += 1) {
+                        true => (windows, true),
+                        false => (most, false),
+                    }
                 }
             };
             if !fits(most) || windows.try_reserve_exact(most.min(1 << 20)).is_err() {

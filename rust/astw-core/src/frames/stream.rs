@@ -250,7 +250,7 @@ impl FrameStream {
         let last = events.t(events.len() - 1);
         match self.most_frames_until(last, Some(events.t(0)), events.len()) {
             most if fits(most) => most,
-            _ => self.counted(|count| self.partitioner.dry_push(events, count)),
+            most => self.counted(|count| self.partitioner.dry_push(events, count)).unwrap_or(most),
         }
     }
 
@@ -258,15 +258,15 @@ impl FrameStream {
     fn frames_of_advance(&self, t: i64, fits: impl Fn(usize) -> bool) -> usize {
         match self.most_frames_until(t, None, 0) {
             most if fits(most) => most,
-            _ => self.counted(|count| self.partitioner.dry_advance(t, count)),
+            most => self.counted(|count| self.partitioner.dry_advance(t, count)).unwrap_or(most),
         }
     }
 
-    /// The frames the ticks of a dry run (`run`, calling its visitor on each) would give.
-    fn counted(&self, run: impl FnOnce(&mut dyn FnMut(&Tick<'_>))) -> usize {
+    /// The frames the ticks of a dry run (`run`, calling its visitor on each) would give, if
+    /// it could run.
+    fn counted(&self, run: impl FnOnce(&mut dyn FnMut(&Tick<'_>)) -> bool) -> Option<usize> {
         let (at, mut answered, mut frames) = (self.at.as_deref(), self.answered, 0);
-        run(&mut |tick| frames += early(at, &mut answered, tick) + repeats(at, &mut answered, tick));
-        frames
+        run(&mut |tick| frames += early(at, &mut answered, tick) + repeats(at, &mut answered, tick)).then_some(frames)
     }
 
     /// Whether a call's frames could be allocated (in float32, the widest cell).

@@ -10,15 +10,15 @@ use crate::EventSource;
 
 impl Partitioner {
     /// A copy that runs the clock only, from where this one is (no buckets; the events its
-    /// counts still subtract, from `left` on): the same calls give it the same ticks, so it
-    /// counts what a call would complete without changing anything here.
-    fn clock_copy(&self) -> Partitioner {
+    /// counts still subtract, from `left` on): the same calls give it the same ticks. `None`
+    /// if the copy of those events could not be allocated.
+    fn clock_copy(&self) -> Option<Partitioner> {
         let oldest_read = self.left.min(self.entered).min(self.occupancy.as_ref().map_or(u64::MAX, Occupancy::next));
-        Partitioner {
+        Some(Partitioner {
             config: self.config.clone(),
             grid: self.grid.clone(),
             density: self.density.clone(),
-            log: self.log.clock_copy(oldest_read),
+            log: self.log.clock_copy(oldest_read)?,
             clock: self.clock,
             t0: self.t0,
             last_t: self.last_t,
@@ -30,21 +30,22 @@ impl Partitioner {
             starting: self.starting,
             finished: self.finished,
             hold: self.hold,
-        }
+        })
     }
 
     /// Runs a push of the checked `events` on a [`clock copy`], calling `visit` on each tick it
-    /// completes: what it would complete, found without changing anything.
+    /// completes: what it would complete, found without changing anything. False, and no tick
+    /// visited, if the copy could not be made.
     ///
     /// [`clock copy`]: Partitioner::clock_copy
-    pub(crate) fn dry_push(&self, events: &impl EventSource, visit: impl FnMut(&Tick<'_>)) {
-        self.clock_copy().accept(events, visit);
+    pub(crate) fn dry_push(&self, events: &impl EventSource, visit: impl FnMut(&Tick<'_>)) -> bool {
+        self.clock_copy().map(|mut copy| copy.accept(events, visit)).is_some()
     }
 
     /// [`Partitioner::dry_push`] for [`Partitioner::advance`] to `t` (no tick where it would
     /// be refused).
-    pub(crate) fn dry_advance(&self, t: i64, visit: impl FnMut(&Tick<'_>)) {
-        let _refused = self.clock_copy().advance_with(t, visit);
+    pub(crate) fn dry_advance(&self, t: i64, visit: impl FnMut(&Tick<'_>)) -> bool {
+        self.clock_copy().map(|mut copy| copy.advance_with(t, visit)).is_some()
     }
 }
 
@@ -89,14 +90,14 @@ mod tests {
                         &scene.p[start..end],
                     );
                     let mut counted = 0;
-                    partitioner.dry_push(&view, |_| counted += 1);
+                    assert!(partitioner.dry_push(&view, |_| counted += 1));
                     assert_eq!(partitioner.push(&view).unwrap().len(), counted, "{controller:?}, chunk {chunk}");
                     calls += 1;
                     if calls % 5 == 0 && end < scene.len() {
                         // Up to the next event: through its pause, if one comes.
                         let watermark = t[end];
                         let mut counted = 0;
-                        partitioner.dry_advance(watermark, |_| counted += 1);
+                        assert!(partitioner.dry_advance(watermark, |_| counted += 1));
                         assert_eq!(partitioner.advance(watermark).unwrap().len(), counted);
                     }
                 }

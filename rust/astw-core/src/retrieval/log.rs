@@ -86,16 +86,18 @@ impl EventLog {
     }
 
     /// A log that only feeds the clock's counts, holding this log's events from global index
-    /// `from` on (held): what a clock-only copy of a partitioner reads (see
-    /// [`crate::Partitioner`]'s `windows_of_push`).
-    pub(crate) fn clock_copy(&self, from: u64) -> Self {
+    /// `from` on (held): what a dry run reads (`partition/dry.rs`). `None` if their copy
+    /// could not be allocated.
+    pub(crate) fn clock_copy(&self, from: u64) -> Option<Self> {
         let at = (from - self.offset) as usize;
         let mut log = Self::in_storage(self.patches, false, Storage::default(), Split::One(Default::default()));
+        log.recycled = false;
+        log.t.try_reserve_exact(self.t.len() - at).ok()?;
+        log.patch.try_reserve_exact(self.t.len() - at).ok()?;
         log.t.extend_from_slice(&self.t[at..]);
         log.patch.extend_from_slice(&self.patch[at..]);
         log.offset = from;
-        log.recycled = false;
-        log
+        Some(log)
     }
 
     pub fn buckets(&self) -> RwLockReadGuard<'_, Buckets> {
