@@ -53,8 +53,7 @@ impl Partitioner {
 mod tests {
     use super::*;
     use crate::testing::{config, Scene};
-    use crate::EventsView;
-    use crate::{Config, Controller};
+    use crate::{Config, Controller, EventsView};
 
     /// The scene with pauses of up to a minute between stretches of it.
     fn paused(scene: &Scene) -> Vec<i64> {
