@@ -447,6 +447,40 @@ def test_a_hot_pixel_chunk_is_refused_cleanly_or_taken_in_batches_under_a_memory
     assert result.stdout.split() == ["refused", "149"], result.stdout
 
 
+def test_a_live_stream_takes_a_push_after_a_minute_without_events_under_a_memory_limit() -> None:
+    """1280 x 720 in 1 ms chunks of 20,000 events, then a minute without any: the bound of a
+    window per dt_min (60,000 windows, 55 GB of grids) cannot be reserved, so each push is run
+    first on a clock-only copy and counted (64 windows: an empty stretch's windows grow to
+    dt_max); both the push into a 128-frame out= and the Partitioner's push are taken under a
+    1.6 GB address-space limit, and the next most_frames is counted too."""
+    code = (
+        "rng = np.random.default_rng(3)\n"
+        "config = astw.Config(width=1280, height=720, dt_max=1_000_000)\n"
+        "def chunk(t0, n):\n"
+        "    e = np.zeros(n, astw.EVENT_DTYPE)\n"
+        "    e['x'], e['y'] = rng.integers(0, 1280, n), rng.integers(0, 720, n)\n"
+        "    e['t'], e['p'] = t0 + np.sort(rng.integers(0, 1_000, n)), 1\n"
+        "    return e\n"
+        "stream = astw.FrameStream(config, 'count', dtype='int16')\n"
+        "partitioner = astw.Partitioner(config)\n"
+        "out = np.zeros((128, 2, 720, 1280), np.int16)\n"
+        "for k in range(100):\n"
+        "    part = chunk(k * 1_000, 20_000)\n"
+        "    stream.push(part, out=out)\n"
+        "    partitioner.push(part)\n"
+        "late = chunk(60_100_000, 20_000)\n"
+        "t_end, frames = stream.push(late, out=out)\n"
+        "assert frames.base is out\n"
+        "windows = partitioner.push(late)\n"
+        "assert [w.t_end for w in windows] == t_end.tolist()\n"
+        "print(len(t_end), stream.most_frames(chunk(160_000_000, 10)))\n"
+    )
+    result = limited(code, 1_600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    frames, after = map(int, result.stdout.split())
+    assert 40 < frames < 128 and 50 < after < 1_000, result.stdout
+
+
 def test_the_cli_partitions_a_hot_pixel_recording_under_a_memory_limit(tmp_path: Path) -> None:
     pytest.importorskip("h5py")
     pytest.importorskip("tqdm")
