@@ -7,6 +7,7 @@ use crate::dtype::Cell;
 use crate::recycle::can_allocate;
 use crate::retrieval::buckets::Event;
 use crate::retrieval::select::Selection;
+use crate::EventSource;
 
 /// A frame kind of SPEC.md section 5. Output is `(channels, height, width)` float32.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -182,58 +183,95 @@ impl Renderer {
     /// events), so that a reused frame can be cleared patch by patch ([`Renderer::clear`]).
     pub fn render_noting<C: Cell>(&mut self, selection: &Selection<'_>, out: &mut [C], mut wrote: impl FnMut(u32)) {
         assert_eq!(out.len(), self.frame_len(), "frame buffer of the wrong size");
-        let plane = self.height * self.width;
-        let width = self.width;
-        let pixel = |x: u16, y: u16| usize::from(y) * width + usize::from(x);
         for patch in 0..selection.lookback().len() {
             let events = selection.patch_events(patch);
             if events.is_empty() {
                 continue;
             }
             wrote(patch as u32);
-            let since = selection.since(patch);
-            let lookback = selection.lookback()[patch];
+            let (since, lookback) = (selection.since(patch), selection.lookback()[patch]);
             match self.representation {
-                Representation::Count => {
-                    for event in events {
-                        out[usize::from(event.p) * plane + pixel(event.x, event.y)].increment();
-                    }
-                }
-                Representation::Binary => {
-                    for event in events {
-                        out[pixel(event.x, event.y)].store(1.0);
-                    }
-                }
-                Representation::TimeSurface => {
-                    // In time order: the last value written at a pixel is its latest event's.
-                    for event in events {
-                        out[usize::from(event.p) * plane + pixel(event.x, event.y)]
-                            .store(((event.t - since + 1) as f64 / lookback as f64) as f32);
-                    }
-                }
-                Representation::ExpTimeSurface { tau } => {
-                    // exp(-(T - t) / tau), T = since + lookback; in time order, the latest wins.
-                    let (end, tau) = (since + lookback, tau as f64);
-                    for event in events {
-                        out[usize::from(event.p) * plane + pixel(event.x, event.y)]
-                            .store((-((end - event.t) as f64) / tau).exp() as f32);
-                    }
-                }
                 Representation::Voxel { bins } => self.voxel_patch(events, patch, since, lookback, bins as usize, out),
-                Representation::StackedHistogram { bins, cutoff } => {
-                    let cutoff = cutoff as f32;
-                    // b = (bins * (t - (T - L))) // L in integers: in i64 when the product
-                    // cannot overflow (any lookback below 2^53), else in i128.
-                    let bin = |t: i64| match lookback <= i64::MAX / 1024 {
-                        true => (i64::from(bins) * (t - since) / lookback) as usize,
-                        false => (i128::from(bins) * i128::from(t - since) / i128::from(lookback)) as usize,
-                    };
-                    for event in events {
-                        let channel = usize::from(event.p) * bins as usize + bin(event.t);
-                        out[channel * plane + pixel(event.x, event.y)].increment_to(cutoff);
-                    }
+                _ => self.render_run(events.iter().copied(), since, lookback, out),
+            }
+        }
+    }
+
+    /// True if a window whose patches share one lookback can be rendered from its events in
+    /// stream order ([`Renderer::render_stream`]): every representation but the voxel grid,
+    /// whose sums go patch by patch through a scratch.
+    pub(crate) fn renders_in_stream_order(&self) -> bool {
+        !matches!(self.representation, Representation::Voxel { .. })
+    }
+
+    /// [`Renderer::render`] of the window `[since, since + lookback)` of every patch, whose
+    /// events are `events[range]` (checked, in time order), without grouping them by patch:
+    /// the frames are the same, since each pixel still meets its events in time order and
+    /// nothing else depends on the order (see [`Renderer::renders_in_stream_order`]).
+    pub(crate) fn render_stream<C: Cell>(
+        &self,
+        events: &impl EventSource,
+        range: std::ops::Range<usize>,
+        (since, lookback): (i64, i64),
+        out: &mut [C],
+    ) {
+        assert!(self.renders_in_stream_order() && out.len() == self.frame_len(), "a stream-order frame");
+        let event = |i| Event {
+            t: events.t(i),
+            global: i as u64,
+            x: events.x(i),
+            y: events.y(i),
+            p: u8::from(events.p(i) > 0),
+        };
+        self.render_run(range.map(event), since, lookback, out);
+    }
+
+    /// Adds one run of events of the window `[since, since + lookback)`, in time order, to
+    /// `out` (any representation but the voxel grid).
+    fn render_run<C: Cell>(&self, events: impl Iterator<Item = Event>, since: i64, lookback: i64, out: &mut [C]) {
+        let plane = self.height * self.width;
+        let width = self.width;
+        let pixel = |x: u16, y: u16| usize::from(y) * width + usize::from(x);
+        match self.representation {
+            Representation::Count => {
+                for event in events {
+                    out[usize::from(event.p) * plane + pixel(event.x, event.y)].increment();
                 }
             }
+            Representation::Binary => {
+                for event in events {
+                    out[pixel(event.x, event.y)].store(1.0);
+                }
+            }
+            Representation::TimeSurface => {
+                // In time order: the last value written at a pixel is its latest event's.
+                for event in events {
+                    out[usize::from(event.p) * plane + pixel(event.x, event.y)]
+                        .store(((event.t - since + 1) as f64 / lookback as f64) as f32);
+                }
+            }
+            Representation::ExpTimeSurface { tau } => {
+                // exp(-(T - t) / tau), T = since + lookback; in time order, the latest wins.
+                let (end, tau) = (since + lookback, tau as f64);
+                for event in events {
+                    out[usize::from(event.p) * plane + pixel(event.x, event.y)]
+                        .store((-((end - event.t) as f64) / tau).exp() as f32);
+                }
+            }
+            Representation::StackedHistogram { bins, cutoff } => {
+                let cutoff = cutoff as f32;
+                // b = (bins * (t - (T - L))) // L in integers: in i64 when the product
+                // cannot overflow (any lookback below 2^53), else in i128.
+                let bin = |t: i64| match lookback <= i64::MAX / 1024 {
+                    true => (i64::from(bins) * (t - since) / lookback) as usize,
+                    false => (i128::from(bins) * i128::from(t - since) / i128::from(lookback)) as usize,
+                };
+                for event in events {
+                    let channel = usize::from(event.p) * bins as usize + bin(event.t);
+                    out[channel * plane + pixel(event.x, event.y)].increment_to(cutoff);
+                }
+            }
+            Representation::Voxel { .. } => unreachable!("voxel grids render patch by patch"),
         }
     }
 

@@ -67,6 +67,30 @@ impl<S: EventSource> Finder<'_, S> {
             Finder::Ranges(ranges) => ranges.select(lookback, t_end),
         }
     }
+
+    /// Renders the window ending at `t_end` into `targets`: straight from the stream where
+    /// its patches share one lookback and the representation allows (no grouping by patch),
+    /// else from its selection.
+    pub(super) fn render<C: Cell>(
+        &mut self,
+        renderer: &mut Renderer,
+        targets: Targets<'_, C>,
+        (lookback, t_end): (&[i64], i64),
+        prefault: bool,
+    ) {
+        match self {
+            Finder::Ranges(ranges) if renderer.renders_in_stream_order() => {
+                let range = ranges.range(lookback, t_end);
+                let (events, window) = (ranges.events(), (t_end - lookback[0], lookback[0]));
+                targets.render_with(
+                    || range.len(),
+                    prefault,
+                    |out| renderer.render_stream(events, range.clone(), window, out),
+                );
+            }
+            _ => targets.render(renderer, &self.select(lookback, t_end), prefault),
+        }
+    }
 }
 
 /// A window some requested times take: its end, its lookback grid as runs of equal values

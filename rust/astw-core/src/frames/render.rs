@@ -22,13 +22,18 @@ impl<C: Cell> Targets<'_, C> {
     /// prefaulted either, since most of its pages would otherwise never be touched (sparse
     /// frames keep their untouched pages out of memory).
     pub(super) fn render(self, renderer: &mut Renderer, selection: &Selection<'_>, prefault: bool) {
+        self.render_with(|| selection.count(), prefault, |out| renderer.render(selection, out));
+    }
+
+    /// [`Targets::render`] by `render`, for a window of `count()` events.
+    pub(super) fn render_with(self, count: impl FnOnce() -> usize, prefault: bool, render: impl FnOnce(&mut [C])) {
         let page = PAGE_BYTES / std::mem::size_of::<C>();
         if self.clear {
             self.first.fill(C::default());
-        } else if prefault && selection.count() >= self.first.len() / page {
+        } else if prefault && count() >= self.first.len() / page {
             self.first.iter_mut().step_by(page).for_each(|value| *value = C::default());
         }
-        renderer.render(selection, self.first);
+        render(self.first);
         for copy in self.copies {
             copy.copy_from_slice(self.first);
         }
@@ -58,7 +63,7 @@ pub(super) struct Job<'a, C> {
 
 impl<C: Cell> Job<'_, C> {
     pub(super) fn render<S: EventSource>(self, renderer: &mut Renderer, finder: &mut Finder<'_, S>) {
-        self.targets.render(renderer, &finder.select(&self.lookback, self.t_end), true);
+        finder.render(renderer, self.targets, (&self.lookback, self.t_end), true);
         GRIDS.give(self.lookback);
     }
 }
@@ -79,7 +84,7 @@ pub(super) fn render_planned<C: Cell>(
         let mut finder = grouping.finder(events, first.t_end);
         for (targets, window) in jobs {
             window.lookback_into(&mut lookback);
-            targets.render(&mut renderer, &finder.select(&lookback, window.t_end), prefault);
+            finder.render(&mut renderer, targets, (&lookback, window.t_end), prefault);
         }
     };
     if threads == 1 {

@@ -33,13 +33,18 @@ fn every_rendering_path_gives_the_same_frames() {
     // Patches of 4 keep run-length lookbacks far below the frames' size (windows planned
     // by the counting pass, rendered from the index); single-pixel patches with varied
     // lookbacks do not (the clock runs again while workers render). Fixed windows and a
-    // single patch need no index: each window's range of the stream, grouped on the spot.
+    // single patch need no index: each window's range of the stream, rendered in stream
+    // order (the voxel grid's grouped by patch on the spot).
     let stack = Representation::StackedHistogram { bins: 3, cutoff: 2 };
     for (config, representation, path) in [
         (adaptive(4), Representation::Count, ["one thread", "index"]),
         (adaptive(1), Representation::Binary, ["one thread", "clock again"]),
         (adaptive(2), Representation::Voxel { bins: 3 }, ["one thread", "index"]),
         (fixed.clone(), Representation::TimeSurface, ["ranges"; 2]),
+        (fixed.clone(), Representation::ExpTimeSurface { tau: 700 }, ["ranges"; 2]),
+        (fixed.clone(), Representation::Count, ["ranges"; 2]),
+        (fixed.clone(), Representation::Binary, ["ranges"; 2]),
+        (fixed.clone(), stack, ["ranges"; 2]),
         (fixed, Representation::Voxel { bins: 4 }, ["ranges"; 2]),
         (global.clone(), stack, ["ranges"; 2]),
         (global, Representation::Count, ["ranges"; 2]),

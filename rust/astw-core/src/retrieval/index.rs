@@ -167,13 +167,25 @@ impl<'a, S: EventSource> RangeGroups<'a, S> {
         RangeGroups { events, grid, group: Vec::new(), sorted: EVENTS.take_largest() }
     }
 
+    /// The positions in the stream of the events of the window ending at `t_end` whose
+    /// patches all have the lookback `lookback[0]`.
+    pub(crate) fn range(&self, lookback: &[i64], t_end: i64) -> std::ops::Range<usize> {
+        assert!(lookback.iter().all(|&value| value == lookback[0]), "one lookback for every patch");
+        let n = self.events.len();
+        self.events.lower_bound(0, n, t_end - lookback[0])..self.events.lower_bound(0, n, t_end)
+    }
+
+    /// The events the ranges are of.
+    pub(crate) fn events(&self) -> &'a S {
+        self.events
+    }
+
     /// The selection of the window ending at `t_end` whose patches all have the lookback
     /// `lookback[0]`.
     pub(crate) fn select<'b>(&'b mut self, lookback: &'b [i64], t_end: i64) -> Selection<'b> {
-        assert!(lookback.iter().all(|&value| value == lookback[0]), "one lookback for every patch");
-        let n = self.events.len();
-        let (lo, hi) = (self.events.lower_bound(0, n, t_end - lookback[0]), self.events.lower_bound(0, n, t_end));
-        group_by_patch(self.events, lo..hi, self.grid, &mut self.group, &mut self.sorted);
+        let range = self.range(lookback, t_end);
+        let (lo, hi) = (range.start, range.end);
+        group_by_patch(self.events, range, self.grid, &mut self.group, &mut self.sorted);
         let patches = self.grid.patches();
         let (starts, ends) = (&self.group[..patches], &self.group[1..]);
         Selection::of_ranges(starts, ends, &self.sorted, lookback, t_end, (lo as u64, hi as u64))
