@@ -151,7 +151,9 @@ fn group_by_patch(
 /// One window's events grouped by patch on the spot, for windows whose patches all share one
 /// lookback (fixed windows, or one patch): they are then the stream's events with
 /// `t_end - L <= t < t_end`, a range found by binary search, and grouping just that range
-/// (in cache, on the thread that renders it) spares grouping the whole recording first.
+/// (in cache, on the thread that renders it) spares grouping the whole recording first. Most
+/// representations render the range as it is ([`RangeGroups::range`]); the voxel grid's
+/// renderer takes it grouped ([`RangeGroups::select`]).
 #[derive(Debug)]
 pub(crate) struct RangeGroups<'a, S> {
     events: &'a S,
