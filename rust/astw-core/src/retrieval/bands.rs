@@ -353,13 +353,13 @@ fn append_band(
         *slot = running;
         running += count;
     }
-    // Only the band's own events are placed: its noted ones, or every event of a band that
-    // is the whole grid.
     // Every slot below `running` is written once below, so the scratch is only grown, never
     // cleared: its stale tail is never read.
     if grouped.len() < running as usize {
         grouped.resize(running as usize, Event::default());
     }
+    // Only the band's own events are placed: its noted ones, or every event of a band that
+    // is the whole grid.
     let mut place = |i: usize, event: Event| {
         let slot = &mut cursor[local(patches[i])];
         grouped[*slot as usize] = event;
