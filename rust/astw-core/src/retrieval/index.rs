@@ -164,9 +164,10 @@ pub(crate) struct RangeGroups<'a, S> {
 
 impl<'a, S: EventSource> RangeGroups<'a, S> {
     /// Groups of checked `events` on `grid`'s patches, in a recycled buffer when one is kept
-    /// (frames of one recording after another then group into warm pages).
+    /// (frames of one recording after another then group into warm pages), taken at the
+    /// first [`RangeGroups::select`]: rendering a range as it is needs none.
     pub(crate) fn new(events: &'a S, grid: &'a Grid) -> Self {
-        RangeGroups { events, grid, group: Vec::new(), sorted: EVENTS.take_largest() }
+        RangeGroups { events, grid, group: Vec::new(), sorted: Vec::new() }
     }
 
     /// The positions in the stream of the events of the window ending at `t_end` whose
@@ -187,6 +188,9 @@ impl<'a, S: EventSource> RangeGroups<'a, S> {
     pub(crate) fn select<'b>(&'b mut self, lookback: &'b [i64], t_end: i64) -> Selection<'b> {
         let range = self.range(lookback, t_end);
         let (lo, hi) = (range.start, range.end);
+        if self.sorted.capacity() == 0 {
+            self.sorted = EVENTS.take_largest();
+        }
         group_by_patch(self.events, range, self.grid, &mut self.group, &mut self.sorted);
         let patches = self.grid.patches();
         let (starts, ends) = (&self.group[..patches], &self.group[1..]);
