@@ -281,13 +281,17 @@ impl<'a> Selection<'a> {
             return (self.lo as i64..self.hi as i64).collect();
         }
         let (bits, lo, count) = self.bitmap();
-        // Each word's first 8 set bits are written unconditionally (past the word's own into
-        // the slack, overwritten by the next word), so a word costs no mispredicted loop exit
-        // unless it has more: about 1 in 8 bits is set in a window of a real recording.
+        // A sparse window leaves many words empty, skipped outright. A word's first 8 set
+        // bits, and if it has more its next 8, are written unconditionally (past the word's own
+        // into the slack, overwritten by the next word), so only a word with more than 16 set
+        // bits pays a loop with a data-dependent exit.
         const UNROLLED: usize = 8;
-        let mut indices = vec![0i64; count + UNROLLED];
+        let mut indices = vec![0i64; count + 2 * UNROLLED];
         let mut written = 0;
         for (word_index, &word) in bits.iter().enumerate() {
+            if word == 0 {
+                continue;
+            }
             let base = (lo + word_index as u64 * 64) as i64;
             let set = word.count_ones() as usize;
             let mut rest = word;
@@ -295,9 +299,15 @@ impl<'a> Selection<'a> {
                 *slot = base + i64::from(rest.trailing_zeros());
                 rest &= rest.wrapping_sub(1);
             }
-            for slot in indices[written..].iter_mut().take(set).skip(UNROLLED) {
-                *slot = base + i64::from(rest.trailing_zeros());
-                rest &= rest - 1;
+            if set > UNROLLED {
+                for slot in &mut indices[written + UNROLLED..written + 2 * UNROLLED] {
+                    *slot = base + i64::from(rest.trailing_zeros());
+                    rest &= rest.wrapping_sub(1);
+                }
+                for slot in indices[written..].iter_mut().take(set).skip(2 * UNROLLED) {
+                    *slot = base + i64::from(rest.trailing_zeros());
+                    rest &= rest - 1;
+                }
             }
             written += set;
         }
@@ -360,14 +370,16 @@ mod tests {
         globals.extend((lo + 128..lo + 192).step_by(8)); // 8 in a word
         globals.push(lo + 200); // then one, then an empty word
         globals.extend((lo + 320..lo + 384).step_by(2));
-        // Two patches, interleaved in stream order: even positions in patch 0, odd in patch 1.
+        globals.extend((lo + 384..lo + 448).step_by(4)); // 16 in a word
+        globals.extend((lo + 448..lo + 512).step_by(7).take(9)); // 9 in a word
+                                                                 // Two patches, interleaved in stream order: even positions in patch 0, odd in patch 1.
         let (even, odd): (Vec<_>, Vec<_>) = globals.iter().enumerate().partition(|(i, _)| i % 2 == 0);
         let event = |&(_, &global): &(usize, &u64)| Event { t: 5, global, x: 0, y: 0, p: 1 };
         let mut events: Vec<Event> = even.iter().map(event).collect();
         events.extend(odd.iter().map(event));
         let copy = CopiedRuns { starts: vec![0, even.len() as u32, globals.len() as u32], events };
         let lookback = [10, 10];
-        let selection = Selection::of_copy(&copy, None, &lookback, 10, ((lo, lo + 384), false));
+        let selection = Selection::of_copy(&copy, None, &lookback, 10, ((lo, lo + 512), false));
         let expected: Vec<i64> = globals.iter().map(|&global| global as i64).collect();
         assert_eq!(selection.indices(), expected);
         assert_eq!(selection.count(), globals.len());
