@@ -283,8 +283,8 @@ impl<'a> Selection<'a> {
         let (bits, lo, count) = self.bitmap();
         // A sparse window leaves many words empty, skipped outright. A word's first 8 set
         // bits, and if it has more its next 8, are written unconditionally (past the word's own
-        // into the slack, overwritten by the next word), so only a word with more than 16 set
-        // bits pays a loop with a data-dependent exit.
+        // into the slack, overwritten by the next word): one branch on whether a word has more
+        // than 8, and a loop with a data-dependent exit only past 16.
         const UNROLLED: usize = 8;
         let mut indices = vec![0i64; count + 2 * UNROLLED];
         let mut written = 0;
@@ -372,7 +372,8 @@ mod tests {
         globals.extend((lo + 320..lo + 384).step_by(2));
         globals.extend((lo + 384..lo + 448).step_by(4)); // 16 in a word
         globals.extend((lo + 448..lo + 512).step_by(7).take(9)); // 9 in a word
-                                                                 // Two patches, interleaved in stream order: even positions in patch 0, odd in patch 1.
+
+        // Two patches, interleaved in stream order: even positions in patch 0, odd in patch 1.
         let (even, odd): (Vec<_>, Vec<_>) = globals.iter().enumerate().partition(|(i, _)| i % 2 == 0);
         let event = |&(_, &global): &(usize, &u64)| Event { t: 5, global, x: 0, y: 0, p: 1 };
         let mut events: Vec<Event> = even.iter().map(event).collect();
