@@ -10,6 +10,10 @@
 //! - `density_tick/*`: the per-tick grid work alone (counts to window grid and minimum),
 //!   per patch;
 //! - `synthetic/*`: ticks only and with indices on the uniform streams;
+//! - `live/*`: a live camera's steady state: a uniform 1280 x 720 stream at 30 Mev/s pushed in
+//!   1 ms chunks through `Partitioner::push`, every window's indices read, on 1 and 2 threads,
+//!   after 1.5 s of the stream untimed; each iteration is the next 0.5 s of stream, so its time
+//!   over 0.5 s is the engine's share of real time;
 //! - `frames/*`: each representation of every window, one thread, sparklers x3, and count
 //!   frames of fixed 10 ms windows;
 //! - `decode/*`: the three decoders on the sample files;
@@ -113,6 +117,55 @@ fn threads(c: &mut Criterion) {
                 })
             });
         }
+    }
+    group.finish();
+}
+
+/// A live camera's steady state (see the module doc): one partitioner per thread count runs
+/// on across iterations, over a 0.5 s block of events replayed with its timestamps shifted by
+/// a lap each time round.
+fn live(c: &mut Criterion) {
+    const LAP_MS: i64 = 500;
+    const WARM_LAPS: i64 = 3;
+    let block = uniform(1280, 720, 30e6, 15_000_000);
+    let edges: Vec<usize> = (0..=LAP_MS).map(|ms| block.t.partition_point(|&t| t < ms * 1_000)).collect();
+    let config = Config::new(block.width, block.height).unwrap();
+    let mut group = c.benchmark_group("live");
+    group.sample_size(10).measurement_time(Duration::from_secs(8));
+    group.throughput(Throughput::Elements(block.len() as u64));
+    for threads in [1, 2] {
+        let mut partitioner = astw_core::Partitioner::with_threads(config.clone(), None, threads).unwrap();
+        let (mut lap, mut shifted) = (0i64, Vec::new());
+        // Pushes one lap of 1 ms chunks; returns the time spent in the pushes and the reads.
+        let mut push_lap = || {
+            let mut spent = Duration::ZERO;
+            for ms in 0..LAP_MS as usize {
+                let range = edges[ms]..edges[ms + 1];
+                shifted.clear();
+                shifted.extend(block.t[range.clone()].iter().map(|&t| t + lap * LAP_MS * 1_000));
+                let view = astw_core::EventsView::from_slices(
+                    &block.x[range.clone()],
+                    &block.y[range.clone()],
+                    &shifted,
+                    &block.p[range],
+                );
+                let start = std::time::Instant::now();
+                let mut selected = 0;
+                for window in partitioner.push(&view).unwrap() {
+                    selected += window.with_selection(|selection| selection.indices().len());
+                }
+                spent += start.elapsed();
+                std::hint::black_box(selected);
+            }
+            lap += 1;
+            spent
+        };
+        for _ in 0..WARM_LAPS {
+            push_lap();
+        }
+        group.bench_function(format!("uniform_1280x720_30Mevs_1ms_pushes/with_indices/{threads}"), |b| {
+            b.iter_custom(|iters| (0..iters).map(|_| push_lap()).sum())
+        });
     }
     group.finish();
 }
@@ -235,5 +288,5 @@ fn floor(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, partition, threads, density_tick, synthetic, representations, decode, floor);
+criterion_group!(benches, partition, threads, live, density_tick, synthetic, representations, decode, floor);
 criterion_main!(benches);
