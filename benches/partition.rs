@@ -160,10 +160,14 @@ fn live(c: &mut Criterion) {
             lap += 1;
             spent
         };
-        for _ in 0..WARM_LAPS {
-            push_lap();
-        }
+        // Warmed at the first call only, so that a run filtering this bench out skips it.
+        let mut warm = true;
         group.bench_function(format!("uniform_1280x720_30Mevs_1ms_pushes/with_indices/{threads}"), |b| {
+            if std::mem::take(&mut warm) {
+                for _ in 0..WARM_LAPS {
+                    push_lap();
+                }
+            }
             b.iter_custom(|iters| (0..iters).map(|_| push_lap()).sum())
         });
     }
