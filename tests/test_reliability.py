@@ -481,6 +481,77 @@ def test_a_live_stream_takes_a_push_after_a_minute_without_events_under_a_memory
     assert 40 < frames < 128 and 50 < after < 1_000, result.stdout
 
 
+BURST = """
+def burst(n=30_000_000):
+    # 1280 x 720: 30 M events in 100 ms (300 Mev/s), all within one t_ref: the buffer must
+    # hold every one of them at once, about 2.5 GB.
+    e = np.zeros(n, astw.EVENT_DTYPE)
+    e["x"], e["y"] = rng.integers(0, 1280, n), rng.integers(0, 720, n)
+    e["t"], e["p"] = np.sort(rng.integers(0, 100_000, n)), 1
+    return e
+events = burst()
+config = astw.Config(width=1280, height=720)
+"""
+
+
+def test_a_burst_the_buffer_cannot_hold_is_refused_with_memory_error_under_a_memory_limit() -> None:
+    """A burst whose buffer cannot fit under the limit used to abort the process in the
+    buffer's growth (SIGABRT: "memory allocation of ... bytes failed"); each way in now raises
+    MemoryError naming the buffer, and a refused push leaves the stream as it was."""
+    code = (
+        BURST
+        + "def refused(job):\n"
+        "    try:\n"
+        "        job()\n"
+        "    except MemoryError as error:\n"
+        "        assert 'event buffer' in str(error), error\n"
+        "        return 'refused'\n"
+        "    return 'taken'\n"
+        "p = astw.Partitioner(config)\n"
+        "p.push(events[:1000])\n"
+        "print(refused(lambda: p.push(events[1000:])), p.pushed)\n"
+        "stream = astw.FrameStream(config, 'count', dtype='int16')\n"
+        "print(refused(lambda: stream.push(events)), stream.pushed)\n"
+        "print(refused(lambda: sum(len(w.indices) for w in astw.partition(events, config))))\n"
+        "print(refused(lambda: sum(len(t) for t, _ in astw.FrameStream(config, 'count').batches(events))))\n"
+        "print(refused(lambda: astw.frames(events, config, 'count', dtype='int16')))\n"
+        "print(len(p.push(events[1000:1100])), p.pushed)\n"
+    )
+    result = limited(code, 2_000)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split() == ["refused", "1000", "refused", "0"] + ["refused"] * 3 + ["0", "1100"]
+
+
+def test_a_live_stream_near_a_memory_limit_is_refused_not_aborted() -> None:
+    """1280 x 720 at 20 Mev/s in 1 ms chunks, every window's indices read, on two threads,
+    under an address-space limit below what its buffer grows to: a push is refused with
+    MemoryError (the stream unchanged by it) before any of the buffer's growth fails, where
+    the process used to abort in a bucket's growth."""
+    code = (
+        "config = astw.Config(width=1280, height=720)\n"
+        "p = astw.Partitioner(config, threads=2)\n"
+        "def chunk(t0, n=20_000):\n"
+        "    e = np.zeros(n, astw.EVENT_DTYPE)\n"
+        "    e['x'], e['y'] = rng.integers(0, 1280, n), rng.integers(0, 720, n)\n"
+        "    e['t'], e['p'] = t0 + np.sort(rng.integers(0, 1_000, n)), 1\n"
+        "    return e\n"
+        "for k in range(3_000):\n"
+        "    pushed = p.pushed\n"
+        "    try:\n"
+        "        for w in p.push(chunk(k * 1_000)):\n"
+        "            w.indices\n"
+        "    except MemoryError as error:\n"
+        "        assert 'event buffer' in str(error) or 'indices' in str(error), error\n"
+        "        assert 'event buffer' not in str(error) or p.pushed == pushed\n"
+        "        print('refused', k)\n"
+        "        break\n"
+    )
+    result = limited(code, 800)
+    assert result.returncode == 0, result.stderr[-3000:]
+    words = result.stdout.split()
+    assert words[0] == "refused" and 100 < int(words[1]) < 3_000, result.stdout
+
+
 def test_the_cli_partitions_a_hot_pixel_recording_under_a_memory_limit(tmp_path: Path) -> None:
     pytest.importorskip("h5py")
     pytest.importorskip("tqdm")

@@ -301,6 +301,13 @@ pub enum InputError {
          astw.partition, which takes a recording a few windows at a time"
     )]
     MaybeTooManyWindows { windows: usize, window_bytes: usize },
+    #[error(
+        "the event buffer cannot grow by this chunk's {events} events: this process has no \
+         room left for {bytes} more bytes (a memory or address-space limit). The buffer holds \
+         about max(t_ref, dt_max) of the stream, so raise the limit, push less at once, or use \
+         a shorter t_ref and dt_max"
+    )]
+    BufferGrowth { events: usize, bytes: usize },
 }
 
 /// Checks a chunk against the sensor and against what the stream already holds: the

@@ -4,7 +4,7 @@ use crate::clock::Clock;
 use crate::density::Density;
 use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
 use crate::occupancy::Occupancy;
-use crate::recycle::can_allocate;
+use crate::recycle::{can_allocate, has_room};
 use crate::retrieval::lease::HOLD_EVENTS;
 use crate::retrieval::log::EventLog;
 use crate::retrieval::select::Selection;
@@ -54,7 +54,13 @@ pub struct Partitioner {
     /// Windows whose events lie among the last this many are not copied out of the buffer
     /// ([`HOLD_EVENTS`]; the tests lower it to see copies on short scenes).
     pub(crate) hold: u64,
+    /// The buffer's size (estimated, [`EventLog::bytes_per_event`]) up to which room was last
+    /// found (see [`Partitioner::check_growth`]).
+    room_until: usize,
 }
+
+/// The room a growing buffer must find before it grows by half as much again.
+const GROWTH_ROOM: usize = 128 << 20;
 
 /// How far the tick loop may run.
 #[derive(Clone, Copy)]
@@ -140,6 +146,7 @@ impl Partitioner {
             left: 0,
             finished: false,
             hold: HOLD_EVENTS,
+            room_until: 0,
         })
     }
 
@@ -259,6 +266,7 @@ impl Partitioner {
                     false => InputError::MaybeTooManyWindows { windows: most, window_bytes },
                 });
             }
+            self.check_growth(events.len())?;
         }
         self.accept(events, |tick| windows.push(tick.to_window()));
         Ok(windows)
@@ -339,7 +347,33 @@ impl Partitioner {
     /// [`Partitioner::push`] that hands each completed tick to `visit` instead of copying it.
     pub fn push_with(&mut self, events: &impl EventSource, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
         self.check(events)?;
+        self.check_growth(events.len())?;
         self.accept(events, visit);
+        Ok(())
+    }
+
+    /// Refuses `events` more when the process has no room for the buffer to grow by them
+    /// (a memory or address-space limit), where an allocation failing as it grows would abort
+    /// the process. The stream-ordered columns, which grow in large blocks, are grown now;
+    /// the buckets' many small blocks are covered by trying the room (reserved and given back)
+    /// each time the buffer, with the chunk, outgrows what was last found by half of
+    /// [`GROWTH_ROOM`]: for that much again, or for the chunk's own need if larger. A refusal
+    /// changes nothing but the columns' capacity.
+    pub(crate) fn check_growth(&mut self, events: usize) -> Result<(), InputError> {
+        let (held, per_event) = (usize::try_from(self.log.held()).unwrap_or(usize::MAX), self.log.bytes_per_event());
+        let refused = || InputError::BufferGrowth { events, bytes: events.saturating_mul(per_event) };
+        if !self.log.reserve(events) || !self.occupancy.as_mut().is_none_or(|occupancy| occupancy.reserve(events)) {
+            return Err(refused());
+        }
+        let size = held.saturating_add(events).saturating_mul(per_event);
+        if size <= self.room_until {
+            return Ok(());
+        }
+        let bytes = GROWTH_ROOM.max(events.saturating_mul(per_event));
+        if !has_room(bytes) {
+            return Err(InputError::BufferGrowth { events, bytes });
+        }
+        self.room_until = size.saturating_add(GROWTH_ROOM / 2);
         Ok(())
     }
 
@@ -569,5 +603,31 @@ mod tests {
         let (x, y, t, p) = at(2_500);
         let windows = partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
         assert_eq!(windows.iter().map(|window| window.t_end).collect::<Vec<_>>(), vec![1_000, 2_000]);
+    }
+
+    /// A chunk the buffer has no room to grow by (here: more bytes than an address space
+    /// holds) is refused before it changes anything; the stream goes on from where it was.
+    #[test]
+    fn a_chunk_the_buffer_cannot_grow_by_is_refused_unchanged() {
+        let (x, y, p) = ([1u16, 3, 5], [2u16, 2, 4], [1u8, 0, 1]);
+        let t = [0i64, 700, 2_500];
+        let run = |refuse: bool| {
+            let mut partitioner = Partitioner::with_threads(Config::new(64, 48).unwrap(), None, 2).unwrap();
+            let mut windows = partitioner.push(&EventsView::from_slices(&x[..2], &y[..2], &t[..2], &p[..2])).unwrap();
+            if refuse {
+                let events = 1 << 60;
+                let refused = partitioner.check_growth(events);
+                assert!(matches!(refused, Err(InputError::BufferGrowth { events: e, .. }) if e == events));
+                assert_eq!((partitioner.pushed(), partitioner.buffered()), (2, 2));
+            }
+            windows.extend(partitioner.push(&EventsView::from_slices(&x[2..], &y[2..], &t[2..], &p[2..])).unwrap());
+            windows.extend(partitioner.flush().unwrap());
+            let indices: Vec<_> = windows.iter().map(|window| window.try_indices().unwrap()).collect();
+            assert_eq!(indices, windows.iter().map(Window::indices).collect::<Vec<_>>());
+            (windows.iter().map(|window| window.t_end).collect::<Vec<_>>(), indices)
+        };
+        let (t_end, indices) = run(true);
+        assert!(indices.iter().any(|indices| !indices.is_empty()));
+        assert_eq!((t_end, indices), run(false));
     }
 }

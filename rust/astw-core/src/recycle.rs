@@ -60,6 +60,25 @@ pub(crate) fn can_allocate(items: usize, item_bytes: usize) -> bool {
     }
 }
 
+/// Whether `bytes` of address space are free now, tried whatever their size: reserved and
+/// given back at once, never touched.
+pub(crate) fn has_room(bytes: usize) -> bool {
+    bytes <= isize::MAX as usize && Vec::<u8>::new().try_reserve_exact(bytes).is_ok()
+}
+
+/// Outputs up to this size are not tried first (see [`has_room_for_output`]).
+const OUTPUT_TRIED_ABOVE: usize = 1 << 20;
+
+/// Whether an output of `items` of `item_bytes` each (a window's indices or records) could
+/// be made: tried above [`OUTPUT_TRIED_ABOVE`], where a window's own work is far dearer than
+/// the map and unmap.
+pub(crate) fn has_room_for_output(items: usize, item_bytes: usize) -> bool {
+    match items.checked_mul(item_bytes) {
+        Some(bytes) => bytes <= OUTPUT_TRIED_ABOVE || has_room(bytes),
+        None => false,
+    }
+}
+
 /// Buffers kept per pool.
 const KEPT: usize = 8;
 /// Bytes kept per pool, all buffers together (a larger buffer is freed, not kept).

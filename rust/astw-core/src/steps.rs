@@ -26,7 +26,7 @@ pub const STEP_WINDOWS: i64 = 64;
 /// let events = EventsView::from_slices(&x, &y, &t, &p);
 /// let mut steps = Steps::new(&partitioner, &events, 1).unwrap();
 /// let mut ticks = Vec::new();
-/// while steps.step(&mut partitioner, &events, |tick| ticks.push(tick.t_end)) {}
+/// while steps.step(&mut partitioner, &events, |tick| ticks.push(tick.t_end)).unwrap() {}
 /// assert_eq!(ticks, vec![1_000, 109_800]);
 /// ```
 #[derive(Debug, Clone)]
@@ -77,24 +77,25 @@ impl Steps {
 
     /// One engine call: a watermark across a pause, a piece of at most `chunk` events and
     /// `STEP_WINDOWS * dt_min` of stream time, or at the end the flush. Hands every tick it
-    /// completes to `visit`; false once the stream was flushed (nothing was done).
-    /// `events` must be the recording [`Steps::new`] checked.
+    /// completes to `visit`; false once the stream was flushed (nothing was done). A piece
+    /// the buffer has no room to grow by is refused ([`InputError::BufferGrowth`]), with
+    /// nothing changed. `events` must be the recording [`Steps::new`] checked.
     pub fn step(
         &mut self,
         partitioner: &mut Partitioner,
         events: &impl EventSource,
         visit: impl FnMut(&Tick<'_>),
-    ) -> bool {
+    ) -> Result<bool, InputError> {
         if self.flushed {
-            return false;
+            return Ok(false);
         }
         if self.next >= events.len() {
             self.flushed = true;
             if !self.ends {
-                return false;
+                return Ok(false);
             }
             partitioner.flush_with(visit).expect("a checked stream is not finished before its flush");
-            return true;
+            return Ok(true);
         }
         let span = self.windows.saturating_mul(partitioner.idle_window());
         let first = events.t(self.next);
@@ -104,14 +105,16 @@ impl Steps {
             let reach = span.saturating_add(partitioner.lookahead());
             if i128::from(first) - i128::from(tick) > i128::from(reach) {
                 partitioner.advance_with(tick + reach, visit).expect("a watermark before a checked event is valid");
-                return true;
+                return Ok(true);
             }
         }
         let end = (self.next + self.chunk).min(events.len());
         let limit = first.saturating_add(span);
         let stop = if events.t(end - 1) < limit { end } else { events.lower_bound(self.next, end, limit) };
-        partitioner.accept(&EventRange::new(events, self.next, stop.max(self.next + 1)), visit);
-        self.next = stop.max(self.next + 1);
-        true
+        let stop = stop.max(self.next + 1);
+        partitioner.check_growth(stop - self.next)?;
+        partitioner.accept(&EventRange::new(events, self.next, stop), visit);
+        self.next = stop;
+        Ok(true)
     }
 }

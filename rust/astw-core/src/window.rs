@@ -148,6 +148,22 @@ impl Window {
         }
     }
 
+    /// [`Window::indices`], or `None` where the process has no room left for them.
+    pub fn try_indices(&self) -> Option<Vec<i64>> {
+        match &self.given {
+            Some(given) => try_copy(&given.0),
+            None => self.with_selection(|selection| selection.try_indices()),
+        }
+    }
+
+    /// [`Window::records`], or `None` where the process has no room left for them.
+    pub fn try_records(&self) -> Option<Vec<u8>> {
+        match &self.given {
+            Some(given) => try_copy(&given.1),
+            None => self.with_selection(|selection| selection.try_records()),
+        }
+    }
+
     /// The selected events in stream order as packed `EVENT_DTYPE` records.
     pub fn records(&self) -> Vec<u8> {
         match &self.given {
@@ -238,6 +254,14 @@ impl Window {
 #[derive(Debug, Error, PartialEq, Eq)]
 #[error("not the parts of an astw Window: {0}")]
 pub struct RestoreError(pub String);
+
+/// A copy of `values`, or `None` where the process has no room left for it.
+fn try_copy<T: Copy>(values: &[T]) -> Option<Vec<T>> {
+    let mut copy = Vec::new();
+    copy.try_reserve_exact(values.len()).ok()?;
+    copy.extend_from_slice(values);
+    Some(copy)
+}
 
 #[cfg(test)]
 mod tests {

@@ -17,11 +17,19 @@ pub(crate) fn config_error(error: ConfigError) -> PyErr {
 pub(crate) fn input_error(error: InputError) -> PyErr {
     match error {
         InputError::Finished => PyRuntimeError::new_err(error.to_string()),
-        InputError::TooManyWindows { .. } | InputError::MaybeTooManyWindows { .. } => {
-            PyMemoryError::new_err(error.to_string())
-        }
+        InputError::TooManyWindows { .. }
+        | InputError::MaybeTooManyWindows { .. }
+        | InputError::BufferGrowth { .. } => PyMemoryError::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),
     }
+}
+
+/// A window's output (`what`: its indices or events) that the process has no room for.
+pub(crate) fn output_error(what: &str) -> PyErr {
+    PyMemoryError::new_err(format!(
+        "this window's {what} cannot be allocated: the process has no room left (a memory or address-space \
+         limit); keep fewer windows' outputs alive at once, or raise the limit"
+    ))
 }
 
 pub(crate) fn representation_error(error: RepresentationError) -> PyErr {

@@ -493,13 +493,18 @@ impl FrameBatches {
             let mut steps = lock(&self.steps);
             let stream_live = &mut live.stream;
             let batch = match stream.dtype {
-                FrameDtype::Float32 => stream_live.next_batch(&mut steps, &view).map(f32::frames),
-                FrameDtype::Int16 => stream_live.next_batch(&mut steps, &view).map(i16::frames),
-                FrameDtype::Uint8 => stream_live.next_batch(&mut steps, &view).map(u8::frames),
+                FrameDtype::Float32 => stream_live.next_batch(&mut steps, &view).map(|b| b.map(f32::frames)),
+                FrameDtype::Int16 => stream_live.next_batch(&mut steps, &view).map(|b| b.map(i16::frames)),
+                FrameDtype::Uint8 => stream_live.next_batch(&mut steps, &view).map(|b| b.map(u8::frames)),
             };
-            let Some(mut frames) = batch else { return Ok(None) };
+            let Some(mut frames) = (match batch {
+                Ok(frames) => frames,
+                Err(error) => return Ok(Err(error)),
+            }) else {
+                return Ok(Ok(None));
+            };
             live.lookback = frames.take_lookback();
-            Ok(Some(frames))
+            Ok(Ok(Some(frames)))
         }));
         let batch = batch.map_err(|()| {
             PyRuntimeError::new_err(
@@ -507,7 +512,7 @@ impl FrameBatches {
                  take a chunk's batches to the end before the next call",
             )
         })?;
-        batch.map(|frames| frames.arrays(py, stream.shape)).transpose()
+        batch.map_err(frames_error)?.map(|frames| frames.arrays(py, stream.shape)).transpose()
     }
 }
 

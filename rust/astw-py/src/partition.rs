@@ -198,10 +198,10 @@ impl Partition {
         let next = with_view!(&events, |view| py.detach(|| {
             let mut progress = lock(&self.progress);
             let Progress { partitioner, steps, pending } = &mut *progress;
-            while pending.is_empty() && steps.step(partitioner, &view, |tick| pending.push_back(tick.to_window())) {}
-            pending.pop_front()
+            while pending.is_empty() && steps.step(partitioner, &view, |tick| pending.push_back(tick.to_window()))? {}
+            Ok(pending.pop_front())
         }));
-        Ok(next.map(Window::from))
+        Ok(next.map_err(input_error)?.map(Window::from))
     }
 
     /// Windows completed by the last step and not yet returned (at most

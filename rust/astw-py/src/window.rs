@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyBytes, PyTuple};
 
-use crate::errors::{representation_error, restore_error};
+use crate::errors::{output_error, representation_error, restore_error};
 use crate::events::records_array;
 use crate::out::with_cell;
 
@@ -79,7 +79,8 @@ impl Window {
     fn indices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
         let indices = self.indices.get_or_try_init(py, || -> PyResult<Py<PyArray1<i64>>> {
             // Handed to NumPy without a copy; read-only, as every access returns this array.
-            let array = py.detach(|| self.inner.indices()).into_pyarray(py);
+            let indices = py.detach(|| self.inner.try_indices());
+            let array = indices.ok_or_else(|| output_error("indices"))?.into_pyarray(py);
             array.call_method1("setflags", (false,))?;
             Ok(array.unbind())
         })?;
@@ -89,7 +90,7 @@ impl Window {
     /// `EVENT_DTYPE` `(S,)`: the selected events in stream order (polarity as 0/1).
     #[getter]
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let records = py.detach(|| self.inner.records());
+        let records = py.detach(|| self.inner.try_records()).ok_or_else(|| output_error("events"))?;
         records_array(py, records)
     }
 

@@ -71,20 +71,26 @@ pub struct Frames<C = f32> {
 pub fn ticks(config: &Config, t0: Option<i64>, events: &impl EventSource) -> Result<Vec<i64>, FramesError> {
     let partitioner = Partitioner::clock_only(config.clone(), t0)?;
     partitioner.check(events)?;
-    Ok(checked_ticks(partitioner, events))
+    Ok(checked_ticks(partitioner, events)?)
 }
 
 /// [`ticks`] of a stream a clock-only `partitioner` has checked.
-pub(super) fn checked_ticks(mut partitioner: Partitioner, events: &impl EventSource) -> Vec<i64> {
+pub(super) fn checked_ticks(mut partitioner: Partitioner, events: &impl EventSource) -> Result<Vec<i64>, InputError> {
     let mut ticks = Vec::new();
-    feed(&mut partitioner, events, |tick| ticks.push(tick.t_end));
-    ticks
+    feed(&mut partitioner, events, |tick| ticks.push(tick.t_end))?;
+    Ok(ticks)
 }
 
-/// Pushes checked `events` in steps, then flushes, handing every tick to `visit`.
-pub(super) fn feed(partitioner: &mut Partitioner, events: &impl EventSource, mut visit: impl FnMut(&Tick<'_>)) {
+/// Pushes checked `events` in steps, then flushes, handing every tick to `visit`; refused
+/// where the buffer has no room to grow ([`Steps::step`]).
+pub(super) fn feed(
+    partitioner: &mut Partitioner,
+    events: &impl EventSource,
+    mut visit: impl FnMut(&Tick<'_>),
+) -> Result<(), InputError> {
     let mut steps = Steps::checked(STEP_EVENTS);
-    while steps.step(partitioner, events, &mut visit) {}
+    while steps.step(partitioner, events, &mut visit)? {}
+    Ok(())
 }
 
 /// Writes a zero into each 4 KiB page of `out` (zeroed and untouched: fresh calloc'd or

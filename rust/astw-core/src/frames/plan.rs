@@ -228,12 +228,12 @@ impl FramePlan {
             let (times, order, windows) = if let Some(fixed) = fixed_windows(config, t0, events, at) {
                 fixed
             } else if indexed || uniform {
-                planned_windows(partitioner, events, at, frame_bytes / 4)
+                planned_windows(partitioner, events, at, frame_bytes / 4)?
             } else {
                 let times = match at {
                     Some(times) => times.to_vec(),
                     // Every window: one clock-only pass first, so the output is allocated once, exactly.
-                    None => checked_ticks(partitioner, events),
+                    None => checked_ticks(partitioner, events)?,
                 };
                 let order = time_order(&times);
                 (times, order, None)
@@ -253,8 +253,8 @@ impl FramePlan {
                 }
                 None => None,
             };
-            (times, order, grouping, windows, prepared)
-        });
+            Ok::<_, InputError>((times, order, grouping, windows, prepared))
+        })?;
         // No more threads than frames to render: each would start, take its renderer and find nothing.
         let threads = threads.min(times.len()).max(1);
         Ok((FramePlan { config: config.clone(), t0, renderer, times, order, threads, grouping, windows }, prepared))
@@ -352,7 +352,7 @@ impl FramePlan {
                         grouping,
                         targets_of,
                     )?,
-                    None => render_here(&mut partitioner, events, self.renderer.clone(), targets_of),
+                    None => render_here(&mut partitioner, events, self.renderer.clone(), targets_of)?,
                 }
             }
         }
@@ -365,8 +365,8 @@ pub(super) const GROUPING_ALLOWANCE: usize = 1 << 30;
 
 /// Whether the recording grouped by patch (24 bytes per event) is worth holding: within
 /// `allowance` bytes, or no larger than the frames themselves (at least one window per
-/// `dt_max` of the stream without `at`). A larger recording renders on one thread, in memory
-/// bounded like a stream's.
+/// `dt_max` of the stream without `at`), and able to be allocated now. Else the recording
+/// renders on one thread, in memory bounded like a stream's.
 pub(super) fn grouping_fits(
     config: &Config,
     t0: Option<i64>,
@@ -376,7 +376,8 @@ pub(super) fn grouping_fits(
     allowance: usize,
 ) -> bool {
     let grouped = events.len().saturating_mul(std::mem::size_of::<Event>());
-    grouped <= allowance || grouped <= fewest_frames(config, t0, events, at).saturating_mul(frame_bytes)
+    let worth = grouped <= allowance || grouped <= fewest_frames(config, t0, events, at).saturating_mul(frame_bytes);
+    worth && crate::recycle::can_allocate(events.len(), std::mem::size_of::<Event>())
 }
 
 /// The fewest frames a request makes: one per requested time, else at least one window per
@@ -436,7 +437,7 @@ pub(super) fn planned_windows(
     events: &impl EventSource,
     at: Option<&[i64]>,
     budget: usize,
-) -> Plan {
+) -> Result<Plan, InputError> {
     let mut windows = Some(Vec::new());
     let (mut kept, mut allowed) = (0, 0);
     let mut keep = |answers: std::ops::Range<usize>, window: &dyn Fn(std::ops::Range<usize>) -> Planned| {
@@ -460,8 +461,8 @@ pub(super) fn planned_windows(
                 keep(early, &|answers| Planned::uniform(tick.t_prev, tick.lookback.len(), 0, answers));
                 let answers = answered(tick.last, tick.t_next, times, &order, &mut next);
                 keep(answers, &|answers| Planned::new(tick.t_end, tick.lookback.iter().copied(), answers));
-            });
-            (times.to_vec(), order, windows)
+            })?;
+            Ok((times.to_vec(), order, windows))
         }
         None => {
             let mut times = Vec::new();
@@ -469,9 +470,9 @@ pub(super) fn planned_windows(
                 let answers = times.len()..times.len() + 1;
                 keep(answers, &|answers| Planned::new(tick.t_end, tick.lookback.iter().copied(), answers));
                 times.push(tick.t_end);
-            });
+            })?;
             let order = (0..times.len()).collect();
-            (times, order, windows)
+            Ok((times, order, windows))
         }
     }
 }

@@ -46,12 +46,12 @@ pub(super) fn render_here<'a, C: Cell>(
     events: &impl EventSource,
     mut renderer: Renderer,
     mut targets_of: impl FnMut(&Tick<'_>) -> Option<Targets<'a, C>>,
-) {
+) -> Result<(), InputError> {
     feed(partitioner, events, |tick| {
         if let Some(targets) = targets_of(tick) {
             targets.render(&mut renderer, &tick.selection, false);
         }
-    });
+    })
 }
 
 /// A window for a worker: its slots, and what a [`Cursor`] needs to find its events.
@@ -133,7 +133,7 @@ pub(super) fn render_parallel<'a, C: Cell>(
             .collect();
         let mut here = grouping.finder(events, i64::MIN);
         let mut turn = 0;
-        feed(partitioner, events, |tick| {
+        let fed = feed(partitioner, events, |tick| {
             let Some(targets) = targets_of(tick) else { return };
             let mut lookback = GRIDS.take(tick.lookback.len());
             lookback.extend_from_slice(tick.lookback);
@@ -153,6 +153,7 @@ pub(super) fn render_parallel<'a, C: Cell>(
         });
         // Dropping the queues ends the workers' loops once they have rendered everything.
         drop(queues);
-    });
+        fed
+    })?;
     Ok(())
 }

@@ -286,6 +286,7 @@ impl FrameStream {
             let (first, last) = (events.t(0), events.t(events.len() - 1));
             self.check_room_until(last, Some(first))?;
             out = Frames::with_room(self.frame_len(), self.frames_of_push(events, self.allocatable()))?;
+            self.partitioner.check_growth(events.len())?;
         }
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         // Checked above: taken in without a second pass.
@@ -309,17 +310,22 @@ impl FrameStream {
     /// The frames of the next steps of a chunk prepared by [`FrameStream::batches`] (`events`
     /// the same chunk) up to the first that completes any (each step completes at most the
     /// budget's), or `None` once the chunk is in: no batch is empty.
-    pub fn next_batch<C: Cell>(&mut self, steps: &mut Steps, events: &impl EventSource) -> Option<Frames<C>> {
+    pub fn next_batch<C: Cell>(
+        &mut self,
+        steps: &mut Steps,
+        events: &impl EventSource,
+    ) -> Result<Option<Frames<C>>, FramesError> {
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         while out.t_end.is_empty() {
-            let stepped = steps
-                .step(&mut self.partitioner, events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out));
+            let stepped = steps.step(&mut self.partitioner, events, |tick| {
+                collect(renderer, at.as_deref(), answered, tick, &mut out)
+            })?;
             if !stepped {
-                return None;
+                return Ok(None);
             }
         }
-        Some(out)
+        Ok(Some(out))
     }
 
     /// Declares that no event earlier than `t` will come; returns the frames that completes.
@@ -355,6 +361,7 @@ impl FrameStream {
         self.partitioner.check(events)?;
         self.check_first_tick_of(events)?;
         self.check_slots(out, |room| self.frames_of_push(events, |frames| frames <= room))?;
+        self.partitioner.check_growth(events.len())?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.accept(events, |tick| collect_into(renderer, at.as_deref(), answered, tick, out));
         Ok(())

@@ -98,7 +98,7 @@ fn fixed_windows_in_closed_form_equal_the_clocks() {
         let at = [last.max(first), first, first + 3 * dt, first + dt - 1, last + 5 * dt, first];
         for times in [None, Some(&at[..])] {
             let clock = Partitioner::clock_only(config.clone(), t0).unwrap();
-            let expected = planned_windows(clock, &view, times, 1 << 30);
+            let expected = planned_windows(clock, &view, times, 1 << 30).unwrap();
             assert!(expected.2.as_ref().is_some_and(|windows| !windows.is_empty()));
             assert_eq!(fixed_windows(&config, t0, &view, times), Some(expected), "dt {dt}, {events} events");
         }
@@ -221,7 +221,7 @@ fn clock_only_ticks_equal_the_full_partitioners() {
     let config = Config { dt_min: 200, t_ref: 20_000, dt_max: 20_000, ..Config::new(48, 32).unwrap() };
     let mut full = Partitioner::new(config.clone(), None).unwrap();
     let mut expected = Vec::new();
-    feed(&mut full, &events, |tick| expected.push(tick.t_end));
+    feed(&mut full, &events, |tick| expected.push(tick.t_end)).unwrap();
     assert!(expected.len() > 50);
     assert_eq!(ticks(&config, None, &events).unwrap(), expected);
 }

@@ -30,6 +30,7 @@ impl Partitioner {
             starting: self.starting,
             finished: self.finished,
             hold: self.hold,
+            room_until: self.room_until,
         })
     }
 

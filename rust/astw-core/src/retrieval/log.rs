@@ -113,6 +113,24 @@ impl EventLog {
         &self.shared
     }
 
+    /// Grows the stream-ordered columns (and the staging, where `events` would be staged) to
+    /// take `events` more, as appending them would: false where the process has no room for
+    /// that (the columns double as they grow, one large block each), with nothing else changed.
+    pub fn reserve(&mut self, events: usize) -> bool {
+        let stages = self.retrieval && !(self.staged.is_empty() && events >= self.patches);
+        self.t.try_reserve(events).is_ok()
+            && self.patch.try_reserve(events).is_ok()
+            && (!stages || self.staged.try_reserve(events).is_ok())
+    }
+
+    /// The buffer's bytes per held event at most: the stream-ordered timestamp and patch, and
+    /// with retrieval the bucket's 24-byte event three times over (its grouping scratch, and
+    /// the bucket's old and new memory while it doubles).
+    pub fn bytes_per_event(&self) -> usize {
+        let column = std::mem::size_of::<i64>() + std::mem::size_of::<u32>();
+        column + if self.retrieval { 3 * std::mem::size_of::<Event>() } else { 0 }
+    }
+
     /// Events ever appended: the global index the next event gets.
     pub fn total(&self) -> u64 {
         self.offset + self.t.len() as u64

@@ -10,7 +10,7 @@
 use std::borrow::Cow;
 
 use crate::events::{write_record, EVENT_RECORD_SIZE};
-use crate::recycle::Pool;
+use crate::recycle::{has_room_for_output, Pool};
 use crate::retrieval::buckets::{Buckets, Event};
 
 /// Recycled buffers of owned selections (see [`crate::recycle`]).
@@ -273,6 +273,17 @@ impl<'a> Selection<'a> {
             }
         }
         (Cow::Owned(bits), self.lo, count)
+    }
+
+    /// [`Selection::indices`], or `None` where the process has no room left for them (a memory
+    /// or address-space limit), tried before any is made.
+    pub fn try_indices(&self) -> Option<Vec<i64>> {
+        has_room_for_output(self.count().saturating_add(16), std::mem::size_of::<i64>()).then(|| self.indices())
+    }
+
+    /// [`Selection::records`], or `None` where the process has no room left for them.
+    pub fn try_records(&self) -> Option<Vec<u8>> {
+        has_room_for_output(self.count(), EVENT_RECORD_SIZE).then(|| self.records())
     }
 
     /// Global indices of the selected events, ascending.
