@@ -92,7 +92,7 @@ class Window:
     @property
     def indices(self) -> npt.NDArray[np.int64]:
         """Stream positions of the selected events, ascending; read-only and shared between
-        accesses (``.copy()`` it to modify it)."""
+        accesses (``.copy()`` it to modify it). ``MemoryError`` where they cannot be allocated."""
     @property
     def events(self) -> np.ndarray[Any, np.dtype[np.void]]: ...
     @overload

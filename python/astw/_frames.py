@@ -149,17 +149,17 @@ class FrameStream(_astw.FrameStream):
     """Frames of a live stream, for camera loops: push chunks and get ``(t_end (k,), frames
     (k, C, height, width))`` for the windows each chunk completes, with no Python object per
     window or event; ``lookback`` holds the grids of the frames the last call returned;
-    ``dtype`` as for :func:`frames`. With
-    ``at`` (non-decreasing times), each requested time's frame comes out as soon as its window
-    is settled, so a stream of label times is answered on the fly (a time before a waiting
-    first tick takes an empty frame, as in :func:`frames`).
+    ``dtype`` as for :func:`frames`. With ``at`` (non-decreasing times), each requested time's
+    frame comes out as soon as its window is settled, so a stream of label times is answered on
+    the fly (a time before a waiting first tick takes an empty frame, as in :func:`frames`).
 
     The frames equal those of :func:`frames` on the whole stream, however it is split, and on
     any number of ``threads`` (None: one per core), over which the partitioner's buffer is
     worked as ``Partitioner(threads=)`` does; the frames render on the calling thread. A call's
     room is a frame per ``dt_min``, or where that does not fit (after a long pause), the frames
-    it completes, counted first; past a pause whose frames could not be allocated it raises
-    ``MemoryError`` and changes nothing. Any thread may call it; calls take turns.
+    it completes, counted first; past a pause whose frames could not be allocated, or for a
+    chunk the buffer has no room for, it raises ``MemoryError`` and changes nothing. Any thread
+    may call it; calls take turns.
 
     ``filters`` (``astw.filters`` objects) take every chunk first, in order; a chunk is
     checked before they see it, so a refused chunk changes neither.

@@ -60,7 +60,7 @@ class Partitioner(_astw.Partitioner):
         """Appends a chunk of events and returns the windows it completes (all at once: after a
         long pause, call ``advance`` in steps first to take them a few at a time, as
         ``astw.partition`` does; a chunk completing more windows than could be allocated
-        raises ``MemoryError`` and changes nothing).
+        raises ``MemoryError`` and changes nothing, as does one the buffer has no room for).
 
         ``events``: a structured array with fields x, y, t, p (any order, integer dtypes, p as
         0/1, -1/+1 or bool) or a tuple/mapping of four 1-D arrays. Columns of the engine's
