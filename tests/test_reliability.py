@@ -497,10 +497,9 @@ config = astw.Config(width=1280, height=720)
 def test_a_burst_the_buffer_cannot_hold_is_refused_with_memory_error_under_a_memory_limit() -> None:
     """A burst whose buffer cannot fit under the limit used to abort the process in the
     buffer's growth (SIGABRT: "memory allocation of ... bytes failed"); each way in now raises
-    MemoryError naming the buffer, and a refused push leaves the stream as it was."""
+    MemoryError naming the buffer, and a refused push, or batch, leaves the stream as it was."""
     code = (
-        BURST
-        + "def refused(job):\n"
+        BURST + "def refused(job):\n"
         "    try:\n"
         "        job()\n"
         "    except MemoryError as error:\n"
@@ -513,13 +512,18 @@ def test_a_burst_the_buffer_cannot_hold_is_refused_with_memory_error_under_a_mem
         "stream = astw.FrameStream(config, 'count', dtype='int16')\n"
         "print(refused(lambda: stream.push(events)), stream.pushed)\n"
         "print(refused(lambda: sum(len(w.indices) for w in astw.partition(events, config))))\n"
-        "print(refused(lambda: sum(len(t) for t, _ in astw.FrameStream(config, 'count').batches(events))))\n"
+        "batched = astw.FrameStream(config, 'count')\n"
+        "batches = batched.batches(events)\n"
+        "print(refused(lambda: sum(len(t) for t, _ in batches)))\n"
+        "pushed = batched.pushed\n"
+        "print(refused(lambda: next(batches)), 0 < batched.pushed == pushed)\n"
         "print(refused(lambda: astw.frames(events, config, 'count', dtype='int16')))\n"
         "print(len(p.push(events[1000:1100])), p.pushed)\n"
     )
     result = limited(code, 2_000)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert result.stdout.split() == ["refused", "1000", "refused", "0"] + ["refused"] * 3 + ["0", "1100"]
+    expected = ["refused", "1000", "refused", "0", "refused", "refused", "refused", "True", "refused"]
+    assert result.stdout.split() == expected + ["0", "1100"]
 
 
 def test_a_live_stream_near_a_memory_limit_is_refused_not_aborted() -> None:
