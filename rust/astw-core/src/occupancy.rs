@@ -274,12 +274,12 @@ impl Occupancy {
         })
     }
 
-    /// Notes the cells of a checked chunk, appended to the log after the events before it.
     /// Grows the waiting cells to take `events` more: false where the process has no room.
     pub fn reserve(&mut self, events: usize) -> bool {
         self.waiting.try_reserve(events).is_ok()
     }
 
+    /// Notes the cells of a checked chunk, appended to the log after the events before it.
     pub fn append(&mut self, events: &impl EventSource) {
         // The entered prefix goes once it is the larger half: amortized O(1) per event.
         let entered = (self.next - self.waiting_from) as usize;
