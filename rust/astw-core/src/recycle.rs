@@ -50,14 +50,21 @@ pub fn pooled_bytes() -> usize {
 /// small calls would pay a map and an unmap each.
 const TRIED_ABOVE: usize = 256 << 20;
 
+/// Outputs up to this size are not tried first (see [`has_room_for_output`]).
+const OUTPUT_TRIED_ABOVE: usize = 1 << 20;
+
 /// Whether `items` of `item_bytes` each could be allocated: reserving their address space
 /// (not touching it) fails when the kernel would not grant them, where the allocation itself
 /// would abort the process, after the work that made them.
 pub(crate) fn can_allocate(items: usize, item_bytes: usize) -> bool {
-    match items.checked_mul(item_bytes).filter(|&bytes| bytes <= isize::MAX as usize) {
-        None => false,
-        Some(bytes) => bytes <= TRIED_ABOVE || Vec::<u8>::new().try_reserve_exact(bytes).is_ok(),
-    }
+    fits(items, item_bytes, TRIED_ABOVE)
+}
+
+/// Whether an output of `items` of `item_bytes` each (a window's indices or records) could
+/// be made: tried above [`OUTPUT_TRIED_ABOVE`], where a window's own work is far dearer than
+/// the map and unmap.
+pub(crate) fn has_room_for_output(items: usize, item_bytes: usize) -> bool {
+    fits(items, item_bytes, OUTPUT_TRIED_ABOVE)
 }
 
 /// Whether `bytes` of address space are free now, tried whatever their size: reserved and
@@ -66,17 +73,9 @@ pub(crate) fn has_room(bytes: usize) -> bool {
     bytes <= isize::MAX as usize && Vec::<u8>::new().try_reserve_exact(bytes).is_ok()
 }
 
-/// Outputs up to this size are not tried first (see [`has_room_for_output`]).
-const OUTPUT_TRIED_ABOVE: usize = 1 << 20;
-
-/// Whether an output of `items` of `item_bytes` each (a window's indices or records) could
-/// be made: tried above [`OUTPUT_TRIED_ABOVE`], where a window's own work is far dearer than
-/// the map and unmap.
-pub(crate) fn has_room_for_output(items: usize, item_bytes: usize) -> bool {
-    match items.checked_mul(item_bytes) {
-        Some(bytes) => bytes <= OUTPUT_TRIED_ABOVE || has_room(bytes),
-        None => false,
-    }
+/// `items` of `item_bytes` each: assumed to fit up to `tried_above` bytes, tried above.
+fn fits(items: usize, item_bytes: usize, tried_above: usize) -> bool {
+    items.checked_mul(item_bytes).is_some_and(|bytes| bytes <= tried_above || has_room(bytes))
 }
 
 /// Buffers kept per pool.

@@ -18,6 +18,11 @@ pub(crate) static EVENTS: Pool<Event> = Pool::new();
 static STARTS: Pool<u32> = Pool::new();
 pub(crate) static GRIDS: Pool<i64> = Pool::new();
 
+/// A word's set bits written unconditionally by [`Selection::indices`], up to twice over.
+const UNROLLED: usize = 8;
+/// The slots past the last index that [`Selection::indices`] may write into and truncate.
+const INDICES_SLACK: usize = 2 * UNROLLED;
+
 /// Where a selection's per-patch runs live.
 #[derive(Debug, Clone, Copy)]
 enum Runs<'a> {
@@ -278,7 +283,8 @@ impl<'a> Selection<'a> {
     /// [`Selection::indices`], or `None` where the process has no room left for them (a memory
     /// or address-space limit), tried before any is made.
     pub fn try_indices(&self) -> Option<Vec<i64>> {
-        has_room_for_output(self.count().saturating_add(16), std::mem::size_of::<i64>()).then(|| self.indices())
+        let slots = self.count().saturating_add(INDICES_SLACK);
+        has_room_for_output(slots, std::mem::size_of::<i64>()).then(|| self.indices())
     }
 
     /// [`Selection::records`], or `None` where the process has no room left for them.
@@ -296,8 +302,7 @@ impl<'a> Selection<'a> {
         // bits, and if it has more its next 8, are written unconditionally (past the word's own
         // into the slack, overwritten by the next word): one branch on whether a word has more
         // than 8, and a loop with a data-dependent exit only past 16.
-        const UNROLLED: usize = 8;
-        let mut indices = vec![0i64; count + 2 * UNROLLED];
+        let mut indices = vec![0i64; count + INDICES_SLACK];
         let mut written = 0;
         for (word_index, &word) in bits.iter().enumerate() {
             if word == 0 {
