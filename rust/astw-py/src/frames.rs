@@ -497,11 +497,10 @@ impl FrameBatches {
                 FrameDtype::Int16 => stream_live.next_batch(&mut steps, &view).map(|b| b.map(i16::frames)),
                 FrameDtype::Uint8 => stream_live.next_batch(&mut steps, &view).map(|b| b.map(u8::frames)),
             };
-            let Some(mut frames) = (match batch {
-                Ok(frames) => frames,
-                Err(error) => return Ok(Err(error)),
-            }) else {
-                return Ok(Ok(None));
+            // The chunk all in (None), or a step refused (Err): nothing to hand on.
+            let mut frames = match batch {
+                Ok(Some(frames)) => frames,
+                done_or_refused => return Ok(done_or_refused),
             };
             live.lookback = frames.take_lookback();
             Ok(Ok(Some(frames)))
