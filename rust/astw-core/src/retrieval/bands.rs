@@ -40,20 +40,38 @@ const PIECE: usize = 1 << 20;
 #[cfg(test)]
 const PIECE: usize = 40;
 
+/// The blocks of adjacent patches a band's events are grouped into before they go to their
+/// buckets (see [`append_band`]): few enough that their write positions stay in cache.
+const BLOCKS: usize = 128;
+
 /// Large chunks between two cuts of the bands: the events' layout drifts slowly, and a cut
 /// reads the chunk again.
 const RECUT_EVERY: usize = 4;
 
-/// A band's scratch, kept between calls: a chunk's events of the band grouped by patch, per
-/// patch a count then a cursor, and the bits its step would flip.
+/// A band's scratch, kept between calls: a chunk's events of the band grouped by blocks of
+/// patches, per block a count then a cursor, and the bits its step would flip.
 #[derive(Debug, Default)]
 pub(super) struct Scratch {
-    grouped: Vec<Event>,
+    grouped: Grouped,
     cursor: Vec<u32>,
     /// On bands: the positions in the chunk of the band's own events.
     own: Vec<u32>,
     flips: Vec<u64>,
     dead: u64,
+}
+
+/// A chunk's events grouped by blocks of patches, each with its patch in the band (recycled
+/// with the log's memory: it grows to the largest chunk grouped).
+#[derive(Debug, Default)]
+pub(super) struct Grouped {
+    events: Vec<Event>,
+    patches: Vec<u32>,
+}
+
+impl Grouped {
+    pub(super) fn bytes(&self) -> usize {
+        self.events.capacity() * std::mem::size_of::<Event>() + self.patches.capacity() * std::mem::size_of::<u32>()
+    }
 }
 
 /// The threads a partitioner's buckets are worked on, and where its bands are cut.
@@ -208,14 +226,14 @@ impl Split {
     }
 
     /// The scratch grouping buffer of one thread, to recycle.
-    pub(super) fn take_grouped(&mut self) -> Vec<Event> {
+    pub(super) fn take_grouped(&mut self) -> Grouped {
         match self {
             Split::One(scratch) => std::mem::take(&mut scratch.grouped),
             Split::Bands(workers) => std::mem::take(&mut workers.scratch[0].grouped),
         }
     }
 
-    pub(super) fn give_grouped(&mut self, grouped: Vec<Event>) {
+    pub(super) fn give_grouped(&mut self, grouped: Grouped) {
         match self {
             Split::One(scratch) => scratch.grouped = grouped,
             Split::Bands(workers) => workers.scratch[0].grouped = grouped,
@@ -307,13 +325,15 @@ impl Sweep {
 
 /// Appends the chunk's events whose patch lies in `band` to their buckets. A chunk with
 /// fewer events than the band has patches (a live camera's 1 ms on a large sensor): straight
-/// into the buckets, since the counting sort's passes over every patch would cost more than
-/// the events. Larger chunks: a counting sort by patch into scratch, then one copy per patch.
-/// Writing each event to its own bucket's tail would make every event wait for a load of
-/// that bucket's header, out of cache on a large grid; here the per-event work hits the small
-/// count array only. Another band's event counts in a spare last slot (no branch to
-/// mispredict where bands' events interleave); `banded`: one of several bands, whose own
-/// events' positions are noted in that pass, so that only they are read and grouped.
+/// into the buckets, since the grouping's pass over the band would cost more than the events.
+/// Larger chunks: a stable counting sort into [`BLOCKS`] blocks of adjacent patches, then each
+/// block's events in stream order to their buckets' tails. Writing each event of the chunk
+/// to its own bucket's tail would make nearly every event wait for a cold tail on a large
+/// grid, and a sort by patch scatters its writes over the whole chunk; a block's few hundred
+/// tails stay in cache while its events go in, so only a patch's first event of the chunk
+/// waits. Another band's event counts in a spare last block (no branch to mispredict where
+/// bands' events interleave); `banded`: one of several bands, whose own events' positions
+/// are noted in that pass, so that only they are read and grouped.
 fn append_band(
     band: &mut Band<'_>,
     scratch: &mut Scratch,
@@ -327,28 +347,33 @@ fn append_band(
         return push_each(band, events, patches, global);
     }
     let (lo, len) = (band.patches().start as u32, band.len() as u32);
-    let local = |patch: u32| patch.wrapping_sub(lo).min(len) as usize;
+    // Blocks of 2^shift patches: at most BLOCKS of them, and one block's tails fit the cache.
+    let shift = (len as usize).div_ceil(BLOCKS).next_power_of_two().trailing_zeros();
+    let spare = (len >> shift) + 1;
+    // Another band's patch wraps past `len` (below `lo`) or lies at or past it: the spare block.
+    let local = |patch: u32| patch.wrapping_sub(lo).min(len);
+    let block = |local: u32| if local < len { local >> shift } else { spare } as usize;
     let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
-    let Scratch { grouped, cursor, own, .. } = scratch;
+    let Scratch { grouped: Grouped { events: grouped, patches: locals }, cursor, own, .. } = scratch;
     cursor.clear();
-    cursor.resize(len as usize + 1, 0);
+    cursor.resize(spare as usize + 1, 0);
     own.clear();
     if banded {
         own.resize(patches.len(), 0);
         let mut mine = 0;
         for (i, &patch) in patches.iter().enumerate() {
             let patch = local(patch);
-            cursor[patch] += 1;
+            cursor[block(patch)] += 1;
             // A piece holds at most PIECE events: its positions fit u32.
             own[mine] = i as u32;
-            mine += usize::from(patch < len as usize);
+            mine += usize::from(patch < len);
         }
         own.truncate(mine);
     } else {
-        patches.iter().for_each(|&patch| cursor[local(patch)] += 1);
+        patches.iter().for_each(|&patch| cursor[block(local(patch))] += 1);
     }
     let mut running = 0;
-    for slot in cursor[..len as usize].iter_mut() {
+    for slot in cursor[..spare as usize].iter_mut() {
         let count = *slot;
         *slot = running;
         running += count;
@@ -358,11 +383,16 @@ fn append_band(
     if grouped.len() < running as usize {
         grouped.resize(running as usize, Event::default());
     }
-    // Only the band's own events are placed: its noted ones, or every event of a band that
-    // is the whole grid.
+    if locals.len() < running as usize {
+        locals.resize(running as usize, 0);
+    }
+    // Only the band's own events are placed, by block: its noted ones, or every event of a
+    // band that is the whole grid.
     let mut place = |i: usize, event: Event| {
-        let slot = &mut cursor[local(patches[i])];
+        let patch = local(patches[i]);
+        let slot = &mut cursor[block(patch)];
         grouped[*slot as usize] = event;
+        locals[*slot as usize] = patch;
         *slot += 1;
     };
     if banded {
@@ -377,20 +407,15 @@ fn append_band(
             i += 1;
         });
     }
-    // cursor[p] is now the end of patch p's group, and the start of patch p + 1's.
-    let mut start = 0;
-    for (patch, &end) in cursor[..len as usize].iter().enumerate() {
-        let stop = end as usize;
-        if stop > start {
-            let bucket = band.bucket(patch);
-            if bucket.capacity() == 0 {
-                // Room for a few chunks at once: growing 4, 8, 16, ... from empty costs a
-                // realloc per doubling, for tens of thousands of buckets.
-                bucket.reserve(FIRST_ROOM.max(2 * (stop - start)));
-            }
-            bucket.extend_from_slice(&grouped[start..stop]);
+    // Block by block, each event to its bucket's tail, in stream order within its patch.
+    for (event, &patch) in grouped[..running as usize].iter().zip(&locals[..running as usize]) {
+        let bucket = band.bucket(patch as usize);
+        if bucket.capacity() == 0 {
+            // Room for a few chunks at once: growing 4, 8, 16, ... from empty costs a
+            // realloc per doubling, for tens of thousands of buckets.
+            bucket.reserve(FIRST_ROOM);
         }
-        start = stop;
+        bucket.push(*event);
     }
 }
 
@@ -506,7 +531,7 @@ mod tests {
             let whole = windows(&[scene.len()], 1);
             assert!(whole.len() > 20);
             // Below and above the grid's patches (192, and 3,072 at patch size 1) and its
-            // staging threshold (four per patch).
+            // staging threshold (sixteen per patch).
             for sizes in [&[1][..], &[97], &[50, 3_000, 7, 900, 13_000]] {
                 for threads in [1, 2] {
                     assert_eq!(windows(sizes, threads), whole, "chunks of {sizes:?}, {threads} threads");

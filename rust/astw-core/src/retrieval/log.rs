@@ -8,7 +8,7 @@
 
 use std::sync::{Arc, RwLockReadGuard};
 
-use super::bands::{Split, Sweep};
+use super::bands::{Grouped, Split, Sweep};
 use super::buckets::{Buckets, Event};
 use super::lease::Shared;
 use crate::recycle::Spare;
@@ -117,18 +117,18 @@ impl EventLog {
     /// take `events` more, as appending them would: false where the process has no room for
     /// that (the columns double as they grow, one large block each), with nothing else changed.
     pub fn reserve(&mut self, events: usize) -> bool {
-        let stages = self.retrieval && !(self.staged.is_empty() && events >= self.patches);
         self.t.try_reserve(events).is_ok()
             && self.patch.try_reserve(events).is_ok()
-            && (!stages || self.staged.try_reserve(events).is_ok())
+            && (!self.stages(events) || self.staged.try_reserve(events).is_ok())
     }
 
     /// The buffer's bytes per held event at most: the stream-ordered timestamp and patch, and
-    /// with retrieval the bucket's 24-byte event three times over (its grouping scratch, and
-    /// the bucket's old and new memory while it doubles).
+    /// with retrieval the bucket's 24-byte event three times over (its grouping scratch, with
+    /// a 4-byte patch there, and the bucket's old and new memory while it doubles).
     pub fn bytes_per_event(&self) -> usize {
         let column = std::mem::size_of::<i64>() + std::mem::size_of::<u32>();
-        column + if self.retrieval { 3 * std::mem::size_of::<Event>() } else { 0 }
+        let retrieval = 3 * std::mem::size_of::<Event>() + std::mem::size_of::<u32>();
+        column + if self.retrieval { retrieval } else { 0 }
     }
 
     /// Events ever appended: the global index the next event gets.
@@ -153,13 +153,13 @@ impl EventLog {
             return;
         }
         let global = self.offset + first as u64;
-        if self.staged.is_empty() && events.len() >= self.patches {
+        if !self.stages(events.len()) {
             return fill_buckets(&self.shared, &mut self.split, events, &self.patch[first..], global);
         }
-        // A chunk smaller than the grid (a live camera's millisecond on a large sensor) would
-        // put nearly every event into a bucket of its own, a cache miss each into memory the
-        // size of the buffer; staged until there are a few per patch, they are grouped by
-        // patch in one pass and copied a run per patch (see `unstage` for a tick before).
+        // A chunk of a few events per patch or fewer (a live camera's millisecond on a large
+        // sensor) would pay a cold bucket tail for nearly every event; staged until there are
+        // many per patch, the tails' misses are shared by more events each (see `unstage`
+        // for a tick before).
         self.staged.extend((0..events.len()).map(|i| Pixel {
             x: events.x(i),
             y: events.y(i),
@@ -170,6 +170,11 @@ impl EventLog {
         }
     }
 
+    /// Whether a chunk of `events` waits in the staging (see [`EventLog::append`]).
+    fn stages(&self, events: usize) -> bool {
+        self.retrieval && !(self.staged.is_empty() && events >= self.stage_limit())
+    }
+
     /// The staged events that are grouped by patch at once.
     fn stage_limit(&self) -> usize {
         (STAGED_PER_PATCH * self.patches).min(STAGED_MOST)
@@ -178,7 +183,7 @@ impl EventLog {
     /// Moves the staged events into their buckets (every bucket read or trimmed holds only
     /// events the tick entered: it is done before each tick's events enter). A tick that comes
     /// before `append`'s limit takes them as one chunk, by the buckets' rule for any chunk:
-    /// grouped by patch from one event per patch on, else one at a time.
+    /// grouped by blocks of patches from one event per patch on, else one at a time.
     fn unstage(&mut self) {
         if self.staged.is_empty() {
             return;
@@ -310,7 +315,7 @@ struct Storage {
     t: Vec<i64>,
     patch: Vec<u32>,
     buckets: Vec<Vec<Event>>,
-    grouped: Vec<Event>,
+    grouped: Grouped,
     bits: Vec<u64>,
     staged: Vec<Pixel>,
 }
@@ -322,11 +327,11 @@ static SPARE: Spare<Storage> = Spare::new();
 const SWEEP_SHARE: usize = 1024;
 const SWEEP_PHASES: usize = 8;
 
-/// Small chunks are staged until they hold this many events per patch of the grid, or
-/// `STAGED_MOST` (the staging buffer stays small on a huge grid, where that many still go in
-/// one by one, by the buckets' own rule for chunks smaller than the grid).
-const STAGED_PER_PATCH: usize = 4;
-const STAGED_MOST: usize = 1 << 18;
+/// Chunks are staged until they hold this many events per patch of the grid, or
+/// `STAGED_MOST` (the staging buffer and the grouping's scratch stay bounded on a huge grid,
+/// whose chunks smaller than the grid still go in one by one, by the buckets' own rule).
+const STAGED_PER_PATCH: usize = 16;
+const STAGED_MOST: usize = 1 << 20;
 
 /// Appends `events` (global indices from `global` on, `patches` theirs) to their buckets (see
 /// [`Split::append`]).
@@ -370,12 +375,13 @@ impl EventSource for Staged<'_> {
 impl Storage {
     fn bytes(&self) -> usize {
         use std::mem::size_of;
-        let events = self.buckets.iter().map(Vec::capacity).sum::<usize>() + self.grouped.capacity();
+        let events = self.buckets.iter().map(Vec::capacity).sum::<usize>();
         let headers = self.buckets.capacity() * size_of::<Vec<Event>>();
         self.t.capacity() * 8
             + self.patch.capacity() * 4
             + events * size_of::<Event>()
             + headers
+            + self.grouped.bytes()
             + self.bits.capacity() * 8
             + self.staged.capacity() * size_of::<Pixel>()
     }
