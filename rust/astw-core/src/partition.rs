@@ -385,8 +385,8 @@ impl Partitioner {
         }
         let (first, last) = (events.t(0), events.t(events.len() - 1));
         let config = &self.config;
-        self.clock.get_or_insert_with(|| Self::start_clock(config, first));
-        self.log.append(events, &self.grid);
+        let clock = self.clock.get_or_insert_with(|| Self::start_clock(config, first));
+        self.log.append(events, &self.grid, clock.next <= last);
         if let Some(occupancy) = &mut self.occupancy {
             occupancy.append(events);
         }

@@ -41,27 +41,38 @@ const PIECE: usize = 1 << 20;
 const PIECE: usize = 40;
 
 /// The blocks of adjacent patches a band's events are grouped into before they go to their
-/// buckets (see [`append_band`]): few enough that their write positions stay in cache.
+/// buckets, where they fill more than [`SCATTERED_RUNS`] patches (see [`append_band`]): few
+/// enough that their write positions stay in cache.
 const BLOCKS: usize = 128;
+
+/// The most patches a chunk's events may fill for a sort by patch, whose write positions
+/// (one line each) then stay in cache. (The tests take both ways on their small grids.)
+#[cfg(not(test))]
+const SCATTERED_RUNS: usize = 4096;
+#[cfg(test)]
+const SCATTERED_RUNS: usize = 16;
 
 /// Large chunks between two cuts of the bands: the events' layout drifts slowly, and a cut
 /// reads the chunk again.
 const RECUT_EVERY: usize = 4;
 
-/// A band's scratch, kept between calls: a chunk's events of the band grouped by blocks of
-/// patches, per block a count then a cursor, and the bits its step would flip.
+/// A band's scratch, kept between calls: a chunk's events of the band grouped, and the bits
+/// its step would flip.
 #[derive(Debug, Default)]
 pub(super) struct Scratch {
     grouped: Grouped,
+    /// Per patch a count, then a cursor.
     cursor: Vec<u32>,
+    /// Per block of patches a cursor.
+    blocks: Vec<u32>,
     /// On bands: the positions in the chunk of the band's own events.
     own: Vec<u32>,
     flips: Vec<u64>,
     dead: u64,
 }
 
-/// A chunk's events grouped by blocks of patches, each with its patch in the band (recycled
-/// with the log's memory: it grows to the largest chunk grouped).
+/// A chunk's events grouped by patch, or by blocks of patches with each event's patch in the
+/// band (recycled with the log's memory: it grows to the largest chunk grouped).
 #[derive(Debug, Default)]
 pub(super) struct Grouped {
     events: Vec<Event>,
@@ -325,15 +336,18 @@ impl Sweep {
 
 /// Appends the chunk's events whose patch lies in `band` to their buckets. A chunk with
 /// fewer events than the band has patches (a live camera's 1 ms on a large sensor): straight
-/// into the buckets, since the grouping's pass over the band would cost more than the events.
-/// Larger chunks: a stable counting sort into [`BLOCKS`] blocks of adjacent patches, then each
-/// block's events in stream order to their buckets' tails. Writing each event of the chunk
-/// to its own bucket's tail would make nearly every event wait for a cold tail on a large
-/// grid, and a sort by patch scatters its writes over the whole chunk; a block's few hundred
-/// tails stay in cache while its events go in, so only a patch's first event of the chunk
-/// waits. Another band's event counts in a spare last block (no branch to mispredict where
-/// bands' events interleave); `banded`: one of several bands, whose own events' positions
-/// are noted in that pass, so that only they are read and grouped.
+/// into the buckets, since the grouping's passes over the band would cost more than the
+/// events. Larger chunks are counted by patch first (another band's events count in a spare
+/// last slot: no branch to mispredict where bands' events interleave; `banded`: one of
+/// several bands, whose own events' positions are noted in that pass, so that only they are
+/// read and grouped), then grouped in scratch, by one of two ways:
+/// - where their runs are few ([`SCATTERED_RUNS`] patches or fewer, events that cluster),
+///   by patch, then copied a run per patch: the sort's write positions stay in cache;
+/// - else by [`BLOCKS`] blocks of adjacent patches, then each block's events in stream order
+///   to their buckets' tails. A sort by patch would scatter its writes over the whole chunk,
+///   out of cache, and writing each event of the chunk to its own bucket would make nearly
+///   every event wait for a cold tail; a block's few hundred tails stay in cache while its
+///   events go in, so only a patch's first event of the chunk waits.
 fn append_band(
     band: &mut Band<'_>,
     scratch: &mut Scratch,
@@ -347,75 +361,102 @@ fn append_band(
         return push_each(band, events, patches, global);
     }
     let (lo, len) = (band.patches().start as u32, band.len() as u32);
-    // Blocks of 2^shift patches: at most BLOCKS of them, and one block's tails fit the cache.
-    let shift = (len as usize).div_ceil(BLOCKS).next_power_of_two().trailing_zeros();
-    let spare = (len >> shift) + 1;
-    // Another band's patch wraps past `len` (below `lo`) or lies at or past it: the spare block.
-    let local = |patch: u32| patch.wrapping_sub(lo).min(len);
-    let block = |local: u32| if local < len { local >> shift } else { spare } as usize;
-    let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
-    let Scratch { grouped: Grouped { events: grouped, patches: locals }, cursor, own, .. } = scratch;
+    // Another band's patch wraps past `len` (below `lo`) or lies at or past it.
+    let local = |patch: u32| patch.wrapping_sub(lo).min(len) as usize;
+    let Scratch { grouped: Grouped { events: grouped, patches: locals }, cursor, blocks, own, .. } = scratch;
     cursor.clear();
-    cursor.resize(spare as usize + 1, 0);
+    cursor.resize(len as usize + 1, 0);
     own.clear();
     if banded {
         own.resize(patches.len(), 0);
         let mut mine = 0;
         for (i, &patch) in patches.iter().enumerate() {
             let patch = local(patch);
-            cursor[block(patch)] += 1;
+            cursor[patch] += 1;
             // A piece holds at most PIECE events: its positions fit u32.
             own[mine] = i as u32;
-            mine += usize::from(patch < len);
+            mine += usize::from(patch < len as usize);
         }
         own.truncate(mine);
     } else {
-        patches.iter().for_each(|&patch| cursor[block(local(patch))] += 1);
+        patches.iter().for_each(|&patch| cursor[local(patch)] += 1);
     }
-    let mut running = 0;
-    for slot in cursor[..spare as usize].iter_mut() {
+    let (mut running, mut runs) = (0, 0);
+    for slot in cursor[..len as usize].iter_mut() {
         let count = *slot;
         *slot = running;
         running += count;
+        runs += usize::from(count > 0);
     }
     // Every slot below `running` is written once below, so the scratch is only grown, never
     // cleared: its stale tail is never read.
     if grouped.len() < running as usize {
         grouped.resize(running as usize, Event::default());
     }
+    let own = banded.then_some(&own[..]);
+    if runs <= SCATTERED_RUNS {
+        // cursor[p] is the start of patch p's group, then its end.
+        for_each_own(events, own, global, |i, event| {
+            let slot = &mut cursor[local(patches[i])];
+            grouped[*slot as usize] = event;
+            *slot += 1;
+        });
+        let mut start = 0;
+        for (patch, &end) in cursor[..len as usize].iter().enumerate() {
+            let stop = end as usize;
+            if stop > start {
+                let bucket = band.bucket(patch);
+                if bucket.capacity() == 0 {
+                    // Room for a few chunks at once: growing 4, 8, 16, ... from empty costs a
+                    // realloc per doubling, for tens of thousands of buckets.
+                    bucket.reserve(FIRST_ROOM.max(2 * (stop - start)));
+                }
+                bucket.extend_from_slice(&grouped[start..stop]);
+            }
+            start = stop;
+        }
+        return;
+    }
     if locals.len() < running as usize {
         locals.resize(running as usize, 0);
     }
-    // Only the band's own events are placed, by block: its noted ones, or every event of a
-    // band that is the whole grid.
-    let mut place = |i: usize, event: Event| {
+    // Blocks of 2^shift patches, at most BLOCKS of them; block b starts where its first
+    // patch's group would.
+    let shift = (len as usize).div_ceil(BLOCKS).next_power_of_two().trailing_zeros();
+    blocks.clear();
+    blocks.extend(cursor[..len as usize].iter().step_by(1 << shift));
+    for_each_own(events, own, global, |i, event| {
         let patch = local(patches[i]);
-        let slot = &mut cursor[block(patch)];
+        let slot = &mut blocks[patch >> shift];
         grouped[*slot as usize] = event;
-        locals[*slot as usize] = patch;
+        locals[*slot as usize] = patch as u32;
         *slot += 1;
-    };
-    if banded {
-        for &i in own.iter() {
-            let i = i as usize;
-            place(i, event(i, events.x(i), events.y(i), events.t(i), events.p(i)));
-        }
-    } else {
-        let mut i = 0;
-        events.for_each(|x, y, t, p| {
-            place(i, event(i, x, y, t, p));
-            i += 1;
-        });
-    }
-    // Block by block, each event to its bucket's tail, in stream order within its patch.
+    });
     for (event, &patch) in grouped[..running as usize].iter().zip(&locals[..running as usize]) {
         let bucket = band.bucket(patch as usize);
         if bucket.capacity() == 0 {
-            // Room for a few chunks at once: growing 4, 8, 16, ... from empty costs a
-            // realloc per doubling, for tens of thousands of buckets.
             bucket.reserve(FIRST_ROOM);
         }
         bucket.push(*event);
+    }
+}
+
+/// Calls `visit(i, event)` for the chunk's events the band owns, in stream order: those at
+/// the positions `own` notes, else all.
+fn for_each_own(events: &impl EventSource, own: Option<&[u32]>, global: u64, mut visit: impl FnMut(usize, Event)) {
+    let event = |i: usize, x, y, t, p: u8| Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) };
+    match own {
+        Some(own) => own.iter().for_each(|&i| {
+            let i = i as usize;
+            visit(i, event(i, events.x(i), events.y(i), events.t(i), events.p(i)));
+        }),
+        None => {
+            let mut i = 0;
+            events.for_each(|x, y, t, p| {
+                visit(i, event(i, x, y, t, p));
+                i += 1;
+            });
+        }
     }
 }
 
@@ -484,13 +525,15 @@ mod tests {
 
     /// On 2 and 3 threads (bands cut anew at every large chunk) the windows, their indices and
     /// the events held equal one thread's, for the paper's rule, the closed loop and fixed
-    /// windows, on a grid trimmed whole at each tick and one trimmed round robin.
+    /// windows, on a grid trimmed whole at each tick and one trimmed round robin, and on one
+    /// of 12 patches, whose chunks are grouped by patch (the others' by blocks of patches).
     #[test]
     fn bands_on_any_number_of_threads_give_one_threads_windows() {
         let scene = Scene::new(600_000, true);
         let configs = [
             config(),
             Config { patch_size: 1, ..config() },
+            Config { patch_size: 16, ..config() },
             Config { controller: Controller::Occupancy, ..config() },
             Config { dt_min: 2_000, dt_max: 2_000, ..config() },
         ];
@@ -505,13 +548,14 @@ mod tests {
         }
     }
 
-    /// Chunks smaller than the grid wait in the log's staging buffer, larger ones go straight
-    /// to the buckets, and a large chunk after staged small ones goes after them: the windows
-    /// and their indices are those of one whole push, on one thread and two.
+    /// Chunks wait in the log's staging buffer until it holds sixteen events per patch (those
+    /// of an event per patch or more go straight to the buckets where a tick takes them at
+    /// once), and a large chunk after staged ones goes after them: the windows and their
+    /// indices are those of one whole push, on one thread and two.
     #[test]
     fn staged_small_chunks_give_the_windows_of_one_push() {
         let scene = Scene::new(600_000, true);
-        for config in [config(), Config { patch_size: 1, ..config() }] {
+        for config in [config(), Config { patch_size: 1, ..config() }, Config { patch_size: 16, ..config() }] {
             let windows = |sizes: &[usize], threads| {
                 let mut partitioner = Partitioner::with_threads(config.clone(), None, threads).unwrap();
                 let mut ticks = Vec::new();
@@ -530,8 +574,8 @@ mod tests {
             };
             let whole = windows(&[scene.len()], 1);
             assert!(whole.len() > 20);
-            // Below and above the grid's patches (192, and 3,072 at patch size 1) and its
-            // staging threshold (sixteen per patch).
+            // Below and above the grid's patches (192, 3,072 at patch size 1 and 12 at 16)
+            // and its staging threshold (sixteen per patch).
             for sizes in [&[1][..], &[97], &[50, 3_000, 7, 900, 13_000]] {
                 for threads in [1, 2] {
                     assert_eq!(windows(sizes, threads), whole, "chunks of {sizes:?}, {threads} threads");

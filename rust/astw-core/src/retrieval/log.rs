@@ -119,7 +119,7 @@ impl EventLog {
     pub fn reserve(&mut self, events: usize) -> bool {
         self.t.try_reserve(events).is_ok()
             && self.patch.try_reserve(events).is_ok()
-            && (!self.stages(events) || self.staged.try_reserve(events).is_ok())
+            && (!self.stages(events, false) || self.staged.try_reserve(events).is_ok())
     }
 
     /// The buffer's bytes per held event at most: the stream-ordered timestamp and patch, and
@@ -142,8 +142,9 @@ impl EventLog {
         ((self.t.len() - self.start) as u64).max(self.buckets().held)
     }
 
-    /// Appends a checked chunk in stream order.
-    pub fn append(&mut self, events: &impl EventSource, grid: &Grid) {
+    /// Appends a checked chunk in stream order; `ticks`: a tick comes before the next chunk,
+    /// which will take any staged events into the buckets.
+    pub fn append(&mut self, events: &impl EventSource, grid: &Grid, ticks: bool) {
         let first = self.t.len();
         // One column at a time over an exact-size range: each loop keeps its length in a
         // register, where one loop pushing to both vectors reloaded both from memory.
@@ -153,7 +154,7 @@ impl EventLog {
             return;
         }
         let global = self.offset + first as u64;
-        if !self.stages(events.len()) {
+        if !self.stages(events.len(), ticks) {
             return fill_buckets(&self.shared, &mut self.split, events, &self.patch[first..], global);
         }
         // A chunk of a few events per patch or fewer (a live camera's millisecond on a large
@@ -170,9 +171,12 @@ impl EventLog {
         }
     }
 
-    /// Whether a chunk of `events` waits in the staging (see [`EventLog::append`]).
-    fn stages(&self, events: usize) -> bool {
-        self.retrieval && !(self.staged.is_empty() && events >= self.stage_limit())
+    /// Whether a chunk of `events` waits in the staging (see [`EventLog::append`]): below the
+    /// staging's limit, unless it holds an event per patch and a tick would take it at once
+    /// (staged for nothing, where the recording's ticks come often).
+    fn stages(&self, events: usize, ticks: bool) -> bool {
+        let straight = events >= self.stage_limit() || ticks && events >= self.patches;
+        self.retrieval && !(self.staged.is_empty() && straight)
     }
 
     /// The staged events that are grouped by patch at once.
@@ -434,7 +438,7 @@ mod tests {
         let y = vec![0u16; n];
         let t: Vec<i64> = (0..n as i64).collect();
         let p = vec![1u8; n];
-        log.append(&EventsView::from_slices(&x, &y, &t, &p), &grid);
+        log.append(&EventsView::from_slices(&x, &y, &t, &p), &grid, true);
         assert_eq!((log.total(), log.held()), (n as u64, n as u64));
         let mut seen = 0;
         assert_eq!(log.enter_below(0, 20, |_| seen += 1), 20);
@@ -458,7 +462,7 @@ mod tests {
         let p = vec![1u8; n];
         let events = EventsView::from_slices(&x, &y, &t, &p);
         let fill = |log: &mut EventLog| {
-            log.append(&events, &grid);
+            log.append(&events, &grid, true);
             log.enter_below(0, 4_000, |_| {});
         };
         let mut used = EventLog::with_retrieval(grid.patches(), true);
@@ -538,7 +542,7 @@ mod tests {
         let n = 10_000;
         let (x, y, p) = (vec![1u16; n], vec![0u16; n], vec![0u8; n]);
         let t: Vec<i64> = (0..n as i64).collect();
-        log.append(&EventsView::from_slices(&x, &y, &t, &p), &grid);
+        log.append(&EventsView::from_slices(&x, &y, &t, &p), &grid, true);
         log.enter_below(0, 9_000, |_| {});
         for _ in 0..8 {
             log.drop_before(8_000, 8_500);
