@@ -142,8 +142,8 @@ impl EventLog {
         ((self.t.len() - self.start) as u64).max(self.buckets().held)
     }
 
-    /// Appends a checked chunk in stream order; `ticks`: a tick comes before the next chunk,
-    /// which will take any staged events into the buckets.
+    /// Appends a checked chunk in stream order; `ticks`: the pending tick falls within the
+    /// chunk, so that this call's ticks take any staged events into the buckets at once.
     pub fn append(&mut self, events: &impl EventSource, grid: &Grid, ticks: bool) {
         let first = self.t.len();
         // One column at a time over an exact-size range: each loop keeps its length in a
@@ -179,7 +179,7 @@ impl EventLog {
         self.retrieval && !(self.staged.is_empty() && straight)
     }
 
-    /// The staged events that are grouped by patch at once.
+    /// The most events staged before they are grouped into their buckets.
     fn stage_limit(&self) -> usize {
         (STAGED_PER_PATCH * self.patches).min(STAGED_MOST)
     }
@@ -187,7 +187,7 @@ impl EventLog {
     /// Moves the staged events into their buckets (every bucket read or trimmed holds only
     /// events the tick entered: it is done before each tick's events enter). A tick that comes
     /// before `append`'s limit takes them as one chunk, by the buckets' rule for any chunk:
-    /// grouped by blocks of patches from one event per patch on, else one at a time.
+    /// grouped from one event per patch on (see `bands::append_band`), else one at a time.
     fn unstage(&mut self) {
         if self.staged.is_empty() {
             return;
