@@ -113,7 +113,7 @@ impl EventLog {
         &self.shared
     }
 
-    /// Grows the stream-ordered columns (and the staging, where `events` would be staged) to
+    /// Grows the stream-ordered columns (and the staging, where `events` may be staged) to
     /// take `events` more, as appending them would: false where the process has no room for
     /// that (the columns double as they grow, one large block each), with nothing else changed.
     pub fn reserve(&mut self, events: usize) -> bool {
