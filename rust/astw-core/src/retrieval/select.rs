@@ -18,10 +18,32 @@ pub(crate) static EVENTS: Pool<Event> = Pool::new();
 static STARTS: Pool<u32> = Pool::new();
 pub(crate) static GRIDS: Pool<i64> = Pool::new();
 
-/// A word's set bits written unconditionally by [`Selection::indices`], up to twice over.
+/// A word's set bits written unconditionally by [`word_indices`], where it has at most this
+/// many; and the slots a byte of a denser word writes.
 const UNROLLED: usize = 8;
 /// The slots past the last index that [`Selection::indices`] may write into and truncate.
-const INDICES_SLACK: usize = 2 * UNROLLED;
+const INDICES_SLACK: usize = UNROLLED;
+
+/// Per byte value, the positions of its set bits, ascending (the rest zero), and how many.
+static BYTE_BITS: [([u8; 8], u8); 256] = byte_bits();
+
+const fn byte_bits() -> [([u8; 8], u8); 256] {
+    let mut table = [([0u8; 8], 0u8); 256];
+    let mut byte = 0;
+    while byte < 256 {
+        let (mut bit, mut set) = (0, 0);
+        while bit < 8 {
+            if byte >> bit & 1 == 1 {
+                table[byte].0[set] = bit as u8;
+                set += 1;
+            }
+            bit += 1;
+        }
+        table[byte].1 = set as u8;
+        byte += 1;
+    }
+    table
+}
 
 /// Where a selection's per-patch runs live.
 #[derive(Debug, Clone, Copy)]
@@ -298,34 +320,14 @@ impl<'a> Selection<'a> {
             return (self.lo as i64..self.hi as i64).collect();
         }
         let (bits, lo, count) = self.bitmap();
-        // A sparse window leaves many words empty, skipped outright. A word's first 8 set
-        // bits, and if it has more its next 8, are written unconditionally (past the word's own
-        // into the slack, overwritten by the next word): one branch on whether a word has more
-        // than 8, and a loop with a data-dependent exit only past 16.
+        // Each word's indices may write past their own into the slack (see [`word_indices`]),
+        // overwritten by the next word's.
         let mut indices = vec![0i64; count + INDICES_SLACK];
         let mut written = 0;
         for (word_index, &word) in bits.iter().enumerate() {
-            if word == 0 {
-                continue;
+            if word != 0 {
+                written += word_indices(word, (lo + word_index as u64 * 64) as i64, &mut indices[written..]);
             }
-            let base = (lo + word_index as u64 * 64) as i64;
-            let set = word.count_ones() as usize;
-            let mut rest = word;
-            for slot in &mut indices[written..written + UNROLLED] {
-                *slot = base + i64::from(rest.trailing_zeros());
-                rest &= rest.wrapping_sub(1);
-            }
-            if set > UNROLLED {
-                for slot in &mut indices[written + UNROLLED..written + 2 * UNROLLED] {
-                    *slot = base + i64::from(rest.trailing_zeros());
-                    rest &= rest.wrapping_sub(1);
-                }
-                for slot in indices[written..].iter_mut().take(set).skip(2 * UNROLLED) {
-                    *slot = base + i64::from(rest.trailing_zeros());
-                    rest &= rest - 1;
-                }
-            }
-            written += set;
         }
         indices.truncate(count);
         indices
@@ -372,6 +374,41 @@ fn ones(words: &[u64]) -> usize {
     words.iter().map(|word| word.count_ones() as usize).sum()
 }
 
+/// Writes the positions of `word`'s set bits plus `base`, ascending, to the front of `out`,
+/// and returns how many; `out` must hold [`UNROLLED`] slots past them, which may be written
+/// too.
+/// Branch-light, since how many bits a word has is data (a sparse window's words hold a few,
+/// a dense one's all 64): a word of at most 8 has 8 written unconditionally; a full one is a
+/// ramp; any other is written a byte at a time from a table of each byte's bit positions, 8
+/// slots per byte whatever it holds.
+#[inline]
+fn word_indices(word: u64, base: i64, out: &mut [i64]) -> usize {
+    let set = word.count_ones() as usize;
+    if set <= UNROLLED {
+        let mut rest = word;
+        for slot in &mut out[..UNROLLED] {
+            *slot = base + i64::from(rest.trailing_zeros());
+            rest &= rest.wrapping_sub(1);
+        }
+    } else if word == u64::MAX {
+        // A run of 64 events selected together: the newest part of a dense window.
+        for (slot, offset) in out[..64].iter_mut().zip(0..) {
+            *slot = base + offset;
+        }
+    } else {
+        let mut written = 0;
+        for (byte, value) in word.to_le_bytes().into_iter().enumerate() {
+            let (positions, set) = &BYTE_BITS[usize::from(value)];
+            let base = base + 8 * byte as i64;
+            for (slot, &position) in out[written..written + UNROLLED].iter_mut().zip(positions) {
+                *slot = base + i64::from(position);
+            }
+            written += usize::from(*set);
+        }
+    }
+    set
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -400,5 +437,37 @@ mod tests {
         let expected: Vec<i64> = globals.iter().map(|&global| global as i64).collect();
         assert_eq!(selection.indices(), expected);
         assert_eq!(selection.count(), globals.len());
+    }
+
+    /// Each of the three ways a word's indices are written gives its set bits, at densities
+    /// from none to all 64 bits, with every byte value among them, and writes no further than
+    /// the slack past them.
+    #[test]
+    fn word_indices_are_the_set_bits_at_every_density() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut random = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut bytes_seen = [false; 256];
+        for bits in 0..=64u32 {
+            for _ in 0..200 {
+                // `bits` distinct positions, drawn at random.
+                let mut word = 0u64;
+                while word.count_ones() < bits {
+                    word |= 1 << (random() % 64);
+                }
+                word.to_le_bytes().iter().for_each(|&byte| bytes_seen[usize::from(byte)] = true);
+                let base = (random() % (1 << 40)) as i64;
+                let expected: Vec<i64> = (0..64).filter(|bit| word >> bit & 1 == 1).map(|bit| base + bit).collect();
+                // Exactly the slack past them: a write beyond it would panic.
+                let mut out = vec![-1i64; expected.len() + UNROLLED];
+                assert_eq!(word_indices(word, base, &mut out), expected.len(), "{word:#x}");
+                assert_eq!(&out[..expected.len()], &expected[..], "{word:#x}");
+            }
+        }
+        assert!(bytes_seen.iter().all(|&seen| seen), "every byte value was drawn");
     }
 }
