@@ -254,13 +254,20 @@ impl Split {
     /// Runs `work` on the bands when the step is `large` and the grid banded (see
     /// [`run_bands`]), else as one band on the calling thread.
     fn run(&mut self, buckets: &mut Buckets, large: bool, work: impl Fn(&mut Band<'_>, &mut Scratch) + Sync) -> u64 {
+        let in_bands = large && self.in_bands();
         match self {
-            Split::Bands(workers) if large && workers.banded => {
+            Split::Bands(workers) if in_bands => {
                 run_bands(Some((&workers.pool, &workers.bounds)), &mut workers.scratch, buckets, work)
             }
             Split::Bands(workers) => run_bands(None, &mut workers.scratch, buckets, work),
             Split::One(scratch) => run_bands(None, std::slice::from_mut(scratch), buckets, work),
         }
+    }
+
+    /// Whether a large step runs on the bands (else on the calling thread, whose flips need
+    /// not wait for other bands' and are applied at once).
+    fn in_bands(&self) -> bool {
+        matches!(self, Split::Bands(workers) if workers.banded)
     }
 
     /// Appends checked `events` (global indices from `global` on, `patches` theirs) to their
@@ -286,8 +293,12 @@ impl Split {
         }
     }
 
-    /// Moves every patch's window start (see [`Band::select`]), on the bands.
+    /// Moves every patch's window start (see [`Band::select`]), on the bands of a banded grid.
     pub(super) fn select(&mut self, buckets: &mut Buckets, t_end: i64, lookback: &[i64], unread_before: i64) {
+        if !self.in_bands() {
+            let (mut band, bits) = buckets.whole();
+            return band.select(t_end, lookback, unread_before, &mut |flip| bits.apply(flip));
+        }
         self.run(buckets, true, |band, scratch| {
             let flips = &mut scratch.flips;
             band.select(t_end, &lookback[band.patches()], unread_before, &mut |flip| flips.push(flip));
@@ -299,6 +310,11 @@ impl Split {
     /// of thousands of buckets.
     pub(super) fn trim(&mut self, buckets: &mut Buckets, sweep: Sweep, keep_from: i64) -> u64 {
         let tracking = buckets.tracking;
+        if !self.in_bands() {
+            let (mut band, bits) = buckets.whole();
+            let patches = sweep.patches(0..band.len());
+            return patches.map(|patch| band.trim(patch, keep_from, tracking, &mut |flip| bits.apply(flip))).sum();
+        }
         self.run(buckets, true, |band, scratch| {
             let own = band.patches();
             let (flips, mut dead) = (&mut scratch.flips, 0);
