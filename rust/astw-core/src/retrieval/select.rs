@@ -376,11 +376,10 @@ fn ones(words: &[u64]) -> usize {
 
 /// Writes the positions of `word`'s set bits plus `base`, ascending, to the front of `out`,
 /// and returns how many; `out` must hold [`UNROLLED`] slots past them, which may be written
-/// too.
-/// Branch-light, since how many bits a word has is data (a sparse window's words hold a few,
-/// a dense one's all 64): a word of at most 8 has 8 written unconditionally; a full one is a
-/// ramp; any other is written a byte at a time from a table of each byte's bit positions, 8
-/// slots per byte whatever it holds.
+/// too. Branch-light, since how many bits a word has is data (a sparse window's words hold a
+/// few, a dense one's all 64): a word of at most 8 has 8 written unconditionally; a full one
+/// is a ramp; any other is written a byte at a time from a table of each byte's bit
+/// positions, 8 slots per byte whatever it holds.
 #[inline]
 fn word_indices(word: u64, base: i64, out: &mut [i64]) -> usize {
     let set = word.count_ones() as usize;
