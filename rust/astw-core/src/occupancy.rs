@@ -525,18 +525,12 @@ mod tests {
     /// pixels included.
     #[test]
     fn nth_latest_is_the_sorted_slots_need_th() {
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut next = crate::testing::xorshift();
         for round in 0..20_000 {
             let len = [1, 4, 16][round % 3];
             // Few distinct values, so that ties are common; some pixels never fired.
             let slots: Vec<i64> =
-                (0..len).map(|_| if next() % 5 == 0 { i64::MIN } else { (next() % 12) as i64 - 3 }).collect();
+                (0..len).map(|_| if next().is_multiple_of(5) { i64::MIN } else { (next() % 12) as i64 - 3 }).collect();
             let mut sorted = slots.clone();
             sorted.sort_unstable_by(|a, b| b.cmp(a));
             for need in 1..=len.min(8) {

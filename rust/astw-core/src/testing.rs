@@ -51,3 +51,14 @@ impl Scene {
 pub(crate) fn config() -> Config {
     Config { t_ref: 30_000, dt_max: 30_000, ..Config::new(64, 48).unwrap() }
 }
+
+/// A fixed-seed xorshift generator of 64-bit words, for the tests' random inputs.
+pub(crate) fn xorshift() -> impl FnMut() -> u64 {
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    }
+}

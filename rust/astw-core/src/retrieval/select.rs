@@ -443,13 +443,7 @@ mod tests {
     /// the slack past them.
     #[test]
     fn word_indices_are_the_set_bits_at_every_density() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut random = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut random = crate::testing::xorshift();
         let mut bytes_seen = [false; 256];
         for bits in 0..=64u32 {
             for _ in 0..200 {
