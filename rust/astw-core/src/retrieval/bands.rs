@@ -45,8 +45,8 @@ const PIECE: usize = 40;
 /// enough that their write positions stay in cache.
 const BLOCKS: usize = 128;
 
-/// The most patches a chunk's events may fill for a sort by patch, whose write positions
-/// (one line each) then stay in cache. (The tests take both ways on their small grids.)
+/// The most patches a chunk's events may fill to go to their buckets in stream order, whose
+/// tails (one line each) then stay in cache. (The tests take both ways on their small grids.)
 #[cfg(not(test))]
 const SCATTERED_RUNS: usize = 4096;
 #[cfg(test)]
@@ -71,8 +71,8 @@ pub(super) struct Scratch {
     dead: u64,
 }
 
-/// A chunk's events grouped by patch, or by blocks of patches with each event's patch in the
-/// band (recycled with the log's memory: it grows to the largest chunk grouped).
+/// A chunk's events grouped by blocks of patches, with each event's patch in the band
+/// (recycled with the log's memory: it grows to the largest chunk grouped).
 #[derive(Debug, Default)]
 pub(super) struct Grouped {
     events: Vec<Event>,
@@ -356,14 +356,16 @@ impl Sweep {
 /// events. Larger chunks are counted by patch first (another band's events count in a spare
 /// last slot: no branch to mispredict where bands' events interleave; `banded`: one of
 /// several bands, whose own events' positions are noted in that pass, so that only they are
-/// read and grouped), then grouped in scratch, by one of two ways:
+/// read), then go in by one of two ways:
 /// - where their runs are few ([`SCATTERED_RUNS`] patches or fewer, events that cluster),
-///   by patch, then copied a run per patch: the sort's write positions stay in cache;
-/// - else by [`BLOCKS`] blocks of adjacent patches, then each block's events in stream order
-///   to their buckets' tails. A sort by patch would scatter its writes over the whole chunk,
-///   out of cache, and writing each event of the chunk to its own bucket would make nearly
-///   every event wait for a cold tail; a block's few hundred tails stay in cache while its
-///   events go in, so only a patch's first event of the chunk waits.
+///   each in stream order to its bucket's tail, room made first for the chunk's events of
+///   each patch: the few thousand tails stay in cache (a sort by patch into scratch and a
+///   copy of each run wrote each event twice);
+/// - else grouped in scratch by [`BLOCKS`] blocks of adjacent patches, then each block's
+///   events in stream order to their buckets' tails. Writing each event of the chunk to its
+///   own bucket would make nearly every event wait for a cold tail, and a sort by patch
+///   would scatter its writes over the whole chunk, out of cache; a block's few hundred tails
+///   stay in cache while its events go in, so only a patch's first event of the chunk waits.
 fn append_band(
     band: &mut Band<'_>,
     scratch: &mut Scratch,
@@ -397,41 +399,28 @@ fn append_band(
     } else {
         patches.iter().for_each(|&patch| cursor[local(patch)] += 1);
     }
-    let (mut running, mut runs) = (0, 0);
+    let own = banded.then_some(&own[..]);
+    let counts = &cursor[..len as usize];
+    if counts.iter().filter(|&&count| count > 0).count() <= SCATTERED_RUNS {
+        for (patch, &count) in counts.iter().enumerate().filter(|(_, &count)| count > 0) {
+            let (bucket, count) = (band.bucket(patch), count as usize);
+            // Room for a few chunks at once: growing 4, 8, 16, ... from empty costs a realloc
+            // per doubling, for tens of thousands of buckets.
+            bucket.reserve(if bucket.capacity() == 0 { FIRST_ROOM.max(2 * count) } else { count });
+        }
+        for_each_own(events, own, global, |i, event| band.bucket(local(patches[i])).push(event));
+        return;
+    }
+    let mut running = 0;
     for slot in cursor[..len as usize].iter_mut() {
         let count = *slot;
         *slot = running;
         running += count;
-        runs += usize::from(count > 0);
     }
     // Every slot below `running` is written once below, so the scratch is only grown, never
     // cleared: its stale tail is never read.
     if grouped.len() < running as usize {
         grouped.resize(running as usize, Event::default());
-    }
-    let own = banded.then_some(&own[..]);
-    if runs <= SCATTERED_RUNS {
-        // cursor[p] is the start of patch p's group, then its end.
-        for_each_own(events, own, global, |i, event| {
-            let slot = &mut cursor[local(patches[i])];
-            grouped[*slot as usize] = event;
-            *slot += 1;
-        });
-        let mut start = 0;
-        for (patch, &end) in cursor[..len as usize].iter().enumerate() {
-            let stop = end as usize;
-            if stop > start {
-                let bucket = band.bucket(patch);
-                if bucket.capacity() == 0 {
-                    // Room for a few chunks at once: growing 4, 8, 16, ... from empty costs a
-                    // realloc per doubling, for tens of thousands of buckets.
-                    bucket.reserve(FIRST_ROOM.max(2 * (stop - start)));
-                }
-                bucket.extend_from_slice(&grouped[start..stop]);
-            }
-            start = stop;
-        }
-        return;
     }
     if locals.len() < running as usize {
         locals.resize(running as usize, 0);
@@ -542,7 +531,7 @@ mod tests {
     /// On 2 and 3 threads (bands cut anew at every large chunk) the windows, their indices and
     /// the events held equal one thread's, for the paper's rule, the closed loop and fixed
     /// windows, on a grid trimmed whole at each tick and one trimmed round robin, and on one
-    /// of 12 patches, whose chunks are grouped by patch (the others' by blocks of patches).
+    /// of 12 patches, whose chunks go in by patch (the others' grouped by blocks of patches).
     #[test]
     fn bands_on_any_number_of_threads_give_one_threads_windows() {
         let scene = Scene::new(600_000, true);

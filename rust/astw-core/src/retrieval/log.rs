@@ -37,7 +37,7 @@ pub struct EventLog {
     /// Where the buckets' work runs: on the calling thread, or in bands on workers.
     split: Split,
     /// Appended events not yet in their buckets, in stream order: small chunks wait here
-    /// until there are enough of them to group by patch (see [`EventLog::append`]).
+    /// until there are enough of them to go in grouped (see [`EventLog::append`]).
     staged: Vec<Pixel>,
     /// Whether its memory goes to the next log once it is dropped (not a short-lived copy's,
     /// which would take the place of a real log's).
