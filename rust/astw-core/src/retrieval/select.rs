@@ -390,7 +390,7 @@ fn word_indices(word: u64, base: i64, out: &mut [i64]) -> usize {
             rest &= rest.wrapping_sub(1);
         }
     } else if word == u64::MAX {
-        // A run of 64 events selected together: the newest part of a dense window.
+        // A run of 64 events all selected: most words of a window over a busy stretch.
         for (slot, offset) in out[..64].iter_mut().zip(0..) {
             *slot = base + offset;
         }
