@@ -375,12 +375,17 @@ fn append_band(
     banded: bool,
 ) {
     debug_assert!(banded || band.patches().start == 0, "one band alone is the whole grid");
-    if patches.len() < band.len() {
-        return push_each(band, events, patches, global);
-    }
     let (lo, len) = (band.patches().start as u32, band.len() as u32);
     // Another band's patch wraps past `len` (below `lo`) or lies at or past it.
     let local = |patch: u32| patch.wrapping_sub(lo).min(len) as usize;
+    if patches.len() < band.len() {
+        return for_each_own(events, None, global, |i, event| {
+            let patch = local(patches[i]);
+            if patch < len as usize {
+                band.bucket(patch).push(event);
+            }
+        });
+    }
     let Scratch { grouped: Grouped { events: grouped, patches: locals }, cursor, blocks, own, .. } = scratch;
     cursor.clear();
     cursor.resize(len as usize + 1, 0);
@@ -463,22 +468,6 @@ fn for_each_own(events: &impl EventSource, own: Option<&[u32]>, global: u64, mut
             });
         }
     }
-}
-
-/// Appends the chunk's events whose patch lies in `band` one at a time, each straight to its
-/// bucket's tail.
-fn push_each(band: &mut Band<'_>, events: &impl EventSource, patches: &[u32], global: u64) {
-    let (lo, len) = (band.patches().start as u32, band.len() as u32);
-    // Another band's patch wraps past `len` (below `lo`) or lies at or past it.
-    let local = |patch: u32| patch.wrapping_sub(lo).min(len) as usize;
-    let mut i = 0;
-    events.for_each(|x, y, t, p| {
-        let patch = local(patches[i]);
-        if patch < len as usize {
-            band.bucket(patch).push(Event { t, global: global + i as u64, x, y, p: u8::from(p > 0) });
-        }
-        i += 1;
-    });
 }
 
 #[cfg(test)]
