@@ -121,7 +121,9 @@ fn pool(threads: usize) -> Result<Arc<rayon::ThreadPool>, String> {
 
 impl Workers {
     /// Workers for `threads` threads over `patches` patches; `None` on one thread (or fewer
-    /// patches than threads), where every step runs on the calling thread.
+    /// patches than threads), where every step runs on the calling thread. The calling thread
+    /// works the first band itself (see [`run_bands`]), so the pool holds one thread fewer: a
+    /// worker more would find no band, and spin beside the calling thread for a core.
     pub(super) fn new(threads: usize, patches: usize) -> Result<Option<Self>, String> {
         if threads <= 1 || patches < threads {
             return Ok(None);
@@ -130,7 +132,7 @@ impl Workers {
         let scratch = (0..threads).map(|_| Scratch::default()).collect();
         let counts = vec![0; patches];
         let banded = patches >= BANDED_GRID;
-        Ok(Some(Workers { pool: pool(threads)?, bounds, scratch, counts, since_cut: 0, banded }))
+        Ok(Some(Workers { pool: pool(threads - 1)?, bounds, scratch, counts, since_cut: 0, banded }))
     }
 
     /// Cuts the bands where they hold equal shares of `patches` (a chunk's events' patches,
@@ -472,7 +474,7 @@ fn for_each_own(events: &impl EventSource, own: Option<&[u32]>, global: u64, mut
 
 #[cfg(test)]
 mod tests {
-    use super::Sweep;
+    use super::{Sweep, Workers};
     use crate::testing::{config, Scene};
     use crate::{Config, Controller, Partitioner};
 
@@ -495,6 +497,16 @@ mod tests {
 
     /// Over `phases` trims every patch is visited exactly once, whichever bands the grid is
     /// cut into, and a trim visits the same patches on any cut.
+    #[test]
+    fn the_calling_thread_and_the_pool_make_the_threads_asked_for() {
+        for threads in [2, 3, 8] {
+            let workers = Workers::new(threads, 1_000).unwrap().expect("banded");
+            assert_eq!(workers.pool.current_num_threads() + 1, threads);
+            assert_eq!(workers.scratch.len(), threads, "a band per thread");
+        }
+        assert!(Workers::new(1, 1_000).unwrap().is_none(), "one thread has no pool");
+    }
+
     #[test]
     fn a_sweep_visits_each_patch_once_per_round_on_any_bands() {
         for (patches, phases) in [(1, 1), (700, 1), (1_000, 3), (57_600, 8), (10_000, 8)] {
