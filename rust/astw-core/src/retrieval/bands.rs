@@ -68,6 +68,8 @@ pub(super) struct Scratch {
     /// On bands: the positions in the chunk of the band's own events.
     own: Vec<u32>,
     flips: Vec<u64>,
+    /// Per tick, the patches whose window start walks (see [`Band::select`]).
+    moving: Vec<u32>,
     dead: u64,
 }
 
@@ -238,19 +240,21 @@ impl Split {
         }
     }
 
-    /// The scratch grouping buffer of one thread, to recycle.
-    pub(super) fn take_grouped(&mut self) -> Grouped {
+    /// The scratch of the calling thread.
+    fn first_scratch(&mut self) -> &mut Scratch {
         match self {
-            Split::One(scratch) => std::mem::take(&mut scratch.grouped),
-            Split::Bands(workers) => std::mem::take(&mut workers.scratch[0].grouped),
+            Split::One(scratch) => scratch,
+            Split::Bands(workers) => &mut workers.scratch[0],
         }
     }
 
+    /// The scratch grouping buffer of one thread, to recycle.
+    pub(super) fn take_grouped(&mut self) -> Grouped {
+        std::mem::take(&mut self.first_scratch().grouped)
+    }
+
     pub(super) fn give_grouped(&mut self, grouped: Grouped) {
-        match self {
-            Split::One(scratch) => scratch.grouped = grouped,
-            Split::Bands(workers) => workers.scratch[0].grouped = grouped,
-        }
+        self.first_scratch().grouped = grouped;
     }
 
     /// Runs `work` on the bands when the step is `large` and the grid banded (see
@@ -299,11 +303,12 @@ impl Split {
     pub(super) fn select(&mut self, buckets: &mut Buckets, t_end: i64, lookback: &[i64], unread_before: i64) {
         if !self.in_bands() {
             let (mut band, bits) = buckets.whole();
-            return band.select(t_end, lookback, unread_before, &mut |flip| bits.apply(flip));
+            let moving = &mut self.first_scratch().moving;
+            return band.select(t_end, lookback, unread_before, moving, &mut |flip| bits.apply(flip));
         }
         self.run(buckets, true, |band, scratch| {
-            let flips = &mut scratch.flips;
-            band.select(t_end, &lookback[band.patches()], unread_before, &mut |flip| flips.push(flip));
+            let (flips, moving) = (&mut scratch.flips, &mut scratch.moving);
+            band.select(t_end, &lookback[band.patches()], unread_before, moving, &mut |flip| flips.push(flip));
         });
     }
 

@@ -163,6 +163,9 @@ impl Selected {
     }
 }
 
+/// How many walks ahead [`Band::select`] fetches a window start's bucket.
+const WALKS_AHEAD: usize = 16;
+
 /// The per-patch state of the patches `first..first + len` (a band of the grid), borrowed
 /// from [`Buckets`] so that bands can be worked on by several threads at once. A band never
 /// touches the bits itself: it hands each bit to change to `flip` (`global << 1 | set`),
@@ -249,8 +252,20 @@ impl<'a> Band<'a> {
     /// `t_end`, after its events entered; `lookback`: the band's part of the grid), flipping
     /// the bits of the events that join or leave the selection. `unread_before`: the bits of
     /// events older than this are read by no window again, so a run leaving whole below it
-    /// moves its start without reading its events.
-    pub(super) fn select(&mut self, t_end: i64, lookback: &[i64], unread_before: i64, flip: &mut impl FnMut(u64)) {
+    /// moves its start without reading its events. `moving`: scratch for the patches whose
+    /// start walks over their events.
+    pub(super) fn select(
+        &mut self,
+        t_end: i64,
+        lookback: &[i64],
+        unread_before: i64,
+        moving: &mut Vec<u32>,
+        flip: &mut impl FnMut(u64),
+    ) {
+        // First, from the dense arrays alone, the patches whose start walks; then the walks.
+        // Each walk begins with a load from a bucket last read a lookback ago, often from
+        // memory, so the bucket a few walks ahead is fetched while this one is walked.
+        moving.clear();
         for (patch, &lookback) in lookback.iter().enumerate() {
             let since = t_end - lookback;
             if self.start_t[patch] >= since && self.before[patch] < since {
@@ -267,6 +282,14 @@ impl<'a> Band<'a> {
                 self.before[patch] = if entered > 0 { newest } else { i64::MIN };
                 continue;
             }
+            moving.push(patch as u32);
+        }
+        for (next, &patch) in moving.iter().enumerate() {
+            if let Some(&ahead) = moving.get(next + WALKS_AHEAD) {
+                self.fetch_start(ahead as usize);
+            }
+            let patch = patch as usize;
+            let since = t_end - lookback[patch];
             let events = &self.events[patch][..self.entered[patch]];
             let mut start = (self.starts[patch] - self.dropped[patch]) as usize;
             while start < events.len() && events[start].t < since {
@@ -278,6 +301,17 @@ impl<'a> Band<'a> {
                 flip(events[start].global << 1 | 1);
             }
             self.place(patch, start);
+        }
+    }
+
+    /// Starts fetching the event at patch `patch`'s window start into the cache.
+    #[inline]
+    fn fetch_start(&self, patch: usize) {
+        let start = (self.starts[patch] - self.dropped[patch]) as usize;
+        let events = &self.events[patch][..self.entered[patch]];
+        // The walk reads this event forward, or the one before it backward.
+        if let Some(event) = events.get(start).or(events.last()) {
+            mem_prefetch::prefetch_read_data::<_, 3>(event);
         }
     }
 
