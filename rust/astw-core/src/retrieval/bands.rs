@@ -52,6 +52,9 @@ const SCATTERED_RUNS: usize = 4096;
 #[cfg(test)]
 const SCATTERED_RUNS: usize = 16;
 
+/// How many events ahead a block's copy into its buckets prefetches a bucket's tail.
+const TAILS_AHEAD: usize = 16;
+
 /// Large chunks between two cuts of the bands: the events' layout drifts slowly, and a cut
 /// reads the chunk again.
 const RECUT_EVERY: usize = 4;
@@ -449,7 +452,15 @@ fn append_band(
         locals[*slot as usize] = patch as u32;
         *slot += 1;
     });
-    for (event, &patch) in grouped[..running as usize].iter().zip(&locals[..running as usize]) {
+    let (grouped, locals) = (&grouped[..running as usize], &locals[..running as usize]);
+    for (next, (event, &patch)) in grouped.iter().zip(locals).enumerate() {
+        // A block's few hundred tails do not stay in L1, and each store waited on its line:
+        // the tail a few events ahead is fetched meanwhile.
+        if let Some(&ahead) = locals.get(next + TAILS_AHEAD) {
+            if let Some(tail) = band.bucket(ahead as usize).spare_capacity_mut().first() {
+                mem_prefetch::prefetch_write_data::<_, 3>(tail);
+            }
+        }
         let bucket = band.bucket(patch as usize);
         if bucket.capacity() == 0 {
             bucket.reserve(FIRST_ROOM);
