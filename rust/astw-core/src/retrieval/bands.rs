@@ -511,8 +511,7 @@ mod tests {
         (ticks, held)
     }
 
-    /// Over `phases` trims every patch is visited exactly once, whichever bands the grid is
-    /// cut into, and a trim visits the same patches on any cut.
+    /// The calling thread works a band itself, so the pool holds one thread fewer than asked.
     #[test]
     fn the_calling_thread_and_the_pool_make_the_threads_asked_for() {
         for threads in [2, 3, 8] {
@@ -523,6 +522,8 @@ mod tests {
         assert!(Workers::new(1, 1_000).unwrap().is_none(), "one thread has no pool");
     }
 
+    /// Over `phases` trims every patch is visited exactly once, whichever bands the grid is
+    /// cut into, and a trim visits the same patches on any cut.
     #[test]
     fn a_sweep_visits_each_patch_once_per_round_on_any_bands() {
         for (patches, phases) in [(1, 1), (700, 1), (1_000, 3), (57_600, 8), (10_000, 8)] {
