@@ -290,16 +290,30 @@ impl Split {
         self.run(buckets, false, |band, scratch| append_band(band, scratch, events, patches, global, false));
     }
 
-    /// Enters the events of the stream-ordered `patches` and `t` into their buckets' entered
-    /// parts (their bits are set by the caller). On the calling thread: a band would have to
-    /// pass over every entering event to find its own, which costs about what entering them
-    /// does.
-    pub(super) fn enter(buckets: &mut Buckets, patches: &[u32], t: &[i64]) {
+    /// Enters the events of the stream-ordered `patches` and `t` below `limit` into their
+    /// buckets' entered parts (their bits are set by the caller), calling `visit(patch)` for
+    /// each (the clock's counts, in the same pass); returns how many entered. On the calling
+    /// thread: a band would have to pass over every entering event to find its own, which
+    /// costs about what entering them does.
+    pub(super) fn enter(
+        buckets: &mut Buckets,
+        patches: &[u32],
+        t: &[i64],
+        limit: i64,
+        mut visit: impl FnMut(u32),
+    ) -> usize {
         let tracking = buckets.tracking;
         let (mut band, _) = buckets.whole();
+        let mut entered = 0;
         for (&patch, &t) in patches.iter().zip(t) {
+            if t >= limit {
+                break;
+            }
+            visit(patch);
             band.enter(patch as usize, t, tracking);
+            entered += 1;
         }
+        entered
     }
 
     /// Moves every patch's window start (see [`Band::select`]), on the bands of a banded grid.

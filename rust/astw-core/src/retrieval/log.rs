@@ -215,22 +215,20 @@ impl EventLog {
     }
 
     /// [`EventLog::scan_below`] that also moves each visited event into its bucket's entered
-    /// part: the events before `limit` become selectable.
-    pub fn enter_below(&mut self, from: u64, limit: i64, mut visit: impl FnMut(u32)) -> u64 {
-        let run = self.run_below(from, limit);
+    /// part, in the same pass: the events before `limit` become selectable.
+    pub fn enter_below(&mut self, from: u64, limit: i64, visit: impl FnMut(u32)) -> u64 {
         if !self.retrieval {
-            self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
-            return from + run.len() as u64;
+            return self.scan_below(from, limit, visit);
         }
-        self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
         self.unstage();
+        let first = (from - self.offset) as usize;
         let mut buckets = self.shared.write();
+        let to = from + Split::enter(&mut buckets, &self.patch[first..], &self.t[first..], limit, visit) as u64;
         // Every entering event is selected (see [`super::buckets::Band::enter`]).
         if buckets.tracking {
-            buckets.selected.bits.set_range(from, from + run.len() as u64);
+            buckets.selected.bits.set_range(from, to);
         }
-        Split::enter(&mut buckets, &self.patch[run.clone()], &self.t[run.clone()]);
-        from + run.len() as u64
+        to
     }
 
     /// Makes the pending tick `t_end`'s selection the windows `[t_end - lookback, t_end)`,
