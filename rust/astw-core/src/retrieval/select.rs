@@ -305,13 +305,24 @@ impl<'a> Selection<'a> {
     /// [`Selection::indices`], or `None` where the process has no room left for them (a memory
     /// or address-space limit), tried before any is made.
     pub fn try_indices(&self) -> Option<Vec<i64>> {
-        let slots = self.count().saturating_add(INDICES_SLACK);
-        has_room_for_output(slots, std::mem::size_of::<i64>()).then(|| self.indices())
+        let room = |count: usize| has_room_for_output(count.saturating_add(INDICES_SLACK), std::mem::size_of::<i64>());
+        if self.whole || self.bits.is_none() {
+            // Counted from the range or the runs, before a bitmap of their span is made.
+            return room(self.count()).then(|| self.indices());
+        }
+        // The kept bits counted once, for the check and the indices both.
+        let (bits, lo, count) = self.bitmap();
+        room(count).then(|| indices_of(&bits, lo, count))
     }
 
     /// [`Selection::records`], or `None` where the process has no room left for them.
     pub fn try_records(&self) -> Option<Vec<u8>> {
-        has_room_for_output(self.count(), EVENT_RECORD_SIZE).then(|| self.records())
+        let room = |count: usize| has_room_for_output(count, EVENT_RECORD_SIZE);
+        if self.whole || self.bits.is_none() {
+            return room(self.count()).then(|| self.records());
+        }
+        let bitmap = self.bitmap();
+        room(bitmap.2).then(|| self.records_of(bitmap))
     }
 
     /// Global indices of the selected events, ascending.
@@ -320,29 +331,23 @@ impl<'a> Selection<'a> {
             return (self.lo as i64..self.hi as i64).collect();
         }
         let (bits, lo, count) = self.bitmap();
-        // Each word's indices may write past their own into the slack (see [`word_indices`]),
-        // overwritten by the next word's.
-        let mut indices = vec![0i64; count + INDICES_SLACK];
-        let mut written = 0;
-        for (word_index, &word) in bits.iter().enumerate() {
-            if word != 0 {
-                written += word_indices(word, (lo + word_index as u64 * 64) as i64, &mut indices[written..]);
-            }
-        }
-        indices.truncate(count);
-        indices
+        indices_of(&bits, lo, count)
     }
 
     /// The selected events in stream order as packed `EVENT_DTYPE` records
-    /// ([`EVENT_RECORD_SIZE`] bytes each). Each event goes straight to its rank: its offset in
-    /// a whole range, else its rank in the bitmap (a prefix count per 64-bit word plus a
-    /// popcount).
+    /// ([`EVENT_RECORD_SIZE`] bytes each).
     pub fn records(&self) -> Vec<u8> {
-        let (bits, lo, count) = match self.whole {
+        self.records_of(match self.whole {
             // The whole range: each event's rank is its offset in it.
             true => (Cow::Borrowed(&[][..]), self.lo, (self.hi - self.lo) as usize),
             false => self.bitmap(),
-        };
+        })
+    }
+
+    /// The records of a selection counted in `bitmap` (see [`Selection::bitmap`]; no words
+    /// for a whole range). Each event goes straight to its rank: its offset in a whole range,
+    /// else its rank in the bitmap (a prefix count per 64-bit word plus a popcount).
+    fn records_of(&self, (bits, lo, count): (Cow<'a, [u64]>, u64, usize)) -> Vec<u8> {
         let mut before = Vec::with_capacity(bits.len());
         let mut running = 0;
         for &word in bits.iter() {
@@ -367,6 +372,21 @@ impl<'a> Selection<'a> {
         });
         records
     }
+}
+
+/// The indices of the `count` set bits of `bits`, bit 0 being global index `lo`.
+fn indices_of(bits: &[u64], lo: u64, count: usize) -> Vec<i64> {
+    // Each word's indices may write past their own into the slack (see [`word_indices`]),
+    // overwritten by the next word's.
+    let mut indices = vec![0i64; count + INDICES_SLACK];
+    let mut written = 0;
+    for (word_index, &word) in bits.iter().enumerate() {
+        if word != 0 {
+            written += word_indices(word, (lo + word_index as u64 * 64) as i64, &mut indices[written..]);
+        }
+    }
+    indices.truncate(count);
+    indices
 }
 
 /// Set bits in `words`.
