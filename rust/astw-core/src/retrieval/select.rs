@@ -433,7 +433,8 @@ mod tests {
     use super::*;
 
     /// Indices from the bitmap equal the sorted globals, for words with 0, 1, 8, 9 and all 64
-    /// bits set (the unrolled extraction writes 8 per word unconditionally).
+    /// bits set (the unrolled extraction writes 8 per word unconditionally), from the runs,
+    /// from kept bits and, tried for room, the same.
     #[test]
     fn indices_are_the_sorted_globals_at_any_density() {
         let lo = 1_000;
@@ -456,6 +457,26 @@ mod tests {
         let expected: Vec<i64> = globals.iter().map(|&global| global as i64).collect();
         assert_eq!(selection.indices(), expected);
         assert_eq!(selection.count(), globals.len());
+
+        // The same selection with its bits kept (from a word boundary), and a whole range: the
+        // tried outputs, counted once from the bits, equal the plain ones on every path.
+        let base = lo - lo % 64;
+        let mut words = vec![0u64; (lo + 512 - base).div_ceil(64) as usize];
+        for &global in &globals {
+            words[((global - base) / 64) as usize] |= 1 << ((global - base) % 64);
+        }
+        let kept = Selection::of_copy(&copy, Some((&words, base)), &lookback, 10, ((lo, lo + 512), false));
+        assert_eq!(kept.records(), selection.records());
+        for selection in [&selection, &kept] {
+            assert_eq!(selection.try_indices(), Some(expected.clone()));
+            assert_eq!(selection.try_records(), Some(selection.records()));
+        }
+        let run = (lo..lo + 70).map(|global| Event { t: 5, global, x: 0, y: 0, p: 1 }).collect();
+        let whole_copy = CopiedRuns { starts: vec![0, 70], events: run };
+        let whole = Selection::of_copy(&whole_copy, None, &lookback[..1], 10, ((lo, lo + 70), true));
+        assert_eq!(whole.try_indices(), Some((lo as i64..lo as i64 + 70).collect()));
+        assert_eq!(whole.try_records().map(|records| records.len()), Some(70 * EVENT_RECORD_SIZE));
+        assert_eq!(whole.try_records(), Some(whole.records()));
     }
 
     /// Each of the three ways a word's indices are written gives its set bits, at densities
