@@ -496,7 +496,8 @@ impl Partitioner {
                     (self.log.lower_bound(t_end - longest), self.entered),
                     // One lookback for all: the window is every event of its range.
                     self.lookback.iter().all(|&lookback| lookback == longest),
-                ),
+                )
+                .on(self.log.shared().pool()),
                 rows: self.grid.rows,
                 cols: self.grid.cols,
                 sensor: Sensor {

@@ -243,6 +243,14 @@ impl Split {
         }
     }
 
+    /// The threads besides the calling one, if any.
+    pub(super) fn pool(&self) -> Option<Arc<rayon::ThreadPool>> {
+        match self {
+            Split::One(_) => None,
+            Split::Bands(workers) => Some(Arc::clone(&workers.pool)),
+        }
+    }
+
     /// The scratch of the calling thread.
     fn first_scratch(&mut self) -> &mut Scratch {
         match self {

@@ -28,16 +28,23 @@ static BITS: Pool<u64> = Pool::new();
 /// buffer.
 pub(crate) const HOLD_EVENTS: u64 = 1 << 16;
 
-/// A log's buckets, and the leases that still read them.
+/// A log's buckets, the leases that still read them, and the threads its work is split over
+/// (none on one thread), which its windows' large outputs are split over too.
 #[derive(Debug)]
 pub(crate) struct Shared {
     buckets: RwLock<Buckets>,
     leases: Mutex<Vec<Weak<Lease>>>,
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl Shared {
-    pub(crate) fn new(buckets: Buckets) -> Self {
-        Shared { buckets: RwLock::new(buckets), leases: Mutex::new(Vec::new()) }
+    pub(crate) fn new(buckets: Buckets, pool: Option<Arc<rayon::ThreadPool>>) -> Self {
+        Shared { buckets: RwLock::new(buckets), leases: Mutex::new(Vec::new()), pool }
+    }
+
+    /// The threads besides the calling one that a selection's output may be split over.
+    pub(crate) fn pool(&self) -> Option<&rayon::ThreadPool> {
+        self.pool.as_deref()
     }
 
     // A panic while holding a lock leaves the buckets whole (each mutation is a plain push,
@@ -130,7 +137,7 @@ impl Lease {
         copy: CopiedRuns,
     ) -> Arc<Lease> {
         let start = t_end - lookback.iter().copied().max().unwrap_or(0);
-        let shared = Arc::new(Shared::new(Buckets::default()));
+        let shared = Arc::new(Shared::new(Buckets::default(), None));
         let copy = OnceLock::from(copy);
         Arc::new(Lease { shared, lookback, ends: Vec::new(), bits: None, t_end, lo, hi, whole, start, copy })
     }
@@ -155,11 +162,12 @@ impl Lease {
 
     fn selection_in<'a>(&'a self, buckets: &'a Buckets) -> Selection<'a> {
         let range = ((self.lo, self.hi), self.whole);
-        Selection::of_leased(buckets, &self.ends, self.bits(), &self.lookback, self.t_end, range)
+        Selection::of_leased(buckets, &self.ends, self.bits(), &self.lookback, self.t_end, range).on(self.shared.pool())
     }
 
     fn selection_of<'a>(&'a self, copy: &'a CopiedRuns) -> Selection<'a> {
-        Selection::of_copy(copy, self.bits(), &self.lookback, self.t_end, ((self.lo, self.hi), self.whole))
+        let range = ((self.lo, self.hi), self.whole);
+        Selection::of_copy(copy, self.bits(), &self.lookback, self.t_end, range).on(self.shared.pool())
     }
 
     fn bits(&self) -> Option<(&[u64], u64)> {

@@ -76,7 +76,7 @@ impl EventLog {
             patch,
             offset: 0,
             start: 0,
-            shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits))),
+            shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits), split.pool())),
             sweep: Sweep { phase: 0, phases: patches.div_ceil(SWEEP_SHARE).clamp(1, SWEEP_PHASES) },
             patches,
             split,

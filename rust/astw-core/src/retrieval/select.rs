@@ -24,6 +24,14 @@ const UNROLLED: usize = 8;
 /// The slots past the last index that [`Selection::indices`] may write into and truncate.
 const INDICES_SLACK: usize = UNROLLED;
 
+/// The fewest indices written on several threads, where the selection has them (see
+/// [`indices_of`]): waking a parked thread and waiting for it can cost what writing a hundred
+/// thousand indices does. (The tests split nearly every window, on small scenes.)
+#[cfg(not(test))]
+const PARALLEL_INDICES: usize = 1 << 18;
+#[cfg(test)]
+const PARALLEL_INDICES: usize = 16;
+
 /// Per byte value, the positions of its set bits, ascending (the rest zero), and how many.
 static BYTE_BITS: [([u8; 8], u8); 256] = byte_bits();
 
@@ -73,6 +81,8 @@ pub struct Selection<'a> {
     /// windows, one patch, every patch at `dt_max`) and the range is the tick's own, so the
     /// indices are the range itself, with no bits to keep.
     whole: bool,
+    /// Threads besides the calling one that large indices are written on (see [`indices_of`]).
+    pool: Option<&'a rayon::ThreadPool>,
 }
 
 /// A copy of a selection's runs, so that it outlives the buckets' events (see
@@ -123,7 +133,7 @@ impl<'a> Selection<'a> {
         whole: bool,
     ) -> Self {
         let bits = buckets.selected_words(lo, hi);
-        Selection { runs: Runs::Buckets { buckets, ends: None }, bits, lookback, t_end, lo, hi, whole }
+        Selection { runs: Runs::Buckets { buckets, ends: None }, bits, lookback, t_end, lo, hi, whole, pool: None }
     }
 
     /// The selection of a window the partitioner emitted earlier, whose patches' entered
@@ -138,7 +148,8 @@ impl<'a> Selection<'a> {
         (range, whole): ((u64, u64), bool),
     ) -> Self {
         let (lo, hi) = range;
-        Selection { runs: Runs::Buckets { buckets, ends: Some(ends) }, bits, lookback, t_end, lo, hi, whole }
+        let runs = Runs::Buckets { buckets, ends: Some(ends) };
+        Selection { runs, bits, lookback, t_end, lo, hi, whole, pool: None }
     }
 
     /// The selection `copy` holds, of the window `[t_end - lookback, t_end)`, with its
@@ -152,7 +163,7 @@ impl<'a> Selection<'a> {
     ) -> Self {
         let (lo, hi) = range;
         let runs = Runs::Flat { starts: &copy.starts, events: &copy.events };
-        Selection { runs, bits, lookback, t_end, lo, hi, whole }
+        Selection { runs, bits, lookback, t_end, lo, hi, whole, pool: None }
     }
 
     /// The runs `events[starts[i]..ends[i]]` of events grouped by patch (a whole recording's,
@@ -166,7 +177,13 @@ impl<'a> Selection<'a> {
         range: (u64, u64),
     ) -> Self {
         let (lo, hi) = range;
-        Selection { runs: Runs::Ranges { starts, ends, events }, bits: None, lookback, t_end, lo, hi, whole: false }
+        let runs = Runs::Ranges { starts, ends, events };
+        Selection { runs, bits: None, lookback, t_end, lo, hi, whole: false, pool: None }
+    }
+
+    /// The selection with its large indices written on `pool` as well as the calling thread.
+    pub(crate) fn on(self, pool: Option<&'a rayon::ThreadPool>) -> Self {
+        Selection { pool, ..self }
     }
 
     /// The buckets of the pending tick's selection (`None` for any other).
@@ -312,7 +329,7 @@ impl<'a> Selection<'a> {
         }
         // The kept bits counted once, for the check and the indices both.
         let (bits, lo, count) = self.bitmap();
-        room(count).then(|| indices_of(&bits, lo, count))
+        room(count).then(|| indices_of(&bits, lo, count, self.pool))
     }
 
     /// [`Selection::records`], or `None` where the process has no room left for them.
@@ -331,7 +348,7 @@ impl<'a> Selection<'a> {
             return (self.lo as i64..self.hi as i64).collect();
         }
         let (bits, lo, count) = self.bitmap();
-        indices_of(&bits, lo, count)
+        indices_of(&bits, lo, count, self.pool)
     }
 
     /// The selected events in stream order as packed `EVENT_DTYPE` records
@@ -374,19 +391,66 @@ impl<'a> Selection<'a> {
     }
 }
 
-/// The indices of the `count` set bits of `bits`, bit 0 being global index `lo`.
-fn indices_of(bits: &[u64], lo: u64, count: usize) -> Vec<i64> {
-    // Each word's indices may write past their own into the slack (see [`word_indices`]),
-    // overwritten by the next word's.
+/// The indices of the `count` set bits of `bits`, bit 0 being global index `lo`. Many of them
+/// are written in parts of about equal counts, one per thread of `pool` and one on the calling
+/// thread, each into its own stretch of the output: a window's indices are the largest output
+/// of a tick, and would be written on one thread while the others wait.
+fn indices_of(bits: &[u64], lo: u64, count: usize, pool: Option<&rayon::ThreadPool>) -> Vec<i64> {
+    // The slack past the last index (see [`word_indices`]) is written too, then cut off.
     let mut indices = vec![0i64; count + INDICES_SLACK];
-    let mut written = 0;
-    for (word_index, &word) in bits.iter().enumerate() {
-        if word != 0 {
-            written += word_indices(word, (lo + word_index as u64 * 64) as i64, &mut indices[written..]);
+    match pool.filter(|_| count >= PARALLEL_INDICES) {
+        None => write_indices(bits, lo, &mut indices),
+        Some(pool) => {
+            let parts = pool.current_num_threads() + 1;
+            let (mut words, mut base, mut out) = (bits, lo, &mut indices[..]);
+            pool.in_place_scope(|scope| {
+                for _ in 1..parts {
+                    let (len, set) = words_holding(words, count / parts);
+                    let (mine, later) = words.split_at(len);
+                    let (into, after) = std::mem::take(&mut out).split_at_mut(set);
+                    scope.spawn(move |_| write_indices(mine, base, into));
+                    (words, base, out) = (later, base + 64 * len as u64, after);
+                }
+                write_indices(words, base, out);
+            });
         }
     }
     indices.truncate(count);
     indices
+}
+
+/// How many of the first words of `words` it takes for their set bits to reach `share` (all
+/// of them if they hold fewer), and how many set bits those hold.
+fn words_holding(words: &[u64], share: usize) -> (usize, usize) {
+    let (mut len, mut set) = (0, 0);
+    while len < words.len() && set < share {
+        set += words[len].count_ones() as usize;
+        len += 1;
+    }
+    (len, set)
+}
+
+/// Writes the positions of the set bits of `words` plus `base`, ascending, to the front of
+/// `out`, which holds them. Where `out` has [`UNROLLED`] slots to spare past a word's, the
+/// word goes by [`word_indices`]; the last words of a part without that slack, bit by bit.
+fn write_indices(words: &[u64], base: u64, out: &mut [i64]) {
+    let mut written = 0;
+    for (word_index, &word) in words.iter().enumerate() {
+        if word == 0 {
+            continue;
+        }
+        let base = (base + word_index as u64 * 64) as i64;
+        if out.len() - written >= word.count_ones() as usize + UNROLLED {
+            written += word_indices(word, base, &mut out[written..]);
+            continue;
+        }
+        let mut rest = word;
+        while rest != 0 {
+            out[written] = base + i64::from(rest.trailing_zeros());
+            rest &= rest - 1;
+            written += 1;
+        }
+    }
 }
 
 /// Set bits in `words`.
@@ -477,6 +541,44 @@ mod tests {
         assert_eq!(whole.try_indices(), Some((lo as i64..lo as i64 + 70).collect()));
         assert_eq!(whole.try_records().map(|records| records.len()), Some(70 * EVENT_RECORD_SIZE));
         assert_eq!(whole.try_records(), Some(whole.records()));
+    }
+
+    /// Indices written in parts, on a pool of one to three threads besides the calling one,
+    /// equal those written on the calling thread alone and the set bits' positions: words of
+    /// any fill (parts end inside a word's run of full words, or right after an empty one),
+    /// counts from one to thousands.
+    #[test]
+    fn indices_in_parts_equal_those_on_one_thread() {
+        let mut random = crate::testing::xorshift();
+        let pools: Vec<_> = (1..=3).map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()).collect();
+        for len in [1, 2, 3, 7, 40, 300] {
+            for most in [1, 8, 9, 33, 64] {
+                let words: Vec<u64> = (0..len)
+                    .map(|_| match random() % (most + 2) {
+                        0 => 0,
+                        bits if bits > most => u64::MAX,
+                        bits => {
+                            let mut word = 0u64;
+                            while word.count_ones() < bits as u32 {
+                                word |= 1 << (random() % 64);
+                            }
+                            word
+                        }
+                    })
+                    .collect();
+                let lo = random() % (1 << 40);
+                let expected: Vec<i64> = (0..64 * len as u64)
+                    .filter(|&bit| words[(bit / 64) as usize] >> (bit % 64) & 1 == 1)
+                    .map(|bit| (lo + bit) as i64)
+                    .collect();
+                let count = ones(&words);
+                assert_eq!(indices_of(&words, lo, count, None), expected, "{len} words, at most {most} bits");
+                for pool in &pools {
+                    let threads = pool.current_num_threads() + 1;
+                    assert_eq!(indices_of(&words, lo, count, Some(pool)), expected, "{len} words on {threads} threads");
+                }
+            }
+        }
     }
 
     /// Each of the three ways a word's indices are written gives its set bits, at densities
