@@ -23,9 +23,9 @@ class Partitioner(_astw.Partitioner):
     A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again.
     Any thread may call it; calls take turns.
 
-    ``threads``: the threads its buckets are worked on (None: one per core), each taking a band
-    of patches; the windows are the same on any number. It pays on large sensors and large
-    chunks (a 1280 x 720 stream at 20 Mev/s partitions 1.3-1.6x faster on two cores);
+    ``threads``: the threads (None: one per core) its buckets, a band of patches each, and a
+    window's indices from 2^18 on are worked on; the windows are the same on any number. It pays
+    on large sensors and large chunks (a 1280 x 720 stream at 20 Mev/s: 1.3-1.6x on two cores);
     ``threads=1`` keeps every step on the calling thread.
 
     ``filters`` (``astw.filters`` objects, applied in order to every chunk before the clock):
