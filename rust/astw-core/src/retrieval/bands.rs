@@ -52,7 +52,7 @@ const SCATTERED_RUNS: usize = 4096;
 #[cfg(test)]
 const SCATTERED_RUNS: usize = 16;
 
-/// How many events ahead a copy into the buckets prefetches a bucket's tail.
+/// How many events ahead a block's copy into its buckets prefetches a bucket's tail.
 const TAILS_AHEAD: usize = 16;
 
 /// Large chunks between two cuts of the bands: the events' layout drifts slowly, and a cut
@@ -445,13 +445,7 @@ fn append_band(
             // per doubling, for tens of thousands of buckets.
             bucket.reserve(if bucket.capacity() == 0 { FIRST_ROOM.max(2 * count) } else { count });
         }
-        // The few thousand tails stay in L2 but not in L1: each store waited on its line.
-        for_each_own(events, own, global, |i, event| {
-            if let Some(&ahead) = patches.get(i + TAILS_AHEAD) {
-                fetch_tail(band, local(ahead));
-            }
-            band.bucket(local(patches[i])).push(event);
-        });
+        for_each_own(events, own, global, |i, event| band.bucket(local(patches[i])).push(event));
         return;
     }
     let mut running = 0;
@@ -485,24 +479,15 @@ fn append_band(
         // A block's few hundred tails do not stay in L1, and each store waited on its line:
         // the tail a few events ahead is fetched meanwhile.
         if let Some(&ahead) = locals.get(next + TAILS_AHEAD) {
-            fetch_tail(band, ahead as usize);
+            if let Some(tail) = band.bucket(ahead as usize).spare_capacity_mut().first() {
+                mem_prefetch::prefetch_write_data::<_, 3>(tail);
+            }
         }
         let bucket = band.bucket(patch as usize);
         if bucket.capacity() == 0 {
             bucket.reserve(FIRST_ROOM);
         }
         bucket.push(*event);
-    }
-}
-
-/// Starts fetching the tail of local patch `patch`'s bucket, where its next event goes (none
-/// for another band's patch, at or past the band's length).
-#[inline]
-fn fetch_tail(band: &mut Band<'_>, patch: usize) {
-    if patch < band.len() {
-        if let Some(tail) = band.bucket(patch).spare_capacity_mut().first() {
-            mem_prefetch::prefetch_write_data::<_, 3>(tail);
-        }
     }
 }
 
