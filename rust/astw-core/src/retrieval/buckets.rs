@@ -329,9 +329,9 @@ impl<'a> Band<'a> {
 
     /// Forgets local patch `patch`'s events before `keep_from` once they are at least half of
     /// its bucket, so the memmove is paid at most once per event; a bucket that grew in a
-    /// burst gives back most of its memory once the burst is over. Returns the events
-    /// forgotten; `tracking`: the selection is kept, and the bits of forgotten selected events
-    /// go to `flip`.
+    /// burst gives back most of its memory by the trim after the one dropping the burst.
+    /// Returns the events forgotten; `tracking`: the selection is kept, and the bits of
+    /// forgotten selected events go to `flip`.
     pub(super) fn trim(&mut self, patch: usize, keep_from: i64, tracking: bool, flip: &mut impl FnMut(u64)) -> u64 {
         // Nothing entered, nothing dead (every event before `keep_from` is entered): an
         // emptied bucket is skipped without touching it.
@@ -377,10 +377,14 @@ impl<'a> Band<'a> {
         self.middle[patch] = events.get(events.len() / 2).map_or(i64::MIN, |event| event.t);
         *entered -= dead;
         self.dropped[patch] += dead as u64;
-        // Wide hysteresis: a bucket whose size swings between a few and a few dozen events
-        // (most, at 1280 x 720) would otherwise shrink and regrow, a realloc each way.
-        if events.capacity() > 4 * events.len() + 4 * FIRST_ROOM {
-            events.shrink_to(2 * events.len() + FIRST_ROOM);
+        // Wide hysteresis, sized by what the bucket held before this trim: it fills to about
+        // that again by its next trim (a steady patch swings between its live events and those
+        // plus a sweep's worth), so sizing by what is left would shrink and regrow it, a
+        // realloc each way, every sweep. A burst's room goes at the next trim; an emptied
+        // bucket, which no trim visits again until it fills, gives it back now.
+        let held = if events.is_empty() { 0 } else { events.len() + dead };
+        if events.capacity() > 4 * held + 4 * FIRST_ROOM {
+            events.shrink_to(2 * held + FIRST_ROOM);
         }
         dead as u64
     }
@@ -501,5 +505,44 @@ impl Buckets {
     /// events' end there, without searching for it.
     pub(crate) fn ends(&self, out: &mut Vec<u64>) {
         out.extend(self.dropped.iter().zip(&self.entered).map(|(&dropped, &entered)| dropped + entered as u64));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Buckets, Event, FIRST_ROOM};
+
+    /// Appends events at `times` to the one patch's bucket, enters them, and trims it before
+    /// `keep_from`: the events dropped, then the bucket's length and capacity.
+    fn trimmed(buckets: &mut Buckets, times: impl IntoIterator<Item = i64>, keep_from: i64) -> (u64, usize, usize) {
+        let (mut band, _) = buckets.whole();
+        for t in times {
+            band.bucket(0).push(Event { t, ..Event::default() });
+            band.enter(0, t, false);
+        }
+        let dead = band.trim(0, keep_from, false, &mut |_| panic!("nothing is tracked"));
+        (dead, band.bucket(0).len(), band.bucket(0).capacity())
+    }
+
+    /// A steady patch keeps its room from trim to trim (no shrink and regrow each sweep); a
+    /// burst's room goes at the next trim, and an emptied bucket's at once.
+    #[test]
+    fn trims_keep_a_steady_buckets_room_and_give_back_a_bursts() {
+        let mut buckets = Buckets::new(1, Vec::new(), Vec::new());
+        // Steady: 300 events, 213 of them dead, then as many again.
+        let (dead, live, room) = trimmed(&mut buckets, 0..300, 213);
+        assert_eq!((dead, live), (213, 87));
+        assert!(room >= 300, "the room of what it held before the trim stays ({room})");
+        let (dead, live, again) = trimmed(&mut buckets, 300..513, 426);
+        assert_eq!((dead, live, again), (213, 87, room), "refilled in place");
+        // A burst of 10,000, then a trickle: the room goes once a trim finds the trickle.
+        let (_, live, room) = trimmed(&mut buckets, (513..10_513).chain([20_000]), 20_000);
+        assert!(live == 1 && room > 10_000, "kept a trim longer ({room})");
+        let (dead, live, room) = trimmed(&mut buckets, [20_001, 20_002, 20_003], 20_003);
+        assert_eq!((dead, live), (3, 1));
+        assert!(room <= 4 * 4 + 4 * FIRST_ROOM, "given back ({room})");
+        // A bucket left empty gives its room back at once.
+        let (_, _, room) = trimmed(&mut buckets, 30_000..30_500, 40_000);
+        assert!(room <= 4 * FIRST_ROOM, "an emptied bucket keeps little ({room})");
     }
 }
