@@ -425,6 +425,7 @@ impl EventLog {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::retrieval::buckets::FIRST_ROOM;
     use crate::Config;
 
     #[test]
@@ -531,6 +532,40 @@ mod tests {
             checked > 300 && reached_back,
             "{checked} ticks; E's window reached back over B's burst: {reached_back}"
         );
+    }
+
+    /// A burst wandering over the sensor, a patch at a time, over a trickle in every patch:
+    /// the buckets' room follows what they hold. Each burst's room goes within a few trims
+    /// of its events dying, never piling up over the patches it passed, and once only the
+    /// trickle is left every bucket is back to a trickle's room.
+    #[test]
+    fn a_wandering_bursts_room_is_given_back() {
+        let grid = Grid::new(&Config::new(64, 64).unwrap());
+        let patches = grid.patches();
+        let mut log = EventLog::with_retrieval(patches, true);
+        let (burst, span) = (2_000, 5_000);
+        let room = |log: &EventLog| log.buckets().events.iter().map(Vec::capacity).sum::<usize>();
+        let (mut entered, mut most) = (0, 0);
+        for ms in 0..patches as i64 + 40 {
+            // A trickle event in every patch, then (for a lap of the grid) a burst in one.
+            let mut events: Vec<(i64, u16, u16)> = (0..patches as u16).map(|i| (0, i % 16 * 4, i / 16 * 4)).collect();
+            if ms < patches as i64 {
+                let (x, y) = (ms as u16 % 16 * 4, ms as u16 / 16 * 4);
+                events.extend((0..burst).map(|i| (1 + i as i64 % 998, x + i as u16 % 4, y + i as u16 / 4 % 4)));
+            }
+            events.sort_unstable();
+            let t: Vec<i64> = events.iter().map(|event| ms * 1_000 + event.0).collect();
+            let (x, y): (Vec<u16>, Vec<u16>) = events.iter().map(|event| (event.1, event.2)).unzip();
+            log.append(&EventsView::from_slices(&x, &y, &t, &vec![1; t.len()]), &grid, true);
+            let now = (ms + 1) * 1_000;
+            entered = log.enter_below(entered, now, |_| {});
+            log.drop_before(log.lower_bound(now - span), now - span);
+            most = most.max(room(&log));
+        }
+        // At most a few bursts' room at once (each burst lives `span` and is given back a few
+        // trims later), against a lap's worth of bursts had none been.
+        assert!(most < 16 * 2 * burst, "room for {most} events");
+        assert!(room(&log) <= patches * 4 * FIRST_ROOM, "{} after the bursts", room(&log));
     }
 
     #[test]
