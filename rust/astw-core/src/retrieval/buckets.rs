@@ -356,7 +356,10 @@ impl<'a> Band<'a> {
                 }
                 None => return 0,
             }
-            events[..*entered].partition_point(|event| event.t < keep_from)
+            // Past the middle, which is dead, and up to the newest entered event.
+            let middle = events.len() / 2;
+            let guess = guess_position(middle, *entered, (events[middle].t, self.newest[patch]), keep_from);
+            first_from(&events[..*entered], guess, keep_from)
         };
         if tracking {
             // The first `dead` entered events are about to go, none of them selected by a
@@ -388,6 +391,51 @@ impl<'a> Band<'a> {
         }
         dead as u64
     }
+}
+
+/// Where the first event at or after `t` likely lies among positions `lo..hi` of a bucket whose
+/// events there run from time `t_lo` to `t_hi`: in proportion, as a steady patch fills its
+/// bucket evenly in time.
+fn guess_position(lo: usize, hi: usize, (t_lo, t_hi): (i64, i64), t: i64) -> usize {
+    if t_hi <= t_lo || hi <= lo {
+        return lo;
+    }
+    let share = (i128::from(t) - i128::from(t_lo)).clamp(0, i128::from(t_hi) - i128::from(t_lo));
+    lo + (share * (hi - lo) as i128 / (i128::from(t_hi) - i128::from(t_lo))) as usize
+}
+
+/// The first position of `events` (in time order) at or after `t`, sought from `guess`: in
+/// strides doubling away from it until they pass `t`, then by halving within the last
+/// stride. A good guess costs a few nearby loads, where a search of the whole bucket misses the
+/// cache at each halving.
+fn first_from(events: &[Event], guess: usize, t: i64) -> usize {
+    let before = |i: usize| events[i].t < t;
+    let guess = guess.min(events.len());
+    let (lo, hi) = if guess < events.len() && before(guess) {
+        // The answer lies past `guess`.
+        let (mut lo, mut step) = (guess, 1);
+        loop {
+            let next = lo + step;
+            if next >= events.len() || !before(next) {
+                break (lo + 1, next.min(events.len()));
+            }
+            (lo, step) = (next, 2 * step);
+        }
+    } else {
+        // The answer lies at or before `guess`.
+        let (mut hi, mut step) = (guess, 1);
+        loop {
+            if hi < step {
+                break (0, hi);
+            }
+            let next = hi - step;
+            if before(next) {
+                break (next + 1, hi);
+            }
+            (hi, step) = (next, 2 * step);
+        }
+    };
+    lo + events[lo..hi].partition_point(|event| event.t < t)
 }
 
 impl Buckets {
@@ -522,6 +570,33 @@ mod tests {
         }
         let dead = band.trim(0, keep_from, false, &mut |_| panic!("nothing is tracked"));
         (dead, band.bucket(0).len(), band.bucket(0).capacity())
+    }
+
+    /// Sought from any guess, in or past the bucket, the first event at or after any time is
+    /// where a search of the whole bucket finds it: over runs of equal times, gaps, and times
+    /// before and after all of them.
+    #[test]
+    fn the_first_event_from_a_guess_is_the_one_a_search_finds() {
+        let mut random = crate::testing::xorshift();
+        for len in (0..40).chain([100, 1_000, 4_097]) {
+            let mut t = 0;
+            let events: Vec<Event> = (0..len)
+                .map(|_| {
+                    t += [0, 0, 1, 3, 250][(random() % 5) as usize];
+                    Event { t, ..Event::default() }
+                })
+                .collect();
+            for _ in 0..200 {
+                let at = (random() % (t as u64 + 20)) as i64 - 10;
+                let guess = (random() % (len as u64 + 4)) as usize;
+                let found = super::first_from(&events, guess, at);
+                assert_eq!(found, events.partition_point(|event| event.t < at), "{len} events, from {guess}, t {at}");
+            }
+        }
+        assert_eq!(super::guess_position(10, 20, (100, 200), 150), 15);
+        assert_eq!(super::guess_position(10, 20, (100, 200), i64::MAX), 20);
+        assert_eq!(super::guess_position(10, 20, (100, 100), 150), 10, "no span to guess by");
+        assert_eq!(super::guess_position(0, 1 << 40, (-(1 << 62), 1 << 62), 0), 1 << 39);
     }
 
     /// A steady patch keeps its room from trim to trim (no shrink and regrow each sweep); a
