@@ -348,17 +348,17 @@ impl<'a> Band<'a> {
         } else {
             // O(1) when less than half is dead, which is most calls. (A middle event before
             // `keep_from` is entered: `keep_from` is at most the `T_k` of the tick just emitted.)
-            match events.get(events.len() / 2) {
-                Some(middle) if middle.t < keep_from => {}
-                Some(middle) => {
-                    self.middle[patch] = middle.t;
+            let middle = events.len() / 2;
+            let middle_t = match events.get(middle) {
+                Some(event) if event.t < keep_from => event.t,
+                Some(event) => {
+                    self.middle[patch] = event.t;
                     return 0;
                 }
                 None => return 0,
-            }
+            };
             // Past the middle, which is dead, and up to the newest entered event.
-            let middle = events.len() / 2;
-            let guess = guess_position(middle, *entered, (events[middle].t, self.newest[patch]), keep_from);
+            let guess = guess_position(middle, *entered, (middle_t, self.newest[patch]), keep_from);
             first_from(&events[..*entered], guess, keep_from)
         };
         if tracking {
