@@ -3,6 +3,7 @@ and ``Window.to_frame``, and a ``FrameStream`` ring of reused buffers."""
 
 from __future__ import annotations
 
+import pickle
 from typing import Any
 
 import numpy as np
@@ -224,3 +225,50 @@ def test_batches_come_in_the_streams_dtype() -> None:
     frames = [x for _, x in batched.batches(events, max_bytes=3 * 2 * 64 * 96 * 4)]
     assert len(frames) > 1 and all(x.dtype == np.uint8 for x in frames)
     assert np.concatenate(frames).tobytes() == pushed.push(events)[1].tobytes()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_indices_into_a_reused_buffer_equal_each_windows_indices(threads: int) -> None:
+    events = scene()
+    partitioner = astw.Partitioner(CONFIG, threads=threads)
+    out = np.full(len(events) + 5, -7, np.int64)
+    windows = []
+    for chunk in np.array_split(events, 37):
+        for window in partitioner.push(chunk):
+            got = window.indices_into(out)
+            assert got.base is out and got.tobytes() == window.indices.tobytes()
+            assert (out[len(window) :] == -7).all(), "slots past the window's indices are left alone"
+            out[: len(window)] = -7
+            windows.append(window)
+    windows += partitioner.flush()
+    # Windows read after later ticks, and restored ones, read alike.
+    for window in windows[::7] + [pickle.loads(pickle.dumps(windows[-3]))]:
+        np.testing.assert_array_equal(window.indices_into(out), window.indices)
+    tensor = Tensor(np.zeros(len(events), np.int64))
+    got = windows[-1].indices_into(tensor)
+    assert isinstance(got, Tensor) and got.array.tobytes() == windows[-1].indices.tobytes()
+    assert sum(len(window) for window in windows) > len(events)
+
+
+def test_indices_into_is_checked_with_advice_and_writes_nothing_it_refuses() -> None:
+    window = max(astw.partition(scene(), CONFIG), key=len)
+    short = np.full(len(window) - 1, 5, np.int64)
+    with pytest.raises(
+        ValueError, match=f"holds {len(window) - 1} indices but this window selects {len(window)}"
+    ):
+        window.indices_into(short)
+    assert (short == 5).all()
+    readonly = np.zeros(len(window), np.int64)
+    readonly.flags.writeable = False
+    cases: list[tuple[Any, type[Exception], str]] = [
+        (np.zeros(len(window), np.int32), TypeError, "one-dimensional int64 array, got int32"),
+        (np.zeros((2, len(window)), np.int64), TypeError, "one-dimensional int64"),
+        (np.zeros(2 * len(window), np.int64)[::2], ValueError, "C-contiguous"),
+        (readonly, ValueError, "writable"),
+        ([0] * len(window), TypeError, "NumPy array, a tensor"),
+    ]
+    for out, error, message in cases:
+        with pytest.raises(error, match=message):
+            window.indices_into(out)
+    buffer = memoryview(bytearray(8 * len(window))).cast("q")  # a writable int64 buffer
+    assert window.indices_into(buffer).tobytes() == window.indices.tobytes() == bytes(buffer)

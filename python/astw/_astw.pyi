@@ -93,6 +93,9 @@ class Window:
     def indices(self) -> npt.NDArray[np.int64]:
         """Stream positions of the selected events, ascending; read-only and shared between
         accesses (``.copy()`` it to modify it). ``MemoryError`` where they cannot be allocated."""
+    def indices_into(self, out: Any) -> Any:
+        """``indices`` written into ``out`` (1-D int64, at least ``len(window)``: an array, a
+        tensor through DLPack or a writable buffer), returned as ``out[:len(window)]``."""
     @property
     def events(self) -> np.ndarray[Any, np.dtype[np.void]]: ...
     @overload

@@ -148,6 +148,20 @@ impl Window {
         }
     }
 
+    /// [`Window::indices`] written to the front of `out`: how many, or `Err(count)`, nothing
+    /// written, where `out` holds fewer than the `count` selected (see
+    /// [`Selection::indices_into`]).
+    pub fn indices_into(&self, out: &mut [i64]) -> Result<usize, usize> {
+        match &self.given {
+            Some(given) => {
+                let count = given.0.len();
+                out.get_mut(..count).ok_or(count)?.copy_from_slice(&given.0);
+                Ok(count)
+            }
+            None => self.with_selection(|selection| selection.indices_into(out)),
+        }
+    }
+
     /// [`Window::indices`], or `None` where the process has no room left for them.
     pub fn try_indices(&self) -> Option<Vec<i64>> {
         match &self.given {
@@ -303,6 +317,17 @@ mod tests {
                 let whole = restored.with_selection(|selection| selection.is_whole());
                 assert_eq!(whole, indices.windows(2).all(|pair| pair[1] == pair[0] + 1));
                 assert!(whole || !window.with_selection(|selection| selection.is_whole()));
+                for window in [window, &restored] {
+                    // Into a reused buffer: the indices, and nothing written past them or into
+                    // a buffer too short.
+                    let mut out = vec![-1; indices.len() + 9];
+                    assert_eq!(window.indices_into(&mut out), Ok(indices.len()));
+                    assert_eq!((&out[..indices.len()], &out[indices.len()..]), (&indices[..], &[-1; 9][..]));
+                    let mut short = vec![-1; indices.len().saturating_sub(1)];
+                    let refused =
+                        window.indices_into(&mut short).map_err(|count| (count, short.iter().all(|&i| i == -1)));
+                    assert_eq!(refused, if indices.is_empty() { Ok(0) } else { Err((indices.len(), true)) });
+                }
                 assert_eq!(parts(&restored), (indices, records), "window {}", window.index);
                 assert_eq!(restored.with_selection(|s| s.count()), window.with_selection(|s| s.count()));
                 assert_eq!((restored.lookback(), restored.density()), (window.lookback(), window.density()));

@@ -86,6 +86,25 @@ pub(crate) fn checked<'py>(
         };
         return Err(PyValueError::new_err(format!("out= must have shape {wanted}, got {shape:?}")));
     }
+    writable(array)
+}
+
+/// `out` checked to take a window's indices: one-dimensional int64, C-contiguous and
+/// writable, of any length (the window says whether it holds them all).
+pub(crate) fn checked_indices<'py>(out: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let array = array(out)?;
+    let name: String = array.dtype().getattr("name")?.extract()?;
+    if name != "int64" || array.ndim() != 1 {
+        return Err(PyTypeError::new_err(format!(
+            "out= must be a one-dimensional int64 array, got {name} of shape {:?}",
+            array.shape()
+        )));
+    }
+    Ok(writable(array)?.cast_into::<PyArray1<i64>>()?)
+}
+
+/// `array` itself once it is C-contiguous and writable.
+fn writable(array: Bound<'_, PyUntypedArray>) -> PyResult<Bound<'_, PyUntypedArray>> {
     if !array.is_c_contiguous() {
         return Err(PyValueError::new_err(
             "out= must be C-contiguous: pass numpy.ascontiguousarray(out), or a tensor's .contiguous()",

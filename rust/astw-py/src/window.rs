@@ -87,6 +87,35 @@ impl Window {
         Ok(indices.bind(py).clone())
     }
 
+    /// `indices` written into `out`, memory the caller owns and reuses from window to window
+    /// (a one-dimensional int64 NumPy array, a tensor through DLPack or a writable int64
+    /// buffer, of at least `len(window)`; the rest of it is left as it was), returned as
+    /// `out[:len(window)]`, a view (a tensor for a tensor). A live stream that reads every
+    /// window's indices this way writes warm memory, where `indices` allocates afresh.
+    ///
+    /// >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
+    /// >>> buffer = np.empty(len(events), np.int64)
+    /// >>> for w in astw.partition(events, astw.Config(width=640, height=480)):
+    /// ...     indices = w.indices_into(buffer)
+    /// >>> bool((indices == w.indices).all()), indices.base is buffer
+    /// (True, True)
+    fn indices_into<'py>(&self, py: Python<'py>, out: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let array = crate::out::checked_indices(out)?;
+        let (held, written) = {
+            let mut writable = array.try_readwrite()?;
+            let slots = writable.as_slice_mut()?;
+            let inner = &self.inner;
+            (slots.len(), py.detach(|| inner.indices_into(slots)))
+        };
+        let count = written.map_err(|count| {
+            PyValueError::new_err(format!(
+                "out= holds {held} indices but this window selects {count}: pass one of at least \
+                 len(window) (no window selects more than the events pushed so far)"
+            ))
+        })?;
+        crate::out::first(&crate::out::written(out, array.as_untyped(), None)?, count)
+    }
+
     /// `EVENT_DTYPE` `(S,)`: the selected events in stream order (polarity as 0/1).
     #[getter]
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {

@@ -351,6 +351,27 @@ impl<'a> Selection<'a> {
         indices_of(&bits, lo, count, self.pool)
     }
 
+    /// Writes the global indices of the selected events, ascending, to the front of `out`
+    /// and returns how many (the rest of `out` is left as it was); `Err(count)`, with nothing
+    /// written, where `out` holds fewer than the `count` selected. A stream that reads every
+    /// window's indices into one reused buffer writes warm memory, where each new `Vec` of
+    /// [`Selection::indices`] may land in fresh pages the kernel must zero.
+    pub fn indices_into(&self, out: &mut [i64]) -> Result<usize, usize> {
+        if self.whole {
+            let count = (self.hi - self.lo) as usize;
+            let out = out.get_mut(..count).ok_or(count)?;
+            for (slot, index) in out.iter_mut().zip(self.lo as i64..) {
+                *slot = index;
+            }
+            return Ok(count);
+        }
+        let (bits, lo, count) = self.bitmap();
+        // Cut to the indices, so that no slot past them is written (see [`word_indices`]).
+        let out = out.get_mut(..count).ok_or(count)?;
+        fill_indices(&bits, lo, count, self.pool, out);
+        Ok(count)
+    }
+
     /// The selected events in stream order as packed `EVENT_DTYPE` records
     /// ([`EVENT_RECORD_SIZE`] bytes each).
     pub fn records(&self) -> Vec<u8> {
@@ -398,11 +419,19 @@ impl<'a> Selection<'a> {
 fn indices_of(bits: &[u64], lo: u64, count: usize, pool: Option<&rayon::ThreadPool>) -> Vec<i64> {
     // The slack past the last index (see [`word_indices`]) is written too, then cut off.
     let mut indices = vec![0i64; count + INDICES_SLACK];
+    fill_indices(bits, lo, count, pool, &mut indices);
+    indices.truncate(count);
+    indices
+}
+
+/// [`indices_of`] written to the front of `out`, which holds at least `count`; past them, up
+/// to [`INDICES_SLACK`] slots may be written too.
+fn fill_indices(bits: &[u64], lo: u64, count: usize, pool: Option<&rayon::ThreadPool>, out: &mut [i64]) {
     match pool.filter(|_| count >= PARALLEL_INDICES) {
-        None => write_indices(bits, lo, &mut indices),
+        None => write_indices(bits, lo, out),
         Some(pool) => {
             let parts = pool.current_num_threads() + 1;
-            let (mut words, mut base, mut out) = (bits, lo, &mut indices[..]);
+            let (mut words, mut base, mut out) = (bits, lo, out);
             pool.in_place_scope(|scope| {
                 for _ in 1..parts {
                     let (len, set) = words_holding(words, count / parts);
@@ -415,8 +444,6 @@ fn indices_of(bits: &[u64], lo: u64, count: usize, pool: Option<&rayon::ThreadPo
             });
         }
     }
-    indices.truncate(count);
-    indices
 }
 
 /// How many of the first words of `words` it takes for their set bits to reach `share` (all
