@@ -87,8 +87,8 @@ fn density_tick(c: &mut Criterion) {
         let config = Config::new(width, height).unwrap();
         let mut grid = Grid::new(&config);
         let mut density = Density::new(grid.patches());
-        for patch in (0..grid.patches() as u32).step_by(3) {
-            density.enter(patch);
+        for patch in (0..grid.patches()).step_by(3) {
+            density.shift(patch, 1);
         }
         group.throughput(Throughput::Elements(grid.patches() as u64));
         let mut lookback = vec![0; grid.patches()];

@@ -36,16 +36,11 @@ impl Density {
         Density { counts: vec![0.0; patches], smoothed: vec![0.0; patches], ticks: 0 }
     }
 
-    /// An event of `patch` entered `[T - R, T)`.
+    /// `by` more events of `patch` inside `[T - R, T)` (fewer where negative): the counts are
+    /// integers held exactly, so a patch's total added at once equals its events one by one.
     #[inline]
-    pub fn enter(&mut self, patch: u32) {
-        self.counts[patch as usize] += 1.0;
-    }
-
-    /// An event of `patch` left `[T - R, T)`.
-    #[inline]
-    pub fn leave(&mut self, patch: u32) {
-        self.counts[patch as usize] -= 1.0;
+    pub fn shift(&mut self, patch: usize, by: i64) {
+        self.counts[patch] += by as f64;
     }
 
     /// Computes `Db_k` and `G` for one tick whose reference span is `reference` (= R), writes
@@ -249,11 +244,11 @@ mod tests {
                 let level = [0, 0, 0, 0, 1, 30, 5_000, 5_000, 5_000][(patch / grid.cols + tick) % 9];
                 let target = (state >> 40) as i64 % (level + 1);
                 while *count < target {
-                    density.enter(patch as u32);
+                    density.shift(patch, 1);
                     *count += 1;
                 }
                 while *count > target {
-                    density.leave(patch as u32);
+                    density.shift(patch, -1);
                     *count -= 1;
                 }
             }
@@ -295,7 +290,7 @@ mod tests {
         let mut grid = Grid::new(&config);
         let mut density = Density::new(1);
         for _ in 0..100 {
-            density.enter(0);
+            density.shift(0, 1);
         }
         let mut lookback = [0];
         let (step, _) = density.update(&mut grid, &config, 10_000, 1, &mut lookback, true);
@@ -304,7 +299,7 @@ mod tests {
         assert_eq!(step, (1.7 / d).floor() as i64);
         // Second tick, no events left: the EMA halves the density.
         for _ in 0..100 {
-            density.leave(0);
+            density.shift(0, -1);
         }
         density.update(&mut grid, &config, 10_000, 1, &mut lookback, true);
         assert_eq!(density.smoothed()[0], 0.5 * 0.0 + 0.5 * d);

@@ -458,8 +458,10 @@ impl Partitioner {
             };
             let reference = clock.reference_span(self.config.t_ref);
             let density = &mut self.density;
-            self.entered = self.log.enter_below(self.entered, t_end, |patch| density.enter(patch));
-            self.left = self.log.scan_below(self.left, t_end - reference, |patch| density.leave(patch));
+            (self.entered, self.left) =
+                self.log.move_span((self.entered, t_end), (self.left, t_end - reference), |patch, by| {
+                    density.shift(patch, by)
+                });
             // L = max(G, T_k - T_prev): a patch never looks back less than the clock moved.
             let moved = t_end - clock.previous;
             let (min_step, longest) = match (&mut self.occupancy, counted) {

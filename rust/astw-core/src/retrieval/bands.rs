@@ -5,7 +5,8 @@
 //! patches and each band is one task: the same steps in the same order per patch, hence the
 //! same buckets, windows and indices on any number of threads. What is shared stays on the
 //! calling thread: the stream-ordered log, the clock's counts, entering the events before a
-//! tick (a band would have to pass over all of them to find its own), and the selection's
+//! tick (a band would have to pass over all of them to find its own; a tick's many are
+//! tallied by patch on every thread instead, see [`super::tally`]), and the selection's
 //! bits (a band hands over the bits it would flip, applied after the bands; different
 //! patches' events are different bits, so their order is free). Bands are cut where they
 //! balance the events of a recent large chunk.
@@ -281,6 +282,15 @@ impl Split {
         }
     }
 
+    /// The threads besides the calling one that a large step of a banded grid is split over
+    /// (none on a smaller grid, see [`BANDED_GRID`]).
+    pub(super) fn banded_pool(&self) -> Option<&rayon::ThreadPool> {
+        match self {
+            Split::Bands(workers) if workers.banded => Some(&workers.pool),
+            _ => None,
+        }
+    }
+
     /// Whether a large step runs on the bands (else on the calling thread, whose flips need
     /// not wait for other bands' and are applied at once).
     fn in_bands(&self) -> bool {
@@ -298,30 +308,18 @@ impl Split {
         self.run(buckets, false, |band, scratch| append_band(band, scratch, events, patches, global, false));
     }
 
-    /// Enters the events of the stream-ordered `patches` and `t` below `limit` into their
-    /// buckets' entered parts (their bits are set by the caller), calling `visit(patch)` for
-    /// each (the clock's counts, in the same pass); returns how many entered. On the calling
-    /// thread: a band would have to pass over every entering event to find its own, which
-    /// costs about what entering them does.
-    pub(super) fn enter(
-        buckets: &mut Buckets,
-        patches: &[u32],
-        t: &[i64],
-        limit: i64,
-        mut visit: impl FnMut(u32),
-    ) -> usize {
+    /// Enters the events of the stream-ordered `patches` and `t` into their buckets' entered
+    /// parts (their bits are set by the caller), calling `visit(patch)` for each (the clock's
+    /// counts, in the same pass). On the calling thread: a band would have to pass over every
+    /// entering event to find its own, which costs about what entering them does (many
+    /// entering events are tallied instead, see [`super::tally`]).
+    pub(super) fn enter(buckets: &mut Buckets, patches: &[u32], t: &[i64], mut visit: impl FnMut(usize)) {
         let tracking = buckets.tracking;
         let (mut band, _) = buckets.whole();
-        let mut entered = 0;
         for (&patch, &t) in patches.iter().zip(t) {
-            if t >= limit {
-                break;
-            }
-            visit(patch);
+            visit(patch as usize);
             band.enter(patch as usize, t, tracking);
-            entered += 1;
         }
-        entered
     }
 
     /// Moves every patch's window start (see [`Band::select`]), on the bands of a banded grid.

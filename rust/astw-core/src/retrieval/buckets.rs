@@ -238,6 +238,19 @@ impl<'a> Band<'a> {
         }
     }
 
+    /// [`Band::enter`] of the next `count` events of local patch `patch`, the last at `last`.
+    #[inline]
+    pub(super) fn enter_run(&mut self, patch: usize, count: usize, last: i64, tracking: bool) {
+        let first = self.entered[patch];
+        self.entered[patch] += count;
+        self.newest[patch] = last;
+        // A window start's event is entered, so older than any entering: only an empty
+        // window's start moves, to the first of them.
+        if tracking && self.start_t[patch] == i64::MAX {
+            self.start_t[patch] = self.events[patch][first].t;
+        }
+    }
+
     /// Puts a patch's window start at position `start` of its entered events, with the
     /// timestamps at and before it.
     #[inline]

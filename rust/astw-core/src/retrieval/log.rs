@@ -11,6 +11,7 @@ use std::sync::{Arc, RwLockReadGuard};
 use super::bands::{Grouped, Split, Sweep};
 use super::buckets::{Buckets, Event};
 use super::lease::Shared;
+use super::tally::{self, Tally};
 use crate::recycle::Spare;
 #[cfg(test)]
 use crate::EventsView;
@@ -39,6 +40,8 @@ pub struct EventLog {
     /// Appended events not yet in their buckets, in stream order: small chunks wait here
     /// until there are enough of them to go in grouped (see [`EventLog::append`]).
     staged: Vec<Pixel>,
+    /// Scratch for ticks that move many events (see [`super::tally`]).
+    tally: Tally,
     /// Whether its memory goes to the next log once it is dropped (not a short-lived copy's,
     /// which would take the place of a real log's).
     recycled: bool,
@@ -81,6 +84,7 @@ impl EventLog {
             patches,
             split,
             staged,
+            tally: Tally::default(),
             recycled: true,
         }
     }
@@ -200,35 +204,62 @@ impl EventLog {
 
     /// Positions in the stream-ordered log of the events from global index `from` on whose
     /// timestamp is below `limit`.
-    fn run_below(&self, from: u64, limit: i64) -> std::ops::Range<usize> {
+    pub(super) fn run_below(&self, from: u64, limit: i64) -> std::ops::Range<usize> {
         let first = (from - self.offset) as usize;
-        first..first + self.t[first..].iter().take_while(|&&t| t < limit).count()
+        first..first + self.t[first..].partition_point(|&t| t < limit)
     }
 
-    /// Walks the events from global index `from` on while their timestamp is below `limit`,
-    /// calling `visit(patch)`; returns the index of the first event not visited.
-    #[inline]
-    pub fn scan_below(&self, from: u64, limit: i64, mut visit: impl FnMut(u32)) -> u64 {
-        let run = self.run_below(from, limit);
-        self.patch[run.clone()].iter().for_each(|&patch| visit(patch));
-        from + run.len() as u64
+    /// Moves the clock's reference span `[T - R, T)` on to tick `t_end`: the events from
+    /// global index `entered` on below `t_end` enter it, and their buckets' entered parts
+    /// (they become selectable), and those from `left` on below `leave_below` leave it.
+    /// `shift(patch, by)` is told each patch's change in events inside the span: once per
+    /// patch where the tick moves many (see [`super::tally`]), else `+1` or `-1` per event.
+    /// Returns the new `(entered, left)`.
+    pub fn move_span(
+        &mut self,
+        (entered, t_end): (u64, i64),
+        (left, leave_below): (u64, i64),
+        shift: impl FnMut(usize, i64),
+    ) -> (u64, u64) {
+        let (entering, leaving) = (self.run_below(entered, t_end), self.run_below(left, leave_below));
+        let tallied = tally::pays(entering.len() + leaving.len(), self.patches);
+        self.move_runs(entering, leaving, tallied, shift)
     }
 
-    /// [`EventLog::scan_below`] that also moves each visited event into its bucket's entered
-    /// part, in the same pass: the events before `limit` become selectable.
-    pub fn enter_below(&mut self, from: u64, limit: i64, visit: impl FnMut(u32)) -> u64 {
-        if !self.retrieval {
-            return self.scan_below(from, limit, visit);
+    /// [`EventLog::move_span`] of the events at positions `entering` and `leaving`, by tally
+    /// or event by event.
+    pub(super) fn move_runs(
+        &mut self,
+        entering: std::ops::Range<usize>,
+        leaving: std::ops::Range<usize>,
+        tallied: bool,
+        mut shift: impl FnMut(usize, i64),
+    ) -> (u64, u64) {
+        let entered = self.offset + entering.start as u64;
+        let moved = (self.offset + entering.end as u64, self.offset + leaving.end as u64);
+        if self.retrieval {
+            self.unstage();
         }
-        self.unstage();
-        let first = (from - self.offset) as usize;
-        let mut buckets = self.shared.write();
-        let to = from + Split::enter(&mut buckets, &self.patch[first..], &self.t[first..], limit, visit) as u64;
+        let mut buckets = self.retrieval.then(|| self.shared.write());
+        let tracking = buckets.as_ref().is_some_and(|buckets| buckets.tracking);
+        let (patches, t) = (&self.patch[entering.clone()], &self.t[entering]);
+        let leaving = &self.patch[leaving];
+        if tallied {
+            self.tally.count(self.patches, (patches, t), leaving, self.split.banded_pool());
+            let mut band = buckets.as_mut().map(|buckets| buckets.whole().0);
+            self.tally.apply(band.as_mut().map(|band| (band, tracking)), shift);
+        } else {
+            match buckets.as_mut() {
+                Some(buckets) => Split::enter(buckets, patches, t, |patch| shift(patch, 1)),
+                None => patches.iter().for_each(|&patch| shift(patch as usize, 1)),
+            }
+            leaving.iter().for_each(|&patch| shift(patch as usize, -1));
+        }
         // Every entering event is selected (see [`super::buckets::Band::enter`]).
-        if buckets.tracking {
-            buckets.selected.bits.set_range(from, to);
+        if let Some(buckets) = buckets.as_mut().filter(|_| tracking) {
+            buckets.selected.bits.set_range(entered, moved.0);
         }
-        to
+        moved
     }
 
     /// Makes the pending tick `t_end`'s selection the windows `[t_end - lookback, t_end)`,
@@ -440,7 +471,7 @@ mod tests {
         log.append(&EventsView::from_slices(&x, &y, &t, &p), &grid, true);
         assert_eq!((log.total(), log.held()), (n as u64, n as u64));
         let mut seen = 0;
-        assert_eq!(log.enter_below(0, 20, |_| seen += 1), 20);
+        assert_eq!(log.move_span((0, 20), (0, 0), |_, by| seen += by), (20, 0));
         assert_eq!(seen, 20);
         assert_eq!(log.buckets().entered[1], 10);
         // Events 13, 15, 17, 19 of patch 1 have t >= 12 and t < 20.
@@ -448,7 +479,8 @@ mod tests {
         assert_eq!(run, vec![13, 15, 17, 19]);
         assert_eq!(log.lower_bound(4_000), 4_000);
         assert_eq!(log.lower_bound(i64::MAX), n as u64);
-        assert_eq!(log.scan_below(5, 20, |_| {}), 20);
+        assert_eq!(log.move_span((20, 20), (5, 20), |_, by| seen += by), (20, 20));
+        assert_eq!(seen, 5);
     }
 
     #[test]
@@ -462,7 +494,7 @@ mod tests {
         let events = EventsView::from_slices(&x, &y, &t, &p);
         let fill = |log: &mut EventLog| {
             log.append(&events, &grid, true);
-            log.enter_below(0, 4_000, |_| {});
+            log.move_span((0, 4_000), (0, 0), |_, _| {});
         };
         let mut used = EventLog::with_retrieval(grid.patches(), true);
         fill(&mut used);
@@ -558,7 +590,7 @@ mod tests {
             let (x, y): (Vec<u16>, Vec<u16>) = events.iter().map(|event| (event.1, event.2)).unzip();
             log.append(&EventsView::from_slices(&x, &y, &t, &vec![1; t.len()]), &grid, true);
             let now = (ms + 1) * 1_000;
-            entered = log.enter_below(entered, now, |_| {});
+            entered = log.move_span((entered, now), (entered, i64::MIN), |_, _| {}).0;
             log.drop_before(log.lower_bound(now - span), now - span);
             most = most.max(room(&log));
         }
@@ -576,7 +608,7 @@ mod tests {
         let (x, y, p) = (vec![1u16; n], vec![0u16; n], vec![0u8; n]);
         let t: Vec<i64> = (0..n as i64).collect();
         log.append(&EventsView::from_slices(&x, &y, &t, &p), &grid, true);
-        log.enter_below(0, 9_000, |_| {});
+        log.move_span((0, 9_000), (0, 0), |_, _| {});
         for _ in 0..8 {
             log.drop_before(8_000, 8_500);
         }
