@@ -71,7 +71,7 @@ impl EventLog {
     }
 
     fn in_storage(patches: usize, retrieval: bool, storage: Storage, mut split: Split) -> Self {
-        let Storage { t, patch, buckets, grouped, bits, staged } = storage;
+        let Storage { t, patch, buckets, grouped, bits, staged, tally } = storage;
         split.give_grouped(grouped);
         EventLog {
             retrieval,
@@ -84,7 +84,7 @@ impl EventLog {
             patches,
             split,
             staged,
-            tally: Tally::default(),
+            tally,
             recycled: true,
         }
     }
@@ -351,6 +351,7 @@ struct Storage {
     grouped: Grouped,
     bits: Vec<u64>,
     staged: Vec<Pixel>,
+    tally: Tally,
 }
 
 static SPARE: Spare<Storage> = Spare::new();
@@ -417,6 +418,7 @@ impl Storage {
             + self.grouped.bytes()
             + self.bits.capacity() * 8
             + self.staged.capacity() * size_of::<Pixel>()
+            + self.tally.bytes()
     }
 }
 
@@ -443,6 +445,7 @@ impl EventLog {
             grouped: self.split.take_grouped(),
             staged: std::mem::take(&mut self.staged),
             bits: std::mem::take(&mut buckets.selected.bits.words),
+            tally: std::mem::take(&mut self.tally),
         };
         drop(buckets);
         storage.t.clear();

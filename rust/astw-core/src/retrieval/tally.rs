@@ -44,8 +44,8 @@ struct Slot {
     last: i64,
 }
 
-/// The threads' per-patch counts of one tick's moving events, kept for the next tick (all
-/// zero between ticks).
+/// The threads' per-patch counts of one tick's moving events, kept for the next tick and
+/// the next log (all zero between ticks).
 #[derive(Debug, Default)]
 pub(super) struct Tally {
     parts: Vec<Vec<Slot>>,
@@ -132,6 +132,11 @@ impl Tally {
             }
         }
         self.used = 0;
+    }
+
+    /// Bytes of scratch held.
+    pub(super) fn bytes(&self) -> usize {
+        self.parts.iter().map(|part| part.capacity() * std::mem::size_of::<Slot>()).sum()
     }
 }
 
