@@ -222,7 +222,8 @@ impl EventLog {
         shift: impl FnMut(usize, i64),
     ) -> (u64, u64) {
         let (entering, leaving) = (self.run_below(entered, t_end), self.run_below(left, leave_below));
-        let tallied = tally::pays(entering.len() + leaving.len(), self.patches);
+        // A clock-only log's event costs one read-modify-write, what a tally's count costs.
+        let tallied = self.retrieval && tally::pays(entering.len() + leaving.len(), self.patches);
         self.move_runs(entering, leaving, tallied, shift)
     }
 
