@@ -261,8 +261,8 @@ def test_indices_into_is_checked_with_advice_and_writes_nothing_it_refuses() -> 
     readonly = np.zeros(len(window), np.int64)
     readonly.flags.writeable = False
     cases: list[tuple[Any, type[Exception], str]] = [
-        (np.zeros(len(window), np.int32), TypeError, "one-dimensional int64 array, got int32"),
-        (np.zeros((2, len(window)), np.int64), TypeError, "one-dimensional int64"),
+        (np.zeros(len(window), np.int32), TypeError, "must be int64 for indices, got int32"),
+        (np.zeros((2, len(window)), np.int64), ValueError, r"one-dimensional, got shape \[2, "),
         (np.zeros(2 * len(window), np.int64)[::2], ValueError, "C-contiguous"),
         (readonly, ValueError, "writable"),
         ([0] * len(window), TypeError, "NumPy array, a tensor"),

@@ -94,11 +94,11 @@ pub(crate) fn checked<'py>(
 pub(crate) fn checked_indices<'py>(out: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<i64>>> {
     let array = array(out)?;
     let name: String = array.dtype().getattr("name")?.extract()?;
-    if name != "int64" || array.ndim() != 1 {
-        return Err(PyTypeError::new_err(format!(
-            "out= must be a one-dimensional int64 array, got {name} of shape {:?}",
-            array.shape()
-        )));
+    if name != "int64" {
+        return Err(PyTypeError::new_err(format!("out= must be int64 for indices, got {name}")));
+    }
+    if array.ndim() != 1 {
+        return Err(PyValueError::new_err(format!("out= must be one-dimensional, got shape {:?}", array.shape())));
     }
     Ok(writable(array)?.cast_into::<PyArray1<i64>>()?)
 }

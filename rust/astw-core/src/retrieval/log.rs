@@ -228,7 +228,7 @@ impl EventLog {
     }
 
     /// [`EventLog::move_span`] of the events at positions `entering` and `leaving`, by tally
-    /// or event by event.
+    /// (where `tallied` and the log has buckets) or event by event.
     pub(super) fn move_runs(
         &mut self,
         entering: std::ops::Range<usize>,
@@ -245,16 +245,18 @@ impl EventLog {
         let tracking = buckets.as_ref().is_some_and(|buckets| buckets.tracking);
         let (patches, t) = (&self.patch[entering.clone()], &self.t[entering]);
         let leaving = &self.patch[leaving];
-        if tallied {
-            self.tally.count(self.patches, (patches, t), leaving, self.split.banded_pool());
-            let mut band = buckets.as_mut().map(|buckets| buckets.whole().0);
-            self.tally.apply(band.as_mut().map(|band| (band, tracking)), shift);
-        } else {
-            match buckets.as_mut() {
-                Some(buckets) => Split::enter(buckets, patches, t, |patch| shift(patch, 1)),
-                None => patches.iter().for_each(|&patch| shift(patch as usize, 1)),
+        match buckets.as_mut() {
+            Some(buckets) if tallied => {
+                self.tally.count(self.patches, (patches, t), leaving, self.split.banded_pool());
+                self.tally.apply(&mut buckets.whole().0, tracking, shift);
             }
-            leaving.iter().for_each(|&patch| shift(patch as usize, -1));
+            by_event => {
+                match by_event {
+                    Some(buckets) => Split::enter(buckets, patches, t, |patch| shift(patch, 1)),
+                    None => patches.iter().for_each(|&patch| shift(patch as usize, 1)),
+                }
+                leaving.iter().for_each(|&patch| shift(patch as usize, -1));
+            }
         }
         // Every entering event is selected (see [`super::buckets::Band::enter`]).
         if let Some(buckets) = buckets.as_mut().filter(|_| tracking) {

@@ -109,7 +109,7 @@ impl Tally {
     /// Hands each patch its totals of the last count, clearing them: its entering events to
     /// its bucket in `band` (the whole grid; `tracking` as the buckets are) and its change in
     /// events inside the span to `shift(patch, entering - leaving)`, where nonzero.
-    pub(super) fn apply(&mut self, mut band: Option<(&mut Band<'_>, bool)>, mut shift: impl FnMut(usize, i64)) {
+    pub(super) fn apply(&mut self, band: &mut Band<'_>, tracking: bool, mut shift: impl FnMut(usize, i64)) {
         let parts = &mut self.parts[..self.used];
         let grid = parts.first().map_or(0, Vec::len);
         for patch in 0..grid {
@@ -122,9 +122,7 @@ impl Tally {
                 leaving += slot.leaving;
             }
             if entering > 0 {
-                if let Some((band, tracking)) = band.as_mut() {
-                    band.enter_run(patch, entering as usize, last, *tracking);
-                }
+                band.enter_run(patch, entering as usize, last, tracking);
             }
             let by = i64::from(entering) - i64::from(leaving);
             if by != 0 {
