@@ -109,7 +109,7 @@ def test_channels(kind: str, bins: int | None, channels: int) -> None:
 def test_threads_give_identical_output() -> None:
     for kind in astw.KINDS:
         one = astw.frames(SCENE, CONFIG, kind, threads=1)
-        for threads in (2, 10_000):  # more threads than frames: only as many start
+        for threads in (2, 256):  # more threads than frames: only as many start
             many = astw.frames(SCENE, CONFIG, kind, threads=threads)
             np.testing.assert_array_equal(one[0], many[0])
             assert one[1].tobytes() == many[1].tobytes()

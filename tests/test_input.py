@@ -17,6 +17,7 @@ from conftest import window_record
 
 import astw
 from astw.synthetic import bars
+from astw.tonic import ToASTWFrames
 
 CONFIG = astw.Config(width=32, height=24, dt_min=200, dt_max=5_000, t_ref=5_000)
 
@@ -308,6 +309,30 @@ def first_window() -> astw.Window:
 def test_integers_beyond_64_bits_are_refused_naming_them(call: Callable[[], Any], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         call()
+
+
+MOST_THREADS = 256  # a pool of threads takes time growing with their square to start
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda threads: astw.Partitioner(CONFIG, threads=threads),
+        lambda threads: astw.partition(scene_events(), CONFIG, threads=threads),
+        lambda threads: astw.frames(scene_events(), CONFIG, threads=threads),
+        lambda threads: astw.FrameStream(CONFIG, threads=threads),
+        lambda threads: ToASTWFrames(sensor_size=(32, 24, 2), threads=threads),
+    ],
+)
+def test_thread_counts_are_refused_past_the_most_before_any_thread_starts(call: Callable[[int], Any]) -> None:
+    for threads in (MOST_THREADS + 1, 40_000):
+        message = rf"threads must be a whole number from 1 to 256 .*, got {threads}"
+        with pytest.raises(ValueError, match=message):
+            call(threads)
+    call(MOST_THREADS)  # the most is allowed (this small grid has fewer patches: it runs on one)
+    assert astw.Partitioner(CONFIG, threads=MOST_THREADS).threads == 1
+    widest = astw.partition(scene_events(), CONFIG, threads=MOST_THREADS)
+    assert records(scene_events()) == [window_record(w) for w in widest]
 
 
 def test_window_to_frame_checks_argument_types() -> None:

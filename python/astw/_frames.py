@@ -92,8 +92,8 @@ def frames(
     ``kind`` is "count" (C = 2, per polarity), "binary" (C = 1), "time_surface" (C = 2),
     "exp_time_surface" (C = 2, ``exp(-(t_end - t_last) / tau)``, ``tau`` in time units),
     "voxel" (C = bins, default 5) or "stacked_histogram" (C = 2 * bins, default 10, counts
-    clipped at ``cutoff``). Windows render in parallel on ``threads`` threads (None = one per
-    core; never more than there are frames) with the GIL released; the result is one
+    clipped at ``cutoff``). Windows render in parallel on ``threads`` threads (1 to 256, None = one
+    per core; never more than there are frames) with the GIL released; the result is one
     C-contiguous array (float32, or ``dtype="int16"``/``"uint8"``: rounded and saturated, RVT's
     uint8 a quarter of the bytes) that ``torch.from_numpy`` takes without a copy. With more than
     one thread the recording is grouped by patch once (24 bytes per event) so that every thread

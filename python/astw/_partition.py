@@ -23,7 +23,7 @@ class Partitioner(_astw.Partitioner):
     A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again.
     Any thread may call it; calls take turns.
 
-    ``threads``: the threads (None: one per core) its buckets, a band of patches each, and a
+    ``threads``: the threads (1 to 256; None: one per core) its buckets, a band of patches each, and a
     window's indices from 2^18 on are worked on; the windows are the same on any number. It pays
     on large sensors and large chunks (a 1280 x 720 stream at 20 Mev/s: 1.3-1.6x on two cores);
     ``threads=1`` keeps every step on the calling thread.

@@ -121,6 +121,28 @@ impl Parameters {
 /// every sum of a time and a window the engine forms stays inside an i64.
 pub const MAX_SPAN: i64 = 1 << 61;
 
+/// The most threads one partitioner or rendering call runs on. The work's serial share bounds
+/// the speed-up well below this (docs/design.md), and starting a pool takes time growing with
+/// the square of its threads: 256 start in tens of milliseconds, 40,000 would take hours.
+pub const MOST_THREADS: usize = 256;
+
+/// The threads a `threads` argument runs on: 0 is one per core (at most [`MOST_THREADS`]),
+/// any other count up to [`MOST_THREADS`] is itself.
+///
+/// ```
+/// use astw_core::{threads_for, MOST_THREADS};
+/// assert_eq!(threads_for(3), Ok(3));
+/// assert!((1..=MOST_THREADS).contains(&threads_for(0).unwrap()));
+/// assert!(threads_for(MOST_THREADS + 1).is_err());
+/// ```
+pub fn threads_for(threads: usize) -> Result<usize, ConfigError> {
+    match threads {
+        0 => Ok(std::thread::available_parallelism().map_or(1, usize::from).min(MOST_THREADS)),
+        1..=MOST_THREADS => Ok(threads),
+        _ => Err(invalid("threads", format!("must be at most {MOST_THREADS} (0 for one per core)"), threads)),
+    }
+}
+
 /// `t_ref * (kernel * patch_size)^2` must stay below this so that `R * A` is an exact double.
 const EXACT_PRODUCT_LIMIT: u128 = 1 << 53;
 
@@ -298,5 +320,24 @@ mod tests {
             assert_eq!(err.name, name);
             assert!(err.to_string().starts_with(name));
         }
+    }
+
+    /// Every entry point taking a thread count refuses one past the most, before it starts any.
+    #[test]
+    fn thread_counts_past_the_most_are_refused_by_every_entry_point() {
+        use crate::{frames, EventsView, FrameStream, Partitioner, Representation};
+        let config = Config::new(64, 48).unwrap();
+        let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
+        let events = EventsView::from_slices(&x, &y, &t, &p);
+        for threads in [MOST_THREADS + 1, 40_000, usize::MAX] {
+            let refused = threads_for(threads).unwrap_err();
+            assert_eq!(refused.to_string(), format!("threads must be at most 256 (0 for one per core), got {threads}"));
+            assert_eq!(Partitioner::with_threads(config.clone(), None, threads).unwrap_err(), refused);
+            let stream = FrameStream::with_threads(config.clone(), None, Representation::Count, None, threads);
+            assert!(stream.is_err_and(|error| error.to_string() == refused.to_string()));
+            let rendered = frames(&config, None, &events, Representation::Count, None, threads);
+            assert!(rendered.is_err_and(|error| error.to_string() == refused.to_string()));
+        }
+        assert_eq!(Partitioner::with_threads(config, None, MOST_THREADS).unwrap().threads(), 1, "fewer patches");
     }
 }

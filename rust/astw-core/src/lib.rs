@@ -26,7 +26,7 @@ mod testing;
 mod window;
 
 pub use clock::Clock;
-pub use config::{Config, ConfigError, Controller, Parameters, MAX_SPAN};
+pub use config::{threads_for, Config, ConfigError, Controller, Parameters, MAX_SPAN, MOST_THREADS};
 pub use density::Density;
 pub use dtype::{narrow_i16, narrow_u8, Cell, DtypeError, FrameDtype};
 pub use events::EVENT_RECORD_SIZE;

@@ -9,7 +9,7 @@ use crate::retrieval::lease::HOLD_EVENTS;
 use crate::retrieval::log::EventLog;
 use crate::retrieval::select::Selection;
 use crate::window::{Sensor, Tick, Window};
-use crate::{Config, ConfigError, Controller, EventSource, Grid};
+use crate::{threads_for, Config, ConfigError, Controller, EventSource, Grid};
 
 mod dry;
 
@@ -79,6 +79,7 @@ impl Partitioner {
 
     /// [`Partitioner::new`] working its buckets on `threads` threads (0: one per core; bands
     /// of patches, see docs/design.md): the same windows, indices and frames on any number.
+    /// More than [`crate::MOST_THREADS`] is refused (see [`threads_for`]).
     ///
     /// ```
     /// use astw_core::{Config, EventsView, Partitioner};
@@ -90,11 +91,7 @@ impl Partitioner {
     /// assert_eq!(ends(one.push(&events).unwrap()), ends(two.push(&events).unwrap()));
     /// ```
     pub fn with_threads(config: Config, t0: Option<i64>, threads: usize) -> Result<Self, ConfigError> {
-        let threads = match threads {
-            0 => std::thread::available_parallelism().map_or(1, usize::from),
-            threads => threads,
-        };
-        Self::with_retrieval(config, t0, true, threads)
+        Self::with_retrieval(config, t0, true, threads_for(threads)?)
     }
 
     /// A partitioner that runs the clock only: its ticks carry empty selections, and it

@@ -105,13 +105,15 @@ pub(crate) fn optional_time(name: &str, value: Option<&Bound<'_, PyAny>>) -> PyR
     value.filter(|value| !value.is_none()).map(|value| time(name, value)).transpose()
 }
 
-/// A thread count: `None` for one per core (0 to the engine), else a whole number >= 1.
+/// A thread count: `None` for one per core (0 to the engine), else a whole number from 1 to
+/// the engine's most (`astw_core::threads_for`), refused here before any work starts.
 pub(crate) fn threads(value: Option<&Bound<'_, PyAny>>) -> PyResult<usize> {
-    const RULE: &str = "a whole number >= 1 (or None for one per core)";
+    let rule = format!("a whole number from 1 to {} (or None for one per core)", astw_core::MOST_THREADS);
     let Some(value) = value.filter(|value| !value.is_none()) else { return Ok(0) };
-    match integer_as("threads", value, RULE, "")? {
-        count if count >= 1 => Ok(usize::try_from(count).unwrap_or(usize::MAX)),
-        count => Err(PyValueError::new_err(format!("threads must be {RULE}, got {count}"))),
+    let count = integer_as("threads", value, &rule, "")?;
+    match usize::try_from(count) {
+        Ok(threads) if threads >= 1 && astw_core::threads_for(threads).is_ok() => Ok(threads),
+        _ => Err(PyValueError::new_err(format!("threads must be {rule}, got {count}"))),
     }
 }
 

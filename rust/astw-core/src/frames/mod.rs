@@ -18,7 +18,7 @@ use crate::retrieval::index::{Cursor, PatchIndex, RangeGroups};
 use crate::retrieval::select::{Selection, GRIDS};
 use crate::steps::{Steps, STEP_EVENTS};
 use crate::window::Tick;
-use crate::{Cell, Config, ConfigError, EventSource, Grid, InputError, Partitioner};
+use crate::{threads_for, Cell, Config, ConfigError, EventSource, Grid, InputError, Partitioner};
 
 /// Bytes in a page.
 pub(super) const PAGE_BYTES: usize = 4096;

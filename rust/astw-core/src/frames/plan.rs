@@ -213,7 +213,7 @@ impl FramePlan {
         if let Some(times) = at {
             check_first_time(config, t0, events, times)?;
         }
-        let threads = if threads == 0 { rayon::current_num_threads() } else { threads };
+        let threads = threads_for(threads)?;
         let grid = Grid::new(config);
         let renderer = renderer_for(representation, config.width, config.height, config.patch_size)?;
         let frame_bytes = renderer.frame_len() * std::mem::size_of::<f32>();

@@ -107,14 +107,18 @@ pub(super) struct Workers {
     banded: bool,
 }
 
+static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
+
 /// One pool per thread count, shared by every partitioner asking for it: a partitioner is
-/// cheap to make, and a stream of them does not start threads each time.
+/// cheap to make, and a stream of them does not start threads each time. A pool of another
+/// count that no partitioner holds any more is let go when a new one starts, so a sweep over
+/// thread counts keeps only the threads in use.
 fn pool(threads: usize) -> Result<Arc<rayon::ThreadPool>, String> {
-    static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
     let mut pools = POOLS.get_or_init(Default::default).lock().unwrap_or_else(PoisonError::into_inner);
     if let Some(pool) = pools.get(&threads) {
         return Ok(Arc::clone(pool));
     }
+    pools.retain(|_, pool| Arc::strong_count(pool) > 1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("astw-partition-{i}"))
@@ -540,6 +544,21 @@ mod tests {
             assert_eq!(workers.scratch.len(), threads, "a band per thread");
         }
         assert!(Workers::new(1, 1_000).unwrap().is_none(), "one thread has no pool");
+    }
+
+    /// Starting a pool lets go of those of other counts no workers hold, and keeps the held.
+    /// (Counts no other test asks for: the tests run side by side.)
+    #[test]
+    fn pools_no_workers_hold_are_let_go_when_another_starts() {
+        let pools = || {
+            let pools = super::POOLS.get().expect("started").lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            (pools.contains_key(&12), pools.contains_key(&16))
+        };
+        let held = Workers::new(13, 1_000).unwrap().expect("banded");
+        drop(Workers::new(17, 1_000).unwrap());
+        drop(Workers::new(19, 1_000).unwrap());
+        assert_eq!(pools(), (true, false));
+        assert_eq!(held.pool.current_num_threads(), 12);
     }
 
     /// Over `phases` trims every patch is visited exactly once, whichever bands the grid is
