@@ -174,6 +174,28 @@ def test_stream_out_too_small_is_refused_unchanged() -> None:
         astw.FrameStream(CONFIG, "count", ring=0)
 
 
+def test_an_out_overlapping_the_events_is_refused_unchanged() -> None:
+    events = scene()
+    _, expected = astw.frames(events, CONFIG, "count", dtype="int16")
+    # One block of memory: the frames' room first, the events after it.
+    room = expected.nbytes
+    block = np.zeros(room + events.nbytes, np.uint8)
+    inside = block[room:].view(astw.EVENT_DTYPE)
+    inside[:] = events
+    apart = block[:room].view(np.int16).reshape(expected.shape)
+    overlapping = block[room : 2 * room].view(np.int16).reshape(expected.shape)
+    advice = "out= overlaps an array this call reads .* pass an out= of its own memory"
+    with pytest.raises(ValueError, match=advice):
+        astw.frames(inside, CONFIG, "count", out=overlapping)
+    stream = astw.FrameStream(CONFIG, "count", dtype="int16")
+    with pytest.raises(ValueError, match=advice):
+        stream.push(inside, out=overlapping[: stream.most_frames(inside)])
+    assert stream.pushed == 0 and inside.tobytes() == events.tobytes()
+    # Memory beside the events, not overlapping them, takes the frames.
+    _, frames = astw.frames(inside, CONFIG, "count", out=apart)
+    assert frames.tobytes() == expected.tobytes() and inside.tobytes() == events.tobytes()
+
+
 @pytest.mark.parametrize("dtype", ["float32", "int16", "uint8"])
 def test_window_to_frame_into_out(dtype: str) -> None:
     window = max(astw.partition(scene(), CONFIG), key=len)

@@ -5,7 +5,7 @@ use std::sync::Mutex;
 
 use astw_core::{FrameDtype, FramePlan, Representation};
 use numpy::ndarray::Array3;
-use numpy::{IntoPyArray, PyArray3, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyUntypedArray};
+use numpy::{IntoPyArray, PyArray3, PyArrayDyn, PyReadonlyArray1, PyUntypedArray};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -100,7 +100,7 @@ pub(crate) fn frames<'py>(
         };
         let t_end = with_cell!(dtype, C => {
             let typed = array.cast::<PyArrayDyn<C>>()?;
-            let mut writable = typed.try_readwrite()?;
+            let mut writable = crate::out::borrow_for_writing(typed)?;
             let cells = &mut writable.as_slice_mut()?[..frames * plan.frame_len()];
             py.detach(|| match given {
                 true => plan.render_into(&view, cells),
@@ -177,7 +177,7 @@ impl FrameStream {
             let array = crate::out::checked(out, self.shape, Some(0))?;
             let (filled, t_end) = with_cell!(self.dtype, C => {
                 let typed = array.cast::<PyArrayDyn<C>>()?;
-                let mut writable = typed.try_readwrite()?;
+                let mut writable = crate::out::borrow_for_writing(typed)?;
                 let cells = writable.as_slice_mut()?;
                 py.detach(|| {
                     let mut live = lock(&self.live);
@@ -233,7 +233,7 @@ impl FrameStream {
                 let wrote = &mut ring.wrote[slot];
                 let written = with_cell!(self.dtype, C => {
                     let typed = array.cast::<PyArrayDyn<C>>()?;
-                    let mut writable = typed.try_readwrite()?;
+                    let mut writable = crate::out::borrow_for_writing(typed)?;
                     let cells = writable.as_slice_mut()?;
                     py.detach(|| {
                         let mut slots = astw_core::FrameSlots::new(cells, frame_len, Some(wrote));

@@ -5,7 +5,10 @@
 
 use astw_core::FrameDtype;
 use numpy::ndarray::Array4;
-use numpy::{IntoPyArray, PyArray1, PyUntypedArray, PyUntypedArrayMethods};
+use numpy::ndarray::Dimension;
+use numpy::{
+    Element, IntoPyArray, PyArray, PyArray1, PyArrayMethods, PyReadwriteArray, PyUntypedArray, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -114,6 +117,19 @@ fn writable(array: Bound<'_, PyUntypedArray>) -> PyResult<Bound<'_, PyUntypedArr
         return Err(PyValueError::new_err("out= must be writable; it is a read-only array"));
     }
     Ok(array)
+}
+
+/// `array` borrowed for writing, by NumPy's borrow rules: refused where it overlaps an array
+/// this call reads (the events pushed) or one another call is writing at the same time.
+pub(crate) fn borrow_for_writing<'py, T: Element, D: Dimension>(
+    array: &Bound<'py, PyArray<T, D>>,
+) -> PyResult<PyReadwriteArray<'py, T, D>> {
+    array.try_readwrite().map_err(|_| {
+        PyValueError::new_err(
+            "out= overlaps an array this call reads (its events), or one another call is writing now: pass an \
+             out= of its own memory, e.g. numpy.empty_like(out)",
+        )
+    })
 }
 
 /// `array[:frames]`, a view.

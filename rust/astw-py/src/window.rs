@@ -102,7 +102,7 @@ impl Window {
     fn indices_into<'py>(&self, py: Python<'py>, out: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let array = crate::out::checked_indices(out)?;
         let (held, written) = {
-            let mut writable = array.try_readwrite()?;
+            let mut writable = crate::out::borrow_for_writing(&array)?;
             let slots = writable.as_slice_mut()?;
             let inner = &self.inner;
             (slots.len(), py.detach(|| inner.indices_into(slots)))
@@ -159,7 +159,7 @@ impl Window {
             let array = crate::out::checked(out, shape, None)?;
             with_cell!(dtype, C => {
                 let typed = array.cast::<numpy::PyArrayDyn<C>>()?;
-                let mut writable = typed.try_readwrite()?;
+                let mut writable = crate::out::borrow_for_writing(typed)?;
                 let cells = writable.as_slice_mut()?;
                 py.detach(|| inner.render_into(representation, cells)).map_err(representation_error)?;
             });
