@@ -727,3 +727,33 @@ except (ValueError, MemoryError) as error:
     result = limited(code, 1_024)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() in (["ValueError", "True"], ["MemoryError", "True"]), result.stdout
+
+
+def test_a_grid_whose_state_cannot_be_allocated_is_refused_not_aborted() -> None:
+    """16384 x 16384 at patch_size 4: 2^24 patches, 2.7-3.2 GB of per-patch state, under 1.5
+    GB: every entry point refuses it naming patch_size (it aborted on an allocation), and a
+    1280 x 720 grid still runs there."""
+    code = """
+fine = astw.Config(width=16384, height=16384, patch_size=4)
+events = (np.array([1, 2], np.uint16), np.array([1, 2], np.uint16), np.array([0, 5_000]), np.array([1, 0], np.uint8))
+for make in (
+    lambda: astw.Partitioner(fine, threads=2),
+    lambda: astw.Partitioner(fine, threads=1),
+    lambda: next(iter(astw.partition(events, fine))),
+    lambda: astw.frames(events, fine, "count", dtype="uint8"),
+):
+    try:
+        make()
+        print("made")
+    except ValueError as error:
+        print("patch_size must leave room for the partitioner's state" in str(error))
+try:
+    astw.FrameStream(fine, "count", dtype="uint8")  # its one frame is refused first
+except MemoryError as error:
+    print("the frames would take" in str(error))
+coarse = astw.Config(width=1280, height=720)
+print(len(list(astw.partition(events, coarse))))
+"""
+    result = limited(code, 1_500)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split() == ["True"] * 5 + ["2"], result.stdout

@@ -59,6 +59,16 @@ pub struct Partitioner {
     room_until: usize,
 }
 
+/// The partitioner's dense state per patch, allocated when it is made or at its first ticks
+/// (a grid this fine for the process's room is refused, not left to abort on an allocation):
+/// the clock's (the neighbourhood areas, density counts and smoothed density, the lookback
+/// grid, a tick's grids), the buckets' (a bucket, its entered, newest, middle and dropped
+/// counts, its window start, the times there and before, the band cut's count; made for a
+/// clock-only log too), and per thread of a log with buckets the tally's 16-byte slot.
+const CLOCK_BYTES: usize = 64;
+const BUCKET_BYTES: usize = 96;
+const TALLY_BYTES: usize = 16;
+
 /// The room a growing buffer must find before it grows by half as much again.
 const GROWTH_ROOM: usize = 128 << 20;
 
@@ -111,8 +121,8 @@ impl Partitioner {
                 });
             }
         }
-        let grid = Grid::new(&config);
-        let patches = grid.patches();
+        let (rows, cols) = config.grid_shape();
+        let patches = rows * cols;
         let occupancy = match config.controller {
             Controller::Paper | Controller::Events(_) => None,
             Controller::Occupancy => Some(Occupancy::new(&config).map_err(|rule| ConfigError {
@@ -121,10 +131,23 @@ impl Partitioner {
                 value: "\"occupancy\"".into(),
             })?),
         };
+        let per_patch = CLOCK_BYTES + BUCKET_BYTES + if retrieval { TALLY_BYTES * threads } else { 0 };
+        if !can_allocate(patches, per_patch) {
+            return Err(ConfigError {
+                name: "patch_size",
+                rule: format!(
+                    "must leave room for the partitioner's state: {patches} patches of {per_patch} bytes each \
+                     ({:.1} GB) are more than this process can allocate now; use a larger patch_size",
+                    (patches * per_patch) as f64 / 1e9
+                ),
+                value: config.patch_size.to_string(),
+            });
+        }
+        let grid = Grid::new(&config);
         let starting = config.controller != Controller::Paper;
         let log = EventLog::with_threads(patches, retrieval, threads).map_err(|reason| ConfigError {
             name: "threads",
-            rule: format!("be a number of threads this machine can start ({reason})"),
+            rule: format!("must be a number of threads this machine can start ({reason})"),
             value: threads.to_string(),
         })?;
         Ok(Partitioner {

@@ -214,10 +214,11 @@ impl FramePlan {
             check_first_time(config, t0, events, times)?;
         }
         let threads = threads_for(threads)?;
-        let grid = Grid::new(config);
+        // The frames' room is checked before the grids are made: they are the larger part.
         let renderer = renderer_for(representation, config.width, config.height, config.patch_size)?;
         let frame_bytes = renderer.frame_len() * std::mem::size_of::<f32>();
         check_room(fewest_frames(config, t0, events, at), frame_bytes)?;
+        let grid = Grid::new(config);
         // Windows whose patches all share one lookback need no grouping of the whole recording.
         let uniform = config.dt_min == config.dt_max || grid.patches() == 1;
         let indexed = threads > 1 && !uniform && grouping_fits(config, t0, events, at, frame_bytes, GROUPING_ALLOWANCE);
