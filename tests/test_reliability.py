@@ -735,7 +735,8 @@ def test_a_grid_whose_state_cannot_be_allocated_is_refused_not_aborted() -> None
     1280 x 720 grid still runs there."""
     code = """
 fine = astw.Config(width=16384, height=16384, patch_size=4)
-events = (np.array([1, 2], np.uint16), np.array([1, 2], np.uint16), np.array([0, 5_000]), np.array([1, 0], np.uint8))
+xy = np.array([1, 2], np.uint16)
+events = (xy, xy, np.array([0, 5_000]), np.array([1, 0], np.uint8))
 for make in (
     lambda: astw.Partitioner(fine, threads=2),
     lambda: astw.Partitioner(fine, threads=1),
