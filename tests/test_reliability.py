@@ -730,9 +730,10 @@ except (ValueError, MemoryError) as error:
 
 
 def test_a_grid_whose_state_cannot_be_allocated_is_refused_not_aborted() -> None:
-    """16384 x 16384 at patch_size 4: 2^24 patches, 2.7-3.2 GB of per-patch state, under 1.5
-    GB: every entry point refuses it naming patch_size (it aborted on an allocation), and a
-    1280 x 720 grid still runs there."""
+    """16384 x 16384 at patch_size 4: 2^24 patches, 2.9-3.2 GB of per-patch state, under 1.5
+    GB: every partitioner refuses it naming patch_size (it aborted on an allocation); the
+    frames' clock-only partitioner (1.1 GB) is made, and their 2 GB frame refused; a 1280 x
+    720 grid still runs there."""
     code = """
 fine = astw.Config(width=16384, height=16384, patch_size=4)
 xy = np.array([1, 2], np.uint16)
@@ -742,19 +743,18 @@ for make in (
     lambda: astw.Partitioner(fine, threads=1),
     lambda: next(iter(astw.partition(events, fine))),
     lambda: astw.frames(events, fine, "count", dtype="uint8"),
+    lambda: astw.FrameStream(fine, "count", dtype="uint8"),
 ):
     try:
         make()
         print("made")
     except ValueError as error:
-        print("patch_size must leave room for the partitioner's state" in str(error))
-try:
-    astw.FrameStream(fine, "count", dtype="uint8")  # its one frame is refused first
-except MemoryError as error:
-    print("the frames would take" in str(error))
+        print("state" if "patch_size must leave room for the partitioner's state" in str(error) else error)
+    except MemoryError as error:
+        print("frame" if "the frames would take" in str(error) else error)
 coarse = astw.Config(width=1280, height=720)
 print(len(list(astw.partition(events, coarse))))
 """
     result = limited(code, 1_500)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert result.stdout.split() == ["True"] * 5 + ["2"], result.stdout
+    assert result.stdout.split() == ["state"] * 3 + ["frame"] * 2 + ["2"], result.stdout

@@ -63,8 +63,8 @@ pub struct Partitioner {
 /// (a grid this fine for the process's room is refused, not left to abort on an allocation):
 /// the clock's (the neighbourhood areas, density counts and smoothed density, the lookback
 /// grid, a tick's grids), the buckets' (a bucket, its entered, newest, middle and dropped
-/// counts, its window start, the times there and before, the band cut's count; made for a
-/// clock-only log too), and per thread of a log with buckets the tally's 16-byte slot.
+/// counts, its window start, the times there and before, the band cut's count) and per
+/// thread the tally's 16-byte slot, where the log has buckets.
 const CLOCK_BYTES: usize = 64;
 const BUCKET_BYTES: usize = 96;
 const TALLY_BYTES: usize = 16;
@@ -131,7 +131,7 @@ impl Partitioner {
                 value: "\"occupancy\"".into(),
             })?),
         };
-        let per_patch = CLOCK_BYTES + BUCKET_BYTES + if retrieval { TALLY_BYTES * threads } else { 0 };
+        let per_patch = CLOCK_BYTES + if retrieval { BUCKET_BYTES + TALLY_BYTES * threads } else { 0 };
         if !can_allocate(patches, per_patch) {
             return Err(ConfigError {
                 name: "patch_size",

@@ -469,6 +469,18 @@ impl Buckets {
         }
     }
 
+    /// No buckets, for a log that only feeds the clock (it never reads them): the dense
+    /// per-patch arrays are left empty, and a dropped log's bucket memory is kept as it was,
+    /// to hand on to the next log with buckets.
+    pub(super) fn none(events: Vec<Vec<Event>>, mut bits: Vec<u64>) -> Self {
+        bits.clear();
+        Buckets {
+            events,
+            selected: Selected { bits: Bits { words: bits, base: 0 }, ..Selected::default() },
+            ..Buckets::default()
+        }
+    }
+
     /// Every patch as one band, and the bits.
     pub(super) fn whole(&mut self) -> (Band<'_>, &mut Bits) {
         let Buckets { events, entered, newest, dropped, middle, selected, .. } = self;

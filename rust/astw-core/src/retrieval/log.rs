@@ -79,7 +79,10 @@ impl EventLog {
             patch,
             offset: 0,
             start: 0,
-            shared: Arc::new(Shared::new(Buckets::new(patches, buckets, bits), split.pool())),
+            shared: Arc::new(Shared::new(
+                if retrieval { Buckets::new(patches, buckets, bits) } else { Buckets::none(buckets, bits) },
+                split.pool(),
+            )),
             sweep: Sweep { phase: 0, phases: patches.div_ceil(SWEEP_SHARE).clamp(1, SWEEP_PHASES) },
             patches,
             split,
