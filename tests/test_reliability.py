@@ -758,3 +758,29 @@ print(len(list(astw.partition(events, coarse))))
     result = limited(code, 1_500)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() == ["state"] * 3 + ["frame"] * 2 + ["2"], result.stdout
+
+
+def test_a_filter_whose_per_pixel_state_cannot_be_allocated_is_refused_not_aborted() -> None:
+    """A 65535 x 65535 sensor's filters need 4-34 GB of per-pixel state; under 1.5 GB each is
+    refused naming the sensor (Refractory aborted on its allocation), and a 1280 x 720 one
+    filters there."""
+    code = """
+import astw.filters as filters
+huge = (65535, 65535)
+for make in (
+    lambda size: filters.Refractory(*size, period=1_000),
+    lambda size: filters.BackgroundActivity(*size, window=1_000),
+    lambda size: filters.HotPixels(*size),
+):
+    try:
+        make(huge)
+        print("made")
+    except ValueError as error:
+        print("width x height must leave room for the filter's per-pixel state" in str(error))
+    xy = np.array([1, 1], np.uint16)
+    kept = make((1280, 720)).kept((xy, xy, np.array([0, 5_000]), np.array([1, 0], np.uint8)))
+    print(len(kept))
+"""
+    result = limited(code, 1_500)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split() == ["True", "2", "True", "0", "True", "2"], result.stdout

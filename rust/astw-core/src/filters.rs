@@ -13,6 +13,7 @@
 
 use thiserror::Error;
 
+use crate::recycle::filled;
 use crate::EventSource;
 
 /// A filter parameter that breaks its rule.
@@ -31,6 +32,17 @@ fn check_sensor(width: u32, height: u32) -> Result<usize, FilterError> {
         }
     }
     Ok(width as usize * height as usize)
+}
+
+/// A filter's per-pixel state of `pixels` copies of `value`, refused (not aborted) where the
+/// process cannot allocate it.
+fn per_pixel<T: Clone>(pixels: usize, value: T, (width, height): (u32, u32)) -> Result<Vec<T>, FilterError> {
+    filled(pixels, value).ok_or_else(|| FilterError {
+        name: "width x height",
+        rule: "must leave room for the filter's per-pixel state, which this process cannot allocate now: crop the \
+               events to a smaller sensor",
+        value: format!("{width} x {height}"),
+    })
 }
 
 fn positive(name: &'static str, value: i64) -> Result<i64, FilterError> {
@@ -80,7 +92,8 @@ pub struct Refractory {
 impl Refractory {
     pub fn new(width: u32, height: u32, period: i64) -> Result<Self, FilterError> {
         let pixels = check_sensor(width, height)?;
-        Ok(Refractory { width: width as usize, period: positive("period", period)?, last: vec![i64::MIN; pixels] })
+        let period = positive("period", period)?;
+        Ok(Refractory { width: width as usize, period, last: per_pixel(pixels, i64::MIN, (width, height))? })
     }
 }
 
@@ -116,7 +129,7 @@ impl BackgroundActivity {
             width: width as usize,
             height: height as usize,
             window: positive("window", window)?,
-            last: vec![i64::MIN; pixels],
+            last: per_pixel(pixels, i64::MIN, (width, height))?,
         })
     }
 }
@@ -185,12 +198,12 @@ impl HotPixels {
             factor,
             min_events,
             bin: None,
-            counts: vec![0; pixels],
+            counts: per_pixel(pixels, 0, (width, height))?,
             touched: Vec::new(),
             candidates: Vec::new(),
-            hot: vec![false; pixels],
+            hot: per_pixel(pixels, false, (width, height))?,
             hot_list: Vec::new(),
-            dropped: vec![false; pixels],
+            dropped: per_pixel(pixels, false, (width, height))?,
         })
     }
 

@@ -8,6 +8,7 @@
 //! pixels' slots (or cells) only, their times (and patches) read from the partitioner's
 //! stream-ordered log when they enter.
 
+use crate::recycle::{filled, zeroed};
 use crate::{Config, EventSource};
 
 /// Each patch's recently fired pixels, in one of two layouts.
@@ -104,18 +105,6 @@ impl Counts {
     fn half(&self) -> bool {
         self.in_filled > 0 && 2 * self.in_filled >= self.seen
     }
-}
-
-/// A vector of `len` copies of `value`, or `None` if it cannot be allocated.
-fn filled<T: Clone>(len: usize, value: T) -> Option<Vec<T>> {
-    let mut items = Vec::new();
-    items.try_reserve_exact(len).ok()?;
-    items.resize(len, value);
-    Some(items)
-}
-
-fn zeroed<T: Clone + Default>(len: usize) -> Option<Vec<T>> {
-    filled(len, T::default())
 }
 
 /// The `need`-th latest of a patch's pixel times (`need` of 1 to 8, at most 16 slots).

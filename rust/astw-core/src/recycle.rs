@@ -73,6 +73,19 @@ pub(crate) fn has_room(bytes: usize) -> bool {
     bytes <= isize::MAX as usize && Vec::<u8>::new().try_reserve_exact(bytes).is_ok()
 }
 
+/// A vector of `len` copies of `value`, or `None` if it cannot be allocated (where `vec!`
+/// would abort the process).
+pub(crate) fn filled<T: Clone>(len: usize, value: T) -> Option<Vec<T>> {
+    let mut items = Vec::new();
+    items.try_reserve_exact(len).ok()?;
+    items.resize(len, value);
+    Some(items)
+}
+
+pub(crate) fn zeroed<T: Clone + Default>(len: usize) -> Option<Vec<T>> {
+    filled(len, T::default())
+}
+
 /// `items` of `item_bytes` each: assumed to fit up to `tried_above` bytes, tried above.
 fn fits(items: usize, item_bytes: usize, tried_above: usize) -> bool {
     items.checked_mul(item_bytes).is_some_and(|bytes| bytes <= tried_above || has_room(bytes))
