@@ -329,6 +329,45 @@ def test_empty_ms_to_idx_zero_length_and_npy_without_polarity(tmp_path: Path) ->
         astw.read(tmp_path / "nop.npy", width=64, height=48)
 
 
+def test_npy_files_that_are_not_arrays_are_never_unpickled(tmp_path: Path) -> None:
+    """NumPy takes a file without its header for a pickle, and its error advises unpickling
+    it: an event file, a dataset's labels and the CLI's label times all say what the file is
+    instead, and none is unpickled."""
+    objects = tmp_path / "objects.npy"
+    np.save(objects, np.array([{"t": 1}], dtype=object), allow_pickle=True)
+    garbage = tmp_path / "garbage.npy"
+    garbage.write_bytes(b"not a numpy file at all")
+    for path, reason in ((objects, "it holds Python objects"), (garbage, "it has no NumPy header")):
+        advice = rf"{path}: not a readable .npy array of events \({reason}, and astw never unpickles files\)"
+        with pytest.raises(ValueError, match=advice):
+            astw.read(path, width=64, height=48)
+    root = astw.synthetic.detection_dataset(tmp_path / "dataset", "gen1", duration=200_000)
+    labels = root / "train" / "train_0_bbox.npy"
+    labels.write_bytes(objects.read_bytes())
+    report = astw.preprocess(root, tmp_path / "out", dataset="gen1", representation="fixed")
+    assert [
+        f"{labels}: not a readable .npy array of labels (it holds Python objects" in failure
+        for failure in report.failures
+    ] == [True]
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "astw",
+            "partition",
+            str(labels.with_name("train_0_td.dat")),
+            "-o",
+            str(tmp_path / "o.h5"),
+            "--at",
+            str(garbage),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2 and "it has no NumPy header, and astw never unpickles" in result.stderr
+
+
 def test_header_faults_are_named(tmp_path: Path) -> None:
     long_line = tmp_path / "long.raw"
     long_line.write_bytes(b"% evt 3.0\n% " + b"a" * (2 << 20))

@@ -54,14 +54,33 @@ def _apply(stream: EventStream, policy: _astw.ColumnPolicy, x: Any, y: Any, t: A
     return chunk
 
 
-def npy(stream: EventStream) -> Iterator[np.ndarray]:
-    """The chunks of a ``.npy`` structured array (memory-mapped) of fields x, y, t and p (or on)."""
+def load_npy(path: str | os.PathLike[str], what: str, mmap: bool = False) -> np.ndarray:
+    """A ``.npy`` file's array, never unpickled: a file that is not one (or holds Python
+    objects) raises ``ValueError`` naming it and ``what`` it should hold.
+
+    >>> np.save("labels.npy", np.zeros(2, [("t", "<i8")]))
+    >>> load_npy("labels.npy", "labels").dtype.names
+    ('t',)
+    """
     try:
-        data = np.load(stream.path, mmap_mode="r", allow_pickle=False)
+        array: np.ndarray = np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
+        return array
     except (FileNotFoundError, MemoryError):
         raise
     except Exception as error:  # NumPy's header parser raises what its tokenizer raises
-        raise ValueError(f"{stream.path}: not a readable .npy event array ({error})") from None
+        reason = str(error)
+        if "pickle" in reason or "Python objects" in reason:
+            # NumPy takes a file without its header for a pickle, and suggests unpickling it.
+            with open(path, "rb") as file:
+                header = file.read(6) == b"\x93NUMPY"
+            reason = "it holds Python objects" if header else "it has no NumPy header"
+            reason += ", and astw never unpickles files"
+        raise ValueError(f"{path}: not a readable .npy array of {what} ({reason})") from None
+
+
+def npy(stream: EventStream) -> Iterator[np.ndarray]:
+    """The chunks of a ``.npy`` structured array (memory-mapped) of fields x, y, t and p (or on)."""
+    data = load_npy(stream.path, "events", mmap=True)
     if data.dtype.names is None or not {"x", "y", "t"} <= set(data.dtype.names) or data.ndim != 1:
         raise ValueError(
             f"{stream.path}: a .npy event file needs a 1-D structured array with fields x, y, t, p"

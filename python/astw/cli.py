@@ -44,6 +44,7 @@ from ._outputs import (
     temporary,
     written_settings,
 )
+from ._readers import load_npy
 
 #: Files a folder given to ``partition`` is searched for.
 RECORDING_SUFFIXES = (".raw", ".dat", ".h5", ".hdf5", ".aedat4", ".npy")
@@ -242,7 +243,7 @@ def info_command(args: argparse.Namespace) -> str:
 
 
 def _labels(path: str) -> np.ndarray:
-    data = np.load(path)
+    data = load_npy(path, "labels")
     if data.dtype.names:
         field = "t" if "t" in data.dtype.names else "ts" if "ts" in data.dtype.names else None
         if field is None:

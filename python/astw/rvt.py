@@ -42,6 +42,7 @@ from ._astw import Config, __version__
 from ._frames import FrameStream, rvt_stacked_histogram
 from ._io import stream
 from ._outputs import SETTINGS, commit, settings_of, written_settings
+from ._readers import load_npy
 
 SPLITS = ("train", "val", "test")
 #: (height, width) of each dataset's sensor.
@@ -370,8 +371,9 @@ def process(job: Job) -> dict[str, Any]:
     """
     sequence, started = job.sequence, time.perf_counter()
     summary: dict[str, Any] = {"sequence": f"{sequence.split}/{sequence.name}", "events": 0, "frames": 0}
+    labels = load_npy(sequence.labels, "labels")
     try:
-        frames = label_frames(np.load(sequence.labels), sequence.split, job.dataset)
+        frames = label_frames(labels, sequence.split, job.dataset)
     except NoLabels:
         return {**summary, "status": "dropped", "reason": "no labels after filtering (RVT drops it)"}
     except (ValueError, KeyError) as error:
