@@ -104,8 +104,8 @@ impl Partitioner {
         Self::with_retrieval(config, t0, true, threads_for(threads)?)
     }
 
-    /// A partitioner that runs the clock only: its ticks carry empty selections, and it
-    /// spends nothing on the per-patch buckets (counting the windows of a recording).
+    /// A partitioner that runs the clock only (counting the windows of a recording): it
+    /// keeps no buckets, so its ticks' times and grids are read, never their selections.
     pub(crate) fn clock_only(config: Config, t0: Option<i64>) -> Result<Self, ConfigError> {
         Self::with_retrieval(config, t0, false, 1)
     }
