@@ -298,14 +298,14 @@ def test_frames_too_large_for_memory_are_refused_before_any_work(threads: int) -
 def test_one_frame_too_large_for_memory_raises_memory_error() -> None:
     # 20 channels of 65535 x 65535 float32: 343 GB for a single frame.
     huge = astw.Config(width=65_535, height=65_535, patch_size=256)
-    with pytest.raises(MemoryError, match="at least 1 x 343586898000 bytes"):
+    with pytest.raises(MemoryError, match="rendering one frame would take 343586898000 bytes.* fewer bins"):
         astw.FrameStream(huge, "stacked_histogram")
     events = np.zeros(2, dtype=astw.EVENT_DTYPE)
     events["t"] = [0, 5_000]
     window = next(iter(astw.partition(events, huge)))
-    with pytest.raises(MemoryError, match="at least 1 x 343586898000 bytes"):
+    with pytest.raises(MemoryError, match="rendering one frame would take 343586898000 bytes.* fewer bins"):
         window.to_frame("stacked_histogram")
-    with pytest.raises(MemoryError, match="at least 1 x 343586898000 bytes"):
+    with pytest.raises(MemoryError, match="rendering one frame would take 343586898000 bytes.* fewer bins"):
         astw.frames(events, huge, "stacked_histogram", threads=1)
 
 

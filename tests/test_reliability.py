@@ -790,7 +790,7 @@ for make in (
     except ValueError as error:
         print("state" if "patch_size must leave room for the partitioner's state" in str(error) else error)
     except MemoryError as error:
-        print("frame" if "the frames would take" in str(error) else error)
+        print("frame" if "rendering one frame would take" in str(error) else error)
 coarse = astw.Config(width=1280, height=720)
 print(len(list(astw.partition(events, coarse))))
 """

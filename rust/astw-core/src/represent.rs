@@ -53,6 +53,11 @@ pub enum RepresentationError {
          a live stream's frames a bounded batch at a time (FrameStream.batches)"
     )]
     TooLarge { frames: usize, frame_bytes: usize },
+    #[error(
+        "rendering one frame would take {frame_bytes} bytes, more than this machine can allocate: use \
+         fewer bins or a kind with fewer channels, or crop the events to a smaller sensor"
+    )]
+    FrameTooLarge { frame_bytes: usize },
 }
 
 impl Representation {
@@ -371,6 +376,8 @@ pub(crate) fn renderer_for(
 pub(crate) fn check_room(frames: usize, frame_bytes: usize) -> Result<(), RepresentationError> {
     match can_allocate(frames, frame_bytes) {
         true => Ok(()),
+        // Where one does not fit, fewer frames or shorter batches would not help.
+        false if frames == 1 => Err(RepresentationError::FrameTooLarge { frame_bytes }),
         false => Err(RepresentationError::TooLarge { frames, frame_bytes }),
     }
 }

@@ -34,7 +34,9 @@ pub(crate) fn output_error(what: &str) -> PyErr {
 
 pub(crate) fn representation_error(error: RepresentationError) -> PyErr {
     match error {
-        RepresentationError::TooLarge { .. } => PyMemoryError::new_err(error.to_string()),
+        RepresentationError::TooLarge { .. } | RepresentationError::FrameTooLarge { .. } => {
+            PyMemoryError::new_err(error.to_string())
+        }
         _ => PyValueError::new_err(error.to_string()),
     }
 }

@@ -163,19 +163,16 @@ fn one_frame_too_large_to_allocate_is_refused() {
     let stacked = Representation::StackedHistogram { bins: 10, cutoff: 10 };
     let frame_bytes = 20 * 65_535 * 65_535 * 4;
     let refused = FrameStream::new(huge.clone(), None, stacked, None).map(|_| ());
-    assert_eq!(refused, Err(FramesError::Representation(RepresentationError::TooLarge { frames: 1, frame_bytes })));
+    assert_eq!(refused, Err(FramesError::Representation(RepresentationError::FrameTooLarge { frame_bytes })));
     // One patch over the whole sensor: the voxel scratch is a frame of float64 per bin.
     let global = Config { patch_size: 65_535, kernel: 1, ..huge.clone() };
     let scratch = 1024 * 65_535 * 65_535 * 8;
     let refused = FrameStream::new(global, None, Representation::Voxel { bins: 1024 }, None).map(|_| ());
-    assert_eq!(
-        refused,
-        Err(FramesError::Representation(RepresentationError::TooLarge { frames: 1, frame_bytes: scratch }))
-    );
+    assert_eq!(refused, Err(FramesError::Representation(RepresentationError::FrameTooLarge { frame_bytes: scratch })));
     let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
     let mut partitioner = Partitioner::new(huge, None).unwrap();
     let windows = partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
-    assert_eq!(windows[0].to_frame::<f32>(stacked), Err(RepresentationError::TooLarge { frames: 1, frame_bytes }));
+    assert_eq!(windows[0].to_frame::<f32>(stacked), Err(RepresentationError::FrameTooLarge { frame_bytes }));
     // 2^24 requested times, one per ms: 400 GB of frames, all below the second event.
     let config = Config::new(64, 48).unwrap();
     let at: Vec<i64> = (0..1 << 24).map(|i| 1_000 + 1_000 * i).collect();
