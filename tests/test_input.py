@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import os
 import pickle
 import subprocess
 import sys
@@ -312,25 +313,35 @@ def test_integers_beyond_64_bits_are_refused_naming_them(call: Callable[[], Any]
 
 
 MOST_THREADS = 256  # a pool of threads takes time growing with their square to start
+# 4,096 patches: enough for a band per thread, so that an accepted count would start a pool.
+BANDED = astw.Config(width=256, height=256, patch_size=4)
+
+
+def threads_running() -> int:
+    return len(os.listdir("/proc/self/task"))
 
 
 @pytest.mark.parametrize(
     "call",
     [
-        lambda threads: astw.Partitioner(CONFIG, threads=threads),
-        lambda threads: astw.partition(scene_events(), CONFIG, threads=threads),
-        lambda threads: astw.frames(scene_events(), CONFIG, threads=threads),
-        lambda threads: astw.FrameStream(CONFIG, threads=threads),
-        lambda threads: ToASTWFrames(sensor_size=(32, 24, 2), threads=threads),
+        lambda threads: astw.Partitioner(BANDED, threads=threads),
+        lambda threads: astw.partition(scene_events(), BANDED, threads=threads),
+        lambda threads: astw.frames(scene_events(), BANDED, threads=threads),
+        lambda threads: astw.FrameStream(BANDED, threads=threads),
+        lambda threads: ToASTWFrames(sensor_size=(256, 256, 2), threads=threads),
     ],
 )
 def test_thread_counts_are_refused_past_the_most_before_any_thread_starts(call: Callable[[int], Any]) -> None:
     for threads in (MOST_THREADS + 1, 40_000):
+        before = threads_running()
         message = rf"threads must be a whole number from 1 to 256 .*, got {threads}"
         with pytest.raises(ValueError, match=message):
             call(threads)
-    call(MOST_THREADS)  # the most is allowed (this small grid has fewer patches: it runs on one)
-    assert astw.Partitioner(CONFIG, threads=MOST_THREADS).threads == 1
+        assert threads_running() == before
+
+
+def test_the_most_threads_give_the_same_windows() -> None:
+    assert astw.Partitioner(CONFIG, threads=MOST_THREADS).threads == 1  # fewer patches than threads
     widest = astw.partition(scene_events(), CONFIG, threads=MOST_THREADS)
     assert records(scene_events()) == [window_record(w) for w in widest]
 
