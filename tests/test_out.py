@@ -240,6 +240,24 @@ def test_a_refused_chunk_leaves_the_ring_where_it_was() -> None:
     assert ringed.push(events[half:])[1].tobytes() == reference.push(events[half:])[1].tobytes()
 
 
+def test_an_out_given_to_a_ring_stream_is_written_and_the_ring_left_as_it_was() -> None:
+    events = scene()
+    first, second, third = np.array_split(events, 3)
+    ringed = astw.FrameStream(CONFIG, "count", ring=2)
+    reference = astw.FrameStream(CONFIG, "count")
+    ring_frames = ringed.push(first)[1]
+    kept = ring_frames.copy()
+    out = np.full((ringed.most_frames(second), 2, 64, 96), 7.0, np.float32)
+    t_end, given = ringed.push(second, out=out)
+    assert len(given) and np.shares_memory(given, out)
+    third_frames = ringed.push(third)[1]
+    assert ring_frames.tobytes() == kept.tobytes() == reference.push(first)[1].tobytes()
+    assert given.tobytes() == reference.push(second)[1].tobytes()
+    assert third_frames.tobytes() == reference.push(third)[1].tobytes()
+    # The ring's next buffer was still the second: the first call's frames are intact.
+    assert len(third_frames) and not np.shares_memory(third_frames, ring_frames)
+
+
 def test_batches_come_in_the_streams_dtype() -> None:
     events = scene()
     batched = astw.FrameStream(CONFIG, "count", dtype="uint8")

@@ -8,7 +8,9 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -171,6 +173,96 @@ def test_ctrl_c_stops_a_folder_run_at_once_and_the_rerun_resumes(tmp_path: Path,
         and f"{len(done)} already complete" in stdout
     )
     assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings)) and leftovers(out) == []
+
+
+class Stop(Exception):
+    """What the tests' SIGINT handler raises: a KeyboardInterrupt would stop pytest itself."""
+
+
+def stopped_inside_the_engine(call: Callable[[], object], caller: str) -> None:
+    """Runs ``call()`` on the main thread, sends SIGINT once the main thread has stayed inside
+    an engine call for 20 ms (its innermost frame astw's ``caller``, which calls nothing else
+    that long), not after a fixed time a faster engine finishes within, and checks that the
+    handler's exception came out of the call."""
+    main, done = threading.main_thread().ident, threading.Event()
+
+    def inside() -> bool:
+        frame = sys._current_frames().get(main or 0)
+        return frame is not None and frame.f_code.co_name == caller and "astw" in frame.f_code.co_filename
+
+    def interrupt() -> None:
+        while not done.is_set():
+            if inside():
+                time.sleep(0.02)
+                if inside():
+                    os.kill(os.getpid(), signal.SIGINT)
+                    return
+            time.sleep(0.002)
+
+    def handler(signum: int, frame: Any) -> None:
+        if not done.is_set():
+            raise Stop
+
+    previous = signal.signal(signal.SIGINT, handler)
+    helper = threading.Thread(target=interrupt)
+    helper.start()
+    try:
+        with pytest.raises(Stop):
+            call()
+    finally:
+        done.set()
+        helper.join()
+        signal.signal(signal.SIGINT, previous)
+
+
+BUSY = astw.Config(width=1280, height=720)
+
+
+@pytest.fixture(scope="module")
+def busy() -> np.ndarray:
+    """20 million events on a 1280 x 720 sensor over one second: seconds of work in one call."""
+    rng, n = np.random.default_rng(7), 20_000_000
+    events = np.zeros(n, astw.EVENT_DTYPE)
+    events["x"], events["y"] = rng.integers(0, 1280, n), rng.integers(0, 720, n)
+    events["t"], events["p"] = np.arange(n) // 20, rng.integers(0, 2, n)
+    return events
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_ctrl_c_stops_a_long_push_and_the_stopped_stream_refuses_to_go_on(
+    busy: np.ndarray, threads: int
+) -> None:
+    """The engine works with the GIL released, where Python's handler for Ctrl-C cannot run:
+    it runs between the engine's steps, and its exception ends the call. The windows that call
+    had completed were never returned, so the stream refuses to go on."""
+    partitioner = astw.Partitioner(BUSY, threads=threads)
+    stopped_inside_the_engine(lambda: partitioner.push(busy), "push")
+    later: list[Callable[[], object]] = [
+        lambda: partitioner.push(busy[:0]),
+        lambda: partitioner.advance(10**7),
+        partitioner.flush,
+    ]
+    for call in later:
+        with pytest.raises(RuntimeError, match="interrupted part-way through a call"):
+            call()
+    stream = astw.FrameStream(BUSY, "count", dtype="uint8", ring=2, threads=threads)
+    stopped_inside_the_engine(lambda: stream.push(busy), "push")
+    with pytest.raises(RuntimeError, match="start another stream with a new Partitioner or FrameStream"):
+        stream.flush()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_ctrl_c_stops_the_frames_of_a_whole_recording(busy: np.ndarray, threads: int) -> None:
+    """On one thread the frames render as the clock runs; on two the recording is grouped by
+    patch beside the clock and the frames render on a pool while the caller waits: each part
+    stops when asked, and the next call runs whole."""
+    stopped_inside_the_engine(
+        lambda: astw.frames(busy, BUSY, "count", dtype="uint8", threads=threads), "frames"
+    )
+    head = busy[:200_000]
+    expected = astw.frames(head, BUSY, "count", dtype="uint8", threads=1)
+    t_end, frames = astw.frames(head, BUSY, "count", dtype="uint8", threads=threads)
+    assert np.array_equal(t_end, expected[0]) and np.array_equal(frames, expected[1])
 
 
 # --- decoders and readers ---------------------------------------------------------------------

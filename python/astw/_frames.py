@@ -101,19 +101,19 @@ def frames(
     (else one thread renders); fixed windows (``Config.fixed``) and a single patch need no
     grouping. ``threads=1`` keeps the engine's memory bounded as in streaming.
 
-    ``at``: times (int64) to sample at, e.g. a detection dataset's label timestamps. Then frame
-    ``i`` is the latest window with ``t_end <= at[i]``, and ``t_end[i]`` says which; memory is
-    proportional to ``len(at)``, not to the number of windows. A time before ``t_start +
-    dt_min`` raises ``ValueError``; one before the first tick of a controller that waits for
-    its events (occupancy, events) takes an empty frame with ``t_end = t_start``, never a later
-    window (docs/algorithm.md). Frames that could not be allocated raise ``MemoryError`` before any
-    work, naming their size. ``filters`` (``astw.filters`` objects) take the recording first.
+    ``at``: times (int64) to sample at, e.g. a detection dataset's label timestamps. Then frame ``i`` is
+    the latest window with ``t_end <= at[i]``, and ``t_end[i]`` says which; memory is proportional to
+    ``len(at)``, not to the number of windows. A time before ``t_start + dt_min`` raises ``ValueError``;
+    one before the first tick of a controller that waits for its events (occupancy, events) takes an empty
+    frame with ``t_end = t_start``, never a later window (docs/algorithm.md). Frames too large to allocate
+    raise ``MemoryError`` before any work, naming their size. ``filters`` (``astw.filters`` objects) take
+    the recording first. Ctrl-C stops the call (``KeyboardInterrupt``), an ``out=`` then partly written.
 
-    ``out``: memory to render into instead of a new array, reused from call to call: a
-    C-contiguous writable array ``(K', C, height, width)`` with ``K' >= K`` (a NumPy array, a
-    PyTorch tensor, pinned or not, through DLPack, or any buffer), in ``dtype`` (or giving
-    it). Its first ``K`` frames are cleared and written; the result is ``out[:K]``, a view of
-    out's own type (a tensor for a tensor), or a NumPy view for other buffers.
+    ``out``: memory to render into instead of a new array, reused from call to call: a C-contiguous
+    writable array ``(K', C, height, width)`` with ``K' >= K`` (a NumPy array, a PyTorch tensor, pinned or
+    not, through DLPack, or any buffer), in ``dtype`` (or giving it). Its first ``K`` frames are cleared
+    and written; the result is ``out[:K]``, a view of out's own type (a tensor for a tensor), or a NumPy
+    view for other buffers.
 
     >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
     >>> cfg = Config(width=640, height=480)
@@ -153,25 +153,24 @@ class FrameStream(_astw.FrameStream):
     frame comes out as soon as its window is settled, so a stream of label times is answered on
     the fly (a time before a waiting first tick takes an empty frame, as in :func:`frames`).
 
-    The frames equal those of :func:`frames` on the whole stream, however it is split, and on
-    any number of ``threads`` (None: one per core), over which the partitioner's buffer is
-    worked as ``Partitioner(threads=)`` does; the frames render on the calling thread. A call's
-    room is a frame per ``dt_min``, or where that does not fit (after a long pause), the frames
-    it completes, counted first; past a pause whose frames could not be allocated, or for a
-    chunk the buffer has no room for, it raises ``MemoryError`` and changes nothing. Any thread
-    may call it; calls take turns.
+    The frames equal those of :func:`frames` on the whole stream, however it is split, and on any number
+    of ``threads`` (None: one per core), over which the partitioner's buffer is worked as
+    ``Partitioner(threads=)`` does; the frames render on the calling thread. A call's room is a frame per
+    ``dt_min``, or where that does not fit (after a long pause), the frames it completes, counted first;
+    past a pause whose frames could not be allocated, or for a chunk the buffer has no room for, it raises
+    ``MemoryError`` and changes nothing. Any thread may call it; calls take turns.
 
     ``filters`` (``astw.filters`` objects) take every chunk first, in order; a chunk is
     checked before they see it, so a refused chunk changes neither.
 
-    Frames into memory that is reused: ``push``, ``advance`` and ``flush`` take ``out=``, an
-    array ``(K', C, height, width)`` of the stream's dtype (NumPy, a PyTorch tensor through
-    DLPack, any writable buffer) that is cleared and written from its first frame, refused
-    unchanged if the call may complete more than ``K'`` frames (``most_frames(chunk)`` says
-    how many), and returned as ``out[:k]`` like ``frames(out=)``; or ``ring=N`` keeps N
-    buffers of its own and writes each call's frames into the next, clearing only what its
-    last frames wrote: a frame a call returns stays valid until N more calls have been made,
-    then it is overwritten.
+    Frames into memory that is reused: ``push``, ``advance`` and ``flush`` take ``out=``, an array ``(K',
+    C, height, width)`` of the stream's dtype (NumPy, a PyTorch tensor through DLPack, any writable
+    buffer) that is cleared and written from its first frame, refused unchanged if the call may complete
+    more than ``K'`` frames (``most_frames(chunk)`` says how many), and returned as ``out[:k]`` like
+    ``frames(out=)``; or ``ring=N`` keeps N buffers of its own and writes each call's frames into the
+    next, clearing only what its last frames wrote: a frame a call returns stays valid until N more calls
+    have been made, then it is overwritten. ``out=`` on a ring stream is written, the ring left as it was.
+    Ctrl-C stops a long call as it does a ``Partitioner``'s, and the stream then refuses every call.
 
     >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
     >>> stream = FrameStream(Config(width=640, height=480), "stacked_histogram", dtype="uint8")

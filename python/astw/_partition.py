@@ -20,8 +20,9 @@ class Partitioner(_astw.Partitioner):
     a copy of its own, so windows you keep add at most another ``dt_max`` of events (or 65,536
     events, if more) to the buffer.
 
-    A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again.
-    Any thread may call it; calls take turns.
+    A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again. Any
+    thread may call it; calls take turns. Ctrl-C stops a long call (``KeyboardInterrupt``), whose
+    windows are then lost: the partitioner refuses every later call (``RuntimeError``).
 
     ``threads``: the threads (1 to 256; None: one per core) its buckets, a band of patches each, and a
     window's indices from 2^18 on are worked on; the windows are the same on any number. It pays

@@ -289,6 +289,15 @@ pub enum InputError {
          Partitioner or FrameStream"
     )]
     Finished,
+    /// The call stopped part-way because its caller asked ([`crate::interrupt`]).
+    #[error("the call was interrupted: its caller asked it to stop")]
+    Interrupted,
+    #[error(
+        "this stream was interrupted part-way through a call (Ctrl-C), so windows that call had \
+         completed were never returned; start another stream with a new Partitioner or \
+         FrameStream"
+    )]
+    WasInterrupted,
     #[error(
         "this call would complete at least {windows} windows of {window_bytes} bytes each (their \
          grids), more than this machine can allocate: advance() through the pause in steps \

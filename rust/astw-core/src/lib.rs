@@ -13,6 +13,7 @@ mod events;
 mod filters;
 mod frames;
 mod grid;
+pub mod interrupt;
 pub mod io;
 mod occupancy;
 mod partition;

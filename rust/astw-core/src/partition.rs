@@ -2,9 +2,9 @@
 
 use crate::clock::Clock;
 use crate::density::Density;
-use crate::events::{check_chunk, Floor, InputError, TIME_LIMIT};
+use crate::events::{check_chunk, EventRange, Floor, InputError, TIME_LIMIT};
 use crate::occupancy::Occupancy;
-use crate::recycle::{can_allocate, has_room};
+use crate::recycle::can_allocate;
 use crate::retrieval::lease::HOLD_EVENTS;
 use crate::retrieval::log::EventLog;
 use crate::retrieval::select::Selection;
@@ -12,6 +12,7 @@ use crate::window::{Sensor, Tick, Window};
 use crate::{threads_for, Config, ConfigError, Controller, EventSource, Grid};
 
 mod dry;
+mod room;
 
 /// ASTW over a stream pushed in chunks of any size. Every tick is emitted once all events
 /// before it are known, and the windows are the same however the stream is split.
@@ -51,6 +52,9 @@ pub struct Partitioner {
     /// `t_start + dt_max`.
     starting: bool,
     finished: bool,
+    /// A call was stopped part-way ([`crate::interrupt`]): the windows it had completed were
+    /// never handed out, so the stream cannot go on.
+    interrupted: bool,
     /// Windows whose events lie among the last this many are not copied out of the buffer
     /// ([`HOLD_EVENTS`]; the tests lower it to see copies on short scenes).
     pub(crate) hold: u64,
@@ -69,8 +73,8 @@ const CLOCK_BYTES: usize = 64;
 const BUCKET_BYTES: usize = 96;
 const TALLY_BYTES: usize = 16;
 
-/// The room a growing buffer must find before it grows by half as much again.
-const GROWTH_ROOM: usize = 128 << 20;
+/// Events [`Partitioner::accept`] takes in at a time.
+const PIECE_EVENTS: usize = 1 << 20;
 
 /// How far the tick loop may run.
 #[derive(Clone, Copy)]
@@ -165,6 +169,7 @@ impl Partitioner {
             entered: 0,
             left: 0,
             finished: false,
+            interrupted: false,
             hold: HOLD_EVENTS,
             room_until: 0,
         })
@@ -288,65 +293,19 @@ impl Partitioner {
             }
             self.check_growth(events.len())?;
         }
-        self.accept(events, |tick| windows.push(tick.to_window()));
+        self.accept(events, |tick| windows.push(tick.to_window()))?;
         Ok(windows)
     }
 
     /// Declares that no event earlier than `t` will come; returns the windows that completes.
     pub fn advance(&mut self, t: i64) -> Result<Vec<Window>, InputError> {
-        if !self.finished && (-TIME_LIMIT..=TIME_LIMIT).contains(&t) {
+        self.usable()?;
+        if (-TIME_LIMIT..=TIME_LIMIT).contains(&t) {
             self.check_room_until(t, None)?;
         }
         let mut windows = Vec::new();
         self.advance_with(t, |tick| windows.push(tick.to_window()))?;
         Ok(windows)
-    }
-
-    /// The fewest windows a call completing the ticks up to `t` emits: one per `dt_max` from
-    /// the next tick on (`first`: the first event's time, if the clock has not started).
-    pub(crate) fn fewest_windows_until(&self, t: i64, first: Option<i64>) -> usize {
-        let latest_start = self.config.controller != Controller::Paper;
-        let dt_first = if latest_start { self.config.dt_max } else { self.config.dt_min };
-        let next = self.clock.map(|clock| clock.next).or_else(|| first.map(|first| first.saturating_add(dt_first)));
-        match next {
-            Some(next) if t >= next => {
-                usize::try_from(t.saturating_sub(next) / self.config.dt_max).unwrap_or(usize::MAX).saturating_add(1)
-            }
-            _ => 0,
-        }
-    }
-
-    /// The most windows a call completing the ticks up to `t` emits: one per `dt_min` from the
-    /// next tick on, and with `controller = "events"` no more than one per `count` of the
-    /// events held ahead of the clock and the chunk's `events`, plus one per `dt_max`.
-    pub(crate) fn most_windows_until(&self, t: i64, first: Option<i64>, events: usize) -> usize {
-        let dt_min = self.config.dt_min;
-        let per_step = match self.earliest_next(first) {
-            Some(next) if t >= next => {
-                usize::try_from(t.saturating_sub(next) / dt_min).unwrap_or(usize::MAX).saturating_add(1)
-            }
-            _ => 0,
-        };
-        match self.config.controller {
-            Controller::Events(count) => {
-                let ahead = (self.log.total() - self.entered) as usize + events;
-                let by_count = ahead / count.max(1) as usize + self.fewest_windows_until(t, first) + 1;
-                per_step.min(by_count)
-            }
-            _ => per_step,
-        }
-    }
-
-    /// Refuses a call completing the windows up to `t` when their grids could not be
-    /// allocated (see [`Partitioner::fewest_windows_until`]).
-    fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), InputError> {
-        let windows = self.fewest_windows_until(t, first);
-        // Each window holds its lookback (i64) and density (f64) grids.
-        let window_bytes = 16 * self.grid.patches() + std::mem::size_of::<Window>();
-        match can_allocate(windows, window_bytes) {
-            true => Ok(()),
-            false => Err(InputError::TooManyWindows { windows, window_bytes }),
-        }
     }
 
     /// Ends the stream: returns the remaining windows, up to the first tick past the last event.
@@ -358,9 +317,7 @@ impl Partitioner {
 
     /// Checks a chunk as [`Partitioner::push`] would, without accepting it.
     pub fn check(&self, events: &impl EventSource) -> Result<(), InputError> {
-        if self.finished {
-            return Err(InputError::Finished);
-        }
+        self.usable()?;
         check_chunk(events, self.config.width, self.config.height, self.floor())
     }
 
@@ -368,41 +325,30 @@ impl Partitioner {
     pub fn push_with(&mut self, events: &impl EventSource, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
         self.check(events)?;
         self.check_growth(events.len())?;
-        self.accept(events, visit);
-        Ok(())
-    }
-
-    /// Refuses `events` more when the process has no room for the buffer to grow by them
-    /// (a memory or address-space limit), where an allocation failing as it grows would abort
-    /// the process. The stream-ordered columns, which grow in large blocks, are grown now;
-    /// the buckets' many small blocks are covered by trying the room (reserved and given back)
-    /// each time the buffer, with the chunk, outgrows what was last found by half of
-    /// [`GROWTH_ROOM`]: for that much again, or for the chunk's own need if larger. A refusal
-    /// changes nothing but the columns' capacity.
-    pub(crate) fn check_growth(&mut self, events: usize) -> Result<(), InputError> {
-        let (held, per_event) = (usize::try_from(self.log.held()).unwrap_or(usize::MAX), self.log.bytes_per_event());
-        let refused = || InputError::BufferGrowth { events, bytes: events.saturating_mul(per_event) };
-        if !self.log.reserve(events) || !self.occupancy.as_mut().is_none_or(|occupancy| occupancy.reserve(events)) {
-            return Err(refused());
-        }
-        let size = held.saturating_add(events).saturating_mul(per_event);
-        if size <= self.room_until {
-            return Ok(());
-        }
-        let bytes = GROWTH_ROOM.max(events.saturating_mul(per_event));
-        if !has_room(bytes) {
-            return Err(InputError::BufferGrowth { events, bytes });
-        }
-        self.room_until = size.saturating_add(GROWTH_ROOM / 2);
-        Ok(())
+        self.accept(events, visit)
     }
 
     /// Appends a chunk that [`Partitioner::check`] accepted (here or as part of a larger
-    /// checked stream), without checking it again.
-    pub(crate) fn accept(&mut self, events: &impl EventSource, visit: impl FnMut(&Tick<'_>)) {
-        if events.is_empty() {
-            return;
+    /// checked stream), without checking it again; refused only once interrupted. A long
+    /// chunk goes in pieces, so that a caller asking to stop is heard between them too.
+    pub(crate) fn accept<S: EventSource>(
+        &mut self,
+        events: &S,
+        mut visit: impl FnMut(&Tick<'_>),
+    ) -> Result<(), InputError> {
+        self.usable()?;
+        for start in (0..events.len()).step_by(PIECE_EVENTS) {
+            if start > 0 && crate::interrupt::requested() {
+                self.interrupted = true;
+                return Err(InputError::Interrupted);
+            }
+            let piece = EventRange::new(events, start, (start + PIECE_EVENTS).min(events.len()));
+            self.accept_piece(&piece, &mut visit)?;
         }
+        Ok(())
+    }
+
+    fn accept_piece(&mut self, events: &impl EventSource, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
         let (first, last) = (events.t(0), events.t(events.len() - 1));
         let config = &self.config;
         let clock = self.clock.get_or_insert_with(|| Self::start_clock(config, first));
@@ -411,32 +357,36 @@ impl Partitioner {
             occupancy.append(events);
         }
         self.last_t = Some(last);
-        self.run(Until::Known(last.max(self.watermark.unwrap_or(last))), visit);
+        self.run(Until::Known(last.max(self.watermark.unwrap_or(last))), visit)
     }
 
     /// [`Partitioner::advance`] with a visitor.
     pub fn advance_with(&mut self, t: i64, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
-        if self.finished {
-            return Err(InputError::Finished);
-        }
+        self.usable()?;
         if !(-TIME_LIMIT..=TIME_LIMIT).contains(&t) {
             return Err(InputError::TimeRange { index: 0, t });
         }
         // A watermark below what is known already says nothing new.
         let watermark = self.watermark.map_or(t, |w| w.max(t));
         self.watermark = Some(watermark);
-        self.run(Until::Known(watermark.max(self.last_t.unwrap_or(watermark))), visit);
-        Ok(())
+        self.run(Until::Known(watermark.max(self.last_t.unwrap_or(watermark))), visit)
     }
 
     /// [`Partitioner::flush`] with a visitor.
     pub fn flush_with(&mut self, visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
-        if self.finished {
-            return Err(InputError::Finished);
-        }
-        self.run(Until::End, visit);
+        self.usable()?;
+        self.run(Until::End, visit)?;
         self.finished = true;
         Ok(())
+    }
+
+    /// Refuses every call once the stream is finished or was interrupted.
+    pub(crate) fn usable(&self) -> Result<(), InputError> {
+        match (self.finished, self.interrupted) {
+            (_, true) => Err(InputError::WasInterrupted),
+            (true, false) => Err(InputError::Finished),
+            (false, false) => Ok(()),
+        }
     }
 
     /// The lowest timestamp the next chunk may start with, and why.
@@ -450,13 +400,18 @@ impl Partitioner {
         candidates.into_iter().flatten().reduce(|best, next| if value(&next) > value(&best) { next } else { best })
     }
 
-    fn run(&mut self, until: Until, mut visit: impl FnMut(&Tick<'_>)) {
-        let Some(mut clock) = self.clock else { return };
+    /// Emits the ticks `until` allows; stopped between two, for good, when the caller asks.
+    fn run(&mut self, until: Until, mut visit: impl FnMut(&Tick<'_>)) -> Result<(), InputError> {
+        let Some(mut clock) = self.clock else { return Ok(()) };
         if self.starting && !self.start(&mut clock, until) {
             self.clock = Some(clock);
-            return;
+            return Ok(());
         }
         loop {
+            if crate::interrupt::requested() {
+                self.interrupted = true;
+                break;
+            }
             match until {
                 Until::Known(known) if clock.next > known => break,
                 Until::End => match self.last_t {
@@ -539,6 +494,10 @@ impl Partitioner {
             }
         }
         self.clock = Some(clock);
+        match self.interrupted {
+            true => Err(InputError::Interrupted),
+            false => Ok(()),
+        }
     }
 
     /// Fixes `T_0` where it waits: with a count of events at [`Partitioner::count_tick`] of
@@ -600,57 +559,5 @@ impl Partitioner {
         let recent_from = self.log.total().saturating_sub(self.hold);
         let leased_from = self.log.shared().release(keep_from.saturating_sub(self.config.dt_max), recent_from);
         self.log.drop_before(keep, keep_from.min(leased_from));
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::EventsView;
-
-    /// A push (or watermark) past a pause that would complete more windows than could be
-    /// allocated is refused and changes nothing; the stream goes on from where it was.
-    #[test]
-    fn windows_too_many_to_allocate_are_refused_unchanged() {
-        let config = Config { dt_min: 1_000, dt_max: 1_000, ..Config::new(640, 480).unwrap() };
-        let mut partitioner = Partitioner::new(config, None).unwrap();
-        let at = |t: i64| ([1u16], [2u16], [t], [1u8]);
-        let (x, y, t, p) = at(0);
-        assert!(partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap().is_empty());
-        let (x, y, t, p) = at(1 << 50);
-        let refused = partitioner.push(&EventsView::from_slices(&x, &y, &t, &p));
-        let windows = ((1usize << 50) - 1_000) / 1_000 + 1;
-        assert!(matches!(refused, Err(InputError::TooManyWindows { windows: w, .. }) if w == windows));
-        assert!(matches!(partitioner.advance(1 << 50), Err(InputError::TooManyWindows { .. })));
-        assert_eq!((partitioner.pushed(), partitioner.next_tick()), (1, Some(1_000)));
-        let (x, y, t, p) = at(2_500);
-        let windows = partitioner.push(&EventsView::from_slices(&x, &y, &t, &p)).unwrap();
-        assert_eq!(windows.iter().map(|window| window.t_end).collect::<Vec<_>>(), vec![1_000, 2_000]);
-    }
-
-    /// A chunk the buffer has no room to grow by (here: more bytes than an address space
-    /// holds) is refused before it changes anything; the stream goes on from where it was.
-    #[test]
-    fn a_chunk_the_buffer_cannot_grow_by_is_refused_unchanged() {
-        let (x, y, p) = ([1u16, 3, 5], [2u16, 2, 4], [1u8, 0, 1]);
-        let t = [0i64, 700, 2_500];
-        let run = |refuse: bool| {
-            let mut partitioner = Partitioner::with_threads(Config::new(64, 48).unwrap(), None, 2).unwrap();
-            let mut windows = partitioner.push(&EventsView::from_slices(&x[..2], &y[..2], &t[..2], &p[..2])).unwrap();
-            if refuse {
-                let events = 1 << 60;
-                let refused = partitioner.check_growth(events);
-                assert!(matches!(refused, Err(InputError::BufferGrowth { events: e, .. }) if e == events));
-                assert_eq!((partitioner.pushed(), partitioner.buffered()), (2, 2));
-            }
-            windows.extend(partitioner.push(&EventsView::from_slices(&x[2..], &y[2..], &t[2..], &p[2..])).unwrap());
-            windows.extend(partitioner.flush().unwrap());
-            let indices: Vec<_> = windows.iter().map(|window| window.try_indices().unwrap()).collect();
-            assert_eq!(indices, windows.iter().map(Window::indices).collect::<Vec<_>>());
-            (windows.iter().map(|window| window.t_end).collect::<Vec<_>>(), indices)
-        };
-        let (t_end, indices) = run(true);
-        assert!(indices.iter().any(|indices| !indices.is_empty()));
-        assert_eq!((t_end, indices), run(false));
     }
 }

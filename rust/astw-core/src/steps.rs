@@ -79,7 +79,7 @@ impl Steps {
     /// `STEP_WINDOWS * dt_min` of stream time, or at the end the flush. Hands every tick it
     /// completes to `visit`; false once the stream was flushed (nothing was done). A piece
     /// the buffer has no room to grow by is refused ([`InputError::BufferGrowth`]), with
-    /// nothing changed. `events` must be the recording [`Steps::new`] checked.
+    /// nothing changed; a step its caller interrupts ([`crate::interrupt`]) ends the stream. `events` must be the recording [`Steps::new`] checked.
     pub fn step(
         &mut self,
         partitioner: &mut Partitioner,
@@ -90,12 +90,12 @@ impl Steps {
             return Ok(false);
         }
         if self.next >= events.len() {
-            self.flushed = true;
-            if !self.ends {
-                return Ok(false);
+            // A checked stream is not finished before its flush: only an interrupt stops it.
+            if self.ends {
+                partitioner.flush_with(visit)?;
             }
-            partitioner.flush_with(visit).expect("a checked stream is not finished before its flush");
-            return Ok(true);
+            self.flushed = true;
+            return Ok(self.ends);
         }
         let span = self.windows.saturating_mul(partitioner.idle_window());
         let first = events.t(self.next);
@@ -104,7 +104,7 @@ impl Steps {
             // A tick that waits for its successor (a count of events) needs that known too.
             let reach = span.saturating_add(partitioner.lookahead());
             if i128::from(first) - i128::from(tick) > i128::from(reach) {
-                partitioner.advance_with(tick + reach, visit).expect("a watermark before a checked event is valid");
+                partitioner.advance_with(tick + reach, visit)?;
                 return Ok(true);
             }
         }
@@ -113,7 +113,7 @@ impl Steps {
         let stop = if events.t(end - 1) < limit { end } else { events.lower_bound(self.next, end, limit) };
         let stop = stop.max(self.next + 1);
         partitioner.check_growth(stop - self.next)?;
-        partitioner.accept(&EventRange::new(events, self.next, stop), visit);
+        partitioner.accept(&EventRange::new(events, self.next, stop), visit)?;
         self.next = stop;
         Ok(true)
     }

@@ -4,8 +4,8 @@
 use astw_core::io::DecodeError;
 use astw_core::{ConfigError, FramesError, InputError, RepresentationError, RestoreError, TIME_LIMIT};
 use pyo3::exceptions::{
-    PyFileNotFoundError, PyMemoryError, PyOSError, PyOverflowError, PyPermissionError, PyRuntimeError, PyTypeError,
-    PyValueError,
+    PyFileNotFoundError, PyKeyboardInterrupt, PyMemoryError, PyOSError, PyOverflowError, PyPermissionError,
+    PyRuntimeError, PyTypeError, PyValueError,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyBool;
@@ -16,7 +16,9 @@ pub(crate) fn config_error(error: ConfigError) -> PyErr {
 
 pub(crate) fn input_error(error: InputError) -> PyErr {
     match error {
-        InputError::Finished => PyRuntimeError::new_err(error.to_string()),
+        InputError::Finished | InputError::WasInterrupted => PyRuntimeError::new_err(error.to_string()),
+        // Reached only where no signal handler raised (the engine was asked to stop otherwise).
+        InputError::Interrupted => PyKeyboardInterrupt::new_err(error.to_string()),
         InputError::TooManyWindows { .. }
         | InputError::MaybeTooManyWindows { .. }
         | InputError::BufferGrowth { .. } => PyMemoryError::new_err(error.to_string()),
@@ -61,6 +63,7 @@ pub(crate) fn decode_error(error: DecodeError) -> PyErr {
             std::io::ErrorKind::PermissionDenied => PyPermissionError::new_err(error.to_string()),
             _ => PyOSError::new_err(error.to_string()),
         },
+        DecodeError::Interrupted { .. } => PyKeyboardInterrupt::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),
     }
 }

@@ -12,6 +12,7 @@ use pyo3::prelude::*;
 use crate::config::Config;
 use crate::errors::{frames_error, input_error, integer, optional_time, representation_error, threads};
 use crate::events::{with_view, Events};
+use crate::interrupt::detach;
 use crate::out::{frame_dtype, on_slots, with_cell, AnyFrames, AnySlots, FramesOut, Slotted};
 use crate::partition::{lock, refuse_pickling};
 
@@ -87,8 +88,7 @@ pub(crate) fn frames<'py>(
     let at = at.as_ref().map(|times| times.as_slice()).transpose()?;
     let frame = (representation.channels(), config.height as usize, config.width as usize);
     with_view!(&events, |view| {
-        let plan =
-            py.detach(|| FramePlan::new(&config, t0, &view, representation, at, threads)).map_err(frames_error)?;
+        let plan = detach(py, frames_error, || FramePlan::new(&config, t0, &view, representation, at, threads))?;
         let frames = plan.len();
         let (array, given) = match out {
             Some(out) => (crate::out::checked(out, frame, Some(frames))?, true),
@@ -102,11 +102,10 @@ pub(crate) fn frames<'py>(
             let typed = array.cast::<PyArrayDyn<C>>()?;
             let mut writable = crate::out::borrow_for_writing(typed)?;
             let cells = &mut writable.as_slice_mut()?[..frames * plan.frame_len()];
-            py.detach(|| match given {
+            detach(py, frames_error, || match given {
                 true => plan.render_into(&view, cells),
                 false => plan.render_into_zeroed(&view, cells),
-            })
-            .map_err(frames_error)?
+            })?
         });
         let frames = match out {
             Some(out) => crate::out::written(out, &array, Some(frames))?,
@@ -179,32 +178,29 @@ impl FrameStream {
                 let typed = array.cast::<PyArrayDyn<C>>()?;
                 let mut writable = crate::out::borrow_for_writing(typed)?;
                 let cells = writable.as_slice_mut()?;
-                py.detach(|| {
+                detach(py, frames_error, || {
                     let mut live = lock(&self.live);
                     live.generation += 1;
                     let mut slots = astw_core::FrameSlots::new(cells, frame_len, None);
                     into(&mut live.stream, &mut <C as Slotted>::slots(&mut slots))?;
                     live.lookback = std::mem::take(&mut slots.lookback);
                     Ok((slots.filled(), std::mem::take(&mut slots.t_end)))
-                })
-                .map_err(frames_error)?
+                })?
             });
             return Ok((t_end.into_pyarray(py), crate::out::written(out, &array, Some(filled))?));
         }
         let ringed = py.detach(|| lock(&self.live).ring.is_some());
         if !ringed {
-            let frames = py
-                .detach(|| {
-                    let mut live = lock(&self.live);
-                    live.generation += 1;
-                    let mut frames = fresh(&mut live.stream, self.dtype)?;
-                    live.lookback = frames.take_lookback();
-                    Ok(frames)
-                })
-                .map_err(frames_error)?;
+            let frames = detach(py, frames_error, || {
+                let mut live = lock(&self.live);
+                live.generation += 1;
+                let mut frames = fresh(&mut live.stream, self.dtype)?;
+                live.lookback = frames.take_lookback();
+                Ok(frames)
+            })?;
             return frames.arrays(py, self.shape);
         }
-        let done: PyResult<(Vec<i64>, Py<PyAny>)> = py.detach(|| {
+        let done: PyResult<(Vec<i64>, Py<PyAny>)> = detach(py, std::convert::identity, || {
             let mut live = lock(&self.live);
             live.generation += 1;
             // A slot's buffer is tried as it is: the call refuses one too small before it

@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 
 use crate::errors::{decode_error, integer_as};
 use crate::events::records_array;
+use crate::interrupt::detach;
 use crate::partition::lock;
 
 /// The reader options of `astw.read`/`astw.stream`, each refused with what is accepted.
@@ -110,12 +111,12 @@ impl Reader {
     /// `max_remaining_bytes` bytes, e.g. `np.empty`); returns the bytes written.
     fn read_into(&self, py: Python<'_>, mut out: numpy::PyReadwriteArray1<'_, u8>) -> PyResult<usize> {
         let slice = out.as_slice_mut()?;
-        py.detach(|| lock(&self.inner).read_into(slice)).map_err(decode_error)
+        detach(py, decode_error, || lock(&self.inner).read_into(slice))
     }
 
     /// Every remaining event, in one growing buffer (for files too large to size in advance).
     fn read_all<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let records = py.detach(|| lock(&self.inner).read_to_end()).map_err(decode_error)?;
+        let records = detach(py, decode_error, || lock(&self.inner).read_to_end())?;
         records_array(py, records)
     }
 

@@ -7,6 +7,7 @@ mod errors;
 mod events;
 mod filters;
 mod frames;
+mod interrupt;
 mod io;
 mod out;
 mod partition;
@@ -37,6 +38,7 @@ fn pooled_bytes(py: Python<'_>) -> usize {
 #[pymodule]
 fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = module.py();
+    interrupt::remember_main_thread(py)?;
     module.add_class::<config::Config>()?;
     module.add_class::<partition::Partitioner>()?;
     module.add_class::<partition::Partition>()?;

@@ -11,6 +11,7 @@ use pyo3::prelude::*;
 use crate::config::Config;
 use crate::errors::{config_error, input_error, optional_time, threads, time};
 use crate::events::{with_view, Events, HeldEvents};
+use crate::interrupt::detach;
 use crate::window::Window;
 
 /// A poisoned lock only means a panic elsewhere; the state it guards is whole between calls.
@@ -60,8 +61,8 @@ impl Partitioner {
     /// Appends a chunk (as ``astw._events.prepare`` lays it out) and returns the windows it
     /// completes. A refused chunk changes nothing.
     fn push(&self, py: Python<'_>, events: Events<'_>) -> PyResult<Vec<Window>> {
-        let completed = with_view!(&events, |view| py.detach(|| lock(&self.inner).push(&view)));
-        Ok(windows(completed.map_err(input_error)?))
+        let completed = with_view!(&events, |view| detach(py, input_error, || lock(&self.inner).push(&view)));
+        Ok(windows(completed?))
     }
 
     /// Checks a chunk as ``push`` would, without taking it: raises what ``push`` would raise.
@@ -78,7 +79,7 @@ impl Partitioner {
     /// [1000]
     fn advance(&self, py: Python<'_>, t: &Bound<'_, PyAny>) -> PyResult<Vec<Window>> {
         let t = time("t", t)?;
-        Ok(windows(py.detach(|| lock(&self.inner).advance(t)).map_err(input_error)?))
+        Ok(windows(detach(py, input_error, || lock(&self.inner).advance(t))?))
     }
 
     /// Ends the stream: returns the remaining windows, up to and including the first tick
@@ -90,7 +91,7 @@ impl Partitioner {
     /// >>> [(w.t_end, len(w)) for w in p.flush()]
     /// [(109800, 2)]
     fn flush(&self, py: Python<'_>) -> PyResult<Vec<Window>> {
-        Ok(windows(py.detach(|| lock(&self.inner).flush()).map_err(input_error)?))
+        Ok(windows(detach(py, input_error, || lock(&self.inner).flush())?))
     }
 
     /// The ``astw.Config`` this stream runs.
@@ -195,13 +196,13 @@ impl Partition {
 
     fn __next__(&self, py: Python<'_>) -> PyResult<Option<Window>> {
         let events = self.events.borrow(py)?;
-        let next = with_view!(&events, |view| py.detach(|| {
+        let next = with_view!(&events, |view| detach(py, input_error, || {
             let mut progress = lock(&self.progress);
             let Progress { partitioner, steps, pending } = &mut *progress;
             while pending.is_empty() && steps.step(partitioner, &view, |tick| pending.push_back(tick.to_window()))? {}
             Ok(pending.pop_front())
         }));
-        Ok(next.map_err(input_error)?.map(Window::from))
+        Ok(next?.map(Window::from))
     }
 
     /// Windows completed by the last step and not yet returned (at most

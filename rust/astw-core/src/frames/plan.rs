@@ -224,8 +224,14 @@ impl FramePlan {
         let indexed = threads > 1 && !uniform && grouping_fits(config, t0, events, at, frame_bytes, GROUPING_ALLOWANCE);
         let (times, order, grouping, windows, prepared) = std::thread::scope(|scope| {
             // The index is built beside the counting pass (or after it, if no thread starts).
-            let building =
-                indexed.then(|| std::thread::Builder::new().spawn_scoped(scope, || PatchIndex::new(events, &grid)));
+            let (built, finished) = std::sync::mpsc::channel();
+            let grid_ref = &grid;
+            let group = move || {
+                let index = PatchIndex::new(events, grid_ref);
+                let _ = built.send(());
+                index
+            };
+            let building = indexed.then(|| std::thread::Builder::new().spawn_scoped(scope, group));
             let (times, order, windows) = if let Some(fixed) = fixed_windows(config, t0, events, at) {
                 fixed
             } else if indexed || uniform {
@@ -244,6 +250,10 @@ impl FramePlan {
                 prepare(times.len(), renderer.frame_len(), &|| running.is_some_and(|handle| !handle.is_finished()));
             let grouping = match building {
                 Some(Ok(building)) => {
+                    // Asked to stop meanwhile, the grouping is still waited for (it has no steps).
+                    if crate::interrupt::wait(&finished, &std::sync::atomic::AtomicBool::new(false)) {
+                        return Err(InputError::Interrupted);
+                    }
                     Some(Grouping::Index(building.join().expect("grouping checked events does not panic")))
                 }
                 Some(Err(_)) => Some(Grouping::Index(PatchIndex::new(events, &grid))),

@@ -1,6 +1,7 @@
 //! Rendering planned windows into their frames, on the calling thread or in parallel.
 
 use super::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The slots a window's frame goes to: rendered into the first, copied into the others
 /// (repeated requested times).
@@ -70,7 +71,8 @@ impl<C: Cell> Job<'_, C> {
 
 /// Renders planned windows on `threads` rayon threads (one: on the calling thread): the
 /// windows in a few contiguous runs per thread, each run with a finder placed at its first
-/// window.
+/// window. The calling thread waits, asking between waits whether to stop
+/// ([`crate::interrupt`]); the renderers then stop at their next window.
 pub(super) fn render_planned<C: Cell>(
     jobs: Vec<(Targets<'_, C>, &Planned)>,
     renderer: Renderer,
@@ -78,27 +80,44 @@ pub(super) fn render_planned<C: Cell>(
     grouping: &Grouping,
     events: &impl EventSource,
 ) -> Result<(), FramesError> {
+    let stop = AtomicBool::new(false);
     let render_run = |jobs: Vec<(Targets<'_, C>, &Planned)>, prefault: bool| {
         let Some(&(_, first)) = jobs.first() else { return };
         let (mut renderer, mut lookback) = (renderer.clone(), Vec::new());
         let mut finder = grouping.finder(events, first.t_end);
         for (targets, window) in jobs {
+            if stop.load(Ordering::Relaxed) || crate::interrupt::requested() {
+                stop.store(true, Ordering::Relaxed);
+                return;
+            }
             window.lookback_into(&mut lookback);
             finder.render(&mut renderer, targets, (&lookback, window.t_end), prefault);
         }
     };
-    if threads == 1 {
+    let asked = if threads == 1 {
         render_run(jobs, false);
-        return Ok(());
+        false
+    } else {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
+        // Several runs per thread, so that one thread's heavy stretch is shared out.
+        let run = jobs.len().div_ceil(4 * threads).max(1);
+        let (done, finished) = std::sync::mpsc::channel();
+        pool.in_place_scope(|scope| {
+            // Moved in: a panic drops the sender, which ends the wait as well.
+            scope.spawn(move |_| {
+                jobs.into_par_iter().chunks(run).for_each(|jobs| render_run(jobs, true));
+                let _ = done.send(());
+            });
+            crate::interrupt::wait(&finished, &stop)
+        })
+    };
+    match asked || stop.into_inner() {
+        true => Err(InputError::Interrupted.into()),
+        false => Ok(()),
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|error| FramesError::Threads { threads, reason: error.to_string() })?;
-    // Several runs per thread, so that one thread's heavy stretch is shared out.
-    let run = jobs.len().div_ceil(4 * threads).max(1);
-    pool.install(|| jobs.into_par_iter().chunks(run).for_each(|jobs| render_run(jobs, true)));
-    Ok(())
 }
 
 /// Runs the clock on the calling thread (`partitioner` is clock-only) and renders each window

@@ -290,7 +290,7 @@ impl FrameStream {
         }
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         // Checked above: taken in without a second pass.
-        self.partitioner.accept(events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out));
+        self.partitioner.accept(events, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)
     }
 
@@ -330,9 +330,7 @@ impl FrameStream {
 
     /// Declares that no event earlier than `t` will come; returns the frames that completes.
     pub fn advance<C: Cell>(&mut self, t: i64) -> Result<Frames<C>, FramesError> {
-        if self.partitioner.is_finished() {
-            return Err(InputError::Finished.into());
-        }
+        self.partitioner.usable()?;
         self.check_room_until(t, None)?;
         let mut out = Frames::with_room(self.frame_len(), self.frames_of_advance(t, self.allocatable()))?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
@@ -363,7 +361,7 @@ impl FrameStream {
         self.check_slots(out, |room| self.frames_of_push(events, |frames| frames <= room))?;
         self.partitioner.check_growth(events.len())?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
-        self.partitioner.accept(events, |tick| collect_into(renderer, at.as_deref(), answered, tick, out));
+        self.partitioner.accept(events, |tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
         Ok(())
     }
 
@@ -383,9 +381,7 @@ impl FrameStream {
 
     /// [`FrameStream::advance`] into `out` (see [`FrameStream::push_into`]).
     pub fn advance_into<C: Cell>(&mut self, t: i64, out: &mut FrameSlots<'_, C>) -> Result<(), FramesError> {
-        if self.partitioner.is_finished() {
-            return Err(InputError::Finished.into());
-        }
+        self.partitioner.usable()?;
         self.check_slots(out, |room| self.frames_of_advance(t, |frames| frames <= room))?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.advance_with(t, |tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;
@@ -394,9 +390,7 @@ impl FrameStream {
 
     /// [`FrameStream::flush`] into `out` (see [`FrameStream::push_into`]).
     pub fn flush_into<C: Cell>(&mut self, out: &mut FrameSlots<'_, C>) -> Result<(), FramesError> {
-        if self.partitioner.is_finished() {
-            return Err(InputError::Finished.into());
-        }
+        self.partitioner.usable()?;
         self.check_slots(out, |_| self.most_frames_of_flush())?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.flush_with(|tick| collect_into(renderer, at.as_deref(), answered, tick, out))?;

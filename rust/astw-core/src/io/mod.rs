@@ -41,6 +41,10 @@ pub enum DecodeError {
     UnknownGeometry { path: String, missing: String, hint: String },
     #[error("{path}: unknown event file format: {reason}; pass format= one of {}", FORMATS.join(", "))]
     UnknownFormat { path: String, reason: String },
+    /// A whole-file read stopped because its caller asked ([`crate::interrupt`]); the reader
+    /// is left part-way through the file.
+    #[error("{path}: reading was interrupted")]
+    Interrupted { path: String },
 }
 
 /// Where decoded events go: checked against the sensor and the time policy, filtered by the

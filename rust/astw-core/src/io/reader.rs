@@ -233,12 +233,21 @@ impl Reader {
         let estimate = ((remaining as f64 * per_byte) as usize).min(1 << 28);
         let mut all: Vec<u8> = Vec::with_capacity(estimate * crate::EVENT_RECORD_SIZE);
         let mut growing = Growing::new(&mut all);
-        let mut decoded = Ok(());
-        while !self.done && decoded.is_ok() {
-            decoded = self.decode_into(&mut growing, usize::MAX);
-        }
+        let decoded = self.decode_all(&mut growing);
         growing.finish();
         decoded.map(|()| all)
+    }
+
+    /// Decodes to the end of the file a piece at a time, asking between pieces whether to
+    /// stop ([`crate::interrupt`]).
+    fn decode_all(&mut self, records: &mut impl Records) -> Result<(), DecodeError> {
+        while !self.done {
+            if crate::interrupt::requested() {
+                return Err(DecodeError::Interrupted { path: self.path.clone() });
+            }
+            self.decode_into(records, 1 << 20)?;
+        }
+        Ok(())
     }
 
     /// Moves the undecoded tail (less than a word) to the front and reads behind it; the
@@ -276,9 +285,7 @@ impl Reader {
     /// and returns the bytes written.
     pub fn read_into(&mut self, out: &mut [u8]) -> Result<usize, DecodeError> {
         let mut fixed = Fixed { buffer: out, len: 0 };
-        while !self.done {
-            self.decode_into(&mut fixed, usize::MAX)?;
-        }
+        self.decode_all(&mut fixed)?;
         Ok(fixed.len)
     }
 }

@@ -29,6 +29,7 @@ impl Partitioner {
             occupancy: self.occupancy.clone(),
             starting: self.starting,
             finished: self.finished,
+            interrupted: self.interrupted,
             hold: self.hold,
             room_until: self.room_until,
         })
