@@ -2,6 +2,7 @@
 //! their events (the clock's pass, the closed form of fixed windows, the grouping by patch).
 
 use super::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// A checked [`frames`] request whose output size is known before anything is rendered, so
 /// the caller can allocate the output where it wants it (the Python binding: in NumPy, whose
@@ -222,39 +223,38 @@ impl FramePlan {
         // Windows whose patches all share one lookback need no grouping of the whole recording.
         let uniform = config.dt_min == config.dt_max || grid.patches() == 1;
         let indexed = threads > 1 && !uniform && grouping_fits(config, t0, events, at, frame_bytes, GROUPING_ALLOWANCE);
+        let stop = AtomicBool::new(false);
         let (times, order, grouping, windows, prepared) = std::thread::scope(|scope| {
             // The index is built beside the counting pass (or after it, if no thread starts).
+            // Given up when the caller is asked to stop (`stop`, set by the waits below).
             let (built, finished) = std::sync::mpsc::channel();
-            let grid_ref = &grid;
+            let (grid_ref, stop) = (&grid, &stop);
             let group = move || {
-                let index = PatchIndex::new(events, grid_ref);
+                let index = PatchIndex::unless_stopped(events, grid_ref, Some(stop));
                 let _ = built.send(());
                 index
             };
             let building = indexed.then(|| std::thread::Builder::new().spawn_scoped(scope, group));
-            let (times, order, windows) = if let Some(fixed) = fixed_windows(config, t0, events, at) {
-                fixed
+            let counted = if let Some(fixed) = fixed_windows(config, t0, events, at) {
+                Ok(fixed)
             } else if indexed || uniform {
-                planned_windows(partitioner, events, at, frame_bytes / 4)?
+                planned_windows(partitioner, events, at, frame_bytes / 4)
             } else {
-                let times = match at {
-                    Some(times) => times.to_vec(),
-                    // Every window: one clock-only pass first, so the output is allocated once, exactly.
-                    None => checked_ticks(partitioner, events)?,
-                };
-                let order = time_order(&times);
-                (times, order, None)
+                // Every window: one clock-only pass first, so the output is allocated once, exactly.
+                let times = at.map_or_else(|| checked_ticks(partitioner, events), |times| Ok(times.to_vec()));
+                times.map(|times| (time_order(&times), times)).map(|(order, times)| (times, order, None))
             };
+            let (times, order, windows) = counted.inspect_err(|_| stop.store(true, Ordering::Relaxed))?;
             let running = building.as_ref().and_then(|started| started.as_ref().ok());
             let prepared =
                 prepare(times.len(), renderer.frame_len(), &|| running.is_some_and(|handle| !handle.is_finished()));
             let grouping = match building {
                 Some(Ok(building)) => {
-                    // Asked to stop meanwhile, the grouping is still waited for (it has no steps).
-                    if crate::interrupt::wait(&finished, &std::sync::atomic::AtomicBool::new(false)) {
-                        return Err(InputError::Interrupted);
+                    let asked = crate::interrupt::wait(&finished, stop);
+                    match building.join().expect("grouping checked events does not panic") {
+                        Some(index) if !asked => Some(Grouping::Index(index)),
+                        _ => return Err(InputError::Interrupted),
                     }
-                    Some(Grouping::Index(building.join().expect("grouping checked events does not panic")))
                 }
                 Some(Err(_)) => Some(Grouping::Index(PatchIndex::new(events, &grid))),
                 // The config says every lookback is uniform; the ranges rest on it, so each

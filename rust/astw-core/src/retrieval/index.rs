@@ -12,6 +12,7 @@
 use crate::retrieval::buckets::Event;
 use crate::retrieval::select::{Selection, EVENTS};
 use crate::{EventSource, Grid};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Events grouped by patch (row-major), each group in time order.
 #[derive(Debug)]
@@ -24,13 +25,18 @@ pub struct PatchIndex {
 impl PatchIndex {
     /// The whole recording of checked `events`, grouped by patch.
     pub fn new(events: &impl EventSource, grid: &Grid) -> Self {
+        Self::unless_stopped(events, grid, None).expect("never stopped")
+    }
+
+    /// [`PatchIndex::new`], given up (`None`) soon after `stop` is set.
+    pub(crate) fn unless_stopped(events: &impl EventSource, grid: &Grid, stop: Option<&AtomicBool>) -> Option<Self> {
         // A recycled buffer when one fits: frames on many recordings in a row, or the same
         // call repeated, then group into warm memory instead of faulting in fresh pages (and
         // without zeroing it first: the grouping writes every slot).
         let mut sorted = EVENTS.take_as_given(events.len());
         let mut group = Vec::new();
-        group_by_patch(events, 0..events.len(), grid, &mut group, &mut sorted);
-        PatchIndex { events: sorted, group }
+        group_by_patch(events, 0..events.len(), grid, &mut group, &mut sorted, stop)
+            .then_some(PatchIndex { events: sorted, group })
     }
 
     pub fn patches(&self) -> usize {
@@ -125,13 +131,22 @@ fn group_by_patch(
     grid: &Grid,
     group: &mut Vec<usize>,
     sorted: &mut Vec<Event>,
-) {
+    stop: Option<&AtomicBool>,
+) -> bool {
     let patches = grid.patches();
     let patch_of = |i: usize| grid.patch_of(events.x(i), events.y(i)) as usize;
+    // Each pass in pieces of 2^20 events, `stop` read between them.
+    let pieces = || range.clone().step_by(1 << 20).map(|start| start..(start + (1 << 20)).min(range.end));
+    let stopped = || stop.is_some_and(|stop| stop.load(Ordering::Relaxed));
     group.clear();
     group.resize(patches + 1, 0);
-    for i in range.clone() {
-        group[patch_of(i) + 1] += 1;
+    for piece in pieces() {
+        if stopped() {
+            return false;
+        }
+        for i in piece {
+            group[patch_of(i) + 1] += 1;
+        }
     }
     for p in 0..patches {
         group[p + 1] += group[p];
@@ -140,12 +155,23 @@ fn group_by_patch(
     let mut next = group[..patches].to_vec();
     sorted.truncate(range.len());
     sorted.resize(range.len(), Event::default());
-    for i in range {
-        let slot = &mut next[patch_of(i)];
-        sorted[*slot] =
-            Event { t: events.t(i), global: i as u64, x: events.x(i), y: events.y(i), p: u8::from(events.p(i) > 0) };
-        *slot += 1;
+    for piece in pieces() {
+        if stopped() {
+            return false;
+        }
+        for i in piece {
+            let slot = &mut next[patch_of(i)];
+            sorted[*slot] = Event {
+                t: events.t(i),
+                global: i as u64,
+                x: events.x(i),
+                y: events.y(i),
+                p: u8::from(events.p(i) > 0),
+            };
+            *slot += 1;
+        }
     }
+    true
 }
 
 /// One window's events grouped by patch on the spot, for windows whose patches all share one
@@ -191,7 +217,7 @@ impl<'a, S: EventSource> RangeGroups<'a, S> {
         if self.sorted.capacity() == 0 {
             self.sorted = EVENTS.take_largest();
         }
-        group_by_patch(self.events, range, self.grid, &mut self.group, &mut self.sorted);
+        group_by_patch(self.events, range, self.grid, &mut self.group, &mut self.sorted, None);
         let patches = self.grid.patches();
         let (starts, ends) = (&self.group[..patches], &self.group[1..]);
         Selection::of_ranges(starts, ends, &self.sorted, lookback, t_end, (lo as u64, hi as u64))
@@ -268,5 +294,16 @@ mod tests {
         partitioner.push_with(&events, &mut check).unwrap();
         partitioner.flush_with(&mut check).unwrap();
         assert!(windows > 20 && grown > 0, "{windows} windows, {grown} lookbacks grown");
+    }
+
+    #[test]
+    fn a_grouping_asked_to_stop_gives_up_and_one_never_asked_is_whole() {
+        let scene = Scene::new(400_000, true);
+        let (grid, events) = (Grid::new(&config()), scene.view(0..scene.len()));
+        assert!(PatchIndex::unless_stopped(&events, &grid, Some(&AtomicBool::new(true))).is_none());
+        let whole = PatchIndex::unless_stopped(&events, &grid, Some(&AtomicBool::new(false))).unwrap();
+        let index = PatchIndex::new(&events, &grid);
+        let order = |index: &PatchIndex| index.events.iter().map(|event| event.global).collect::<Vec<_>>();
+        assert_eq!((&whole.group, order(&whole)), (&index.group, order(&index)));
     }
 }
