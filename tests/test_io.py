@@ -84,6 +84,14 @@ def dat_file(path: Path, times: list[int], width: int = 64, height: int = 48) ->
     return path
 
 
+def test_a_path_given_as_bytes_is_read_as_its_string_is(tmp_path: Path) -> None:
+    scene = astw.synthetic.bars(64, 48, duration=20_000)
+    path = astw.synthetic.write_dat(tmp_path / "scene.dat", scene.events, 64, 48)
+    expected = astw.read(path).events
+    assert np.array_equal(astw.read(bytes(path)).events, expected)
+    assert np.array_equal(np.concatenate(list(astw.stream(bytes(path), 1_000))), expected)
+
+
 def test_out_of_order_timestamps(tmp_path: Path) -> None:
     path = dat_file(tmp_path / "back.dat", [10, 20, 15, 30])
     with pytest.raises(ValueError, match=r"timestamp 15 of event 2 \(byte \d+\) is below the previous 20"):

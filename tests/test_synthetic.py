@@ -52,10 +52,20 @@ def test_noise_is_labelled_and_near_its_rate() -> None:
 
 
 def test_bad_scene_arguments_are_refused() -> None:
-    with pytest.raises(ValueError, match="speeds must be > 0"):
-        bars(10, 10, speeds=(0,))
+    for speed in (0, -100, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="speeds must be finite and > 0"):
+            bars(10, 10, speeds=(speed,))
+    for noise in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="noise_rate finite and >= 0"):
+            bars(10, 10, noise_rate=noise)
     with pytest.raises(ValueError, match="at least 1 x 3 px"):
         bars(10, 2, speeds=(1, 2, 3))
+
+
+def test_a_scene_larger_than_the_memory_available_is_refused_before_it_is_made() -> None:
+    """A bar at 10^12 px/s for 1 ms is 96 billion events: the process was killed making them."""
+    with pytest.raises(MemoryError, match="this scene would hold 96,000,000,000 events"):
+        bars(64, 48, speeds=(1e12,), duration=1_000)
 
 
 def test_quickstart_shows_short_windows_for_the_fast_bar() -> None:

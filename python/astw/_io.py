@@ -57,7 +57,7 @@ class EventStream:
 
     def __init__(
         self,
-        path: str | os.PathLike[str],
+        path: str | bytes | os.PathLike[str] | os.PathLike[bytes],
         chunk_events: int = 1_000_000,
         *,
         format: str | None = None,
@@ -67,7 +67,7 @@ class EventStream:
         t_end: int | None = None,
         monotonic: str = "error",
     ) -> None:
-        self.path = os.fspath(path)
+        self.path = os.fsdecode(path)
         chunk_events = integer("chunk_events", chunk_events, "a whole number >= 1")
         if chunk_events < 1:
             raise ValueError(f"chunk_events must be a whole number >= 1, got {chunk_events}")
@@ -143,7 +143,7 @@ class Recording:
 
 
 def read(
-    path: str | os.PathLike[str],
+    path: str | bytes | os.PathLike[str] | os.PathLike[bytes],
     *,
     format: str | None = None,
     width: int | None = None,
@@ -161,7 +161,7 @@ def read(
     >>> int(rec.events["t"].min()), int(rec.events["t"].max())
     (10000, 19800)
     """
-    path = os.fspath(path)
+    path = os.fsdecode(path)
     _astw.check_options(format, width, height, monotonic, t_start, t_end)
     kind = _backend(path, format)
     if kind is None:

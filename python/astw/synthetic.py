@@ -15,6 +15,7 @@ sensor's does. Optional uniform noise adds background activity.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -86,6 +87,27 @@ class Scene:
         return slice(self.lanes[lane].top, self.lanes[lane].bottom)
 
 
+#: Bytes a scene takes per event while it is made: its columns, their concatenation, the sort.
+_BYTES_PER_EVENT = 128
+
+
+def _check_room(events: int) -> None:
+    """Refuses a scene the machine has no memory for, before the kernel stops the process."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            fields = dict(line.split(":", 1) for line in meminfo)
+        available = int(fields["MemAvailable"].split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        return
+    need = events * _BYTES_PER_EVENT
+    if need > available:
+        raise MemoryError(
+            f"this scene would hold {events:,} events, about {need / 2**30:,.1f} GiB while it is made, "
+            f"more than the {available / 2**30:,.1f} GiB this machine has available: lower speeds, "
+            "duration, the sensor's height or noise_rate"
+        )
+
+
 def bars(
     width: int,
     height: int,
@@ -108,18 +130,20 @@ def bars(
     """
     if width < 1 or height < len(speeds) or not speeds:
         raise ValueError(f"need a sensor of at least 1 x {len(speeds)} px for {len(speeds)} lanes")
-    if any(speed <= 0 for speed in speeds):
-        raise ValueError(f"speeds must be > 0 px/s, got {list(speeds)}")
-    if duration < 1 or bar_width < 1 or noise_rate < 0 or jitter < 0:
-        raise ValueError("duration and bar_width must be >= 1, noise_rate and jitter >= 0")
+    if not all(0 < speed < math.inf for speed in speeds):
+        raise ValueError(f"speeds must be finite and > 0 px/s, got {list(speeds)}")
+    if duration < 1 or bar_width < 1 or not 0 <= noise_rate < math.inf or jitter < 0:
+        raise ValueError("duration and bar_width must be >= 1, noise_rate finite and >= 0, jitter >= 0")
     rng = np.random.default_rng(seed)
     edges = np.linspace(0, height, len(speeds) + 1).astype(int)
     lanes = [
         Lane(int(edges[i]), int(edges[i + 1]), float(speed), bar_width) for i, speed in enumerate(speeds)
     ]
+    per_lane = [int(lane.speed * duration / 1e6) for lane in lanes]
+    edge_events = sum(2 * count * (lane.bottom - lane.top) for count, lane in zip(per_lane, lanes))
+    _check_room(edge_events + int(noise_rate * width * height * duration / 1e6))
     parts: list[tuple[np.ndarray, ...]] = []
-    for index, lane in enumerate(lanes):
-        crossings = int(lane.speed * duration / 1e6)
+    for index, (lane, crossings) in enumerate(zip(lanes, per_lane)):
         if crossings == 0:
             continue
         lane = lanes[index] = dataclasses.replace(lane, start=int(rng.integers(0, width)))
