@@ -79,6 +79,29 @@ def test_layouts_come_back_as_given() -> None:
     assert set(mapping) == set("xytp") and np.array_equal(mapping["x"], events["x"][kept])
 
 
+def test_filters_that_are_not_filter_objects_are_refused_where_they_are_given() -> None:
+    """``filters=[42]`` or the class itself used to be taken, then fail at the first push with
+    an AttributeError naming ``apply``; every entry point now refuses them at once."""
+    config, events = astw.Config(width=24, height=16), random_events(3)
+    entry_points: list[Callable[[Any], Any]] = [
+        lambda filters: astw.Partitioner(config, filters=filters),
+        lambda filters: astw.FrameStream(config, filters=filters),
+        lambda filters: astw.partition(events, config, filters=filters),
+        lambda filters: astw.frames(events, config, filters=filters),
+    ]
+    refused = [
+        ([42], r"filters\[0\] must be an astw.filters object, got 42"),
+        ([astw.filters.HotPixels], r"filters\[0\] is the class HotPixels, not a filter"),
+        (astw.filters.HotPixels(24, 16), "filters must be a list of astw.filters objects"),
+        ("hot", "filters must be a list of astw.filters objects"),
+    ]
+    for make in entry_points:
+        for filters, message in refused:
+            with pytest.raises(TypeError, match=message):
+                make(filters)
+        assert make(None) is not None
+
+
 def test_refused_chunks_change_nothing() -> None:
     events = random_events(2)
     stream = astw.filters.BackgroundActivity(24, 16, window=5_000)
@@ -87,7 +110,7 @@ def test_refused_chunks_change_nothing() -> None:
     outside["x"][3] = 24
     with pytest.raises(ValueError, match=r"x\[3\] = 24 is outside the sensor"):
         stream.apply(outside)
-    with pytest.raises(ValueError, match="below the last accepted timestamp"):
+    with pytest.raises(ValueError, match="the last timestamp this filter took.*a new filter for each stream"):
         stream.apply(events[:10])
     rest = stream.apply(events[1_000:])
     whole = astw.filters.BackgroundActivity(24, 16, window=5_000).apply(events)

@@ -258,6 +258,21 @@ def test_an_out_given_to_a_ring_stream_is_written_and_the_ring_left_as_it_was() 
     assert len(third_frames) and not np.shares_memory(third_frames, ring_frames)
 
 
+def test_a_batch_budget_that_is_not_a_byte_count_is_refused_naming_it() -> None:
+    """PyO3's conversion raised a bare OverflowError for a negative or a 70-bit budget."""
+    stream, events = astw.FrameStream(CONFIG, "count"), scene()
+    refused: list[tuple[Any, type[Exception], str]] = [
+        (-1, ValueError, "max_bytes must be >= 0"),
+        (2**70, ValueError, "max_bytes must fit in 64 bits"),
+        (1.5, TypeError, "max_bytes must be a whole number of bytes, got 1.5"),
+    ]
+    for budget, error, message in refused:
+        with pytest.raises(error, match=message):
+            stream.batches(events, max_bytes=budget)
+    assert stream.pushed == 0
+    assert sum(len(frames) for _, frames in stream.batches(events, max_bytes=0)) > 1
+
+
 def test_batches_come_in_the_streams_dtype() -> None:
     events = scene()
     batched = astw.FrameStream(CONFIG, "count", dtype="uint8")

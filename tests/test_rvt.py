@@ -80,6 +80,22 @@ def test_rvt_histogram_wraps_like_rvts_uint8() -> None:
         astw.rvt_stacked_histogram(backwards, 2, 2)
 
 
+def test_rvt_histogram_arguments_are_refused_naming_them_and_a_huge_one_is_a_memory_error() -> None:
+    """A histogram of 65535 x 65535 pixels aborted the process on its allocation (86 GB for
+    10 bins); a negative size or a float raised PyO3's bare OverflowError or TypeError."""
+    events = np.zeros(2, astw.EVENT_DTYPE)
+    with pytest.raises(MemoryError, match="takes 8795824588800 bytes.* fewer bins or crop"):
+        astw.rvt_stacked_histogram(events, 65_535, 65_535, bins=1024)
+    with pytest.raises(ValueError, match="got bins=-1, cutoff=10, 2 x 2"):
+        astw.rvt_stacked_histogram(events, 2, 2, bins=-1)
+    with pytest.raises(ValueError, match="cutoff=256"):
+        astw.rvt_stacked_histogram(events, 2, 2, cutoff=256)
+    with pytest.raises(TypeError, match="height must be an integer, got 1.5"):
+        astw.rvt_stacked_histogram(events, 1.5, 2)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="event 0 lies outside the 2 x 2 sensor"):
+        astw.rvt_stacked_histogram(np.array([(5, 0, 0, 1)], astw.EVENT_DTYPE), 2, 2)
+
+
 # --- RVT's label rules on awkward label files -------------------------------------------------
 
 

@@ -12,6 +12,7 @@ import numpy.typing as npt
 from . import _astw
 from ._astw import Config
 from ._events import Events, prepare, times
+from ._partition import _filters_of
 
 #: The representations of SPEC.md section 5 (``"exp_time_surface"``, with ``tau``, is one more).
 KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
@@ -129,7 +130,7 @@ def frames(
     if filters:
         from .filters import through
 
-        events = through(filters, events)
+        events = through(_filters_of(filters), events)
     return _astw.frames(
         prepare(events),
         config,
@@ -210,7 +211,7 @@ class FrameStream(_astw.FrameStream):
             ring=ring,
             threads=threads,
         )
-        self._filters = tuple(filters)
+        self._filters = _filters_of(filters)
         return self
 
     _filters: tuple[Any, ...]

@@ -54,7 +54,7 @@ class Partitioner(_astw.Partitioner):
         filters: Sequence[Any] = (),
     ) -> Partitioner:
         self = super().__new__(cls, config, t0, threads=threads)
-        self._filters = tuple(filters)
+        self._filters = _filters_of(filters)
         return self
 
     def push(self, events: Events) -> list[Window]:
@@ -109,5 +109,14 @@ def partition(
     if filters:
         from .filters import through
 
-        events = through(filters, events)
+        events = through(_filters_of(filters), events)
     return _astw.Partition(prepare(events), config, t0, chunk_events, threads)
+
+
+def _filters_of(filters: Any) -> tuple[Any, ...]:
+    """``filters=`` checked (``astw.filters.checked``), loading that module only if given."""
+    if not filters:
+        return ()
+    from .filters import checked
+
+    return checked(filters)

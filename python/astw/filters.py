@@ -53,6 +53,24 @@ def through(filters: Sequence[_Filter], events: Events) -> Any:
     return events
 
 
+def checked(filters: Any) -> tuple[_Filter, ...]:
+    """``filters=`` as a stream or a recording takes it: a sequence of ``astw.filters``
+    objects, each a stream of its own (so one per stream), refused at once with what to pass.
+
+    >>> len(checked([Refractory(640, 480, period=1_000)]))
+    1
+    """
+    made = "make one, e.g. astw.filters.HotPixels(width, height)"
+    if isinstance(filters, _Filter) or not isinstance(filters, Sequence) or isinstance(filters, str):
+        raise TypeError(f"filters must be a list of astw.filters objects, got {filters!r}; {made}")
+    for position, step in enumerate(filters):
+        if isinstance(step, type) and issubclass(step, _Filter):
+            raise TypeError(f"filters[{position}] is the class {step.__name__}, not a filter: {made}")
+        if not isinstance(step, _Filter):
+            raise TypeError(f"filters[{position}] must be an astw.filters object, got {step!r}; {made}")
+    return tuple(filters)
+
+
 class _Filter:
     _engine: _astw.EventFilter
 

@@ -280,6 +280,12 @@ pub enum InputError {
     BeforeWatermark { index: usize, t: i64, watermark: i64 },
     #[error("t[{index}] = {t} is below t0 = {t0}: t0 must be <= the first event's timestamp")]
     BeforeStart { index: usize, t: i64, t0: i64 },
+    #[error(
+        "t[{index}] = {t} is below {last}, the last timestamp this filter took: a filter keeps one \
+         stream's per-pixel state, so each chunk must continue its stream in time order; make a new \
+         filter for each stream"
+    )]
+    BeforeFilterLast { index: usize, t: i64, last: i64 },
     #[error("{bytes} bytes are not a whole number of {EVENT_RECORD_SIZE}-byte EVENT_DTYPE records")]
     PartialRecord { bytes: usize },
     #[error("t[{index}] = {t} is outside the supported range -2^62 <= t <= 2^62")]
@@ -390,6 +396,8 @@ pub(crate) enum Floor {
     LastEvent(i64),
     Watermark(i64),
     Start(i64),
+    /// The last event a filter took (a filter is a stream of its own).
+    FilterLast(i64),
 }
 
 impl Floor {
@@ -398,6 +406,7 @@ impl Floor {
             Floor::LastEvent(last) if t < last => Err(InputError::BeforeLast { index, t, last }),
             Floor::Watermark(watermark) if t < watermark => Err(InputError::BeforeWatermark { index, t, watermark }),
             Floor::Start(t0) if t < t0 => Err(InputError::BeforeStart { index, t, t0 }),
+            Floor::FilterLast(last) if t < last => Err(InputError::BeforeFilterLast { index, t, last }),
             _ => Ok(()),
         }
     }

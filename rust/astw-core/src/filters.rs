@@ -310,7 +310,7 @@ impl<F: Filter> Filtered<F> {
     /// assert_eq!(filtered.apply(&EventsView::from_slices(&x, &y, &t, &p)).unwrap(), vec![0, 2]);
     /// ```
     pub fn apply(&mut self, events: &impl EventSource) -> Result<Vec<u32>, crate::InputError> {
-        crate::events::check_chunk(events, self.width, self.height, self.last.map(crate::events::Floor::LastEvent))?;
+        crate::events::check_chunk(events, self.width, self.height, self.last.map(crate::events::Floor::FilterLast))?;
         if !events.is_empty() {
             self.last = Some(events.t(events.len() - 1));
         }

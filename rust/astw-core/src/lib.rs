@@ -41,6 +41,6 @@ pub use represent::{Renderer, Representation, RepresentationError};
 pub use retrieval::buckets::{Buckets, Event};
 pub use retrieval::index::{Cursor, PatchIndex};
 pub use retrieval::select::Selection;
-pub use rvt::rvt_stacked_histogram;
+pub use rvt::{rvt_histogram, rvt_stacked_histogram, HistogramError};
 pub use steps::{Steps, STEP_EVENTS, STEP_WINDOWS};
 pub use window::{RestoreError, Sensor, Tick, Window};

@@ -394,7 +394,7 @@ impl Partitioner {
         let candidates =
             [self.last_t.map(Floor::LastEvent), self.watermark.map(Floor::Watermark), self.t0.map(Floor::Start)];
         let value = |floor: &Floor| match *floor {
-            Floor::LastEvent(t) | Floor::Watermark(t) | Floor::Start(t) => t,
+            Floor::LastEvent(t) | Floor::Watermark(t) | Floor::Start(t) | Floor::FilterLast(t) => t,
         };
         // The highest floor binds; on a tie the earlier reason (the last event) is named.
         candidates.into_iter().flatten().reduce(|best, next| if value(&next) > value(&best) { next } else { best })

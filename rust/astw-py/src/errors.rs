@@ -2,7 +2,7 @@
 //! point takes, refused with messages that name them.
 
 use astw_core::io::DecodeError;
-use astw_core::{ConfigError, FramesError, InputError, RepresentationError, RestoreError, TIME_LIMIT};
+use astw_core::{ConfigError, FramesError, HistogramError, InputError, RepresentationError, RestoreError, TIME_LIMIT};
 use pyo3::exceptions::{
     PyFileNotFoundError, PyKeyboardInterrupt, PyMemoryError, PyOSError, PyOverflowError, PyPermissionError,
     PyRuntimeError, PyTypeError, PyValueError,
@@ -48,6 +48,14 @@ pub(crate) fn frames_error(error: FramesError) -> PyErr {
         FramesError::Input(error) => input_error(error),
         FramesError::Threads { .. } => PyRuntimeError::new_err(error.to_string()),
         FramesError::Representation(error) => representation_error(error),
+        _ => PyValueError::new_err(error.to_string()),
+    }
+}
+
+pub(crate) fn histogram_error(error: HistogramError) -> PyErr {
+    match error {
+        HistogramError::Input(error) => input_error(error),
+        HistogramError::TooLarge { .. } => PyMemoryError::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),
     }
 }

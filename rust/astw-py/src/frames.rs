@@ -10,7 +10,9 @@ use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config::Config;
-use crate::errors::{frames_error, input_error, integer, optional_time, representation_error, threads};
+use crate::errors::{
+    frames_error, histogram_error, input_error, integer, integer_as, optional_time, representation_error, threads,
+};
 use crate::events::{with_view, Events};
 use crate::interrupt::detach;
 use crate::out::{frame_dtype, on_slots, with_cell, AnyFrames, AnySlots, FramesOut, Slotted};
@@ -340,9 +342,13 @@ impl FrameStream {
     /// windows the chunk completes. The chunk is checked whole first; a refused chunk changes
     /// nothing. Another call on the stream (or another ``batches``) ends the iterator: its next
     /// step raises ``RuntimeError``.
-    #[pyo3(signature = (events, max_bytes=1 << 28))]
-    fn batches(slf: &Bound<'_, Self>, events: Events<'_>, max_bytes: usize) -> PyResult<FrameBatches> {
+    #[pyo3(signature = (events, max_bytes))]
+    fn batches(slf: &Bound<'_, Self>, events: Events<'_>, max_bytes: &Bound<'_, PyAny>) -> PyResult<FrameBatches> {
         let py = slf.py();
+        let budget = integer_as("max_bytes", max_bytes, "a whole number of bytes", "")?;
+        let max_bytes = usize::try_from(budget).map_err(|_| {
+            PyValueError::new_err(format!("max_bytes must be >= 0 (bytes of frames a batch), got {budget}"))
+        })?;
         let this = slf.get();
         let (steps, generation) = with_view!(&events, |view| py.detach(|| {
             let mut live = lock(&this.live);
@@ -514,39 +520,21 @@ impl FrameBatches {
 /// RVT's stacked histogram of a chunk of events (see ``astw.rvt_stacked_histogram``):
 /// uint8 ``(2 * bins, height, width)``.
 #[pyfunction]
-#[pyo3(signature = (events, height, width, *, bins=10, cutoff=10))]
+#[pyo3(signature = (events, height, width, *, bins, cutoff))]
 pub(crate) fn rvt_stacked_histogram<'py>(
     py: Python<'py>,
     events: Events<'py>,
-    height: usize,
-    width: usize,
-    bins: usize,
-    cutoff: u8,
+    height: &Bound<'py, PyAny>,
+    width: &Bound<'py, PyAny>,
+    bins: &Bound<'py, PyAny>,
+    cutoff: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-    if !(1..=1024).contains(&bins) || cutoff == 0 || height == 0 || width == 0 || height > 65535 || width > 65535 {
-        return Err(PyValueError::new_err(format!(
-            "bins must be 1..=1024, cutoff 1..=255 and the sensor 1..=65535 pixels each way, got bins={bins}, \
-             cutoff={cutoff}, {width} x {height}"
-        )));
-    }
-    let mut out = vec![0u8; 2 * bins * height * width];
-    let checked: PyResult<()> = with_view!(&events, |view| {
-        use astw_core::EventSource;
-        view.check_layout().map_err(crate::errors::input_error)?;
-        let n = view.len();
-        let outside = (0..n).find(|&i| usize::from(view.x(i)) >= width || usize::from(view.y(i)) >= height);
-        if let Some(i) = outside {
-            return Err(PyValueError::new_err(format!("event {i} lies outside the {width} x {height} sensor")));
-        }
-        if let Some(i) = (1..n).find(|&i| view.t(i) < view.t(i - 1)) {
-            return Err(PyValueError::new_err(format!(
-                "t[{i}] is below t[{}]: RVT's histogram needs events in time order",
-                i - 1
-            )));
-        }
-        py.detach(|| astw_core::rvt_stacked_histogram(&view, bins, cutoff, height, width, &mut out));
-        Ok(())
-    });
-    checked?;
-    Ok(Array3::from_shape_vec((2 * bins, height, width), out).expect("(2 * bins, H, W)").into_pyarray(py))
+    let (height, width) = (integer("height", height)?, integer("width", width)?);
+    let (bins, cutoff) = (integer("bins", bins)?, integer("cutoff", cutoff)?);
+    let histogram = with_view!(&events, |view| {
+        detach(py, histogram_error, || astw_core::rvt_histogram(&view, bins, cutoff, height, width))
+    })?;
+    // Checked by the engine: each within 1..=65535 or 1..=1024.
+    let shape = (2 * bins as usize, height as usize, width as usize);
+    Ok(Array3::from_shape_vec(shape, histogram).expect("(2 * bins, H, W)").into_pyarray(py))
 }
