@@ -123,3 +123,15 @@ def test_configuration_errors() -> None:
         ToASTWFrames(sensor_size=SENSOR, bins=3)
     with pytest.raises(ValueError, match="threads must be"):
         ToASTWFrames(sensor_size=SENSOR, threads=0)
+    # A size of another type is refused, never truncated (34.9 used to give a 34-pixel sensor).
+    with pytest.raises(TypeError, match="width must be an integer, got 34.9"):
+        ToASTWFrames(sensor_size=(34.9, 34, 2))  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="height must be an integer, got '34'"):
+        SliceByASTW(sensor_size=(34, "34", 2))  # type: ignore[arg-type]
+
+
+def test_transforms_show_what_they_do() -> None:
+    transform = ToASTWFrames(sensor_size=SENSOR, kind="voxel", bins=3, gamma=2.0)
+    assert repr(transform).startswith("ToASTWFrames(kind='voxel', config=Config(width=34, height=34")
+    assert "gamma=2.0" in repr(transform) and "bins=3, cutoff=10, threads=None" in repr(transform)
+    assert repr(SliceByASTW(sensor_size=SENSOR, t0=5)).endswith(", t0=5)")

@@ -40,7 +40,8 @@ def _config(config: Config | None, sensor_size: Sequence[int] | None, params: di
         raise ValueError("give sensor_size=(W, H, P) as Tonic does, or config=astw.Config(...)")
     if len(sensor_size) not in (2, 3):
         raise ValueError(f"sensor_size must be (W, H) or (W, H, P) as in Tonic, got {tuple(sensor_size)}")
-    return Config(width=int(sensor_size[0]), height=int(sensor_size[1]), **params)
+    # Config's own integer rule: a float or a string is refused, never truncated.
+    return Config(width=sensor_size[0], height=sensor_size[1], **params)
 
 
 class SliceByASTW:
@@ -67,6 +68,9 @@ class SliceByASTW:
     ) -> None:
         self.config = _config(config, sensor_size, params)
         self.t0 = t0
+
+    def __repr__(self) -> str:
+        return f"SliceByASTW(config={self.config!r}, t0={self.t0!r})"
 
     def get_slice_metadata(self, data: np.ndarray, targets: Any) -> npt.NDArray[np.int64]:
         """One row per window: candidate range ``[start, stop)`` of the sample, ``t_end``, and
@@ -148,6 +152,10 @@ class ToASTWFrames:
         channels(kind, bins=bins, cutoff=cutoff)
         _threads(threads)
         self.kind, self.bins, self.cutoff, self.threads = kind, bins, cutoff, threads
+
+    def __repr__(self) -> str:
+        options = f"bins={self.bins!r}, cutoff={self.cutoff!r}, threads={self.threads!r}"
+        return f"ToASTWFrames(kind={self.kind!r}, config={self.config!r}, {options})"
 
     def __call__(self, events: np.ndarray, at: Any = None) -> npt.NDArray[np.float32]:
         _, result = frames(
