@@ -141,3 +141,14 @@ def test_the_lookback_figure_has_no_empty_margins(tmp_path: Path) -> None:
     empty_columns = np.all(blank, axis=0)
     assert empty_rows[: len(empty_rows) // 10].mean() < 0.5 and empty_rows.mean() < 0.2
     assert empty_columns.mean() < 0.2
+
+
+def test_an_empty_recording_or_nothing_at_all_is_refused_naming_it(tmp_path: Path) -> None:
+    """An empty recording failed in the plots with a ZeroDivisionError."""
+    empty = tmp_path / "empty.npy"
+    np.save(empty, np.zeros(0, astw.EVENT_DTYPE))
+    sensor = {"width": 64, "height": 48}
+    with pytest.raises(ValueError, match="empty.npy: no events, so no windows to compare"):
+        astw.evaluate([empty], tmp_path / "report", read_options=sensor, synthetic=False)
+    with pytest.raises(ValueError, match="nothing to evaluate"):
+        astw.evaluate([], tmp_path / "report", synthetic=False)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import astw
 from astw.quickstart import summarize
-from astw.synthetic import bars
+from astw.synthetic import bars, write_dat
 
 
 def test_bars_are_seeded_sorted_and_on_the_sensor() -> None:
@@ -75,3 +77,17 @@ def test_quickstart_shows_short_windows_for_the_fast_bar() -> None:
     slow = float(lines["bar at 200 px/s"].split()[-1])
     assert fast < slow
     assert "ticks:" in text
+
+
+def test_write_dat_keeps_polarity_minus_one_off_and_refuses_what_dat_cannot_hold(tmp_path: Path) -> None:
+    """A polarity of -1 was written as bits 28-31 all set, which reads back as ON."""
+    layout = [("x", "i8"), ("y", "i8"), ("t", "i8"), ("p", "i8")]
+    signed = np.array([(1, 1, 5, -1), (2, 1, 6, 1), (3, 2, 7, 0)], layout)
+    path = write_dat(tmp_path / "signed.dat", signed, 64, 48)
+    assert astw.read(path).events["p"].tolist() == [0, 1, 0]
+    with pytest.raises(TypeError, match="structured array with fields x, y, t, p"):
+        write_dat(tmp_path / "a.dat", np.zeros(3), 64, 48)
+    with pytest.raises(ValueError, match="outside the 64 x 48 sensor"):
+        write_dat(tmp_path / "b.dat", np.array([(-1, 1, 5, 1)], layout), 64, 48)
+    with pytest.raises(ValueError, match="in time order"):
+        write_dat(tmp_path / "c.dat", signed[::-1], 64, 48)

@@ -349,6 +349,8 @@ def evaluate(
     >>> sorted(path.name for path in Path("report").iterdir())
     ['report.md', 'scene_npy_entropy.png', 'scene_npy_frames.png', 'scene_npy_lookback.png']
     """
+    if not inputs and not synthetic:
+        raise ValueError("nothing to evaluate: give inputs, or synthetic=True for the generated scene")
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     base = config or Config(width=1, height=1)
@@ -360,6 +362,9 @@ def evaluate(
             recording = dataclasses.replace(
                 recording, events=cleaning(recording.events, recording.width, recording.height)
             )
+        if not len(recording.events):
+            kept = " after cleaning" if cleaning is not None else ""
+            raise ValueError(f"{source}: no events{kept}, so no windows to compare; leave it out")
         cfg = base.replace(width=recording.width, height=recording.height)
         name = Path(source).name
         rows = {

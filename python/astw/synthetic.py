@@ -196,14 +196,21 @@ def write_dat(path: str | os.PathLike[str], events: np.ndarray, width: int, heig
     >>> len(astw.read(path)), astw.read(path).format
     (20160, 'dat')
     """
+    fields = getattr(getattr(events, "dtype", None), "names", None) or ()
+    if not isinstance(events, np.ndarray) or not {"x", "y", "t", "p"} <= set(fields):
+        got = getattr(events, "dtype", type(events).__name__)
+        raise TypeError(f"events must be a structured array with fields x, y, t, p (EVENT_DTYPE), got {got}")
     if not (0 < width <= 1 << 14 and 0 < height <= 1 << 14):
         raise ValueError(f"DAT holds sensors of up to 16384 x 16384 pixels, not {width} x {height}")
-    t = events["t"].astype(np.int64)
+    t, x, y = (events[name].astype(np.int64) for name in ("t", "x", "y"))
     if len(t) and (t.min() < 0 or t.max() >= 1 << 32):
         raise ValueError("DAT holds timestamps 0 <= t < 2^32 µs; shift or cut the events first")
-    if len(t) and (int(events["x"].max()) >= width or int(events["y"].max()) >= height):
+    if len(t) and (min(x.min(), y.min()) < 0 or x.max() >= width or y.max() >= height):
         raise ValueError(f"an event lies outside the {width} x {height} sensor; give the sensor's size")
-    words = events["x"].astype("<u4") | (events["y"].astype("<u4") << 14) | (events["p"].astype("<u4") << 28)
+    if np.any(np.diff(t) < 0):
+        raise ValueError("events must be in time order; sort them by t (np.argsort(t, kind='stable'))")
+    # p > 0 is ON (1), anything else OFF, as everywhere in astw: -1/+1 polarities included.
+    words = x.astype("<u4") | (y.astype("<u4") << 14) | ((events["p"] > 0).astype("<u4") << 28)
     header = f"% Data file containing Event2D events.\n% Width {width}\n% Height {height}\n".encode()
     path = Path(path)
     path.write_bytes(header + b"\x00\x08" + np.stack([t.astype("<u4"), words], 1).tobytes())
