@@ -362,6 +362,47 @@ def test_partition_checks_the_whole_stream_first() -> None:
         astw.partition(events, CONFIG)  # raises before the first window, not when iterated
 
 
+@pytest.mark.parametrize(("field", "value"), [("x", 60_000), ("t", 0)])
+def test_a_recording_changed_between_windows_is_refused_not_read_as_it_is_now(field: str, value: int) -> None:
+    """Changing the arrays while ``partition`` iterates gave silently wrong windows (times) or
+    a PanicException (an x past the sensor): each piece is checked again as it is taken."""
+    events = scene_events()
+    windows = astw.partition(events, CONFIG, chunk_events=1_000)
+    next(windows)
+    changed = len(events) // 2
+    events[field][changed:] = value
+    with pytest.raises(
+        ValueError, match=rf"recording changed after it was checked \({field}\[{changed}\] = {value} "
+    ):
+        list(windows)
+    stream, chunk = astw.FrameStream(CONFIG, "count"), scene_events()
+    batches = stream.batches(chunk, max_bytes=0)
+    next(batches)
+    chunk["x"][len(chunk) // 2 :] = 60_000
+    with pytest.raises(ValueError, match="the recording changed after it was checked"):
+        list(batches)
+
+
+def test_chunk_sizes_and_checks_take_what_push_takes() -> None:
+    events = scene_events()
+    sizes: list[tuple[Any, type[Exception]]] = [
+        (0, ValueError),
+        (-1, ValueError),
+        (2**70, ValueError),
+        (1.5, TypeError),
+    ]
+    for size, error in sizes:
+        with pytest.raises(error, match="chunk_events must"):
+            astw.partition(events, CONFIG, chunk_events=size)
+    # check() takes any layout push takes (it took only the engine's prepared layout).
+    for stream in (astw.Partitioner(CONFIG), astw.FrameStream(CONFIG, "count")):
+        stream.check(events)
+        stream.check({"x": events["x"], "y": events["y"], "t": events["t"], "p": events["p"]})
+        with pytest.raises(ValueError, match="outside the sensor"):
+            stream.check(np.array([(40, 0, 0, 1)], astw.EVENT_DTYPE))
+        assert stream.pushed == 0
+
+
 # --- lifecycle -----------------------------------------------------------------------------
 
 

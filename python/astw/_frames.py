@@ -12,7 +12,7 @@ import numpy.typing as npt
 from . import _astw
 from ._astw import Config
 from ._events import Events, prepare, times
-from ._partition import _filters_of
+from .filters import checked, through
 
 #: The representations of SPEC.md section 5 (``"exp_time_surface"``, with ``tau``, is one more).
 KINDS = ("count", "binary", "time_surface", "voxel", "stacked_histogram")
@@ -89,18 +89,17 @@ def frames(
 ) -> FrameBatch | OutBatch:
     """Frames of a whole recording: ``(t_end (K,), frames (K, C, height, width))``.
 
-    Each patch of each window is rendered over its own window ``[t_end - lookback, t_end)``:
-    ``kind`` is "count" (C = 2, per polarity), "binary" (C = 1), "time_surface" (C = 2),
-    "exp_time_surface" (C = 2, ``exp(-(t_end - t_last) / tau)``, ``tau`` in time units),
-    "voxel" (C = bins, default 5) or "stacked_histogram" (C = 2 * bins, default 10, counts
-    clipped at ``cutoff``). Windows render in parallel on ``threads`` threads (1 to 256, None = one
-    per core; never more than there are frames) with the GIL released; the result is one
-    C-contiguous array (float32, or ``dtype="int16"``/``"uint8"``: rounded and saturated, RVT's
-    uint8 a quarter of the bytes) that ``torch.from_numpy`` takes without a copy. With more than
-    one thread the recording is grouped by patch once (24 bytes per event) so that every thread
-    can read any window, when that takes at most 1 GiB or no more than the frames themselves
-    (else one thread renders); fixed windows (``Config.fixed``) and a single patch need no
-    grouping. ``threads=1`` keeps the engine's memory bounded as in streaming.
+    Each patch of each window is rendered over its own window ``[t_end - lookback, t_end)``: ``kind`` is
+    "count" (C = 2, per polarity), "binary" (C = 1), "time_surface" (C = 2), "exp_time_surface" (C = 2,
+    ``exp(-(t_end - t_last) / tau)``, ``tau`` in time units), "voxel" (C = bins, default 5) or
+    "stacked_histogram" (C = 2 * bins, default 10, counts clipped at ``cutoff``). Windows render in
+    parallel on ``threads`` threads (1 to 256, None = one per core; never more than there are frames) with
+    the GIL released; the result is one C-contiguous array (float32, or ``dtype="int16"``/``"uint8"``:
+    rounded and saturated, RVT's uint8 a quarter of the bytes) that ``torch.from_numpy`` takes without a
+    copy. With more than one thread the recording is grouped by patch once (24 bytes per event) so that
+    every thread can read any window, when that takes at most 1 GiB or no more than the frames themselves
+    (else one thread renders); fixed windows (``Config.fixed``) and a single patch need no grouping.
+    ``threads=1`` keeps the engine's memory bounded as in streaming.
 
     ``at``: times (int64) to sample at, e.g. a detection dataset's label timestamps. Then frame ``i`` is
     the latest window with ``t_end <= at[i]``, and ``t_end[i]`` says which; memory is proportional to
@@ -128,9 +127,7 @@ def frames(
     """
     sample = None if at is None else times(at)
     if filters:
-        from .filters import through
-
-        events = through(_filters_of(filters), events)
+        events = through(checked(filters), events)
     return _astw.frames(
         prepare(events),
         config,
@@ -211,18 +208,20 @@ class FrameStream(_astw.FrameStream):
             ring=ring,
             threads=threads,
         )
-        self._filters = _filters_of(filters)
+        self._filters = checked(filters)
         return self
 
     _filters: tuple[Any, ...]
+
+    def check(self, events: Events) -> None:
+        """Raises what ``push`` would raise for ``events``, without taking them."""
+        super().check(prepare(events))
 
     def _kept(self, events: Events) -> Any:
         """``events`` prepared, through the stream's filters once the stream accepts it."""
         if not self._filters:
             return prepare(events)
-        from .filters import through
-
-        self.check(prepare(events))
+        self.check(events)
         return prepare(through(self._filters, events))
 
     @overload

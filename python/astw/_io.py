@@ -68,9 +68,7 @@ class EventStream:
         monotonic: str = "error",
     ) -> None:
         self.path = os.fsdecode(path)
-        chunk_events = integer("chunk_events", chunk_events, "a whole number >= 1")
-        if chunk_events < 1:
-            raise ValueError(f"chunk_events must be a whole number >= 1, got {chunk_events}")
+        chunk_events = _astw._count("chunk_events", chunk_events)
         _astw.check_options(format, width, height, monotonic, t_start, t_end)
         self.chunk_events = chunk_events
         self._options: dict[str, Any] = {

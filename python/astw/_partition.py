@@ -9,16 +9,16 @@ from typing import Any
 from . import _astw
 from ._astw import Config, Window
 from ._events import Events, prepare
+from .filters import checked, through
 
 
 class Partitioner(_astw.Partitioner):
     """ASTW over a live stream: push chunks of any size, get each window as soon as every event
-    before its tick is known. The windows are the same however the stream is split, and equal
-    to ``astw.partition`` of the whole. Memory stays bounded by the events of the last
-    ``max(t_ref, dt_max)`` plus one step. A window reads its events from that buffer, without
-    a copy, until it is ``dt_max`` old and 65,536 events back; a window kept longer then holds
-    a copy of its own, so windows you keep add at most another ``dt_max`` of events (or 65,536
-    events, if more) to the buffer.
+    before its tick is known. The windows are the same however the stream is split, and equal to
+    ``astw.partition`` of the whole. Memory stays bounded by the events of the last ``max(t_ref, dt_max)``
+    plus one step. A window reads its events from that buffer, without a copy, until it is ``dt_max`` old
+    and 65,536 events back; a window kept longer then holds a copy of its own, so windows you keep add at
+    most another ``dt_max`` of events (or 65,536 events, if more) to the buffer.
 
     A chunk that is refused (``ValueError``/``TypeError``) changes nothing: fix it and push again. Any
     thread may call it; calls take turns. Ctrl-C stops a long call (``KeyboardInterrupt``), whose
@@ -54,8 +54,15 @@ class Partitioner(_astw.Partitioner):
         filters: Sequence[Any] = (),
     ) -> Partitioner:
         self = super().__new__(cls, config, t0, threads=threads)
-        self._filters = _filters_of(filters)
+        self._filters = checked(filters)
         return self
+
+    def check(self, events: Events) -> None:
+        """Raises what ``push`` would raise for ``events``, without taking them.
+
+        >>> Partitioner(Config(width=8, height=8)).check(np.zeros(3, astw.EVENT_DTYPE))
+        """
+        super().check(prepare(events))
 
     def push(self, events: Events) -> list[Window]:
         """Appends a chunk of events and returns the windows it completes (all at once: after a
@@ -74,9 +81,7 @@ class Partitioner(_astw.Partitioner):
         """
         if not self._filters:
             return super().push(prepare(events))
-        from .filters import through
-
-        self.check(prepare(events))
+        self.check(events)
         return super().push(prepare(through(self._filters, events)))
 
 
@@ -91,14 +96,13 @@ def partition(
 ) -> Iterator[Window]:
     """ASTW windows of a whole recording, as an iterator (memory bounded, GIL released).
 
-    The input is checked completely before the first window is produced, so a bad recording
-    fails at once rather than half-way; the arrays must not change while it runs. The engine
-    takes the recording ``chunk_events`` events at a time, and crosses pauses in steps of at
-    most ``STEP_WINDOWS * dt_min`` of stream time (``dt_max`` with ``controller="events"``),
-    so a long gap at short windows does not build up its windows in memory. ``filters``
-    (``astw.filters`` objects) take the recording first, in order: the windows are those of the
-    kept events, and ``indices`` index ``astw.filters.through(filters, events)``. ``threads``
-    as for :class:`Partitioner`: the same windows on any number.
+    The input is checked completely before the first window, so a bad recording fails at once, not
+    half-way; the arrays must not change while it runs (a change is found as each piece is read:
+    ValueError). The engine takes the recording ``chunk_events`` events at a time, and crosses pauses in
+    steps of at most ``STEP_WINDOWS * dt_min`` of stream time (``dt_max`` with ``controller="events"``),
+    so a long gap at short windows does not build up its windows in memory. ``filters`` (``astw.filters``
+    objects) take the recording first, in order: the windows are those of the kept events, and ``indices``
+    index ``astw.filters.through(filters, events)``. ``threads`` as for :class:`Partitioner`.
 
     >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
     >>> windows = list(partition(events, Config(width=640, height=480)))
@@ -107,16 +111,5 @@ def partition(
     (10963, (120, 160), 16868, True)
     """
     if filters:
-        from .filters import through
-
-        events = through(_filters_of(filters), events)
+        events = through(checked(filters), events)
     return _astw.Partition(prepare(events), config, t0, chunk_events, threads)
-
-
-def _filters_of(filters: Any) -> tuple[Any, ...]:
-    """``filters=`` checked (``astw.filters.checked``), loading that module only if given."""
-    if not filters:
-        return ()
-    from .filters import checked
-
-    return checked(filters)

@@ -55,11 +55,14 @@ def through(filters: Sequence[_Filter], events: Events) -> Any:
 
 def checked(filters: Any) -> tuple[_Filter, ...]:
     """``filters=`` as a stream or a recording takes it: a sequence of ``astw.filters``
-    objects, each a stream of its own (so one per stream), refused at once with what to pass.
+    objects (or None), each a stream of its own (so one per stream), refused at once with
+    what to pass.
 
     >>> len(checked([Refractory(640, 480, period=1_000)]))
     1
     """
+    if filters is None:
+        return ()
     made = "make one, e.g. astw.filters.HotPixels(width, height)"
     if isinstance(filters, _Filter) or not isinstance(filters, Sequence) or isinstance(filters, str):
         raise TypeError(f"filters must be a list of astw.filters objects, got {filters!r}; {made}")

@@ -91,14 +91,19 @@ pub trait EventSource: Sync {
     /// The maxima of x and y, and whether t decreases anywhere: branch-free folds over a
     /// non-empty chunk, all `check_chunk` needs to pass a valid one.
     fn folds(&self) -> Folds {
+        self.folds_in(0, self.len())
+    }
+
+    /// [`EventSource::folds`] of the events `start..stop` (at least one).
+    fn folds_in(&self, start: usize, stop: usize) -> Folds {
         let (mut max_x, mut max_y) = (0u16, 0u16);
-        for i in 0..self.len() {
+        for i in start..stop {
             max_x = max_x.max(self.x(i));
             max_y = max_y.max(self.y(i));
         }
         let mut decreasing = false;
-        let mut previous = self.t(0);
-        for i in 1..self.len() {
+        let mut previous = self.t(start);
+        for i in start + 1..stop {
             let t = self.t(i);
             decreasing |= t < previous;
             previous = t;
@@ -209,9 +214,10 @@ impl EventSource for RecordsView<'_> {
         }
     }
 
-    fn folds(&self) -> Folds {
+    fn folds_in(&self, start: usize, stop: usize) -> Folds {
+        let records = RecordsView { bytes: &self.bytes[start * EVENT_RECORD_SIZE..stop * EVENT_RECORD_SIZE] };
         let (mut max_x, mut max_y, mut decreasing, mut previous) = (0u16, 0u16, false, i64::MIN);
-        self.for_each(|x, y, t, _| {
+        records.for_each(|x, y, t, _| {
             max_x = max_x.max(x);
             max_y = max_y.max(y);
             decreasing |= t < previous;
@@ -249,6 +255,9 @@ impl<S: EventSource> EventSource for EventRange<'_, S> {
     }
     fn p(&self, index: usize) -> u8 {
         self.events.p(self.start + index)
+    }
+    fn folds_in(&self, start: usize, stop: usize) -> Folds {
+        self.events.folds_in(self.start + start, self.start + stop)
     }
 }
 
@@ -295,6 +304,11 @@ pub enum InputError {
          Partitioner or FrameStream"
     )]
     Finished,
+    #[error(
+        "the recording changed after it was checked ({reason}); keep its arrays unchanged until the \
+         iteration is done, or pass a copy"
+    )]
+    Changed { reason: Box<InputError> },
     /// The call stopped part-way because its caller asked ([`crate::interrupt`]).
     #[error("the call was interrupted: its caller asked it to stop")]
     Interrupted,
@@ -323,6 +337,26 @@ pub enum InputError {
          a shorter t_ref and dt_max"
     )]
     BufferGrowth { events: usize, bytes: usize },
+}
+
+impl InputError {
+    /// The same refusal of a chunk that starts `by` events later in a recording: its
+    /// positions counted from the recording's start.
+    pub(crate) fn shifted(mut self, by: usize) -> Self {
+        match &mut self {
+            InputError::OutOfSensor { index, .. }
+            | InputError::BeforeLast { index, .. }
+            | InputError::BeforeWatermark { index, .. }
+            | InputError::BeforeStart { index, .. }
+            | InputError::BeforeFilterLast { index, .. }
+            | InputError::TimeRange { index, .. } => *index += by,
+            InputError::Decreasing { index, previous_index, .. } => {
+                (*index, *previous_index) = (*index + by, *previous_index + by)
+            }
+            _ => {}
+        }
+        self
+    }
 }
 
 /// Checks a chunk against the sensor and against what the stream already holds: the

@@ -38,6 +38,9 @@ pub struct Steps {
     windows: i64,
     /// Whether the stream ends with these events (a recording) or goes on (a live chunk).
     ends: bool,
+    /// Whether each piece is checked again before it is taken: where the caller's code runs
+    /// between steps, and may change the arrays.
+    recheck: bool,
 }
 
 impl Steps {
@@ -45,12 +48,12 @@ impl Steps {
     /// first window) and starts at its first event; `chunk` events at most per step.
     pub fn new(partitioner: &Partitioner, events: &impl EventSource, chunk: usize) -> Result<Self, InputError> {
         partitioner.check(events)?;
-        Ok(Self::checked(chunk))
+        Ok(Steps { recheck: true, ..Self::checked(chunk) })
     }
 
     /// [`Steps::new`] of a recording its caller has checked already.
     pub(crate) fn checked(chunk: usize) -> Self {
-        Steps { next: 0, chunk: chunk.max(1), flushed: false, windows: STEP_WINDOWS, ends: true }
+        Steps { next: 0, chunk: chunk.max(1), flushed: false, windows: STEP_WINDOWS, ends: true, recheck: false }
     }
 
     /// Steps over one chunk of a live stream that `partitioner` has checked, each completing
@@ -67,7 +70,7 @@ impl Steps {
             }
             _ => (STEP_EVENTS, windows),
         };
-        Steps { next: 0, chunk: chunk.clamp(1, STEP_EVENTS), flushed: false, windows, ends: false }
+        Steps { next: 0, chunk: chunk.clamp(1, STEP_EVENTS), flushed: false, windows, ends: false, recheck: true }
     }
 
     /// Events pushed so far.
@@ -97,6 +100,18 @@ impl Steps {
             self.flushed = true;
             return Ok(self.ends);
         }
+        let end = (self.next + self.chunk).min(events.len());
+        // Checked whole when the steps began, the next piece is checked again (one pass)
+        // where the caller's code runs between steps: arrays changed since (Python's, between
+        // two windows) would otherwise be read as they are now, silently wrong or past the
+        // sensor.
+        let piece = EventRange::new(events, self.next, end);
+        if self.recheck {
+            partitioner.check(&piece).map_err(|reason| match reason {
+                InputError::WasInterrupted | InputError::Finished => reason,
+                reason => InputError::Changed { reason: Box::new(reason.shifted(self.next)) },
+            })?;
+        }
         let span = self.windows.saturating_mul(partitioner.idle_window());
         let first = events.t(self.next);
         if let Some(tick) = partitioner.next_tick() {
@@ -108,7 +123,6 @@ impl Steps {
                 return Ok(true);
             }
         }
-        let end = (self.next + self.chunk).min(events.len());
         let limit = first.saturating_add(span);
         let stop = if events.t(end - 1) < limit { end } else { events.lower_bound(self.next, end, limit) };
         let stop = stop.max(self.next + 1);
@@ -116,5 +130,33 @@ impl Steps {
         partitioner.accept(&EventRange::new(events, self.next, stop), visit)?;
         self.next = stop;
         Ok(true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::{config, Scene};
+
+    /// A recording whose arrays change between two steps (Python code runs there) is refused
+    /// at the next piece, naming the changed event's position in the recording.
+    #[test]
+    fn a_recording_changed_between_steps_is_refused_at_its_next_piece() {
+        let scene = Scene::new(300_000, false);
+        let mut changed = Scene::new(300_000, false);
+        let at = scene.len() / 2;
+        changed.x[at..].fill(1_000);
+        let (events, later) = (scene.view(0..scene.len()), changed.view(0..changed.len()));
+        let mut partitioner = Partitioner::new(config(), None).unwrap();
+        let mut steps = Steps::new(&partitioner, &events, 1_000).unwrap();
+        let refused = loop {
+            let view = if steps.position() >= at - 1_000 { &later } else { &events };
+            match steps.step(&mut partitioner, view, |_| ()) {
+                Ok(true) => continue,
+                other => break other,
+            }
+        };
+        let Err(InputError::Changed { reason }) = refused else { panic!("{refused:?}") };
+        assert!(matches!(*reason, InputError::OutOfSensor { index, .. } if index == at), "{reason:?}");
     }
 }

@@ -102,6 +102,23 @@ pub(crate) fn integer(name: &str, value: &Bound<'_, PyAny>) -> PyResult<i64> {
     integer_as(name, value, "an integer", "")
 }
 
+/// A count argument (events a step or a chunk takes): a whole number from 1.
+pub(crate) fn count(name: &str, value: &Bound<'_, PyAny>) -> PyResult<usize> {
+    let rule = "a whole number >= 1";
+    let given = integer_as(name, value, rule, "")?;
+    usize::try_from(given)
+        .ok()
+        .filter(|&count| count >= 1)
+        .ok_or_else(|| PyValueError::new_err(format!("{name} must be {rule}, got {given}")))
+}
+
+/// [`count`], for arguments checked in Python (a stream's `chunk_events`).
+#[pyfunction]
+#[pyo3(name = "_count")]
+pub(crate) fn count_argument(name: &str, value: &Bound<'_, PyAny>) -> PyResult<usize> {
+    count(name, value)
+}
+
 /// A timestamp argument: an integer within the engine's ±2^62.
 pub(crate) fn time(name: &str, value: &Bound<'_, PyAny>) -> PyResult<i64> {
     let outside = || PyValueError::new_err(format!("{name} must lie in -2^62 ..= 2^62, got {}", shown(value)));

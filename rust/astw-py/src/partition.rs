@@ -173,16 +173,17 @@ pub(crate) struct Partition {
 #[pymethods]
 impl Partition {
     #[new]
-    #[pyo3(signature = (events, config, t0=None, chunk_events=astw_core::STEP_EVENTS, threads=None))]
+    #[pyo3(signature = (events, config, t0, chunk_events, threads))]
     fn new(
         py: Python<'_>,
         events: Events<'_>,
         config: &Bound<'_, PyAny>,
         t0: Option<&Bound<'_, PyAny>>,
-        chunk_events: usize,
+        chunk_events: &Bound<'_, PyAny>,
         threads: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let (config, t0, threads) = (Config::of(config)?, optional_time("t0", t0)?, self::threads(threads)?);
+        let chunk_events = crate::errors::count("chunk_events", chunk_events)?;
         let partitioner = astw_core::Partitioner::with_threads(config, t0, threads).map_err(config_error)?;
         let steps = with_view!(&events, |view| py.detach(|| Steps::new(&partitioner, &view, chunk_events)))
             .map_err(input_error)?;
