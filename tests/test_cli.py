@@ -157,7 +157,8 @@ def test_bad_options_are_refused_before_any_file_is_read(tmp_path: Path) -> None
     cases = [
         (["--kind", "voxel", "--bins", "0"], "bins must be between 1 and 1024"),
         (["--dt-min", "-5"], "dt_min must be >= 1"),
-        (["--workers", "0"], "--workers must be >= 1"),
+        (["--workers", "0"], "--workers must be a whole number from 1 to 256, got 0"),
+        (["--workers", "1000000"], "--workers must be a whole number from 1 to 256, got 1000000"),
     ]
     for options, message in cases:
         result = run("partition", source, "-o", str(tmp_path / "n.h5"), *options)

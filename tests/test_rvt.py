@@ -304,6 +304,15 @@ def outputs(folder: Path) -> dict[str, bytes]:
     return found
 
 
+def test_a_worker_count_past_the_most_is_refused_before_any_process_starts(tmp_path: Path) -> None:
+    """workers=10**6 started processes until the machine ran out of memory."""
+    root = astw.synthetic.detection_dataset(tmp_path / "gen1", "gen1", duration=200_000)
+    for workers, error in ((10**6, ValueError), (0, ValueError), (1.5, TypeError)):
+        with pytest.raises(error, match="workers must be a whole number from 1 to 256"):
+            rvt.preprocess(root, tmp_path / "out", dataset="gen1", workers=workers)  # type: ignore[arg-type]
+    assert not (tmp_path / "out").exists()
+
+
 def test_workers_shards_and_a_dask_cluster_equal_one_process(tmp_path: Path) -> None:
     distributed = pytest.importorskip("dask.distributed")
     root = make_gen1(tmp_path / "gen1")

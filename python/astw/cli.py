@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _astw
 from ._astw import Config, __version__
 from ._frames import KINDS, FrameStream, channels
 from ._io import FORMATS, EventStream, stream
@@ -426,8 +427,7 @@ def _check_partition_arguments(args: argparse.Namespace, folder: bool) -> None:
     the output goes."""
     _config(args, 1, 1)
     channels(args.kind, bins=args.bins, cutoff=args.cutoff)
-    if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    _astw._workers("--workers", args.workers)
     target = Path(args.output)
     if folder:
         return  # made below, parents included
@@ -468,7 +468,7 @@ def partition(args: argparse.Namespace) -> str:
             for job in todo:
                 locks.enter_context(locked(Path(job[1])))
             pool = concurrent.futures.ProcessPoolExecutor(
-                max_workers=args.workers, initializer=_ignore_interrupts
+                max_workers=min(args.workers, max(len(todo), 1)), initializer=_ignore_interrupts
             )
             try:
                 futures = {pool.submit(_partition_job, job): job[0] for job in todo}
@@ -535,8 +535,6 @@ def demo(args: argparse.Namespace) -> str:
 def evaluate_command(args: argparse.Namespace) -> str:
     from .evaluation import evaluate
 
-    if not args.inputs and args.no_synthetic:
-        raise ValueError("nothing to evaluate: give recordings, or drop --no-synthetic (the generated scene)")
     config = _config(args, 1, 1)
     options = {k: v for k, v in _reader_options(args).items() if v is not None and k != "monotonic"}
     options["monotonic"] = args.monotonic

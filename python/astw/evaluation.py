@@ -350,7 +350,7 @@ def evaluate(
     ['report.md', 'scene_npy_entropy.png', 'scene_npy_frames.png', 'scene_npy_lookback.png']
     """
     if not inputs and not synthetic:
-        raise ValueError("nothing to evaluate: give inputs, or synthetic=True for the generated scene")
+        raise ValueError("nothing to evaluate: give recordings, or keep the generated scene (synthetic=True)")
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     base = config or Config(width=1, height=1)

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _astw
 from ._astw import Config, __version__
 from ._frames import FrameStream, rvt_stacked_histogram
 from ._io import stream
@@ -529,8 +530,7 @@ def preprocess(
     downsample = (2 if dataset == "gen4" else 1) if downsample is None else downsample
     if downsample not in (1, 2):
         raise ValueError(f"downsample must be 1 or 2, got {downsample}")
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+    workers = _astw._workers("workers", workers)
     if shard is not None and not (shard[1] >= 1 and 0 <= shard[0] < shard[1]):
         raise ValueError(f"shard must be (i, n) with 0 <= i < n, got {shard}")
     height, width = SIZES[dataset]
@@ -602,7 +602,8 @@ def _outcomes(jobs: list[Job], workers: int, client: Any) -> Iterator[tuple[Job,
         return
     import concurrent.futures
 
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+    # No more processes than sequences: each would start, and find nothing to do.
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, max(len(jobs), 1))) as pool:
         running = {pool.submit(process, job): job for job in jobs}
         for future in concurrent.futures.as_completed(running):
             try:

@@ -112,6 +112,20 @@ pub(crate) fn count(name: &str, value: &Bound<'_, PyAny>) -> PyResult<usize> {
         .ok_or_else(|| PyValueError::new_err(format!("{name} must be {rule}, got {given}")))
 }
 
+/// A count of worker processes (`workers=`, `--workers`, named `name`): a whole number
+/// from 1 to the engine's most threads ([`astw_core::MOST_THREADS`]), since each process
+/// starts before any work and past that they only contend for the cores.
+#[pyfunction]
+#[pyo3(name = "_workers")]
+pub(crate) fn workers_argument(name: &str, value: &Bound<'_, PyAny>) -> PyResult<usize> {
+    let rule = format!("a whole number from 1 to {}", astw_core::MOST_THREADS);
+    let given = integer_as(name, value, &rule, "")?;
+    usize::try_from(given)
+        .ok()
+        .filter(|workers| (1..=astw_core::MOST_THREADS).contains(workers))
+        .ok_or_else(|| PyValueError::new_err(format!("{name} must be {rule}, got {given}")))
+}
+
 /// [`count`], for arguments checked in Python (a stream's `chunk_events`).
 #[pyfunction]
 #[pyo3(name = "_count")]

@@ -58,6 +58,7 @@ fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(errors::integer_argument, module)?)?;
     module.add_function(wrap_pyfunction!(errors::threads_argument, module)?)?;
     module.add_function(wrap_pyfunction!(errors::count_argument, module)?)?;
+    module.add_function(wrap_pyfunction!(errors::workers_argument, module)?)?;
     module.add_function(wrap_pyfunction!(release_memory, module)?)?;
     module.add_function(wrap_pyfunction!(pooled_bytes, module)?)?;
     module.add("EVENT_DTYPE", events::event_dtype(py)?)?;
