@@ -86,13 +86,13 @@ pub fn wait(done: &Receiver<()>, stop: &AtomicBool) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::atomic::AtomicUsize;
+    use std::sync::Arc;
 
     /// [`asking`], asked at the first [`requested`]: what a test can count on.
     fn at_once<R>(ask: impl FnMut() -> bool + 'static, work: impl FnOnce() -> R) -> R {
         asking_after(Duration::ZERO, ask, work)
     }
-    use std::sync::atomic::AtomicUsize;
-    use std::sync::Arc;
 
     #[test]
     fn the_question_is_put_at_once_then_at_most_once_per_interval_and_only_on_its_thread() {

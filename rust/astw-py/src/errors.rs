@@ -9,6 +9,7 @@ use pyo3::exceptions::{
 };
 use pyo3::prelude::*;
 use pyo3::types::PyBool;
+use std::ops::RangeInclusive;
 
 pub(crate) fn config_error(error: ConfigError) -> PyErr {
     PyValueError::new_err(error.to_string())
@@ -102,14 +103,19 @@ pub(crate) fn integer(name: &str, value: &Bound<'_, PyAny>) -> PyResult<i64> {
     integer_as(name, value, "an integer", "")
 }
 
-/// A count argument (events a step or a chunk takes): a whole number from 1.
-pub(crate) fn count(name: &str, value: &Bound<'_, PyAny>) -> PyResult<usize> {
-    let rule = "a whole number >= 1";
+/// A whole-number argument within `allowed` (`rule` says which, in words): `TypeError` for
+/// anything but an integer, `ValueError` outside.
+fn whole_number(name: &str, value: &Bound<'_, PyAny>, allowed: RangeInclusive<usize>, rule: &str) -> PyResult<usize> {
     let given = integer_as(name, value, rule, "")?;
     usize::try_from(given)
         .ok()
-        .filter(|&count| count >= 1)
+        .filter(|number| allowed.contains(number))
         .ok_or_else(|| PyValueError::new_err(format!("{name} must be {rule}, got {given}")))
+}
+
+/// A count argument (events a step or a chunk takes): a whole number from 1.
+pub(crate) fn count(name: &str, value: &Bound<'_, PyAny>) -> PyResult<usize> {
+    whole_number(name, value, 1..=usize::MAX, "a whole number >= 1")
 }
 
 /// A count of worker processes (`workers=`, `--workers`, named `name`): a whole number
@@ -119,11 +125,7 @@ pub(crate) fn count(name: &str, value: &Bound<'_, PyAny>) -> PyResult<usize> {
 #[pyo3(name = "_workers")]
 pub(crate) fn workers_argument(name: &str, value: &Bound<'_, PyAny>) -> PyResult<usize> {
     let rule = format!("a whole number from 1 to {}", astw_core::MOST_THREADS);
-    let given = integer_as(name, value, &rule, "")?;
-    usize::try_from(given)
-        .ok()
-        .filter(|workers| (1..=astw_core::MOST_THREADS).contains(workers))
-        .ok_or_else(|| PyValueError::new_err(format!("{name} must be {rule}, got {given}")))
+    whole_number(name, value, 1..=astw_core::MOST_THREADS, &rule)
 }
 
 /// [`count`], for arguments checked in Python (a stream's `chunk_events`).
@@ -150,15 +152,12 @@ pub(crate) fn optional_time(name: &str, value: Option<&Bound<'_, PyAny>>) -> PyR
 }
 
 /// A thread count: `None` for one per core (0 to the engine), else a whole number from 1 to
-/// the engine's most (`astw_core::threads_for`), refused here before any work starts.
+/// the engine's most (`astw_core::MOST_THREADS`, the bound of `threads_for`), refused here
+/// before any work starts.
 pub(crate) fn threads(value: Option<&Bound<'_, PyAny>>) -> PyResult<usize> {
     let rule = format!("a whole number from 1 to {} (or None for one per core)", astw_core::MOST_THREADS);
     let Some(value) = value.filter(|value| !value.is_none()) else { return Ok(0) };
-    let count = integer_as("threads", value, &rule, "")?;
-    match usize::try_from(count) {
-        Ok(threads) if threads >= 1 && astw_core::threads_for(threads).is_ok() => Ok(threads),
-        _ => Err(PyValueError::new_err(format!("threads must be {rule}, got {count}"))),
-    }
+    whole_number("threads", value, 1..=astw_core::MOST_THREADS, &rule)
 }
 
 /// The engine's integer rule for arguments checked in Python (reader options): the value as

@@ -240,9 +240,15 @@ impl FramePlan {
             } else if indexed || uniform {
                 planned_windows(partitioner, events, at, frame_bytes / 4)
             } else {
-                // Every window: one clock-only pass first, so the output is allocated once, exactly.
-                let times = at.map_or_else(|| checked_ticks(partitioner, events), |times| Ok(times.to_vec()));
-                times.map(|times| (time_order(&times), times)).map(|(order, times)| (times, order, None))
+                let times = match at {
+                    Some(times) => Ok(times.to_vec()),
+                    // Every window: one clock-only pass first, so the output is allocated once, exactly.
+                    None => checked_ticks(partitioner, events),
+                };
+                times.map(|times| {
+                    let order = time_order(&times);
+                    (times, order, None)
+                })
             };
             let (times, order, windows) = counted.inspect_err(|_| stop.store(true, Ordering::Relaxed))?;
             let running = building.as_ref().and_then(|started| started.as_ref().ok());
