@@ -346,3 +346,44 @@ def test_window_choices_that_conflict_are_refused(tmp_path: Path) -> None:
     assert result.returncode != 0 and "--fixed and --controller occupancy" in result.stderr
     result = run("partition", source, "--mixed", "100", "--dt-min", "5", *size)
     assert result.returncode != 0 and "drop --dt-min" in result.stderr
+
+
+def test_label_files_and_outputs_that_cannot_be_used_are_refused_first(tmp_path: Path) -> None:
+    scene = astw.synthetic.bars(64, 48, duration=50_000)
+    source = tmp_path / "rec_td.dat"
+    astw.synthetic.write_dat(source, scene.events, 64, 48)
+    labels = {
+        "wrapped": (np.array([2**64 - 1], np.uint64), "at holds times above the int64 range"),
+        "flat": (np.array([[5_000, 9_000]]), "at must be a 1-D array of times, got shape (1, 2)"),
+        "seconds": (np.array([0.005]), "at must be integer timestamps, got float64"),
+    }
+    for name, (times, message) in labels.items():
+        np.save(tmp_path / f"{name}.npy", times)
+        out = tmp_path / f"{name}.h5"
+        result = run("partition", str(source), "-o", str(out), "--at", str(tmp_path / f"{name}.npy"))
+        assert result.returncode == 2 and f"--at {tmp_path / name}.npy: {message}" in result.stderr
+        assert result.stderr.count("\n") == 1 and not out.exists()
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    nothing = run("partition", str(folder), "-o", str(tmp_path / "frames"))
+    assert nothing.returncode == 2 and "no recordings" in nothing.stderr
+    assert not (tmp_path / "frames").exists()  # refused, so nothing was made
+    (folder / "a_td.dat").write_bytes(source.read_bytes())
+    (tmp_path / "taken.h5").write_bytes(b"mine")
+    onto_a_file = run("partition", str(folder), "-o", str(tmp_path / "taken.h5"))
+    assert onto_a_file.returncode == 2 and "it is a file" in onto_a_file.stderr
+    assert (tmp_path / "taken.h5").read_bytes() == b"mine"
+
+
+def test_render_refuses_what_it_cannot_write_and_writes_nothing_for_no_windows(tmp_path: Path) -> None:
+    pytest.importorskip("imageio.v2")
+    pytest.importorskip("matplotlib")
+    source = tmp_path / "rec_td.dat"
+    astw.synthetic.write_dat(source, astw.synthetic.bars(64, 48, duration=50_000).events, 64, 48)
+    nowhere = run("render", str(source), "-o", str(tmp_path / "no" / "w.gif"))
+    assert nowhere.returncode == 2 and f"the folder {tmp_path / 'no'} does not exist" in nowhere.stderr
+    assert "rendering" not in nowhere.stderr  # refused before the progress bar
+    for output in (tmp_path / "late.gif", f"{tmp_path / 'late'}/"):
+        late = run("render", str(source), "-o", str(output), "--t-start", "10000000")
+        assert late.returncode == 2 and "no windows to render" in late.stderr
+        assert not Path(output).exists()

@@ -49,6 +49,15 @@ def written_settings(target: Path) -> str | None:
         return None
 
 
+def folder_exists(target: Path) -> None:
+    """Refuses an output whose folder does not exist (astw makes no folders for a file).
+
+    >>> folder_exists(Path("frames.h5"))
+    """
+    if not target.parent.is_dir():
+        raise ValueError(f"cannot write {target}: the folder {target.parent} does not exist")
+
+
 def refuse_unsafe(target: Path, sources: list[Path], overwrite: bool) -> None:
     """Refuses an output that is one of the inputs, or an existing file astw did not write."""
     for source in sources:

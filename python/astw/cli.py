@@ -33,11 +33,13 @@ import numpy as np
 
 from . import _astw
 from ._astw import Config, __version__
+from ._events import times
 from ._frames import KINDS, FrameStream, channels
 from ._io import FORMATS, EventStream, stream
 from ._outputs import (
     SETTINGS,
     commit,
+    folder_exists,
     locked,
     refuse_unsafe,
     remove_partials,
@@ -250,9 +252,10 @@ def _labels(path: str) -> np.ndarray:
         if field is None:
             raise ValueError(f"{path}: labels need a 't' (or 'ts') field, e.g. a Gen1 _bbox.npy file")
         data = data[field]
-    if data.dtype.kind not in "iu":
-        raise ValueError(f"{path}: label times must be integers (µs), got {data.dtype}")
-    return np.unique(data.astype(np.int64))
+    try:
+        return np.unique(times(data))
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"--at {path}: {error}") from None
 
 
 def _settings(source: str, args: argparse.Namespace) -> str:
@@ -428,13 +431,19 @@ def _check_partition_arguments(args: argparse.Namespace, folder: bool) -> None:
     _config(args, 1, 1)
     channels(args.kind, bins=args.bins, cutoff=args.cutoff)
     _astw._workers("--workers", args.workers)
+    if args.at:
+        _labels(args.at)
     target = Path(args.output)
     if folder:
+        if target.exists() and not target.is_dir():
+            raise ValueError(
+                f"cannot write {target}: it is a file, and a folder of recordings is written to a "
+                f"folder of .h5 files; give a folder name, e.g. {target.with_suffix('')}_frames/"
+            )
         return  # made below, parents included
     if target.is_dir():
         raise ValueError(f"cannot write {target}: it is a folder; give a file name, e.g. {target / 'out.h5'}")
-    if not target.parent.is_dir():
-        raise ValueError(f"cannot write {target}: the folder {target.parent} does not exist")
+    folder_exists(target)
     if target.suffix.lower() not in (".h5", ".hdf5"):
         raise ValueError(f"cannot write {target}: partition writes HDF5; give an output ending in .h5")
 
@@ -448,10 +457,10 @@ def partition(args: argparse.Namespace) -> str:
     _check_partition_arguments(args, source.is_dir())
     if source.is_dir():
         out_dir = Path(args.output)
-        out_dir.mkdir(parents=True, exist_ok=True)
         files = sorted(p for p in source.iterdir() if p.suffix.lower() in RECORDING_SUFFIXES)
         if not files:
             raise ValueError(f"{source}: no recordings ({', '.join(RECORDING_SUFFIXES)}) in this folder")
+        out_dir.mkdir(parents=True, exist_ok=True)
         token = uuid.uuid4().hex
         jobs = [(str(f), str(target), args, token) for f, target in zip(files, _targets(files, out_dir))]
         for source_path, target_path, _, _ in jobs:
@@ -510,7 +519,9 @@ def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
 
 
 def render(args: argparse.Namespace) -> str:
-    from .render import render_file
+    from .render import output_kind, render_file
+
+    output_kind(args.output)
 
     if args.max_frames < 1:
         raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")

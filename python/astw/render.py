@@ -9,8 +9,9 @@ Needs the ``viz`` extra (matplotlib, imageio, imageio-ffmpeg for MP4).
 
 from __future__ import annotations
 
+import itertools
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,7 @@ import numpy as np
 from ._astw import Config
 from ._frames import FrameStream
 from ._io import stream
+from ._outputs import folder_exists
 from .synthetic import bars
 
 
@@ -71,25 +73,45 @@ class Painter:
         return image
 
 
-def write_images(images: Iterator[np.ndarray], output: str, fps: float) -> int:
-    """Writes RGB images to ``output``: a .mp4, a .gif, or a folder of PNG files."""
-    _, imageio = _imports()
-    count = 0
+def output_kind(output: str) -> str:
+    """What ``output`` asks for, ``"png"`` (a folder), ``"gif"`` or ``"mp4"``, refused before any
+    work when it cannot be written.
+
+    >>> output_kind("windows.mp4"), output_kind("pngs/")
+    ('mp4', 'png')
+    """
     if output.endswith(("/", os.sep)) or Path(output).is_dir():
+        return "png"
+    suffix = Path(output).suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ValueError(f"{output}: render writes .mp4, .gif or a folder/ of PNG files")
+    folder_exists(Path(output))
+    return suffix[1:]
+
+
+def write_images(images: Iterable[np.ndarray], output: str, fps: float) -> int:
+    """Writes RGB images to ``output``: a .mp4, a .gif, or a folder of PNG files. No images is
+    an error, and nothing is written."""
+    _, imageio = _imports()
+    kind = output_kind(output)
+    images = iter(images)
+    first = next(images, None)
+    if first is None:
+        raise ValueError(f"{output}: no windows to render (no events in the recording, or in the times kept)")
+    images = itertools.chain([first], images)
+    count = 0
+    if kind == "png":
         Path(output).mkdir(parents=True, exist_ok=True)
         for image in images:
             imageio.imwrite(Path(output) / f"window_{count:05d}.png", image)
             count += 1
         return count
-    suffix = Path(output).suffix.lower()
-    if suffix == ".gif":
+    if kind == "gif":
         writer = imageio.get_writer(output, mode="I", duration=1000 / fps, loop=0)
-    elif suffix == ".mp4":
+    else:
         writer = imageio.get_writer(output, fps=fps, macro_block_size=1)
         # H.264 in yuv420p needs even sides; a figure for a 1280 x 720 or 304 x 240 sensor may not have them.
         images = (image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2] for image in images)
-    else:
-        raise ValueError(f"{output}: render writes .mp4, .gif or a folder/ of PNG files")
     with writer:
         for image in images:
             writer.append_data(image)
