@@ -7,6 +7,7 @@ loaders load them."""
 from __future__ import annotations
 
 import os
+import types
 import zlib
 from pathlib import Path
 from typing import Any
@@ -313,6 +314,36 @@ def test_a_worker_count_past_the_most_is_refused_before_any_process_starts(tmp_p
     assert not (tmp_path / "out").exists()
 
 
+def test_shards_clients_and_folders_that_cannot_be_used_are_refused_first(tmp_path: Path) -> None:
+    """shard=(0.5, 2) wrote nothing and said so as success; client=42 failed on .submit after
+    the output folder was made."""
+    root = astw.synthetic.detection_dataset(tmp_path / "gen1", "gen1", duration=200_000)
+    out = tmp_path / "out"
+    rule = "shard must be a pair"
+    cases: list[tuple[dict[str, Any], type[Exception], str]] = [
+        ({"shard": (0.5, 2)}, TypeError, "shard must be a pair of whole numbers \\(i, n\\), got 0.5"),
+        ({"shard": (True, 2)}, TypeError, "got True"),
+        ({"shard": (0,)}, TypeError, rule),
+        ({"shard": "0/2"}, TypeError, rule),
+        ({"shard": (2, 2)}, ValueError, rule),
+        ({"shard": (-1, 2)}, ValueError, rule),
+        ({"client": 42}, TypeError, "client must be a dask.distributed.Client \\(or None\\), got 42"),
+        ({"client": types.SimpleNamespace(submit=print), "workers": 2}, ValueError, "give one"),
+    ]
+    for arguments, error, message in cases:
+        with pytest.raises(error, match=message):
+            rvt.preprocess(root, out, dataset="gen1", **arguments)
+    assert not out.exists()
+    (tmp_path / "taken").write_bytes(b"mine")
+    with pytest.raises(ValueError, match="it is a file; RVT's layout is a folder"):
+        rvt.preprocess(root, tmp_path / "taken", dataset="gen1")
+    with pytest.raises(ValueError, match="not a folder"):
+        rvt.preprocess(tmp_path / "taken", out, dataset="gen1")
+    with pytest.raises(ValueError, match="no such folder"):
+        rvt.preprocess(tmp_path / "nowhere", out, dataset="gen1")
+    assert not out.exists() and (tmp_path / "taken").read_bytes() == b"mine"
+
+
 def test_workers_shards_and_a_dask_cluster_equal_one_process(tmp_path: Path) -> None:
     distributed = pytest.importorskip("dask.distributed")
     root = make_gen1(tmp_path / "gen1")
@@ -442,3 +473,15 @@ def test_dat_written_reads_back_and_refuses_times_dat_cannot_hold(tmp_path: Path
     assert not (tmp_path / "late.dat").exists()
     with pytest.raises(ValueError, match="dataset must be 'gen1' or 'gen4'"):
         astw.synthetic.detection_dataset(tmp_path / "x", "dsec")
+    # Each argument is refused by name, before any file is written.
+    cases: list[tuple[dict[str, Any], type[Exception], str]] = [
+        ({"per_split": 2.5}, TypeError, "per_split must be a whole number >= 1, got 2.5"),
+        ({"duration": 5e5}, TypeError, "duration must be a whole number >= 1, got 500000.0"),
+        ({"duration": 50_000}, ValueError, "duration must be over 100 ms"),
+        ({"seed": 1.5}, ValueError, "seed must be a whole number >= 0, got 1.5"),
+        ({"seed": -1}, ValueError, "seed must be a whole number >= 0, got -1"),
+    ]
+    for arguments, error, message in cases:
+        with pytest.raises(error, match=message):
+            astw.synthetic.detection_dataset(tmp_path / "x", "gen1", **arguments)
+    assert not (tmp_path / "x").exists()

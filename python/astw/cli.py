@@ -586,7 +586,10 @@ def preprocess_command(args: argparse.Namespace) -> str:
             from dask.distributed import Client
         except ImportError:
             raise ImportError('--scheduler needs Dask: pip install "astw[dask]"') from None
-        client = Client(args.scheduler)  # type: ignore[no-untyped-call]
+        try:
+            client = Client(args.scheduler)  # type: ignore[no-untyped-call]
+        except (OSError, ValueError, TypeError) as error:
+            raise OSError(f"--scheduler {args.scheduler}: {error}") from None
     values = {name: getattr(args, name) for name in _PARAMETER_HELP}
     config = None if args.representation == "fixed" else Config(width=1, height=1, **values)
     try:

@@ -227,6 +227,11 @@ def sequences(root: Path, dataset: str) -> list[Sequence]:
     >>> [(s.split, s.name, s.recording.name) for s in sequences(root, "gen1")][:2]
     [('train', 'train_0', 'train_0_td.dat'), ('val', 'val_0', 'val_0_td.dat')]
     """
+    if not root.is_dir():
+        raise ValueError(
+            f"{root}: {'not a folder' if root.exists() else 'no such folder'}; a {dataset} dataset is "
+            "a folder of train/, val/ and test/"
+        )
     found = []
     for split in SPLITS:
         folder = root / split
@@ -244,6 +249,17 @@ def sequences(root: Path, dataset: str) -> list[Sequence]:
                 )
             found.append(Sequence(split, name, recording, labels))
     return found
+
+
+def _shard(shard: Any) -> tuple[int, int]:
+    """``shard=(i, n)`` as two whole numbers with ``0 <= i < n``, else an error saying so."""
+    rule = "shard must be a pair (i, n) of whole numbers with 0 <= i < n"
+    if not isinstance(shard, (tuple, list)) or len(shard) != 2:
+        raise TypeError(f"{rule}, got {shard!r}")
+    index, count = (_astw._integer("shard", part, "a pair of whole numbers (i, n)") for part in shard)
+    if not 0 <= index < count:
+        raise ValueError(f"{rule}, got {tuple(shard)}")
+    return index, count
 
 
 def shard_of(sequence: Sequence, shards: int) -> int:
@@ -531,8 +547,13 @@ def preprocess(
     if downsample not in (1, 2):
         raise ValueError(f"downsample must be 1 or 2, got {downsample}")
     workers = _astw._workers("workers", workers)
-    if shard is not None and not (shard[1] >= 1 and 0 <= shard[0] < shard[1]):
-        raise ValueError(f"shard must be (i, n) with 0 <= i < n, got {shard}")
+    if client is not None and not callable(getattr(client, "submit", None)):
+        raise TypeError(f"client must be a dask.distributed.Client (or None), got {client!r}")
+    if client is not None and workers != 1:
+        raise ValueError(
+            "workers= starts processes here, client= runs the sequences on the cluster; give one"
+        )
+    shard = None if shard is None else _shard(shard)
     height, width = SIZES[dataset]
     if representation == "astw":
         config = (
@@ -541,6 +562,8 @@ def preprocess(
             else config.replace(width=width, height=height)
         )
     found = sequences(Path(root), dataset)
+    if Path(out).exists() and not Path(out).is_dir():
+        raise ValueError(f"cannot write {out}: it is a file; RVT's layout is a folder, give a folder name")
     if shard is not None:
         found = [s for s in found if shard_of(s, shard[1]) == shard[0]]
     threads = None if workers == 1 and client is None else 1

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from . import _astw
 from ._astw import EVENT_DTYPE, Config
 from ._partition import partition
 
@@ -243,8 +245,11 @@ def detection_dataset(
 
     if dataset not in SIZES:
         raise ValueError(f"dataset must be 'gen1' or 'gen4', got {dataset!r}")
-    if per_split < 1 or not 100_000 < duration < 1 << 32:
-        raise ValueError("per_split must be >= 1 and duration in (100 ms, 2^32 µs)")
+    per_split = _astw._count("per_split", per_split)
+    if not 100_000 < _astw._count("duration", duration) < 1 << 32:
+        raise ValueError(f"duration must be over 100 ms and under 2^32 µs (the DAT clock), got {duration}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
     height, width = SIZES[dataset]
     period = 50_000 if dataset == "gen1" else 16_667
     root = Path(root)
