@@ -187,6 +187,12 @@ def bad_chunks() -> list[tuple[str, Callable[[np.ndarray], Any], type[Exception]
             "x must be an integer",
         ),
         (
+            "bool x",  # p may be bool (on/off); a coordinate may not: it would read as 0 and 1
+            lambda c: {**{n: c[n] for n in "ytp"}, "x": c["x"] > 0},
+            TypeError,
+            r"x must be an integer array \(pixel column\), got bool",
+        ),
+        (
             "unequal lengths",
             lambda c: (c["x"], c["y"][:-1], c["t"], c["p"]),
             ValueError,

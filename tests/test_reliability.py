@@ -384,6 +384,7 @@ HDF5_FAULTS: dict[str, tuple[Any, str]] = {
     "float t": (lambda c, e, a: c.update(t=c["t"] / 1e6), "t must be a 1-D integer column"),
     "float x with NaN": (lambda c, e, a: c.update(x=np.full(50, np.nan)), "x must be a 1-D integer column"),
     "string t": (lambda c, e, a: c.update(t=c["t"].astype("S8")), "t must be a 1-D integer column"),
+    "bool y": (lambda c, e, a: c.update(y=c["y"] > 3), "y must be a 1-D integer column, got bool"),
     "negative ms_to_idx": (
         lambda c, e, a: e.update(ms_to_idx=np.array([-3, 5], "i8")),
         "ms_to_idx points at",

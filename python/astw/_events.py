@@ -80,7 +80,7 @@ def _column(name: str, values: np.ndarray) -> np.ndarray:
         column = values.view(np.uint8) if values.dtype == np.bool_ else values
         aligned = column.flags.aligned and column.strides[0] % column.itemsize == 0
         return column if aligned else np.ascontiguousarray(column)
-    if values.dtype.kind not in "iub":
+    if values.dtype.kind not in "iu":  # a bool p returned above; a bool x, y or t is no coordinate
         unit = {"x": "pixel column", "y": "pixel row", "t": "microseconds by convention", "p": "p > 0 is ON"}
         hint = (
             "; for seconds use (t * 1e6).astype('int64')" if name == "t" and values.dtype.kind == "f" else ""

@@ -29,9 +29,9 @@ _LIMIT = 1 << 62
 
 def _integers(path: str, name: str, values: Any) -> np.ndarray:
     """A decoded column as int64, refused unless the file stores integers (a float or string
-    column would be truncated or parsed silently)."""
+    column would be truncated or parsed silently; only polarity may be stored as bool)."""
     values = np.asarray(values)
-    if values.dtype.kind not in "iub" or values.ndim != 1:
+    if values.dtype.kind not in ("iub" if name == "p" else "iu") or values.ndim != 1:
         raise ValueError(
             f"{path}: the events' {name} must be a 1-D integer column, "
             f"got {values.dtype} of shape {values.shape}"
