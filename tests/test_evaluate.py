@@ -152,3 +152,27 @@ def test_an_empty_recording_or_nothing_at_all_is_refused_naming_it(tmp_path: Pat
         astw.evaluate([empty], tmp_path / "report", read_options=sensor, synthetic=False)
     with pytest.raises(ValueError, match="nothing to evaluate"):
         astw.evaluate([], tmp_path / "report", synthetic=False)
+
+
+def test_one_path_recordings_of_one_name_and_wrong_arguments(tmp_path: Path) -> None:
+    """A path given alone was read character by character ("r: No such file"); two recordings
+    named alike in different folders overwrote each other's figures; config=42 and cleaning=42
+    failed deep inside with AttributeError and "not callable"."""
+    sensor = {"width": 64, "height": 48}
+    for folder, speed in (("a", 500.0), ("b", 3000.0)):
+        (tmp_path / folder).mkdir()
+        np.save(tmp_path / folder / "scene.npy", bars(64, 48, speeds=(speed,), duration=60_000).events)
+    one = astw.evaluate(
+        str(tmp_path / "a" / "scene.npy"), tmp_path / "one", read_options=sensor, synthetic=False
+    )
+    assert list(one) == ["scene.npy"]
+    paths = [str(tmp_path / "a" / "scene.npy"), str(tmp_path / "b" / "scene.npy")]
+    both = astw.evaluate(paths, tmp_path / "both", read_options=sensor, synthetic=False)
+    assert list(both) == paths and both[paths[0]] == one["scene.npy"] and both[paths[1]] != both[paths[0]]
+    for arguments, message in [
+        ({"config": 42}, "config must be an astw.Config"),
+        ({"cleaning": 42}, "cleaning must be a function"),
+    ]:
+        with pytest.raises(TypeError, match=message):
+            astw.evaluate(paths, tmp_path / "never", read_options=sensor, **arguments)
+    assert not (tmp_path / "never").exists()

@@ -179,11 +179,18 @@ class Stop(Exception):
     """What the tests' SIGINT handler raises: a KeyboardInterrupt would stop pytest itself."""
 
 
-def stopped_inside_the_engine(call: Callable[[], object], caller: str) -> None:
+def stopped_inside_the_engine(
+    call: Callable[[], object],
+    caller: str,
+    handler_calls: Callable[[], object] = lambda: None,
+    expected: type[BaseException] = Stop,
+    match: str | None = None,
+) -> None:
     """Runs ``call()`` on the main thread, sends SIGINT once the main thread has stayed inside
     an engine call for 20 ms (its innermost frame astw's ``caller``, which calls nothing else
     that long), not after a fixed time a faster engine finishes within, and checks that the
-    handler's exception came out of the call."""
+    handler's exception (``Stop``, or what ``handler_calls`` raises first) came out of the
+    call."""
     main, done = threading.main_thread().ident, threading.Event()
 
     def inside() -> bool:
@@ -201,13 +208,14 @@ def stopped_inside_the_engine(call: Callable[[], object], caller: str) -> None:
 
     def handler(signum: int, frame: Any) -> None:
         if not done.is_set():
+            handler_calls()
             raise Stop
 
     previous = signal.signal(signal.SIGINT, handler)
     helper = threading.Thread(target=interrupt)
     helper.start()
     try:
-        with pytest.raises(Stop):
+        with pytest.raises(expected, match=match):
             call()
     finally:
         done.set()
@@ -249,6 +257,29 @@ def test_ctrl_c_stops_a_long_push_and_the_stopped_stream_refuses_to_go_on(
     stopped_inside_the_engine(lambda: stream.push(busy), "push")
     with pytest.raises(RuntimeError, match="start another stream with a new Partitioner or FrameStream"):
         stream.flush()
+
+
+def test_a_signal_handler_that_calls_the_stream_it_interrupted_is_refused_not_left_waiting(
+    busy: np.ndarray,
+) -> None:
+    """A handler runs inside the call it interrupts, which holds the stream's lock: calling the
+    same stream there would wait for its own thread forever. It is refused, the refusal ends
+    the interrupted call, and other objects stay usable from the handler."""
+    reentered = "called from a signal handler while one of its own calls was running"
+    partitioner, other = astw.Partitioner(BUSY), astw.Partitioner(BUSY)
+
+    def flush_both() -> None:
+        assert other.pushed == 0 and other.flush() == []  # another object: free
+        partitioner.flush()
+
+    stopped_inside_the_engine(lambda: partitioner.push(busy), "push", flush_both, RuntimeError, reentered)
+    with pytest.raises(RuntimeError, match="interrupted part-way through a call"):
+        partitioner.flush()
+    stream = astw.FrameStream(BUSY, "count", dtype="uint8")
+    stopped_inside_the_engine(
+        lambda: stream.push(busy), "push", lambda: stream.pushed, RuntimeError, reentered
+    )
+    assert astw.FrameStream(BUSY, "count").pushed == 0
 
 
 @pytest.mark.parametrize("threads", [1, 2])

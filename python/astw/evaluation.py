@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -323,7 +324,7 @@ def _shown(items: Any, progress: bool, name: str) -> Any:
 
 
 def evaluate(
-    inputs: Sequence[str | Path],
+    inputs: Sequence[str | Path] | str | Path,
     output: str | Path,
     config: Config | None = None,
     *,
@@ -332,8 +333,9 @@ def evaluate(
     progress: bool = False,
     cleaning: Any = None,
 ) -> dict[str, Any]:
-    """Compares the strategies on each input (and on the synthetic scene), writes
-    ``output/report.md`` and the plots, and returns the figures.
+    """Compares the strategies on each input (a path or a list of paths) and on the synthetic
+    scene, writes ``output/report.md`` and the plots, and returns the figures by recording
+    name (by path where two share a name).
 
     ``config``: the ASTW config (its patch size is used for every strategy's entropy); the
     sensor size is taken from each input, the other parameters from ``config`` (defaults if None).
@@ -349,14 +351,23 @@ def evaluate(
     >>> sorted(path.name for path in Path("report").iterdir())
     ['report.md', 'scene_npy_entropy.png', 'scene_npy_frames.png', 'scene_npy_lookback.png']
     """
+    if isinstance(inputs, (str, bytes, os.PathLike)):
+        inputs = [inputs]  # one recording, not the characters of its path
     if not inputs and not synthetic:
         raise ValueError("nothing to evaluate: give recordings, or keep the generated scene (synthetic=True)")
+    if config is not None and not isinstance(config, Config):
+        raise TypeError(f"config must be an astw.Config (or None for the defaults), got {config!r}")
+    if cleaning is not None and not callable(cleaning):
+        raise TypeError(f"cleaning must be a function (events, width, height) -> events, got {cleaning!r}")
+    names = [Path(os.fsdecode(source)).name for source in inputs]
+    # Recordings of one name in different folders are reported by their paths, not merged.
+    names = [os.fsdecode(s) if names.count(n) > 1 else n for s, n in zip(inputs, names)]
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     base = config or Config(width=1, height=1)
     results: dict[str, Any] = {}
     lines = ["# ASTW against fixed, global, event-count and mixed windows", ""]
-    for source in inputs:
+    for source, name in zip(inputs, names):
         recording = read(source, **(read_options or {}))
         if cleaning is not None:
             recording = dataclasses.replace(
@@ -366,7 +377,6 @@ def evaluate(
             kept = " after cleaning" if cleaning is not None else ""
             raise ValueError(f"{source}: no events{kept}, so no windows to compare; leave it out")
         cfg = base.replace(width=recording.width, height=recording.height)
-        name = Path(source).name
         rows = {
             label: quality(recording.events, cfg, strategy)
             for label, strategy in _shown(strategies(cfg).items(), progress, name)

@@ -11,7 +11,8 @@ use pyo3::types::PyType;
 
 use crate::errors::input_error;
 use crate::events::{with_view, Events};
-use crate::partition::{lock, refuse_pickling};
+use crate::partition::refuse_pickling;
+use crate::shared::lock;
 
 /// One of the core's filters.
 enum Any {
@@ -75,20 +76,20 @@ impl EventFilter {
     /// The positions of the kept events of a chunk (as ``astw._events.prepare`` lays it out),
     /// int64 ascending. A refused chunk changes nothing.
     fn kept<'py>(&self, py: Python<'py>, events: Events<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        let kept = with_view!(&events, |view| py.detach(|| lock(&self.inner).apply(&view))).map_err(input_error)?;
+        let kept = with_view!(&events, |view| py.detach(|| lock(&self.inner)?.apply(&view).map_err(input_error)))?;
         Ok(kept.into_iter().map(i64::from).collect::<Vec<_>>().into_pyarray(py))
     }
 
     /// ``(N, 2)`` uint16 ``(x, y)`` of the pixels whose events were dropped as hot, row-major
     /// (empty for the other filters).
     #[getter]
-    fn dropped_pixels<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<u16>> {
-        let pixels = match &lock(&self.inner).filter {
+    fn dropped_pixels<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<u16>>> {
+        let pixels = match &lock(&self.inner)?.filter {
             Any::HotPixels(filter) => filter.dropped_pixels(),
             _ => Vec::new(),
         };
         let flat: Vec<u16> = pixels.iter().flat_map(|&(x, y)| [x, y]).collect();
-        Array2::from_shape_vec((pixels.len(), 2), flat).expect("two per pixel").into_pyarray(py)
+        Ok(Array2::from_shape_vec((pixels.len(), 2), flat).expect("two per pixel").into_pyarray(py))
     }
 
     fn __reduce__(&self) -> PyResult<()> {

@@ -16,7 +16,8 @@ use crate::errors::{
 use crate::events::{with_view, Events};
 use crate::interrupt::detach;
 use crate::out::{frame_dtype, on_slots, with_cell, AnyFrames, AnySlots, FramesOut, Slotted};
-use crate::partition::{lock, refuse_pickling};
+use crate::partition::refuse_pickling;
+use crate::shared::lock;
 
 /// A representation from Python arguments: `kind` a string, `bins` and `cutoff` integers,
 /// their values checked by the core.
@@ -90,7 +91,8 @@ pub(crate) fn frames<'py>(
     let at = at.as_ref().map(|times| times.as_slice()).transpose()?;
     let frame = (representation.channels(), config.height as usize, config.width as usize);
     with_view!(&events, |view| {
-        let plan = detach(py, frames_error, || FramePlan::new(&config, t0, &view, representation, at, threads))?;
+        let plan =
+            detach(py, || FramePlan::new(&config, t0, &view, representation, at, threads).map_err(frames_error))?;
         let frames = plan.len();
         let (array, given) = match out {
             Some(out) => (crate::out::checked(out, frame, Some(frames))?, true),
@@ -104,10 +106,10 @@ pub(crate) fn frames<'py>(
             let typed = array.cast::<PyArrayDyn<C>>()?;
             let mut writable = crate::out::borrow_for_writing(typed)?;
             let cells = &mut writable.as_slice_mut()?[..frames * plan.frame_len()];
-            detach(py, frames_error, || match given {
+            detach(py, || match given {
                 true => plan.render_into(&view, cells),
                 false => plan.render_into_zeroed(&view, cells),
-            })?
+            }.map_err(frames_error))?
         });
         let frames = match out {
             Some(out) => crate::out::written(out, &array, Some(frames))?,
@@ -180,30 +182,30 @@ impl FrameStream {
                 let typed = array.cast::<PyArrayDyn<C>>()?;
                 let mut writable = crate::out::borrow_for_writing(typed)?;
                 let cells = writable.as_slice_mut()?;
-                detach(py, frames_error, || {
-                    let mut live = lock(&self.live);
+                detach(py, || {
+                    let mut live = lock(&self.live)?;
                     live.generation += 1;
                     let mut slots = astw_core::FrameSlots::new(cells, frame_len, None);
-                    into(&mut live.stream, &mut <C as Slotted>::slots(&mut slots))?;
+                    into(&mut live.stream, &mut <C as Slotted>::slots(&mut slots)).map_err(frames_error)?;
                     live.lookback = std::mem::take(&mut slots.lookback);
                     Ok((slots.filled(), std::mem::take(&mut slots.t_end)))
                 })?
             });
             return Ok((t_end.into_pyarray(py), crate::out::written(out, &array, Some(filled))?));
         }
-        let ringed = py.detach(|| lock(&self.live).ring.is_some());
+        let ringed = py.detach(|| Ok::<_, PyErr>(lock(&self.live)?.ring.is_some()))?;
         if !ringed {
-            let frames = detach(py, frames_error, || {
-                let mut live = lock(&self.live);
+            let frames = detach(py, || {
+                let mut live = lock(&self.live)?;
                 live.generation += 1;
-                let mut frames = fresh(&mut live.stream, self.dtype)?;
+                let mut frames = fresh(&mut live.stream, self.dtype).map_err(frames_error)?;
                 live.lookback = frames.take_lookback();
                 Ok(frames)
             })?;
             return frames.arrays(py, self.shape);
         }
-        let done: PyResult<(Vec<i64>, Py<PyAny>)> = detach(py, std::convert::identity, || {
-            let mut live = lock(&self.live);
+        let done: PyResult<(Vec<i64>, Py<PyAny>)> = detach(py, || {
+            let mut live = lock(&self.live)?;
             live.generation += 1;
             // A slot's buffer is tried as it is: the call refuses one too small before it
             // changes anything (saying how many frames it needs), and only then is it made
@@ -333,8 +335,11 @@ impl FrameStream {
 
     /// Checks a chunk as ``push`` would, without taking it: raises what ``push`` would raise.
     fn check(&self, py: Python<'_>, events: Events<'_>) -> PyResult<()> {
-        with_view!(&events, |view| py.detach(|| lock(&self.live).stream.partitioner().check(&view)))
-            .map_err(input_error)
+        with_view!(&events, |view| py.detach(|| lock(&self.live)?
+            .stream
+            .partitioner()
+            .check(&view)
+            .map_err(input_error)))
     }
 
     /// Appends a chunk a bounded batch at a time: an iterator of ``(t_end, frames)`` batches of
@@ -351,11 +356,10 @@ impl FrameStream {
         })?;
         let this = slf.get();
         let (steps, generation) = with_view!(&events, |view| py.detach(|| {
-            let mut live = lock(&this.live);
+            let mut live = lock(&this.live)?;
             live.generation += 1;
-            live.stream.batches(&view, max_bytes).map(|steps| (steps, live.generation))
-        }))
-        .map_err(frames_error)?;
+            live.stream.batches(&view, max_bytes).map(|steps| (steps, live.generation)).map_err(frames_error)
+        }))?;
         Ok(FrameBatches { stream: slf.clone().unbind(), events: events.hold(), steps: Mutex::new(steps), generation })
     }
 
@@ -398,16 +402,16 @@ impl FrameStream {
     /// The most frames a ``push`` of ``events`` may complete: the first dimension an ``out=``
     /// for it needs (raises what ``push`` would raise for a refused chunk).
     fn most_frames(&self, py: Python<'_>, events: Events<'_>) -> PyResult<usize> {
-        with_view!(&events, |view| py.detach(|| lock(&self.live).stream.most_frames_of_push(&view)))
-            .map_err(frames_error)
+        with_view!(&events, |view| py
+            .detach(|| lock(&self.live)?.stream.most_frames_of_push(&view).map_err(frames_error)))
     }
 
     /// Lookback grids ``(k, gy, gx)`` of the frames the last call returned.
     #[getter]
-    fn lookback<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<i64>> {
-        let lookback = lock(&self.live).lookback.clone();
+    fn lookback<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<i64>>> {
+        let lookback = lock(&self.live)?.lookback.clone();
         let shape = (lookback.len() / (self.grid.0 * self.grid.1), self.grid.0, self.grid.1);
-        Array3::from_shape_vec(shape, lookback).expect("one grid per frame").into_pyarray(py)
+        Ok(Array3::from_shape_vec(shape, lookback).expect("one grid per frame").into_pyarray(py))
     }
 
     /// The ``astw.Config`` this stream runs.
@@ -431,26 +435,26 @@ impl FrameStream {
     /// The threads its partitioner's buckets are worked on (``threads=``; None made it one
     /// per core). Frames render on the calling thread.
     #[getter]
-    fn threads(&self, py: Python<'_>) -> usize {
-        py.detach(|| lock(&self.live).stream.partitioner().threads())
+    fn threads(&self, py: Python<'_>) -> PyResult<usize> {
+        py.detach(|| Ok(lock(&self.live)?.stream.partitioner().threads()))
     }
 
     /// Events held in the buffer now.
     #[getter]
-    fn buffered(&self, py: Python<'_>) -> u64 {
-        py.detach(|| lock(&self.live).stream.partitioner().buffered())
+    fn buffered(&self, py: Python<'_>) -> PyResult<u64> {
+        py.detach(|| Ok(lock(&self.live)?.stream.partitioner().buffered()))
     }
 
     /// Events accepted so far.
     #[getter]
-    fn pushed(&self, py: Python<'_>) -> u64 {
-        py.detach(|| lock(&self.live).stream.partitioner().pushed())
+    fn pushed(&self, py: Python<'_>) -> PyResult<u64> {
+        py.detach(|| Ok(lock(&self.live)?.stream.partitioner().pushed()))
     }
 
     /// True after ``flush()``.
     #[getter]
-    fn finished(&self, py: Python<'_>) -> bool {
-        py.detach(|| lock(&self.live).stream.partitioner().is_finished())
+    fn finished(&self, py: Python<'_>) -> PyResult<bool> {
+        py.detach(|| Ok(lock(&self.live)?.stream.partitioner().is_finished()))
     }
 
     fn __reduce__(&self) -> PyResult<()> {
@@ -460,10 +464,10 @@ impl FrameStream {
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
         let config = self.config.bind(py).repr()?;
         let (pushed, buffered, finished) = py.detach(|| {
-            let live = lock(&self.live);
+            let live = lock(&self.live)?;
             let partitioner = live.stream.partitioner();
-            (partitioner.pushed(), partitioner.buffered(), partitioner.is_finished())
-        });
+            Ok::<_, PyErr>((partitioner.pushed(), partitioner.buffered(), partitioner.is_finished()))
+        })?;
         let finished = if finished { "True" } else { "False" };
         Ok(format!("FrameStream({config}, {:?}, pushed={pushed}, buffered={buffered}, finished={finished})", self.kind))
     }
@@ -488,11 +492,14 @@ impl FrameBatches {
         let stream = self.stream.bind(py).get();
         let events = self.events.borrow(py)?;
         let batch = with_view!(&events, |view| py.detach(|| {
-            let mut live = lock(&stream.live);
+            let mut live = lock(&stream.live)?;
             if live.generation != self.generation {
-                return Err(());
+                return Err(PyRuntimeError::new_err(
+                    "the stream was pushed, advanced or flushed (or batched again) while these batches were taken; \
+                     take a chunk's batches to the end before the next call",
+                ));
             }
-            let mut steps = lock(&self.steps);
+            let mut steps = lock(&self.steps)?;
             let stream_live = &mut live.stream;
             let batch = match stream.dtype {
                 FrameDtype::Float32 => stream_live.next_batch(&mut steps, &view).map(|b| b.map(f32::frames)),
@@ -500,20 +507,11 @@ impl FrameBatches {
                 FrameDtype::Uint8 => stream_live.next_batch(&mut steps, &view).map(|b| b.map(u8::frames)),
             };
             // The chunk all in (None), or a step refused (Err): nothing to hand on.
-            let mut frames = match batch {
-                Ok(Some(frames)) => frames,
-                done_or_refused => return Ok(done_or_refused),
-            };
+            let Some(mut frames) = batch.map_err(frames_error)? else { return Ok(None) };
             live.lookback = frames.take_lookback();
-            Ok(Ok(Some(frames)))
-        }));
-        let batch = batch.map_err(|()| {
-            PyRuntimeError::new_err(
-                "the stream was pushed, advanced or flushed (or batched again) while these batches were taken; \
-                 take a chunk's batches to the end before the next call",
-            )
-        })?;
-        batch.map_err(frames_error)?.map(|frames| frames.arrays(py, stream.shape)).transpose()
+            Ok(Some(frames))
+        }))?;
+        batch.map(|frames| frames.arrays(py, stream.shape)).transpose()
     }
 }
 
@@ -532,7 +530,7 @@ pub(crate) fn rvt_stacked_histogram<'py>(
     let (height, width) = (integer("height", height)?, integer("width", width)?);
     let (bins, cutoff) = (integer("bins", bins)?, integer("cutoff", cutoff)?);
     let histogram = with_view!(&events, |view| {
-        detach(py, histogram_error, || astw_core::rvt_histogram(&view, bins, cutoff, height, width))
+        detach(py, || astw_core::rvt_histogram(&view, bins, cutoff, height, width).map_err(histogram_error))
     })?;
     // Checked by the engine: each within 1..=65535 or 1..=1024.
     let shape = (2 * bins as usize, height as usize, width as usize);

@@ -38,20 +38,15 @@ fn on_main_thread(py: Python<'_>) -> bool {
 }
 
 /// `py.detach(work)`, stoppable by a signal on the main thread: an exception its handler
-/// raises is returned in place of whatever the stopped call returned; otherwise `error`
-/// maps the call's error.
-pub(crate) fn detach<T: Send, E: Send>(
-    py: Python<'_>,
-    error: impl FnOnce(E) -> PyErr,
-    work: impl Send + FnOnce() -> Result<T, E>,
-) -> PyResult<T> {
+/// raises is returned in place of whatever the stopped call returned.
+pub(crate) fn detach<T: Send>(py: Python<'_>, work: impl Send + FnOnce() -> PyResult<T>) -> PyResult<T> {
     if !on_main_thread(py) {
-        return py.detach(work).map_err(error);
+        return py.detach(work);
     }
     let result = py.detach(|| astw_core::interrupt::asking(run_signal_handlers, work));
     match RAISED.take() {
         Some(raised) => Err(raised),
-        None => result.map_err(error),
+        None => result,
     }
 }
 

@@ -11,7 +11,7 @@ use pyo3::prelude::*;
 use crate::errors::{decode_error, integer_as};
 use crate::events::records_array;
 use crate::interrupt::detach;
-use crate::partition::lock;
+use crate::shared::lock;
 
 /// The reader options of `astw.read`/`astw.stream`, each refused with what is accepted.
 fn options(
@@ -103,7 +103,7 @@ impl Reader {
 
     /// The next chunk of about `max_events` events (`EVENT_DTYPE`); empty at the end.
     fn next_chunk<'py>(&self, py: Python<'py>, max_events: usize) -> PyResult<Bound<'py, PyAny>> {
-        let records = py.detach(|| lock(&self.inner).next_chunk(max_events.max(1))).map_err(decode_error)?;
+        let records = py.detach(|| lock(&self.inner)?.next_chunk(max_events.max(1)).map_err(decode_error))?;
         records_array(py, records)
     }
 
@@ -111,39 +111,39 @@ impl Reader {
     /// `max_remaining_bytes` bytes, e.g. `np.empty`); returns the bytes written.
     fn read_into(&self, py: Python<'_>, mut out: numpy::PyReadwriteArray1<'_, u8>) -> PyResult<usize> {
         let slice = out.as_slice_mut()?;
-        detach(py, decode_error, || lock(&self.inner).read_into(slice))
+        detach(py, || lock(&self.inner)?.read_into(slice).map_err(decode_error))
     }
 
     /// Every remaining event, in one growing buffer (for files too large to size in advance).
     fn read_all<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let records = detach(py, decode_error, || lock(&self.inner).read_to_end())?;
+        let records = detach(py, || lock(&self.inner)?.read_to_end().map_err(decode_error))?;
         records_array(py, records)
     }
 
     /// Bytes the rest of the file can decode to at most (EVT 3.0 vectors: 12 events a word).
     #[getter]
-    fn max_remaining_bytes(&self) -> u64 {
-        lock(&self.inner).max_remaining_events().saturating_mul(EVENT_RECORD_SIZE as u64)
+    fn max_remaining_bytes(&self) -> PyResult<u64> {
+        Ok(lock(&self.inner)?.max_remaining_events().saturating_mul(EVENT_RECORD_SIZE as u64))
     }
 
     #[getter]
-    fn width(&self) -> u32 {
-        lock(&self.inner).width()
+    fn width(&self) -> PyResult<u32> {
+        Ok(lock(&self.inner)?.width())
     }
 
     #[getter]
-    fn height(&self) -> u32 {
-        lock(&self.inner).height()
+    fn height(&self) -> PyResult<u32> {
+        Ok(lock(&self.inner)?.height())
     }
 
     #[getter]
-    fn format(&self) -> &'static str {
-        lock(&self.inner).format().name()
+    fn format(&self) -> PyResult<&'static str> {
+        Ok(lock(&self.inner)?.format().name())
     }
 
     #[getter]
-    fn header(&self) -> Vec<String> {
-        lock(&self.inner).header().lines.clone()
+    fn header(&self) -> PyResult<Vec<String>> {
+        Ok(lock(&self.inner)?.header().lines.clone())
     }
 }
 
@@ -192,28 +192,29 @@ impl ColumnPolicy {
         p: PyReadonlyArray1<'py, i64>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
-        let records = py.detach(|| lock(&self.inner).apply(x, y, t, p)).map_err(decode_error)?;
+        let records = py.detach(|| lock(&self.inner)?.apply(x, y, t, p).map_err(decode_error))?;
         records_array(py, records)
     }
 
     /// Counts events skipped by a seek, so that messages name positions in the whole file.
-    fn skip(&self, events: u64) {
-        lock(&self.inner).skip(events);
+    fn skip(&self, events: u64) -> PyResult<()> {
+        lock(&self.inner)?.skip(events);
+        Ok(())
     }
 
     /// True once an event at or past ``t_end`` was seen: nothing more is wanted.
     #[getter]
-    fn past_end(&self) -> bool {
-        lock(&self.inner).past_end()
+    fn past_end(&self) -> PyResult<bool> {
+        Ok(lock(&self.inner)?.past_end())
     }
 
     #[getter]
-    fn width(&self) -> u32 {
-        lock(&self.inner).width()
+    fn width(&self) -> PyResult<u32> {
+        Ok(lock(&self.inner)?.width())
     }
 
     #[getter]
-    fn height(&self) -> u32 {
-        lock(&self.inner).height()
+    fn height(&self) -> PyResult<u32> {
+        Ok(lock(&self.inner)?.height())
     }
 }

@@ -11,6 +11,7 @@ mod interrupt;
 mod io;
 mod out;
 mod partition;
+mod shared;
 mod window;
 
 use pyo3::prelude::*;

@@ -2,7 +2,7 @@
 //! iterator): the core's partitioner behind a mutex, so any thread may call either.
 
 use std::collections::VecDeque;
-use std::sync::{Mutex, MutexGuard};
+use std::sync::Mutex;
 
 use astw_core::Steps;
 use pyo3::exceptions::PyTypeError;
@@ -12,12 +12,8 @@ use crate::config::Config;
 use crate::errors::{config_error, input_error, optional_time, threads, time};
 use crate::events::{with_view, Events, HeldEvents};
 use crate::interrupt::detach;
+use crate::shared::lock;
 use crate::window::Window;
-
-/// A poisoned lock only means a panic elsewhere; the state it guards is whole between calls.
-pub(crate) fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
-    mutex.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
-}
 
 /// A live stream's state (its buffer, clock and windows' leases) stays in its process; what
 /// can travel is its config, and windows, which pickle.
@@ -61,13 +57,13 @@ impl Partitioner {
     /// Appends a chunk (as ``astw._events.prepare`` lays it out) and returns the windows it
     /// completes. A refused chunk changes nothing.
     fn push(&self, py: Python<'_>, events: Events<'_>) -> PyResult<Vec<Window>> {
-        let completed = with_view!(&events, |view| detach(py, input_error, || lock(&self.inner).push(&view)));
+        let completed = with_view!(&events, |view| detach(py, || lock(&self.inner)?.push(&view).map_err(input_error)));
         Ok(windows(completed?))
     }
 
     /// Checks a chunk as ``push`` would, without taking it: raises what ``push`` would raise.
     fn check(&self, py: Python<'_>, events: Events<'_>) -> PyResult<()> {
-        with_view!(&events, |view| py.detach(|| lock(&self.inner).check(&view))).map_err(input_error)
+        with_view!(&events, |view| py.detach(|| lock(&self.inner)?.check(&view).map_err(input_error)))
     }
 
     /// Declares that no event earlier than ``t`` will come (a watermark, for live cameras in
@@ -79,7 +75,7 @@ impl Partitioner {
     /// [1000]
     fn advance(&self, py: Python<'_>, t: &Bound<'_, PyAny>) -> PyResult<Vec<Window>> {
         let t = time("t", t)?;
-        Ok(windows(detach(py, input_error, || lock(&self.inner).advance(t))?))
+        Ok(windows(detach(py, || lock(&self.inner)?.advance(t).map_err(input_error))?))
     }
 
     /// Ends the stream: returns the remaining windows, up to and including the first tick
@@ -91,7 +87,7 @@ impl Partitioner {
     /// >>> [(w.t_end, len(w)) for w in p.flush()]
     /// [(109800, 2)]
     fn flush(&self, py: Python<'_>) -> PyResult<Vec<Window>> {
-        Ok(windows(detach(py, input_error, || lock(&self.inner).flush())?))
+        Ok(windows(detach(py, || lock(&self.inner)?.flush().map_err(input_error))?))
     }
 
     /// The ``astw.Config`` this stream runs.
@@ -110,32 +106,32 @@ impl Partitioner {
     /// ``max(t_ref, dt_max)`` plus one step, and events pushed ahead of it) and what windows
     /// still alive read (at most ``dt_max`` or 65,536 events more), at most twice over.
     #[getter]
-    fn buffered(&self, py: Python<'_>) -> u64 {
-        py.detach(|| lock(&self.inner).buffered())
+    fn buffered(&self, py: Python<'_>) -> PyResult<u64> {
+        py.detach(|| Ok(lock(&self.inner)?.buffered()))
     }
 
     /// Events accepted so far; the next event's stream index.
     #[getter]
-    fn pushed(&self, py: Python<'_>) -> u64 {
-        py.detach(|| lock(&self.inner).pushed())
+    fn pushed(&self, py: Python<'_>) -> PyResult<u64> {
+        py.detach(|| Ok(lock(&self.inner)?.pushed()))
     }
 
     /// True after ``flush()``.
     #[getter]
-    fn finished(&self, py: Python<'_>) -> bool {
-        py.detach(|| lock(&self.inner).is_finished())
+    fn finished(&self, py: Python<'_>) -> PyResult<bool> {
+        py.detach(|| Ok(lock(&self.inner)?.is_finished()))
     }
 
     /// The threads its buckets are worked on (``threads=``; None made it one per core).
     #[getter]
-    fn threads(&self, py: Python<'_>) -> usize {
-        py.detach(|| lock(&self.inner).threads())
+    fn threads(&self, py: Python<'_>) -> PyResult<usize> {
+        py.detach(|| Ok(lock(&self.inner)?.threads()))
     }
 
     /// ``T_k`` of the next window to come, once the clock has started (else None).
     #[getter]
-    fn next_tick(&self, py: Python<'_>) -> Option<i64> {
-        py.detach(|| lock(&self.inner).next_tick())
+    fn next_tick(&self, py: Python<'_>) -> PyResult<Option<i64>> {
+        py.detach(|| Ok(lock(&self.inner)?.next_tick()))
     }
 
     fn __reduce__(&self) -> PyResult<()> {
@@ -146,9 +142,9 @@ impl Partitioner {
         let config = self.config.bind(py).repr()?;
         let t0 = self.t0.map_or("None".to_string(), |t0| t0.to_string());
         let (pushed, next_tick, finished) = py.detach(|| {
-            let inner = lock(&self.inner);
-            (inner.pushed(), inner.next_tick(), inner.is_finished())
-        });
+            let inner = lock(&self.inner)?;
+            Ok::<_, PyErr>((inner.pushed(), inner.next_tick(), inner.is_finished()))
+        })?;
         let next_tick = next_tick.map_or("None".to_string(), |tick| tick.to_string());
         let finished = if finished { "True" } else { "False" };
         Ok(format!("Partitioner({config}, t0={t0}, pushed={pushed}, next_tick={next_tick}, finished={finished})"))
@@ -197,10 +193,13 @@ impl Partition {
 
     fn __next__(&self, py: Python<'_>) -> PyResult<Option<Window>> {
         let events = self.events.borrow(py)?;
-        let next = with_view!(&events, |view| detach(py, input_error, || {
-            let mut progress = lock(&self.progress);
+        let next = with_view!(&events, |view| detach(py, || {
+            let mut progress = lock(&self.progress)?;
             let Progress { partitioner, steps, pending } = &mut *progress;
-            while pending.is_empty() && steps.step(partitioner, &view, |tick| pending.push_back(tick.to_window()))? {}
+            while pending.is_empty()
+                && steps.step(partitioner, &view, |tick| pending.push_back(tick.to_window())).map_err(input_error)?
+            {
+            }
             Ok(pending.pop_front())
         }));
         Ok(next?.map(Window::from))
@@ -209,8 +208,8 @@ impl Partition {
     /// Windows completed by the last step and not yet returned (at most
     /// ``2 * STEP_WINDOWS + 1``).
     #[getter]
-    fn pending(&self, py: Python<'_>) -> usize {
-        py.detach(|| lock(&self.progress).pending.len())
+    fn pending(&self, py: Python<'_>) -> PyResult<usize> {
+        py.detach(|| Ok(lock(&self.progress)?.pending.len()))
     }
 
     fn __reduce__(&self) -> PyResult<()> {
