@@ -128,6 +128,13 @@ def test_configuration_errors() -> None:
         ToASTWFrames(sensor_size=(34.9, 34, 2))  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="height must be an integer, got '34'"):
         SliceByASTW(sensor_size=(34, "34", 2))  # type: ignore[arg-type]
+    # Tonic's P is its frames' channels; these keep OFF and ON apart, so P = 1 is no silent
+    # pair of channels. Slices and voxel grids do not depend on it.
+    with pytest.raises(ValueError, match=r"gives P = 1, but 'count' frames keep OFF and ON apart"):
+        ToASTWFrames(sensor_size=(34, 34, 1))
+    events = astw.synthetic.bars(34, 34).events
+    assert ToASTWFrames(sensor_size=(34, 34, 1), kind="voxel", bins=3)(events).shape[1] == 3
+    assert len(SliceByASTW(sensor_size=(34, 34, 1)).slice(events, None)[0]) > 0
 
 
 def test_transforms_show_what_they_do() -> None:

@@ -150,6 +150,13 @@ class ToASTWFrames:
         # Checked here, so that a bad transform fails when the dataset is built, not at its
         # first sample inside a DataLoader worker.
         channels(kind, bins=bins, cutoff=cutoff)
+        if sensor_size is not None and len(sensor_size) == 3 and sensor_size[2] != 2 and kind != "voxel":
+            # Tonic's P sets its frames' channels; these keep OFF and ON apart whatever P says.
+            raise ValueError(
+                f"sensor_size {tuple(sensor_size)} gives P = {sensor_size[2]}, but {kind!r} frames keep OFF "
+                "and ON apart in 2 channels; give P = 2 and merge the channels after, as the network "
+                "needs (for counts: frames.sum(axis=1, keepdims=True))"
+            )
         _threads(threads)
         self.kind, self.bins, self.cutoff, self.threads = kind, bins, cutoff, threads
 
