@@ -75,6 +75,12 @@ def test_every_public_name_has_an_example() -> None:
     assert public <= shown, sorted(public - shown)
 
 
+def test_the_public_names_are_listed_before_they_load() -> None:
+    """``dir(astw)`` (what completion shows) lists the names that load on first use too."""
+    assert dir(astw) == sorted(astw.__all__) and {"preprocess", "evaluate", "synthetic"} <= set(dir(astw))
+    assert all(getattr(astw, name) is not None for name in dir(astw))
+
+
 def test_the_engine_classes_are_searched() -> None:
     names = {test.name for test in examples("astw._astw")}
     assert {"astw._astw.Partitioner.advance", "astw._astw.FrameStream.flush"} <= names, sorted(names)

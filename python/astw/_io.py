@@ -71,13 +71,9 @@ class EventStream:
         chunk_events = _astw._count("chunk_events", chunk_events)
         _astw.check_options(format, width, height, monotonic, t_start, t_end)
         self.chunk_events = chunk_events
-        self._options: dict[str, Any] = {
-            "width": width,
-            "height": height,
-            "monotonic": monotonic,
-            "t_start": t_start,
-            "t_end": t_end,
-        }
+        self._options: dict[str, Any] = dict(
+            width=width, height=height, monotonic=monotonic, t_start=t_start, t_end=t_end
+        )
         kind = _backend(self.path, format)
         if kind is None:
             self._reader = _astw.Reader(self.path, format, **self._options)
