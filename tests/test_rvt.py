@@ -478,7 +478,7 @@ def test_dat_written_reads_back_and_refuses_times_dat_cannot_hold(tmp_path: Path
         ({"per_split": 2.5}, TypeError, "per_split must be a whole number >= 1, got 2.5"),
         ({"duration": 5e5}, TypeError, "duration must be a whole number >= 1, got 500000.0"),
         ({"duration": 50_000}, ValueError, "duration must be over 100 ms"),
-        ({"seed": 1.5}, ValueError, "seed must be a whole number >= 0, got 1.5"),
+        ({"seed": 1.5}, TypeError, "seed must be a whole number >= 0, got 1.5"),
         ({"seed": -1}, ValueError, "seed must be a whole number >= 0, got -1"),
     ]
     for arguments, error, message in cases:

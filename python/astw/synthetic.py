@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -248,8 +247,8 @@ def detection_dataset(
     per_split = _astw._count("per_split", per_split)
     if not 100_000 < _astw._count("duration", duration) < 1 << 32:
         raise ValueError(f"duration must be over 100 ms and under 2^32 µs (the DAT clock), got {duration}")
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
+    if _astw._integer("seed", seed, "a whole number >= 0") < 0:
+        raise ValueError(f"seed must be a whole number >= 0, got {seed}")
     height, width = SIZES[dataset]
     period = 50_000 if dataset == "gen1" else 16_667
     root = Path(root)
