@@ -176,3 +176,13 @@ def test_one_path_recordings_of_one_name_and_wrong_arguments(tmp_path: Path) -> 
         with pytest.raises(TypeError, match=message):
             astw.evaluate(paths, tmp_path / "never", read_options=sensor, **arguments)
     assert not (tmp_path / "never").exists()
+
+
+def test_a_refused_first_recording_or_a_file_as_output_leaves_nothing_behind(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError):
+        astw.evaluate([tmp_path / "nowhere.dat"], tmp_path / "report")
+    assert not (tmp_path / "report").exists()
+    (tmp_path / "taken").write_bytes(b"mine")
+    with pytest.raises(ValueError, match="it is a file; the report is a folder"):
+        astw.evaluate([], tmp_path / "taken")
+    assert (tmp_path / "taken").read_bytes() == b"mine"

@@ -363,7 +363,8 @@ def evaluate(
     # Recordings of one name in different folders are reported by their paths, not merged.
     names = [os.fsdecode(s) if names.count(n) > 1 else n for s, n in zip(inputs, names)]
     out = Path(output)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"cannot write {out}: it is a file; the report is a folder (report.md and plots)")
     base = config or Config(width=1, height=1)
     results: dict[str, Any] = {}
     lines = ["# ASTW against fixed, global, event-count and mixed windows", ""]
@@ -392,6 +393,7 @@ def evaluate(
             *_table(rows),
             "",
         ]
+        out.mkdir(parents=True, exist_ok=True)  # once a recording is read: a refused first one leaves nothing
         lines += [f"![{p}]({p})" for p in _plots(recording.events, cfg, name, rows, out)] + [""]
     if synthetic:
         scene = synthetic_scene()
@@ -465,6 +467,7 @@ def evaluate(
             )
         lines.append("")
     lines[2:2] = summary_table(results) + [""]
+    out.mkdir(parents=True, exist_ok=True)
     (out / "report.md").write_text("\n".join(lines))
     return results
 
