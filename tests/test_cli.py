@@ -387,3 +387,16 @@ def test_render_refuses_what_it_cannot_write_and_writes_nothing_for_no_windows(t
         late = run("render", str(source), "-o", str(output), "--t-start", "10000000")
         assert late.returncode == 2 and "no windows to render" in late.stderr
         assert not Path(output).exists()
+
+
+def test_a_render_that_fails_part_way_leaves_no_video_behind(tmp_path: Path) -> None:
+    pytest.importorskip("imageio.v2")
+    pytest.importorskip("matplotlib")
+    source = tmp_path / "bad_td.dat"
+    astw.synthetic.write_dat(source, astw.synthetic.bars(64, 48, duration=100_000).events, 64, 48)
+    data = source.read_bytes()
+    source.write_bytes(data + data[-16_000:-8_000])  # events from before the end, after it
+    result = run("render", str(source), "-o", str(tmp_path / "w.gif"), "--chunk-events", "500")
+    assert result.returncode == 2 and "out of order" in result.stderr
+    assert "frame/s" in result.stderr  # frames were rendered before the failure
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["bad_td.dat"]

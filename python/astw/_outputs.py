@@ -119,9 +119,10 @@ def locked(target: Path) -> Iterator[None]:
         lock.unlink(missing_ok=True)
 
 
-def temporary(target: Path, token: str | None = None) -> Path:
-    """A name beside ``target`` that no other run uses (``token`` names the run)."""
-    return target.with_name(f".{target.name}.{token or uuid.uuid4().hex}.partial")
+def temporary(target: Path, token: str | None = None, suffix: str = "") -> Path:
+    """A name beside ``target`` that no other run uses (``token`` names the run), ending in
+    ``suffix`` (for writers that choose the format by the name's ending)."""
+    return target.with_name(f".{target.name}.{token or uuid.uuid4().hex}.partial{suffix}")
 
 
 def remove_partials(folder: Path, token: str) -> None:

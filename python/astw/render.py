@@ -20,7 +20,7 @@ import numpy as np
 from ._astw import Config
 from ._frames import FrameStream
 from ._io import stream
-from ._outputs import folder_exists
+from ._outputs import folder_exists, temporary
 from .synthetic import bars
 
 
@@ -106,16 +106,23 @@ def write_images(images: Iterable[np.ndarray], output: str, fps: float) -> int:
             imageio.imwrite(Path(output) / f"window_{count:05d}.png", image)
             count += 1
         return count
+    # Written beside the output and renamed when whole: a failure part-way leaves no video
+    # that looks complete.
+    partial = temporary(Path(output), suffix=f".{kind}")
     if kind == "gif":
-        writer = imageio.get_writer(output, mode="I", duration=1000 / fps, loop=0)
+        writer = imageio.get_writer(partial, mode="I", duration=1000 / fps, loop=0)
     else:
-        writer = imageio.get_writer(output, fps=fps, macro_block_size=1)
+        writer = imageio.get_writer(partial, fps=fps, macro_block_size=1)
         # H.264 in yuv420p needs even sides; a figure for a 1280 x 720 or 304 x 240 sensor may not have them.
         images = (image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2] for image in images)
-    with writer:
-        for image in images:
-            writer.append_data(image)
-            count += 1
+    try:
+        with writer:
+            for image in images:
+                writer.append_data(image)
+                count += 1
+        os.replace(partial, output)
+    finally:
+        partial.unlink(missing_ok=True)
     return count
 
 
