@@ -4,6 +4,7 @@ reproducer of a fault found by attacking astw."""
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -280,6 +281,48 @@ def test_a_signal_handler_that_calls_the_stream_it_interrupted_is_refused_not_le
         lambda: stream.push(busy), "push", lambda: stream.pushed, RuntimeError, reentered
     )
     assert astw.FrameStream(BUSY, "count").pushed == 0
+
+
+def in_a_fork(job: Callable[[], object], timeout: float = 120) -> object:
+    """``job()`` in a forked child (as a DataLoader worker runs on Linux); its result, or a
+    failure if it had not answered within ``timeout`` seconds."""
+    context = multiprocessing.get_context("fork")
+    reader, writer = context.Pipe(duplex=False)
+    child = context.Process(target=lambda: writer.send(job()))
+    child.start()
+    answered = reader.poll(timeout)
+    if not answered:
+        child.kill()
+    child.join()
+    assert answered, "the forked child never answered: it waited on threads it does not have"
+    return reader.recv()
+
+
+def test_a_forked_child_does_not_wait_on_its_parents_threads(busy: np.ndarray) -> None:
+    """A fork's child has only the thread that forked. Pools the parent started (shared by
+    every partitioner of one thread count) were reused there, and a stream on two threads in
+    the child waited forever; a stream started before the fork goes on, on the calling thread."""
+    events = busy[:600_000]
+    expected = [w.indices for w in astw.partition(events, BUSY, threads=1)]
+    half = len(events) // 2
+    before = astw.Partitioner(BUSY, threads=2)  # the parent's pool is started and live
+    head = before.push(events[:half])
+
+    def in_the_child() -> list[list[int]]:
+        new = astw.Partitioner(BUSY, threads=2)
+        fresh = new.push(events) + new.flush()
+        inherited = head + before.push(events[half:]) + before.flush()
+        _, frames = astw.frames(events, BUSY, "count", dtype="uint8", threads=2)
+        return [[len(w) for w in fresh], [len(w) for w in inherited], [int(frames.sum())]]
+
+    answer = in_a_fork(in_the_child)
+    assert isinstance(answer, list)
+    fresh, inherited, (total,) = answer
+    assert fresh == inherited == [len(indices) for indices in expected]
+    _, frames = astw.frames(events, BUSY, "count", dtype="uint8", threads=1)
+    assert total == int(frames.sum())
+    later = before.push(events[half:]) + before.flush()  # the parent's stream is untouched
+    assert [len(w) for w in head + later] == [len(indices) for indices in expected]
 
 
 @pytest.mark.parametrize("threads", [1, 2])

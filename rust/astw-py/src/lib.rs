@@ -15,6 +15,7 @@ mod shared;
 mod window;
 
 use pyo3::prelude::*;
+use pyo3::types::IntoPyDict;
 
 /// Frees the buffers astw keeps for reuse (of dropped windows, partitioners and frame
 /// plans) and returns how many bytes that gave back; what they may hold is bounded (see
@@ -34,6 +35,14 @@ fn release_memory(py: Python<'_>) -> usize {
 #[pyfunction]
 fn pooled_bytes(py: Python<'_>) -> usize {
     py.detach(astw_core::pooled_bytes)
+}
+
+/// Run by Python in every forked child (``os.register_at_fork``): the child has none of its
+/// parent's threads, so the engine's pools start anew there (``astw_core::after_fork``).
+#[pyfunction]
+#[pyo3(name = "_after_fork")]
+fn after_fork() {
+    astw_core::after_fork();
 }
 
 #[pymodule]
@@ -62,6 +71,12 @@ fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(errors::workers_argument, module)?)?;
     module.add_function(wrap_pyfunction!(release_memory, module)?)?;
     module.add_function(wrap_pyfunction!(pooled_bytes, module)?)?;
+    let after_fork = wrap_pyfunction!(after_fork, module)?;
+    module.add_function(after_fork.clone())?;
+    // A DataLoader's workers (fork, by default on Linux) must not wait on threads they lack.
+    if let Ok(register) = py.import("os")?.getattr("register_at_fork") {
+        register.call((), Some(&[("after_in_child", after_fork)].into_py_dict(py)?))?;
+    }
     module.add("EVENT_DTYPE", events::event_dtype(py)?)?;
     module.add("EVENT_RECORD_SIZE", astw_core::EVENT_RECORD_SIZE)?;
     module.add("STEP_EVENTS", astw_core::STEP_EVENTS)?;

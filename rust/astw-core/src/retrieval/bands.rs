@@ -15,6 +15,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
 use super::buckets::{Band, Buckets, Event, FIRST_ROOM};
+use crate::fork::Threads;
 use crate::{EventRange, EventSource};
 
 /// A chunk of fewer events is appended as one band on the calling thread: waking the workers
@@ -94,7 +95,7 @@ impl Grouped {
 /// The threads a partitioner's buckets are worked on, and where its bands are cut.
 #[derive(Debug)]
 pub(super) struct Workers {
-    pool: Arc<rayon::ThreadPool>,
+    pool: Arc<Threads>,
     /// Band `i` is the patches `bounds[i]..bounds[i + 1]`.
     bounds: Vec<usize>,
     scratch: Vec<Scratch>,
@@ -107,14 +108,16 @@ pub(super) struct Workers {
     banded: bool,
 }
 
-static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
+static POOLS: OnceLock<Mutex<HashMap<usize, Arc<Threads>>>> = OnceLock::new();
 
 /// One pool per thread count, shared by every partitioner asking for it: a partitioner is
 /// cheap to make, and a stream of them does not start threads each time. A pool of another
 /// count that no partitioner holds any more is let go when a new one starts, so a sweep over
-/// thread counts keeps only the threads in use.
-fn pool(threads: usize) -> Result<Arc<rayon::ThreadPool>, String> {
+/// thread counts keeps only the threads in use. A fork's child starts its own (see
+/// [`crate::fork`]).
+fn pool(threads: usize) -> Result<Arc<Threads>, String> {
     let mut pools = POOLS.get_or_init(Default::default).lock().unwrap_or_else(PoisonError::into_inner);
+    pools.retain(|_, pool| pool.here().is_some());
     if let Some(pool) = pools.get(&threads) {
         return Ok(Arc::clone(pool));
     }
@@ -124,7 +127,7 @@ fn pool(threads: usize) -> Result<Arc<rayon::ThreadPool>, String> {
         .thread_name(|i| format!("astw-partition-{i}"))
         .build()
         .map_err(|error| error.to_string())?;
-    let pool = Arc::new(pool);
+    let pool = Arc::new(Threads::new(pool));
     pools.insert(threads, Arc::clone(&pool));
     Ok(pool)
 }
@@ -179,7 +182,8 @@ impl Workers {
         for start in (0..patches.len()).step_by(PIECE) {
             let stop = (start + PIECE).min(patches.len());
             let (piece, patches) = (EventRange::new(events, start, stop), &patches[start..stop]);
-            run_bands(Some((&self.pool, &self.bounds)), &mut self.scratch, buckets, |band, scratch| {
+            let pool = self.pool.here().map(|pool| (pool, &self.bounds[..]));
+            run_bands(pool, &mut self.scratch, buckets, |band, scratch| {
                 append_band(band, scratch, &piece, patches, global + start as u64, true)
             });
         }
@@ -249,7 +253,7 @@ impl Split {
     }
 
     /// The threads besides the calling one, if any.
-    pub(super) fn pool(&self) -> Option<Arc<rayon::ThreadPool>> {
+    pub(super) fn pool(&self) -> Option<Arc<Threads>> {
         match self {
             Split::One(_) => None,
             Split::Bands(workers) => Some(Arc::clone(&workers.pool)),
@@ -279,7 +283,8 @@ impl Split {
         let in_bands = large && self.in_bands();
         match self {
             Split::Bands(workers) if in_bands => {
-                run_bands(Some((&workers.pool, &workers.bounds)), &mut workers.scratch, buckets, work)
+                let pool = workers.pool.here().map(|pool| (pool, &workers.bounds[..]));
+                run_bands(pool, &mut workers.scratch, buckets, work)
             }
             Split::Bands(workers) => run_bands(None, &mut workers.scratch, buckets, work),
             Split::One(scratch) => run_bands(None, std::slice::from_mut(scratch), buckets, work),
@@ -290,7 +295,7 @@ impl Split {
     /// (none on a smaller grid, see [`BANDED_GRID`]).
     pub(super) fn banded_pool(&self) -> Option<&rayon::ThreadPool> {
         match self {
-            Split::Bands(workers) if workers.banded => Some(&workers.pool),
+            Split::Bands(workers) if workers.banded => workers.pool.here(),
             _ => None,
         }
     }
@@ -540,7 +545,7 @@ mod tests {
     fn the_calling_thread_and_the_pool_make_the_threads_asked_for() {
         for threads in [2, 3, 8] {
             let workers = Workers::new(threads, 1_000).unwrap().expect("banded");
-            assert_eq!(workers.pool.current_num_threads() + 1, threads);
+            assert_eq!(workers.pool.here().expect("started here").current_num_threads() + 1, threads);
             assert_eq!(workers.scratch.len(), threads, "a band per thread");
         }
         assert!(Workers::new(1, 1_000).unwrap().is_none(), "one thread has no pool");
@@ -558,7 +563,7 @@ mod tests {
         drop(Workers::new(17, 1_000).unwrap());
         drop(Workers::new(19, 1_000).unwrap());
         assert_eq!(pools(), (true, false));
-        assert_eq!(held.pool.current_num_threads(), 12);
+        assert_eq!(held.pool.here().expect("started here").current_num_threads(), 12);
     }
 
     /// Over `phases` trims every patch is visited exactly once, whichever bands the grid is

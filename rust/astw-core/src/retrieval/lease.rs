@@ -13,6 +13,7 @@
 
 use std::sync::{Arc, Mutex, OnceLock, PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard, Weak};
 
+use crate::fork::Threads;
 use crate::recycle::Pool;
 use crate::retrieval::buckets::Buckets;
 use crate::retrieval::select::{CopiedRuns, Selection, GRIDS};
@@ -34,17 +35,18 @@ pub(crate) const HOLD_EVENTS: u64 = 1 << 16;
 pub(crate) struct Shared {
     buckets: RwLock<Buckets>,
     leases: Mutex<Vec<Weak<Lease>>>,
-    pool: Option<Arc<rayon::ThreadPool>>,
+    pool: Option<Arc<Threads>>,
 }
 
 impl Shared {
-    pub(crate) fn new(buckets: Buckets, pool: Option<Arc<rayon::ThreadPool>>) -> Self {
+    pub(crate) fn new(buckets: Buckets, pool: Option<Arc<Threads>>) -> Self {
         Shared { buckets: RwLock::new(buckets), leases: Mutex::new(Vec::new()), pool }
     }
 
-    /// The threads besides the calling one that a selection's output may be split over.
+    /// The threads besides the calling one that a selection's output may be split over (none
+    /// in a fork's child of the process that started them).
     pub(crate) fn pool(&self) -> Option<&rayon::ThreadPool> {
-        self.pool.as_deref()
+        self.pool.as_deref().and_then(Threads::here)
     }
 
     // A panic while holding a lock leaves the buckets whole (each mutation is a plain push,
