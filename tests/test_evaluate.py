@@ -183,6 +183,8 @@ def test_a_refused_first_recording_or_a_file_as_output_leaves_nothing_behind(tmp
         astw.evaluate([tmp_path / "nowhere.dat"], tmp_path / "report")
     assert not (tmp_path / "report").exists()
     (tmp_path / "taken").write_bytes(b"mine")
-    with pytest.raises(ValueError, match="it is a file; the report is a folder"):
+    with pytest.raises(
+        ValueError, match="it is a file, and the report \\(report.md and plots\\) is a folder"
+    ):
         astw.evaluate([], tmp_path / "taken")
     assert (tmp_path / "taken").read_bytes() == b"mine"

@@ -335,7 +335,7 @@ def test_shards_clients_and_folders_that_cannot_be_used_are_refused_first(tmp_pa
             rvt.preprocess(root, out, dataset="gen1", **arguments)
     assert not out.exists()
     (tmp_path / "taken").write_bytes(b"mine")
-    with pytest.raises(ValueError, match="it is a file; RVT's layout is a folder"):
+    with pytest.raises(ValueError, match="it is a file, and RVT's layout is a folder"):
         rvt.preprocess(root, tmp_path / "taken", dataset="gen1")
     with pytest.raises(ValueError, match="not a folder"):
         rvt.preprocess(tmp_path / "taken", out, dataset="gen1")

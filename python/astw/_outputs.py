@@ -58,6 +58,16 @@ def folder_exists(target: Path) -> None:
         raise ValueError(f"cannot write {target}: the folder {target.parent} does not exist")
 
 
+def folder_to_write(target: Path, holds: str) -> None:
+    """Refuses a ``target`` that is a file where a folder (which ``holds`` says what it holds)
+    is written; a missing one is made later, by whoever writes it.
+
+    >>> folder_to_write(Path("report"), "the report")
+    """
+    if target.exists() and not target.is_dir():
+        raise ValueError(f"cannot write {target}: it is a file, and {holds} is a folder; give a folder name")
+
+
 def refuse_unsafe(target: Path, sources: list[Path], overwrite: bool) -> None:
     """Refuses an output that is one of the inputs, or an existing file astw did not write."""
     for source in sources:

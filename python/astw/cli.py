@@ -40,6 +40,7 @@ from ._outputs import (
     SETTINGS,
     commit,
     folder_exists,
+    folder_to_write,
     locked,
     refuse_unsafe,
     remove_partials,
@@ -435,11 +436,7 @@ def _check_partition_arguments(args: argparse.Namespace, folder: bool) -> None:
         _labels(args.at)
     target = Path(args.output)
     if folder:
-        if target.exists() and not target.is_dir():
-            raise ValueError(
-                f"cannot write {target}: it is a file, and a folder of recordings is written to a "
-                f"folder of .h5 files; give a folder name, e.g. {target.with_suffix('')}_frames/"
-            )
+        folder_to_write(target, "the output of a folder of recordings (one .h5 file each)")
         return  # made below, parents included
     if target.is_dir():
         raise ValueError(f"cannot write {target}: it is a folder; give a file name, e.g. {target / 'out.h5'}")

@@ -29,6 +29,7 @@ import numpy as np
 
 from ._astw import EVENT_DTYPE, Config
 from ._io import read
+from ._outputs import folder_to_write
 from ._partition import partition
 from .synthetic import Scene, bars
 
@@ -363,8 +364,7 @@ def evaluate(
     # Recordings of one name in different folders are reported by their paths, not merged.
     names = [os.fsdecode(s) if names.count(n) > 1 else n for s, n in zip(inputs, names)]
     out = Path(output)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"cannot write {out}: it is a file; the report is a folder (report.md and plots)")
+    folder_to_write(out, "the report (report.md and plots)")
     base = config or Config(width=1, height=1)
     results: dict[str, Any] = {}
     lines = ["# ASTW against fixed, global, event-count and mixed windows", ""]

@@ -42,7 +42,7 @@ from . import _astw
 from ._astw import Config, __version__
 from ._frames import FrameStream, rvt_stacked_histogram
 from ._io import stream
-from ._outputs import SETTINGS, commit, settings_of, written_settings
+from ._outputs import SETTINGS, commit, folder_to_write, settings_of, written_settings
 from ._readers import load_npy
 
 SPLITS = ("train", "val", "test")
@@ -562,8 +562,7 @@ def preprocess(
             else config.replace(width=width, height=height)
         )
     found = sequences(Path(root), dataset)
-    if Path(out).exists() and not Path(out).is_dir():
-        raise ValueError(f"cannot write {out}: it is a file; RVT's layout is a folder, give a folder name")
+    folder_to_write(Path(out), "RVT's layout")
     if shard is not None:
         found = [s for s in found if shard_of(s, shard[1]) == shard[0]]
     threads = None if workers == 1 and client is None else 1
