@@ -445,6 +445,17 @@ def test_a_stream_says_what_it_holds_and_does_not_pickle(make: Callable[[], Any]
         pickle.dumps(stream)
 
 
+def test_a_frame_streams_repr_names_what_its_frames_are_made_with() -> None:
+    config = astw.Config(width=32, height=24)
+    stream = astw.FrameStream(config, "stacked_histogram", bins=3, cutoff=4, t0=7, dtype="uint8", ring=2)
+    assert repr(stream) == (
+        f'FrameStream({config!r}, "stacked_histogram", bins=3, cutoff=4, t0=7, dtype="uint8", ring=2, '
+        "pushed=0, buffered=0, finished=False)"
+    )
+    plain = repr(astw.FrameStream(config, "exp_time_surface", tau=300))
+    assert plain == f'FrameStream({config!r}, "exp_time_surface", tau=300, pushed=0, buffered=0, finished=False)'
+
+
 @pytest.mark.parametrize("make", STREAMS, ids=["windows", "frames"])
 def test_a_monitoring_thread_may_read_while_another_pushes(make: Callable[[], Any]) -> None:
     events = scene_events()

@@ -110,6 +110,22 @@ impl Representation {
         }
     }
 
+    /// The name [`Representation::parse`] takes for it.
+    ///
+    /// ```
+    /// assert_eq!(astw_core::Representation::Voxel { bins: 3 }.kind(), "voxel");
+    /// ```
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Representation::Count => "count",
+            Representation::Binary => "binary",
+            Representation::TimeSurface => "time_surface",
+            Representation::ExpTimeSurface { .. } => "exp_time_surface",
+            Representation::Voxel { .. } => "voxel",
+            Representation::StackedHistogram { .. } => "stacked_histogram",
+        }
+    }
+
     pub fn channels(&self) -> usize {
         match *self {
             Representation::Count | Representation::TimeSurface | Representation::ExpTimeSurface { .. } => 2,

@@ -145,7 +145,7 @@ struct Live {
 pub(crate) struct FrameStream {
     live: Mutex<Live>,
     config: Py<Config>,
-    kind: String,
+    representation: Representation,
     shape: (usize, usize, usize),
     grid: (usize, usize),
     dtype: FrameDtype,
@@ -299,7 +299,6 @@ impl FrameStream {
                 }
             })
             .transpose()?;
-        let kind = kind.extract::<String>()?;
         let shape = (representation.channels(), core.height as usize, core.width as usize);
         let grid = core.grid_shape();
         let at = at.map(|times| times.as_array().to_vec());
@@ -308,7 +307,7 @@ impl FrameStream {
         Ok(FrameStream {
             live: Mutex::new(Live { stream, lookback: Vec::new(), generation: 0, ring }),
             config: Py::new(py, Config { inner: core })?,
-            kind,
+            representation,
             shape,
             grid,
             dtype,
@@ -428,8 +427,8 @@ impl FrameStream {
 
     /// The representation's name.
     #[getter]
-    fn kind(&self) -> &str {
-        &self.kind
+    fn kind(&self) -> &'static str {
+        self.representation.kind()
     }
 
     /// The threads its partitioner's buckets are worked on (``threads=``; None made it one
@@ -463,13 +462,32 @@ impl FrameStream {
 
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
         let config = self.config.bind(py).repr()?;
-        let (pushed, buffered, finished) = py.detach(|| {
+        let (pushed, buffered, finished, ring) = py.detach(|| {
             let live = lock(&self.live)?;
             let partitioner = live.stream.partitioner();
-            Ok::<_, PyErr>((partitioner.pushed(), partitioner.buffered(), partitioner.is_finished()))
+            let ring = live.ring.as_ref().map(|ring| ring.buffers.len());
+            Ok::<_, PyErr>((partitioner.pushed(), partitioner.buffered(), partitioner.is_finished(), ring))
         })?;
+        let mut arguments = format!("{config}, {:?}", self.representation.kind());
+        match self.representation {
+            Representation::Voxel { bins } => arguments += &format!(", bins={bins}"),
+            Representation::StackedHistogram { bins, cutoff } => {
+                arguments += &format!(", bins={bins}, cutoff={cutoff}")
+            }
+            Representation::ExpTimeSurface { tau } => arguments += &format!(", tau={tau}"),
+            _ => {}
+        }
+        if let Some(t0) = self.t0 {
+            arguments += &format!(", t0={t0}");
+        }
+        if self.dtype != FrameDtype::Float32 {
+            arguments += &format!(", dtype={:?}", self.dtype.name());
+        }
+        if let Some(ring) = ring {
+            arguments += &format!(", ring={ring}");
+        }
         let finished = if finished { "True" } else { "False" };
-        Ok(format!("FrameStream({config}, {:?}, pushed={pushed}, buffered={buffered}, finished={finished})", self.kind))
+        Ok(format!("FrameStream({arguments}, pushed={pushed}, buffered={buffered}, finished={finished})"))
     }
 }
 
