@@ -273,7 +273,7 @@ def check_options(
     format: str | None = None,
     width: int | None = None,
     height: int | None = None,
-    monotonic: str = "error",
+    monotonic: str | None = None,
     t_start: int | None = None,
     t_end: int | None = None,
 ) -> None: ...
@@ -286,7 +286,7 @@ class Reader:
         format: str | None = None,
         width: int | None = None,
         height: int | None = None,
-        monotonic: str = "error",
+        monotonic: str | None = None,
         t_start: int | None = None,
         t_end: int | None = None,
     ) -> None: ...
@@ -311,7 +311,7 @@ class ColumnPolicy:
         found: tuple[int, int] | None = None,
         width: int | None = None,
         height: int | None = None,
-        monotonic: str = "error",
+        monotonic: str | None = None,
         t_start: int | None = None,
         t_end: int | None = None,
     ) -> None: ...

@@ -5,7 +5,7 @@
 use astw_core::io::{ColumnPolicy as CorePolicy, Format, Monotonic, Reader as CoreReader, ReaderOptions, FORMATS};
 use astw_core::EVENT_RECORD_SIZE;
 use numpy::PyReadonlyArray1;
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::errors::{decode_error, integer_as};
@@ -15,16 +15,16 @@ use crate::shared::lock;
 
 /// The reader options of `astw.read`/`astw.stream`, each refused with what is accepted.
 fn options(
-    format: Option<&str>,
+    format: Option<&Bound<'_, PyAny>>,
     width: Option<&Bound<'_, PyAny>>,
     height: Option<&Bound<'_, PyAny>>,
-    monotonic: &str,
+    monotonic: Option<&Bound<'_, PyAny>>,
     t_start: Option<&Bound<'_, PyAny>>,
     t_end: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<ReaderOptions> {
-    if let Some(format) = format.filter(|format| !FORMATS.contains(format)) {
-        return Err(PyValueError::new_err(format!("unknown format {format:?}; choose one of {}", FORMATS.join(", "))));
-    }
+    let format = format.filter(|format| !format.is_none());
+    let refusal = |shown| format!("unknown format {shown}; choose one of {}", FORMATS.join(", "));
+    let format = format.map(|format| choice(format, &FORMATS, refusal)).transpose()?;
     let pixels = |name: &str, value: Option<&Bound<'_, PyAny>>| -> PyResult<Option<u32>> {
         let Some(value) = value.filter(|value| !value.is_none()) else { return Ok(None) };
         match integer_as(name, value, "an integer number of pixels", "")? {
@@ -45,23 +45,40 @@ fn options(
             )));
         }
     }
-    let monotonic = match monotonic {
-        "error" => Monotonic::Error,
-        "clamp" => Monotonic::Clamp,
-        other => return Err(PyValueError::new_err(format!("monotonic must be \"error\" or \"clamp\", got {other:?}"))),
+    let refusal = |shown| format!("monotonic must be \"error\" or \"clamp\", got {shown}");
+    let monotonic = match monotonic.filter(|rule| !rule.is_none()) {
+        Some(rule) if choice(rule, &["error", "clamp"], refusal)? == "clamp" => Monotonic::Clamp,
+        _ => Monotonic::Error,
     };
     let format = format.and_then(Format::parse);
     Ok(ReaderOptions { format, width, height, monotonic, t_start, t_end })
 }
 
+/// The one of `choices` that `value` is, else `refusal` of how it shows: a `ValueError` for
+/// another string, a `TypeError` for anything else.
+fn choice(
+    value: &Bound<'_, PyAny>,
+    choices: &[&'static str],
+    refusal: impl Fn(String) -> String,
+) -> PyResult<&'static str> {
+    match value.extract::<String>() {
+        Ok(text) => choices
+            .iter()
+            .find(|choice| **choice == text)
+            .copied()
+            .ok_or_else(|| PyValueError::new_err(refusal(format!("{text:?}")))),
+        Err(_) => Err(PyTypeError::new_err(refusal(value.repr().map_or_else(|_| "?".into(), |repr| repr.to_string())))),
+    }
+}
+
 /// Checks reader options without opening anything (what `astw.read` does first).
 #[pyfunction]
-#[pyo3(signature = (format=None, width=None, height=None, monotonic="error", t_start=None, t_end=None))]
+#[pyo3(signature = (format=None, width=None, height=None, monotonic=None, t_start=None, t_end=None))]
 pub(crate) fn check_options(
-    format: Option<&str>,
+    format: Option<&Bound<'_, PyAny>>,
     width: Option<&Bound<'_, PyAny>>,
     height: Option<&Bound<'_, PyAny>>,
-    monotonic: &str,
+    monotonic: Option<&Bound<'_, PyAny>>,
     t_start: Option<&Bound<'_, PyAny>>,
     t_end: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<()> {
@@ -84,15 +101,15 @@ pub(crate) struct Reader {
 #[pymethods]
 impl Reader {
     #[new]
-    #[pyo3(signature = (path, format=None, width=None, height=None, monotonic="error", t_start=None, t_end=None))]
+    #[pyo3(signature = (path, format=None, width=None, height=None, monotonic=None, t_start=None, t_end=None))]
     #[allow(clippy::too_many_arguments)] // the keywords of astw.read
     fn new(
         py: Python<'_>,
         path: &str,
-        format: Option<&str>,
+        format: Option<&Bound<'_, PyAny>>,
         width: Option<&Bound<'_, PyAny>>,
         height: Option<&Bound<'_, PyAny>>,
-        monotonic: &str,
+        monotonic: Option<&Bound<'_, PyAny>>,
         t_start: Option<&Bound<'_, PyAny>>,
         t_end: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
@@ -157,14 +174,14 @@ pub(crate) struct ColumnPolicy {
 #[pymethods]
 impl ColumnPolicy {
     #[new]
-    #[pyo3(signature = (path, found=None, width=None, height=None, monotonic="error", t_start=None, t_end=None))]
+    #[pyo3(signature = (path, found=None, width=None, height=None, monotonic=None, t_start=None, t_end=None))]
     #[allow(clippy::too_many_arguments)] // the keywords of astw.read
     fn new(
         path: &str,
         found: Option<(i64, i64)>,
         width: Option<&Bound<'_, PyAny>>,
         height: Option<&Bound<'_, PyAny>>,
-        monotonic: &str,
+        monotonic: Option<&Bound<'_, PyAny>>,
         t_start: Option<&Bound<'_, PyAny>>,
         t_end: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
