@@ -125,6 +125,47 @@ def test_refused_chunks_change_nothing() -> None:
             bad()
 
 
+MODULE = astw.filters
+
+
+@pytest.mark.parametrize(
+    ("make", "error", "message"),
+    [
+        (
+            lambda: MODULE.Refractory(-1, 16, 1),
+            ValueError,
+            "width must be between 1 and 65535 pixels, got -1",
+        ),
+        (lambda: MODULE.Refractory(True, 16, 1), TypeError, "width must be an integer number of pixels"),
+        (lambda: MODULE.Refractory(8, 2**40, 1), ValueError, "height must be between 1 and 65535"),
+        (lambda: MODULE.Refractory(8, 8, 1.5), TypeError, "period must be an integer, got 1.5"),
+        (lambda: MODULE.Refractory(8, 8, 2**70), ValueError, "period must fit in 64 bits"),
+        (lambda: MODULE.BackgroundActivity(8, 8, None), TypeError, "window must be an integer, got None"),
+        (lambda: MODULE.HotPixels(8, 8, factor="3"), TypeError, "factor must be a real number, got '3'"),
+        (lambda: MODULE.HotPixels(8, 8, factor=True), TypeError, "factor must be a real number"),
+        (
+            lambda: MODULE.HotPixels(8, 8, min_events=-1),
+            ValueError,
+            "min_events must be a whole number from 1",
+        ),
+        (lambda: MODULE.HotPixels(8, 8, min_events=2**33), ValueError, "min_events .* got 8589934592"),
+    ],
+)
+def test_a_filters_parameters_are_refused_naming_them(
+    make: Callable[[], Any], error: type[Exception], message: str
+) -> None:
+    # By the engine's own rules for integers, reals and sensor sides, as Config takes them;
+    # NumPy scalars are numbers like any other.
+    with pytest.raises(error, match=message):
+        make()
+    events = random_events(4)
+    typed = MODULE.HotPixels(np.int64(24), np.uint16(16), period=np.int32(2_000), factor=np.float32(3))
+    assert (
+        typed.kept(events).tolist()
+        == MODULE.HotPixels(24, 16, period=2_000, factor=3.0).kept(events).tolist()
+    )
+
+
 def test_the_hot_pixel_filter_gives_the_clock_back() -> None:
     """Three hot pixels at 5 kHz drag the synthetic scene's clock to short steps; with the
     filter, its median step and overlap are within 10 % of the clean scene's."""

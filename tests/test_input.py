@@ -453,7 +453,9 @@ def test_a_frame_streams_repr_names_what_its_frames_are_made_with() -> None:
         "pushed=0, buffered=0, finished=False)"
     )
     plain = repr(astw.FrameStream(config, "exp_time_surface", tau=300))
-    assert plain == f'FrameStream({config!r}, "exp_time_surface", tau=300, pushed=0, buffered=0, finished=False)'
+    assert (
+        plain == f'FrameStream({config!r}, "exp_time_surface", tau=300, pushed=0, buffered=0, finished=False)'
+    )
 
 
 @pytest.mark.parametrize("make", STREAMS, ids=["windows", "frames"])

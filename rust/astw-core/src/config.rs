@@ -143,6 +143,19 @@ pub fn threads_for(threads: usize) -> Result<usize, ConfigError> {
     }
 }
 
+/// The rule of a sensor's width and height, in the words of every error that refuses one.
+pub const SENSOR_SIDE: &str = "must be between 1 and 65535 pixels";
+
+/// `value` as a sensor's width or height, if it keeps [`SENSOR_SIDE`] (pixel coordinates are
+/// 16-bit).
+///
+/// ```
+/// assert_eq!((astw_core::sensor_side(640), astw_core::sensor_side(0)), (Some(640), None));
+/// ```
+pub fn sensor_side(value: i64) -> Option<u32> {
+    u32::try_from(value).ok().filter(|side| (1..=65535).contains(side))
+}
+
 /// `t_ref * (kernel * patch_size)^2` must stay below this so that `R * A` is an exact double.
 const EXACT_PRODUCT_LIMIT: u128 = 1 << 53;
 
@@ -161,17 +174,14 @@ impl Config {
     /// assert_eq!(err.unwrap_err().to_string(), "width must be between 1 and 65535 pixels, got -5");
     /// ```
     pub fn from_parameters(raw: Parameters) -> Result<Self, ConfigError> {
-        for (name, value) in [("width", raw.width), ("height", raw.height)] {
-            if !(1..=65535).contains(&value) {
-                return Err(invalid(name, "must be between 1 and 65535 pixels", value));
-            }
-        }
+        let side = |name, value| sensor_side(value).ok_or_else(|| invalid(name, SENSOR_SIDE, value));
+        let (width, height) = (side("width", raw.width)?, side("height", raw.height)?);
         let narrow = |name: &'static str, value: i64, rule: &str| {
             u32::try_from(value).ok().filter(|&v| v >= 1).ok_or_else(|| invalid(name, rule, value))
         };
         let config = Config {
-            width: raw.width as u32,
-            height: raw.height as u32,
+            width,
+            height,
             patch_size: narrow("patch_size", raw.patch_size, "must be >= 1 (and below 2^32)")?,
             gamma: raw.gamma,
             t_ref: raw.t_ref,
@@ -221,8 +231,8 @@ impl Config {
     /// Checks every rule of SPEC.md section 2; the first broken one is reported.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for (name, value) in [("width", self.width), ("height", self.height)] {
-            if !(1..=65535).contains(&value) {
-                return Err(invalid(name, "must be between 1 and 65535 pixels", value));
+            if sensor_side(i64::from(value)).is_none() {
+                return Err(invalid(name, SENSOR_SIDE, value));
             }
         }
         if self.patch_size < 1 {

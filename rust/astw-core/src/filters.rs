@@ -13,6 +13,7 @@
 
 use thiserror::Error;
 
+use crate::config::{sensor_side, SENSOR_SIDE};
 use crate::recycle::filled;
 use crate::EventSource;
 
@@ -27,8 +28,8 @@ pub struct FilterError {
 
 fn check_sensor(width: u32, height: u32) -> Result<usize, FilterError> {
     for (name, value) in [("width", width), ("height", height)] {
-        if !(1..=65535).contains(&value) {
-            return Err(FilterError { name, rule: "must be between 1 and 65535 pixels", value: value.to_string() });
+        if sensor_side(i64::from(value)).is_none() {
+            return Err(FilterError { name, rule: SENSOR_SIDE, value: value.to_string() });
         }
     }
     Ok(width as usize * height as usize)

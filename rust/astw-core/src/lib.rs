@@ -28,7 +28,9 @@ mod testing;
 mod window;
 
 pub use clock::Clock;
-pub use config::{threads_for, Config, ConfigError, Controller, Parameters, MAX_SPAN, MOST_THREADS};
+pub use config::{
+    sensor_side, threads_for, Config, ConfigError, Controller, Parameters, MAX_SPAN, MOST_THREADS, SENSOR_SIDE,
+};
 pub use density::Density;
 pub use dtype::{narrow_i16, narrow_u8, Cell, DtypeError, FrameDtype};
 pub use events::EVENT_RECORD_SIZE;

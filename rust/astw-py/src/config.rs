@@ -5,7 +5,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat, PyTuple, PyType};
 
-use crate::errors::{config_error, integer, integer_as};
+use crate::errors::{config_error, integer, integer_as, real};
 
 /// ASTW parameters (SPEC.md section 2). Immutable, compared and hashed by value, pickled as
 /// its parameters (and checked again when unpickled); invalid values raise ``ValueError``
@@ -28,17 +28,6 @@ pub(crate) struct Config {
 
 const FIELDS: [&str; 11] =
     ["width", "height", "patch_size", "gamma", "t_ref", "dt_min", "dt_max", "alpha", "kernel", "controller", "events"];
-
-fn real(name: &str, value: &Bound<'_, PyAny>) -> PyResult<f64> {
-    let refused = || {
-        let shown = value.repr().map_or_else(|_| "?".to_string(), |repr| repr.to_string());
-        PyTypeError::new_err(format!("{name} must be a real number, got {shown}"))
-    };
-    if value.is_instance_of::<pyo3::types::PyBool>() || value.is_instance_of::<pyo3::types::PyString>() {
-        return Err(refused());
-    }
-    value.extract::<f64>().map_err(|_| refused())
-}
 
 /// Sets one parameter by name from a Python value.
 fn set(parameters: &mut Parameters, name: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {

@@ -105,12 +105,35 @@ pub(crate) fn integer(name: &str, value: &Bound<'_, PyAny>) -> PyResult<i64> {
 
 /// A whole-number argument within `allowed` (`rule` says which, in words): `TypeError` for
 /// anything but an integer, `ValueError` outside.
-fn whole_number(name: &str, value: &Bound<'_, PyAny>, allowed: RangeInclusive<usize>, rule: &str) -> PyResult<usize> {
+pub(crate) fn whole_number(
+    name: &str,
+    value: &Bound<'_, PyAny>,
+    allowed: RangeInclusive<usize>,
+    rule: &str,
+) -> PyResult<usize> {
     let given = integer_as(name, value, rule, "")?;
     usize::try_from(given)
         .ok()
         .filter(|number| allowed.contains(number))
         .ok_or_else(|| PyValueError::new_err(format!("{name} must be {rule}, got {given}")))
+}
+
+/// A real-number argument: `TypeError` for anything else (bool and str included, which
+/// `float()` would take).
+pub(crate) fn real(name: &str, value: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let refused = || PyTypeError::new_err(format!("{name} must be a real number, got {}", shown(value)));
+    if value.is_instance_of::<pyo3::types::PyBool>() || value.is_instance_of::<pyo3::types::PyString>() {
+        return Err(refused());
+    }
+    value.extract::<f64>().map_err(|_| refused())
+}
+
+/// A sensor's `width` or `height` (named `name`), by the engine's rule
+/// ([`astw_core::SENSOR_SIDE`]).
+pub(crate) fn pixels(name: &str, value: &Bound<'_, PyAny>) -> PyResult<u32> {
+    let given = integer_as(name, value, "an integer number of pixels", "")?;
+    astw_core::sensor_side(given)
+        .ok_or_else(|| PyValueError::new_err(format!("{name} {}, got {given}", astw_core::SENSOR_SIDE)))
 }
 
 /// A count argument (events a step or a chunk takes): a whole number from 1.

@@ -9,7 +9,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 
-use crate::errors::input_error;
+use crate::errors::{input_error, integer, pixels, real, whole_number};
 use crate::events::{with_view, Events};
 use crate::partition::refuse_pickling;
 use crate::shared::lock;
@@ -50,26 +50,47 @@ fn made(filter: Result<Any, FilterError>, width: u32, height: u32, name: &'stati
 #[pymethods]
 impl EventFilter {
     #[classmethod]
-    fn refractory(_class: &Bound<'_, PyType>, width: u32, height: u32, period: i64) -> PyResult<Self> {
-        made(Refractory::new(width, height, period).map(Any::Refractory), width, height, "Refractory")
+    fn refractory(
+        _class: &Bound<'_, PyType>,
+        width: &Bound<'_, PyAny>,
+        height: &Bound<'_, PyAny>,
+        period: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
+        let (width, height) = (pixels("width", width)?, pixels("height", height)?);
+        made(
+            Refractory::new(width, height, integer("period", period)?).map(Any::Refractory),
+            width,
+            height,
+            "Refractory",
+        )
     }
 
     #[classmethod]
-    fn background_activity(_class: &Bound<'_, PyType>, width: u32, height: u32, window: i64) -> PyResult<Self> {
-        let filter = BackgroundActivity::new(width, height, window).map(Any::BackgroundActivity);
+    fn background_activity(
+        _class: &Bound<'_, PyType>,
+        width: &Bound<'_, PyAny>,
+        height: &Bound<'_, PyAny>,
+        window: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
+        let (width, height) = (pixels("width", width)?, pixels("height", height)?);
+        let filter = BackgroundActivity::new(width, height, integer("window", window)?).map(Any::BackgroundActivity);
         made(filter, width, height, "BackgroundActivity")
     }
 
     #[classmethod]
     fn hot_pixels(
         _class: &Bound<'_, PyType>,
-        width: u32,
-        height: u32,
-        period: i64,
-        factor: f64,
-        min_events: u32,
+        width: &Bound<'_, PyAny>,
+        height: &Bound<'_, PyAny>,
+        period: &Bound<'_, PyAny>,
+        factor: &Bound<'_, PyAny>,
+        min_events: &Bound<'_, PyAny>,
     ) -> PyResult<Self> {
-        let filter = HotPixels::new(width, height, period, factor, min_events).map(Any::HotPixels);
+        let (width, height) = (pixels("width", width)?, pixels("height", height)?);
+        let (period, factor) = (integer("period", period)?, real("factor", factor)?);
+        let min_events =
+            whole_number("min_events", min_events, 1..=u32::MAX as usize, "a whole number from 1 to 2^32 - 1")?;
+        let filter = HotPixels::new(width, height, period, factor, min_events as u32).map(Any::HotPixels);
         made(filter, width, height, "HotPixels")
     }
 

@@ -8,7 +8,7 @@ use numpy::PyReadonlyArray1;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use crate::errors::{decode_error, integer_as};
+use crate::errors::{decode_error, integer_as, pixels};
 use crate::events::records_array;
 use crate::interrupt::detach;
 use crate::shared::lock;
@@ -25,12 +25,8 @@ fn options(
     let format = format.filter(|format| !format.is_none());
     let refusal = |shown| format!("unknown format {shown}; choose one of {}", FORMATS.join(", "));
     let format = format.map(|format| choice(format, &FORMATS, refusal)).transpose()?;
-    let pixels = |name: &str, value: Option<&Bound<'_, PyAny>>| -> PyResult<Option<u32>> {
-        let Some(value) = value.filter(|value| !value.is_none()) else { return Ok(None) };
-        match integer_as(name, value, "an integer number of pixels", "")? {
-            size @ 1..=65535 => Ok(Some(size as u32)),
-            size => Err(PyValueError::new_err(format!("{name} must be between 1 and 65535 pixels, got {size}"))),
-        }
+    let pixels = |name: &str, value: Option<&Bound<'_, PyAny>>| {
+        value.filter(|value| !value.is_none()).map(|value| pixels(name, value)).transpose()
     };
     let stamp = |name: &str, value: Option<&Bound<'_, PyAny>>| -> PyResult<Option<i64>> {
         let Some(value) = value.filter(|value| !value.is_none()) else { return Ok(None) };
