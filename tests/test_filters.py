@@ -125,7 +125,7 @@ def test_refused_chunks_change_nothing() -> None:
             bad()
 
 
-MODULE = astw.filters
+MODULE: Any = astw.filters  # the refused arguments are deliberately of the wrong types
 
 
 @pytest.mark.parametrize(

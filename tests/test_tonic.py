@@ -84,6 +84,33 @@ def test_sliced_dataset_with_transform_and_stored_metadata(tmp_path: Any) -> Non
     assert window.to_frame("count").sum() == len(window)
 
 
+def test_metadata_of_another_sample_or_config_is_refused(tmp_path: Any) -> None:
+    tonic = pytest.importorskip("tonic")
+    pytest.importorskip("h5py")
+    slicer = SliceByASTW(sensor_size=SENSOR, **PARAMS)
+    tonic.SlicedDataset(InMemoryDataset(), slicer=slicer, metadata_path=str(tmp_path))
+    # The samples change (here a filter added upstream drops every other event); the cache stays.
+    changed = InMemoryDataset()
+    changed.samples = [(events[::2], target) for events, target in changed.samples]
+    stale = tonic.SlicedDataset(changed, slicer=slicer, metadata_path=str(tmp_path))
+    with pytest.raises(ValueError, match=r"metadata row \d+ .* does not describe a window of this sample"):
+        stale[0]
+    events = sample(0)
+    rows = slicer.get_slice_metadata(events, None)
+    other = SliceByASTW(sensor_size=(40, 34, 2), **PARAMS)
+    with pytest.raises(ValueError, match=r"3 \+ 9 x 10 = 93 columns.*got int64 of shape \(\d+, 84\)"):
+        other.slice_with_metadata(events, None, rows)
+    with pytest.raises(ValueError, match="does not describe a window of this sample of 10 events"):
+        slicer.slice_with_metadata(events[:10], None, rows)
+    tampered = rows.copy()
+    tampered[2, 5] = -1  # a lookback below dt_min
+    with pytest.raises(ValueError, match=r"metadata row 2 .* lookbacks -1\.\."):
+        slicer.slice_with_metadata(events, None, tampered)
+    assert slicer.slice_with_metadata(events, 5, []) == ([], 5)
+    one, _ = slicer.slice_with_metadata(events, None, rows[3])  # a single row, as Tonic passes it
+    np.testing.assert_array_equal(one[0], slicer.slice(events, None)[0][3])
+
+
 def test_transform_returns_astw_frames() -> None:
     events = sample(7)
     config = astw.Config(width=34, height=34, **PARAMS)

@@ -95,7 +95,9 @@ class SliceByASTW:
     def slice_with_metadata(
         self, data: np.ndarray, targets: Any, metadata: Any
     ) -> tuple[list[np.ndarray], Any]:
-        """The events of the windows described by ``metadata`` rows.
+        """The events of the windows described by ``metadata`` rows. Rows that no window of
+        this sample and config has (metadata cached before the samples changed) are refused
+        with ``ValueError``, never sliced.
 
         >>> events = astw.synthetic.bars(34, 34).events
         >>> slicer = SliceByASTW(sensor_size=(34, 34, 2))
@@ -107,13 +109,44 @@ class SliceByASTW:
         s = self.config.patch_size
         gy, gx = self.config.grid
         slices = []
-        for row in np.asarray(metadata, dtype=np.int64).reshape(-1, 3 + gy * gx):
+        for row in self._rows(np.asarray(data["t"]), metadata):
             start, stop, t_end = int(row[0]), int(row[1]), int(row[2])
             lookback = row[3:].reshape(gy, gx)
             part = data[start:stop]
             since = t_end - lookback[np.asarray(part["y"]) // s, np.asarray(part["x"]) // s]
             slices.append(part[np.asarray(part["t"]) >= since])
         return slices, targets
+
+    def _rows(self, t: np.ndarray, metadata: Any) -> npt.NDArray[np.int64]:
+        """``metadata`` as rows of this slicer's windows over a sample of times ``t``, refused
+        where it cannot be: rows of another config, or ranges that are not where the sample's
+        times put them (metadata cached for another sample, or before the data changed)."""
+        gy, gx = self.config.grid
+        stale = "delete the cached metadata (SlicedDataset's metadata_path) so it is made anew"
+        rows = np.asarray(metadata)
+        columns = 3 + gy * gx
+        if rows.size == 0:
+            return np.zeros((0, columns), np.int64)
+        if rows.dtype.kind not in "iu" or rows.ndim not in (1, 2) or rows.shape[-1] != columns:
+            raise ValueError(
+                f"metadata must be integer rows of 3 + {gy} x {gx} = {columns} columns, as this slicer's "
+                f"get_slice_metadata makes them; got {rows.dtype} of shape {rows.shape}: it was made by a "
+                f"slicer of another config, or {stale}"
+            )
+        rows = rows.astype(np.int64, copy=False).reshape(-1, columns)
+        start, stop, t_end, longest = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3:].max(axis=1)
+        shortest = rows[:, 3:].min(axis=1)
+        placed = np.searchsorted(t, t_end - longest, side="left"), np.searchsorted(t, t_end, side="left")
+        wrong = (start != placed[0]) | (stop != placed[1])
+        wrong |= (shortest < self.config.dt_min) | (longest > self.config.dt_max)
+        if wrong.any():
+            i = int(np.argmax(wrong))
+            raise ValueError(
+                f"metadata row {i} (events {start[i]}..{stop[i]}, t_end={t_end[i]}, lookbacks "
+                f"{shortest[i]}..{longest[i]}) does not describe a window of this sample of {len(t)} events "
+                f"under this slicer's config: {stale}"
+            )
+        return rows
 
     def slice(self, data: np.ndarray, targets: Any) -> tuple[list[np.ndarray], Any]:
         """All windows' slices at once.
