@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -58,10 +59,31 @@ def test_bad_scene_arguments_are_refused() -> None:
         with pytest.raises(ValueError, match="speeds must be finite and > 0"):
             bars(10, 10, speeds=(speed,))
     for noise in (-1.0, float("nan"), float("inf")):
-        with pytest.raises(ValueError, match="noise_rate finite and >= 0"):
+        with pytest.raises(ValueError, match="noise_rate must be finite and >= 0"):
             bars(10, 10, noise_rate=noise)
-    with pytest.raises(ValueError, match="at least 1 x 3 px"):
+    with pytest.raises(ValueError, match="speeds must give 1 to height = 2 bars .* got 3"):
         bars(10, 2, speeds=(1, 2, 3))
+    # Each argument by the engine's own rules: a width past 16 bits would wrap in the events'
+    # uint16 x, a t_start near 2^63 would wrap their times, a float duration gave no events.
+    refused: list[tuple[dict[str, Any], type[Exception], str]] = [
+        ({"width": 70_000}, ValueError, "width must be between 1 and 65535 pixels, got 70000"),
+        ({"width": 64.0}, TypeError, "width must be an integer number of pixels, got 64.0"),
+        ({"speeds": ()}, ValueError, "speeds must give 1 to height = 10 bars"),
+        ({"speeds": "fast"}, TypeError, "speeds must be a real number, got 'f'"),
+        ({"duration": 1.5}, TypeError, "duration must be a whole number >= 1, got 1.5"),
+        ({"bar_width": 0}, ValueError, "bar_width must be a whole number >= 1, got 0"),
+        ({"noise_rate": "1"}, TypeError, "noise_rate must be a real number"),
+        ({"jitter": -1}, ValueError, r"jitter must be a whole number >= 0 \(µs\), got -1"),
+        ({"seed": -1}, ValueError, r"seed must be a whole number >= 0 \(or None\), got -1"),
+        ({"t_start": 2**62}, ValueError, r"t_start \+ duration \+ jitter must lie in -2\^62 ..= 2\^62"),
+        ({"t_start": 2**63}, ValueError, "t_start must lie in -2"),
+    ]
+    for change, error, message in refused:
+        arguments: dict[str, Any] = {"width": 10, "height": 10, **change}
+        with pytest.raises(error, match=message):
+            bars(**arguments)
+    sides: Any = (np.int64(10), np.uint16(10))  # NumPy integers are integers
+    assert bars(*sides, seed=None).width == 10
 
 
 def test_a_scene_larger_than_the_memory_available_is_refused_before_it_is_made() -> None:
@@ -87,6 +109,8 @@ def test_write_dat_keeps_polarity_minus_one_off_and_refuses_what_dat_cannot_hold
     assert astw.read(path).events["p"].tolist() == [0, 1, 0]
     with pytest.raises(TypeError, match="structured array with fields x, y, t, p"):
         write_dat(tmp_path / "a.dat", np.zeros(3), 64, 48)
+    with pytest.raises(TypeError, match="width must be an integer number of pixels, got 64.5"):
+        write_dat(tmp_path / "w.dat", signed, 64.5, 48)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="outside the 64 x 48 sensor"):
         write_dat(tmp_path / "b.dat", np.array([(-1, 1, 5, 1)], layout), 64, 48)
     with pytest.raises(ValueError, match="in time order"):

@@ -109,6 +109,13 @@ def _check_room(events: int) -> None:
         )
 
 
+def _seed(seed: int | None) -> int | None:
+    """A scene's ``seed=``: None (fresh entropy) or a whole number >= 0, as NumPy takes it."""
+    if seed is not None and _astw._integer("seed", seed, "a whole number >= 0 (or None)") < 0:
+        raise ValueError(f"seed must be a whole number >= 0 (or None), got {seed}")
+    return seed
+
+
 def bars(
     width: int,
     height: int,
@@ -129,13 +136,20 @@ def bars(
     >>> int((scene.object == 1).sum()) > int((scene.object == 0).sum())
     True
     """
-    if width < 1 or height < len(speeds) or not speeds:
-        raise ValueError(f"need a sensor of at least 1 x {len(speeds)} px for {len(speeds)} lanes")
+    width, height = _astw._pixels("width", width), _astw._pixels("height", height)
+    speeds = [_astw._real("speeds", speed) for speed in speeds]
+    if not speeds or height < len(speeds):
+        raise ValueError(f"speeds must give 1 to height = {height} bars (one lane each), got {len(speeds)}")
     if not all(0 < speed < math.inf for speed in speeds):
-        raise ValueError(f"speeds must be finite and > 0 px/s, got {list(speeds)}")
-    if duration < 1 or bar_width < 1 or not 0 <= noise_rate < math.inf or jitter < 0:
-        raise ValueError("duration and bar_width must be >= 1, noise_rate finite and >= 0, jitter >= 0")
-    rng = np.random.default_rng(seed)
+        raise ValueError(f"speeds must be finite and > 0 px/s, got {speeds}")
+    duration, bar_width = _astw._count("duration", duration), _astw._count("bar_width", bar_width)
+    if not 0 <= (noise_rate := _astw._real("noise_rate", noise_rate)) < math.inf:
+        raise ValueError(f"noise_rate must be finite and >= 0 (events per pixel per s), got {noise_rate}")
+    if (jitter := _astw._integer("jitter", jitter, "a whole number >= 0 (µs)")) < 0:
+        raise ValueError(f"jitter must be a whole number >= 0 (µs), got {jitter}")
+    # The last event's time, t_start + duration + jitter, must be one the engine takes.
+    _astw._time("t_start + duration + jitter", _astw._time("t_start", t_start) + duration + jitter)
+    rng = np.random.default_rng(_seed(seed))
     edges = np.linspace(0, height, len(speeds) + 1).astype(int)
     lanes = [
         Lane(int(edges[i]), int(edges[i + 1]), float(speed), bar_width) for i, speed in enumerate(speeds)
@@ -201,7 +215,8 @@ def write_dat(path: str | os.PathLike[str], events: np.ndarray, width: int, heig
     if not isinstance(events, np.ndarray) or not {"x", "y", "t", "p"} <= set(fields):
         got = getattr(events, "dtype", type(events).__name__)
         raise TypeError(f"events must be a structured array with fields x, y, t, p (EVENT_DTYPE), got {got}")
-    if not (0 < width <= 1 << 14 and 0 < height <= 1 << 14):
+    width, height = _astw._pixels("width", width), _astw._pixels("height", height)
+    if not (width <= 1 << 14 and height <= 1 << 14):
         raise ValueError(f"DAT holds sensors of up to 16384 x 16384 pixels, not {width} x {height}")
     t, x, y = (events[name].astype(np.int64) for name in ("t", "x", "y"))
     if len(t) and (t.min() < 0 or t.max() >= 1 << 32):

@@ -198,3 +198,24 @@ pub(crate) fn integer_argument(name: &str, value: &Bound<'_, PyAny>, kind: &str,
 pub(crate) fn threads_argument(threads: Option<&Bound<'_, PyAny>>) -> PyResult<usize> {
     self::threads(threads)
 }
+
+/// [`pixels`], for arguments checked in Python (a generated scene's sensor).
+#[pyfunction]
+#[pyo3(name = "_pixels")]
+pub(crate) fn pixels_argument(name: &str, value: &Bound<'_, PyAny>) -> PyResult<u32> {
+    pixels(name, value)
+}
+
+/// [`real`], for arguments checked in Python (a generated scene's rates).
+#[pyfunction]
+#[pyo3(name = "_real")]
+pub(crate) fn real_argument(name: &str, value: &Bound<'_, PyAny>) -> PyResult<f64> {
+    real(name, value)
+}
+
+/// [`time`], for arguments checked in Python (a generated scene's times).
+#[pyfunction]
+#[pyo3(name = "_time")]
+pub(crate) fn time_argument(name: &str, value: &Bound<'_, PyAny>) -> PyResult<i64> {
+    time(name, value)
+}

@@ -66,6 +66,9 @@ fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(frames::rvt_stacked_histogram, module)?)?;
     module.add_function(wrap_pyfunction!(window::_restore_window, module)?)?;
     module.add_function(wrap_pyfunction!(errors::integer_argument, module)?)?;
+    module.add_function(wrap_pyfunction!(errors::pixels_argument, module)?)?;
+    module.add_function(wrap_pyfunction!(errors::real_argument, module)?)?;
+    module.add_function(wrap_pyfunction!(errors::time_argument, module)?)?;
     module.add_function(wrap_pyfunction!(errors::threads_argument, module)?)?;
     module.add_function(wrap_pyfunction!(errors::count_argument, module)?)?;
     module.add_function(wrap_pyfunction!(errors::workers_argument, module)?)?;
