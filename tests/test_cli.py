@@ -400,3 +400,43 @@ def test_a_render_that_fails_part_way_leaves_no_video_behind(tmp_path: Path) -> 
     assert result.returncode == 2 and "out of order" in result.stderr
     assert "frame/s" in result.stderr  # frames were rendered before the failure
     assert sorted(path.name for path in tmp_path.iterdir()) == ["bad_td.dat"]
+
+
+def test_partition_writes_every_kind_and_narrow_frames(tmp_path: Path) -> None:
+    scene = astw.synthetic.bars(64, 48, duration=60_000, noise_rate=5.0)
+    folder = tmp_path / "in"
+    folder.mkdir()
+    source = astw.synthetic.write_dat(folder / "bars_td.dat", scene.events, 64, 48)
+    config = astw.Config(width=64, height=48)
+    cases = [
+        (["--kind", "exp_time_surface", "--tau", "5000"], {"tau": 5000}, "exp_time_surface", "float32"),
+        (["--kind", "stacked_histogram", "--dtype", "uint8"], {}, "stacked_histogram", "uint8"),
+        (["--kind", "voxel", "--bins", "3", "--dtype", "int16"], {"bins": 3}, "voxel", "int16"),
+    ]
+    for options, keywords, kind, dtype in cases:
+        out = tmp_path / f"{kind}_{dtype}.h5"
+        result = run("partition", str(source), "-o", str(out), "--quiet", *options)
+        assert result.returncode == 0, result.stderr
+        t_end, frames = astw.frames(scene.events, config, kind, dtype=dtype, **keywords)
+        with h5py.File(out, "r") as file:
+            assert file["data"].dtype == np.dtype(dtype)
+            np.testing.assert_array_equal(file["data"][:], frames)
+            np.testing.assert_array_equal(file["t_end"][:], t_end)
+            assert all(file.attrs[name] == value for name, value in keywords.items())
+    for options, message in [
+        (["--kind", "exp_time_surface"], "needs tau"),
+        (["--kind", "voxel", "--tau", "5"], 'tau applies to "exp_time_surface" only'),
+        (["--dtype", "int8"], "invalid choice: 'int8'"),
+    ]:
+        refused = run("partition", str(source), "-o", str(tmp_path / "no.h5"), "--quiet", *options)
+        assert refused.returncode == 2 and message in refused.stderr and not (tmp_path / "no.h5").exists()
+    # A folder's outputs stay complete for the options they were made with, --dtype's default
+    # included, and are made again when it changes.
+    out = tmp_path / "out"
+    first = run("partition", str(folder), "-o", str(out), "--quiet")
+    assert first.returncode == 0, first.stderr
+    assert "1 already complete" in run("partition", str(folder), "-o", str(out), "--quiet").stdout
+    narrow = run("partition", str(folder), "-o", str(out), "--quiet", "--dtype", "uint8")
+    assert "1 recordings partitioned" in narrow.stdout, narrow.stdout + narrow.stderr
+    with h5py.File(out / "bars_td.h5", "r") as file:
+        assert file["data"].dtype == np.uint8

@@ -156,9 +156,11 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
         help="Metavision's mixed slicing: one window for all, closed after EVENTS events or "
         "--dt-max µs (default 10000)",
     )
-    parser.add_argument("--kind", choices=KINDS, default="count", help="frame representation")
+    kinds = (*KINDS, "exp_time_surface")
+    parser.add_argument("--kind", choices=kinds, default="count", help="frame representation")
     parser.add_argument("--bins", type=int, help="time bins (voxel: 5, stacked_histogram: 10)")
     parser.add_argument("--cutoff", type=int, help="stacked_histogram: counts clipped at CUTOFF (default 10)")
+    parser.add_argument("--tau", type=int, help="exp_time_surface: the decay time (µs), required there")
 
 
 def _config(args: argparse.Namespace, width: int, height: int) -> Config:
@@ -192,14 +194,15 @@ def _config(args: argparse.Namespace, width: int, height: int) -> Config:
     return Config(width=width, height=height, **values, **windows)
 
 
-def _representation(args: argparse.Namespace) -> tuple[int | None, int]:
-    """``--bins`` and ``--cutoff`` as the representation takes them, refused where they mean
-    nothing (``--cutoff`` is the stacked histogram's)."""
+def _representation(args: argparse.Namespace) -> dict[str, Any]:
+    """``--bins``, ``--cutoff`` and ``--tau`` as the representation takes them (the keywords
+    of ``FrameStream`` and ``channels`` beside ``--kind``), refused where they mean nothing
+    (``--cutoff`` is the stacked histogram's)."""
     if args.cutoff is not None and args.kind != "stacked_histogram":
         raise ValueError(f"--cutoff applies to --kind stacked_histogram only, not to {args.kind}")
-    cutoff = 10 if args.cutoff is None else args.cutoff
-    channels(args.kind, bins=args.bins, cutoff=cutoff)
-    return args.bins, cutoff
+    options = {"bins": args.bins, "cutoff": 10 if args.cutoff is None else args.cutoff, "tau": args.tau}
+    channels(args.kind, **options)
+    return options
 
 
 def info(path: str, options: dict[str, Any], chunk_events: int) -> str:
@@ -261,8 +264,12 @@ def _labels(path: str) -> np.ndarray:
 
 def _settings(source: str, args: argparse.Namespace) -> str:
     """What made an output: the options that change it, the label file, the input, astw."""
-    names = ("kind", "bins", "cutoff", "fixed", "patch_size", "t_ref", "dt_min", "dt_max", "kernel", "gamma")
-    values: dict[str, Any] = {name: getattr(args, name) for name in (*names, "alpha")}
+    names = ("kind", "fixed", "patch_size", "t_ref", "dt_min", "dt_max", "kernel", "gamma", "alpha")
+    values: dict[str, Any] = {name: getattr(args, name) for name in names}
+    # Options added later are recorded only where given, so that older outputs stay current.
+    values.update({name: value for name, value in args.representation.items() if name != "tau" or value})
+    if args.dtype != "float32":
+        values["dtype"] = args.dtype
     values.update(_reader_options(args), astw=__version__)
     if args.at:
         stat = os.stat(args.at)
@@ -278,8 +285,8 @@ def partition_file(
     token: str | None = None,
 ) -> int:
     """Frames of ``source`` (a path, or a stream already opened) written to HDF5 ``target``
-    laid out like RVT's preprocessed data: ``data`` (K, C, H, W) float32, one frame per chunk,
-    compressed; ``t_end`` (K,); ``lookback`` (K, gy, gx); the config, the representation and
+    laid out like RVT's preprocessed data: ``data`` (K, C, H, W) of ``--dtype`` (float32), one
+    frame per chunk, compressed; ``t_end`` (K,); ``lookback`` (K, gy, gx); the config, the representation and
     the settings that made it as attributes. Written under a temporary name (``token`` names
     the run), read back and only then renamed to ``target``. Returns K.
 
@@ -309,7 +316,7 @@ def partition_file(
     chunks = iter(events)
     first = next(chunks, None)
     t0 = _start(args, config, at, None if first is None or not len(first) else int(first["t"][0]))
-    frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff, t0=t0, at=at)
+    frames = FrameStream(config, args.kind, **args.representation, t0=t0, at=at, dtype=args.dtype)
     partial = temporary(Path(target), token)
     everything: Any = itertools.chain([] if first is None else [first], chunks)
     clean = _cleaning(args, config.width, config.height)
@@ -353,9 +360,14 @@ def _write_frames(
     written = 0
     with h5py.File(partial, "w") as out:
         gy, gx = config.grid
-        shape = (channels(args.kind, bins=args.bins, cutoff=args.cutoff), config.height, config.width)
+        shape = (channels(args.kind, **args.representation), config.height, config.width)
         data = out.create_dataset(
-            "data", shape=(0, *shape), maxshape=(None, *shape), chunks=(1, *shape), dtype="f4", **compression
+            "data",
+            shape=(0, *shape),
+            maxshape=(None, *shape),
+            chunks=(1, *shape),
+            dtype=args.dtype,
+            **compression,
         )
         t_end = out.create_dataset("t_end", shape=(0,), maxshape=(None,), dtype="i8", chunks=(4096,))
         lookback = out.create_dataset(
@@ -385,11 +397,8 @@ def _write_frames(
         for name, value in config.to_dict().items():
             if not name.startswith("_"):
                 out.attrs[name] = value
-        out.attrs.update(
-            {"kind": args.kind, "cutoff": args.cutoff, "source": events.path, "format": events.format}
-        )
-        if args.bins is not None:
-            out.attrs["bins"] = args.bins
+        out.attrs.update({"kind": args.kind, "source": events.path, "format": events.format})
+        out.attrs.update({name: value for name, value in args.representation.items() if value is not None})
         out.attrs[SETTINGS] = _settings(events.path, args)
         out.attrs["complete"] = True
     return written
@@ -430,7 +439,6 @@ def _check_partition_arguments(args: argparse.Namespace, folder: bool) -> None:
     the representation (on a stand-in sensor; the file's own geometry comes later) and where
     the output goes."""
     _config(args, 1, 1)
-    channels(args.kind, bins=args.bins, cutoff=args.cutoff)
     _astw._workers("--workers", args.workers)
     if args.at:
         _labels(args.at)
@@ -525,7 +533,6 @@ def render(args: argparse.Namespace) -> str:
     if not 0 < args.fps < float("inf"):
         raise ValueError(f"--fps must be a positive number of frames per second, got {args.fps}")
     _config(args, 1, 1)
-    channels(args.kind, bins=args.bins, cutoff=args.cutoff)
 
     count = render_file(args.input, args.output, args, _config, _reader_options(args), _cleaning)
     capped = " (the first windows only: --max-frames for more)" if count == args.max_frames else ""
@@ -627,6 +634,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="processes for a folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--overwrite", action="store_true", help="replace outputs that astw did not write")
+    p.add_argument(
+        "--dtype",
+        choices=("float32", "int16", "uint8"),
+        default="float32",
+        help="the frames' type: int16 and uint8 are rounded and saturated (RVT stores uint8); "
+        "default float32",
+    )
     _add_reader_options(p)
     _add_config_options(p)
     p = commands.add_parser(
@@ -688,7 +702,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if hasattr(args, "kind"):
-            args.bins, args.cutoff = _representation(args)
+            args.representation = _representation(args)
         if args.command == "info":
             print(info_command(args))
         elif args.command == "partition":

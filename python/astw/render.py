@@ -158,7 +158,7 @@ def render_file(
     """Renders the first ``args.max_frames`` windows of an event file; returns how many."""
     events = stream(source, args.chunk_events, **options)
     config = make_config(args, events.width, events.height)
-    frames = FrameStream(config, args.kind, bins=args.bins, cutoff=args.cutoff)
+    frames = FrameStream(config, args.kind, **args.representation)
     painter = Painter(config, Path(source).name)
     chunks: Any = iter(events)
     if clean is not None:
