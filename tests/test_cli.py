@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -408,7 +409,7 @@ def test_partition_writes_every_kind_and_narrow_frames(tmp_path: Path) -> None:
     folder.mkdir()
     source = astw.synthetic.write_dat(folder / "bars_td.dat", scene.events, 64, 48)
     config = astw.Config(width=64, height=48)
-    cases = [
+    cases: list[tuple[list[str], dict[str, Any], str, str]] = [
         (["--kind", "exp_time_surface", "--tau", "5000"], {"tau": 5000}, "exp_time_surface", "float32"),
         (["--kind", "stacked_histogram", "--dtype", "uint8"], {}, "stacked_histogram", "uint8"),
         (["--kind", "voxel", "--bins", "3", "--dtype", "int16"], {"bins": 3}, "voxel", "int16"),

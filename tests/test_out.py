@@ -277,9 +277,14 @@ def test_batches_come_in_the_streams_dtype() -> None:
     events = scene()
     batched = astw.FrameStream(CONFIG, "count", dtype="uint8")
     pushed = astw.FrameStream(CONFIG, "count", dtype="uint8")
-    frames = [x for _, x in batched.batches(events, max_bytes=3 * 2 * 64 * 96 * 4)]
-    assert len(frames) > 1 and all(x.dtype == np.uint8 for x in frames)
+    budget = 9 * 2 * 64 * 96  # nine uint8 count frames
+    frames = [x for _, x in batched.batches(events, max_bytes=budget)]
+    assert len(frames) > 1 and all(x.dtype == np.uint8 and x.nbytes <= budget for x in frames)
     assert np.concatenate(frames).tobytes() == pushed.push(events)[1].tobytes()
+    assert batched.dtype == np.uint8
+    # The budget counts the stream's own bytes: nine frames batch alike in any dtype.
+    wide = astw.FrameStream(CONFIG, "count").batches(events, max_bytes=budget * 4)
+    assert [len(x) for _, x in wide] == [len(x) for x in frames]
 
 
 @pytest.mark.parametrize("threads", [1, 2])

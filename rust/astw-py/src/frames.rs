@@ -5,7 +5,7 @@ use std::sync::Mutex;
 
 use astw_core::{FrameDtype, FramePlan, Representation};
 use numpy::ndarray::Array3;
-use numpy::{IntoPyArray, PyArray3, PyArrayDyn, PyReadonlyArray1, PyUntypedArray};
+use numpy::{IntoPyArray, PyArray3, PyArrayDescr, PyArrayDyn, PyReadonlyArray1, PyUntypedArray};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -342,7 +342,7 @@ impl FrameStream {
     }
 
     /// Appends a chunk a bounded batch at a time: an iterator of ``(t_end, frames)`` batches of
-    /// at most ``max_bytes`` of float32 frames each (and at least one frame), however many
+    /// at most ``max_bytes`` of frames each (and at least one frame), however many
     /// windows the chunk completes. The chunk is checked whole first; a refused chunk changes
     /// nothing. Another call on the stream (or another ``batches``) ends the iterator: its next
     /// step raises ``RuntimeError``.
@@ -357,7 +357,10 @@ impl FrameStream {
         let (steps, generation) = with_view!(&events, |view| py.detach(|| {
             let mut live = lock(&this.live)?;
             live.generation += 1;
-            live.stream.batches(&view, max_bytes).map(|steps| (steps, live.generation)).map_err(frames_error)
+            live.stream
+                .batches(&view, max_bytes, this.dtype)
+                .map(|steps| (steps, live.generation))
+                .map_err(frames_error)
         }))?;
         Ok(FrameBatches { stream: slf.clone().unbind(), events: events.hold(), steps: Mutex::new(steps), generation })
     }
@@ -429,6 +432,16 @@ impl FrameStream {
     #[getter]
     fn kind(&self) -> &'static str {
         self.representation.kind()
+    }
+
+    /// The NumPy dtype of its frames (``dtype=``).
+    #[getter]
+    fn dtype<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDescr> {
+        match self.dtype {
+            FrameDtype::Float32 => numpy::dtype::<f32>(py),
+            FrameDtype::Int16 => numpy::dtype::<i16>(py),
+            FrameDtype::Uint8 => numpy::dtype::<u8>(py),
+        }
     }
 
     /// The threads its partitioner's buckets are worked on (``threads=``; None made it one

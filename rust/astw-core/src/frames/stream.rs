@@ -1,6 +1,7 @@
 //! Frames of a live stream: each completed window rendered as it comes.
 
 use super::*;
+use crate::FrameDtype;
 
 /// Frames of a live stream: push chunks of events, get the frames of the windows they
 /// complete (or, with `at`, of the requested times they settle), with no per-window objects.
@@ -295,14 +296,19 @@ impl FrameStream {
     }
 
     /// Checks a chunk as [`FrameStream::push`] would and prepares to push it in steps of at
-    /// most `max_bytes` of frames each ([`FrameStream::next_batch`]): a chunk may complete any
-    /// number of windows (a hot pixel at short windows), and a batch at a time keeps memory
-    /// bounded by the budget. A refused chunk changes nothing.
-    pub fn batches(&self, events: &impl EventSource, max_bytes: usize) -> Result<Steps, FramesError> {
+    /// most `max_bytes` of frames of `dtype` each ([`FrameStream::next_batch`]): a chunk may
+    /// complete any number of windows (a hot pixel at short windows), and a batch at a time
+    /// keeps memory bounded by the budget. A refused chunk changes nothing.
+    pub fn batches(
+        &self,
+        events: &impl EventSource,
+        max_bytes: usize,
+        dtype: FrameDtype,
+    ) -> Result<Steps, FramesError> {
         self.partitioner.check(events)?;
         self.check_first_tick_of(events)?;
         // Each step completes at most 2 * windows + 1 windows (see `Steps`).
-        let frame_bytes = self.frame_len() * size_of::<f32>();
+        let frame_bytes = self.frame_len() * dtype.size();
         let windows = (max_bytes / frame_bytes.max(1)).saturating_sub(1) / 2;
         Ok(Steps::live(&self.partitioner, i64::try_from(windows).unwrap_or(i64::MAX)))
     }
