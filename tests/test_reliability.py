@@ -653,6 +653,34 @@ def test_a_hot_pixel_chunk_is_refused_cleanly_or_taken_in_batches_under_a_memory
     assert result.stdout.split() == ["refused", "149"], result.stdout
 
 
+def test_narrow_frames_are_refused_only_where_they_do_not_fit() -> None:
+    """400 ms of fixed 1 ms windows on 1280 x 720 at once: 400 uint8 frames (737 MB) fit under
+    a 1.6 GB limit where float32 ones (2.9 GB) do not. The room was checked in float32 whatever
+    the dtype, so a uint8 stream's advance and a uint8 ``frames`` were refused too."""
+    code = (
+        "config = astw.Config.fixed(1280, 720, 1_000)\n"
+        "two = np.array([(5, 5, 0, 1), (6, 6, 400_000, 1)], astw.EVENT_DTYPE)\n"
+        "for dtype in ('float32', 'uint8'):\n"
+        "    stream = astw.FrameStream(config, 'count', dtype=dtype)\n"
+        "    stream.push(two[:1])\n"
+        "    try:\n"
+        "        t_end, frames = stream.advance(400_000)\n"
+        "        print(dtype, len(t_end), frames.dtype)\n"
+        "        del t_end, frames\n"
+        "    except MemoryError:\n"
+        "        print(dtype, 'refused', stream.pushed)\n"
+        "    try:\n"
+        "        t_end, frames = astw.frames(two, config, 'count', dtype=dtype, threads=1)\n"
+        "        print(len(t_end), frames.dtype)\n"
+        "    except MemoryError:\n"
+        "        print('refused')\n"
+    )
+    result = limited(code, 1_600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    printed = ["float32", "refused", "1", "refused", "uint8", "400", "uint8", "401", "uint8"]
+    assert result.stdout.split() == printed, result.stdout
+
+
 def test_a_live_stream_takes_a_push_after_a_minute_without_events_under_a_memory_limit() -> None:
     """1280 x 720 in 1 ms chunks of 20,000 events, then a minute without any: the bound of a
     window per dt_min (60,000 windows, 55 GB of grids) cannot be reserved, so each push is run

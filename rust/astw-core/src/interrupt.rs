@@ -180,7 +180,16 @@ mod tests {
         for threads in [1, 2] {
             let made = at_once(|| true, || frames(&config(), None, &events, Representation::Count, None, threads));
             assert!(matches!(made, Err(FramesError::Input(InputError::Interrupted))), "{threads} threads");
-            let plan = FramePlan::new(&config(), None, &events, Representation::Count, None, threads).unwrap();
+            let plan = FramePlan::new(
+                &config(),
+                None,
+                &events,
+                Representation::Count,
+                crate::FrameDtype::Float32,
+                None,
+                threads,
+            )
+            .unwrap();
             let mut out = vec![0.0f32; plan.len() * plan.frame_len()];
             let rendered = at_once(|| true, || plan.render_into_zeroed(&events, &mut out));
             assert!(matches!(rendered, Err(FramesError::Input(InputError::Interrupted))), "{threads} threads");

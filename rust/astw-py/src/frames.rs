@@ -91,8 +91,9 @@ pub(crate) fn frames<'py>(
     let at = at.as_ref().map(|times| times.as_slice()).transpose()?;
     let frame = (representation.channels(), config.height as usize, config.width as usize);
     with_view!(&events, |view| {
-        let plan =
-            detach(py, || FramePlan::new(&config, t0, &view, representation, at, threads).map_err(frames_error))?;
+        let plan = detach(py, || {
+            FramePlan::new(&config, t0, &view, representation, dtype, at, threads).map_err(frames_error)
+        })?;
         let frames = plan.len();
         let (array, given) = match out {
             Some(out) => (crate::out::checked(out, frame, Some(frames))?, true),

@@ -18,7 +18,7 @@ use crate::retrieval::index::{Cursor, PatchIndex, RangeGroups};
 use crate::retrieval::select::{Selection, GRIDS};
 use crate::steps::{Steps, STEP_EVENTS};
 use crate::window::Tick;
-use crate::{threads_for, Cell, Config, ConfigError, EventSource, Grid, InputError, Partitioner};
+use crate::{threads_for, Cell, Config, ConfigError, EventSource, FrameDtype, Grid, InputError, Partitioner};
 
 /// Bytes in a page.
 pub(super) const PAGE_BYTES: usize = 4096;
@@ -167,12 +167,20 @@ pub fn frames(
 ) -> Result<Frames, FramesError> {
     // vec![0.0; n] is calloc: pages are zeroed by the OS when first touched, here while
     // the events are still being grouped, then by the rendering threads.
-    let (plan, mut data) =
-        FramePlan::new_preparing(config, t0, events, representation, at, threads, |frames, frame_len, grouping| {
+    let (plan, mut data) = FramePlan::new_preparing(
+        config,
+        t0,
+        events,
+        representation,
+        FrameDtype::Float32,
+        at,
+        threads,
+        |frames, frame_len, grouping| {
             let mut data = vec![0.0f32; frames * frame_len];
             prefault_while(&mut data, grouping);
             data
-        })?;
+        },
+    )?;
     let t_end = plan.render_into_zeroed(events, &mut data)?;
     Ok(Frames { t_end, data, frame_len: plan.frame_len(), lookback: Vec::new() })
 }

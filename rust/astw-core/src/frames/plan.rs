@@ -9,11 +9,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// allocator asks the kernel for huge pages, so the output takes far fewer page faults).
 ///
 /// ```
-/// use astw_core::{Config, EventsView, FramePlan, Representation};
+/// use astw_core::{Config, EventsView, FrameDtype, FramePlan, Representation};
 /// let config = Config::new(8, 8).unwrap();
 /// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
 /// let events = EventsView::from_slices(&x, &y, &t, &p);
-/// let plan = FramePlan::new(&config, None, &events, Representation::Binary, Some(&[1_500]), 1).unwrap();
+/// let plan = FramePlan::new(&config, None, &events, Representation::Binary, FrameDtype::Float32, Some(&[1_500]), 1).unwrap();
 /// let mut out = vec![0.0f32; plan.len() * plan.frame_len()];
 /// assert_eq!(plan.render_into_zeroed(&events, &mut out).unwrap(), vec![1_000]);
 /// assert_eq!(out.iter().sum::<f32>(), 1.0);
@@ -169,16 +169,19 @@ impl FramePlan {
     /// once to count the windows. With several `threads`, runs the clock in any case (keeping
     /// the lookback grid of each window to render) while a second thread groups the events
     /// by patch. Fixed windows (`dt_min == dt_max`) are planned in closed form instead, and
-    /// they and a single patch need no grouping (see [`frames`]).
+    /// they and a single patch need no grouping (see [`frames`]). The frames are refused if
+    /// they could not be allocated in `dtype`.
     pub fn new(
         config: &Config,
         t0: Option<i64>,
         events: &impl EventSource,
         representation: Representation,
+        dtype: FrameDtype,
         at: Option<&[i64]>,
         threads: usize,
     ) -> Result<Self, FramesError> {
-        Self::new_preparing(config, t0, events, representation, at, threads, |_, _, _| ()).map(|(plan, ())| plan)
+        let plan = Self::new_preparing(config, t0, events, representation, dtype, at, threads, |_, _, _| ());
+        plan.map(|(plan, ())| plan)
     }
 
     /// [`FramePlan::new`], calling `prepare(frames, frame_len, grouping)` on the calling
@@ -188,11 +191,12 @@ impl FramePlan {
     /// back beside the plan.
     ///
     /// ```
-    /// use astw_core::{prefault_while, Config, EventsView, FramePlan, Representation};
+    /// use astw_core::{prefault_while, Config, EventsView, FrameDtype, FramePlan, Representation};
     /// let config = Config::new(8, 8).unwrap();
     /// let (x, y, t, p) = ([1u16, 2], [1u16, 3], [0i64, 5_000], [1u8, 0]);
     /// let events = EventsView::from_slices(&x, &y, &t, &p);
-    /// let (plan, mut out) = FramePlan::new_preparing(&config, None, &events, Representation::Count, None, 2, |frames, frame_len, grouping| {
+    /// let count = (Representation::Count, FrameDtype::Float32);
+    /// let (plan, mut out) = FramePlan::new_preparing(&config, None, &events, count.0, count.1, None, 2, |frames, frame_len, grouping| {
     ///     let mut out = vec![0.0f32; frames * frame_len];
     ///     prefault_while(&mut out, grouping);
     ///     out
@@ -205,6 +209,7 @@ impl FramePlan {
         t0: Option<i64>,
         events: &impl EventSource,
         representation: Representation,
+        dtype: FrameDtype,
         at: Option<&[i64]>,
         threads: usize,
         prepare: impl FnOnce(usize, usize, &(dyn Fn() -> bool + Sync)) -> R,
@@ -217,7 +222,7 @@ impl FramePlan {
         let threads = threads_for(threads)?;
         // The frames' room is checked before the grids are made: they are the larger part.
         let renderer = renderer_for(representation, config.width, config.height, config.patch_size)?;
-        let frame_bytes = renderer.frame_len() * std::mem::size_of::<f32>();
+        let frame_bytes = renderer.frame_len() * dtype.size();
         check_room(fewest_frames(config, t0, events, at), frame_bytes)?;
         let grid = Grid::new(config);
         // Windows whose patches all share one lookback need no grouping of the whole recording.

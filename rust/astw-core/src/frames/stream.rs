@@ -1,7 +1,6 @@
 //! Frames of a live stream: each completed window rendered as it comes.
 
 use super::*;
-use crate::FrameDtype;
 
 /// Frames of a live stream: push chunks of events, get the frames of the windows they
 /// complete (or, with `at`, of the requested times they settle), with no per-window objects.
@@ -211,9 +210,9 @@ impl FrameStream {
     /// could not be allocated (without `at`: at least one per `dt_max` from the next tick on;
     /// `first`: the first event's time, if the clock has not started). After a long pause,
     /// advance in steps first.
-    pub(super) fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), FramesError> {
+    pub(super) fn check_room_until<C: Cell>(&self, t: i64, first: Option<i64>) -> Result<(), FramesError> {
         let frames = self.frames_of(self.partitioner.fewest_windows_until(t, first), t);
-        Ok(check_room(frames, self.frame_len() * size_of::<f32>())?)
+        Ok(check_room(frames, self.frame_len() * size_of::<C>())?)
     }
 
     /// The frames a call completing `windows` windows up to `t` returns: one per window, or
@@ -270,9 +269,10 @@ impl FrameStream {
         run(&mut |tick| frames += early(at, &mut answered, tick) + repeats(at, &mut answered, tick)).then_some(frames)
     }
 
-    /// Whether a call's frames could be allocated (in float32, the widest cell).
-    fn allocatable(&self) -> impl Fn(usize) -> bool {
-        let frame_bytes = self.frame_len() * size_of::<f32>();
+    /// Whether a call's frames of cell `C` could be allocated (float32, the widest, where
+    /// the cell is not known yet).
+    fn allocatable<C: Cell>(&self) -> impl Fn(usize) -> bool {
+        let frame_bytes = self.frame_len() * size_of::<C>();
         move |frames| check_room(frames, frame_bytes).is_ok()
     }
 
@@ -285,8 +285,8 @@ impl FrameStream {
         let mut out = Frames::empty(self.frame_len());
         if !events.is_empty() {
             let (first, last) = (events.t(0), events.t(events.len() - 1));
-            self.check_room_until(last, Some(first))?;
-            out = Frames::with_room(self.frame_len(), self.frames_of_push(events, self.allocatable()))?;
+            self.check_room_until::<C>(last, Some(first))?;
+            out = Frames::with_room(self.frame_len(), self.frames_of_push(events, self.allocatable::<C>()))?;
             self.partitioner.check_growth(events.len())?;
         }
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
@@ -337,8 +337,8 @@ impl FrameStream {
     /// Declares that no event earlier than `t` will come; returns the frames that completes.
     pub fn advance<C: Cell>(&mut self, t: i64) -> Result<Frames<C>, FramesError> {
         self.partitioner.usable()?;
-        self.check_room_until(t, None)?;
-        let mut out = Frames::with_room(self.frame_len(), self.frames_of_advance(t, self.allocatable()))?;
+        self.check_room_until::<C>(t, None)?;
+        let mut out = Frames::with_room(self.frame_len(), self.frames_of_advance(t, self.allocatable::<C>()))?;
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         self.partitioner.advance_with(t, |tick| collect(renderer, at.as_deref(), answered, tick, &mut out))?;
         Ok(out)
@@ -347,7 +347,7 @@ impl FrameStream {
     /// Ends the stream: the remaining frames (every requested time left takes the last window).
     pub fn flush<C: Cell>(&mut self) -> Result<Frames<C>, FramesError> {
         if let Some(times) = &self.at {
-            check_room(times.len() - self.answered, self.frame_len() * size_of::<f32>())?;
+            check_room(times.len() - self.answered, self.frame_len() * size_of::<C>())?;
         }
         let mut out = Frames::empty(self.frame_len());
         let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
@@ -377,12 +377,12 @@ impl FrameStream {
     pub fn most_frames_of_push(&self, events: &impl EventSource) -> Result<usize, FramesError> {
         self.partitioner.check(events)?;
         self.check_first_tick_of(events)?;
-        Ok(self.frames_of_push(events, self.allocatable()))
+        Ok(self.frames_of_push(events, self.allocatable::<f32>()))
     }
 
     /// [`FrameStream::most_frames_of_push`] for [`FrameStream::advance`] to `t`.
     pub fn most_frames_of_advance(&self, t: i64) -> usize {
-        self.frames_of_advance(t, self.allocatable())
+        self.frames_of_advance(t, self.allocatable::<f32>())
     }
 
     /// [`FrameStream::advance`] into `out` (see [`FrameStream::push_into`]).

@@ -65,7 +65,8 @@ fn every_rendering_path_gives_the_same_frames() {
             let expected: Vec<f32> =
                 taken.iter().flat_map(|&k| all.data[k * all.frame_len..][..all.frame_len].to_vec()).collect();
             for threads in [1, 2, 3] {
-                let plan = FramePlan::new(&config, None, &events, representation, times, threads).unwrap();
+                let plan = FramePlan::new(&config, None, &events, representation, FrameDtype::Float32, times, threads)
+                    .unwrap();
                 let taken = match (&plan.grouping, plan.windows.is_some()) {
                     (Some(Grouping::Index(_)), true) => "index",
                     (Some(Grouping::Index(_)), false) => "clock again",
@@ -241,7 +242,8 @@ fn frames_in_integers_equal_float32_narrowed() {
         Representation::StackedHistogram { bins: 3, cutoff: 2 },
     ] {
         for threads in [1, 2] {
-            let plan = FramePlan::new(&config, None, &events, representation, None, threads).unwrap();
+            let plan =
+                FramePlan::new(&config, None, &events, representation, FrameDtype::Float32, None, threads).unwrap();
             let mut floats = vec![0.0f32; plan.len() * plan.frame_len()];
             plan.render_into_zeroed(&events, &mut floats).unwrap();
             let (mut wide, mut narrow) = (vec![0i16; floats.len()], vec![0u8; floats.len()]);
@@ -270,7 +272,7 @@ fn frames_in_integers_equal_float32_narrowed() {
     }
     let hot = EventsView::from_slices(&long_x, &long_y, &long_t, &long_p);
     let long = Config { dt_min: 1 << 40, dt_max: 1 << 40, t_ref: 1 << 40, ..config };
-    let plan = FramePlan::new(&long, None, &hot, Representation::Count, None, 1).unwrap();
+    let plan = FramePlan::new(&long, None, &hot, Representation::Count, FrameDtype::Float32, None, 1).unwrap();
     let mut floats = vec![0.0f32; plan.len() * plan.frame_len()];
     plan.render_into_zeroed(&hot, &mut floats).unwrap();
     let mut wide = vec![0i16; floats.len()];
