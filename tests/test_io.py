@@ -223,6 +223,28 @@ def test_dsec_hdf5_round_trip(tmp_path: Path) -> None:
     assert np.concatenate(chunks).tobytes() == events.tobytes()
 
 
+def test_an_hdf5_index_of_another_convention_skips_no_event_of_the_range(tmp_path: Path) -> None:
+    """An ``ms_to_idx`` counted from the first event, in a file whose times start at 10 s with
+    no ``t_offset``, pointed past the whole range: ``t_start`` read no events at all."""
+    h5py = pytest.importorskip("h5py")
+    events = astw.synthetic.bars(64, 48, duration=100_000, t_start=10_000_000).events
+    t = events["t"]
+    path = tmp_path / "shifted.h5"
+    with h5py.File(path, "w") as file:
+        for name in "xytp":
+            file.create_dataset(f"events/{name}", data=events[name])
+        file.create_dataset("ms_to_idx", data=np.searchsorted(t - t[0], np.arange(101) * 1000).astype("u8"))
+        file.attrs["width"], file.attrs["height"] = 64, 48
+    for t_start in (10_050_000, 10_000_040, 9_999_999, 20_000_000):
+        got = astw.read(path, t_start=t_start).events
+        assert got.tobytes() == events[t >= t_start].tobytes(), t_start
+    # A table of the file's own convention still seeks straight to its millisecond.
+    dsec_file(tmp_path / "dsec.h5", events, 10_000_000, {})
+    assert astw.read(tmp_path / "dsec.h5", width=64, height=48, t_start=10_050_000).events.tobytes() == (
+        events[t >= 10_050_000].tobytes()
+    )
+
+
 def test_aedat4_through_aedat(tmp_path: Path) -> None:
     pytest.importorskip("aedat")
     dv = pytest.importorskip("dv_processing")

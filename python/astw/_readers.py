@@ -6,6 +6,7 @@ do; every failure is a ``ValueError`` naming the file."""
 
 from __future__ import annotations
 
+import bisect
 import json
 import os
 import struct
@@ -188,7 +189,25 @@ def _hdf5_layout(stream: EventStream, file: Any) -> tuple[Any, int, tuple[int, i
         start = int(table[min(max(m, 0), len(table) - 1)]) if m >= 0 else 0
         if not 0 <= start <= n:
             raise ValueError(f"{stream.path}: ms_to_idx points at event {start}, outside the {n} events")
+        if start and int(events["t"][start - 1]) + offset >= t_start:
+            # A table of another convention (times from the first event, say) would skip
+            # events of the range: found by bisection over the times instead.
+            start = bisect.bisect_left(_Times(events["t"], offset), t_start, hi=start)
     return events, offset, found, start
+
+
+class _Times:
+    """An HDF5 dataset of times read one element at a time, shifted by ``offset``, for
+    ``bisect``, which reads about log2(n) of them."""
+
+    def __init__(self, t: Any, offset: int) -> None:
+        self.t, self.offset = t, offset
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def __getitem__(self, index: int) -> int:
+        return int(self.t[index]) + self.offset
 
 
 def aedat4(stream: EventStream) -> Iterator[np.ndarray]:
