@@ -106,6 +106,29 @@ def test_out_of_order_timestamps(tmp_path: Path) -> None:
         astw.read(path, monotonic="sort")
 
 
+def test_a_dat_seek_never_steps_over_events_of_the_range(tmp_path: Path) -> None:
+    """The bisection for ``t_start`` landed on a late event (400 among 600, 650, 700) and
+    skipped 600 and 650: an error-mode read returned [700, 800, 900] with no error, and a
+    clamped one lost them too."""
+    late = dat_file(tmp_path / "late.dat", [0, 100, 600, 650, 400, 700, 800, 900])
+    with pytest.raises(ValueError, match=r"timestamp 400 of event 4 \(byte \d+\) is below the previous 650"):
+        astw.read(late, t_start=500)
+    clamped = astw.read(late, t_start=500, monotonic="clamp").events["t"].tolist()
+    whole = astw.read(late, monotonic="clamp").events["t"]
+    assert clamped == whole[whole >= 500].tolist() == [600, 650, 650, 700, 800, 900]
+    # Far into a long file the seek still skips the start, and an error names the event's
+    # place in the file, not in what was read after the seek.
+    times = list(range(0, 400_000, 2))
+    times[150_000] = 7
+    path = dat_file(tmp_path / "long.dat", times)
+    header = len(path.read_bytes()) - 8 * len(times)
+    offset = header + 8 * 150_000
+    with pytest.raises(ValueError, match=f"timestamp 7 of event 150000 \\(byte {offset}\\)"):
+        astw.read(path, t_start=200_000)
+    ordered = dat_file(tmp_path / "ordered.dat", list(range(0, 400_000, 2)))
+    assert astw.read(ordered, t_start=200_001).events["t"][:2].tolist() == [200_002, 200_004]
+
+
 @pytest.mark.parametrize(
     ("options", "error", "message"),
     [

@@ -255,11 +255,10 @@ class FrameStream(_astw.FrameStream):
         return super().most_frames(prepare(events))
 
     def batches(self, events: Events, max_bytes: int = 1 << 28) -> Iterator[FrameBatch]:  # type: ignore[override]
-        """Appends a chunk in ``(t_end, frames)`` batches of at most ``max_bytes`` of frames each
-        (of the stream's dtype; at least one frame), however many windows it completes (a hot
-        pixel at short windows completes thousands). Checked whole first: a refused chunk changes
-        nothing; a batch the buffer has no room for raises MemoryError (``next`` tries it again).
-        Another call on the stream ends them (RuntimeError).
+        """Appends a chunk in ``(t_end, frames)`` batches of at most ``max_bytes`` of frames in the stream's
+        dtype (at least one frame), however many windows it completes (a hot pixel at short windows completes
+        thousands). Checked whole first: a refused chunk changes nothing; a batch the buffer has no room for
+        raises MemoryError (``next`` tries it again). Another call on the stream ends them (RuntimeError).
 
         >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
         >>> stream = FrameStream(Config(width=640, height=480))

@@ -104,12 +104,19 @@ impl Reader {
             Format::Evt3 => Decoder::Evt3(Evt3::default()),
         };
         let mut start = header.data_offset;
-        if format == Format::Dat {
+        // A clamped file is out of order by its reader's own account, where a bisection could
+        // land past events of the range: it is read from the start.
+        if format == Format::Dat && options.monotonic == Monotonic::Error {
             if let Some(t_start) = options.t_start {
                 start = seek_dat(&mut file, header.data_offset, t_start).map_err(io)?;
             }
         }
         file.seek(SeekFrom::Start(start)).map_err(io)?;
+        // Events are counted from the file's first, for error messages, across a seek too.
+        let skipped = match format {
+            Format::Dat => (start - header.data_offset) / RECORD as u64,
+            _ => 0,
+        };
         Ok(Reader {
             path: path.to_string(),
             file,
@@ -125,7 +132,7 @@ impl Reader {
             start,
             eof: false,
             last_t: i64::MIN,
-            decoded: 0,
+            decoded: skipped,
             done: false,
         })
     }
@@ -427,8 +434,13 @@ pub(crate) fn geometry_of(
     }
 }
 
-/// File position of the first DAT record with timestamp >= `t`: records are fixed-size, so
-/// a binary search reads O(log n) of them (timestamps assumed not to wrap before `t`).
+/// Records decoded before the first a bisection finds, so that an event out of order just
+/// before it (one the bisection stepped over) is still found and reported.
+const SEEK_MARGIN: u64 = 1 << 16;
+
+/// File position from which a DAT file's events at or after `t` are read: [`SEEK_MARGIN`]
+/// records before the first record with timestamp >= `t`, found by bisection (records are
+/// fixed-size, so it reads O(log n) of them; timestamps assumed not to wrap before `t`).
 fn seek_dat(file: &mut File, data_offset: u64, t: i64) -> std::io::Result<u64> {
     let records = (file.metadata()?.len().saturating_sub(data_offset)) / RECORD as u64;
     let (mut lo, mut hi) = (0u64, records);
@@ -443,7 +455,7 @@ fn seek_dat(file: &mut File, data_offset: u64, t: i64) -> std::io::Result<u64> {
             hi = mid;
         }
     }
-    Ok(data_offset + lo * RECORD as u64)
+    Ok(data_offset + lo.saturating_sub(SEEK_MARGIN) * RECORD as u64)
 }
 
 /// Who decodes a file: the Rust decoders (DAT, EVT 2.0, EVT 3.0, told apart by the header)
