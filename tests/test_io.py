@@ -261,6 +261,18 @@ def test_an_hdf5_index_of_another_convention_skips_no_event_of_the_range(tmp_pat
     for t_start in (10_050_000, 10_000_040, 9_999_999, 20_000_000):
         got = astw.read(path, t_start=t_start).events
         assert got.tobytes() == events[t >= t_start].tobytes(), t_start
+    # An event out of order just before where the table points is found, as in a DAT file;
+    # a clamped file is read from its start, so that its running maximum is the whole read's.
+    late = tmp_path / "late.h5"
+    with h5py.File(late, "w") as file:
+        for name in "xyp":
+            file.create_dataset(f"events/{name}", data=np.zeros(4, np.uint16))
+        file.create_dataset("events/t", data=np.array([0, 1_200, 800, 1_300]))
+        file.create_dataset("ms_to_idx", data=np.array([0, 3], np.uint64))
+        file.attrs["width"], file.attrs["height"] = 64, 48
+    with pytest.raises(ValueError, match="timestamp 800 of event 2 is below the previous 1200"):
+        astw.read(late, t_start=1_000)
+    assert astw.read(late, t_start=1_000, monotonic="clamp").events["t"].tolist() == [1_200, 1_200, 1_300]
     # A table of the file's own convention still seeks straight to its millisecond.
     dsec_file(tmp_path / "dsec.h5", events, 10_000_000, {})
     assert astw.read(tmp_path / "dsec.h5", width=64, height=48, t_start=10_050_000).events.tobytes() == (

@@ -9,6 +9,7 @@ import numpy.typing as npt
 EVENT_DTYPE: np.dtype[np.void]
 EVENT_RECORD_SIZE: int
 FORMATS: list[str]
+_SEEK_MARGIN: int
 STEP_EVENTS: int
 STEP_WINDOWS: int
 __version__: str

@@ -178,7 +178,10 @@ def _hdf5_layout(stream: EventStream, file: Any) -> tuple[Any, int, tuple[int, i
             scalar("events/height", events["height"][()]),
         )
     start, n, t_start = 0, len(events["t"]), stream._options["t_start"]
-    if t_start is not None and "ms_to_idx" in file and len(file["ms_to_idx"]):
+    # A clamped file is read from its start, as a clamped DAT is: its running maximum then
+    # equals the whole read's.
+    clamped = stream._options["monotonic"] == "clamp"
+    if t_start is not None and not clamped and "ms_to_idx" in file and len(file["ms_to_idx"]):
         # ms_to_idx[m]: first event at or after m milliseconds (relative to t_offset).
         table = file["ms_to_idx"]
         if len(table.shape) != 1 or table.dtype.kind not in "iu":
@@ -193,6 +196,7 @@ def _hdf5_layout(stream: EventStream, file: Any) -> tuple[Any, int, tuple[int, i
             # A table of another convention (times from the first event, say) would skip
             # events of the range: found by bisection over the times instead.
             start = bisect.bisect_left(_Times(events["t"], offset), t_start, hi=start)
+        start = max(0, start - _astw._SEEK_MARGIN)
     return events, offset, found, start
 
 

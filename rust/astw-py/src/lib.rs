@@ -61,6 +61,7 @@ fn _astw(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(io::check_options, module)?)?;
     module.add_function(wrap_pyfunction!(io::detect_format, module)?)?;
     module.add("FORMATS", astw_core::io::FORMATS.to_vec())?;
+    module.add("_SEEK_MARGIN", astw_core::io::SEEK_MARGIN)?;
     module.add_function(wrap_pyfunction!(frames::frames, module)?)?;
     module.add_function(wrap_pyfunction!(frames::channels, module)?)?;
     module.add_function(wrap_pyfunction!(frames::rvt_stacked_histogram, module)?)?;

@@ -12,7 +12,7 @@ mod reader;
 pub use header::{parse_header, Format, Header};
 pub use policy::ColumnPolicy;
 pub(crate) use reader::Records;
-pub use reader::{detect, Container, Monotonic, Reader, ReaderOptions};
+pub use reader::{detect, Container, Monotonic, Reader, ReaderOptions, SEEK_MARGIN};
 
 use thiserror::Error;
 

@@ -434,9 +434,10 @@ pub(crate) fn geometry_of(
     }
 }
 
-/// Records decoded before the first a bisection finds, so that an event out of order just
-/// before it (one the bisection stepped over) is still found and reported.
-const SEEK_MARGIN: u64 = 1 << 16;
+/// Events read before the first one a seek for `t_start` finds (a bisection, a file's own
+/// index), so that an event out of order just before it (one the seek stepped over) is still
+/// found and reported.
+pub const SEEK_MARGIN: u64 = 1 << 16;
 
 /// File position from which a DAT file's events at or after `t` are read: [`SEEK_MARGIN`]
 /// records before the first record with timestamp >= `t`, found by bisection (records are
