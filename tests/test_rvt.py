@@ -93,7 +93,9 @@ def test_rvt_histogram_arguments_are_refused_naming_them_and_a_huge_one_is_a_mem
         astw.rvt_stacked_histogram(events, 2, 2, cutoff=256)
     with pytest.raises(TypeError, match="height must be an integer, got 1.5"):
         astw.rvt_stacked_histogram(events, 1.5, 2)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="event 0 lies outside the 2 x 2 sensor"):
+    with pytest.raises(
+        ValueError, match=r"event 0 at x=5, y=0 lies outside the 2 x 2 sensor \(width x height\)"
+    ):
         astw.rvt_stacked_histogram(np.array([(5, 0, 0, 1)], astw.EVENT_DTYPE), 2, 2)
 
 

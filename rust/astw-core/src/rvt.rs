@@ -19,8 +19,8 @@ pub enum HistogramError {
          cutoff={cutoff}, {width} x {height}"
     )]
     Parameters { bins: i64, cutoff: i64, height: i64, width: i64 },
-    #[error("event {index} lies outside the {width} x {height} sensor")]
-    OutsideSensor { index: usize, width: usize, height: usize },
+    #[error("event {index} at x={x}, y={y} lies outside the {width} x {height} sensor (width x height)")]
+    OutsideSensor { index: usize, x: u16, y: u16, width: usize, height: usize },
     #[error("t[{index}] is below t[{previous}]: RVT's histogram needs events in time order")]
     Unsorted { index: usize, previous: usize },
     #[error(
@@ -62,7 +62,7 @@ pub fn rvt_histogram(
     let n = events.len();
     let outside = |i: usize| usize::from(events.x(i)) >= width || usize::from(events.y(i)) >= height;
     if let Some(index) = (0..n).find(|&i| outside(i)) {
-        return Err(HistogramError::OutsideSensor { index, width, height });
+        return Err(HistogramError::OutsideSensor { index, x: events.x(index), y: events.y(index), width, height });
     }
     if let Some(index) = (1..n).find(|&i| events.t(i) < events.t(i - 1)) {
         return Err(HistogramError::Unsorted { index, previous: index - 1 });
