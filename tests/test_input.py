@@ -649,6 +649,20 @@ def test_baseline_constructors() -> None:
     assert global_.grid == (1, 1) and global_.gamma == 0.5
     windows = list(astw.partition(scene_events(), global_))
     assert all(w.lookback.shape == (1, 1) for w in windows)
+    # A preset's own parameters cannot be changed under its name: fixed(dt_min=5) made
+    # adaptive windows from 5 µs to the window.
+    presets: list[tuple[Callable[[], Any], str]] = [
+        (
+            lambda: astw.Config.fixed(32, 24, 1_000, dt_min=5),
+            r"Config.fixed\(\) sets dt_min, dt_max; dt_min=",
+        ),
+        (lambda: astw.Config.global_adaptive(32, 24, kernel=3), r"sets patch_size, kernel; kernel="),
+        (lambda: astw.Config.mixed(32, 24, 100, 1_000, controller="paper"), "controller= would change"),
+    ]
+    for made, message in presets:
+        with pytest.raises(TypeError, match=message + ".* give the parameters to Config"):
+            made()
+    assert astw.Config.fixed(32, 24, 1_000, patch_size=8).grid == (3, 4)
 
 
 def test_config_pickles_and_is_checked_again_when_unpickled() -> None:

@@ -66,6 +66,22 @@ fn with_changes(mut parameters: Parameters, changes: Option<&Bound<'_, PyDict>>)
     Ok(Config { inner })
 }
 
+/// [`with_changes`] for a preset (`Config.fixed`, ...) that sets `set`: changing one of them
+/// would make another config under the preset's name, so it is refused with where to go.
+fn preset(name: &str, parameters: Parameters, set: &[&str], changes: Option<&Bound<'_, PyDict>>) -> PyResult<Config> {
+    for (key, _) in changes.into_iter().flatten() {
+        let key = key.extract::<String>()?;
+        if set.contains(&key.as_str()) {
+            return Err(PyTypeError::new_err(format!(
+                "Config.{name}() sets {}; {key}= would change what it is: give the parameters to Config(...) \
+                 instead",
+                set.join(", ")
+            )));
+        }
+    }
+    with_changes(parameters, changes)
+}
+
 /// A `window=` argument: an integer length of time, at least 1.
 fn window_length(window: &Bound<'_, PyAny>) -> PyResult<i64> {
     let window = integer_as("window", window, "an integer length of time (µs by convention)", "")?;
@@ -236,7 +252,7 @@ impl Config {
             dt_max: window,
             ..Parameters::new(integer("width", width)?, integer("height", height)?)
         };
-        with_changes(parameters, changes)
+        preset("fixed", parameters, &["dt_min", "dt_max"], changes)
     }
 
     /// The global adaptive window (the paper's "w/o patching" ablation): one patch covers the
@@ -257,7 +273,7 @@ impl Config {
     ) -> PyResult<Self> {
         let (width, height) = (integer("width", width)?, integer("height", height)?);
         let parameters = Parameters { patch_size: width.max(height), kernel: 1, ..Parameters::new(width, height) };
-        with_changes(parameters, changes)
+        preset("global_adaptive", parameters, &["patch_size", "kernel"], changes)
     }
 
     /// Metavision's mixed slicing: one window for the whole sensor that closes just after its
@@ -284,7 +300,7 @@ impl Config {
             dt_max: window_length(window)?,
             ..Parameters::new(integer("width", width)?, integer("height", height)?)
         };
-        with_changes(parameters, changes)
+        preset("mixed", parameters, &["controller", "events", "dt_min", "dt_max"], changes)
     }
 
     /// The parameters by name, as the constructor takes them (``events`` only with
