@@ -159,6 +159,26 @@ def test_bad_reader_options_are_refused_before_reading(
             astw.stream(path, **options)
 
 
+def test_a_stream_closes_its_file_on_leaving_a_with_block(tmp_path: Path) -> None:
+    h5py = pytest.importorskip("h5py")
+    scene = astw.synthetic.bars(64, 48, duration=20_000).events
+    dat = astw.synthetic.write_dat(tmp_path / "s.dat", scene, 64, 48)
+    with h5py.File(tmp_path / "s.h5", "w") as file:
+        for name in "xytp":
+            file.create_dataset(f"events/{name}", data=scene[name])
+    for path in (dat, tmp_path / "s.h5"):
+        with astw.stream(path, 1_000, width=64, height=48) as events:
+            first = next(events)
+        assert len(first) == 1_000 and list(events) == [], path
+        events.close()  # closing twice is harmless
+    # The HDF5 file is closed: h5py may open it for writing again.
+    with h5py.File(tmp_path / "s.h5", "a") as file:
+        assert len(file["events/t"]) == len(scene)
+    opened = astw.stream(dat, 1_000)
+    opened.close()
+    assert not hasattr(opened, "_reader") and list(opened) == []
+
+
 def test_chunk_events_is_checked(tmp_path: Path) -> None:
     dat = dat_file(tmp_path / "a.dat", [10, 20, 30])
     two: Any = np.int64(2)  # NumPy integers are accepted too

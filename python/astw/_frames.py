@@ -128,18 +128,9 @@ def frames(
     sample = None if at is None else times(at)
     if filters:
         events = through(checked(filters), events)
+    options: dict[str, Any] = dict(bins=bins, cutoff=cutoff, tau=tau, dtype=dtype)
     return _astw.frames(
-        prepare(events),
-        config,
-        kind,
-        bins=bins,
-        cutoff=cutoff,
-        t0=t0,
-        at=sample,
-        threads=threads,
-        dtype=dtype,
-        tau=tau,
-        out=out,
+        prepare(events), config, kind, **options, t0=t0, at=sample, threads=threads, out=out
     )
 
 
@@ -195,18 +186,9 @@ class FrameStream(_astw.FrameStream):
         filters: Sequence[Any] = (),
     ) -> FrameStream:
         sample = None if at is None else times(at)
+        options: dict[str, Any] = dict(bins=bins, cutoff=cutoff, tau=tau, dtype=dtype)
         self = super().__new__(
-            cls,
-            config,
-            kind,
-            bins=bins,
-            cutoff=cutoff,
-            t0=t0,
-            at=sample,
-            dtype=dtype,
-            tau=tau,
-            ring=ring,
-            threads=threads,
+            cls, config, kind, **options, t0=t0, at=sample, ring=ring, threads=threads
         )
         self._filters = checked(filters)
         return self

@@ -17,8 +17,6 @@ import numpy as np
 from . import _astw
 from ._astw import EVENT_DTYPE
 
-integer = _astw._integer
-
 #: Formats ``read``/``stream`` know, for ``format=``.
 FORMATS: tuple[str, ...] = tuple(_astw.FORMATS)
 _RUST = ("dat", "evt2", "evt3")
@@ -96,6 +94,28 @@ class EventStream:
     def __repr__(self) -> str:
         return f"EventStream({self.path!r}, format={self.format!r}, width={self.width}, height={self.height})"
 
+    def close(self) -> None:
+        """Closes the file now (else when the stream is used up or collected); the stream then
+        yields nothing more. ``with astw.stream(path) as events:`` closes it on leaving.
+
+        >>> path = astw.synthetic.write_dat("s.dat", astw.synthetic.bars(64, 48).events, 64, 48)
+        >>> with astw.stream(path) as events:
+        ...     first = next(events)
+        >>> list(events), len(first)
+        ([], 20160)
+        """
+        closing = getattr(self._chunks, "close", None)
+        if closing is not None:
+            closing()
+        self._chunks = iter(())
+        self.__dict__.pop("_reader", None)
+
+    def __enter__(self) -> EventStream:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
     def _rust(self) -> Iterator[np.ndarray]:
         while True:
             chunk: np.ndarray = self._reader.next_chunk(self.chunk_events)
@@ -156,11 +176,14 @@ def read(
     (10000, 19800)
     """
     path = os.fsdecode(path)
-    _astw.check_options(format, width, height, monotonic, t_start, t_end)
+    options: dict[str, Any] = dict(
+        width=width, height=height, monotonic=monotonic, t_start=t_start, t_end=t_end
+    )
+    _astw.check_options(format, **options)
     kind = _backend(path, format)
     if kind is None:
         # Straight to the Rust reader: one output sized for the file, no chunks to join.
-        reader = _astw.Reader(path, format, width, height, monotonic, t_start, t_end)
+        reader = _astw.Reader(path, format, **options)
         bound = reader.max_remaining_bytes
         if bound > _MAX_RESERVE:
             decoded = reader.read_all()
@@ -170,16 +193,7 @@ def read(
             buffer = np.empty(bound, dtype=np.uint8)
             decoded = buffer[: reader.read_into(buffer)].view(EVENT_DTYPE)
         return Recording(decoded, reader.width, reader.height, reader.format, path)
-    events = stream(
-        path,
-        1 << 22,
-        format=kind,
-        width=width,
-        height=height,
-        t_start=t_start,
-        t_end=t_end,
-        monotonic=monotonic,
-    )
+    events = stream(path, 1 << 22, format=kind, **options)
     chunks = list(events)
     data = np.concatenate(chunks) if chunks else np.zeros(0, dtype=EVENT_DTYPE)
     return Recording(data, events.width, events.height, events.format, events.path)
