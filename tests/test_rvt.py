@@ -130,6 +130,12 @@ def test_gen1_label_frames_follow_rvts_rules() -> None:
     assert frames.objframe_idx_2_label_idx.dtype == np.int64 and frames.repr_times.dtype == np.int64
     val = rvt.label_frames(gen1_labels(), "val", "gen1")
     assert val.labels["w"].tolist() == [50, 50, 50, 290, 50, 40]  # the huge box stays off train
+    # A label file out of time order gives the same frames: reversed, every frame's boxes
+    # were lost (found by bisection over the times), and each frame had none.
+    shuffled = rvt.label_frames(gen1_labels()[np.random.default_rng(1).permutation(10)], "train", "gen1")
+    assert shuffled.frame_times.tolist() == frames.frame_times.tolist()
+    assert shuffled.objframe_idx_2_label_idx.tolist() == frames.objframe_idx_2_label_idx.tolist()
+    assert sorted(shuffled.labels.tolist()) == sorted(frames.labels.tolist())
 
 
 def test_representation_times_reach_back_from_the_first_frame() -> None:

@@ -129,9 +129,7 @@ def frames(
     if filters:
         events = through(checked(filters), events)
     options: dict[str, Any] = dict(bins=bins, cutoff=cutoff, tau=tau, dtype=dtype)
-    return _astw.frames(
-        prepare(events), config, kind, **options, t0=t0, at=sample, threads=threads, out=out
-    )
+    return _astw.frames(prepare(events), config, kind, **options, t0=t0, at=sample, threads=threads, out=out)
 
 
 class FrameStream(_astw.FrameStream):
@@ -187,9 +185,7 @@ class FrameStream(_astw.FrameStream):
     ) -> FrameStream:
         sample = None if at is None else times(at)
         options: dict[str, Any] = dict(bins=bins, cutoff=cutoff, tau=tau, dtype=dtype)
-        self = super().__new__(
-            cls, config, kind, **options, t0=t0, at=sample, ring=ring, threads=threads
-        )
+        self = super().__new__(cls, config, kind, **options, t0=t0, at=sample, ring=ring, threads=threads)
         self._filters = checked(filters)
         return self
 

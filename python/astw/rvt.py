@@ -170,6 +170,9 @@ def label_frames(labels: np.ndarray, split: str, dataset: str) -> LabelFrames:
     labels = filter_labels(labels, split, dataset)
     if labels.size == 0:
         raise NoLabels
+    # Each frame's boxes are found by bisection over the times: a file not in time order
+    # (Prophesee's are) would lose them. Stable, so a sorted file's order is kept.
+    labels = labels[np.argsort(labels["t"], kind="stable")]
     unique = np.unique(np.asarray(labels["t"], dtype="int64"))
     base = base_step_us(unique, dataset)
     first = int(np.searchsorted(unique, ALIGN_US, side="left"))
