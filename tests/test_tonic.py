@@ -118,6 +118,12 @@ def test_transform_returns_astw_frames() -> None:
         got = ToASTWFrames(sensor_size=SENSOR, kind=kind, **PARAMS)(events)
         _, expected = astw.frames(events, config, kind)
         assert got.tobytes() == expected.tobytes()
+    # astw.frames' keywords all pass through: a decay time, and frames narrowed for storage.
+    surface = ToASTWFrames(sensor_size=SENSOR, kind="exp_time_surface", tau=2_000, **PARAMS)(events)
+    assert surface.tobytes() == astw.frames(events, config, "exp_time_surface", tau=2_000)[1].tobytes()
+    narrow = ToASTWFrames(sensor_size=SENSOR, kind="stacked_histogram", dtype="uint8", **PARAMS)(events)
+    assert narrow.dtype == np.uint8
+    assert narrow.tobytes() == astw.frames(events, config, "stacked_histogram", dtype="uint8")[1].tobytes()
     empty = ToASTWFrames(sensor_size=(40, 30, 2))(np.zeros(0, dtype=TONIC_DTYPE))
     assert empty.shape == (0, 2, 30, 40)  # H and W in Tonic's order, never swapped
 
@@ -161,11 +167,19 @@ def test_configuration_errors() -> None:
         ToASTWFrames(sensor_size=(34, 34, 1))
     events = astw.synthetic.bars(34, 34).events
     assert ToASTWFrames(sensor_size=(34, 34, 1), kind="voxel", bins=3)(events).shape[1] == 3
+    # Binary frames have one channel whatever P says; an exponential surface needs its tau.
+    assert ToASTWFrames(sensor_size=(34, 34, 1), kind="binary")(events).shape[1] == 1
+    with pytest.raises(ValueError, match='"exp_time_surface" needs tau'):
+        ToASTWFrames(sensor_size=SENSOR, kind="exp_time_surface")
+    with pytest.raises(ValueError, match='dtype must be "float32", "int16" or "uint8"'):
+        ToASTWFrames(sensor_size=SENSOR, dtype="int8")
     assert len(SliceByASTW(sensor_size=(34, 34, 1)).slice(events, None)[0]) > 0
 
 
 def test_transforms_show_what_they_do() -> None:
     transform = ToASTWFrames(sensor_size=SENSOR, kind="voxel", bins=3, gamma=2.0)
     assert repr(transform).startswith("ToASTWFrames(kind='voxel', config=Config(width=34, height=34")
-    assert "gamma=2.0" in repr(transform) and "bins=3, cutoff=10, threads=None" in repr(transform)
+    assert "gamma=2.0" in repr(transform) and "bins=3, cutoff=10, tau=None, dtype=None, threads=None" in repr(
+        transform
+    )
     assert repr(SliceByASTW(sensor_size=SENSOR, t0=5)).endswith(", t0=5)")

@@ -22,11 +22,14 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ._astw import Config, _threads
-from ._frames import channels, frames
+from ._astw import EVENT_DTYPE, Config
+from ._frames import frames
 from ._partition import partition
 
 __all__ = ["SliceByASTW", "ToASTWFrames"]
+
+#: The kinds whose channels keep OFF and ON apart (binary and voxel frames do not).
+_PER_POLARITY = ("count", "time_surface", "exp_time_surface", "stacked_histogram")
 
 
 def _config(config: Config | None, sensor_size: Sequence[int] | None, params: dict[str, Any]) -> Config:
@@ -161,7 +164,8 @@ class SliceByASTW:
 
 class ToASTWFrames:
     """A Tonic-style transform: a structured event array in, ASTW frames
-    ``(K, C, H, W)`` float32 out (``at=`` for frames at given times instead of every window).
+    ``(K, C, H, W)`` out, float32 or ``dtype`` (``at=`` for frames at given times instead of
+    every window); the keywords are :func:`astw.frames`'.
 
     >>> events = astw.synthetic.bars(34, 34).events
     >>> ToASTWFrames(sensor_size=(34, 34, 2), kind="count")(events).shape
@@ -176,35 +180,34 @@ class ToASTWFrames:
         config: Config | None = None,
         bins: int | None = None,
         cutoff: int = 10,
+        tau: int | None = None,
+        dtype: Any = None,
         threads: int | None = None,
         **params: Any,
     ) -> None:
         self.config = _config(config, sensor_size, params)
-        # Checked here, so that a bad transform fails when the dataset is built, not at its
-        # first sample inside a DataLoader worker.
-        channels(kind, bins=bins, cutoff=cutoff)
-        if sensor_size is not None and len(sensor_size) == 3 and sensor_size[2] != 2 and kind != "voxel":
+        self.kind, self.threads = kind, threads
+        self.options: dict[str, Any] = dict(bins=bins, cutoff=cutoff, tau=tau, dtype=dtype)
+        # Checked here, on no events, so that a bad transform fails when the dataset is built,
+        # not at its first sample inside a DataLoader worker.
+        self(np.zeros(0, EVENT_DTYPE))
+        polarities = sensor_size[2] if sensor_size is not None and len(sensor_size) == 3 else 2
+        if polarities != 2 and kind in _PER_POLARITY:
             # Tonic's P sets its frames' channels; these keep OFF and ON apart whatever P says.
             raise ValueError(
-                f"sensor_size {tuple(sensor_size)} gives P = {sensor_size[2]}, but {kind!r} frames keep OFF "
-                "and ON apart in 2 channels; give P = 2 and merge the channels after, as the network "
+                f"sensor_size {tuple(sensor_size or ())} gives P = {polarities}, but {kind!r} frames keep "
+                "OFF and ON apart in 2 channels; give P = 2 and merge the channels after, as the network "
                 "needs (for counts: frames.sum(axis=1, keepdims=True))"
             )
-        _threads(threads)
-        self.kind, self.bins, self.cutoff, self.threads = kind, bins, cutoff, threads
 
     def __repr__(self) -> str:
-        options = f"bins={self.bins!r}, cutoff={self.cutoff!r}, threads={self.threads!r}"
-        return f"ToASTWFrames(kind={self.kind!r}, config={self.config!r}, {options})"
-
-    def __call__(self, events: np.ndarray, at: Any = None) -> npt.NDArray[np.float32]:
-        _, result = frames(
-            events,
-            self.config,
-            self.kind,
-            bins=self.bins,
-            cutoff=self.cutoff,
-            at=at,
-            threads=self.threads,
+        options = ", ".join(f"{name}={value!r}" for name, value in self.options.items())
+        return (
+            f"ToASTWFrames(kind={self.kind!r}, config={self.config!r}, {options}, threads={self.threads!r})"
         )
+
+    def __call__(self, events: np.ndarray, at: Any = None) -> npt.NDArray[Any]:
+        result: npt.NDArray[Any] = frames(
+            events, self.config, self.kind, **self.options, at=at, threads=self.threads
+        )[1]
         return result
