@@ -81,6 +81,23 @@ fn shown(value: &Bound<'_, PyAny>) -> String {
     value.repr().map_or_else(|_| "?".to_string(), |repr| repr.to_string())
 }
 
+/// The one of `choices` that `value` is, else `refusal` of how it shows: a `ValueError` for
+/// another string, a `TypeError` for anything else.
+pub(crate) fn choice(
+    value: &Bound<'_, PyAny>,
+    choices: &[&'static str],
+    refusal: impl Fn(String) -> String,
+) -> PyResult<&'static str> {
+    match value.extract::<String>() {
+        Ok(text) => choices
+            .iter()
+            .find(|choice| **choice == text)
+            .copied()
+            .ok_or_else(|| PyValueError::new_err(refusal(format!("{text:?}")))),
+        Err(_) => Err(PyTypeError::new_err(refusal(shown(value)))),
+    }
+}
+
 /// An integer argument: `TypeError` for anything but an integer (bool is not one; `kind` says
 /// what is expected and `hint` how to get it), `ValueError` beyond 64 bits, where PyO3's own
 /// conversion would raise a bare `OverflowError` naming nothing.

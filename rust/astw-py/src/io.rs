@@ -5,10 +5,10 @@
 use astw_core::io::{ColumnPolicy as CorePolicy, Format, Monotonic, Reader as CoreReader, ReaderOptions, FORMATS};
 use astw_core::EVENT_RECORD_SIZE;
 use numpy::PyReadonlyArray1;
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use crate::errors::{decode_error, integer_as, pixels};
+use crate::errors::{choice, decode_error, integer_as, pixels};
 use crate::events::records_array;
 use crate::interrupt::detach;
 use crate::shared::lock;
@@ -48,23 +48,6 @@ fn options(
     };
     let format = format.and_then(Format::parse);
     Ok(ReaderOptions { format, width, height, monotonic, t_start, t_end })
-}
-
-/// The one of `choices` that `value` is, else `refusal` of how it shows: a `ValueError` for
-/// another string, a `TypeError` for anything else.
-fn choice(
-    value: &Bound<'_, PyAny>,
-    choices: &[&'static str],
-    refusal: impl Fn(String) -> String,
-) -> PyResult<&'static str> {
-    match value.extract::<String>() {
-        Ok(text) => choices
-            .iter()
-            .find(|choice| **choice == text)
-            .copied()
-            .ok_or_else(|| PyValueError::new_err(refusal(format!("{text:?}")))),
-        Err(_) => Err(PyTypeError::new_err(refusal(value.repr().map_or_else(|_| "?".into(), |repr| repr.to_string())))),
-    }
 }
 
 /// Checks reader options without opening anything (what `astw.read` does first).
