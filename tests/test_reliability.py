@@ -186,17 +186,18 @@ def stopped_inside_the_engine(
     handler_calls: Callable[[], object] = lambda: None,
     expected: type[BaseException] = Stop,
     match: str | None = None,
+    where: str = "astw",
 ) -> None:
     """Runs ``call()`` on the main thread, sends SIGINT once the main thread has stayed inside
-    an engine call for 20 ms (its innermost frame astw's ``caller``, which calls nothing else
-    that long), not after a fixed time a faster engine finishes within, and checks that the
-    handler's exception (``Stop``, or what ``handler_calls`` raises first) came out of the
-    call."""
+    an engine call for 20 ms (its innermost frame ``caller`` of a file whose path holds
+    ``where``, astw's by default, which calls nothing else that long), not after a fixed time
+    a faster engine finishes within, and checks that the handler's exception (``Stop``, or
+    what ``handler_calls`` raises first) came out of the call."""
     main, done = threading.main_thread().ident, threading.Event()
 
     def inside() -> bool:
         frame = sys._current_frames().get(main or 0)
-        return frame is not None and frame.f_code.co_name == caller and "astw" in frame.f_code.co_filename
+        return frame is not None and frame.f_code.co_name == caller and where in frame.f_code.co_filename
 
     def interrupt() -> None:
         while not done.is_set():
@@ -323,6 +324,21 @@ def test_a_forked_child_does_not_wait_on_its_parents_threads(busy: np.ndarray) -
     assert total == int(frames.sum())
     later = before.push(events[half:]) + before.flush()  # the parent's stream is untouched
     assert [len(w) for w in head + later] == [len(indices) for indices in expected]
+
+
+def test_ctrl_c_stops_a_long_batch_and_the_stopped_stream_refuses_to_go_on(busy: np.ndarray) -> None:
+    """2 s windows over a second of events: the chunk's one batch iteration completes no frame
+    and takes all of it in one step of the iterator. That step heard no Ctrl-C: the handler
+    ran once it was over, and the stream went on as if nothing had happened."""
+    stream = astw.FrameStream(astw.Config.fixed(1280, 720, 2_000_000), "count", dtype="uint8")
+    batches = stream.batches(busy)
+
+    def drain() -> list[Any]:
+        return list(batches)  # the innermost Python frame while the engine works
+
+    stopped_inside_the_engine(drain, "drain", where=Path(__file__).name)
+    with pytest.raises(RuntimeError, match="start another stream with a new Partitioner or FrameStream"):
+        stream.flush()
 
 
 @pytest.mark.parametrize("threads", [1, 2])

@@ -523,7 +523,7 @@ impl FrameBatches {
     fn __next__<'py>(&self, py: Python<'py>) -> PyResult<Option<FramesOut<'py>>> {
         let stream = self.stream.bind(py).get();
         let events = self.events.borrow(py)?;
-        let batch = with_view!(&events, |view| py.detach(|| {
+        let batch = with_view!(&events, |view| detach(py, || {
             let mut live = lock(&stream.live)?;
             if live.generation != self.generation {
                 return Err(PyRuntimeError::new_err(
