@@ -441,3 +441,19 @@ def test_partition_writes_every_kind_and_narrow_frames(tmp_path: Path) -> None:
     assert "1 recordings partitioned" in narrow.stdout, narrow.stdout + narrow.stderr
     with h5py.File(out / "bars_td.h5", "r") as file:
         assert file["data"].dtype == np.uint8
+
+
+def test_a_folders_subfolders_are_named_as_not_searched(tmp_path: Path) -> None:
+    scene = astw.synthetic.bars(64, 48, duration=30_000).events
+    tree = tmp_path / "gen1"
+    for split in ("train", "val", "test"):
+        (tree / split).mkdir(parents=True)
+        astw.synthetic.write_dat(tree / split / f"{split}_0_td.dat", scene, 64, 48)
+    # A detection dataset's root holds no recordings of its own: said with where they are.
+    refused = run("partition", str(tree), "-o", str(tmp_path / "out"), "--quiet")
+    assert refused.returncode == 2 and not (tmp_path / "out").exists()
+    assert "3 subfolders not searched (test, train, val): give one, or astw preprocess" in refused.stderr
+    astw.synthetic.write_dat(tree / "top_td.dat", scene, 64, 48)
+    taken = run("partition", str(tree), "-o", str(tmp_path / "out"), "--quiet")
+    assert taken.returncode == 0, taken.stderr
+    assert "1 recordings partitioned" in taken.stdout and "; 3 subfolders not searched" in taken.stdout

@@ -463,8 +463,15 @@ def partition(args: argparse.Namespace) -> str:
     if source.is_dir():
         out_dir = Path(args.output)
         files = sorted(p for p in source.iterdir() if p.suffix.lower() in RECORDING_SUFFIXES)
+        # Subfolders are not searched: said, so that a tree is not taken for its top level.
+        folders = sorted(p.name for p in source.iterdir() if p.is_dir())
+        shown = ", ".join(folders[:3]) + ", ..." * (len(folders) > 3)
+        unsearched = f"{len(folders)} subfolder{'s' * (len(folders) != 1)} not searched ({shown})"
         if not files:
-            raise ValueError(f"{source}: no recordings ({', '.join(RECORDING_SUFFIXES)}) in this folder")
+            hint = f"; {unsearched}: give one, or astw preprocess for a detection dataset" if folders else ""
+            raise ValueError(
+                f"{source}: no recordings ({', '.join(RECORDING_SUFFIXES)}) in this folder{hint}"
+            )
         out_dir.mkdir(parents=True, exist_ok=True)
         token = uuid.uuid4().hex
         jobs = [(str(f), str(target), args, token) for f, target in zip(files, _targets(files, out_dir))]
@@ -500,7 +507,7 @@ def partition(args: argparse.Namespace) -> str:
             pool.shutdown()
         summary = (
             f"{len(todo) - len(failed)} recordings partitioned ({done:,} frames), {skipped} already "
-            f"complete with these settings, into {out_dir}"
+            f"complete with these settings, into {out_dir}" + f"; {unsearched}" * bool(folders)
         )
         if failed:
             raise FolderFailures(f"{summary}; {len(failed)} failed", sorted(failed))
