@@ -457,3 +457,18 @@ def test_a_folders_subfolders_are_named_as_not_searched(tmp_path: Path) -> None:
     taken = run("partition", str(tree), "-o", str(tmp_path / "out"), "--quiet")
     assert taken.returncode == 0, taken.stderr
     assert "1 recordings partitioned" in taken.stdout and "; 3 subfolders not searched" in taken.stdout
+
+
+def test_a_folder_of_pngs_holds_only_the_last_renders_windows(tmp_path: Path) -> None:
+    """A render of 3 windows into the folder of an earlier one of 10 left windows 3 to 9 of
+    the earlier, which read as the later's."""
+    pytest.importorskip("imageio.v2")
+    pytest.importorskip("matplotlib")
+    source = tmp_path / "rec_td.dat"
+    astw.synthetic.write_dat(source, astw.synthetic.bars(64, 48, duration=50_000).events, 64, 48)
+    folder = tmp_path / "pngs"
+    assert run("render", str(source), "-o", f"{folder}/", "--max-frames", "10").returncode == 0
+    (folder / "notes.png").write_bytes(b"not astw's")
+    assert run("render", str(source), "-o", f"{folder}/", "--max-frames", "3").returncode == 0
+    names = sorted(path.name for path in folder.iterdir())
+    assert names == ["notes.png", "window_00000.png", "window_00001.png", "window_00002.png"]

@@ -101,10 +101,21 @@ def write_images(images: Iterable[np.ndarray], output: str, fps: float) -> int:
     images = itertools.chain([first], images)
     count = 0
     if kind == "png":
-        Path(output).mkdir(parents=True, exist_ok=True)
+        folder = Path(output)
+        folder.mkdir(parents=True, exist_ok=True)
         for image in images:
-            imageio.imwrite(Path(output) / f"window_{count:05d}.png", image)
+            target = folder / f"window_{count:05d}.png"
+            partial = temporary(target, suffix=".png")
+            try:
+                imageio.imwrite(partial, image)
+                os.replace(partial, target)
+            finally:
+                partial.unlink(missing_ok=True)
             count += 1
+        # An earlier, longer render's windows past these would read as this one's.
+        for stale in folder.glob("window_*.png"):
+            if stale.stem[len("window_") :].isdigit() and int(stale.stem[len("window_") :]) >= count:
+                stale.unlink()
         return count
     # Written beside the output and renamed when whole: a failure part-way leaves no video
     # that looks complete.
