@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -169,12 +170,17 @@ def test_one_path_recordings_of_one_name_and_wrong_arguments(tmp_path: Path) -> 
     paths = [str(tmp_path / "a" / "scene.npy"), str(tmp_path / "b" / "scene.npy")]
     both = astw.evaluate(paths, tmp_path / "both", read_options=sensor, synthetic=False)
     assert list(both) == paths and both[paths[0]] == one["scene.npy"] and both[paths[1]] != both[paths[0]]
-    for arguments, message in [
+    refused: list[tuple[dict[str, Any], str]] = [
         ({"config": 42}, "config must be an astw.Config"),
         ({"cleaning": 42}, "cleaning must be a function"),
-    ]:
+        # read()'s own "unexpected keyword argument", or a ** TypeError, at the first recording.
+        ({"read_options": {"widht": 64}}, "read_options has no 'widht'; astw.read takes format, width"),
+        ({"read_options": [("width", 64)]}, "read_options must be a dict of astw.read's keywords"),
+        ({"read_options": {"monotonic": 1}}, 'monotonic must be "error" or "clamp", got 1'),
+    ]
+    for arguments, message in refused:
         with pytest.raises(TypeError, match=message):
-            astw.evaluate(paths, tmp_path / "never", read_options=sensor, **arguments)
+            astw.evaluate(paths, tmp_path / "never", **{"read_options": sensor, **arguments})
     assert not (tmp_path / "never").exists()
 
 

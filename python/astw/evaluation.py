@@ -19,14 +19,16 @@ plots.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from . import _astw
 from ._astw import EVENT_DTYPE, Config
 from ._io import read
 from ._outputs import folder_to_write
@@ -324,6 +326,22 @@ def _shown(items: Any, progress: bool, name: str) -> Any:
     return tqdm(list(items), desc=name, unit="strategy")
 
 
+def _read_options(given: Any) -> dict[str, Any]:
+    """``read_options=`` as :func:`astw.read` takes them, refused before any work: a mapping
+    of its own keywords, each by its rule."""
+    keywords = [name for name in inspect.signature(read).parameters if name != "path"]
+    if given is not None and not isinstance(given, Mapping):
+        raise TypeError(
+            f"read_options must be a dict of astw.read's keywords ({', '.join(keywords)}), got {given!r}"
+        )
+    options = dict(given or {})
+    for name in options:
+        if name not in keywords:
+            raise TypeError(f"read_options has no {name!r}; astw.read takes {', '.join(keywords)}")
+    _astw.check_options(**options)
+    return options
+
+
 def evaluate(
     inputs: Sequence[str | Path] | str | Path,
     output: str | Path,
@@ -360,6 +378,7 @@ def evaluate(
         raise TypeError(f"config must be an astw.Config (or None for the defaults), got {config!r}")
     if cleaning is not None and not callable(cleaning):
         raise TypeError(f"cleaning must be a function (events, width, height) -> events, got {cleaning!r}")
+    options = _read_options(read_options)
     names = [Path(os.fsdecode(source)).name for source in inputs]
     # Recordings of one name in different folders are reported by their paths, not merged.
     names = [os.fsdecode(s) if names.count(n) > 1 else n for s, n in zip(inputs, names)]
@@ -369,7 +388,7 @@ def evaluate(
     results: dict[str, Any] = {}
     lines = ["# ASTW against fixed, global, event-count and mixed windows", ""]
     for source, name in zip(inputs, names):
-        recording = read(source, **(read_options or {}))
+        recording = read(source, **options)
         if cleaning is not None:
             recording = dataclasses.replace(
                 recording, events=cleaning(recording.events, recording.width, recording.height)
