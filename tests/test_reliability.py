@@ -676,24 +676,21 @@ def test_narrow_frames_are_refused_only_where_they_do_not_fit() -> None:
     code = (
         "config = astw.Config.fixed(1280, 720, 1_000)\n"
         "two = np.array([(5, 5, 0, 1), (6, 6, 400_000, 1)], astw.EVENT_DTYPE)\n"
+        "def attempt(call):\n"
+        "    try:\n"
+        "        t_end, frames = call()\n"
+        "        return f'{len(t_end)} {frames.dtype}'\n"
+        "    except MemoryError:\n"
+        "        return 'refused'\n"
         "for dtype in ('float32', 'uint8'):\n"
         "    stream = astw.FrameStream(config, 'count', dtype=dtype)\n"
         "    stream.push(two[:1])\n"
-        "    try:\n"
-        "        t_end, frames = stream.advance(400_000)\n"
-        "        print(dtype, len(t_end), frames.dtype)\n"
-        "        del t_end, frames\n"
-        "    except MemoryError:\n"
-        "        print(dtype, 'refused', stream.pushed)\n"
-        "    try:\n"
-        "        t_end, frames = astw.frames(two, config, 'count', dtype=dtype, threads=1)\n"
-        "        print(len(t_end), frames.dtype)\n"
-        "    except MemoryError:\n"
-        "        print('refused')\n"
+        "    print(dtype, attempt(lambda: stream.advance(400_000)), stream.pushed)\n"
+        "    print(attempt(lambda: astw.frames(two, config, 'count', dtype=dtype, threads=1)))\n"
     )
     result = limited(code, 1_600)
     assert result.returncode == 0, result.stderr[-3000:]
-    printed = ["float32", "refused", "1", "refused", "uint8", "400", "uint8", "401", "uint8"]
+    printed = ["float32", "refused", "1", "refused", "uint8", "400", "uint8", "1", "401", "uint8"]
     assert result.stdout.split() == printed, result.stdout
 
 
