@@ -127,6 +127,13 @@ def test_a_dat_seek_never_steps_over_events_of_the_range(tmp_path: Path) -> None
         astw.read(path, t_start=200_000)
     ordered = dat_file(tmp_path / "ordered.dat", list(range(0, 400_000, 2)))
     assert astw.read(ordered, t_start=200_001).events["t"][:2].tolist() == [200_002, 200_004]
+    # Past 2^32 µs (71.6 min) the DAT clock wraps: the bisection over raw stamps found nothing
+    # at or after a t_start beyond them, and landed past the wrap for one before it.
+    wrapped = dat_file(tmp_path / "wrapped.dat", [4_294_960_000, 4_294_965_000, 4_294_967_000, 100, 200, 300])
+    whole = astw.read(wrapped).events["t"]
+    assert whole.tolist()[3:] == [2**32 + 100, 2**32 + 200, 2**32 + 300]
+    for t_start in (2**32 + 150, 4_294_964_000):
+        assert astw.read(wrapped, t_start=t_start).events["t"].tolist() == whole[whole >= t_start].tolist()
 
 
 @pytest.mark.parametrize(

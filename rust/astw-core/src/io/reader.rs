@@ -441,16 +441,24 @@ pub const SEEK_MARGIN: u64 = 1 << 16;
 
 /// File position from which a DAT file's events at or after `t` are read: [`SEEK_MARGIN`]
 /// records before the first record with timestamp >= `t`, found by bisection (records are
-/// fixed-size, so it reads O(log n) of them; timestamps assumed not to wrap before `t`).
+/// fixed-size, so it reads O(log n) of them). The bisection compares raw 32-bit stamps, so a
+/// `t` past them, or a file whose clock wrapped (its last stamp below its first), is read from
+/// the start, where the decoder counts the wraps.
 fn seek_dat(file: &mut File, data_offset: u64, t: i64) -> std::io::Result<u64> {
     let records = (file.metadata()?.len().saturating_sub(data_offset)) / RECORD as u64;
+    let mut stamp_at = |record: u64| -> std::io::Result<i64> {
+        let mut stamp = [0u8; 4];
+        file.seek(SeekFrom::Start(data_offset + record * RECORD as u64))?;
+        file.read_exact(&mut stamp)?;
+        Ok(i64::from(u32::from_le_bytes(stamp)))
+    };
+    if records == 0 || t > i64::from(u32::MAX) || stamp_at(records - 1)? < stamp_at(0)? {
+        return Ok(data_offset);
+    }
     let (mut lo, mut hi) = (0u64, records);
-    let mut stamp = [0u8; 4];
     while lo < hi {
         let mid = lo + (hi - lo) / 2;
-        file.seek(SeekFrom::Start(data_offset + mid * RECORD as u64))?;
-        file.read_exact(&mut stamp)?;
-        if i64::from(u32::from_le_bytes(stamp)) < t {
+        if stamp_at(mid)? < t {
             lo = mid + 1;
         } else {
             hi = mid;
