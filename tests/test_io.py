@@ -3,6 +3,7 @@ geometry, time policy, HDF5/AEDAT4/npy backends, and corrupt input refused clean
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +83,27 @@ def dat_file(path: Path, times: list[int], width: int = 64, height: int = 48) ->
     )
     path.write_bytes(header + b"\x00\x08" + records)
     return path
+
+
+def test_a_file_whose_name_is_not_utf8_is_read(tmp_path: Path) -> None:
+    """A Latin-1 name (bytes a Linux file system keeps as they are) failed in the Rust readers
+    with UnicodeEncodeError, before the file was opened."""
+    events = astw.synthetic.bars(64, 48, duration=20_000).events
+    folder = os.fsencode(tmp_path)
+    try:
+        dat = astw.synthetic.write_dat(os.fsdecode(folder + b"/r\xe9sum\xe9_td.dat"), events, 64, 48)
+    except OSError:
+        pytest.skip("this file system refuses names that are not UTF-8")
+    npy = os.fsdecode(folder + b"/\xff.npy")
+    np.save(npy, events)
+    for path in (dat, os.fsencode(dat), npy):
+        got = astw.read(path, width=64, height=48)
+        assert got.events.tobytes() == events.tobytes()
+        assert (
+            np.concatenate(list(astw.stream(path, 5_000, width=64, height=48))).tobytes() == events.tobytes()
+        )
+    with pytest.raises(FileNotFoundError, match="missing.dat"):
+        astw.read(folder + b"/\xfd missing.dat")
 
 
 def test_a_path_given_as_bytes_is_read_as_its_string_is(tmp_path: Path) -> None:

@@ -7,6 +7,7 @@ use astw_core::EVENT_RECORD_SIZE;
 use numpy::PyReadonlyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use std::path::PathBuf;
 
 use crate::errors::{choice, decode_error, integer_as, pixels};
 use crate::events::records_array;
@@ -67,7 +68,7 @@ pub(crate) fn check_options(
 /// Which library decodes the file at ``path``: "prophesee" (the Rust decoders: DAT, EVT 2.0,
 /// EVT 3.0), "hdf5", "aedat4" or "npy", from its first bytes, then its extension.
 #[pyfunction]
-pub(crate) fn detect_format(py: Python<'_>, path: &str) -> PyResult<&'static str> {
+pub(crate) fn detect_format(py: Python<'_>, path: PathBuf) -> PyResult<&'static str> {
     py.detach(|| astw_core::io::detect(path)).map(|container| container.name()).map_err(decode_error)
 }
 
@@ -84,7 +85,7 @@ impl Reader {
     #[allow(clippy::too_many_arguments)] // the keywords of astw.read
     fn new(
         py: Python<'_>,
-        path: &str,
+        path: PathBuf,
         format: Option<&Bound<'_, PyAny>>,
         width: Option<&Bound<'_, PyAny>>,
         height: Option<&Bound<'_, PyAny>>,
@@ -156,7 +157,7 @@ impl ColumnPolicy {
     #[pyo3(signature = (path, found=None, width=None, height=None, monotonic=None, t_start=None, t_end=None))]
     #[allow(clippy::too_many_arguments)] // the keywords of astw.read
     fn new(
-        path: &str,
+        path: PathBuf,
         found: Option<(i64, i64)>,
         width: Option<&Bound<'_, PyAny>>,
         height: Option<&Bound<'_, PyAny>>,
@@ -165,6 +166,8 @@ impl ColumnPolicy {
         t_end: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let options = options(None, width, height, monotonic, t_start, t_end)?;
+        // Named as text in messages, as the readers name a file whose name is not UTF-8.
+        let path = path.to_string_lossy();
         let found = match found {
             None => None,
             Some((w @ 1..=65535, h @ 1..=65535)) => Some((w as u32, h as u32)),
@@ -174,7 +177,7 @@ impl ColumnPolicy {
                 )))
             }
         };
-        let inner = CorePolicy::new(path, &options, found).map_err(decode_error)?;
+        let inner = CorePolicy::new(&path, &options, found).map_err(decode_error)?;
         Ok(ColumnPolicy { inner: std::sync::Mutex::new(inner) })
     }
 

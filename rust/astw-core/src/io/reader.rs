@@ -3,6 +3,7 @@
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
 
 use super::dat::{Dat, RECORD};
 use super::evt2::Evt2;
@@ -64,15 +65,18 @@ impl std::fmt::Debug for Reader {
 
 impl Reader {
     /// Opens `path`, reads its header and positions at the first wanted event.
-    pub fn open(path: &str, options: ReaderOptions) -> Result<Self, DecodeError> {
+    pub fn open(file_path: impl AsRef<Path>, options: ReaderOptions) -> Result<Self, DecodeError> {
+        let file_path = file_path.as_ref();
+        // Messages name the file as text; the file itself is opened by its own bytes.
+        let shown = file_path.to_string_lossy();
+        let path: &str = &shown;
         let io = |source| DecodeError::Io { path: path.to_string(), source };
         let corrupt = |offset: u64, message: String| DecodeError::Corrupt { path: path.to_string(), offset, message };
-        let mut file = File::open(path).map_err(io)?;
+        let mut file = File::open(file_path).map_err(io)?;
         let mut head = Vec::new();
         (&mut file).take(MAX_HEADER as u64).read_to_end(&mut head).map_err(io)?;
         let mut header = parse_header(&head, path)?;
-        let extension =
-            std::path::Path::new(path).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        let extension = file_path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
         let format = match (options.format, header.format) {
             (Some(format), _) | (None, Some(format)) => format,
             (None, None) if extension == "dat" => Format::Dat,
@@ -496,11 +500,14 @@ impl Container {
 /// std::fs::write(&path, b"\x93NUMPY rest").unwrap();
 /// assert_eq!(astw_core::io::detect(path.to_str().unwrap()).unwrap(), astw_core::io::Container::Npy);
 /// ```
-pub fn detect(path: &str) -> Result<Container, DecodeError> {
+pub fn detect(file_path: impl AsRef<Path>) -> Result<Container, DecodeError> {
+    let file_path = file_path.as_ref();
+    let shown = file_path.to_string_lossy();
+    let path: &str = &shown;
     let io = |source| DecodeError::Io { path: path.to_string(), source };
     let mut head = Vec::with_capacity(16);
-    File::open(path).map_err(io)?.take(16).read_to_end(&mut head).map_err(io)?;
-    let extension = std::path::Path::new(path).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    File::open(file_path).map_err(io)?.take(16).read_to_end(&mut head).map_err(io)?;
+    let extension = file_path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     Ok(match () {
         _ if head.starts_with(b"\x93NUMPY") => Container::Npy,
         _ if head.starts_with(b"\x89HDF\r\n\x1a\n") => Container::Hdf5,
