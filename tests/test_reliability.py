@@ -225,6 +225,52 @@ def stopped_inside_the_engine(
         signal.signal(signal.SIGINT, previous)
 
 
+def test_a_far_off_timestamp_after_the_label_times_costs_nothing(tmp_path: Path) -> None:
+    """One event stamped 2^62 µs (a corrupt timestamp) after a recording: frames at label
+    times ticked through the windows of 146,000 years and never returned, in ``frames``, in a
+    ``FrameStream`` with ``at`` and in ``astw partition --at``. Past the last requested time no
+    window answers any, so the clock stops there; the frames are the clean recording's."""
+    code = """
+import numpy as np, astw, sys
+config = astw.Config(width=64, height=48)
+clean = astw.synthetic.bars(64, 48, duration=100_000).events
+far = np.concatenate([clean, np.array([(1, 1, 2**62, 1)], astw.EVENT_DTYPE)])
+labels = np.array([20_000, 50_000, 95_000])
+for threads in (1, 2):
+    for events in (far, clean):
+        t_end, frames = astw.frames(events, config, "count", at=labels, threads=threads)
+        print(t_end.tolist(), int(frames.sum()))
+stream = astw.FrameStream(config, "count", at=labels)
+first, last = stream.push(far), stream.flush()
+print(first[0].tolist() + last[0].tolist(), int(first[1].sum() + last[1].sum()), stream.pushed)
+batched = astw.FrameStream(config, "count", at=labels)
+print(sum(len(t) for t, _ in batched.batches(far)), batched.pushed)
+np.save(sys.argv[1] + "/far.npy", far)
+np.save(sys.argv[1] + "/labels.npy", labels)
+"""
+    made = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, timeout=120, env=ENV
+    )
+    assert made.returncode == 0, made.stderr[-3000:]
+    lines = made.stdout.splitlines()
+    assert lines[0] == lines[1] == lines[2] == lines[3], lines  # far == clean, on 1 and 2 threads
+    t_end, total = lines[0].rsplit(" ", 1)
+    assert lines[4] == f"{t_end} {total} {len(astw.synthetic.bars(64, 48, duration=100_000).events) + 1}"
+    assert lines[5].split()[0] == "3"
+    command = [sys.executable, "-m", "astw.cli", "partition", str(tmp_path / "far.npy"), "--width", "64"]
+    command += [
+        "--height",
+        "48",
+        "--at",
+        str(tmp_path / "labels.npy"),
+        "-o",
+        str(tmp_path / "far.h5"),
+        "--quiet",
+    ]
+    cli = subprocess.run(command, capture_output=True, text=True, timeout=120, env=ENV)
+    assert cli.returncode == 0 and "3 frames of count written" in cli.stdout, cli.stderr[-3000:]
+
+
 BUSY = astw.Config(width=1280, height=720)
 
 

@@ -61,6 +61,10 @@ pub struct Partitioner {
     /// The buffer's size (estimated, [`EventLog::bytes_per_event`]) up to which room was last
     /// found (see [`Partitioner::check_growth`]).
     room_until: usize,
+    /// No tick after this time is wanted ([`Partitioner::stop_after`]), and the events taken
+    /// once the clock passed it, counted but not kept.
+    horizon: Option<i64>,
+    passed: u64,
 }
 
 /// The partitioner's dense state per patch, allocated when it is made or at its first ticks
@@ -172,6 +176,8 @@ impl Partitioner {
             interrupted: false,
             hold: HOLD_EVENTS,
             room_until: 0,
+            horizon: None,
+            passed: 0,
         })
     }
 
@@ -213,7 +219,20 @@ impl Partitioner {
 
     /// Events accepted so far.
     pub fn pushed(&self) -> u64 {
-        self.log.total()
+        self.log.total() + self.passed
+    }
+
+    /// Wants no tick after `t` (a sampled stream's last requested time): the clock stops once
+    /// its next tick is past `t`, and events taken after that are checked and counted but not
+    /// kept. A later event (a far-off timestamp, say) then costs nothing, where ticking up to
+    /// it could take the windows of years.
+    pub(crate) fn stop_after(&mut self, t: i64) {
+        self.horizon = Some(t);
+    }
+
+    /// Whether the clock has passed the time of [`Partitioner::stop_after`].
+    pub(crate) fn past_horizon(&self) -> bool {
+        matches!((self.horizon, self.clock), (Some(horizon), Some(clock)) if !self.starting && clock.next > horizon)
     }
 
     pub fn is_finished(&self) -> bool {
@@ -342,6 +361,11 @@ impl Partitioner {
                 self.interrupted = true;
                 return Err(InputError::Interrupted);
             }
+            if self.past_horizon() {
+                self.passed += (events.len() - start) as u64;
+                self.last_t = Some(events.t(events.len() - 1));
+                return Ok(());
+            }
             let piece = EventRange::new(events, start, (start + PIECE_EVENTS).min(events.len()));
             self.accept_piece(&piece, &mut visit)?;
         }
@@ -410,6 +434,9 @@ impl Partitioner {
         loop {
             if crate::interrupt::requested() {
                 self.interrupted = true;
+                break;
+            }
+            if self.horizon.is_some_and(|horizon| clock.next > horizon) {
                 break;
             }
             match until {

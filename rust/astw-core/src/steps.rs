@@ -87,10 +87,15 @@ impl Steps {
         &mut self,
         partitioner: &mut Partitioner,
         events: &impl EventSource,
-        visit: impl FnMut(&Tick<'_>),
+        mut visit: impl FnMut(&Tick<'_>),
     ) -> Result<bool, InputError> {
         if self.flushed {
             return Ok(false);
+        }
+        if partitioner.past_horizon() && self.next < events.len() {
+            // No tick is wanted any more ([`Partitioner::stop_after`]): the rest is counted.
+            partitioner.accept(&EventRange::new(events, self.next, events.len()), &mut visit)?;
+            self.next = events.len();
         }
         if self.next >= events.len() {
             // A checked stream is not finished before its flush: only an interrupt stops it.

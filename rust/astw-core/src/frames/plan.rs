@@ -214,10 +214,14 @@ impl FramePlan {
         threads: usize,
         prepare: impl FnOnce(usize, usize, &(dyn Fn() -> bool + Sync)) -> R,
     ) -> Result<(Self, R), FramesError> {
-        let partitioner = Partitioner::clock_only(config.clone(), t0)?;
+        let mut partitioner = Partitioner::clock_only(config.clone(), t0)?;
         partitioner.check(events)?;
         if let Some(times) = at {
             check_first_time(config, t0, events, times)?;
+            // Past the latest requested time no window answers any.
+            if let Some(&latest) = times.iter().max() {
+                partitioner.stop_after(latest);
+            }
         }
         let threads = threads_for(threads)?;
         // The frames' room is checked before the grids are made: they are the larger part.
@@ -365,6 +369,9 @@ impl FramePlan {
                     None => Partitioner::new(self.config.clone(), self.t0)?,
                 };
                 partitioner.check(events)?;
+                if let Some(&latest) = self.times.iter().max() {
+                    partitioner.stop_after(latest);
+                }
                 match grouping {
                     Some(grouping) => render_parallel(
                         &mut partitioner,

@@ -171,7 +171,11 @@ impl FrameStream {
         // A stream that could not hold even one frame is refused at once.
         let renderer = renderer_for(representation, config.width, config.height, config.patch_size)?;
         let dt_min = config.dt_min;
-        let partitioner = Partitioner::with_threads(config, t0, threads)?;
+        let mut partitioner = Partitioner::with_threads(config, t0, threads)?;
+        // Past the last requested time no window is ever rendered.
+        if let Some(&last) = at.as_ref().and_then(|times| times.last()) {
+            partitioner.stop_after(last);
+        }
         let stream = FrameStream { partitioner, renderer, at, answered: 0, dt_min };
         if let Some(start) = t0 {
             stream.check_first_tick(start)?;

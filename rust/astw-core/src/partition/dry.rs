@@ -32,6 +32,8 @@ impl Partitioner {
             interrupted: self.interrupted,
             hold: self.hold,
             room_until: self.room_until,
+            horizon: self.horizon,
+            passed: self.passed,
         })
     }
 
