@@ -350,3 +350,38 @@ fn frames_into_caller_slots_and_a_reused_ring_equal_returned_frames() {
         assert!(below_bound > 0, "{below_bound} pushes into room below the bound");
     }
 }
+
+/// With `at`, the clock stops past the latest requested time: an event 2^40 µs later (a
+/// corrupt timestamp; 4.4 million windows of 250 ms) changes no frame, on any path, and a
+/// stream's clock stays by the requested times rather than ticking up to it.
+#[test]
+fn no_tick_past_the_latest_requested_time_is_run() {
+    let (mut x, mut y, mut t, mut p) = stream(5_000);
+    let config = Config { dt_min: 200, t_ref: 20_000, ..Config::new(48, 32).unwrap() };
+    let at = [40_000i64, 90_000, 150_000];
+    let clean = EventsView::from_slices(&x, &y, &t, &p);
+    let expected = frames_of(&config, &clean, &at);
+    x.push(1);
+    y.push(1);
+    t.push(1 << 40);
+    p.push(1);
+    let far = EventsView::from_slices(&x, &y, &t, &p);
+    assert_eq!(frames_of(&config, &far, &at), expected);
+    let mut stream = FrameStream::new(config.clone(), None, Representation::Count, Some(at.to_vec())).unwrap();
+    let (pushed, flushed) = (stream.push::<f32>(&far).unwrap(), stream.flush::<f32>().unwrap());
+    assert_eq!([pushed.t_end, flushed.t_end].concat(), expected.0);
+    assert_eq!(stream.partitioner().pushed(), far.len() as u64);
+    assert!(stream.partitioner().next_tick().is_some_and(|next| next <= at[2] + config.dt_max));
+}
+
+/// `t_end` and frames of `events` at `at`, by the plan on 1 and 2 threads (which must agree).
+fn frames_of(config: &Config, events: &impl EventSource, at: &[i64]) -> (Vec<i64>, Vec<f32>) {
+    let [one, two] = [1, 2].map(|threads| {
+        let plan = FramePlan::new(config, None, events, Representation::Count, FrameDtype::Float32, Some(at), threads);
+        let plan = plan.unwrap();
+        let mut out = vec![0.0f32; plan.len() * plan.frame_len()];
+        (plan.render_into_zeroed(events, &mut out).unwrap(), out)
+    });
+    assert_eq!(one, two);
+    one
+}
