@@ -232,7 +232,12 @@ impl Partitioner {
 
     /// Whether the clock has passed the time of [`Partitioner::stop_after`].
     pub(crate) fn past_horizon(&self) -> bool {
-        matches!((self.horizon, self.clock), (Some(horizon), Some(clock)) if !self.starting && clock.next > horizon)
+        self.clock.is_some_and(|clock| !self.starting && !self.wants(clock.next))
+    }
+
+    /// Whether a tick at `t` is wanted ([`Partitioner::stop_after`]).
+    fn wants(&self, t: i64) -> bool {
+        self.horizon.is_none_or(|horizon| t <= horizon)
     }
 
     pub fn is_finished(&self) -> bool {
@@ -436,7 +441,7 @@ impl Partitioner {
                 self.interrupted = true;
                 break;
             }
-            if self.horizon.is_some_and(|horizon| clock.next > horizon) {
+            if !self.wants(clock.next) {
                 break;
             }
             match until {
