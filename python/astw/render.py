@@ -114,7 +114,8 @@ def write_images(images: Iterable[np.ndarray], output: str, fps: float) -> int:
             count += 1
         # An earlier, longer render's windows past these would read as this one's.
         for stale in folder.glob("window_*.png"):
-            if stale.stem[len("window_") :].isdigit() and int(stale.stem[len("window_") :]) >= count:
+            number = stale.stem.removeprefix("window_")
+            if number.isdigit() and int(number) >= count:
                 stale.unlink()
         return count
     # Written beside the output and renamed when whole: a failure part-way leaves no video

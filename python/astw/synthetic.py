@@ -109,10 +109,14 @@ def _check_room(events: int) -> None:
         )
 
 
-def _seed(seed: int | None) -> int | None:
-    """A scene's ``seed=``: None (fresh entropy) or a whole number >= 0, as NumPy takes it."""
-    if seed is not None and _astw._integer("seed", seed, "a whole number >= 0 (or None)") < 0:
-        raise ValueError(f"seed must be a whole number >= 0 (or None), got {seed}")
+def _seed(seed: int | None, optional: bool = True) -> int | None:
+    """A scene's ``seed=``: a whole number >= 0 as NumPy takes it, or (``optional``) None for
+    fresh entropy."""
+    rule = "a whole number >= 0" + " (or None)" * optional
+    if seed is None and optional:
+        return None
+    if _astw._integer("seed", seed, rule) < 0:
+        raise ValueError(f"seed must be {rule}, got {seed}")
     return seed
 
 
@@ -262,8 +266,7 @@ def detection_dataset(
     per_split = _astw._count("per_split", per_split)
     if not 100_000 < _astw._count("duration", duration) < 1 << 32:
         raise ValueError(f"duration must be over 100 ms and under 2^32 µs (the DAT clock), got {duration}")
-    if _astw._integer("seed", seed, "a whole number >= 0") < 0:
-        raise ValueError(f"seed must be a whole number >= 0, got {seed}")
+    _seed(seed, optional=False)
     height, width = SIZES[dataset]
     period = 50_000 if dataset == "gen1" else 16_667
     root = Path(root)
