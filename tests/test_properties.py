@@ -250,3 +250,73 @@ def test_threads_change_no_window(data: st.DataObject) -> None:
             kept += partitioner.push(events[start:stop])
         kept += partitioner.flush()
         assert [window_record(w) for w in kept] == one
+
+
+FILTERS = {
+    "refractory": astw.filters.Refractory,
+    "hot_pixels": astw.filters.HotPixels,
+    "background": astw.filters.BackgroundActivity,
+}
+
+
+def chain_of(config: astw.Config, chain: list[tuple[str, int]]) -> list[Any]:
+    """Fresh filters of the chain `(name, period)`, each holding no state yet."""
+    return [FILTERS[name](config.width, config.height, period) for name, period in chain]
+
+
+@given(st.data())
+def test_frame_stream_equals_frames_however_split(data: st.DataObject) -> None:
+    """A `FrameStream` of any kind, dtype, filter chain, sampling (`at`), ring and thread
+    count gives `frames`' frames on the whole stream bit for bit, however the stream is split
+    and taken (`push`, `batches` of any size, `advance` to the last event between chunks)."""
+    config = data.draw(configs())
+    events = data.draw(streams(config))
+    kind = data.draw(st.sampled_from(astw.KINDS))
+    options: dict[str, Any] = {"dtype": data.draw(st.sampled_from(["float32", "int16", "uint8"]))}
+    if kind in ("voxel", "stacked_histogram"):
+        options["bins"] = data.draw(st.integers(1, 4))
+    if kind == "exp_time_surface":
+        options["tau"] = data.draw(st.integers(1, 3 * config.dt_max))
+    chain = data.draw(st.lists(st.tuples(st.sampled_from(sorted(FILTERS)), st.integers(1, 80)), max_size=2))
+    kept = astw.filters.through(chain_of(config, chain), events)
+    if len(kept) and data.draw(st.booleans()):
+        # At or after the first tick, which comes within dt_max of the first kept event.
+        first = int(kept["t"][0]) + config.dt_max
+        at = data.draw(st.lists(st.integers(first, first + 2 * config.dt_max), min_size=1, max_size=6))
+        options["at"] = np.array(sorted(at), dtype=np.int64)
+    threads = data.draw(st.sampled_from([1, 2]))
+    whole = astw.frames(
+        events,
+        config,
+        kind,
+        **options,
+        threads=threads,
+        filters=chain_of(config, chain),
+    )
+    stream = astw.FrameStream(
+        config,
+        kind,
+        **options,
+        ring=data.draw(st.sampled_from([None, 1, 3])),
+        threads=3 - threads,
+        filters=chain_of(config, chain),
+    )
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(events)), max_size=8)))
+    taken: list[tuple[np.ndarray, np.ndarray]] = []
+    for start, stop in zip([0, *cuts], [*cuts, len(events)]):
+        chunk = events[start:stop]
+        if data.draw(st.booleans()):
+            max_bytes = data.draw(st.integers(0, 4 * config.width * config.height * 4))
+            taken += [(t.copy(), f.copy()) for t, f in stream.batches(chunk, max_bytes=max_bytes)]
+        else:
+            t_end, frames = stream.push(chunk)
+            taken.append((t_end.copy(), frames.copy()))  # a ring's buffer is reused
+        # A watermark no later than a kept event still to come keeps the stream the same.
+        if len(chunk) and len(kept) and kept["t"][-1] >= chunk["t"][-1] and data.draw(st.booleans()):
+            t_end, frames = stream.advance(int(chunk["t"][-1]))
+            taken.append((t_end.copy(), frames.copy()))
+    t_end, frames = stream.flush()
+    taken.append((t_end, frames))
+    np.testing.assert_array_equal(np.concatenate([t for t, _ in taken]), whole[0])
+    streamed = np.concatenate([f for _, f in taken])
+    assert streamed.dtype == whole[1].dtype and streamed.tobytes() == whole[1].tobytes()
