@@ -717,8 +717,9 @@ def test_a_hot_pixel_chunk_is_refused_cleanly_or_taken_in_batches_under_a_memory
 
 def test_narrow_frames_are_refused_only_where_they_do_not_fit() -> None:
     """400 ms of fixed 1 ms windows on 1280 x 720 at once: 400 uint8 frames (737 MB) fit under
-    a 1.6 GB limit where float32 ones (2.9 GB) do not. The room was checked in float32 whatever
-    the dtype, so a uint8 stream's advance and a uint8 ``frames`` were refused too."""
+    a 1.6 GB limit where float32 ones (2.9 GB) do not; so does one 512-bin voxel frame (472 MB
+    in uint8, 1.9 GB in float32), from a stream and from a window. The room was checked in
+    float32 whatever the dtype, so the uint8 ones were refused too."""
     code = (
         "config = astw.Config.fixed(1280, 720, 1_000)\n"
         "two = np.array([(5, 5, 0, 1), (6, 6, 400_000, 1)], astw.EVENT_DTYPE)\n"
@@ -733,10 +734,17 @@ def test_narrow_frames_are_refused_only_where_they_do_not_fit() -> None:
         "    stream.push(two[:1])\n"
         "    print(dtype, attempt(lambda: stream.advance(400_000)), stream.pushed)\n"
         "    print(attempt(lambda: astw.frames(two, config, 'count', dtype=dtype, threads=1)))\n"
+        "    window = next(iter(astw.partition(two, config)))\n"
+        "    def voxel():\n"
+        "        stream = astw.FrameStream(config, 'voxel', bins=512, dtype=dtype)\n"
+        "        stream.push(two[:1])\n"
+        "        return stream.flush()\n"
+        "    print(attempt(voxel), attempt(lambda: ([0], window.to_frame('voxel', bins=512, dtype=dtype))))\n"
     )
     result = limited(code, 1_600)
     assert result.returncode == 0, result.stderr[-3000:]
-    printed = ["float32", "refused", "1", "refused", "uint8", "400", "uint8", "1", "401", "uint8"]
+    printed = ["float32", "refused", "1", "refused", "refused", "refused"]
+    printed += ["uint8", "400", "uint8", "1", "401", "uint8", "1", "uint8", "1", "uint8"]
     assert result.stdout.split() == printed, result.stdout
 
 

@@ -343,7 +343,13 @@ mod tests {
             let refused = threads_for(threads).unwrap_err();
             assert_eq!(refused.to_string(), format!("threads must be at most 256 (0 for one per core), got {threads}"));
             assert_eq!(Partitioner::with_threads(config.clone(), None, threads).unwrap_err(), refused);
-            let stream = FrameStream::with_threads(config.clone(), None, Representation::Count, None, threads);
+            let stream = FrameStream::with_threads(
+                config.clone(),
+                None,
+                Representation::Count,
+                None,
+                (threads, crate::FrameDtype::Float32),
+            );
             assert!(stream.is_err_and(|error| error.to_string() == refused.to_string()));
             let rendered = frames(&config, None, &events, Representation::Count, None, threads);
             assert!(rendered.is_err_and(|error| error.to_string() == refused.to_string()));

@@ -373,18 +373,20 @@ impl Renderer {
     }
 }
 
-/// A renderer for one frame of `representation`, refused when it or its scratch could not
-/// be allocated.
+/// A renderer for frames of `representation` with `cell_bytes` per value, refused when its
+/// scratch or one frame could not be allocated (`None`: the frames are the caller's, only the
+/// scratch is checked).
 pub(crate) fn renderer_for(
     representation: Representation,
-    width: u32,
-    height: u32,
-    patch_size: u32,
+    (width, height, patch_size): (u32, u32, u32),
+    cell_bytes: Option<usize>,
 ) -> Result<Renderer, RepresentationError> {
     let scratch = Renderer::scratch_bytes(representation, width, height, patch_size);
     check_room(1, scratch)?;
     let renderer = Renderer::new(representation, width, height, patch_size);
-    check_room(1, renderer.frame_len() * std::mem::size_of::<f32>())?;
+    if let Some(cell_bytes) = cell_bytes {
+        check_room(1, renderer.frame_len() * cell_bytes)?;
+    }
     Ok(renderer)
 }
 

@@ -113,7 +113,7 @@ impl Window {
     /// frame too large to allocate is refused ([`RepresentationError::TooLarge`]).
     pub fn to_frame<C: Cell>(&self, representation: Representation) -> Result<Vec<C>, RepresentationError> {
         let Sensor { width, height, patch_size } = self.sensor;
-        let mut renderer = renderer_for(representation, width, height, patch_size)?;
+        let mut renderer = renderer_for(representation, (width, height, patch_size), Some(size_of::<C>()))?;
         let mut frame = vec![C::default(); renderer.frame_len()];
         self.with_selection(|selection| renderer.render(selection, &mut frame));
         Ok(frame)
@@ -127,7 +127,7 @@ impl Window {
         out: &mut [C],
     ) -> Result<(), RepresentationError> {
         let Sensor { width, height, patch_size } = self.sensor;
-        let mut renderer = renderer_for(representation, width, height, patch_size)?;
+        let mut renderer = renderer_for(representation, (width, height, patch_size), None)?;
         assert_eq!(out.len(), renderer.frame_len(), "out holds one frame");
         out.fill(C::default());
         self.with_selection(|selection| renderer.render(selection, out));

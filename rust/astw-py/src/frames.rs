@@ -303,7 +303,7 @@ impl FrameStream {
         let shape = (representation.channels(), core.height as usize, core.width as usize);
         let grid = core.grid_shape();
         let at = at.map(|times| times.as_array().to_vec());
-        let stream = astw_core::FrameStream::with_threads(core.clone(), t0, representation, at, threads)
+        let stream = astw_core::FrameStream::with_threads(core.clone(), t0, representation, at, (threads, dtype))
             .map_err(frames_error)?;
         Ok(FrameStream {
             live: Mutex::new(Live { stream, lookback: Vec::new(), generation: 0, ring }),

@@ -225,7 +225,7 @@ impl FramePlan {
         }
         let threads = threads_for(threads)?;
         // The frames' room is checked before the grids are made: they are the larger part.
-        let renderer = renderer_for(representation, config.width, config.height, config.patch_size)?;
+        let renderer = renderer_for(representation, (config.width, config.height, config.patch_size), None)?;
         let frame_bytes = renderer.frame_len() * dtype.size();
         check_room(fewest_frames(config, t0, events, at), frame_bytes)?;
         let grid = Grid::new(config);
@@ -422,10 +422,6 @@ pub(super) fn fewest_frames(config: &Config, t0: Option<i64>, events: &impl Even
     }
 }
 
-/// Refuses, before any work, a request whose frames cannot be allocated (see
-/// [`crate::recycle::can_allocate`]).
-/// A renderer of `representation` on `config`'s sensor, refused when its scratch or one frame
-/// could not be allocated (a huge sensor, or many voxel bins over a single patch).
 /// A requested time before the first tick can never be answered (nor any time, without events
 /// or `t0`); the error names the earliest such time.
 pub(super) fn check_first_time(

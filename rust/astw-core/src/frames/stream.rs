@@ -151,17 +151,18 @@ impl FrameStream {
         representation: Representation,
         at: Option<Vec<i64>>,
     ) -> Result<Self, FramesError> {
-        Self::with_threads(config, t0, representation, at, 1)
+        Self::with_threads(config, t0, representation, at, (1, FrameDtype::Float32))
     }
 
     /// [`FrameStream::new`] whose partitioner works its buckets on `threads` threads (0: one
-    /// per core; see [`Partitioner::with_threads`]); the frames render on the calling thread.
+    /// per core; see [`Partitioner::with_threads`]), refused where one frame of `dtype` could
+    /// not be allocated; the frames render on the calling thread.
     pub fn with_threads(
         config: Config,
         t0: Option<i64>,
         representation: Representation,
         at: Option<Vec<i64>>,
-        threads: usize,
+        (threads, dtype): (usize, FrameDtype),
     ) -> Result<Self, FramesError> {
         if let Some(times) = &at {
             if let Some(position) = times.windows(2).position(|pair| pair[1] < pair[0]) {
@@ -169,7 +170,8 @@ impl FrameStream {
             }
         }
         // A stream that could not hold even one frame is refused at once.
-        let renderer = renderer_for(representation, config.width, config.height, config.patch_size)?;
+        let sensor = (config.width, config.height, config.patch_size);
+        let renderer = renderer_for(representation, sensor, Some(dtype.size()))?;
         let dt_min = config.dt_min;
         let mut partitioner = Partitioner::with_threads(config, t0, threads)?;
         // Past the last requested time no window is ever rendered.
