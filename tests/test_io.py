@@ -3,7 +3,9 @@ geometry, time policy, HDF5/AEDAT4/npy backends, and corrupt input refused clean
 
 from __future__ import annotations
 
+import copy as copy_module
 import os
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -206,6 +208,20 @@ def test_a_stream_closes_its_file_on_leaving_a_with_block(tmp_path: Path) -> Non
     opened = astw.stream(dat, 1_000)
     opened.close()
     assert not hasattr(opened, "_reader") and list(opened) == []
+
+
+def test_a_stream_is_neither_pickled_nor_copied(tmp_path: Path) -> None:
+    """A copy shared the open file's read position (a shallow copy yielded what the original
+    then missed; a pickle failed on the reader's type): both are refused with advice."""
+    scene = astw.synthetic.bars(64, 48, duration=20_000).events
+    dat = astw.synthetic.write_dat(tmp_path / "s.dat", scene, 64, 48)
+    np.save(tmp_path / "s.npy", scene)
+    for path in (dat, tmp_path / "s.npy"):
+        with astw.stream(path, 1_000, width=64, height=48) as events:
+            for copy in (pickle.dumps, copy_module.copy, copy_module.deepcopy):
+                with pytest.raises(TypeError, match=r"cannot be pickled or copied.*astw\.stream\("):
+                    copy(events)
+            assert sum(len(chunk) for chunk in events) == len(scene)
 
 
 def test_chunk_events_is_checked(tmp_path: Path) -> None:

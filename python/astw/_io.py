@@ -94,6 +94,13 @@ class EventStream:
     def __repr__(self) -> str:
         return f"EventStream({self.path!r}, format={self.format!r}, width={self.width}, height={self.height})"
 
+    def __reduce__(self) -> Any:
+        # A copy would share the open file's read position (each would yield part of it).
+        raise TypeError(
+            f"an EventStream reads an open file and cannot be pickled or copied; "
+            f"open it again where it is needed: astw.stream({self.path!r}, ...)"
+        )
+
     def close(self) -> None:
         """Closes the file now (else when the stream is used up or collected); the stream then
         yields nothing more. ``with astw.stream(path) as events:`` closes it on leaving.
