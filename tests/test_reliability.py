@@ -1033,8 +1033,10 @@ except (ValueError, MemoryError) as error:
 def test_a_grid_whose_state_cannot_be_allocated_is_refused_not_aborted() -> None:
     """16384 x 16384 at patch_size 4: 2^24 patches, 2.9-3.2 GB of per-patch state, under 1.5
     GB: every partitioner refuses it naming patch_size (it aborted on an allocation); the
-    frames' clock-only partitioner (1.1 GB) is made, and their 2 GB frame refused; a 1280 x
-    720 grid still runs there."""
+    frames' clock-only partitioner (1.1 GB) is made, and their 2 GB float32 frame refused. A
+    uint8 frame (512 MB) fits, as does a float32 one of 8192 x 8192 at patch_size 2, and the
+    state rendering them needs is refused the same way: the rendering threads' per-patch
+    cursors aborted the process. A 1280 x 720 grid still runs there."""
     code = """
 fine = astw.Config(width=16384, height=16384, patch_size=4)
 xy = np.array([1, 2], np.uint16)
@@ -1043,8 +1045,11 @@ for make in (
     lambda: astw.Partitioner(fine, threads=2),
     lambda: astw.Partitioner(fine, threads=1),
     lambda: next(iter(astw.partition(events, fine))),
+    lambda: astw.frames(events, fine, "count"),
+    lambda: astw.FrameStream(fine, "count"),
     lambda: astw.frames(events, fine, "count", dtype="uint8"),
     lambda: astw.FrameStream(fine, "count", dtype="uint8"),
+    lambda: astw.frames(events, astw.Config(width=8192, height=8192, patch_size=2), "count"),
 ):
     try:
         make()
@@ -1058,7 +1063,7 @@ print(len(list(astw.partition(events, coarse))))
 """
     result = limited(code, 1_500)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert result.stdout.split() == ["state"] * 3 + ["frame"] * 2 + ["2"], result.stdout
+    assert result.stdout.split() == ["state"] * 3 + ["frame"] * 2 + ["state"] * 3 + ["2"], result.stdout
 
 
 def test_a_filter_whose_per_pixel_state_cannot_be_allocated_is_refused_not_aborted() -> None:

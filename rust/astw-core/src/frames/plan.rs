@@ -231,7 +231,9 @@ impl FramePlan {
         let grid = Grid::new(config);
         // Windows whose patches all share one lookback need no grouping of the whole recording.
         let uniform = config.dt_min == config.dt_max || grid.patches() == 1;
-        let indexed = threads > 1 && !uniform && grouping_fits(config, t0, events, at, frame_bytes, GROUPING_ALLOWANCE);
+        let indexed = threads > 1
+            && !uniform
+            && grouping_fits(config, t0, events, at, (frame_bytes, threads), GROUPING_ALLOWANCE);
         let stop = AtomicBool::new(false);
         let (times, order, grouping, windows, prepared) = std::thread::scope(|scope| {
             // The index is built beside the counting pass (or after it, if no thread starts).
@@ -394,19 +396,25 @@ pub(super) const GROUPING_ALLOWANCE: usize = 1 << 30;
 
 /// Whether the recording grouped by patch (24 bytes per event) is worth holding: within
 /// `allowance` bytes, or no larger than the frames themselves (at least one window per
-/// `dt_max` of the stream without `at`), and able to be allocated now. Else the recording
+/// `dt_max` of the stream without `at`), and able to be allocated now beside the frames and
+/// what rendering from it on `threads` threads adds per patch (the groups' bounds, and each
+/// thread's cursor: on a fine grid they outweigh a short recording). Else the recording
 /// renders on one thread, in memory bounded like a stream's.
 pub(super) fn grouping_fits(
     config: &Config,
     t0: Option<i64>,
     events: &impl EventSource,
     at: Option<&[i64]>,
-    frame_bytes: usize,
+    (frame_bytes, threads): (usize, usize),
     allowance: usize,
 ) -> bool {
     let grouped = events.len().saturating_mul(std::mem::size_of::<Event>());
-    let worth = grouped <= allowance || grouped <= fewest_frames(config, t0, events, at).saturating_mul(frame_bytes);
-    worth && crate::recycle::can_allocate(events.len(), std::mem::size_of::<Event>())
+    let frames = fewest_frames(config, t0, events, at).saturating_mul(frame_bytes);
+    let (rows, cols) = config.grid_shape();
+    let per_patch = PatchIndex::BYTES_PER_PATCH + threads.saturating_mul(Cursor::BYTES_PER_PATCH);
+    let rendering = (rows * cols).saturating_mul(per_patch);
+    let worth = grouped <= allowance || grouped <= frames;
+    worth && crate::recycle::can_allocate(1, grouped.saturating_add(frames).saturating_add(rendering))
 }
 
 /// The fewest frames a request makes: one per requested time, else at least one window per

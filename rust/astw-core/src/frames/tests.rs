@@ -205,11 +205,16 @@ fn the_grouping_is_held_only_when_small_beside_the_frames() {
     let config = Config { dt_min: 200, t_ref: 20_000, dt_max: 20_000, ..Config::new(48, 32).unwrap() };
     let span_windows = (t[t.len() - 1] - t[0]) as usize / 20_000 + 1;
     let grouped = 20_000 * std::mem::size_of::<Event>();
-    assert!(grouping_fits(&config, None, &events, None, 1, grouped));
-    assert!(!grouping_fits(&config, None, &events, None, grouped / span_windows - 1, 0));
-    assert!(grouping_fits(&config, None, &events, None, grouped / span_windows + 1, 0));
-    assert!(!grouping_fits(&config, None, &events, Some(&[5_000; 3]), grouped / 3 - 1, 0));
-    assert!(grouping_fits(&config, None, &events, Some(&[5_000; 3]), grouped / 3, 0));
+    assert!(grouping_fits(&config, None, &events, None, (1, 2), grouped));
+    assert!(!grouping_fits(&config, None, &events, None, (grouped / span_windows - 1, 2), 0));
+    assert!(grouping_fits(&config, None, &events, None, (grouped / span_windows + 1, 2), 0));
+    assert!(!grouping_fits(&config, None, &events, Some(&[5_000; 3]), (grouped / 3 - 1, 2), 0));
+    assert!(grouping_fits(&config, None, &events, Some(&[5_000; 3]), (grouped / 3, 2), 0));
+    // On the finest grid (2^24 patches) the cursors of 256 rendering threads, 200 GB, do not
+    // fit beside a short recording, where one thread's do.
+    let fine = Config { width: 65_535, height: 65_535, patch_size: 16, ..config };
+    assert!(grouping_fits(&fine, None, &events, None, (1, 1), grouped));
+    assert!(!grouping_fits(&fine, None, &events, None, (1, 256), grouped));
 }
 
 #[test]

@@ -23,6 +23,9 @@ pub struct PatchIndex {
 }
 
 impl PatchIndex {
+    /// Bytes per patch beside the events: the group's start.
+    pub(crate) const BYTES_PER_PATCH: usize = std::mem::size_of::<usize>();
+
     /// The whole recording of checked `events`, grouped by patch.
     pub fn new(events: &impl EventSource, grid: &Grid) -> Self {
         Self::unless_stopped(events, grid, None).expect("never stopped")
@@ -65,6 +68,9 @@ pub struct Cursor {
 }
 
 impl Cursor {
+    /// Bytes per patch: the run's two ends and the four timestamps around them.
+    pub(crate) const BYTES_PER_PATCH: usize = 2 * std::mem::size_of::<usize>() + 4 * std::mem::size_of::<i64>();
+
     pub fn new(index: &PatchIndex) -> Self {
         Self::at(index, i64::MIN)
     }
