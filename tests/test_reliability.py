@@ -748,6 +748,38 @@ def test_narrow_frames_are_refused_only_where_they_do_not_fit() -> None:
     assert result.stdout.split() == printed, result.stdout
 
 
+def test_a_ring_buffer_is_made_without_room_to_spare_where_only_that_fits() -> None:
+    """A ring's buffer is made with room for twice the frames a call may complete; where that
+    does not fit (two 872 MB voxel frames under 1.6 GB) it is made for the frames alone, as a
+    stream without a ring makes them (the push was refused). Where even those do not fit, the
+    refusal names the ring and the bounded way, and ``batches``, whose step there completes
+    two frames, raises MemoryError (the process aborted on the batch's growth); the stream is
+    unchanged and goes on a frame at a time."""
+    code = (
+        "config = astw.Config.fixed(4096, 4096, 1_000, patch_size=16)\n"
+        "two = np.array([(1, 1, 0, 1), (2, 2, 1_000, 1)], astw.EVENT_DTYPE)\n"
+        "stream = astw.FrameStream(config, 'voxel', bins=13, ring=1)\n"
+        "print(len(stream.push(two)[0]), len(stream.flush()[0]))\n"
+        "del stream  # its ring's buffer with it\n"
+        "stream = astw.FrameStream(config, 'voxel', bins=13, ring=1)\n"
+        "stream.push(two[:1])\n"
+        "late = np.array([(2, 2, 3_000, 1)], astw.EVENT_DTYPE)\n"
+        "try:\n"
+        "    stream.push(late)\n"
+        "except MemoryError as error:\n"
+        "    assert 'ring' in str(error) and 'FrameStream.batches' in str(error), error\n"
+        "    print('refused', stream.pushed)\n"
+        "try:\n"
+        "    list(stream.batches(late))\n"
+        "except MemoryError as error:\n"
+        "    print('refused', stream.pushed)\n"
+        "print(len(stream.advance(1_000)[0]), len(stream.advance(2_000)[0]), len(stream.push(late)[0]))\n"
+    )
+    result = limited(code, 1_600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split() == ["1", "1", "refused", "1", "refused", "1", "1", "1", "1"], result.stdout
+
+
 def test_a_live_stream_takes_a_push_after_a_minute_without_events_under_a_memory_limit() -> None:
     """1280 x 720 in 1 ms chunks of 20,000 events, then a minute without any: the bound of a
     window per dt_min (60,000 windows, 55 GB of grids) cannot be reserved, so each push is run

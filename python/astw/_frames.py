@@ -234,9 +234,10 @@ class FrameStream(_astw.FrameStream):
 
     def batches(self, events: Events, max_bytes: int = 1 << 28) -> Iterator[FrameBatch]:  # type: ignore[override]
         """Appends a chunk in ``(t_end, frames)`` batches of at most ``max_bytes`` of frames in the stream's
-        dtype (at least one frame), however many windows it completes (a hot pixel at short windows completes
-        thousands). Checked whole first: a refused chunk changes nothing; a batch the buffer has no room for
-        raises MemoryError (``next`` tries it again). Another call on the stream ends them (RuntimeError).
+        dtype (at least one engine step's: up to 3 frames, more where ``at`` asks a window for several times),
+        however many windows it completes (a hot pixel at short windows completes thousands). Checked whole
+        first: a refused chunk changes nothing; a batch that cannot be allocated raises MemoryError before
+        its step changes anything (``next`` tries it again). Another call on the stream ends them.
 
         >>> events = astw.synthetic.bars(640, 480, duration=50_000).events
         >>> stream = FrameStream(Config(width=640, height=480))

@@ -82,37 +82,35 @@ impl Steps {
     /// `STEP_WINDOWS * dt_min` of stream time, or at the end the flush. Hands every tick it
     /// completes to `visit`; false once the stream was flushed (nothing was done). A piece
     /// the buffer has no room to grow by is refused ([`InputError::BufferGrowth`]), with
-    /// nothing changed; a step its caller interrupts ([`crate::interrupt`]) ends the stream. `events` must be the recording [`Steps::new`] checked.
+    /// nothing changed; a step its caller interrupts ([`crate::interrupt`]) ends the stream.
+    /// `events` must be the recording [`Steps::new`] checked.
     pub fn step(
         &mut self,
         partitioner: &mut Partitioner,
         events: &impl EventSource,
-        mut visit: impl FnMut(&Tick<'_>),
+        visit: impl FnMut(&Tick<'_>),
     ) -> Result<bool, InputError> {
+        let reach = self.reach(partitioner, events)?;
+        self.take(partitioner, events, reach, visit)
+    }
+
+    /// What the next step does, the next piece checked again where the caller's code runs
+    /// between steps (Python's arrays may have changed since the steps began: read as they
+    /// are now, they would give silently wrong windows, or events past the sensor).
+    pub(crate) fn reach(&self, partitioner: &Partitioner, events: &impl EventSource) -> Result<Reach, InputError> {
         if self.flushed {
-            return Ok(false);
+            return Ok(Reach::Done);
         }
         if partitioner.past_horizon() && self.next < events.len() {
             // No tick is wanted any more ([`Partitioner::stop_after`]): the rest is counted.
-            partitioner.accept(&EventRange::new(events, self.next, events.len()), &mut visit)?;
-            self.next = events.len();
+            return Ok(Reach::Pass);
         }
         if self.next >= events.len() {
-            // A checked stream is not finished before its flush: only an interrupt stops it.
-            if self.ends {
-                partitioner.flush_with(visit)?;
-            }
-            self.flushed = true;
-            return Ok(self.ends);
+            return Ok(Reach::End);
         }
         let end = (self.next + self.chunk).min(events.len());
-        // Checked whole when the steps began, the next piece is checked again (one pass)
-        // where the caller's code runs between steps: arrays changed since (Python's, between
-        // two windows) would otherwise be read as they are now, silently wrong or past the
-        // sensor.
-        let piece = EventRange::new(events, self.next, end);
         if self.recheck {
-            partitioner.check(&piece).map_err(|reason| match reason {
+            partitioner.check(&EventRange::new(events, self.next, end)).map_err(|reason| match reason {
                 InputError::WasInterrupted | InputError::Finished => reason,
                 reason => InputError::Changed { reason: Box::new(reason.shifted(self.next)) },
             })?;
@@ -124,18 +122,58 @@ impl Steps {
             // A tick that waits for its successor (a count of events) needs that known too.
             let reach = span.saturating_add(partitioner.lookahead());
             if i128::from(first) - i128::from(tick) > i128::from(reach) {
-                partitioner.advance_with(tick + reach, visit)?;
-                return Ok(true);
+                return Ok(Reach::Advance(tick + reach));
             }
         }
         let limit = first.saturating_add(span);
         let stop = if events.t(end - 1) < limit { end } else { events.lower_bound(self.next, end, limit) };
-        let stop = stop.max(self.next + 1);
-        partitioner.check_growth(stop - self.next)?;
-        partitioner.accept(&EventRange::new(events, self.next, stop), visit)?;
-        self.next = stop;
+        Ok(Reach::Accept(self.next..stop.max(self.next + 1)))
+    }
+
+    /// Runs the step [`Steps::reach`] found (see [`Steps::step`]).
+    pub(crate) fn take(
+        &mut self,
+        partitioner: &mut Partitioner,
+        events: &impl EventSource,
+        reach: Reach,
+        mut visit: impl FnMut(&Tick<'_>),
+    ) -> Result<bool, InputError> {
+        match reach {
+            Reach::Done => return Ok(false),
+            Reach::Pass => {
+                partitioner.accept(&EventRange::new(events, self.next, events.len()), &mut visit)?;
+                self.next = events.len();
+                return self.take(partitioner, events, Reach::End, visit);
+            }
+            // A checked stream is not finished before its flush: only an interrupt stops it.
+            Reach::End => {
+                if self.ends {
+                    partitioner.flush_with(visit)?;
+                }
+                self.flushed = true;
+                return Ok(self.ends);
+            }
+            Reach::Advance(t) => partitioner.advance_with(t, visit)?,
+            Reach::Accept(piece) => {
+                partitioner.check_growth(piece.len())?;
+                partitioner.accept(&EventRange::new(events, piece.start, piece.end), visit)?;
+                self.next = piece.end;
+            }
+        }
         Ok(true)
     }
+}
+
+/// The next step of [`Steps`]: nothing (flushed), the rest passed over (past the horizon),
+/// the end of the events (the flush of a recording), a watermark across a pause, or the
+/// events of a piece.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum Reach {
+    Done,
+    Pass,
+    End,
+    Advance(i64),
+    Accept(std::ops::Range<usize>),
 }
 
 #[cfg(test)]

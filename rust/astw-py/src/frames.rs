@@ -6,7 +6,7 @@ use std::sync::Mutex;
 use astw_core::{FrameDtype, FramePlan, Representation};
 use numpy::ndarray::Array3;
 use numpy::{IntoPyArray, PyArray3, PyArrayDescr, PyArrayDyn, PyReadonlyArray1, PyUntypedArray};
-use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config::Config;
@@ -222,11 +222,30 @@ impl FrameStream {
                 let slot = ring.next;
                 if let Some(needed) = needed.take() {
                     // New zeroed memory, nothing written in it yet; room to spare, so that a
-                    // slightly longer chunk does not make it again.
-                    let capacity = needed.max(ring.capacity[slot]).max(1).saturating_mul(2);
-                    let shape = (capacity, self.shape.0, self.shape.1, self.shape.2);
-                    let zeros = py.import("numpy")?.getattr("zeros")?.call1((shape, self.dtype.name()))?;
-                    ring.buffers[slot] = Some(zeros.cast_into::<PyUntypedArray>()?.unbind());
+                    // slightly longer chunk does not make it again, unless only the frames
+                    // needed fit.
+                    let needed = needed.max(ring.capacity[slot]).max(1);
+                    let zeros = py.import("numpy")?.getattr("zeros")?;
+                    let make = |frames: usize| {
+                        zeros.call1(((frames, self.shape.0, self.shape.1, self.shape.2), self.dtype.name()))
+                    };
+                    ring.buffers[slot] = None;
+                    let (capacity, buffer) = match make(needed.saturating_mul(2)) {
+                        Ok(buffer) => (needed.saturating_mul(2), buffer),
+                        Err(error) if error.is_instance_of::<PyMemoryError>(py) => match make(needed) {
+                            Ok(buffer) => (needed, buffer),
+                            Err(error) if error.is_instance_of::<PyMemoryError>(py) => {
+                                return Err(PyMemoryError::new_err(format!(
+                                    "the ring's buffer {slot} could not be allocated for the {needed} frames this call \
+                                     may complete ({error}): take them a bounded batch at a time with \
+                                     FrameStream.batches, keep fewer ring= buffers, or pass an out= of your own"
+                                )))
+                            }
+                            Err(error) => return Err(error),
+                        },
+                        Err(error) => return Err(error),
+                    };
+                    ring.buffers[slot] = Some(buffer.cast_into::<PyUntypedArray>()?.unbind());
                     ring.capacity[slot] = capacity;
                     ring.wrote[slot].clear();
                 }

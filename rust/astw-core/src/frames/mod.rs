@@ -16,7 +16,7 @@ use crate::represent::{check_room, renderer_for, Renderer, Representation, Repre
 use crate::retrieval::buckets::Event;
 use crate::retrieval::index::{Cursor, PatchIndex, RangeGroups};
 use crate::retrieval::select::{Selection, GRIDS};
-use crate::steps::{Steps, STEP_EVENTS};
+use crate::steps::{Reach, Steps, STEP_EVENTS};
 use crate::window::Tick;
 use crate::{threads_for, Cell, Config, ConfigError, EventSource, FrameDtype, Grid, InputError, Partitioner};
 

@@ -1,6 +1,7 @@
 //! Frames of a live stream: each completed window rendered as it comes.
 
 use super::*;
+use crate::EventRange;
 
 /// Frames of a live stream: push chunks of events, get the frames of the windows they
 /// complete (or, with `at`, of the requested times they settle), with no per-window objects.
@@ -34,12 +35,18 @@ impl<C: Cell> Frames<C> {
     /// before it changes anything, where growing the output would abort the process.
     pub(super) fn with_room(frame_len: usize, frames: usize) -> Result<Self, FramesError> {
         let mut out = Self::empty(frame_len);
-        let cells = frames.checked_mul(frame_len);
-        if cells.is_none_or(|cells| out.data.try_reserve_exact(cells).is_err()) {
-            let frame_bytes = frame_len * size_of::<C>();
+        out.reserve(frames)?;
+        Ok(out)
+    }
+
+    /// Room for `frames` more frames (see [`Frames::with_room`]).
+    pub(super) fn reserve(&mut self, frames: usize) -> Result<(), FramesError> {
+        let cells = frames.checked_mul(self.frame_len);
+        if cells.is_none_or(|cells| self.data.try_reserve_exact(cells).is_err()) {
+            let frame_bytes = self.frame_len * size_of::<C>();
             return Err(FramesError::Representation(RepresentationError::TooLarge { frames, frame_bytes }));
         }
-        Ok(out)
+        Ok(())
     }
 }
 
@@ -321,16 +328,28 @@ impl FrameStream {
 
     /// The frames of the next steps of a chunk prepared by [`FrameStream::batches`] (`events`
     /// the same chunk) up to the first that completes any (each step completes at most the
-    /// budget's), or `None` once the chunk is in: no batch is empty.
+    /// budget's, or three windows), or `None` once the chunk is in: no batch is empty. A step
+    /// whose frames could not be allocated is refused before it runs, the stream unchanged.
     pub fn next_batch<C: Cell>(
         &mut self,
         steps: &mut Steps,
         events: &impl EventSource,
     ) -> Result<Option<Frames<C>>, FramesError> {
         let mut out = Frames::empty(self.frame_len());
-        let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
         while out.t_end.is_empty() {
-            let stepped = steps.step(&mut self.partitioner, events, |tick| {
+            // A step completes a few windows at most, but with `at` they may answer many
+            // times, and a frame may be larger than the budget: its room is found first.
+            let reach = steps.reach(&self.partitioner, events)?;
+            let frames = match &reach {
+                Reach::Advance(t) => self.frames_of_advance(*t, self.allocatable::<C>()),
+                Reach::Accept(piece) => {
+                    self.frames_of_push(&EventRange::new(events, piece.start, piece.end), self.allocatable::<C>())
+                }
+                Reach::Done | Reach::Pass | Reach::End => 0,
+            };
+            out.reserve(frames)?;
+            let (renderer, at, answered) = (&mut self.renderer, &self.at, &mut self.answered);
+            let stepped = steps.take(&mut self.partitioner, events, reach, |tick| {
                 collect(renderer, at.as_deref(), answered, tick, &mut out)
             })?;
             if !stepped {
