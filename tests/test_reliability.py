@@ -780,6 +780,27 @@ def test_a_ring_buffer_is_made_without_room_to_spare_where_only_that_fits() -> N
     assert result.stdout.split() == ["1", "1", "refused", "1", "refused", "1", "1", "1", "1"], result.stdout
 
 
+def test_a_recording_of_large_windows_is_partitioned_a_few_at_a_time() -> None:
+    """``astw.partition`` took a recording in steps of up to 129 windows, held at once: on a
+    2^24-patch grid (268 MB of grids a window) 12 windows of 1 ms, and with a count of one
+    event per window on 1280 x 720 (0.9 MB each) 6,000 of them, each aborted the process under
+    the limit. Its steps now hold at most 256 MiB of windows (three at the least)."""
+    code = (
+        "fine = astw.Config.fixed(16384, 16384, 1_000, patch_size=4)\n"
+        "twelve = np.zeros(12, astw.EVENT_DTYPE)\n"
+        "twelve['x'], twelve['t'] = np.arange(12), np.arange(12) * 1_000\n"
+        "print(sum(1 for _ in astw.partition(twelve, fine)))\n"
+        "del fine\n"
+        "counted = astw.Config(width=1280, height=720, controller='events', events=1, dt_min=1, dt_max=1_000)\n"
+        "many = np.zeros(6_000, astw.EVENT_DTYPE)\n"
+        "many['x'], many['t'] = np.arange(6_000) % 1280, np.arange(6_000) * 10\n"
+        "print(sum(1 for _ in astw.partition(many, counted)))\n"
+    )
+    result = limited(code, 4_500)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split() == ["12", "6000"], result.stdout
+
+
 def test_a_live_stream_takes_a_push_after_a_minute_without_events_under_a_memory_limit() -> None:
     """1280 x 720 in 1 ms chunks of 20,000 events, then a minute without any: the bound of a
     window per dt_min (60,000 windows, 55 GB of grids) cannot be reserved, so each push is run

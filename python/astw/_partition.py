@@ -98,9 +98,9 @@ def partition(
 
     The input is checked completely before the first window, so a bad recording fails at once, not
     half-way; the arrays must not change while it runs (a change is found as each piece is read:
-    ValueError). The engine takes the recording ``chunk_events`` events at a time, and crosses pauses in
-    steps of at most ``STEP_WINDOWS * dt_min`` of stream time (``dt_max`` with ``controller="events"``),
-    so a long gap at short windows does not build up its windows in memory. ``filters`` (``astw.filters``
+    ValueError). The engine takes ``chunk_events`` events at a time, and pauses in steps of at most
+    ``STEP_WINDOWS * dt_min`` (``dt_max`` with ``controller="events"``), fewer where windows are large (256
+    MiB of them a step): no gap or fine grid builds windows up in memory. ``filters`` (``astw.filters``
     objects) take the recording first, in order: the windows are those of the kept events, and ``indices``
     index ``astw.filters.through(filters, events)``. ``threads`` as for :class:`Partitioner`.
 

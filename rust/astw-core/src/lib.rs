@@ -46,5 +46,5 @@ pub use retrieval::buckets::{Buckets, Event};
 pub use retrieval::index::{Cursor, PatchIndex};
 pub use retrieval::select::Selection;
 pub use rvt::{rvt_histogram, rvt_stacked_histogram, HistogramError};
-pub use steps::{Steps, STEP_EVENTS, STEP_WINDOWS};
+pub use steps::{Steps, STEP_EVENTS, STEP_WINDOWS, STEP_WINDOW_BYTES};
 pub use window::{RestoreError, Sensor, Tick, Window};

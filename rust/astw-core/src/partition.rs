@@ -296,7 +296,7 @@ impl Partitioner {
             // The most this call can complete, one per dt_min, reserved as a test (a hot
             // pixel's patch steps at dt_min), since running out mid-call would abort; where
             // that cannot be had (after a long pause), the windows it really completes.
-            let window_bytes = 16 * self.grid.patches() + std::mem::size_of::<Window>();
+            let window_bytes = self.window_bytes();
             let fits = |most| can_allocate(most, window_bytes);
             let most = self.most_windows_until(last, Some(first), events.len());
             let (most, counted) = match fits(most) {

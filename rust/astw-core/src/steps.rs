@@ -16,6 +16,11 @@ pub const STEP_EVENTS: usize = 1 << 16;
 /// events, one per count of its events).
 pub const STEP_WINDOWS: i64 = 64;
 
+/// Bytes of windows a step of a recording returns at most, where its windows are large (a
+/// fine grid's grids, or a count of a few events closing a window per few events): fewer
+/// windows per step then, three at the least.
+pub const STEP_WINDOW_BYTES: usize = 1 << 28;
+
 /// Where a recording's partitioning stands: the next event to push, and whether the stream
 /// has been flushed.
 ///
@@ -45,10 +50,14 @@ pub struct Steps {
 
 impl Steps {
     /// Checks the whole recording against `partitioner` (so a bad recording fails before its
-    /// first window) and starts at its first event; `chunk` events at most per step.
+    /// first window) and starts at its first event; `chunk` events at most per step, and the
+    /// windows of a step within [`STEP_WINDOW_BYTES`] (or three).
     pub fn new(partitioner: &Partitioner, events: &impl EventSource, chunk: usize) -> Result<Self, InputError> {
         partitioner.check(events)?;
-        Ok(Steps { recheck: true, ..Self::checked(chunk) })
+        let within = (STEP_WINDOW_BYTES / partitioner.window_bytes()).saturating_sub(1) / 2;
+        let windows = STEP_WINDOWS.min(i64::try_from(within).unwrap_or(i64::MAX));
+        let steps = Self::live(partitioner, windows);
+        Ok(Steps { chunk: steps.chunk.min(chunk.max(1)), ends: true, ..steps })
     }
 
     /// [`Steps::new`] of a recording its caller has checked already.
@@ -57,10 +66,10 @@ impl Steps {
     }
 
     /// Steps over one chunk of a live stream that `partitioner` has checked, each completing
-    /// at most `2 * windows + 1` windows (and no flush at the end): at most `STEP_EVENTS`
-    /// events and `windows` idle windows of stream time per step, and with a count of events
-    /// half of both, so that the windows the events close stay within the other half (for
-    /// `windows >= 2`; a step always takes one event at least).
+    /// at most `2 * windows + 1` windows (3 for `windows` below 1; no flush at the end): at
+    /// most `STEP_EVENTS` events and `windows` idle windows of stream time per step, and with
+    /// a count of events half of both, so that the windows the events close stay within the
+    /// other half (for `windows >= 2`; a step always takes one event at least).
     pub(crate) fn live(partitioner: &Partitioner, windows: i64) -> Self {
         let windows = windows.max(1);
         let (chunk, windows) = match partitioner.config().controller {

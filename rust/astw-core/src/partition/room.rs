@@ -47,12 +47,16 @@ impl Partitioner {
         }
     }
 
+    /// Bytes of one [`Window`]: its lookback (i64) and density (f64) grids, and itself.
+    pub(crate) fn window_bytes(&self) -> usize {
+        16 * self.grid.patches() + std::mem::size_of::<Window>()
+    }
+
     /// Refuses a call completing the windows up to `t` when their grids could not be
     /// allocated (see [`Partitioner::fewest_windows_until`]).
     pub(super) fn check_room_until(&self, t: i64, first: Option<i64>) -> Result<(), InputError> {
         let windows = self.fewest_windows_until(t, first);
-        // Each window holds its lookback (i64) and density (f64) grids.
-        let window_bytes = 16 * self.grid.patches() + std::mem::size_of::<Window>();
+        let window_bytes = self.window_bytes();
         match can_allocate(windows, window_bytes) {
             true => Ok(()),
             false => Err(InputError::TooManyWindows { windows, window_bytes }),
