@@ -791,7 +791,7 @@ def test_a_recording_of_large_windows_is_partitioned_a_few_at_a_time() -> None:
         "twelve['x'], twelve['t'] = np.arange(12), np.arange(12) * 1_000\n"
         "print(sum(1 for _ in astw.partition(twelve, fine)))\n"
         "del fine\n"
-        "counted = astw.Config(width=1280, height=720, controller='events', events=1, dt_min=1, dt_max=1_000)\n"
+        "counted = astw.Config(width=1280, height=720, controller='events', events=1, dt_min=1, dt_max=999)\n"
         "many = np.zeros(6_000, astw.EVENT_DTYPE)\n"
         "many['x'], many['t'] = np.arange(6_000) % 1280, np.arange(6_000) * 10\n"
         "print(sum(1 for _ in astw.partition(many, counted)))\n"
@@ -799,6 +799,27 @@ def test_a_recording_of_large_windows_is_partitioned_a_few_at_a_time() -> None:
     result = limited(code, 4_500)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() == ["12", "6000"], result.stdout
+
+
+def test_tonic_metadata_beyond_memory_is_a_memory_error() -> None:
+    """``SliceByASTW`` metadata is a row of 3 + patches int64 per window: 20,000 windows on
+    1280 x 720 (9.2 GB) under 4 GB. Built row by row, the rows filled memory until one of the
+    engine's small allocations failed and the process aborted; grown by doubling, the large
+    allocation raises MemoryError, and a sample that fits still slices."""
+    code = (
+        "from astw.tonic import SliceByASTW\n"
+        "config = astw.Config(width=1280, height=720, controller='events', events=1, dt_min=1, dt_max=999)\n"
+        "many = np.zeros(20_000, astw.EVENT_DTYPE)\n"
+        "many['x'], many['t'] = np.arange(20_000) % 1280, np.arange(20_000) * 10\n"
+        "try:\n"
+        "    SliceByASTW(config).get_slice_metadata(many, 0)\n"
+        "except MemoryError:\n"
+        "    print('refused')\n"
+        "print(len(SliceByASTW(config).get_slice_metadata(many[:300], 0)))\n"
+    )
+    result = limited(code, 4_000)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split() == ["refused", "300"], result.stdout
 
 
 def test_a_live_stream_takes_a_push_after_a_minute_without_events_under_a_memory_limit() -> None:

@@ -85,15 +85,18 @@ class SliceByASTW:
         """
         t = np.asarray(data["t"])
         gy, gx = self.config.grid
-        rows = []
+        # Grown by doubling: where the rows outgrow memory, the doubling's one large allocation
+        # raises MemoryError, where row by row the process ran out in some small one and died.
+        rows, count = np.empty((16, 3 + gy * gx), dtype=np.int64), 0
         for window in partition(data, self.config, t0=self.t0):
+            if count == len(rows):
+                rows = np.concatenate([rows, np.empty_like(rows)])
             lookback = window.lookback
-            start = np.searchsorted(t, window.t_end - lookback.max(), side="left")
-            stop = np.searchsorted(t, window.t_end, side="left")
-            rows.append(np.r_[start, stop, window.t_end, lookback.ravel()])
-        if not rows:
-            return np.zeros((0, 3 + gy * gx), dtype=np.int64)
-        return np.asarray(rows, dtype=np.int64)
+            rows[count, 0] = np.searchsorted(t, window.t_end - lookback.max(), side="left")
+            rows[count, 1] = np.searchsorted(t, window.t_end, side="left")
+            rows[count, 2], rows[count, 3:] = window.t_end, lookback.ravel()
+            count += 1
+        return rows[:count].copy()
 
     def slice_with_metadata(
         self, data: np.ndarray, targets: Any, metadata: Any
