@@ -681,12 +681,15 @@ def hot_stream():
 
 
 def limited(code: str, megabytes: int) -> subprocess.CompletedProcess[str]:
-    """``code`` in a fresh interpreter under an address-space limit."""
+    """``code`` in a fresh interpreter under an address-space limit, which must exit cleanly
+    (an abort on a failed allocation, or an exception, fails the test with its stderr)."""
     prefix = (
         f"import resource\nresource.setrlimit(resource.RLIMIT_AS, ({megabytes} << 20, {megabytes} << 20))\n"
     )
     command = [sys.executable, "-c", prefix + HOT_SPOT + code]
-    return subprocess.run(command, capture_output=True, text=True, timeout=300, env=ENV)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, env=ENV)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result
 
 
 def test_a_hot_pixel_chunk_is_refused_cleanly_or_taken_in_batches_under_a_memory_limit() -> None:
@@ -711,7 +714,6 @@ def test_a_hot_pixel_chunk_is_refused_cleanly_or_taken_in_batches_under_a_memory
         "print(count)\n"
     )
     result = limited(code, 1_200)
-    assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() == ["refused", "149"], result.stdout
 
 
@@ -742,7 +744,6 @@ def test_narrow_frames_are_refused_only_where_they_do_not_fit() -> None:
         "    print(attempt(voxel), attempt(lambda: ([0], window.to_frame('voxel', bins=512, dtype=dtype))))\n"
     )
     result = limited(code, 1_600)
-    assert result.returncode == 0, result.stderr[-3000:]
     printed = ["float32", "refused", "1", "refused", "refused", "refused"]
     printed += ["uint8", "400", "uint8", "1", "401", "uint8", "1", "uint8", "1", "uint8"]
     assert result.stdout.split() == printed, result.stdout
@@ -776,8 +777,17 @@ def test_a_ring_buffer_is_made_without_room_to_spare_where_only_that_fits() -> N
         "print(len(stream.advance(1_000)[0]), len(stream.advance(2_000)[0]), len(stream.push(late)[0]))\n"
     )
     result = limited(code, 1_600)
-    assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() == ["1", "1", "refused", "1", "refused", "1", "1", "1", "1"], result.stdout
+
+
+#: A window per event on 1280 x 720 (0.9 MB of grids each), and ``n`` events along a row.
+ONE_EVENT_WINDOWS = (
+    "counted = astw.Config(width=1280, height=720, controller='events', events=1, dt_min=1, dt_max=999)\n"
+    "def many(n):\n"
+    "    events = np.zeros(n, astw.EVENT_DTYPE)\n"
+    "    events['x'], events['t'] = np.arange(n) % 1280, np.arange(n) * 10\n"
+    "    return events\n"
+)
 
 
 def test_a_recording_of_large_windows_is_partitioned_a_few_at_a_time() -> None:
@@ -790,14 +800,9 @@ def test_a_recording_of_large_windows_is_partitioned_a_few_at_a_time() -> None:
         "twelve = np.zeros(12, astw.EVENT_DTYPE)\n"
         "twelve['x'], twelve['t'] = np.arange(12), np.arange(12) * 1_000\n"
         "print(sum(1 for _ in astw.partition(twelve, fine)))\n"
-        "del fine\n"
-        "counted = astw.Config(width=1280, height=720, controller='events', events=1, dt_min=1, dt_max=999)\n"
-        "many = np.zeros(6_000, astw.EVENT_DTYPE)\n"
-        "many['x'], many['t'] = np.arange(6_000) % 1280, np.arange(6_000) * 10\n"
-        "print(sum(1 for _ in astw.partition(many, counted)))\n"
+        "del fine\n" + ONE_EVENT_WINDOWS + "print(sum(1 for _ in astw.partition(many(6_000), counted)))\n"
     )
     result = limited(code, 4_500)
-    assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() == ["12", "6000"], result.stdout
 
 
@@ -807,18 +812,13 @@ def test_tonic_metadata_beyond_memory_is_a_memory_error() -> None:
     engine's small allocations failed and the process aborted; grown by doubling, the large
     allocation raises MemoryError, and a sample that fits still slices."""
     code = (
-        "from astw.tonic import SliceByASTW\n"
-        "config = astw.Config(width=1280, height=720, controller='events', events=1, dt_min=1, dt_max=999)\n"
-        "many = np.zeros(20_000, astw.EVENT_DTYPE)\n"
-        "many['x'], many['t'] = np.arange(20_000) % 1280, np.arange(20_000) * 10\n"
-        "try:\n"
-        "    SliceByASTW(config).get_slice_metadata(many, 0)\n"
+        "from astw.tonic import SliceByASTW\n" + ONE_EVENT_WINDOWS + "try:\n"
+        "    SliceByASTW(counted).get_slice_metadata(many(20_000), 0)\n"
         "except MemoryError:\n"
         "    print('refused')\n"
-        "print(len(SliceByASTW(config).get_slice_metadata(many[:300], 0)))\n"
+        "print(len(SliceByASTW(counted).get_slice_metadata(many(300), 0)))\n"
     )
     result = limited(code, 4_000)
-    assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() == ["refused", "300"], result.stdout
 
 
@@ -851,7 +851,6 @@ def test_a_live_stream_takes_a_push_after_a_minute_without_events_under_a_memory
         "print(len(t_end), stream.most_frames(chunk(160_000_000, 10)))\n"
     )
     result = limited(code, 1_600)
-    assert result.returncode == 0, result.stderr[-3000:]
     frames, after = map(int, result.stdout.split())
     assert 40 < frames < 128 and 50 < after < 1_000, result.stdout
 
@@ -896,7 +895,6 @@ def test_a_burst_the_buffer_cannot_hold_is_refused_with_memory_error_under_a_mem
         "print(len(p.push(events[1000:1100])), p.pushed)\n"
     )
     result = limited(code, 2_000)
-    assert result.returncode == 0, result.stderr[-3000:]
     expected = ["refused", "1000", "refused", "0", "refused", "refused", "refused", "True", "refused"]
     assert result.stdout.split() == expected + ["0", "1100"]
 
@@ -926,7 +924,6 @@ def test_a_live_stream_near_a_memory_limit_is_refused_not_aborted() -> None:
         "        break\n"
     )
     result = limited(code, 800)
-    assert result.returncode == 0, result.stderr[-3000:]
     words = result.stdout.split()
     assert words[0] == "refused" and 100 < int(words[1]) < 3_000, result.stdout
 
@@ -941,8 +938,7 @@ def test_the_cli_partitions_a_hot_pixel_recording_under_a_memory_limit(tmp_path:
         f"raise SystemExit(main(['partition', {str(source)!r}, '-o', {str(out)!r}, "
         "'--width', '1280', '--height', '720', '--quiet']))\n"
     )
-    result = limited(code, 1_500)
-    assert result.returncode == 0, result.stderr[-3000:]
+    limited(code, 1_500)
     assert readable(out) == 150  # with the window the flush completes
 
 
@@ -1012,7 +1008,6 @@ def test_a_partitioner_push_that_could_not_hold_its_windows_is_refused_unchanged
         "print(sum(1 for _ in astw.partition(events, config)))\n"
     )
     result = limited(code, 2_000)
-    assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split()[0] == "refused" and int(result.stdout.split()[1]) > 1_000, result.stdout
 
 
@@ -1083,7 +1078,6 @@ for config in (astw.Config(width=1280, height=720, controller="occupancy"),
     print(config.controller, windows > 100, peak <= 2 * densest, peak, densest)
 """
     result = limited(code, 1_024)
-    assert result.returncode == 0, result.stderr[-3000:]
     lines = result.stdout.split("\n")
     assert lines[0].startswith("occupancy True True") and lines[1].startswith("events True True"), (
         result.stdout
@@ -1100,7 +1094,6 @@ except (ValueError, MemoryError) as error:
     print(type(error).__name__, "occupancy" in str(error))
 """
     result = limited(code, 1_024)
-    assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() in (["ValueError", "True"], ["MemoryError", "True"]), result.stdout
 
 
@@ -1136,7 +1129,6 @@ coarse = astw.Config(width=1280, height=720)
 print(len(list(astw.partition(events, coarse))))
 """
     result = limited(code, 1_500)
-    assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() == ["state"] * 3 + ["frame"] * 2 + ["state"] * 3 + ["2"], result.stdout
 
 
@@ -1162,5 +1154,4 @@ for make in (
     print(len(kept))
 """
     result = limited(code, 1_500)
-    assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() == ["True", "2", "True", "0", "True", "2"], result.stdout
