@@ -229,22 +229,23 @@ impl FrameStream {
                     let make = |frames: usize| {
                         zeros.call1(((frames, self.shape.0, self.shape.1, self.shape.2), self.dtype.name()))
                     };
-                    ring.buffers[slot] = None;
-                    let (capacity, buffer) = match make(needed.saturating_mul(2)) {
-                        Ok(buffer) => (needed.saturating_mul(2), buffer),
-                        Err(error) if error.is_instance_of::<PyMemoryError>(py) => match make(needed) {
-                            Ok(buffer) => (needed, buffer),
-                            Err(error) if error.is_instance_of::<PyMemoryError>(py) => {
-                                return Err(PyMemoryError::new_err(format!(
-                                    "the ring's buffer {slot} could not be allocated for the {needed} frames this call \
-                                     may complete ({error}): take them a bounded batch at a time with \
-                                     FrameStream.batches, keep fewer ring= buffers, or pass an out= of your own"
-                                )))
-                            }
-                            Err(error) => return Err(error),
-                        },
-                        Err(error) => return Err(error),
-                    };
+                    ring.buffers[slot] = None; // the outgrown buffer is given back first
+                    let memory = |error: &PyErr| error.is_instance_of::<PyMemoryError>(py);
+                    let spare = needed.saturating_mul(2);
+                    let (capacity, buffer) = make(spare)
+                        .map(|buffer| (spare, buffer))
+                        .or_else(|error| match memory(&error) {
+                            true => make(needed).map(|buffer| (needed, buffer)),
+                            false => Err(error),
+                        })
+                        .map_err(|error| match memory(&error) {
+                            true => PyMemoryError::new_err(format!(
+                                "the ring's buffer {slot} could not be allocated for the {needed} frames this call \
+                                 may complete ({error}): take them a bounded batch at a time with \
+                                 FrameStream.batches, keep fewer ring= buffers, or pass an out= of your own"
+                            )),
+                            false => error,
+                        })?;
                     ring.buffers[slot] = Some(buffer.cast_into::<PyUntypedArray>()?.unbind());
                     ring.capacity[slot] = capacity;
                     ring.wrote[slot].clear();
