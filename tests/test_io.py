@@ -238,6 +238,27 @@ def test_chunk_events_is_checked(tmp_path: Path) -> None:
             astw.stream(dat, chunk_events=bad)
 
 
+def test_a_header_that_names_its_format_settles_it(tmp_path: Path) -> None:
+    """``format=`` is for files that do not say. Where the header names another format, or one
+    astw does not decode (Prophesee's EVT 2.1), the bytes read as the format asked for would
+    give wrong events, not an error, so the file is refused with what to do."""
+    words = np.array([0x8 << 28, 1 << 28 | 5 << 22 | 3 << 11 | 2], "<u4").tobytes()
+    plain = tmp_path / "plain.raw"
+    plain.write_bytes(b"% geometry 8x8\n" + words)
+    assert astw.read(plain, format="evt2").events[["x", "y", "t", "p"]].tolist() == [(3, 2, 5, 1)]
+    stated = tmp_path / "stated.raw"
+    stated.write_bytes(b"% evt 2.0\n% geometry 8x8\n" + words)
+    assert len(astw.read(stated).events) == len(astw.read(stated, format="evt2").events) == 1
+    with pytest.raises(ValueError, match='its events are EVT 2.0, not format="evt3"; drop format='):
+        astw.read(stated, format="evt3")
+    for header, named in [(b"% evt 2.1\n", "EVT 2.1"), (b"% format EVT21;height=8;width=8\n", "EVT21")]:
+        other = tmp_path / "other.raw"
+        other.write_bytes(header + b"% geometry 8x8\n" + words)
+        for format in [None, "evt2"]:
+            with pytest.raises(ValueError, match=f"header names {named} events, which astw does not decode"):
+                astw.read(other, format=format)
+
+
 def test_truncated_files_name_the_byte_offset(tmp_path: Path) -> None:
     for name in ("sparklers_evt2.raw", "driving_evt3.raw", "ncars_sample.dat"):
         data = real_path(name).read_bytes()

@@ -18,6 +18,15 @@ impl Format {
         }
     }
 
+    /// The name a header gives the format.
+    pub fn title(self) -> &'static str {
+        match self {
+            Format::Dat => "DAT",
+            Format::Evt2 => "EVT 2.0",
+            Format::Evt3 => "EVT 3.0",
+        }
+    }
+
     pub fn parse(name: &str) -> Option<Format> {
         match name.to_ascii_lowercase().replace(['.', ' ', '_'], "").as_str() {
             "dat" => Some(Format::Dat),
@@ -32,6 +41,8 @@ impl Format {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Header {
     pub format: Option<Format>,
+    /// An event format a line names that astw does not decode (`% evt 2.1`), as named.
+    pub unsupported: Option<String>,
     pub width: Option<u32>,
     pub height: Option<u32>,
     /// Byte position of the first event word.
@@ -85,12 +96,16 @@ pub fn parse_header(bytes: &[u8], path: &str) -> Result<Header, DecodeError> {
             break;
         }
     }
-    let mut header = Header { format: None, width: None, height: None, data_offset: offset as u64, lines };
+    let mut header =
+        Header { format: None, unsupported: None, width: None, height: None, data_offset: offset as u64, lines };
     for line in header.lines.clone() {
         let lower = line.to_ascii_lowercase();
         let (key, rest) = lower.split_once(char::is_whitespace).unwrap_or((lower.as_str(), ""));
         match key {
-            "evt" => header.format = Format::parse(&format!("evt{}", rest.trim())),
+            "evt" if !rest.trim().is_empty() => match Format::parse(&format!("evt{}", rest.trim())) {
+                Some(format) => header.format = Some(format),
+                None => header.unsupported = Some(format!("EVT {}", rest.trim())),
+            },
             "width" => header.width = number(rest),
             "height" => header.height = number(rest),
             "geometry" => {
@@ -109,6 +124,8 @@ pub fn parse_header(bytes: &[u8], path: &str) -> Result<Header, DecodeError> {
                         header.height = number(value);
                     } else if let Some(format) = Format::parse(part) {
                         header.format = Some(format);
+                    } else if !part.is_empty() && !part.contains('=') {
+                        header.unsupported = Some(part.to_ascii_uppercase());
                     }
                 }
             }
@@ -175,5 +192,18 @@ mod tests {
         let header = parse_header(dat, "x.dat").unwrap();
         assert_eq!((header.format, header.width, header.height), (Some(Format::Dat), Some(120), Some(100)));
         assert!(parse_header(b"% unterminated", "x").is_err());
+    }
+
+    /// Prophesee's other formats are named, so that a reader can refuse them by name.
+    #[test]
+    fn formats_astw_does_not_decode_are_named_as_the_header_names_them() {
+        for (raw, named) in
+            [(&b"% evt 2.1\n% geometry 640x480\n"[..], "EVT 2.1"), (b"% format EVT21;height=720;width=1280\n", "EVT21")]
+        {
+            let header = parse_header(raw, "x.raw").unwrap();
+            assert_eq!((header.format, header.unsupported.as_deref()), (None, Some(named)));
+        }
+        let header = parse_header(b"% evt 3.0\n% format EVT3;height=720;width=1280\n", "x.raw").unwrap();
+        assert_eq!((header.format, header.unsupported), (Some(Format::Evt3), None));
     }
 }

@@ -41,6 +41,13 @@ pub enum DecodeError {
     UnknownGeometry { path: String, missing: String, hint: String },
     #[error("{path}: unknown event file format: {reason}; pass format= one of {}", FORMATS.join(", "))]
     UnknownFormat { path: String, reason: String },
+    #[error(
+        "{path}: its header names {named} events, which astw does not decode (of Prophesee's formats it \
+         reads DAT, EVT 2.0 and EVT 3.0); convert the recording to one of those first"
+    )]
+    UnsupportedFormat { path: String, named: String },
+    #[error("{path}: its header says its events are {stated}, not format=\"{asked}\"; drop format= to read them as the header says")]
+    FormatConflict { path: String, stated: &'static str, asked: &'static str },
     /// A whole-file read stopped because its caller asked ([`crate::interrupt`]); the reader
     /// is left part-way through the file.
     #[error("{path}: reading was interrupted")]

@@ -77,10 +77,20 @@ impl Reader {
         (&mut file).take(MAX_HEADER as u64).read_to_end(&mut head).map_err(io)?;
         let mut header = parse_header(&head, path)?;
         let extension = file_path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-        let format = match (options.format, header.format) {
-            (Some(format), _) | (None, Some(format)) => format,
-            (None, None) if extension == "dat" => Format::Dat,
-            (None, None) => {
+        // A format= for a file whose header names its format may only agree with it: read
+        // as another format, its bytes give wrong events rather than an error.
+        let format = match (options.format, header.format, header.unsupported.take()) {
+            (Some(asked), Some(stated), _) if asked != stated => {
+                return Err(DecodeError::FormatConflict {
+                    path: path.to_string(),
+                    stated: stated.title(),
+                    asked: asked.name(),
+                })
+            }
+            (_, None, Some(named)) => return Err(DecodeError::UnsupportedFormat { path: path.to_string(), named }),
+            (Some(format), _, _) | (None, Some(format), _) => format,
+            (None, None, None) if extension == "dat" => Format::Dat,
+            (None, None, None) => {
                 return Err(DecodeError::UnknownFormat {
                     path: path.to_string(),
                     reason: "the header has no '% evt' line and the extension says nothing".into(),
