@@ -169,6 +169,7 @@ def test_bad_options_are_refused_before_any_file_is_read(tmp_path: Path) -> None
     for command, options, message in [
         ("render", ["--max-frames", "0"], "--max-frames must be >= 1"),
         ("render", ["--fps", "-1"], "--fps must be a positive number"),
+        ("render", ["--fps", "1e9"], "a GIF plays at most 50 frames per second"),
         ("render", ["--kind", "voxel", "--bins", "2000"], "bins must be between 1 and 1024"),
     ]:
         result = run(command, source, "-o", str(tmp_path / "w.gif"), *options)
@@ -194,10 +195,16 @@ def test_render_gif_and_demo(tmp_path: Path) -> None:
         "5",
         "--dt-max",
         "20000",
+        "--fps",
+        "50",
     )
     assert result.returncode == 0, result.stderr
     images = imageio.mimread(gif)
     assert len(images) == 5 and images[0].ndim == 3
+    from PIL import Image
+
+    with Image.open(gif) as first:
+        assert first.info["duration"] == 20  # 50 fps: the shortest delay players keep
     pngs = tmp_path / "pngs"
     result = run("render", str(real_path("sparklers_evt2.raw")), "-o", f"{pngs}/", "--max-frames", "3")
     assert result.returncode == 0, result.stderr

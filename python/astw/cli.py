@@ -533,12 +533,9 @@ def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
 def render(args: argparse.Namespace) -> str:
     from .render import output_kind, render_file
 
-    output_kind(args.output)
-
+    output_kind(args.output, args.fps)
     if args.max_frames < 1:
         raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")
-    if not 0 < args.fps < float("inf"):
-        raise ValueError(f"--fps must be a positive number of frames per second, got {args.fps}")
     _config(args, 1, 1)
 
     count = render_file(args.input, args.output, args, _config, _reader_options(args), _cleaning)

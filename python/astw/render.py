@@ -73,18 +73,30 @@ class Painter:
         return image
 
 
-def output_kind(output: str) -> str:
-    """What ``output`` asks for, ``"png"`` (a folder), ``"gif"`` or ``"mp4"``, refused before any
-    work when it cannot be written.
+#: GIF delays are whole hundredths of a second, and players show delays under two as ten.
+GIF_MOST_FPS = 50
 
-    >>> output_kind("windows.mp4"), output_kind("pngs/")
+
+def output_kind(output: str, fps: float) -> str:
+    """What ``output`` asks for, ``"png"`` (a folder), ``"gif"`` or ``"mp4"``, refused before any
+    work when it cannot be written, or played at ``fps`` frames per second.
+
+    >>> output_kind("windows.mp4", 10), output_kind("pngs/", 10)
     ('mp4', 'png')
     """
+    if not 0 < fps < float("inf"):
+        raise ValueError(f"--fps must be a positive number of frames per second, got {fps}")
     if output.endswith(("/", os.sep)) or Path(output).is_dir():
         return "png"
     suffix = Path(output).suffix.lower()
     if suffix not in (".gif", ".mp4"):
         raise ValueError(f"{output}: render writes .mp4, .gif or a folder/ of PNG files")
+    if suffix == ".gif" and fps > GIF_MOST_FPS:
+        raise ValueError(
+            f"{output}: a GIF plays at most {GIF_MOST_FPS} frames per second (its delays are whole "
+            f"hundredths of a second, and players slow shorter ones to a tenth), got --fps {fps:g}; "
+            "write .mp4 for more"
+        )
     folder_exists(Path(output))
     return suffix[1:]
 
@@ -93,7 +105,7 @@ def write_images(images: Iterable[np.ndarray], output: str, fps: float) -> int:
     """Writes RGB images to ``output``: a .mp4, a .gif, or a folder of PNG files. No images is
     an error, and nothing is written."""
     _, imageio = _imports()
-    kind = output_kind(output)
+    kind = output_kind(output, fps)
     images = iter(images)
     first = next(images, None)
     if first is None:
