@@ -257,6 +257,23 @@ def test_options_that_mean_nothing_together_are_refused(tmp_path: Path) -> None:
     assert cutoff.returncode == 2 and "--cutoff applies to --kind stacked_histogram only" in cutoff.stderr
 
 
+def test_info_rates_are_the_same_however_the_file_is_chunked(tmp_path: Path) -> None:
+    """The peak millisecond is counted across chunks (a chunk may end inside one), holding only
+    the last millisecond's count: the same as counting the whole recording at once."""
+    from astw.cli import info
+
+    rng = np.random.default_rng(3)
+    events = np.zeros(5_000, astw.EVENT_DTYPE)
+    events["t"] = np.sort(
+        np.concatenate([rng.integers(0, 40_000, 4_000), 17_000 + rng.integers(0, 900, 1_000)])
+    )
+    np.save(tmp_path / "burst.npy", events)
+    peak = np.unique(events["t"] // 1000, return_counts=True)[1].max() / 1000
+    for chunk_events in [1, 7, 999, 1_000, 5_000, 100_000]:
+        report = info(str(tmp_path / "burst.npy"), {"width": 8, "height": 8}, chunk_events)
+        assert f"peak {peak:.3f} Mev/s" in report and "5,000 events" in report, report
+
+
 def test_info_reports_every_file_it_can(tmp_path: Path) -> None:
     result = run("info", str(real_path("ncars_sample.dat")), str(real_path("sparklers_evt2.raw")))
     assert result.returncode == 2 and "give --width and --height" in result.stderr

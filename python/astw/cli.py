@@ -217,18 +217,26 @@ def info(path: str, options: dict[str, Any], chunk_events: int) -> str:
     """
     events = stream(path, chunk_events, **options)
     count, first, last = 0, None, None
-    per_ms: dict[int, int] = {}
+    # The chunks come in time order: only the last millisecond's count can still grow, so
+    # memory stays flat however long the recording.
+    most, open_ms, in_open = 0, None, 0
     for chunk in events:
+        if len(chunk) == 0:
+            continue
         t = chunk["t"]
         count += len(chunk)
         first = int(t[0]) if first is None else first
         last = int(t[-1])
         bins, counts = np.unique(t // 1000, return_counts=True)
-        for b, c in zip(bins.tolist(), counts.tolist()):
-            per_ms[b] = per_ms.get(b, 0) + c
+        if bins[0] == open_ms:
+            counts[0] += in_open
+        else:
+            most = max(most, in_open)
+        most = max(most, int(counts[:-1].max(initial=0)))
+        open_ms, in_open = int(bins[-1]), int(counts[-1])
     span = (last - first) if count and first is not None and last is not None else 0
     mean = count / span if span else 0.0
-    peak = max(per_ms.values(), default=0) / 1000
+    peak = max(most, in_open) / 1000
     return (
         f"{path}\n  format {events.format}, {events.width} x {events.height}\n"
         f"  {count:,} events over {span / 1e3:,.1f} ms\n"
