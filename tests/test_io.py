@@ -366,6 +366,90 @@ def test_an_hdf5_index_of_another_convention_skips_no_event_of_the_range(tmp_pat
     )
 
 
+PROPHESEE_CD = np.dtype(
+    {
+        "names": ["x", "y", "p", "t"],
+        "formats": ["<u2", "<u2", "<i2", "<i8"],
+        "offsets": [0, 2, 4, 8],
+        "itemsize": 16,
+    }
+)
+
+
+def prophesee_file(path: Path, events: np.ndarray, geometry: bytes | None, **dataset: Any) -> Path:
+    """An HDF5 event file in the layout of Prophesee's ``metavision_file_to_hdf5`` (whose ECF
+    compression needs Prophesee's plugin: these use HDF5's own filters, or none)."""
+    h5py = pytest.importorskip("h5py")
+    rows = np.zeros(len(events), PROPHESEE_CD)
+    for name in "xytp":
+        rows[name] = events[name]
+    with h5py.File(path, "w") as file:
+        if geometry is not None:
+            file.attrs["geometry"] = geometry
+        file.attrs["format"] = b"ECF"
+        file.create_group("CD").create_dataset("events", data=rows, maxshape=(None,), **dataset)
+        file.create_group("EXT_TRIGGER").create_dataset("events", shape=(0,), dtype="<i8")
+    return path
+
+
+def test_prophesee_hdf5_files_are_read_as_their_layout_says(tmp_path: Path) -> None:
+    """Prophesee's own HDF5 layout: a compound ``CD/events`` and a ``geometry`` attribute. The
+    events, time ranges (found by bisection) and chunks equal the source's."""
+    events = astw.synthetic.bars(96, 64, duration=200_000, noise_rate=2.0, t_start=5_000_000).events
+    t = events["t"]
+    path = prophesee_file(tmp_path / "rec.hdf5", events, b"96x64", chunks=(1024,), compression="gzip")
+    recording = astw.read(path)
+    assert (recording.format, recording.width, recording.height) == ("hdf5", 96, 64)
+    assert recording.events.tobytes() == events.tobytes()
+    for t_start, t_end in [
+        (5_050_000, 5_120_000),
+        (4_000_000, 5_000_300),
+        (int(t[777]), int(t[778])),
+        (6 << 20, None),
+    ]:
+        ranged = astw.read(path, t_start=t_start, t_end=t_end).events
+        keep = (t >= t_start) & (t < (t_end if t_end is not None else t[-1] + 1))
+        assert ranged.tobytes() == events[keep].tobytes(), (t_start, t_end)
+    chunks = list(astw.stream(path, chunk_events=3_001, t_start=5_010_000))
+    assert max(len(c) for c in chunks) <= 3_001
+    assert np.concatenate(chunks).tobytes() == events[t >= 5_010_000].tobytes()
+    # Without its geometry the size is asked for, as for any file that does not say.
+    bare = prophesee_file(tmp_path / "bare.hdf5", events, None)
+    with pytest.raises(ValueError, match="the sensor size is not in the file"):
+        astw.read(bare)
+    assert astw.read(bare, width=96, height=64).events.tobytes() == events.tobytes()
+
+
+def test_prophesee_hdf5_files_astw_cannot_read_say_why(tmp_path: Path) -> None:
+    h5py = pytest.importorskip("h5py")
+    events = astw.synthetic.bars(32, 24, duration=10_000).events
+    for geometry in (b"96 by 64", b"96x"):
+        with pytest.raises(ValueError, match="the geometry attribute must read WIDTHxHEIGHT"):
+            astw.read(prophesee_file(tmp_path / "g.hdf5", events, geometry))
+    flat = tmp_path / "flat.hdf5"
+    with h5py.File(flat, "w") as file:
+        file.create_dataset("CD/events", data=np.zeros(3, [("x", "<u2"), ("t", "<i8")]))
+    with pytest.raises(ValueError, match="CD/events must be a 1-D dataset of fields x, y, p, t"):
+        astw.read(flat)
+    # ECF, as Prophesee writes it, where HDF5 has no plugin for it: the chunk is written as
+    # it is stored, so that only the missing filter stands in the way.
+    ecf = tmp_path / "ecf.hdf5"
+    with h5py.File(ecf, "w") as file:
+        file.attrs["geometry"] = b"32x24"
+        cd = file.create_dataset(
+            "CD/events",
+            shape=(4,),
+            chunks=(4,),
+            dtype=PROPHESEE_CD,
+            compression=0x8ECF,
+            allow_unknown_filter=True,
+        )
+        cd.id.write_direct_chunk((0,), b"an ECF-compressed chunk", 0)
+    if not h5py.h5z.filter_avail(0x8ECF):
+        with pytest.raises(ValueError, match="compressed with Prophesee's ECF codec.*hdf5_ecf plugin"):
+            astw.read(ecf)
+
+
 def test_aedat4_through_aedat(tmp_path: Path) -> None:
     pytest.importorskip("aedat")
     dv = pytest.importorskip("dv_processing")

@@ -457,6 +457,22 @@ def hdf5_bytes(tmp_path: Path) -> bytes:
     return path.read_bytes()
 
 
+def prophesee_hdf5_bytes(tmp_path: Path) -> bytes:
+    h5py = pytest.importorskip("h5py")
+    rows = np.zeros(500, [("x", "<u2"), ("y", "<u2"), ("p", "<i2"), ("t", "<i8")])
+    rows["x"], rows["y"], rows["p"], rows["t"] = (
+        np.arange(500) % 64,
+        np.arange(500) % 48,
+        1,
+        np.arange(500) * 3,
+    )
+    path = tmp_path / "source.hdf5"
+    with h5py.File(path, "w") as file:
+        file.attrs["geometry"] = b"64x48"
+        file.create_dataset("CD/events", data=rows, chunks=(64,), compression="gzip")
+    return path.read_bytes()
+
+
 def npy_bytes(tmp_path: Path) -> bytes:
     events = np.zeros(400, dtype=astw.EVENT_DTYPE)
     events["x"], events["y"], events["t"], events["p"] = np.arange(400) % 64, 3, np.arange(400) * 5, 1
@@ -465,7 +481,8 @@ def npy_bytes(tmp_path: Path) -> bytes:
 
 
 @pytest.mark.parametrize(
-    ("suffix", "make"), [(".aedat4", aedat4_bytes), (".h5", hdf5_bytes), (".npy", npy_bytes)]
+    ("suffix", "make"),
+    [(".aedat4", aedat4_bytes), (".h5", hdf5_bytes), (".hdf5", prophesee_hdf5_bytes), (".npy", npy_bytes)],
 )
 def test_mutated_files_of_every_python_backend_raise_only_value_or_os_errors(
     tmp_path: Path, suffix: str, make: Any

@@ -1,6 +1,6 @@
 """Event files in: ``astw.read`` (whole recordings) and ``astw.stream`` (bounded chunks).
 
-DAT, EVT 2.0 and EVT 3.0 are decoded in Rust; HDF5 (DSEC and RVT layouts), AEDAT4 and
+DAT, EVT 2.0 and EVT 3.0 are decoded in Rust; HDF5 (DSEC, RVT, Prophesee layouts), AEDAT4 and
 ``.npy`` by their libraries (``_readers``). Every backend yields ``EVENT_DTYPE`` chunks under
 one policy, the engine's, for the sensor, time order and time ranges.
 """
@@ -42,7 +42,7 @@ class EventStream:
 
     ``format``: one of ``FORMATS``, else from the content and the extension. Sensor size comes
     from the file when it says so, else from ``width``/``height``. ``t_start``/``t_end`` keep
-    ``t_start <= t < t_end`` (DAT and DSEC HDF5 seek there unless clamped). Out-of-order timestamps
+    ``t_start <= t < t_end`` (DAT and HDF5 seek there unless clamped). Out-of-order timestamps
     raise ``ValueError`` naming the position unless ``monotonic="clamp"``.
 
     >>> np.save("scene.npy", astw.synthetic.bars(640, 480, duration=50_000).events)  # or a .raw, .dat, ...

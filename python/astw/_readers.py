@@ -1,5 +1,5 @@
 """The readers of event files that other libraries decode: ``.npy`` (NumPy), HDF5 in the
-DSEC and RVT layouts (h5py, with hdf5plugin's filters) and AEDAT4 (the ``aedat`` package).
+DSEC, RVT and Prophesee layouts (h5py, with hdf5plugin's filters) and AEDAT4 (the ``aedat`` package).
 Each checks the file's layout, brings its columns to integers and passes them through the
 engine's file policy (``ColumnPolicy``), so that they keep and refuse what the Rust decoders
 do; every failure is a ``ValueError`` naming the file."""
@@ -12,7 +12,7 @@ import os
 import struct
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -110,7 +110,8 @@ def _slices(
 
 
 def hdf5(stream: EventStream) -> Iterator[np.ndarray]:
-    """The chunks of an HDF5 file of DSEC's or RVT's layout, from ``ms_to_idx`` on for ``t_start``."""
+    """The chunks of an HDF5 file of DSEC's, RVT's or Prophesee's layout, from the first event
+    of ``t_start`` on."""
     try:
         import h5py
     except ImportError:
@@ -126,19 +127,14 @@ def hdf5(stream: EventStream) -> Iterator[np.ndarray]:
     except (OSError, ValueError) as error:
         raise ValueError(f"{stream.path}: not a readable HDF5 file ({error})") from None
     try:
-        events, offset, found, start = _hdf5_layout(stream, file)
+        prophesee = "CD" in file and "events" not in file
+        read, n, found, start = (_prophesee_layout if prophesee else _dsec_layout)(stream, file)
         policy = _policy(stream, found)
     except BaseException:
         file.close()
         raise
+    start = max(0, start - _astw._SEEK_MARGIN)
     policy.skip(start)
-    n = len(events["t"])
-
-    def read(a: int, b: int) -> tuple[np.ndarray, ...]:
-        t = _integers(stream.path, "t", events["t"][a:b])
-        if offset and t.size and not (-_LIMIT - offset <= t.min() and t.max() <= _LIMIT - offset):
-            raise ValueError(f"{stream.path}: t_offset {offset} moves timestamps beyond ±2^62")
-        return events["x"][a:b], events["y"][a:b], t + offset, events["p"][a:b]
 
     def chunks() -> Iterator[np.ndarray]:
         with file:
@@ -147,41 +143,45 @@ def hdf5(stream: EventStream) -> Iterator[np.ndarray]:
     return chunks()
 
 
-def _hdf5_layout(stream: EventStream, file: Any) -> tuple[Any, int, tuple[int, int] | None, int]:
-    """The DSEC/RVT layout of an open HDF5 file, checked: its event datasets, ``t_offset``,
-    the sensor size it gives, and the first event to read (``ms_to_idx`` for ``t_start``)."""
+def _scalar(stream: EventStream, name: str, value: Any) -> int:
+    value = np.asarray(value)
+    if value.ndim != 0 or value.dtype.kind not in "iu" or not -_LIMIT <= int(value) <= _LIMIT:
+        raise ValueError(f"{stream.path}: {name} must be an integer within ±2^62, got {value!r}")
+    return int(value)
+
+
+def _dsec_layout(stream: EventStream, file: Any) -> tuple[Any, int, tuple[int, int] | None, int]:
+    """The DSEC/RVT layout of an open HDF5 file, checked: how to read its columns, its events,
+    the sensor size it gives, and the first event of ``t_start`` (by ``ms_to_idx``)."""
     bad = f"{stream.path}: an HDF5 event file needs 1-D integer datasets events/x, events/y, events/t, "
     bad += "events/p"
     if "events" not in file or not all(k in file["events"] for k in "xytp"):
-        raise ValueError(f"{bad} of one length (DSEC, RVT)")
+        raise ValueError(f"{bad} of one length (DSEC, RVT), or a dataset CD/events (Prophesee)")
     events = file["events"]
     shapes = {k: getattr(events[k], "shape", None) for k in "xytp"}
     if any(shape is None or len(shape) != 1 for shape in shapes.values()) or len(set(shapes.values())) != 1:
         raise ValueError(f"{bad} of one length; got shapes {shapes}")
-
-    def scalar(name: str, value: Any) -> int:
-        value = np.asarray(value)
-        if value.ndim != 0 or value.dtype.kind not in "iu" or not -_LIMIT <= int(value) <= _LIMIT:
-            raise ValueError(f"{stream.path}: {name} must be an integer within ±2^62, got {value!r}")
-        return int(value)
-
-    offset = scalar("t_offset", file["t_offset"][()]) if "t_offset" in file else 0
+    offset = _scalar(stream, "t_offset", file["t_offset"][()]) if "t_offset" in file else 0
     found = None
     if "width" in file.attrs and "height" in file.attrs:
         found = (
-            scalar("the width attribute", file.attrs["width"]),
-            scalar("the height attribute", file.attrs["height"]),
+            _scalar(stream, "the width attribute", file.attrs["width"]),
+            _scalar(stream, "the height attribute", file.attrs["height"]),
         )
     elif "width" in events and "height" in events:  # RVT's layout: events/width, events/height
         found = (
-            scalar("events/width", events["width"][()]),
-            scalar("events/height", events["height"][()]),
+            _scalar(stream, "events/width", events["width"][()]),
+            _scalar(stream, "events/height", events["height"][()]),
         )
-    start, n, t_start = 0, len(events["t"]), stream._options["t_start"]
-    # A clamped file is read from its start, as a clamped DAT is: its running maximum then
-    # equals the whole read's.
-    clamped = stream._options["monotonic"] == "clamp"
-    if t_start is not None and not clamped and "ms_to_idx" in file and len(file["ms_to_idx"]):
+
+    def read(a: int, b: int) -> tuple[np.ndarray, ...]:
+        t = _integers(stream.path, "t", events["t"][a:b])
+        if offset and t.size and not (-_LIMIT - offset <= t.min() and t.max() <= _LIMIT - offset):
+            raise ValueError(f"{stream.path}: t_offset {offset} moves timestamps beyond ±2^62")
+        return events["x"][a:b], events["y"][a:b], t + offset, events["p"][a:b]
+
+    n, t_start, start = len(events["t"]), _seek_to(stream), 0
+    if t_start is not None and "ms_to_idx" in file and len(file["ms_to_idx"]):
         # ms_to_idx[m]: first event at or after m milliseconds (relative to t_offset).
         table = file["ms_to_idx"]
         if len(table.shape) != 1 or table.dtype.kind not in "iu":
@@ -192,26 +192,79 @@ def _hdf5_layout(stream: EventStream, file: Any) -> tuple[Any, int, tuple[int, i
         start = int(table[min(max(m, 0), len(table) - 1)]) if m >= 0 else 0
         if not 0 <= start <= n:
             raise ValueError(f"{stream.path}: ms_to_idx points at event {start}, outside the {n} events")
-        if start and int(events["t"][start - 1]) + offset >= t_start:
+        times = _Times(lambda i: int(events["t"][i]) + offset, n)
+        if start and times[start - 1] >= t_start:
             # A table of another convention (times from the first event, say) would skip
             # events of the range: found by bisection over the times instead.
-            start = bisect.bisect_left(_Times(events["t"], offset), t_start, hi=start)
-        start = max(0, start - _astw._SEEK_MARGIN)
-    return events, offset, found, start
+            start = bisect.bisect_left(times, t_start, hi=start)
+    return read, n, found, start
+
+
+def _prophesee_layout(stream: EventStream, file: Any) -> tuple[Any, int, tuple[int, int] | None, int]:
+    """Prophesee's own HDF5 event files (``metavision_file_to_hdf5``): a 1-D compound dataset
+    ``CD/events`` of x, y, p, t and the sensor in the root's ``geometry`` attribute
+    (``"1280x720"``), the first event of ``t_start`` found by bisection over the times. Their
+    events are compressed with Prophesee's ECF codec, which HDF5 reads through Prophesee's
+    ``hdf5_ecf`` filter plugin (found by ``HDF5_PLUGIN_PATH``)."""
+    import h5py
+
+    events = file["CD"].get("events") if isinstance(file["CD"], h5py.Group) else None
+    names = set(getattr(getattr(events, "dtype", None), "names", None) or ())
+    if not isinstance(events, h5py.Dataset) or events.ndim != 1 or not set("xypt") <= names:
+        got = f"{events.dtype} of shape {events.shape}" if isinstance(events, h5py.Dataset) else "none"
+        raise ValueError(f"{stream.path}: CD/events must be a 1-D dataset of fields x, y, p, t, got {got}")
+    plist = events.id.get_create_plist()
+    for code, _, _, name in (plist.get_filter(i) for i in range(plist.get_nfilters())):
+        if not h5py.h5z.filter_avail(code):
+            codec = (
+                "Prophesee's ECF codec"
+                if code == 0x8ECF
+                else f"filter {code} ({name.decode(errors='replace')})"
+            )
+            raise ValueError(
+                f"{stream.path}: its events are compressed with {codec}, which this HDF5 cannot "
+                "decompress: install Prophesee's hdf5_ecf plugin and point HDF5_PLUGIN_PATH at it, "
+                "or convert the recording to EVT 3.0"
+            )
+    found = None
+    if "geometry" in file.attrs:
+        text = file.attrs["geometry"]
+        text = text.decode(errors="replace") if isinstance(text, bytes) else str(text)
+        sides = text.lower().split("x")
+        if len(sides) != 2 or not all(side.strip().isdigit() for side in sides):
+            raise ValueError(f"{stream.path}: the geometry attribute must read WIDTHxHEIGHT, got {text!r}")
+        found = (int(sides[0]), int(sides[1]))
+
+    def read(a: int, b: int) -> tuple[np.ndarray, ...]:
+        rows = events[a:b]  # one read of the compound rows, not one per field
+        return rows["x"], rows["y"], rows["t"], rows["p"]
+
+    t_start = _seek_to(stream)
+    times = _Times(lambda i: int(events[i]["t"]), len(events))
+    return read, len(events), found, 0 if t_start is None else bisect.bisect_left(times, t_start)
+
+
+def _seek_to(stream: EventStream) -> int | None:
+    """The ``t_start`` a file's reading may start near, found in its index or times: none for
+    a clamped file, read from its start as a clamped DAT is (its running maximum then equals
+    the whole read's)."""
+    clamped = stream._options["monotonic"] == "clamp"
+    t_start: int | None = None if clamped else stream._options["t_start"]
+    return t_start
 
 
 class _Times:
-    """An HDF5 dataset of times read one element at a time, shifted by ``offset``, for
-    ``bisect``, which reads about log2(n) of them."""
+    """An HDF5 file's event times, read one at a time by ``at(i)``, for ``bisect``, which reads
+    about log2(n) of them."""
 
-    def __init__(self, t: Any, offset: int) -> None:
-        self.t, self.offset = t, offset
+    def __init__(self, at: Callable[[int], int], n: int) -> None:
+        self.at, self.n = at, n
 
     def __len__(self) -> int:
-        return len(self.t)
+        return self.n
 
     def __getitem__(self, index: int) -> int:
-        return int(self.t[index]) + self.offset
+        return self.at(index)
 
 
 def aedat4(stream: EventStream) -> Iterator[np.ndarray]:
