@@ -368,11 +368,14 @@ def _packet_offset(path: str, index: int) -> int:
     """The byte offset of packet ``index`` of an AEDAT4 file, from its framing: the 14-byte
     magic, an int32-sized header, then packets of int32 stream id, int32 size and payload."""
     with open(path, "rb") as file:
-        data = file.read()
-    position = 18 + max(0, int.from_bytes(data[14:18], "little", signed=True))
-    for _ in range(index):
-        size = int.from_bytes(data[position + 4 : position + 8], "little", signed=True)
-        if position + 8 + size > len(data) or size < 0:
-            break
-        position += 8 + size
-    return min(position, len(data))
+        length = file.seek(0, os.SEEK_END)
+        file.seek(14)
+        position = 18 + max(0, int.from_bytes(file.read(4), "little", signed=True))
+        for _ in range(index):
+            # Packet by packet, reading only their framing: the file may be far larger than memory.
+            file.seek(position + 4)
+            size = int.from_bytes(file.read(4), "little", signed=True)
+            if position + 8 + size > length or size < 0:
+                break
+            position += 8 + size
+    return min(position, length)
