@@ -268,6 +268,28 @@ def test_truncated_files_name_the_byte_offset(tmp_path: Path) -> None:
             astw.read(cut, width=120, height=100)
 
 
+def test_a_stream_that_stopped_at_an_error_never_seems_to_end(tmp_path: Path) -> None:
+    """After an error part-way, a stream's reader is gone: a later ``next`` or loop used to end
+    quietly, as if the file had, with the events after the error never read."""
+    late = astw.synthetic.bars(64, 48, duration=60_000).events
+    late["t"][6_000] = 0  # out of order, in the second chunk
+    np.save(tmp_path / "late.npy", late)
+    words = np.array([0x8 << 28, *(1 << 28 | 5 << 22 | 3 << 11 | 2 for _ in range(3_000))], "<u4").tobytes()
+    (tmp_path / "cut.raw").write_bytes(b"% evt 2.0\n% geometry 8x8\n" + words + b"\x00")
+    for path in [tmp_path / "late.npy", tmp_path / "cut.raw"]:
+        chunks = astw.stream(
+            path, chunk_events=1_000 if path.suffix == ".raw" else 5_000, width=64, height=48
+        )
+        assert len(next(chunks)) > 0
+        with pytest.raises(ValueError, match="out of order|truncated"):
+            list(chunks)
+        for _ in range(2):
+            with pytest.raises(RuntimeError, match=f"this stream stopped at ValueError: .*{path.name}"):
+                next(chunks)
+        with pytest.raises(RuntimeError, match="open it again with astw.stream"):
+            list(chunks)
+
+
 def test_fuzzed_files_decode_or_raise_value_error(tmp_path: Path) -> None:
     """Thousands of truncated and byte-mutated sample prefixes: never a crash or a hang."""
     rng = np.random.default_rng(1234)

@@ -839,6 +839,36 @@ def test_tonic_metadata_beyond_memory_is_a_memory_error() -> None:
     assert result.stdout.split() == ["refused", "300"], result.stdout
 
 
+def evt3_file(path: Path, events: int) -> Path:
+    """An EVT 3.0 file of ``events`` events at one time and row, one 2-byte word each: 13 bytes
+    decoded for every 2 read."""
+    words = np.empty(events + 3, "<u2")
+    words[:3] = [0x8 << 12, 0x6 << 12 | 5, 10]  # time high, time low, row 10
+    words[3:] = 0x2 << 12 | 1 << 11 | (np.arange(events) % 1280)  # one event a word: x, ON
+    path.write_bytes(b"% evt 3.0\n% geometry 1280x720\n% end\n" + words.tobytes())
+    return path
+
+
+def test_a_file_read_beyond_memory_is_a_memory_error_and_one_that_fits_is_read(tmp_path: Path) -> None:
+    """Read whole, 60 million events (780 MB decoded) do not fit under 700 MB: the growing output
+    used to abort the process, and now raises MemoryError; the stream read then refuses every
+    later chunk, where it would have ended as if the file had. 25 million (325 MB) under 1.5 GB
+    were refused, since their worst-case output (3.6 GB: an EVT 3.0 word may hold 12 events) was
+    asked for at once; now the output grows as it fills."""
+    big, fits = evt3_file(tmp_path / "big.raw", 60_000_000), evt3_file(tmp_path / "fits.raw", 25_000_000)
+    code = (
+        f"try:\n    astw.read({str(big)!r})\nexcept MemoryError as error:\n"
+        "    assert 'astw.stream(path, chunk_events=' in str(error), error\n    print('refused')\n"
+        f"events = astw.stream({str(big)!r}, chunk_events=80_000_000)\n"
+        "try:\n    next(events)\nexcept MemoryError:\n    print('refused')\n"
+        "try:\n    next(events)\nexcept RuntimeError as error:\n"
+        "    assert 'this stream stopped at MemoryError' in str(error), error\n    print('stopped')\n"
+        f"print(sum(len(chunk) for chunk in astw.stream({str(big)!r}, chunk_events=5_000_000)))\n"
+    )
+    assert limited(code, 700).stdout.split() == ["refused", "refused", "stopped", "60000000"]
+    assert limited(f"print(len(astw.read({str(fits)!r}).events))\n", 1_500).stdout.split() == ["25000000"]
+
+
 def test_a_live_stream_takes_a_push_after_a_minute_without_events_under_a_memory_limit() -> None:
     """1280 x 720 in 1 ms chunks of 20,000 events, then a minute without any: the bound of a
     window per dt_min (60,000 windows, 55 GB of grids) cannot be reserved, so each push is run

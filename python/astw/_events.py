@@ -141,9 +141,7 @@ def times(at: Any) -> npt.NDArray[np.int64]:
     >>> times(5_000)
     array([5000])
     """
-    values = np.asarray(at)
-    if values.ndim == 0:
-        values = values.reshape(1)
+    values = np.atleast_1d(at)
     if values.ndim != 1:
         raise ValueError(f"at must be a 1-D array of times, got shape {values.shape}")
     if values.size and values.dtype.kind not in "iu":

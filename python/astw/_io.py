@@ -8,6 +8,7 @@ one policy, the engine's, for the sensor, time order and time ranges.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 from collections.abc import Iterator
 from typing import Any
@@ -37,8 +38,8 @@ def _backend(path: str, format: str | None) -> str | None:
 class EventStream:
     """An event file as an iterator of ``EVENT_DTYPE`` chunks of about ``chunk_events`` events,
     with flat memory whatever the file's size. ``width``, ``height`` and ``format`` are known
-    as soon as it is opened. One pass, like an open file: a second loop over the same stream
-    yields nothing, so read the file again with a new ``astw.stream(...)``.
+    as soon as it is opened. One pass, like an open file: a second loop yields nothing, and
+    after an error every call raises ``RuntimeError``; read the file again with a new stream.
 
     ``format``: one of ``FORMATS``, else from the content and the extension. Sensor size comes
     from the file when it says so, else from ``width``/``height``. ``t_start``/``t_end`` keep
@@ -65,10 +66,9 @@ class EventStream:
         t_end: int | None = None,
         monotonic: str = "error",
     ) -> None:
-        self.path = os.fsdecode(path)
-        chunk_events = _astw._count("chunk_events", chunk_events)
+        self.path, self._failed = os.fsdecode(path), ""
+        self.chunk_events = _astw._count("chunk_events", chunk_events)
         _astw.check_options(format, width, height, monotonic, t_start, t_end)
-        self.chunk_events = chunk_events
         self._options: dict[str, Any] = dict(
             width=width, height=height, monotonic=monotonic, t_start=t_start, t_end=t_end
         )
@@ -86,10 +86,19 @@ class EventStream:
             self._chunks = getattr(_readers, kind)(self)
 
     def __iter__(self) -> Iterator[np.ndarray]:
-        return self._chunks
+        return self
 
     def __next__(self) -> np.ndarray:
-        return next(self._chunks)
+        if self._failed:
+            raise RuntimeError(self._failed)
+        try:
+            return next(self._chunks)
+        except StopIteration:
+            raise
+        except BaseException as error:  # the generator is over: the next call would seem the end
+            self._failed = f"this stream stopped at {type(error).__name__}: {error}; the rest of {self.path}"
+            self._failed += f" was never read: open it again with astw.stream({self.path!r}, ...)"
+            raise
 
     def __repr__(self) -> str:
         return f"EventStream({self.path!r}, format={self.format!r}, width={self.width}, height={self.height})"
@@ -111,9 +120,7 @@ class EventStream:
         >>> list(events), len(first)
         ([], 20160)
         """
-        closing = getattr(self._chunks, "close", None)
-        if closing is not None:
-            closing()
+        getattr(self._chunks, "close", lambda: None)()
         self._chunks = iter(())
         self.__dict__.pop("_reader", None)
 
@@ -124,11 +131,7 @@ class EventStream:
         self.close()
 
     def _rust(self) -> Iterator[np.ndarray]:
-        while True:
-            chunk: np.ndarray = self._reader.next_chunk(self.chunk_events)
-            if not len(chunk):
-                return
-            yield chunk
+        return itertools.takewhile(len, map(self._reader.next_chunk, itertools.repeat(self.chunk_events)))
 
 
 #: Opens an event file for reading in chunks: ``astw.stream(path, chunk_events, **options)``
@@ -192,15 +195,14 @@ def read(
         # Straight to the Rust reader: one output sized for the file, no chunks to join.
         reader = _astw.Reader(path, format, **options)
         bound = reader.max_remaining_bytes
-        if bound > _MAX_RESERVE:
-            decoded = reader.read_all()
-        else:
+        try:
             # np.empty: NumPy's allocator (huge pages for large arrays) and no zeroing; the
             # pages past what is written are never touched.
-            buffer = np.empty(bound, dtype=np.uint8)
-            decoded = buffer[: reader.read_into(buffer)].view(EVENT_DTYPE)
+            out = np.empty(bound, dtype=np.uint8) if bound <= _MAX_RESERVE else None
+        except MemoryError:  # a worst case the OS will not lend (an address-space limit)
+            out = None
+        decoded = reader.read_all() if out is None else out[: reader.read_into(out)].view(EVENT_DTYPE)
         return Recording(decoded, reader.width, reader.height, reader.format, path)
     events = stream(path, 1 << 22, format=kind, **options)
-    chunks = list(events)
-    data = np.concatenate(chunks) if chunks else np.zeros(0, dtype=EVENT_DTYPE)
+    data = np.concatenate([np.zeros(0, EVENT_DTYPE), *events])
     return Recording(data, events.width, events.height, events.format, events.path)

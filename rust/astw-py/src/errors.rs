@@ -73,6 +73,7 @@ pub(crate) fn decode_error(error: DecodeError) -> PyErr {
             _ => PyOSError::new_err(error.to_string()),
         },
         DecodeError::Interrupted { .. } => PyKeyboardInterrupt::new_err(error.to_string()),
+        DecodeError::OutOfMemory { .. } => PyMemoryError::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),
     }
 }

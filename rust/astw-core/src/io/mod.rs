@@ -48,6 +48,11 @@ pub enum DecodeError {
     UnsupportedFormat { path: String, named: String },
     #[error("{path}: its header says its events are {stated}, not format=\"{asked}\"; drop format= to read them as the header says")]
     FormatConflict { path: String, stated: &'static str, asked: &'static str },
+    #[error(
+        "{path}: its events took more than {bytes} bytes, and this process cannot allocate more: \
+         read it a chunk at a time, astw.stream(path, chunk_events=...)"
+    )]
+    OutOfMemory { path: String, bytes: usize },
     /// A whole-file read stopped because its caller asked ([`crate::interrupt`]); the reader
     /// is left part-way through the file.
     #[error("{path}: reading was interrupted")]

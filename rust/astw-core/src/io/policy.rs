@@ -2,7 +2,7 @@
 //! the same sensor, time-order and time-range rules as the Rust decoders, through the same
 //! [`Sink`], so every format keeps and refuses the same events with the same messages.
 
-use super::reader::{geometry_of, Growing};
+use super::reader::{geometry_of, Growing, Records};
 use super::{DecodeError, EmitError, Monotonic, Raw, ReaderOptions, Sink, BATCH};
 
 /// The policy's state across the chunks of one file.
@@ -119,9 +119,13 @@ impl ColumnPolicy {
                 break;
             }
         }
-        (self.last_t, self.decoded, self.past_end) = (sink.last_t, sink.decoded, sink.past_end);
+        let (last_t, decoded, past_end, overflow) = (sink.last_t, sink.decoded, sink.past_end, sink.overflow);
+        // A chunk whose records could not all be held changes nothing: it can be given again.
+        if overflow || !records.finish() {
+            return Err(DecodeError::OutOfMemory { path: self.path.clone(), bytes: records.byte_len() });
+        }
+        (self.last_t, self.decoded, self.past_end) = (last_t, decoded, past_end);
         result?;
-        records.finish();
         Ok(vec)
     }
 

@@ -55,6 +55,9 @@ pub struct Reader {
     last_t: i64,
     decoded: u64,
     done: bool,
+    /// Set where an output could not grow: the bytes it held. Every later read is refused
+    /// alike, since the events of that read were decoded and lost.
+    exhausted: Option<usize>,
 }
 
 impl std::fmt::Debug for Reader {
@@ -148,6 +151,7 @@ impl Reader {
             last_t: i64::MIN,
             decoded: skipped,
             done: false,
+            exhausted: None,
         })
     }
 
@@ -170,15 +174,35 @@ impl Reader {
     /// The next events as packed `EVENT_DTYPE` records: about `max_events` (a vector word may
     /// add up to 11 more), fewer at the end, none once the file (or the time range) is done.
     pub fn next_chunk(&mut self, max_events: usize) -> Result<Vec<u8>, DecodeError> {
-        let mut records = Vec::with_capacity(max_events.min(1 << 22) * crate::EVENT_RECORD_SIZE);
+        let mut records = Vec::new();
+        // Only a start: where it cannot be had, the records grow as they come.
+        let _ = records.try_reserve_exact(max_events.min(1 << 22) * crate::EVENT_RECORD_SIZE);
         let mut growing = Growing::new(&mut records);
         let decoded = self.decode_into(&mut growing, max_events);
-        growing.finish();
-        decoded.map(|()| records)
+        self.finished(growing, decoded)?;
+        Ok(records)
+    }
+
+    /// `decoded`, unless the records it went into could not all be held.
+    fn finished(&mut self, mut growing: Growing<'_>, decoded: Result<(), DecodeError>) -> Result<(), DecodeError> {
+        match (decoded, growing.finish()) {
+            (Err(error), _) => Err(error),
+            (Ok(()), true) => Ok(()),
+            (Ok(()), false) => Err(self.exhausted_at(growing.byte_len())),
+        }
+    }
+
+    /// The refusal of a read whose output could not grow past `bytes`, this one's and every later one's.
+    fn exhausted_at(&mut self, bytes: usize) -> DecodeError {
+        let bytes = *self.exhausted.get_or_insert(bytes);
+        DecodeError::OutOfMemory { path: self.path.clone(), bytes }
     }
 
     /// Appends about `max_events` more events to `records`.
     fn decode_into(&mut self, records: &mut impl Records, max_events: usize) -> Result<(), DecodeError> {
+        if let Some(bytes) = self.exhausted {
+            return Err(self.exhausted_at(bytes));
+        }
         let first = records.byte_len();
         let word = self.decoder.word();
         while !self.done {
@@ -222,6 +246,9 @@ impl Reader {
             (self.last_t, self.decoded) = (sink.last_t, sink.decoded);
             let used =
                 decoded.map_err(|(offset, error)| error.into_decode(&self.path, offset, self.width, self.height))?;
+            if overflow && records.exhausted() {
+                return Err(self.exhausted_at(records.byte_len()));
+            }
             if overflow {
                 return Err(DecodeError::Corrupt {
                     path: self.path.clone(),
@@ -252,11 +279,13 @@ impl Reader {
             Format::Evt3 => 0.5,
         };
         let estimate = ((remaining as f64 * per_byte) as usize).min(1 << 28);
-        let mut all: Vec<u8> = Vec::with_capacity(estimate * crate::EVENT_RECORD_SIZE);
+        let mut all: Vec<u8> = Vec::new();
+        // Only a start: where it cannot be had, the records grow as they come.
+        let _ = all.try_reserve_exact(estimate * crate::EVENT_RECORD_SIZE);
         let mut growing = Growing::new(&mut all);
         let decoded = self.decode_all(&mut growing);
-        growing.finish();
-        decoded.map(|()| all)
+        self.finished(growing, decoded)?;
+        Ok(all)
     }
 
     /// Decodes to the end of the file a piece at a time, asking between pieces whether to
@@ -352,6 +381,10 @@ pub(crate) trait Records {
     /// Keeps the first `n` records written into the last `spare`.
     fn commit(&mut self, n: usize);
     fn byte_len(&self) -> usize;
+    /// Whether a `None` from `spare` means memory ran out (else a fixed buffer is full).
+    fn exhausted(&self) -> bool {
+        false
+    }
     fn len_records_from(&self, first: usize) -> usize {
         (self.byte_len() - first) / crate::EVENT_RECORD_SIZE
     }
@@ -380,30 +413,43 @@ const STAGE: usize = 256 * crate::EVENT_RECORD_SIZE;
 
 /// A vector, appended a batch at a time from a stage that stays in cache, so the vector
 /// grows by whole batches (a `Vec`'s spare capacity cannot be written without `unsafe`).
+/// Where it cannot grow, it takes no more records (`spare` gives `None`): a refusal to make,
+/// where the allocator would abort the process.
 pub(crate) struct Growing<'a> {
     vec: &'a mut Vec<u8>,
     stage: [u8; STAGE],
     staged: usize,
+    failed: bool,
 }
 
 impl<'a> Growing<'a> {
     pub(crate) fn new(vec: &'a mut Vec<u8>) -> Self {
-        Growing { vec, stage: [0; STAGE], staged: 0 }
+        Growing { vec, stage: [0; STAGE], staged: 0, failed: false }
     }
 
-    pub(crate) fn finish(&mut self) {
-        self.vec.extend_from_slice(&self.stage[..self.staged]);
-        self.staged = 0;
+    /// Appends the staged records; `false` where the vector could not hold every record given.
+    pub(crate) fn finish(&mut self) -> bool {
+        let staged = std::mem::take(&mut self.staged);
+        // Doubling, else exactly what is staged: near the limit the exact growth may still fit.
+        let room = self.vec.try_reserve(staged).or_else(|_| self.vec.try_reserve_exact(staged));
+        self.failed |= room.is_err();
+        if !self.failed {
+            self.vec.extend_from_slice(&self.stage[..staged]);
+        }
+        !self.failed
     }
 }
 
 impl Records for Growing<'_> {
     fn spare(&mut self, n: usize) -> Option<&mut [u8]> {
         let bytes = n * crate::EVENT_RECORD_SIZE;
-        if self.staged + bytes > STAGE {
-            self.finish();
+        if self.staged + bytes > STAGE && !self.finish() {
+            return None;
         }
         self.stage.get_mut(self.staged..self.staged + bytes)
+    }
+    fn exhausted(&self) -> bool {
+        self.failed
     }
     fn commit(&mut self, n: usize) {
         self.staged += n * crate::EVENT_RECORD_SIZE;
