@@ -324,6 +324,33 @@ def test_npy_layouts(tmp_path: Path) -> None:
     assert ranged.events.tobytes() == events[(t >= t[100]) & (t < t[900])].tobytes()
 
 
+def test_a_npy_time_range_is_found_by_bisection_and_keeps_what_a_whole_read_keeps(tmp_path: Path) -> None:
+    """``t_start`` starts a ``.npy`` read near its first event (the mapped times bisected) rather
+    than at the file's start; the events kept are a whole read's, and an event out of order just
+    before that place is still reported, as in a DAT file."""
+    events = astw.synthetic.bars(640, 480, duration=200_000, noise_rate=1.0).events
+    t = events["t"]
+    np.save(tmp_path / "scene.npy", events)
+    for t_start, t_end in [(150_000, 170_000), (int(t[300_000]), None), (-5, 1_000), (10**9, None)]:
+        got = astw.read(tmp_path / "scene.npy", width=640, height=480, t_start=t_start, t_end=t_end).events
+        keep = (t >= t_start) & (t < (t_end if t_end is not None else 10**10))
+        assert got.tobytes() == events[keep].tobytes(), (t_start, t_end)
+    late = events.copy()
+    late["t"][300_000] = late["t"][300_000 - 1] + 50
+    late["t"][300_001] = late["t"][300_000] - 1
+    np.save(tmp_path / "late.npy", late)
+    with pytest.raises(ValueError, match="event 300001 is below the previous"):
+        astw.read(tmp_path / "late.npy", width=640, height=480, t_start=int(late["t"][300_000]) + 10)
+    unsigned = np.zeros(3, [("x", "<u2"), ("y", "<u2"), ("t", "<u8"), ("p", "u1")])
+    unsigned["t"] = [5, 6, 7]
+    np.save(tmp_path / "unsigned.npy", unsigned)
+    assert astw.read(tmp_path / "unsigned.npy", width=8, height=8, t_start=-3).events["t"].tolist() == [
+        5,
+        6,
+        7,
+    ]
+
+
 def dsec_file(path: Path, events: np.ndarray, t_offset: int, compression: Any) -> None:
     h5py = pytest.importorskip("h5py")
     relative = events["t"] - t_offset

@@ -43,8 +43,8 @@ class EventStream:
 
     ``format``: one of ``FORMATS``, else from the content and the extension. Sensor size comes
     from the file when it says so, else from ``width``/``height``. ``t_start``/``t_end`` keep
-    ``t_start <= t < t_end`` (DAT and HDF5 seek there unless clamped). Out-of-order timestamps
-    raise ``ValueError`` naming the position unless ``monotonic="clamp"``.
+    ``t_start <= t < t_end`` (DAT, HDF5 and .npy seek there unless clamped). Out-of-order
+    timestamps raise ``ValueError`` naming the position unless ``monotonic="clamp"``.
 
     >>> np.save("scene.npy", astw.synthetic.bars(640, 480, duration=50_000).events)  # or a .raw, .dat, ...
     >>> events = astw.stream("scene.npy", chunk_events=30_000, width=640, height=480)

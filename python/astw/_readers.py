@@ -80,7 +80,8 @@ def load_npy(path: str | os.PathLike[str], what: str, mmap: bool = False) -> np.
 
 
 def npy(stream: EventStream) -> Iterator[np.ndarray]:
-    """The chunks of a ``.npy`` structured array (memory-mapped) of fields x, y, t and p (or on)."""
+    """The chunks of a ``.npy`` structured array (memory-mapped) of fields x, y, t and p (or on),
+    from the first event of ``t_start`` on."""
     data = load_npy(stream.path, "events", mmap=True)
     if data.dtype.names is None or not {"x", "y", "t"} <= set(data.dtype.names) or data.ndim != 1:
         raise ValueError(
@@ -90,11 +91,18 @@ def npy(stream: EventStream) -> Iterator[np.ndarray]:
         raise ValueError(f"{stream.path}: the .npy events have no polarity field p (or on)")
     polarity = "p" if "p" in data.dtype.names else "on"
     policy = _policy(stream, None)
+    t_start, t, start = _seek_to(stream), data["t"], 0
+    # Found by bisection over the mapped times, which reads a few pages of them; a column that
+    # is not of integers is left to the policy to refuse.
+    if t_start is not None and t.dtype.kind in "iu" and (t.dtype.kind == "i" or t_start > 0):
+        start = max(0, int(np.searchsorted(t, t_start)) - _astw._SEEK_MARGIN)
+    policy.skip(start)
     return _slices(
         stream,
         policy,
         len(data),
-        lambda a, b: (data["x"][a:b], data["y"][a:b], data["t"][a:b], data[polarity][a:b]),
+        lambda a, b: (data["x"][a:b], data["y"][a:b], t[a:b], data[polarity][a:b]),
+        start,
     )
 
 
