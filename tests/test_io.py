@@ -158,6 +158,14 @@ def test_a_dat_seek_never_steps_over_events_of_the_range(tmp_path: Path) -> None
     assert whole.tolist()[3:] == [2**32 + 100, 2**32 + 200, 2**32 + 300]
     for t_start in (2**32 + 150, 4_294_964_000):
         assert astw.read(wrapped, t_start=t_start).events["t"].tolist() == whole[whole >= t_start].tolist()
+    # A recording of 1.5 turns of the clock ends on a stamp above its first: the first and last
+    # stamps alone said no wrap, and a t_start just before it read no event at all.
+    turns = np.linspace(1_000, 2**32 + 2**31, 200_000).astype(np.int64)
+    wrapped = dat_file(tmp_path / "turns.dat", (turns % 2**32).tolist())
+    whole = astw.read(wrapped).events["t"]
+    assert whole.tolist() == turns.tolist()
+    for t_start in (2**32 - 5_000, 2**32 - 2**28, 2**31):
+        assert astw.read(wrapped, t_start=t_start).events["t"].tolist() == whole[whole >= t_start].tolist()
 
 
 @pytest.mark.parametrize(

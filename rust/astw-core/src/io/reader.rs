@@ -499,10 +499,13 @@ pub(crate) fn geometry_of(
 /// found and reported.
 pub const SEEK_MARGIN: u64 = 1 << 16;
 
+/// Stamps of a DAT file read, evenly spaced, to find a wrap of its clock before a seek.
+const WRAP_PROBES: u64 = 64;
+
 /// File position from which a DAT file's events at or after `t` are read: [`SEEK_MARGIN`]
 /// records before the first record with timestamp >= `t`, found by bisection (records are
 /// fixed-size, so it reads O(log n) of them). The bisection compares raw 32-bit stamps, so a
-/// `t` past them, or a file whose clock wrapped (its last stamp below its first), is read from
+/// `t` past them, or a file whose clock wrapped (a recording over 71 minutes), is read from
 /// the start, where the decoder counts the wraps.
 fn seek_dat(file: &mut File, data_offset: u64, t: i64) -> std::io::Result<u64> {
     let records = (file.metadata()?.len().saturating_sub(data_offset)) / RECORD as u64;
@@ -512,8 +515,18 @@ fn seek_dat(file: &mut File, data_offset: u64, t: i64) -> std::io::Result<u64> {
         file.read_exact(&mut stamp)?;
         Ok(i64::from(u32::from_le_bytes(stamp)))
     };
-    if records == 0 || t > i64::from(u32::MAX) || stamp_at(records - 1)? < stamp_at(0)? {
+    if records == 0 || t > i64::from(u32::MAX) {
         return Ok(data_offset);
+    }
+    // A wrap drops the stamps between two probes unless a whole turn of the clock (71 minutes)
+    // lies between them: the first and last stamps alone miss a wrap that ends above the first.
+    let mut previous = stamp_at(0)?;
+    for probe in 1..=WRAP_PROBES.min(records - 1) {
+        let stamp = stamp_at((records - 1) * probe / WRAP_PROBES.min(records - 1))?;
+        if stamp < previous {
+            return Ok(data_offset);
+        }
+        previous = stamp;
     }
     let (mut lo, mut hi) = (0u64, records);
     while lo < hi {
