@@ -267,6 +267,17 @@ def test_a_header_that_names_its_format_settles_it(tmp_path: Path) -> None:
                 astw.read(other, format=format)
 
 
+def test_data_after_a_header_without_end_may_begin_with_a_percent_sign(tmp_path: Path) -> None:
+    """Recordings from older Metavision versions end their header without ``% end``. An EVT 2.0
+    file whose first word is a time high of 0x25 starts its data with the byte ``%``; that word
+    and the bytes up to the next newline were read as a header line, and the rest misaligned."""
+    words = [0x8 << 28 | 0x25, 1 << 28 | 5 << 22 | 3 << 11 | 2, 0 << 28 | 9 << 22 | 10 << 11 | 10]
+    path = tmp_path / "percent.raw"
+    path.write_bytes(b"% evt 2.0\n% geometry 64x48\n" + np.array(words, "<u4").tobytes())
+    got = astw.read(path).events[["x", "y", "t", "p"]].tolist()
+    assert got == [(3, 2, 0x25 << 6 | 5, 1), (10, 10, 0x25 << 6 | 9, 0)]
+
+
 def test_truncated_files_name_the_byte_offset(tmp_path: Path) -> None:
     for name in ("sparklers_evt2.raw", "driving_evt3.raw", "ncars_sample.dat"):
         data = real_path(name).read_bytes()

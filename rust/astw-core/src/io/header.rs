@@ -68,12 +68,14 @@ fn number(text: &str) -> Option<u32> {
     text.trim().parse().ok()
 }
 
-/// Parses the `%` lines at the start of `bytes` (the header must fit in them); for DAT files
-/// also the two bytes (event type, event size) that follow.
+/// Parses the `% ` lines at the start of `bytes` (the header must fit in them); for DAT files
+/// also the two bytes (event type, event size) that follow. A header line starts with `%` and
+/// a space, as Prophesee's readers have it (OpenEB, psee_loader): a header without `% end`
+/// may be followed by a word whose first byte is `%`.
 pub fn parse_header(bytes: &[u8], path: &str) -> Result<Header, DecodeError> {
     let mut offset = 0usize;
     let mut lines = Vec::new();
-    while offset < bytes.len() && bytes[offset] == b'%' {
+    while bytes[offset..].starts_with(b"% ") {
         let end = match bytes[offset..].iter().position(|&b| b == b'\n') {
             Some(end) => offset + end,
             None => {
@@ -192,6 +194,16 @@ mod tests {
         let header = parse_header(dat, "x.dat").unwrap();
         assert_eq!((header.format, header.width, header.height), (Some(Format::Dat), Some(120), Some(100)));
         assert!(parse_header(b"% unterminated", "x").is_err());
+    }
+
+    /// Headers written without `% end` (older Metavision recordings) run straight into the
+    /// data, whose first byte may be `%`: it was read as a header line up to the next newline.
+    #[test]
+    fn a_first_word_beginning_with_a_percent_sign_is_data() {
+        let raw = b"% evt 2.0\n% geometry 64x48\n%\x00\x00\x80 more\n";
+        let header = parse_header(raw, "x.raw").unwrap();
+        assert_eq!((header.lines.len(), header.data_offset), (2, 27));
+        assert_eq!(parse_header(b"% evt 3.0\n% end\n% ", "x.raw").unwrap().data_offset, 16);
     }
 
     /// Prophesee's other formats are named, so that a reader can refuse them by name.
