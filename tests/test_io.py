@@ -278,6 +278,38 @@ def test_data_after_a_header_without_end_may_begin_with_a_percent_sign(tmp_path:
     assert got == [(3, 2, 0x25 << 6 | 5, 1), (10, 10, 0x25 << 6 | 9, 0)]
 
 
+def test_events_before_the_first_time_high_have_no_time_and_are_skipped(tmp_path: Path) -> None:
+    """A recording cut out of a stream may begin before its first TIME_HIGH. Prophesee's decoder
+    (OpenEB) skips those words; astw gave their events the time of their low bits alone (0 to
+    63 µs in EVT 2.0), far before the rest, as if the camera had paused for the whole recording."""
+    high = 0x8 << 28 | 1_000  # EVT 2.0: t = 1000 << 6 | low
+    evt2 = [
+        1 << 28 | 7 << 22 | 1 << 11 | 1,
+        high,
+        1 << 28 | 5 << 22 | 3 << 11 | 2,
+        0 << 28 | 9 << 22 | 4 << 11 | 2,
+    ]
+    (tmp_path / "cut2.raw").write_bytes(b"% evt 2.0\n% geometry 8x8\n" + np.array(evt2, "<u4").tobytes())
+    # EVT 3.0: y 2, x 1 (ON) before any time; then time high 300, time low 7, y 2, x 3 (ON).
+    evt3 = [
+        0x0 << 12 | 2,
+        0x2 << 12 | 1 << 11 | 1,
+        0x8 << 12 | 300,
+        0x6 << 12 | 7,
+        0x0 << 12 | 2,
+        0x2 << 12 | 1 << 11 | 3,
+    ]
+    (tmp_path / "cut3.raw").write_bytes(b"% evt 3.0\n% geometry 8x8\n" + np.array(evt3, "<u2").tobytes())
+    expected = {
+        "cut2.raw": [(3, 2, 1_000 << 6 | 5, 1), (4, 2, 1_000 << 6 | 9, 0)],
+        "cut3.raw": [(3, 2, 300 << 12 | 7, 1)],
+    }
+    for name, events in expected.items():
+        assert astw.read(tmp_path / name).events[["x", "y", "t", "p"]].tolist() == events, name
+        one_by_one = np.concatenate(list(astw.stream(tmp_path / name, chunk_events=1)))
+        assert one_by_one[["x", "y", "t", "p"]].tolist() == events, name
+
+
 def test_truncated_files_name_the_byte_offset(tmp_path: Path) -> None:
     for name in ("sparklers_evt2.raw", "driving_evt3.raw", "ncars_sample.dat"):
         data = real_path(name).read_bytes()

@@ -2,11 +2,15 @@
 //! CD_OFF (0x0) / CD_ON (0x1): timestamp low 6 bits in 22-27, x in 11-21, y in 0-10.
 //! EVT_TIME_HIGH (0x8): the timestamp's upper 28 bits. Other types (external triggers 0xA,
 //! vendor words 0xE, continuations 0xF) carry no CD event and are skipped, as the format says.
+//! Words before the stream's first TIME_HIGH have no time base and are skipped too, as
+//! Prophesee's decoder (OpenEB) skips them.
 
 use super::{Batcher, Decode, EmitError, Raw, Records, Sink, BATCH};
 
 #[derive(Debug, Default)]
 pub struct Evt2 {
+    /// Whether a TIME_HIGH has been seen.
+    timed: bool,
     time_high: i64,
     /// 34-bit timestamps wrap: each time TIME_HIGH drops by more than half its range, 2^34 more.
     wraps: i64,
@@ -26,7 +30,10 @@ impl Decode for Evt2 {
         let mut out = Batcher::new(sink, offset, wanted, 1);
         let (mut batch, mut len) = ([Raw::default(); BATCH], 0);
         let mut used = bytes.len() / 4 * 4;
-        for (i, &word) in bytes.as_chunks::<4>().0.iter().enumerate() {
+        let words = bytes.as_chunks::<4>().0;
+        let first = if self.timed { 0 } else { words.iter().position(|w| w[3] >> 4 == 0x8).unwrap_or(words.len()) };
+        let timed = self.timed || first < words.len();
+        for (i, &word) in words.iter().enumerate().skip(first) {
             let word = u32::from_le_bytes(word);
             let kind = word >> 28;
             let t = wraps + (time_high << 6 | i64::from((word >> 22) & 0x3F));
@@ -49,7 +56,7 @@ impl Decode for Evt2 {
             }
         }
         out.take(&batch[..len])?;
-        (self.time_high, self.wraps) = (time_high, wraps);
+        (self.timed, self.time_high, self.wraps) = (timed, time_high, wraps);
         Ok(used)
     }
 

@@ -6,12 +6,15 @@
 //! EVT_TIME_LOW (0x6) and EVT_TIME_HIGH (0x8) hold 12 bits each: t = high << 12 | low.
 //! A TIME_HIGH that changes resets the low bits to 0 until the next TIME_LOW; one that drops
 //! by 2048 or more counts a wrap of the 24-bit clock. Other types (triggers 0xA, vendor words
-//! 0xE, continuations 0x7 and 0xF) are skipped.
+//! 0xE, continuations 0x7 and 0xF) are skipped, and so are the words before the stream's first
+//! TIME_HIGH, which have no time base, as Prophesee's decoder (OpenEB) skips them.
 
 use super::{Batcher, Decode, EmitError, Raw, Records, Sink, BATCH};
 
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Evt3 {
+    /// Whether a TIME_HIGH has been seen.
+    timed: bool,
     y: u32,
     base_x: u32,
     polarity: u8,
@@ -31,12 +34,15 @@ impl Decode for Evt3 {
         // State in locals for the word loop (written back at the end). ADDR_Y and ADDR_X, most
         // of a stream's words, share one branch: both store a candidate event, and only an
         // ADDR_X counts it.
-        let Evt3 { mut y, mut base_x, mut polarity, mut time_high, mut time_low, mut wraps } = *self;
+        let Evt3 { timed, mut y, mut base_x, mut polarity, mut time_high, mut time_low, mut wraps } = *self;
         let mut t = wraps + (time_high << 12 | time_low);
         let mut out = Batcher::new(sink, offset, wanted, 12);
         let (mut batch, mut len) = ([Raw::default(); BATCH], 0);
         let mut used = bytes.len() / 2 * 2;
-        for (i, &word) in bytes.as_chunks::<2>().0.iter().enumerate() {
+        let words = bytes.as_chunks::<2>().0;
+        let first = if timed { 0 } else { words.iter().position(|w| w[1] >> 4 == 0x8).unwrap_or(words.len()) };
+        let timed = timed || first < words.len();
+        for (i, &word) in words.iter().enumerate().skip(first) {
             let word = u32::from(u16::from_le_bytes(word));
             let at = 2 * i as u32;
             let kind = word >> 12;
@@ -89,7 +95,7 @@ impl Decode for Evt3 {
             }
         }
         out.take(&batch[..len])?;
-        *self = Evt3 { y, base_x, polarity, time_high, time_low, wraps };
+        *self = Evt3 { timed, y, base_x, polarity, time_high, time_low, wraps };
         Ok(used)
     }
 
