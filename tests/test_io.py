@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy as copy_module
 import os
 import pickle
+import re
 from pathlib import Path
 from typing import Any
 
@@ -308,6 +309,17 @@ def test_events_before_the_first_time_high_have_no_time_and_are_skipped(tmp_path
         assert astw.read(tmp_path / name).events[["x", "y", "t", "p"]].tolist() == events, name
         one_by_one = np.concatenate(list(astw.stream(tmp_path / name, chunk_events=1)))
         assert one_by_one[["x", "y", "t", "p"]].tolist() == events, name
+
+
+def test_event_files_of_formats_astw_does_not_read_are_named(tmp_path: Path) -> None:
+    """AEDAT 2/3 and Event Stream files were refused as of no known format, with the advice to
+    pass ``format=``, which would have decoded their bytes as another format's."""
+    (tmp_path / "davis.aedat").write_bytes(b"#!AER-DAT3.1\r\n#Format: RAW\r\n" + bytes(64))
+    (tmp_path / "atis.es").write_bytes(b"Event Stream\x02\x00\x00\x01" + bytes(64))
+    for name, message in [("davis.aedat", "AEDAT 2 or 3 file"), ("atis.es", "Event Stream (.es) file")]:
+        with pytest.raises(ValueError, match=f"{name}: it is an {re.escape(message)}") as refused:
+            astw.read(tmp_path / name)
+        assert "format=" not in str(refused.value)
 
 
 def test_truncated_files_name_the_byte_offset(tmp_path: Path) -> None:

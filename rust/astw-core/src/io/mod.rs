@@ -46,6 +46,9 @@ pub enum DecodeError {
          reads DAT, EVT 2.0 and EVT 3.0); convert the recording to one of those first"
     )]
     UnsupportedFormat { path: String, named: String },
+    /// An event file of a format astw does not read, known by its first bytes.
+    #[error("{path}: {what}")]
+    Unread { path: String, what: &'static str },
     #[error("{path}: its header says its events are {stated}, not format=\"{asked}\"; drop format= to read them as the header says")]
     FormatConflict { path: String, stated: &'static str, asked: &'static str },
     #[error(

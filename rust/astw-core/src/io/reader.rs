@@ -577,6 +577,19 @@ pub fn detect(file_path: impl AsRef<Path>) -> Result<Container, DecodeError> {
     let mut head = Vec::with_capacity(16);
     File::open(file_path).map_err(io)?.take(16).read_to_end(&mut head).map_err(io)?;
     let extension = file_path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    // Formats astw does not read are named, so that the refusal says what the file is.
+    let other = match () {
+        _ if head.starts_with(b"#!AER-DAT") && !head.starts_with(b"#!AER-DAT4") => {
+            Some("it is an AEDAT 2 or 3 file (jAER, cAER), and astw reads AEDAT4 only")
+        }
+        _ if head.starts_with(b"Event Stream") => {
+            Some("it is an Event Stream (.es) file, which astw does not read: read it with faery and pass its events")
+        }
+        _ => None,
+    };
+    if let Some(what) = other {
+        return Err(DecodeError::Unread { path: path.to_string(), what });
+    }
     Ok(match () {
         _ if head.starts_with(b"\x93NUMPY") => Container::Npy,
         _ if head.starts_with(b"\x89HDF\r\n\x1a\n") => Container::Hdf5,
