@@ -311,15 +311,26 @@ def test_events_before_the_first_time_high_have_no_time_and_are_skipped(tmp_path
         assert one_by_one[["x", "y", "t", "p"]].tolist() == events, name
 
 
-def test_event_files_of_formats_astw_does_not_read_are_named(tmp_path: Path) -> None:
+def test_a_file_whose_first_bytes_say_what_it_is_is_not_read_as_another_format(tmp_path: Path) -> None:
     """AEDAT 2/3 and Event Stream files were refused as of no known format, with the advice to
-    pass ``format=``, which would have decoded their bytes as another format's."""
+    pass ``format=``, which decoded their bytes as another format's; so did a Prophesee format
+    forced on any file whose first bytes say what it is."""
     (tmp_path / "davis.aedat").write_bytes(b"#!AER-DAT3.1\r\n#Format: RAW\r\n" + bytes(64))
     (tmp_path / "atis.es").write_bytes(b"Event Stream\x02\x00\x00\x01" + bytes(64))
     for name, message in [("davis.aedat", "AEDAT 2 or 3 file"), ("atis.es", "Event Stream (.es) file")]:
         with pytest.raises(ValueError, match=f"{name}: it is an {re.escape(message)}") as refused:
             astw.read(tmp_path / name)
         assert "format=" not in str(refused.value)
+        with pytest.raises(ValueError, match=f"{name}: it is an {re.escape(message)}"):
+            astw.read(tmp_path / name, format="evt3", width=64, height=48)
+    # A Prophesee format forced on a file whose first bytes make it another kind decoded
+    # thousands of wrong events (with a large sensor and monotonic="clamp").
+    np.save(tmp_path / "scene.npy", astw.synthetic.bars(64, 48, duration=20_000).events)
+    for fmt in ("dat", "evt2", "evt3"):
+        with pytest.raises(
+            ValueError, match=f'first bytes make it a .npy array, not format="{fmt}"; drop format='
+        ):
+            astw.read(tmp_path / "scene.npy", format=fmt, width=65535, height=65535, monotonic="clamp")
 
 
 def test_truncated_files_name_the_byte_offset(tmp_path: Path) -> None:

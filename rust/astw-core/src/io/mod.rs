@@ -2,6 +2,7 @@
 //! N-CARS), EVT 2.0 and EVT 3.0 `.raw` (Metavision cameras). Output is packed `EVENT_DTYPE`
 //! records, ready to be viewed as a NumPy structured array.
 
+mod container;
 mod dat;
 mod evt2;
 mod evt3;
@@ -9,10 +10,11 @@ mod header;
 mod policy;
 mod reader;
 
+pub use container::{detect, Container};
 pub use header::{parse_header, Format, Header};
 pub use policy::ColumnPolicy;
 pub(crate) use reader::Records;
-pub use reader::{detect, Container, Monotonic, Reader, ReaderOptions, SEEK_MARGIN};
+pub use reader::{Monotonic, Reader, ReaderOptions, SEEK_MARGIN};
 
 use thiserror::Error;
 
@@ -49,8 +51,9 @@ pub enum DecodeError {
     /// An event file of a format astw does not read, known by its first bytes.
     #[error("{path}: {what}")]
     Unread { path: String, what: &'static str },
-    #[error("{path}: its header says its events are {stated}, not format=\"{asked}\"; drop format= to read them as the header says")]
-    FormatConflict { path: String, stated: &'static str, asked: &'static str },
+    /// A `format=` the file itself contradicts (`said`: how, "its header says ...").
+    #[error("{path}: {said}, not format=\"{asked}\"; drop format= to read it as the file says")]
+    FormatConflict { path: String, said: String, asked: &'static str },
     #[error(
         "{path}: its events took more than {bytes} bytes, and this process cannot allocate more: \
          read it a chunk at a time, astw.stream(path, chunk_events=...)"

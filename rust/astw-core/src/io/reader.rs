@@ -8,7 +8,7 @@ use std::path::Path;
 use super::dat::{Dat, RECORD};
 use super::evt2::Evt2;
 use super::evt3::Evt3;
-use super::{parse_header, Decode, DecodeError, EmitError, Format, Header, Sink};
+use super::{parse_header, Container, Decode, DecodeError, EmitError, Format, Header, Sink};
 
 /// What to do with a timestamp below the one before it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -78,17 +78,24 @@ impl Reader {
         let mut file = File::open(file_path).map_err(io)?;
         let mut head = Vec::new();
         (&mut file).take(MAX_HEADER as u64).read_to_end(&mut head).map_err(io)?;
+        // Bytes that make the file another container, or a format astw does not read, are not
+        // decoded as the Prophesee format asked for: they would give wrong events, not an error.
+        match (super::container::by_first_bytes(&head), options.format) {
+            (Some(Err(what)), _) => return Err(DecodeError::Unread { path: path.to_string(), what }),
+            (Some(Ok(other)), Some(asked)) if other != Container::Prophesee => {
+                let said = format!("its first bytes make it {}", other.title());
+                return Err(DecodeError::FormatConflict { path: path.to_string(), said, asked: asked.name() });
+            }
+            _ => {}
+        }
         let mut header = parse_header(&head, path)?;
         let extension = file_path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
         // A format= for a file whose header names its format may only agree with it: read
         // as another format, its bytes give wrong events rather than an error.
         let format = match (options.format, header.format, header.unsupported.take()) {
             (Some(asked), Some(stated), _) if asked != stated => {
-                return Err(DecodeError::FormatConflict {
-                    path: path.to_string(),
-                    stated: stated.title(),
-                    asked: asked.name(),
-                })
+                let said = format!("its header says its events are {}", stated.title());
+                return Err(DecodeError::FormatConflict { path: path.to_string(), said, asked: asked.name() });
             }
             (_, None, Some(named)) => return Err(DecodeError::UnsupportedFormat { path: path.to_string(), named }),
             (Some(format), _, _) | (None, Some(format), _) => format,
@@ -538,74 +545,4 @@ fn seek_dat(file: &mut File, data_offset: u64, t: i64) -> std::io::Result<u64> {
         }
     }
     Ok(data_offset + lo.saturating_sub(SEEK_MARGIN) * RECORD as u64)
-}
-
-/// Who decodes a file: the Rust decoders (DAT, EVT 2.0, EVT 3.0, told apart by the header)
-/// or another library.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Container {
-    Prophesee,
-    Hdf5,
-    Aedat4,
-    Npy,
-}
-
-impl Container {
-    pub fn name(self) -> &'static str {
-        match self {
-            Container::Prophesee => "prophesee",
-            Container::Hdf5 => "hdf5",
-            Container::Aedat4 => "aedat4",
-            Container::Npy => "npy",
-        }
-    }
-}
-
-/// The container of the file at `path`: from its first bytes (magic numbers, a Prophesee
-/// `%` header), then its extension.
-///
-/// ```
-/// let path = std::env::temp_dir().join("astw-detect-doc.npy");
-/// std::fs::write(&path, b"\x93NUMPY rest").unwrap();
-/// assert_eq!(astw_core::io::detect(path.to_str().unwrap()).unwrap(), astw_core::io::Container::Npy);
-/// ```
-pub fn detect(file_path: impl AsRef<Path>) -> Result<Container, DecodeError> {
-    let file_path = file_path.as_ref();
-    let shown = file_path.to_string_lossy();
-    let path: &str = &shown;
-    let io = |source| DecodeError::Io { path: path.to_string(), source };
-    let mut head = Vec::with_capacity(16);
-    File::open(file_path).map_err(io)?.take(16).read_to_end(&mut head).map_err(io)?;
-    let extension = file_path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-    // Formats astw does not read are named, so that the refusal says what the file is.
-    let other = match () {
-        _ if head.starts_with(b"#!AER-DAT") && !head.starts_with(b"#!AER-DAT4") => {
-            Some("it is an AEDAT 2 or 3 file (jAER, cAER), and astw reads AEDAT4 only")
-        }
-        _ if head.starts_with(b"Event Stream") => {
-            Some("it is an Event Stream (.es) file, which astw does not read: read it with faery and pass its events")
-        }
-        _ => None,
-    };
-    if let Some(what) = other {
-        return Err(DecodeError::Unread { path: path.to_string(), what });
-    }
-    Ok(match () {
-        _ if head.starts_with(b"\x93NUMPY") => Container::Npy,
-        _ if head.starts_with(b"\x89HDF\r\n\x1a\n") => Container::Hdf5,
-        _ if head.starts_with(b"#!AER-DAT4") => Container::Aedat4,
-        _ if head.starts_with(b"%") => Container::Prophesee,
-        _ => match extension.as_str() {
-            "dat" | "raw" => Container::Prophesee,
-            "h5" | "hdf5" => Container::Hdf5,
-            "aedat4" => Container::Aedat4,
-            "npy" => Container::Npy,
-            _ => {
-                return Err(DecodeError::UnknownFormat {
-                    path: path.to_string(),
-                    reason: "neither its first bytes nor its extension name an event file format".into(),
-                })
-            }
-        },
-    })
 }
