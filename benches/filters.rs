@@ -16,19 +16,19 @@ fn filters(c: &mut Criterion) {
     group.throughput(Throughput::Elements(stream.len() as u64));
     group.sample_size(20);
     // The filters' state (a timestamp or a count per pixel) is made outside the timing, as a
-    // stream makes it once.
+    // stream makes it once, and copied warm: a new filter's zeroed pages are the kernel's, paid
+    // for as events first touch them, which a stream does once.
     let large = BatchSize::LargeInput;
+    let refractory = Refractory::new(width, height, 1_000).unwrap();
     group.bench_function("refractory_1ms", |b| {
-        b.iter_batched(|| Refractory::new(width, height, 1_000).unwrap(), |mut f| f.kept(&events).len(), large)
+        b.iter_batched(|| refractory.clone(), |mut f| f.kept(&events).len(), large)
     });
+    let background = BackgroundActivity::new(width, height, 10_000).unwrap();
     group.bench_function("background_activity_10ms", |b| {
-        let make = || BackgroundActivity::new(width, height, 10_000).unwrap();
-        b.iter_batched(make, |mut f| f.kept(&events).len(), large)
+        b.iter_batched(|| background.clone(), |mut f| f.kept(&events).len(), large)
     });
-    group.bench_function("hot_pixels_20ms", |b| {
-        let make = || HotPixels::new(width, height, 20_000, 10.0, 20).unwrap();
-        b.iter_batched(make, |mut f| f.kept(&events).len(), large)
-    });
+    let hot = HotPixels::new(width, height, 20_000, 10.0, 20).unwrap();
+    group.bench_function("hot_pixels_20ms", |b| b.iter_batched(|| hot.clone(), |mut f| f.kept(&events).len(), large));
     group.finish();
 }
 

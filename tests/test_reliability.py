@@ -1194,11 +1194,37 @@ for make in (
     try:
         make(huge)
         print("made")
-    except ValueError as error:
-        print("width x height must leave room for the filter's per-pixel state" in str(error))
+    except MemoryError as error:
+        print("per-pixel state, more than this process can allocate now: crop" in str(error))
     xy = np.array([1, 1], np.uint16)
     kept = make((1280, 720)).kept((xy, xy, np.array([0, 5_000]), np.array([1, 0], np.uint8)))
     print(len(kept))
 """
     result = limited(code, 1_500)
     assert result.stdout.split() == ["True", "2", "True", "0", "True", "2"], result.stdout
+
+
+def test_a_filter_of_a_large_sensor_costs_the_memory_its_events_touch() -> None:
+    """A filter's per-pixel state is zeroed by the kernel page by page as events first touch
+    it: three filters of a 16384 x 16384 sensor (3.5 GB of state together) over events in one
+    corner stay well under 200 MB resident, and judge as filters of a 64 x 64 sensor do. They
+    were written whole when made (HotPixels of 65535 x 65535 filled 25 GB, and the kernel
+    killed the process)."""
+    code = """
+import resource
+import astw.filters as filters
+def made(side):
+    return [filters.Refractory(side, side, period=1_000),
+            filters.BackgroundActivity(side, side, window=1_000),
+            filters.HotPixels(side, side, period=10_000, min_events=5)]
+t = np.arange(0, 40_000, 100)
+x = np.where(np.arange(len(t)) % 2 == 0, 3, 2 + np.arange(len(t)) % 5).astype(np.uint16)
+events = (x, np.full(len(t), 7, np.uint16), t, np.ones(len(t), np.uint8))
+large, small = made(16_384), made(64)
+for big, reference in zip(large, small):
+    kept = big.kept(events)
+    print(len(kept), np.array_equal(kept, reference.kept(events)))
+print(large[2].dropped_pixels.tolist(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss < 200 << 10)
+"""
+    result = limited(code, 8_000)
+    assert result.stdout.split("\n")[:4] == ["5 True", "395 True", "220 True", "[[3, 7]] True"], result.stdout

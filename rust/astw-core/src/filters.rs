@@ -14,44 +14,61 @@
 use thiserror::Error;
 
 use crate::config::{sensor_side, SENSOR_SIDE};
-use crate::recycle::filled;
+use crate::recycle::zeroed;
 use crate::EventSource;
 
-/// A filter parameter that breaks its rule.
+/// Why a filter cannot be made.
 #[derive(Debug, Clone, PartialEq, Error)]
-#[error("{name} {rule}, got {value}")]
-pub struct FilterError {
-    pub name: &'static str,
-    pub rule: &'static str,
-    pub value: String,
+pub enum FilterError {
+    /// A parameter that breaks its rule.
+    #[error("{name} {rule}, got {value}")]
+    Parameter { name: &'static str, rule: &'static str, value: String },
+    /// The per-pixel state does not fit the memory this process can allocate now.
+    #[error(
+        "a filter of a {width} x {height} sensor keeps {bytes} bytes of per-pixel state, more than this process \
+         can allocate now: crop the events to a smaller sensor"
+    )]
+    TooLarge { width: u32, height: u32, bytes: u128 },
+}
+
+fn parameter(name: &'static str, rule: &'static str, value: impl ToString) -> FilterError {
+    FilterError::Parameter { name, rule, value: value.to_string() }
 }
 
 fn check_sensor(width: u32, height: u32) -> Result<usize, FilterError> {
     for (name, value) in [("width", width), ("height", height)] {
         if sensor_side(i64::from(value)).is_none() {
-            return Err(FilterError { name, rule: SENSOR_SIDE, value: value.to_string() });
+            return Err(parameter(name, SENSOR_SIDE, value));
         }
     }
     Ok(width as usize * height as usize)
 }
 
-/// A filter's per-pixel state of `pixels` copies of `value`, refused (not aborted) where the
-/// process cannot allocate it.
-fn per_pixel<T: Clone>(pixels: usize, value: T, (width, height): (u32, u32)) -> Result<Vec<T>, FilterError> {
-    filled(pixels, value).ok_or_else(|| FilterError {
-        name: "width x height",
-        rule: "must leave room for the filter's per-pixel state, which this process cannot allocate now: crop the \
-               events to a smaller sensor",
-        value: format!("{width} x {height}"),
-    })
+/// A filter's per-pixel state, all zeros, refused (not aborted) where the process cannot
+/// allocate it. Its pages are paid for as the stream first touches them, so a sensor larger
+/// than the events' part of it costs what those events touch.
+fn per_pixel<T: Clone + Default>(pixels: usize, (width, height): (u32, u32)) -> Result<Vec<T>, FilterError> {
+    zeroed(pixels).ok_or(FilterError::TooLarge { width, height, bytes: (pixels * std::mem::size_of::<T>()) as u128 })
 }
 
 fn positive(name: &'static str, value: i64) -> Result<i64, FilterError> {
     if value >= 1 {
         Ok(value)
     } else {
-        Err(FilterError { name, rule: "must be >= 1 (time units)", value: value.to_string() })
+        Err(parameter(name, "must be >= 1 (time units)", value))
     }
+}
+
+/// A pixel's latest time, as kept in zeroed memory: 0 is "no event yet" (`i64::MIN`, which
+/// no checked stream holds), and every other time maps to itself one to one.
+#[inline]
+fn stamp(t: i64) -> u64 {
+    (t as u64) ^ (1 << 63)
+}
+
+#[inline]
+fn time_of(stamp: u64) -> Option<i64> {
+    (stamp != 0).then_some((stamp ^ (1 << 63)) as i64)
 }
 
 /// What every filter does: decide, event by event in stream order, whether to keep it.
@@ -87,22 +104,22 @@ pub trait Filter {
 pub struct Refractory {
     width: usize,
     period: i64,
-    last: Vec<i64>,
+    last: Vec<u64>,
 }
 
 impl Refractory {
     pub fn new(width: u32, height: u32, period: i64) -> Result<Self, FilterError> {
         let pixels = check_sensor(width, height)?;
         let period = positive("period", period)?;
-        Ok(Refractory { width: width as usize, period, last: per_pixel(pixels, i64::MIN, (width, height))? })
+        Ok(Refractory { width: width as usize, period, last: per_pixel(pixels, (width, height))? })
     }
 }
 
 impl Filter for Refractory {
     #[inline]
     fn keep(&mut self, x: u16, y: u16, t: i64) -> bool {
-        let previous = std::mem::replace(&mut self.last[usize::from(y) * self.width + usize::from(x)], t);
-        previous == i64::MIN || t.saturating_sub(previous) > self.period
+        let previous = std::mem::replace(&mut self.last[usize::from(y) * self.width + usize::from(x)], stamp(t));
+        time_of(previous).is_none_or(|previous| t.saturating_sub(previous) > self.period)
     }
 }
 
@@ -120,7 +137,7 @@ pub struct BackgroundActivity {
     width: usize,
     height: usize,
     window: i64,
-    last: Vec<i64>,
+    last: Vec<u64>,
 }
 
 impl BackgroundActivity {
@@ -130,7 +147,7 @@ impl BackgroundActivity {
             width: width as usize,
             height: height as usize,
             window: positive("window", window)?,
-            last: per_pixel(pixels, i64::MIN, (width, height))?,
+            last: per_pixel(pixels, (width, height))?,
         })
     }
 }
@@ -141,14 +158,13 @@ impl Filter for BackgroundActivity {
         let (x, y) = (usize::from(x), usize::from(y));
         let at = y * self.width + x;
         let recent = |neighbour: usize| {
-            let previous = self.last[neighbour];
-            previous != i64::MIN && t.saturating_sub(previous) < self.window
+            time_of(self.last[neighbour]).is_some_and(|previous| t.saturating_sub(previous) < self.window)
         };
         let keep = (x > 0 && recent(at - 1))
             || (x + 1 < self.width && recent(at + 1))
             || (y > 0 && recent(at - self.width))
             || (y + 1 < self.height && recent(at + self.width));
-        self.last[at] = t;
+        self.last[at] = stamp(t);
         keep
     }
 }
@@ -177,20 +193,25 @@ pub struct HotPixels {
     /// Pixels with a count in the current bin, and those that reached `min_events`.
     touched: Vec<u32>,
     candidates: Vec<u32>,
-    /// Pixels hot in the current bin, as a set and as a list (to clear it).
-    hot: Vec<bool>,
+    /// Per pixel, [`HOT`] in the current bin and [`DROPPED`] ever; the pixels of each, listed.
+    flags: Vec<u8>,
     hot_list: Vec<u32>,
-    dropped: Vec<bool>,
+    dropped_list: Vec<u32>,
 }
+
+/// A pixel hot in the bin being counted.
+const HOT: u8 = 1;
+/// A pixel whose events were dropped.
+const DROPPED: u8 = 2;
 
 impl HotPixels {
     pub fn new(width: u32, height: u32, period: i64, factor: f64, min_events: u32) -> Result<Self, FilterError> {
         let pixels = check_sensor(width, height)?;
         if !(factor.is_finite() && factor >= 1.0) {
-            return Err(FilterError { name: "factor", rule: "must be finite and >= 1", value: factor.to_string() });
+            return Err(parameter("factor", "must be finite and >= 1", factor));
         }
         if min_events < 1 {
-            return Err(FilterError { name: "min_events", rule: "must be >= 1", value: min_events.to_string() });
+            return Err(parameter("min_events", "must be >= 1", min_events));
         }
         Ok(HotPixels {
             width: width as usize,
@@ -199,33 +220,36 @@ impl HotPixels {
             factor,
             min_events,
             bin: None,
-            counts: per_pixel(pixels, 0, (width, height))?,
+            counts: per_pixel(pixels, (width, height))?,
             touched: Vec::new(),
             candidates: Vec::new(),
-            hot: per_pixel(pixels, false, (width, height))?,
+            flags: per_pixel(pixels, (width, height))?,
             hot_list: Vec::new(),
-            dropped: per_pixel(pixels, false, (width, height))?,
+            dropped_list: Vec::new(),
         })
     }
 
     /// `(x, y)` of every pixel whose events were dropped, in row-major order.
     pub fn dropped_pixels(&self) -> Vec<(u16, u16)> {
-        let width = self.width;
-        (0..self.dropped.len()).filter(|&i| self.dropped[i]).map(|i| ((i % width) as u16, (i / width) as u16)).collect()
+        self.row_major(&self.dropped_list)
     }
 
     /// Pixels hot in the bin being counted, row-major.
     pub fn hot_pixels(&self) -> Vec<(u16, u16)> {
-        let mut hot: Vec<u32> = self.hot_list.clone();
-        hot.sort_unstable();
-        hot.into_iter().map(|i| ((i as usize % self.width) as u16, (i as usize / self.width) as u16)).collect()
+        self.row_major(&self.hot_list)
+    }
+
+    fn row_major(&self, pixels: &[u32]) -> Vec<(u16, u16)> {
+        let mut pixels = pixels.to_vec();
+        pixels.sort_unstable();
+        pixels.into_iter().map(|i| ((i as usize % self.width) as u16, (i as usize / self.width) as u16)).collect()
     }
 
     /// Ends the bin being counted and starts `bin`: the hot pixels of the ended one are hot in
     /// `bin` if it directly follows, else none is.
     fn start_bin(&mut self, bin: i64) {
         for &pixel in &self.hot_list {
-            self.hot[pixel as usize] = false;
+            self.flags[pixel as usize] &= !HOT;
         }
         self.hot_list.clear();
         if self.bin == Some(bin - 1) {
@@ -235,7 +259,7 @@ impl HotPixels {
                 }
             }
             for &pixel in &self.hot_list {
-                self.hot[pixel as usize] = true;
+                self.flags[pixel as usize] |= HOT;
             }
         }
         for &pixel in &self.touched {
@@ -278,11 +302,15 @@ impl Filter for HotPixels {
         if *count == self.min_events {
             self.candidates.push(pixel as u32);
         }
-        if self.hot[pixel] {
-            self.dropped[pixel] = true;
-            return false;
+        let flags = &mut self.flags[pixel];
+        if *flags & HOT == 0 {
+            return true;
         }
-        true
+        if *flags & DROPPED == 0 {
+            *flags |= DROPPED;
+            self.dropped_list.push(pixel as u32);
+        }
+        false
     }
 }
 

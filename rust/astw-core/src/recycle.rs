@@ -82,8 +82,12 @@ pub(crate) fn filled<T: Clone>(len: usize, value: T) -> Option<Vec<T>> {
     Some(items)
 }
 
+/// A vector of `len` zeros (`T::default()`), or `None` if it cannot be allocated. For numbers
+/// and `bool` its pages are the kernel's zeroed ones, each paid for when first written: state
+/// indexed by pixel or patch costs what the stream touches, not what the sensor holds.
 pub(crate) fn zeroed<T: Clone + Default>(len: usize) -> Option<Vec<T>> {
-    filled(len, T::default())
+    let bytes = len.checked_mul(std::mem::size_of::<T>())?;
+    has_room(bytes).then(|| vec![T::default(); len])
 }
 
 /// `items` of `item_bytes` each: assumed to fit up to `tried_above` bytes, tried above.

@@ -5,7 +5,7 @@ use std::sync::Mutex;
 use astw_core::{BackgroundActivity, Filter, FilterError, Filtered, HotPixels, Refractory};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 
@@ -33,7 +33,10 @@ impl Filter for Any {
 }
 
 fn filter_error(error: FilterError) -> PyErr {
-    PyValueError::new_err(error.to_string())
+    match error {
+        FilterError::Parameter { .. } => PyValueError::new_err(error.to_string()),
+        FilterError::TooLarge { .. } => PyMemoryError::new_err(error.to_string()),
+    }
 }
 
 /// An event filter over a stream of chunks (see ``astw.filters``).
