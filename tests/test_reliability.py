@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -130,6 +131,116 @@ def test_outputs_never_replace_inputs_or_foreign_files(tmp_path: Path) -> None:
     run = cli("partition", str(source), "-o", str(tmp_path / "frames.npy"), "--quiet")
     _, stderr = run.communicate(timeout=120)
     assert run.returncode == 2 and "ending in .h5" in stderr
+
+
+def file_size_limited(limit: int) -> Callable[[], None]:
+    """A child's file size limit (``ulimit -f``): its writes past ``limit`` bytes fail with
+    EFBIG, as they would on a full disk or quota (Python ignores SIGXFSZ)."""
+    return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+
+@pytest.mark.parametrize("job", ["file", "folder", "preprocess", "render.gif", "render.mp4", "evaluate"])
+def test_a_write_the_os_refuses_is_an_error_naming_the_output_that_leaves_nothing(
+    tmp_path: Path, job: str
+) -> None:
+    """A write refused by the OS (a full disk, a quota, a file size limit) was, by output:
+    for HDF5, a crash (SIGSEGV) as h5py freed the file it could not close, which in a folder
+    run took the other recordings' worker down with it; for an MP4, a truncated video renamed
+    into place and reported written (ffmpeg says so only on its stderr); elsewhere the OS's
+    bare message. Now each is an error that names the output, no partial file or lock is left
+    (nor where the lock itself cannot be written), and a rerun with room writes everything."""
+    pytest.importorskip("tqdm")
+    pytest.importorskip("hdf5plugin" if job in ("file", "folder", "preprocess") else "matplotlib")
+    if job == "render.mp4":
+        pytest.importorskip("imageio_ffmpeg")
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    out.mkdir()
+    for i in range(2):
+        dat_file(folder / f"r{i}.dat", 300_000, seed=i)
+    recording = str(folder / "r0.dat")
+    arguments = {
+        "file": ["partition", recording, "-o", str(out / "r0.h5")],
+        "folder": ["partition", str(folder), "-o", str(out)],
+        "render.gif": ["render", recording, "-o", str(out / "r0.gif")],
+        "render.mp4": ["render", recording, "-o", str(out / "r0.mp4")],
+        "evaluate": ["evaluate", recording, "-o", str(out), "--no-synthetic"],
+    }.get(job) or ["preprocess", str(astw.synthetic.detection_dataset(tmp_path / "gen1", "gen1")), str(out)]
+    arguments += ["--dataset", "gen1", "--quiet"] if job == "preprocess" else ["--quiet"]
+    for limit in (0, 16 << 10):  # 0: the lock's own few bytes are refused
+        run = cli(*arguments, preexec_fn=file_size_limited(limit))
+        _, stderr = run.communicate(timeout=300)
+        assert run.returncode == 2 and "cannot write" in stderr, stderr
+        assert "Traceback" not in stderr and "terminated abruptly" not in stderr, stderr
+        left = [p for p in out.rglob("*") if p.is_file()]
+        if job == "preprocess":  # a sequence's labels and times, each whole, are kept for the rerun
+            left = [p for p in left if p.name.endswith((".partial", ".lock", ".h5"))]
+        assert left == []
+    refused = [line for line in stderr.splitlines() if "cannot write" in line]
+    assert refused and all("no partial output is left" in line for line in refused), stderr
+    if job == "folder":
+        assert len(refused) == 2 and all(f"cannot write {out / f'r{i}.h5'}" in stderr for i in range(2))
+    elif job.startswith("render"):
+        assert f"cannot write {arguments[3]}" in stderr
+    rerun = cli(*arguments)
+    _, stderr = rerun.communicate(timeout=300)
+    assert rerun.returncode == 0, stderr
+    if job in ("file", "folder"):
+        written = list(out.rglob("*.h5"))
+        assert len(written) == (2 if job == "folder" else 1) and all(readable(path) > 0 for path in written)
+    if job.startswith("render"):
+        imageio = pytest.importorskip("imageio.v3")
+        assert sum(1 for _ in imageio.imiter(arguments[3])) > 5
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_file_h5py_writes_through_reads_back_what_was_written_after_a_refusal(
+    tmp_path: Path, seed: int
+) -> None:
+    """The sink behind every HDF5 output: random writes, seeks and truncations, the OS
+    refusing writes past a random size, read back as a byte array that took them all."""
+    from astw._outputs import _Spilling
+
+    rng = np.random.default_rng(seed)
+    budget = int(rng.integers(0, 300_000))
+
+    class Refusing:
+        def __init__(self, file: Any) -> None:
+            self.file = file
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.file, name)
+
+        def write(self, data: Any) -> int:
+            room = budget - self.file.tell()
+            if room <= 0:
+                raise OSError(28, os.strerror(28))
+            return int(self.file.write(memoryview(data)[:room]))
+
+    sink = _Spilling(tmp_path / "out.partial")
+    sink.file = Refusing(sink.file)  # type: ignore[assignment]
+    model, furthest = bytearray(), 0
+    for _ in range(60):
+        at = int(rng.integers(0, 250_000))
+        if rng.random() < 0.1:
+            sink.truncate(at)
+            model[at:] = b""
+            model.extend(bytes(at - len(model)))  # a file extended by truncation reads zeros
+            continue
+        data = rng.integers(0, 256, int(rng.integers(1, 20_000)), dtype=np.uint8).tobytes()
+        sink.seek(at)
+        assert sink.write(data) == len(data)
+        model.extend(bytes(max(0, at - len(model))))
+        model[at : at + len(data)] = data
+        furthest = max(furthest, at + len(data))
+        start = int(rng.integers(0, len(model)))
+        sink.seek(start)
+        assert sink.read(30_000) == bytes(model[start : start + 30_000])
+    sink.seek(0, 2)
+    assert sink.tell() == len(model)
+    sink.seek(0)
+    assert sink.read() == bytes(model) and (sink.refused is not None) == (budget < furthest)
+    sink.close()
 
 
 @pytest.mark.parametrize("target", ["group", "main"])

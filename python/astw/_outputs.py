@@ -11,12 +11,14 @@ without ``--overwrite``, and an output is never one of the inputs.
 from __future__ import annotations
 
 import contextlib
+import errno
+import io
 import json
 import os
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -118,8 +120,12 @@ def locked(target: Path) -> Iterator[None]:
                 ) from None
             lock.unlink(missing_ok=True)  # left by a run that is gone
             continue
-        with os.fdopen(descriptor, "w") as file:
-            file.write(str(os.getpid()))
+        try:
+            with writing(target), os.fdopen(descriptor, "w") as file:
+                file.write(str(os.getpid()))
+        except OSError:
+            lock.unlink(missing_ok=True)
+            raise
         break
     else:
         raise ValueError(f"cannot lock {target}: {lock} keeps reappearing")
@@ -156,6 +162,190 @@ def verify(path: Path) -> None:
             step = max(1, (1 << 26) // max(1, row))  # rows of 64 MiB at a time
             for start in range(0, len(dataset), step):
                 dataset[start : start + step]
+
+
+#: Errors of a device without room for the output: a full disk, a quota, ``ulimit -f``.
+NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def refused_write(error: OSError, target: Path) -> OSError:
+    """The error to raise where the OS refused a write of the output ``target``, saying what
+    to do.
+
+    >>> refused_write(OSError(28, "No space left on device"), Path("out.h5")).strerror[:55]
+    'cannot write out.h5: No space left on device; make room'
+    """
+    limit = error.errno == errno.EFBIG
+    why = "it would pass this process's file size limit (ulimit -f)" if limit else error.strerror
+    advice = "make room there, or write elsewhere," if error.errno in NO_ROOM else "write elsewhere"
+    return OSError(
+        error.errno, f"cannot write {target}: {why}; {advice} and run again (no partial output is left)"
+    )
+
+
+@contextlib.contextmanager
+def writing(target: Path) -> Iterator[None]:
+    """Raises a write refused for want of room (a full disk, a quota, ``ulimit -f``) as
+    ``refused_write`` words it.
+
+    >>> with writing(Path("notes.txt")):
+    ...     Path("notes.txt").write_text("room enough")
+    11
+    >>> os.remove("notes.txt")
+    """
+    try:
+        yield
+    except OSError as error:
+        if error.errno not in NO_ROOM:
+            raise
+        raise refused_write(error, target) from None
+
+
+@contextlib.contextmanager
+def whole(target: Path) -> Iterator[BinaryIO]:
+    """A binary file that becomes ``target`` once written whole: written beside it under a
+    temporary name, then renamed; a write refused for want of room is worded by ``writing``,
+    and no partial file is left either way.
+
+    >>> with whole(Path("notes.txt")) as file:
+    ...     file.write(b"all or nothing")
+    14
+    >>> Path("notes.txt").read_text()
+    'all or nothing'
+    >>> os.remove("notes.txt")
+    """
+    partial = temporary(target)
+    try:
+        with writing(target), open(partial, "wb") as file:
+            yield file
+        os.replace(partial, target)
+    finally:
+        partial.unlink(missing_ok=True)
+
+
+class _Spilling(io.RawIOBase):
+    """The file h5py writes an output through: ``partial`` until the OS refuses a write (a
+    full disk, a quota, ``ulimit -f``), then pages in memory. HDF5 never sees the refusal:
+    after one it cannot close the file, and the process crashes when the file's objects are
+    freed. The writer stops at the next ``refused`` check, so the pages hold at most what it
+    wrote meanwhile (one batch of frames and the file's closing metadata)."""
+
+    PAGE = 1 << 16
+
+    def __init__(self, partial: Path) -> None:
+        super().__init__()
+        self.file = open(partial, "w+b", buffering=0)  # noqa: SIM115  (closed in close())
+        self.at = self.size = 0
+        self.on_disk = 0  # the file's bytes below this are the output's; others read as zeros
+        self.refused: OSError | None = None
+        self.pages: dict[int, bytearray] = {}
+
+    def readable(self) -> bool:
+        return True
+
+    def writable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        self.at = offset + (0, self.at, self.size)[whence]
+        return self.at
+
+    def tell(self) -> int:
+        return self.at
+
+    def write(self, data: Any) -> int:
+        view = memoryview(data).cast("B")
+        done = 0
+        while self.refused is None and done < len(view):
+            try:
+                self.file.seek(self.at + done)
+                wrote = self.file.write(view[done:]) or 0
+                if not wrote:
+                    raise OSError(28, os.strerror(28))
+                done += wrote
+            except OSError as error:
+                self.refused = error
+        self.on_disk = max(self.on_disk, self.at + done) if done else self.on_disk
+        self._spill(self.at + done, view[done:])
+        self.at += len(view)
+        self.size = max(self.size, self.at)
+        return len(view)
+
+    def _spill(self, offset: int, data: memoryview) -> None:
+        while len(data):
+            page, start = divmod(offset, self.PAGE)
+            if page not in self.pages:
+                kept = max(0, min(self.PAGE, self.on_disk - page * self.PAGE))
+                self.pages[page] = bytearray(os.pread(self.file.fileno(), kept, page * self.PAGE))
+                self.pages[page].extend(bytes(self.PAGE - len(self.pages[page])))
+            count = min(self.PAGE - start, len(data))
+            self.pages[page][start : start + count] = data[:count]
+            offset, data = offset + count, data[count:]
+
+    def readinto(self, buffer: Any) -> int:
+        view = memoryview(buffer).cast("B")
+        count = max(0, min(len(view), self.size - self.at))
+        kept = max(0, min(count, self.on_disk - self.at))
+        read = os.preadv(self.file.fileno(), [view[:kept]], self.at) if kept else 0
+        view[read:count] = bytes(count - read)
+        for page in range(self.at // self.PAGE, (self.at + count - 1) // self.PAGE + 1):
+            if page in self.pages:
+                base = page * self.PAGE
+                start, end = max(self.at, base), min(self.at + count, base + self.PAGE)
+                view[start - self.at : end - self.at] = self.pages[page][start - base : end - base]
+        self.at += count
+        return count
+
+    def truncate(self, size: int | None = None) -> int:
+        size = self.at if size is None else size
+        if self.refused is None:
+            try:
+                self.file.truncate(size)
+                self.on_disk = size
+            except OSError as error:
+                self.refused = error
+        self.on_disk = min(self.on_disk, size)
+        for page in [page for page in self.pages if page * self.PAGE >= size]:
+            del self.pages[page]  # extended again, the file reads zeros there
+        if size % self.PAGE and size // self.PAGE in self.pages:
+            self.pages[size // self.PAGE][size % self.PAGE :] = bytes(self.PAGE - size % self.PAGE)
+        self.size = size
+        return size
+
+    def close(self) -> None:
+        self.file.close()
+        super().close()
+
+
+@contextlib.contextmanager
+def hdf5_partial(partial: Path, target: Path) -> Iterator[tuple[Any, Callable[[], None]]]:
+    """``partial`` open for writing, as ``(h5py.File, refused)``: call ``refused()`` after each
+    write, which raises ``OSError`` naming ``target`` once the OS has refused one (a full disk,
+    a quota, a file size limit). The file is closed cleanly either way, and the error raised
+    as it leaves.
+
+    >>> with hdf5_partial(Path("out.h5.partial"), Path("out.h5")) as (out, refused):
+    ...     out["t_end"] = np.arange(3)
+    ...     refused()
+    >>> os.remove("out.h5.partial")
+    """
+    import h5py
+
+    sink = _Spilling(partial)
+
+    def refused() -> None:
+        if sink.refused is not None:
+            raise refused_write(sink.refused, target)
+
+    try:
+        with h5py.File(sink, "w") as out:
+            yield out, refused
+    finally:
+        sink.close()
+    refused()
 
 
 def commit(partial: Path, target: Path) -> None:

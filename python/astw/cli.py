@@ -41,6 +41,7 @@ from ._outputs import (
     commit,
     folder_exists,
     folder_to_write,
+    hdf5_partial,
     locked,
     refuse_unsafe,
     remove_partials,
@@ -306,8 +307,6 @@ def partition_file(
     8 frames of count written to scene.h5
     0
     """
-    import h5py
-
     try:
         import hdf5plugin
 
@@ -332,7 +331,7 @@ def partition_file(
         everything = (clean(chunk) for chunk in everything)
     try:
         written = _write_frames(
-            h5py, partial, everything, events, config, frames, at, compression, args, progress
+            partial, Path(target), everything, events, config, frames, at, compression, args, progress
         )
         commit(partial, Path(target))
     finally:
@@ -354,8 +353,8 @@ def _start(args: argparse.Namespace, config: Config, at: np.ndarray | None, firs
 
 
 def _write_frames(
-    h5py: Any,
     partial: Path,
+    target: Path,
     chunks: Any,
     events: EventStream,
     config: Config,
@@ -366,7 +365,7 @@ def _write_frames(
     progress: Any,
 ) -> int:
     written = 0
-    with h5py.File(partial, "w") as out:
+    with hdf5_partial(partial, target) as (out, refused):
         gy, gx = config.grid
         shape = (channels(args.kind, **args.representation), config.height, config.width)
         data = out.create_dataset(
@@ -390,6 +389,7 @@ def _write_frames(
             for dataset, values in ((data, frame), (t_end, times), (lookback, frames.lookback)):
                 dataset.resize(written + len(times), axis=0)
                 dataset[written:] = values
+            refused()
             written += len(times)
 
         for chunk in chunks:

@@ -31,7 +31,7 @@ import numpy as np
 from . import _astw
 from ._astw import EVENT_DTYPE, Config
 from ._io import read
-from ._outputs import folder_to_write
+from ._outputs import folder_to_write, whole
 from ._partition import partition
 from .synthetic import Scene, bars
 
@@ -280,7 +280,8 @@ def _plots(events: np.ndarray, config: Config, name: str, rows: dict[str, Qualit
         ax.set_title(f"+{(window.t_end - start) / 1000:.1f} ms", fontsize=8)
     fig.colorbar(image, ax=axes.ravel().tolist(), label="lookback (ms)", shrink=0.9)
     files.append(f"{stem}_lookback.png")
-    fig.savefig(out / files[-1], dpi=110, bbox_inches="tight", pad_inches=0.05)
+    with whole(out / files[-1]) as file:
+        fig.savefig(file, format="png", dpi=110, bbox_inches="tight", pad_inches=0.05)
     plt.close(fig)
     instant = int(events["t"][0] + (events["t"][-1] - events["t"][0]) * 0.5)
     named = strategies(config)
@@ -304,7 +305,8 @@ def _plots(events: np.ndarray, config: Config, name: str, rows: dict[str, Qualit
     fig.suptitle(f"binary frame of the window covering the first event + {moment:.1f} ms", fontsize=9)
     fig.tight_layout()
     files.append(f"{stem}_frames.png")
-    fig.savefig(out / files[-1], dpi=110, bbox_inches="tight")
+    with whole(out / files[-1]) as file:
+        fig.savefig(file, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(7, 3))
     ax.bar(list(rows), [q.entropy for q in rows.values()], color=["C3"] + ["C0"] * (len(rows) - 1))
@@ -312,7 +314,8 @@ def _plots(events: np.ndarray, config: Config, name: str, rows: dict[str, Qualit
     ax.tick_params(axis="x", labelrotation=45, labelsize=7)
     fig.tight_layout()
     files.append(f"{stem}_entropy.png")
-    fig.savefig(out / files[-1], dpi=110)
+    with whole(out / files[-1]) as file:
+        fig.savefig(file, format="png", dpi=110)
     plt.close(fig)
     return files
 
@@ -487,7 +490,8 @@ def evaluate(
         lines.append("")
     lines[2:2] = summary_table(results) + [""]
     out.mkdir(parents=True, exist_ok=True)
-    (out / "report.md").write_text("\n".join(lines))
+    with whole(out / "report.md") as file:
+        file.write("\n".join(lines).encode())
     return results
 
 

@@ -9,6 +9,7 @@ Needs the ``viz`` extra (matplotlib, imageio, imageio-ffmpeg for MP4).
 
 from __future__ import annotations
 
+import errno
 import itertools
 import os
 from collections.abc import Callable, Iterable, Iterator
@@ -20,7 +21,7 @@ import numpy as np
 from ._astw import Config
 from ._frames import FrameStream
 from ._io import stream
-from ._outputs import folder_exists, temporary
+from ._outputs import folder_exists, refused_write, temporary, whole, writing
 from .synthetic import bars
 
 
@@ -116,13 +117,8 @@ def write_images(images: Iterable[np.ndarray], output: str, fps: float) -> int:
         folder = Path(output)
         folder.mkdir(parents=True, exist_ok=True)
         for image in images:
-            target = folder / f"window_{count:05d}.png"
-            partial = temporary(target, suffix=".png")
-            try:
-                imageio.imwrite(partial, image)
-                os.replace(partial, target)
-            finally:
-                partial.unlink(missing_ok=True)
+            with whole(folder / f"window_{count:05d}.png") as file:
+                imageio.imwrite(file, image, format="png")
             count += 1
         # An earlier, longer render's windows past these would read as this one's.
         for stale in folder.glob("window_*.png"):
@@ -130,24 +126,58 @@ def write_images(images: Iterable[np.ndarray], output: str, fps: float) -> int:
             if number.isdigit() and int(number) >= count:
                 stale.unlink()
         return count
-    # Written beside the output and renamed when whole: a failure part-way leaves no video
-    # that looks complete.
-    partial = temporary(Path(output), suffix=f".{kind}")
-    if kind == "gif":
-        writer = imageio.get_writer(partial, mode="I", duration=1000 / fps, loop=0)
-    else:
-        writer = imageio.get_writer(partial, fps=fps, macro_block_size=1)
-        # H.264 in yuv420p needs even sides; a figure for a 1280 x 720 or 304 x 240 sensor may not have them.
-        images = (image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2] for image in images)
+    # Written beside the output, read back and renamed when whole: a failure part-way leaves
+    # no video that looks complete.
+    target = Path(output)
+    partial = temporary(target, suffix=f".{kind}")
     try:
-        with writer:
-            for image in images:
-                writer.append_data(image)
-                count += 1
-        os.replace(partial, output)
+        with writing(target):
+            gif = kind == "gif"
+            count = _gif(images, partial, fps) if gif else _mp4(imageio, images, partial, fps, target)
+        _read_back(partial, count, target)
+        os.replace(partial, target)
     finally:
         partial.unlink(missing_ok=True)
     return count
+
+
+def _gif(images: Iterable[np.ndarray], partial: Path, fps: float) -> int:
+    """Pillow's GIF of ``images`` (as imageio writes one, whose writer after a failed write
+    retries it as it is freed)."""
+    from PIL import Image
+
+    frames = [Image.fromarray(image) for image in images]
+    gif: dict[str, Any] = {"save_all": True, "append_images": frames[1:], "duration": 1000 / fps, "loop": 0}
+    frames[0].save(partial, "GIF", **gif)
+    return len(frames)
+
+
+def _mp4(imageio: Any, images: Iterable[np.ndarray], partial: Path, fps: float, target: Path) -> int:
+    count = 0
+    with imageio.get_writer(partial, fps=fps, macro_block_size=1) as writer:
+        for image in images:
+            # H.264 in yuv420p needs even sides; a figure for 1280 x 720 or 304 x 240 may not have them.
+            try:
+                writer.append_data(image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2])
+            except OSError:  # ffmpeg has gone: its pipe is closed
+                why = f"ffmpeg stopped after {count} frames (is the device full?)"
+                raise refused_write(OSError(errno.EIO, why), target) from None
+            count += 1
+    return count
+
+
+def _read_back(partial: Path, count: int, output: Path) -> None:
+    """Refuses a video that does not read back with its ``count`` frames: ffmpeg reports a
+    write it could not make (a full disk) only on its own stderr, and exits as if it had."""
+    import imageio.v3 as iio
+
+    try:
+        read = sum(1 for _ in iio.imiter(partial))
+    except (OSError, ValueError):
+        read = 0
+    if read != count:
+        why = f"it reads back with {read} of its {count} frames (is the device full?)"
+        raise refused_write(OSError(errno.EIO, why), output)
 
 
 def _windows(

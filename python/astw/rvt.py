@@ -30,9 +30,8 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-import uuid
 import zlib
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +41,16 @@ from . import _astw
 from ._astw import Config, __version__
 from ._frames import FrameStream, rvt_stacked_histogram
 from ._io import stream
-from ._outputs import SETTINGS, commit, folder_to_write, settings_of, written_settings
+from ._outputs import (
+    SETTINGS,
+    commit,
+    folder_to_write,
+    hdf5_partial,
+    settings_of,
+    temporary,
+    whole,
+    written_settings,
+)
 from ._readers import load_npy
 
 SPLITS = ("train", "val", "test")
@@ -305,17 +313,6 @@ def representation_name(representation: str, config: Config | None) -> str:
     )
 
 
-def _save_atomically(path: Path, write: Callable[[Any], None]) -> None:
-    """``write(file)`` into a temporary file beside ``path``, renamed to it once whole."""
-    partial = path.with_name(f".{path.name}.{uuid.uuid4().hex}.partial")
-    try:
-        with open(partial, "wb") as file:
-            write(file)
-        os.replace(partial, path)
-    finally:
-        partial.unlink(missing_ok=True)
-
-
 def _frames(job: Job, times: np.ndarray, events: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
     """Each representation's uint8 frame ``(2 * BINS, H, W)``, in time order, from the chunks
     of one recording: memory bounded by a chunk and one window, never the recording."""
@@ -409,20 +406,20 @@ def process(job: Job) -> dict[str, Any]:
     labels_dir.mkdir(parents=True, exist_ok=True)
     repr_dir.mkdir(parents=True, exist_ok=True)
     labels, starts = frames.labels, frames.objframe_idx_2_label_idx
-    _save_atomically(
-        labels_dir / "labels.npz", lambda file: np.savez(file, labels=labels, objframe_idx_2_label_idx=starts)
-    )
+    with whole(labels_dir / "labels.npz") as file:
+        np.savez(file, labels=labels, objframe_idx_2_label_idx=starts)
     for folder, name, values in (
         (labels_dir, "timestamps_us.npy", frames.frame_times),
         (repr_dir, "timestamps_us.npy", frames.repr_times),
         (repr_dir, "objframe_idx_2_repr_idx.npy", frames.objframe_idx_2_repr_idx),
     ):
-        _save_atomically(folder / name, lambda file, values=values: np.save(file, values))  # type: ignore[misc]
+        with whole(folder / name) as file:
+            np.save(file, values)
     height, width = SIZES[job.dataset]
     counted = _Counted(
         stream(str(sequence.recording), 200_000, monotonic="clamp", width=width, height=height)
     )
-    writing = _write(
+    seconds_writing = _write(
         target, _frames(job, frames.repr_times, counted), settings, job.downsample, len(frames.repr_times)
     )
     elapsed = time.perf_counter() - started
@@ -432,7 +429,7 @@ def process(job: Job) -> dict[str, Any]:
         "events": counted.events,
         "frames": len(frames.repr_times),
         "seconds": elapsed,
-        "writing_seconds": writing,
+        "writing_seconds": seconds_writing,
     }
 
 
@@ -452,16 +449,14 @@ def _write(target: Path, frames: Iterator[np.ndarray], settings: str, downsample
     """Writes the frames as RVT's ``data`` dataset (downsampled by 2 as RVT's nearest-exact
     interpolation does: every second pixel from the second); returns the seconds spent
     writing. Written under a temporary name, read back, then renamed into place."""
-    import h5py
-
     try:
         import hdf5plugin  # noqa: F401  (the Blosc filter)
     except ImportError:
         raise ImportError('preprocess writes Blosc-compressed HDF5: pip install "astw[hdf5]"') from None
-    partial = target.with_name(f".{target.name}.{uuid.uuid4().hex}.partial")
+    partial = temporary(target)
     writing, written = 0.0, 0
     try:
-        with h5py.File(partial, "w") as out:
+        with hdf5_partial(partial, target) as (out, refused):
             data = None
             for frame in frames:
                 if downsample == 2:
@@ -473,6 +468,7 @@ def _write(target: Path, frames: Iterator[np.ndarray], settings: str, downsample
                         "data", shape=(count, *frame.shape), chunks=shape, dtype="u1", **BLOSC
                     )
                 data[written] = frame
+                refused()
                 written += 1
                 writing += time.perf_counter() - started
             if written != count:
