@@ -97,12 +97,13 @@ def test_no_core_file_is_large() -> None:
 
 def test_the_python_layer_is_thin() -> None:
     """The engine's API and the file front door; apart are the jobs and adapters that load
-    on use: the CLI and its outputs, the dataset job, evaluation, rendering, Tonic, the
+    on use: the CLI, its outputs and worker pools, the dataset job, evaluation, rendering, Tonic, the
     readers through other libraries (h5py, aedat), synthetic scenes and the oracle."""
     package = ROOT / "python" / "astw"
     apart = {
         "cli.py",
         "_outputs.py",
+        "_workers.py",
         "_readers.py",
         "_aedat_child.py",
         "filters.py",

@@ -243,48 +243,82 @@ def test_the_file_h5py_writes_through_reads_back_what_was_written_after_a_refusa
     sink.close()
 
 
-@pytest.mark.parametrize("target", ["group", "main"])
-def test_ctrl_c_stops_a_folder_run_at_once_and_the_rerun_resumes(tmp_path: Path, target: str) -> None:
+@pytest.mark.parametrize(
+    ("command", "target", "stop"),
+    [
+        ("partition", "group", signal.SIGINT),
+        ("partition", "main", signal.SIGINT),
+        ("partition", "main", signal.SIGTERM),
+        ("preprocess", "main", signal.SIGINT),
+        ("preprocess", "main", signal.SIGTERM),
+    ],
+)
+def test_ctrl_c_or_sigterm_stops_a_run_on_workers_at_once_and_the_rerun_resumes(
+    tmp_path: Path, command: str, target: str, stop: signal.Signals
+) -> None:
+    """Ctrl-C, to the process group or to the main process alone, or SIGTERM (``kill``, a
+    scheduler ending the job) stops a run on two workers within 2 s, with no worker and no
+    partial file left, and the rerun does the rest. SIGTERM killed the main process alone:
+    its workers went on writing partial files that nobody would rename, and they stayed; and
+    preprocess's pool, on Ctrl-C, finished every sequence before it stopped."""
     pytest.importorskip("h5py")
     pytest.importorskip("tqdm")
-    folder, out = tmp_path / "in", tmp_path / "out"
-    folder.mkdir()
-    recordings = 16
-    for i in range(recordings):
-        dat_file(folder / f"r{i}.dat", 400_000, seed=i)
-    options = ("--quiet", "--workers", "2", "--kind", "stacked_histogram", "--dt-min", "300")
-    run = cli("partition", str(folder), "-o", str(out), *options, start_new_session=True)
+    out = tmp_path / "out"
+    if command == "partition":
+        folder = tmp_path / "in"
+        folder.mkdir()
+        recordings = 16
+        for i in range(recordings):
+            dat_file(folder / f"r{i}.dat", 400_000, seed=i)
+        arguments = [
+            "partition",
+            str(folder),
+            "-o",
+            str(out),
+            "--kind",
+            "stacked_histogram",
+            "--dt-min",
+            "300",
+        ]
+        pattern = "*.h5"
+    else:
+        recordings = 12
+        root = astw.synthetic.detection_dataset(tmp_path / "gen1", "gen1", per_split=4, duration=3_000_000)
+        arguments = ["preprocess", str(root), str(out), "--dataset", "gen1"]
+        pattern = "event_representations.h5"
+    arguments += ["--quiet", "--workers", "2"]
+    run = cli(*arguments, start_new_session=True)
     # Interrupted once the run is under way (its first output is written), not after a fixed
     # time that a faster engine finishes within.
     started = time.monotonic()
-    while (
-        not (out.is_dir() and any(p.suffix == ".h5" for p in out.iterdir()))
-        and time.monotonic() - started < 120
-    ):
+    while not (out.is_dir() and any(out.rglob(pattern))) and time.monotonic() - started < 120:
         time.sleep(0.02)
     assert run.poll() is None, run.communicate()
     interrupted = time.monotonic()
     if target == "group":
-        os.killpg(run.pid, signal.SIGINT)
+        os.killpg(run.pid, stop)
     else:
-        run.send_signal(signal.SIGINT)
+        run.send_signal(stop)
     code = run.wait(timeout=30)
     stopped = time.monotonic() - interrupted
-    assert code == 130, run.communicate()
+    assert code == 128 + stop, run.communicate()
     assert stopped < 2.0, stopped
     time.sleep(0.2)
     with pytest.raises(ProcessLookupError):  # no worker left behind in the run's group
         os.killpg(run.pid, 0)
-    assert leftovers(out) == []
-    done = sorted(p.name for p in out.iterdir())
-    rerun = cli("partition", str(folder), "-o", str(out), *options)
+    assert [p.name for p in out.rglob("*") if p.name.endswith((".lock",)) or ".partial" in p.name] == []
+    done = len(list(out.rglob(pattern)))
+    assert done < recordings
+    rerun = cli(*arguments)
     stdout, stderr = rerun.communicate(timeout=600)
     assert rerun.returncode == 0, stderr
     assert (
-        f"{recordings - len(done)} recordings partitioned" in stdout
-        and f"{len(done)} already complete" in stdout
+        f"{recordings - done} {'recordings partitioned' if command == 'partition' else 'sequences written'}"
+        in stdout
     )
-    assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings)) and leftovers(out) == []
+    assert f"{done} already complete" in stdout
+    if command == "partition":
+        assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings))
 
 
 class Stop(Exception):
@@ -1322,7 +1356,6 @@ def test_a_filter_of_a_large_sensor_costs_the_memory_its_events_touch() -> None:
     were written whole when made (HotPixels of 65535 x 65535 filled 25 GB, and the kernel
     killed the process)."""
     code = """
-import resource
 import astw.filters as filters
 def made(side):
     return [filters.Refractory(side, side, period=1_000),
@@ -1335,7 +1368,9 @@ large, small = made(16_384), made(64)
 for big, reference in zip(large, small):
     kept = big.kept(events)
     print(len(kept), np.array_equal(kept, reference.kept(events)))
-print(large[2].dropped_pixels.tolist(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss < 200 << 10)
+# VmHWM, this process's peak: ru_maxrss starts at the parent's size, which a child has at exec
+peak = int(next(line for line in open("/proc/self/status") if line.startswith("VmHWM")).split()[1])
+print(large[2].dropped_pixels.tolist(), peak < 200 << 10)
 """
     result = limited(code, 8_000)
     assert result.stdout.split("\n")[:4] == ["5 True", "395 True", "220 True", "[[3, 7]] True"], result.stdout

@@ -142,8 +142,9 @@ def temporary(target: Path, token: str | None = None, suffix: str = "") -> Path:
 
 
 def remove_partials(folder: Path, token: str) -> None:
-    """Removes the temporary files of the run ``token`` (after an interrupt)."""
-    for partial in folder.glob(f".*.{token}.partial"):
+    """Removes the temporary files of the run ``token`` in ``folder`` and below (after an
+    interrupt stopped the workers that wrote them)."""
+    for partial in folder.rglob(f".*.{token}.partial*"):
         partial.unlink(missing_ok=True)
 
 
@@ -202,10 +203,10 @@ def writing(target: Path) -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def whole(target: Path) -> Iterator[BinaryIO]:
+def whole(target: Path, token: str | None = None) -> Iterator[BinaryIO]:
     """A binary file that becomes ``target`` once written whole: written beside it under a
-    temporary name, then renamed; a write refused for want of room is worded by ``writing``,
-    and no partial file is left either way.
+    temporary name (``token`` names the run), then renamed; a write refused for want of room
+    is worded by ``writing``, and no partial file is left either way.
 
     >>> with whole(Path("notes.txt")) as file:
     ...     file.write(b"all or nothing")
@@ -214,7 +215,7 @@ def whole(target: Path) -> Iterator[BinaryIO]:
     'all or nothing'
     >>> os.remove("notes.txt")
     """
-    partial = temporary(target)
+    partial = temporary(target, token)
     try:
         with writing(target), open(partial, "wb") as file:
             yield file

@@ -25,7 +25,7 @@ import os
 import signal
 import sys
 import uuid
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +50,7 @@ from ._outputs import (
     written_settings,
 )
 from ._readers import load_npy
+from ._workers import pool
 
 #: Files a folder given to ``partition`` is searched for.
 RECORDING_SUFFIXES = (".raw", ".dat", ".h5", ".hdf5", ".aedat4", ".npy")
@@ -417,11 +418,6 @@ def _partition_job(job: tuple[str, str, argparse.Namespace, str]) -> tuple[str, 
     return source, partition_file(source, target, args, token=token)
 
 
-def _ignore_interrupts() -> None:
-    """Workers leave Ctrl-C to the main process, which stops them and cleans up."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _targets(files: list[Path], out_dir: Path) -> list[Path]:
     """One output per recording: ``STEM.h5``, or ``NAME.h5`` (extension kept) where two
     recordings share a stem, so that no output is written twice."""
@@ -496,23 +492,19 @@ def partition(args: argparse.Namespace) -> str:
         ):
             for job in todo:
                 locks.enter_context(locked(Path(job[1])))
-            pool = concurrent.futures.ProcessPoolExecutor(
-                max_workers=min(args.workers, max(len(todo), 1)), initializer=_ignore_interrupts
-            )
             try:
-                futures = {pool.submit(_partition_job, job): job[0] for job in todo}
-                for future in concurrent.futures.as_completed(futures):
-                    try:
-                        done += future.result()[1]
-                    except _REPORTED as error:
-                        name, message = futures[future], str(error)
-                        failed.append(message if name in message else f"{name}: {message}")
-                    bar.update(1)
+                with pool(args.workers, len(todo)) as executor:
+                    futures = {executor.submit(_partition_job, job): job[0] for job in todo}
+                    for future in concurrent.futures.as_completed(futures):
+                        try:
+                            done += future.result()[1]
+                        except _REPORTED as error:
+                            name, message = futures[future], str(error)
+                            failed.append(message if name in message else f"{name}: {message}")
+                        bar.update(1)
             except BaseException:
-                _stop(pool)
                 remove_partials(out_dir, token)
                 raise
-            pool.shutdown()
         summary = (
             f"{len(todo) - len(failed)} recordings partitioned ({done:,} frames), {skipped} already "
             f"complete with these settings, into {out_dir}" + f"; {unsearched}" * bool(folders)
@@ -526,16 +518,6 @@ def partition(args: argparse.Namespace) -> str:
     with locked(Path(args.output)), tqdm(unit="ev", unit_scale=True, disable=args.quiet) as bar:
         frames = partition_file(events, args.output, args, bar)
     return f"{frames:,} frames of {args.kind} written to {args.output}"
-
-
-def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
-    """Stops a pool at once: pending jobs cancelled, running workers terminated."""
-    processes = list(getattr(pool, "_processes", {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        process.join(timeout=1)
 
 
 def render(args: argparse.Namespace) -> str:
@@ -709,24 +691,46 @@ def _worded_for_the_command_line(message: str) -> str:
     return message
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, a scheduler ending the job): stopped and cleaned up as Ctrl-C is."""
+
+
+def _terminated(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    try:
+        previous = signal.signal(signal.SIGTERM, _terminated)
+    except ValueError:  # not the main thread: signals stay the caller's
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``astw`` console script; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        if hasattr(args, "kind"):
-            args.representation = _representation(args)
-        if args.command == "info":
-            print(info_command(args))
-        elif args.command == "partition":
-            print(partition(args))
-        elif args.command == "render":
-            print(render(args))
-        elif args.command == "evaluate":
-            print(evaluate_command(args))
-        elif args.command == "preprocess":
-            print(preprocess_command(args))
-        else:
-            print(demo(args))
+        with _sigterm_as_interrupt():
+            if hasattr(args, "kind"):
+                args.representation = _representation(args)
+            if args.command == "info":
+                print(info_command(args))
+            elif args.command == "partition":
+                print(partition(args))
+            elif args.command == "render":
+                print(render(args))
+            elif args.command == "evaluate":
+                print(evaluate_command(args))
+            elif args.command == "preprocess":
+                print(preprocess_command(args))
+            else:
+                print(demo(args))
     except FolderFailures as failures:
         if failures.summary:
             print(failures.summary)
@@ -736,9 +740,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _REPORTED as error:
         print(f"astw: error: {_worded_for_the_command_line(str(error))}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         print("astw: interrupted; no partial output is left, and a rerun resumes", file=sys.stderr)
-        return 130
+        return 143 if isinstance(interrupt, _Terminated) else 130
     return 0
 
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+import uuid
 import zlib
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -46,12 +47,14 @@ from ._outputs import (
     commit,
     folder_to_write,
     hdf5_partial,
+    remove_partials,
     settings_of,
     temporary,
     whole,
     written_settings,
 )
 from ._readers import load_npy
+from ._workers import pool
 
 SPLITS = ("train", "val", "test")
 #: (height, width) of each dataset's sensor.
@@ -295,6 +298,8 @@ class Job:
     #: The partitioner's threads: one per core for a run in this process alone, one where
     #: processes or Dask workers already take a sequence each (more would oversubscribe).
     threads: int | None = None
+    #: Names the run's temporary files, so that an interrupted run removes its own.
+    token: str | None = None
 
 
 def representation_name(representation: str, config: Config | None) -> str:
@@ -406,22 +411,21 @@ def process(job: Job) -> dict[str, Any]:
     labels_dir.mkdir(parents=True, exist_ok=True)
     repr_dir.mkdir(parents=True, exist_ok=True)
     labels, starts = frames.labels, frames.objframe_idx_2_label_idx
-    with whole(labels_dir / "labels.npz") as file:
+    with whole(labels_dir / "labels.npz", job.token) as file:
         np.savez(file, labels=labels, objframe_idx_2_label_idx=starts)
     for folder, name, values in (
         (labels_dir, "timestamps_us.npy", frames.frame_times),
         (repr_dir, "timestamps_us.npy", frames.repr_times),
         (repr_dir, "objframe_idx_2_repr_idx.npy", frames.objframe_idx_2_repr_idx),
     ):
-        with whole(folder / name) as file:
+        with whole(folder / name, job.token) as file:
             np.save(file, values)
     height, width = SIZES[job.dataset]
     counted = _Counted(
         stream(str(sequence.recording), 200_000, monotonic="clamp", width=width, height=height)
     )
-    seconds_writing = _write(
-        target, _frames(job, frames.repr_times, counted), settings, job.downsample, len(frames.repr_times)
-    )
+    made = _frames(job, frames.repr_times, counted)
+    seconds_writing = _write(target, made, settings, job.downsample, len(frames.repr_times), job.token)
     elapsed = time.perf_counter() - started
     return {
         **summary,
@@ -445,7 +449,9 @@ class _Counted:
             yield chunk
 
 
-def _write(target: Path, frames: Iterator[np.ndarray], settings: str, downsample: int, count: int) -> float:
+def _write(
+    target: Path, frames: Iterator[np.ndarray], settings: str, downsample: int, count: int, token: str | None
+) -> float:
     """Writes the frames as RVT's ``data`` dataset (downsampled by 2 as RVT's nearest-exact
     interpolation does: every second pixel from the second); returns the seconds spent
     writing. Written under a temporary name, read back, then renamed into place."""
@@ -453,7 +459,7 @@ def _write(target: Path, frames: Iterator[np.ndarray], settings: str, downsample
         import hdf5plugin  # noqa: F401  (the Blosc filter)
     except ImportError:
         raise ImportError('preprocess writes Blosc-compressed HDF5: pip install "astw[hdf5]"') from None
-    partial = temporary(target)
+    partial = temporary(target, token)
     writing, written = 0.0, 0
     try:
         with hdf5_partial(partial, target) as (out, refused):
@@ -565,18 +571,23 @@ def preprocess(
     if shard is not None:
         found = [s for s in found if shard_of(s, shard[1]) == shard[0]]
     threads = None if workers == 1 and client is None else 1
-    jobs = [Job(s, Path(out), dataset, representation, config, downsample, threads) for s in found]
+    token = uuid.uuid4().hex
+    jobs = [Job(s, Path(out), dataset, representation, config, downsample, threads, token) for s in found]
     Path(out).mkdir(parents=True, exist_ok=True)
     results, failures = [], []
-    for job, outcome in _run(jobs, workers, client, progress):
-        if isinstance(outcome, BaseException):
-            failures.append(
-                str(outcome)
-                if str(job.sequence.recording) in str(outcome)
-                else f"{job.sequence.recording}: {outcome}"
-            )
-        else:
-            results.append(outcome)
+    try:
+        for job, outcome in _run(jobs, workers, client, progress):
+            if isinstance(outcome, BaseException):
+                failures.append(
+                    str(outcome)
+                    if str(job.sequence.recording) in str(outcome)
+                    else f"{job.sequence.recording}: {outcome}"
+                )
+            else:
+                results.append(outcome)
+    except BaseException:
+        remove_partials(Path(out), token)  # of the workers stopped part-way
+        raise
     return Report(sorted(results, key=lambda r: r["sequence"]), sorted(failures))
 
 
@@ -623,9 +634,8 @@ def _outcomes(jobs: list[Job], workers: int, client: Any) -> Iterator[tuple[Job,
         return
     import concurrent.futures
 
-    # No more processes than sequences: each would start, and find nothing to do.
-    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, max(len(jobs), 1))) as pool:
-        running = {pool.submit(process, job): job for job in jobs}
+    with pool(workers, len(jobs)) as executor:
+        running = {executor.submit(process, job): job for job in jobs}
         for future in concurrent.futures.as_completed(running):
             try:
                 yield running[future], future.result()

@@ -1,0 +1,45 @@
+"""Process pools that stop at once: when the main process is interrupted (Ctrl-C, or SIGTERM
+where the command line turns it into one), pending jobs are cancelled and running workers
+terminated, so that a long run stops within a second and its caller can remove the run's
+partial files.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import contextlib
+import signal
+from collections.abc import Iterator
+
+
+def _worker_signals() -> None:
+    """A worker leaves Ctrl-C to the main process, which stops it with SIGTERM (at its default
+    here: a forked worker would otherwise run the main process's handler and go on)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextlib.contextmanager
+def pool(workers: int, jobs: int) -> Iterator[concurrent.futures.ProcessPoolExecutor]:
+    """At most ``workers`` processes, and no more than ``jobs`` (each would start and find
+    nothing to do): stopped at once if the block is left by an exception (Ctrl-C included),
+    else shut down once their jobs are done.
+
+    >>> with pool(workers=2, jobs=3) as executor:
+    ...     sorted(executor.map(abs, [-1, -2, 3]))
+    [1, 2, 3]
+    """
+    executor = concurrent.futures.ProcessPoolExecutor(
+        max_workers=min(workers, max(jobs, 1)), initializer=_worker_signals
+    )
+    try:
+        yield executor
+    except BaseException:
+        processes = list(getattr(executor, "_processes", {}).values())
+        executor.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(timeout=1)
+        raise
+    executor.shutdown()
