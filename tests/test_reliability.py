@@ -321,6 +321,58 @@ def test_ctrl_c_or_sigterm_stops_a_run_on_workers_at_once_and_the_rerun_resumes(
         assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings))
 
 
+def live_in_group(group: int) -> list[int]:
+    """The processes of the process group ``group`` that are still running (not zombies, which
+    whoever adopted a dead parent's children may be slow to reap)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[2]) == group and fields[0] != "Z":
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the parent-death signal is Linux's")
+def test_workers_stop_when_the_main_process_is_killed_outright_and_a_rerun_cleans_up(tmp_path: Path) -> None:
+    """SIGKILL (or the OOM killer) gives the main process no chance to stop its workers: they
+    went on alone, a whole recording each, writing files that nobody would rename. They now
+    stop with it, and the rerun takes over the dead run's locks, removes its temporary files
+    and does the rest."""
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    recordings = 16
+    for i in range(recordings):
+        dat_file(folder / f"r{i}.dat", 400_000, seed=i)
+    arguments = ["partition", str(folder), "-o", str(out), "--kind", "stacked_histogram"]
+    arguments += ["--dt-min", "300", "--quiet", "--workers", "2"]
+    run = cli(*arguments, start_new_session=True)
+    started = time.monotonic()
+    while not (out.is_dir() and any(out.glob("*.h5"))) and time.monotonic() - started < 120:
+        time.sleep(0.02)
+    assert run.poll() is None, run.communicate()
+    assert len(live_in_group(run.pid)) == 3  # the main process and its two workers
+    run.kill()
+    assert run.wait(timeout=30) == -signal.SIGKILL
+    killed = time.monotonic()
+    while live_in_group(run.pid) and time.monotonic() - killed < 2.0:
+        time.sleep(0.02)
+    assert live_in_group(run.pid) == []
+    left = [p.name for p in out.iterdir() if p.name.endswith(".lock") or ".partial" in p.name]
+    assert left, "the killed run left its locks, as nothing could remove them"
+    done = len(list(out.glob("*.h5")))
+    rerun = cli(*arguments)
+    stdout, stderr = rerun.communicate(timeout=600)
+    assert rerun.returncode == 0, stderr
+    assert f"{recordings - done} recordings partitioned" in stdout and f"{done} already complete" in stdout
+    assert [p.name for p in out.iterdir() if not p.name.endswith(".h5")] == []
+    assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings))
+
+
 class Stop(Exception):
     """What the tests' SIGINT handler raises: a KeyboardInterrupt would stop pytest itself."""
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import glob
 import io
 import json
 import os
@@ -103,7 +104,8 @@ def _alive(pid: int) -> bool:
 
 @contextlib.contextmanager
 def locked(target: Path) -> Iterator[None]:
-    """Holds ``TARGET.lock`` for the duration: refused while a live process holds it."""
+    """Holds ``TARGET.lock`` for the duration: refused while a live process holds it. A lock
+    left by a run that is gone is taken over, and that run's temporary files removed."""
     lock = target.with_name(target.name + ".lock")
     for _ in range(2):
         try:
@@ -129,6 +131,9 @@ def locked(target: Path) -> Iterator[None]:
         break
     else:
         raise ValueError(f"cannot lock {target}: {lock} keeps reappearing")
+    # Only a lock's holder writes the target, so its temporary files now are a killed run's.
+    for partial in target.parent.glob(glob.escape(f".{target.name}.") + "*.partial*"):
+        partial.unlink(missing_ok=True)
     try:
         yield
     finally:

@@ -8,15 +8,28 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import ctypes
+import os
 import signal
+import sys
 from collections.abc import Iterator
 
+_PR_SET_PDEATHSIG = 1
 
-def _worker_signals() -> None:
+
+def _worker_signals(parent: int) -> None:
     """A worker leaves Ctrl-C to the main process, which stops it with SIGTERM (at its default
-    here: a forked worker would otherwise run the main process's handler and go on)."""
+    here: a forked worker would otherwise run the main process's handler and go on). On Linux
+    it also gets SIGTERM when the main process dies, killed outright (SIGKILL, the OOM killer)
+    with no chance to stop it: a worker would otherwise go on alone, writing files nobody
+    renames."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent:  # the main process died before the signal was asked for
+        os._exit(128 + signal.SIGTERM)
 
 
 @contextlib.contextmanager
@@ -30,7 +43,9 @@ def pool(workers: int, jobs: int) -> Iterator[concurrent.futures.ProcessPoolExec
     [1, 2, 3]
     """
     executor = concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(workers, max(jobs, 1)), initializer=_worker_signals
+        max_workers=min(workers, max(jobs, 1)),
+        initializer=_worker_signals,
+        initargs=(os.getpid(),),
     )
     try:
         yield executor

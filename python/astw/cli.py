@@ -481,8 +481,13 @@ def partition(args: argparse.Namespace) -> str:
         jobs = [(str(f), str(target), args, token) for f, target in zip(files, _targets(files, out_dir))]
         for source_path, target_path, _, _ in jobs:
             refuse_unsafe(Path(target_path), [Path(source_path)], args.overwrite)
-        todo = [job for job in jobs if written_settings(Path(job[1])) != _settings(job[0], args)]
+        complete = [written_settings(Path(job[1])) == _settings(job[0], args) for job in jobs]
+        todo = [job for job, whole in zip(jobs, complete) if not whole]
         skipped = len(jobs) - len(todo)
+        for job, whole in zip(jobs, complete):
+            if whole:
+                with locked(Path(job[1])):  # takes over a killed run's lock on it, if any
+                    pass
         done, failed = 0, []
         # One bad recording does not stop the others: each failure is reported at the end, and
         # a rerun redoes just the failed ones and those whose settings changed.
