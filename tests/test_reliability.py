@@ -373,6 +373,28 @@ def test_workers_stop_when_the_main_process_is_killed_outright_and_a_rerun_clean
     assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings))
 
 
+def test_a_dead_runs_lock_is_taken_over_with_its_temporary_files_only(tmp_path: Path) -> None:
+    """Taking over the lock of a run that is gone removes the temporary files that run wrote
+    for that output, and no file of another output whose name merely begins the same."""
+    from astw._outputs import locked, temporary
+
+    target = tmp_path / "a.h5"
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True)
+    (tmp_path / "a.h5.lock").write_bytes(gone.stdout.strip())
+    theirs = [temporary(target), temporary(target, suffix=".tmp")]
+    others = [temporary(tmp_path / "a.h5.x.h5"), tmp_path / ".a.h5.notes.partial"]
+    for path in theirs + others:
+        path.write_bytes(b"partial")
+    with locked(target):
+        assert (tmp_path / "a.h5.lock").read_text() == str(os.getpid())
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted([p.name for p in others] + ["a.h5.lock"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in others)
+    (tmp_path / "a.h5.lock").write_text(str(os.getpid()))
+    with pytest.raises(ValueError, match=rf"another astw run \(pid {os.getpid()}\) is writing .*a\.h5; wait"):
+        with locked(target):
+            pass
+
+
 class Stop(Exception):
     """What the tests' SIGINT handler raises: a KeyboardInterrupt would stop pytest itself."""
 

@@ -132,7 +132,7 @@ def locked(target: Path) -> Iterator[None]:
     else:
         raise ValueError(f"cannot lock {target}: {lock} keeps reappearing")
     # Only a lock's holder writes the target, so its temporary files now are a killed run's.
-    for partial in target.parent.glob(glob.escape(f".{target.name}.") + "*.partial*"):
+    for partial in target.parent.glob(glob.escape(f".{target.name}.") + _TOKEN + ".partial*"):
         partial.unlink(missing_ok=True)
     try:
         yield
@@ -140,9 +140,14 @@ def locked(target: Path) -> Iterator[None]:
         lock.unlink(missing_ok=True)
 
 
+#: A run's token in its temporary files' names, as a glob: ``uuid.uuid4().hex``.
+_TOKEN = "[0-9a-f]" * 32
+
+
 def temporary(target: Path, token: str | None = None, suffix: str = "") -> Path:
-    """A name beside ``target`` that no other run uses (``token`` names the run), ending in
-    ``suffix`` (for writers that choose the format by the name's ending)."""
+    """A name beside ``target`` that no other run uses (``token``, a ``uuid.uuid4().hex``,
+    names the run), ending in ``suffix`` (for writers that choose the format by the name's
+    ending)."""
     return target.with_name(f".{target.name}.{token or uuid.uuid4().hex}.partial{suffix}")
 
 
