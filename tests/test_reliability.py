@@ -4,6 +4,7 @@ reproducer of a fault found by attacking astw."""
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import resource
@@ -371,6 +372,49 @@ def test_workers_stop_when_the_main_process_is_killed_outright_and_a_rerun_clean
     assert f"{recordings - done} recordings partitioned" in stdout and f"{done} already complete" in stdout
     assert [p.name for p in out.iterdir() if not p.name.endswith(".h5")] == []
     assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings))
+
+
+BUSY_POOL = """
+import multiprocessing, pathlib, sys, time
+def busy(name):
+    pathlib.Path(name).touch()
+    while True:
+        time.sleep(0.01)
+if __name__ == "__main__":
+    multiprocessing.set_start_method(sys.argv[1])
+    from astw._workers import pool
+    with pool(workers=2, jobs=2) as executor:
+        print(*executor.map(abs, [-1, 2]), flush=True)
+        list(executor.map(busy, [sys.argv[2] + "/0", sys.argv[2] + "/1"]))
+"""
+
+
+@pytest.mark.parametrize("method", ["fork", "spawn", "forkserver"])
+def test_pool_workers_stop_with_the_main_process_under_any_start_method(tmp_path: Path, method: str) -> None:
+    """A worker stops when the main process is killed outright, however it was started: a
+    fork server's workers are the server's children, not the main process's (the start method
+    on Linux from Python 3.14)."""
+    if method not in multiprocessing.get_all_start_methods():
+        pytest.skip(f"no {method} start method here")
+    script = tmp_path / "busy.py"
+    script.write_text(BUSY_POOL)
+    command = [sys.executable, str(script), method, str(tmp_path)]
+    run = subprocess.Popen(command, stdout=subprocess.PIPE, text=True, start_new_session=True, env=ENV)
+    try:
+        assert run.stdout is not None and run.stdout.readline().split() == ["1", "2"]
+        started = time.monotonic()
+        while not all((tmp_path / name).exists() for name in "01") and time.monotonic() - started < 60:
+            time.sleep(0.02)
+        assert len(live_in_group(run.pid)) >= 3  # the main process and two busy workers
+        run.kill()
+        run.wait(timeout=30)
+        killed = time.monotonic()
+        while live_in_group(run.pid) and time.monotonic() - killed < 2.0:
+            time.sleep(0.02)
+        assert live_in_group(run.pid) == []
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(run.pid, signal.SIGKILL)
 
 
 def test_a_dead_runs_lock_is_taken_over_with_its_temporary_files_only(tmp_path: Path) -> None:

@@ -8,28 +8,31 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
-import ctypes
+import multiprocessing
 import os
 import signal
-import sys
+import threading
 from collections.abc import Iterator
 
-_PR_SET_PDEATHSIG = 1
+
+def _stop_with(main: multiprocessing.process.BaseProcess) -> None:
+    """Ends this worker once ``main`` has died."""
+    main.join()
+    os._exit(128 + signal.SIGTERM)
 
 
-def _worker_signals(parent: int) -> None:
+def _worker_signals() -> None:
     """A worker leaves Ctrl-C to the main process, which stops it with SIGTERM (at its default
-    here: a forked worker would otherwise run the main process's handler and go on). On Linux
-    it also gets SIGTERM when the main process dies, killed outright (SIGKILL, the OOM killer)
-    with no chance to stop it: a worker would otherwise go on alone, writing files nobody
-    renames."""
+    here: a forked worker would otherwise run the main process's handler and go on). It also
+    stops when the main process dies killed outright (SIGKILL, the OOM killer), with no chance
+    to stop it: a worker would otherwise go on alone, writing files nobody renames. A thread
+    waits for that death on the main process's sentinel, which any start method gives (fork,
+    spawn, or a fork server's child, whose parent is the server)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    if os.getppid() != parent:  # the main process died before the signal was asked for
-        os._exit(128 + signal.SIGTERM)
+    main = multiprocessing.parent_process()
+    if main is not None:
+        threading.Thread(target=_stop_with, args=(main,), name="astw-stop-with-main", daemon=True).start()
 
 
 @contextlib.contextmanager
@@ -45,7 +48,6 @@ def pool(workers: int, jobs: int) -> Iterator[concurrent.futures.ProcessPoolExec
     executor = concurrent.futures.ProcessPoolExecutor(
         max_workers=min(workers, max(jobs, 1)),
         initializer=_worker_signals,
-        initargs=(os.getpid(),),
     )
     try:
         yield executor
