@@ -38,9 +38,8 @@ def dat_file(path: Path, events: int, width: int = 304, height: int = 240, seed:
 
 def cli(*arguments: str, **options: Any) -> subprocess.Popen[str]:
     command = [sys.executable, "-m", "astw", *arguments]
-    return subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, **options
-    )
+    options = {"env": ENV, **options}
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **options)
 
 
 def readable(path: Path) -> int:
@@ -437,6 +436,98 @@ def test_a_dead_runs_lock_is_taken_over_with_its_temporary_files_only(tmp_path: 
     with pytest.raises(ValueError, match=rf"another astw run \(pid {os.getpid()}\) is writing .*a\.h5; wait"):
         with locked(target):
             pass
+
+
+def test_long_names_get_lock_and_temporary_names_that_fit_too_long_ones_are_refused(tmp_path: Path) -> None:
+    """A recording's name of 248 bytes: its output's lock and temporary names would pass the
+    255 bytes a file name may have (the whole folder run failed with the OS's "File name too
+    long", no recording written); they are now cut, and told apart by a digest. An output name
+    over 255 bytes is refused first, with advice, by every command."""
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    from astw._outputs import locked, temporary
+
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    long = "r" * 248
+    dat_file(folder / f"{long}.dat", 20_000)
+    dat_file(folder / f"{long[:-1]}s.dat", 20_000, seed=1)
+    dat_file(folder / "short.dat", 20_000, seed=2)
+    arguments = ["partition", str(folder), "-o", str(out), "--quiet"]
+    for summary in ["3 recordings partitioned", "0 recordings partitioned"]:
+        stdout, stderr = (run := cli(*arguments)).communicate(timeout=300)
+        assert run.returncode == 0 and summary in stdout, stderr
+    assert sorted(p.name for p in out.iterdir()) == sorted([f"{long}.h5", f"{long[:-1]}s.h5", "short.h5"])
+    for name in [f"{long}.h5", f"{long[:-1]}s.h5"]:
+        assert readable(out / name) > 0
+        target = out / name
+        with locked(target):
+            names = [p.name for p in out.iterdir() if p.name.endswith(".lock")]
+            assert len(names) == 1 and len(names[0]) <= 255 and names[0].startswith("r" * 150)
+        assert len(temporary(target, suffix=".mp4").name) <= 255
+    assert temporary(out / f"{long}.h5").name[:170] == temporary(out / f"{long[:-1]}s.h5").name[:170]
+    assert temporary(out / f"{long}.h5", "0" * 32) != temporary(out / f"{long[:-1]}s.h5", "0" * 32)
+    too_long = "y" * 256
+    recording = str(folder / "short.dat")
+    for command in [
+        ["partition", recording, "-o", str(tmp_path / f"{too_long}.h5")],
+        ["partition", str(folder), "-o", str(tmp_path / too_long)],
+        ["render", recording, "-o", str(tmp_path / f"{too_long}.gif")],
+        ["render", recording, "-o", str(tmp_path / too_long) + "/"],
+        ["evaluate", recording, "-o", str(tmp_path / too_long), "--no-synthetic"],
+    ]:
+        stdout, stderr = (run := cli(*command, "--quiet")).communicate(timeout=300)
+        assert run.returncode == 2 and "a file name may have; give a shorter one" in stderr, stderr
+        assert "Traceback" not in stderr and stderr.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in", "out"]
+
+
+def test_file_names_that_are_not_utf8_are_partitioned_evaluated_and_shown(tmp_path: Path) -> None:
+    """A recording named in Latin-1 (``caf\\xe9.dat``, bytes that are not UTF-8) failed the
+    folder run's output (its HDF5 ``source`` attribute), the evaluation report and, where
+    standard output is strict UTF-8, ``astw info``: all three now show the name escaped."""
+    h5py = pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    try:
+        latin = dat_file(folder / os.fsdecode(b"caf\xe9.dat"), 20_000)
+    except (OSError, UnicodeEncodeError):
+        pytest.skip("this file system takes UTF-8 names only")
+    dat_file(folder / "ok.dat", 20_000, seed=1)
+    strict = {**ENV, "PYTHONIOENCODING": "utf-8:strict"}
+    run = cli("partition", str(folder), "-o", str(out), "--quiet", env=strict)
+    stdout, stderr = run.communicate(timeout=300)
+    assert run.returncode == 0 and "2 recordings partitioned" in stdout, stderr
+    with h5py.File(out / os.fsdecode(b"caf\xe9.h5")) as written:
+        assert written.attrs["source"] == str(folder / "caf\\xe9.dat")
+    report = tmp_path / "report"
+    command = ["evaluate", str(latin), "-o", str(report), "--no-synthetic", "--quiet"]
+    stdout, stderr = (run := cli(*command, env=strict)).communicate(timeout=300)
+    assert run.returncode == 0, stderr
+    assert "## caf\\xe9.dat" in (report / "report.md").read_text()
+    stdout, stderr = (run := cli("info", str(latin), env=strict)).communicate(timeout=60)
+    assert run.returncode == 0 and "caf\\udce9.dat" in stdout and "20,000 events" in stdout, stderr
+
+
+def test_a_reader_that_stops_early_ends_the_command_quietly(tmp_path: Path) -> None:
+    """``astw info FILE | head`` where head has gone: exit 141 (SIGPIPE's), nothing on
+    standard error; it was reported as an error, "[Errno 32] Broken pipe", exit 2."""
+    recording = dat_file(tmp_path / "r.dat", 1_000)
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        run = subprocess.run(
+            [sys.executable, "-m", "astw", "info", str(recording)],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
+            timeout=60,
+        )
+    finally:
+        os.close(write)
+    assert (run.returncode, run.stderr) == (128 + signal.SIGPIPE, "")
 
 
 class Stop(Exception):

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import glob
+import hashlib
 import io
 import json
 import os
@@ -52,13 +53,56 @@ def written_settings(target: Path) -> str | None:
         return None
 
 
-def folder_exists(target: Path) -> None:
-    """Refuses an output whose folder does not exist (astw makes no folders for a file).
+#: The longest file name (in bytes) the common file systems take: ext4, XFS, Btrfs, APFS.
+NAME_MAX = 255
+#: Room kept for what a lock's or temporary file's name adds to its output's name.
+_ADDED = 64
 
-    >>> folder_exists(Path("frames.h5"))
+
+def as_text(path: str) -> str:
+    """``path`` as text that any UTF-8 writer takes (an HDF5 attribute, a report): bytes of a
+    name that are not UTF-8 (an older Latin-1 file name, say) become ``\\xNN`` escapes.
+
+    >>> as_text(os.fsdecode(b"caf\\xe9.dat")), as_text("café.dat")
+    ('caf\\\\xe9.dat', 'café.dat')
     """
+    return os.fsencode(path).decode("utf-8", "backslashreplace")
+
+
+def name_fits(target: Path) -> None:
+    """Refuses an output whose name is longer than a file name may be (before any other
+    question about it, which the OS would answer with an error of its own).
+
+    >>> name_fits(Path("frames.h5"))
+    """
+    length = len(os.fsencode(target.name))
+    if length > NAME_MAX:
+        raise ValueError(
+            f"cannot write {target}: its name is {length} bytes, over the {NAME_MAX} a file name may "
+            "have; give a shorter one"
+        )
+
+
+def file_to_write(target: Path) -> None:
+    """Refuses an output whose name does not fit, or whose folder does not exist (astw makes
+    no folders for a file).
+
+    >>> file_to_write(Path("frames.h5"))
+    """
+    name_fits(target)
     if not target.parent.is_dir():
         raise ValueError(f"cannot write {target}: the folder {target.parent} does not exist")
+
+
+def _base(target: Path) -> str:
+    """How the names of ``target``'s lock and temporary files begin: its name, or where what
+    they add would pass ``NAME_MAX``, the name's first bytes and a digest of the whole (so
+    that two long names that begin alike stay apart)."""
+    name = os.fsencode(target.name)
+    if len(name) + _ADDED <= NAME_MAX:
+        return target.name
+    digest = hashlib.blake2b(name, digest_size=8).hexdigest()
+    return os.fsdecode(name[: NAME_MAX - _ADDED - len(digest) - 1]) + "~" + digest
 
 
 def folder_to_write(target: Path, holds: str) -> None:
@@ -67,6 +111,7 @@ def folder_to_write(target: Path, holds: str) -> None:
 
     >>> folder_to_write(Path("report"), "the report")
     """
+    name_fits(target)
     if target.exists() and not target.is_dir():
         raise ValueError(f"cannot write {target}: it is a file, and {holds} is a folder; give a folder name")
 
@@ -106,7 +151,7 @@ def _alive(pid: int) -> bool:
 def locked(target: Path) -> Iterator[None]:
     """Holds ``TARGET.lock`` for the duration: refused while a live process holds it. A lock
     left by a run that is gone is taken over, and that run's temporary files removed."""
-    lock = target.with_name(target.name + ".lock")
+    lock = target.with_name(_base(target) + ".lock")
     for _ in range(2):
         try:
             descriptor = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
@@ -132,7 +177,7 @@ def locked(target: Path) -> Iterator[None]:
     else:
         raise ValueError(f"cannot lock {target}: {lock} keeps reappearing")
     # Only a lock's holder writes the target, so its temporary files now are a killed run's.
-    for partial in target.parent.glob(glob.escape(f".{target.name}.") + _TOKEN + ".partial*"):
+    for partial in target.parent.glob(glob.escape(f".{_base(target)}.") + _TOKEN + ".partial*"):
         partial.unlink(missing_ok=True)
     try:
         yield
@@ -148,7 +193,7 @@ def temporary(target: Path, token: str | None = None, suffix: str = "") -> Path:
     """A name beside ``target`` that no other run uses (``token``, a ``uuid.uuid4().hex``,
     names the run), ending in ``suffix`` (for writers that choose the format by the name's
     ending)."""
-    return target.with_name(f".{target.name}.{token or uuid.uuid4().hex}.partial{suffix}")
+    return target.with_name(f".{_base(target)}.{token or uuid.uuid4().hex}.partial{suffix}")
 
 
 def remove_partials(folder: Path, token: str) -> None:

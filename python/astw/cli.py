@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import contextlib
+import io
 import itertools
 import os
 import signal
@@ -38,8 +39,9 @@ from ._frames import KINDS, FrameStream, channels
 from ._io import FORMATS, EventStream, stream
 from ._outputs import (
     SETTINGS,
+    as_text,
     commit,
-    folder_exists,
+    file_to_write,
     folder_to_write,
     hdf5_partial,
     locked,
@@ -406,7 +408,7 @@ def _write_frames(
         for name, value in config.to_dict().items():
             if not name.startswith("_"):
                 out.attrs[name] = value
-        out.attrs.update({"kind": args.kind, "source": events.path, "format": events.format})
+        out.attrs.update({"kind": args.kind, "source": as_text(events.path), "format": events.format})
         out.attrs.update({name: value for name, value in args.representation.items() if value is not None})
         out.attrs[SETTINGS] = _settings(events.path, args)
         out.attrs["complete"] = True
@@ -450,9 +452,9 @@ def _check_partition_arguments(args: argparse.Namespace, folder: bool) -> None:
     if folder:
         folder_to_write(target, "the output of a folder of recordings (one .h5 file each)")
         return  # made below, parents included
+    file_to_write(target)
     if target.is_dir():
         raise ValueError(f"cannot write {target}: it is a folder; give a file name, e.g. {target / 'out.h5'}")
-    folder_exists(target)
     if target.suffix.lower() not in (".h5", ".hdf5"):
         raise ValueError(f"cannot write {target}: partition writes HDF5; give an output ending in .h5")
 
@@ -719,23 +721,18 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``astw`` console script; returns the exit status."""
+    for output in (sys.stdout, sys.stderr):
+        # A file name that is not UTF-8 is shown escaped rather than failing the command.
+        if isinstance(output, io.TextIOWrapper) and output.errors == "strict":
+            output.reconfigure(errors="backslashreplace")
     args = build_parser().parse_args(argv)
+    commands = {"info": info_command, "partition": partition, "render": render}
+    commands.update(evaluate=evaluate_command, preprocess=preprocess_command, demo=demo)
     try:
         with _sigterm_as_interrupt():
             if hasattr(args, "kind"):
                 args.representation = _representation(args)
-            if args.command == "info":
-                print(info_command(args))
-            elif args.command == "partition":
-                print(partition(args))
-            elif args.command == "render":
-                print(render(args))
-            elif args.command == "evaluate":
-                print(evaluate_command(args))
-            elif args.command == "preprocess":
-                print(preprocess_command(args))
-            else:
-                print(demo(args))
+            said = commands[args.command](args)
     except FolderFailures as failures:
         if failures.summary:
             print(failures.summary)
@@ -748,6 +745,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt as interrupt:
         print("astw: interrupted; no partial output is left, and a rerun resumes", file=sys.stderr)
         return 143 if isinstance(interrupt, _Terminated) else 130
+    try:
+        print(said, flush=True)
+    except BrokenPipeError:  # its reader stopped early (astw info FILE | head): nothing to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     return 0
 
 

@@ -31,7 +31,7 @@ import numpy as np
 from . import _astw
 from ._astw import EVENT_DTYPE, Config
 from ._io import read
-from ._outputs import folder_to_write, whole
+from ._outputs import as_text, folder_to_write, whole
 from ._partition import partition
 from .synthetic import Scene, bars
 
@@ -382,9 +382,9 @@ def evaluate(
     if cleaning is not None and not callable(cleaning):
         raise TypeError(f"cleaning must be a function (events, width, height) -> events, got {cleaning!r}")
     options = _read_options(read_options)
-    names = [Path(os.fsdecode(source)).name for source in inputs]
+    names = [as_text(Path(os.fsdecode(source)).name) for source in inputs]
     # Recordings of one name in different folders are reported by their paths, not merged.
-    names = [os.fsdecode(s) if names.count(n) > 1 else n for s, n in zip(inputs, names)]
+    names = [as_text(os.fsdecode(s)) if names.count(n) > 1 else n for s, n in zip(inputs, names)]
     out = Path(output)
     folder_to_write(out, "the report (report.md and plots)")
     base = config or Config(width=1, height=1)

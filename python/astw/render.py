@@ -21,7 +21,7 @@ import numpy as np
 from ._astw import Config
 from ._frames import FrameStream
 from ._io import stream
-from ._outputs import folder_exists, refused_write, temporary, whole, writing
+from ._outputs import file_to_write, name_fits, refused_write, temporary, whole, writing
 from .synthetic import bars
 
 
@@ -87,6 +87,7 @@ def output_kind(output: str, fps: float) -> str:
     """
     if not 0 < fps < float("inf"):
         raise ValueError(f"--fps must be a positive number of frames per second, got {fps}")
+    name_fits(Path(output))
     if output.endswith(("/", os.sep)) or Path(output).is_dir():
         return "png"
     suffix = Path(output).suffix.lower()
@@ -98,7 +99,7 @@ def output_kind(output: str, fps: float) -> str:
             f"hundredths of a second, and players slow shorter ones to a tenth), got --fps {fps:g}; "
             "write .mp4 for more"
         )
-    folder_exists(Path(output))
+    file_to_write(Path(output))
     return suffix[1:]
 
 
