@@ -109,6 +109,35 @@ def test_a_file_whose_name_is_not_utf8_is_read(tmp_path: Path) -> None:
         astw.read(folder + b"/\xfd missing.dat")
 
 
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="named pipes are POSIX's")
+def test_a_pipe_a_folder_or_a_device_is_refused_as_not_a_file(tmp_path: Path) -> None:
+    """A recording fed through a named pipe (or ``<(zcat rec.dat.gz)``) lost its first bytes to
+    the format's detection, and its header was parsed from byte 16 on: a misleading error, or
+    with ``format=`` a wrong read. Pipes, folders and devices are now refused by name."""
+    events = astw.synthetic.bars(64, 48, duration=20_000).events
+    dat = astw.synthetic.write_dat(tmp_path / "r.dat", events, 64, 48)
+    pipe = tmp_path / "r_fifo.dat"
+    os.mkfifo(pipe)
+    # The writer's open would wait for a reader; a reader that refuses never opens it for long.
+    writer = os.open(pipe, os.O_RDWR | os.O_NONBLOCK)
+    try:
+        os.write(writer, dat.read_bytes()[:4096])
+        refused = r"r_fifo\.dat: a pipe, not a file; astw reads recordings from files"
+        for format in [None, "evt2"]:
+            with pytest.raises(ValueError, match=refused):
+                astw.read(pipe, format=format)
+            with pytest.raises(ValueError, match=refused):
+                astw.stream(pipe, 1_000, format=format)
+    finally:
+        os.close(writer)
+    with pytest.raises(ValueError, match=r"a folder, not a file; give a recording in it"):
+        astw.read(tmp_path)
+    if os.path.exists("/dev/zero"):
+        with pytest.raises(ValueError, match=r"/dev/zero: a device or a socket, not a file"):
+            astw.read("/dev/zero", format="dat")
+    assert astw.read(dat).events.tobytes() == events.tobytes()
+
+
 def test_a_path_given_as_bytes_is_read_as_its_string_is(tmp_path: Path) -> None:
     scene = astw.synthetic.bars(64, 48, duration=20_000)
     path = astw.synthetic.write_dat(tmp_path / "scene.dat", scene.events, 64, 48)

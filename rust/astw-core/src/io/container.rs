@@ -56,6 +56,35 @@ pub(crate) fn by_first_bytes(head: &[u8]) -> Option<Result<Container, &'static s
     }
 }
 
+/// The recording at `file_path` (`path` as messages show it), open for reading; refused
+/// unless a regular file.
+pub(super) fn open(file_path: &Path, path: &str) -> Result<File, DecodeError> {
+    let io = |source| DecodeError::Io { path: path.to_string(), source };
+    let file = File::open(file_path).map_err(io)?;
+    let kind = file.metadata().map_err(io)?.file_type();
+    if kind.is_file() {
+        return Ok(file);
+    }
+    let why = if kind.is_dir() {
+        "a folder, not a file; give a recording in it"
+    } else if is_pipe(kind) {
+        "a pipe, not a file; astw reads recordings from files (save the stream to one first)"
+    } else {
+        "a device or a socket, not a file; astw reads recordings from files (save the stream to one first)"
+    };
+    Err(DecodeError::NotAFile { path: path.to_string(), why })
+}
+
+#[cfg(unix)]
+fn is_pipe(kind: std::fs::FileType) -> bool {
+    std::os::unix::fs::FileTypeExt::is_fifo(&kind)
+}
+
+#[cfg(not(unix))]
+fn is_pipe(_: std::fs::FileType) -> bool {
+    false
+}
+
 /// The container of the file at `path`: from its first bytes (magic numbers, a Prophesee
 /// `%` header), then its extension.
 ///
@@ -70,7 +99,7 @@ pub fn detect(file_path: impl AsRef<Path>) -> Result<Container, DecodeError> {
     let path: &str = &shown;
     let io = |source| DecodeError::Io { path: path.to_string(), source };
     let mut head = Vec::with_capacity(16);
-    File::open(file_path).map_err(io)?.take(16).read_to_end(&mut head).map_err(io)?;
+    open(file_path, path)?.take(16).read_to_end(&mut head).map_err(io)?;
     let extension = file_path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     match by_first_bytes(&head) {
         Some(Ok(container)) => Ok(container),

@@ -48,6 +48,10 @@ pub enum DecodeError {
          reads DAT, EVT 2.0 and EVT 3.0); convert the recording to one of those first"
     )]
     UnsupportedFormat { path: String, named: String },
+    /// Not a regular file (`why`: a folder, a pipe, ..., and what to do): a recording's first
+    /// bytes are read more than once, and reads seek, which a pipe or a device cannot give.
+    #[error("{path}: {why}")]
+    NotAFile { path: String, why: &'static str },
     /// An event file of a format astw does not read, known by its first bytes.
     #[error("{path}: {what}")]
     Unread { path: String, what: &'static str },

@@ -75,7 +75,7 @@ impl Reader {
         let path: &str = &shown;
         let io = |source| DecodeError::Io { path: path.to_string(), source };
         let corrupt = |offset: u64, message: String| DecodeError::Corrupt { path: path.to_string(), offset, message };
-        let mut file = File::open(file_path).map_err(io)?;
+        let mut file = super::container::open(file_path, path)?;
         let mut head = Vec::new();
         (&mut file).take(MAX_HEADER as u64).read_to_end(&mut head).map_err(io)?;
         // Bytes that make the file another container, or a format astw does not read, are not
