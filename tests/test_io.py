@@ -7,6 +7,8 @@ import copy as copy_module
 import os
 import pickle
 import re
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -118,7 +120,12 @@ def test_a_pipe_a_folder_or_a_device_is_refused_as_not_a_file(tmp_path: Path) ->
     dat = astw.synthetic.write_dat(tmp_path / "r.dat", events, 64, 48)
     pipe = tmp_path / "r_fifo.dat"
     os.mkfifo(pipe)
-    # The writer's open would wait for a reader; a reader that refuses never opens it for long.
+    # A pipe nothing writes to: opening it to read it waited for ever (so, in a child).
+    idle = tmp_path / "idle.dat"
+    os.mkfifo(idle)
+    code = f"import astw\ntry:\n    astw.read({str(idle)!r})\nexcept ValueError as error:\n    print(error)"
+    child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert child.stdout.startswith(f"{idle}: a pipe, not a file"), child.stderr
     writer = os.open(pipe, os.O_RDWR | os.O_NONBLOCK)
     try:
         os.write(writer, dat.read_bytes()[:4096])

@@ -60,10 +60,10 @@ pub(crate) fn by_first_bytes(head: &[u8]) -> Option<Result<Container, &'static s
 /// unless a regular file.
 pub(super) fn open(file_path: &Path, path: &str) -> Result<File, DecodeError> {
     let io = |source| DecodeError::Io { path: path.to_string(), source };
-    let file = File::open(file_path).map_err(io)?;
-    let kind = file.metadata().map_err(io)?.file_type();
+    // Asked before opening: opening a pipe waits, for ever, until something writes to it.
+    let kind = std::fs::metadata(file_path).map_err(io)?.file_type();
     if kind.is_file() {
-        return Ok(file);
+        return File::open(file_path).map_err(io);
     }
     let why = if kind.is_dir() {
         "a folder, not a file; give a recording in it"
