@@ -510,6 +510,30 @@ def test_file_names_that_are_not_utf8_are_partitioned_evaluated_and_shown(tmp_pa
     assert run.returncode == 0 and "caf\\udce9.dat" in stdout and "20,000 events" in stdout, stderr
 
 
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="named pipes are POSIX's")
+def test_an_output_that_is_a_pipe_is_refused_not_waited_on(tmp_path: Path) -> None:
+    """An existing output that is a named pipe hung ``partition`` (opened to see whether astw
+    wrote it, it waited for a writer for ever); it is now refused, as a folder is."""
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    out.mkdir()
+    recording = dat_file(folder / "r.dat", 1_000)
+    os.mkfifo(out / "r.h5")
+    (out / "s.h5").mkdir()
+    dat_file(folder / "s.dat", 1_000)
+    for arguments, refused in [
+        ([str(recording), "-o", str(out / "r.h5")], "r.h5: it is a pipe, a device or a socket, not a file"),
+        ([str(folder), "-o", str(out)], "r.h5: it is a pipe, a device or a socket, not a file"),
+    ]:
+        stdout, stderr = (run := cli("partition", *arguments, "--quiet")).communicate(timeout=60)
+        assert run.returncode == 2 and refused in stderr and "give another output name" in stderr, stderr
+    (out / "r.h5").unlink()
+    stdout, stderr = (run := cli("partition", str(folder), "-o", str(out), "--quiet")).communicate(timeout=60)
+    assert run.returncode == 2 and "s.h5: it is a folder, not a file" in stderr, stderr
+
+
 def test_a_reader_that_stops_early_ends_the_command_quietly(tmp_path: Path) -> None:
     """``astw info FILE | head`` where head has gone: exit 141 (SIGPIPE's), nothing on
     standard error; it was reported as an error, "[Errno 32] Broken pipe", exit 2."""

@@ -117,7 +117,11 @@ def folder_to_write(target: Path, holds: str) -> None:
 
 
 def refuse_unsafe(target: Path, sources: list[Path], overwrite: bool) -> None:
-    """Refuses an output that is one of the inputs, or an existing file astw did not write."""
+    """Refuses an output that is one of the inputs, an existing file astw did not write, or
+    something other than a file (opening a pipe to look inside would wait for ever)."""
+    if target.exists() and not target.is_file():
+        what = "a folder" if target.is_dir() else "a pipe, a device or a socket"
+        raise ValueError(f"cannot write {target}: it is {what}, not a file; give another output name")
     for source in sources:
         if target.resolve() == source.resolve() or (target.exists() and os.path.samefile(target, source)):
             raise ValueError(f"cannot write {target}: it is the input {source}; give another output name")
