@@ -551,7 +551,7 @@ def test_a_reader_that_stops_early_ends_the_command_quietly(tmp_path: Path) -> N
         )
     finally:
         os.close(write)
-    assert (run.returncode, run.stderr) == (128 + signal.SIGPIPE, "")
+    assert (run.returncode, run.stderr) == (141, "")
 
 
 class Stop(Exception):

@@ -151,6 +151,10 @@ def _alive(pid: int) -> bool:
     return True
 
 
+#: A run's token in its temporary files' names, as a glob: ``uuid.uuid4().hex``.
+_TOKEN = "[0-9a-f]" * 32
+
+
 @contextlib.contextmanager
 def locked(target: Path) -> Iterator[None]:
     """Holds ``TARGET.lock`` for the duration: refused while a live process holds it. A lock
@@ -187,10 +191,6 @@ def locked(target: Path) -> Iterator[None]:
         yield
     finally:
         lock.unlink(missing_ok=True)
-
-
-#: A run's token in its temporary files' names, as a glob: ``uuid.uuid4().hex``.
-_TOKEN = "[0-9a-f]" * 32
 
 
 def temporary(target: Path, token: str | None = None, suffix: str = "") -> Path:

@@ -749,7 +749,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(said, flush=True)
     except BrokenPipeError:  # its reader stopped early (astw info FILE | head): nothing to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 128 + signal.SIGPIPE
+        return 141  # 128 + SIGPIPE, as shells report a command whose reader went away
     return 0
 
 
