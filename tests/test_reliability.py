@@ -416,6 +416,55 @@ def test_pool_workers_stop_with_the_main_process_under_any_start_method(tmp_path
             os.killpg(run.pid, signal.SIGKILL)
 
 
+def dies_on_bad(job: str) -> str:
+    """A pool job that kills its own worker on ``"bad"`` and raises on ``"wrong"``."""
+    if job == "bad":
+        os.kill(os.getpid(), signal.SIGKILL)
+    if job == "wrong":
+        raise ValueError("wrong job")
+    time.sleep(0.05)
+    return job.upper()
+
+
+def test_a_worker_that_dies_costs_its_pool_only_a_rerun_of_the_jobs_it_lost() -> None:
+    """A worker's death breaks its pool, and every job the pool had not finished failed with
+    it ("A process in the process pool was terminated abruptly"); those run again, and the job
+    that kills its worker is found, run alone, and reported as such."""
+    from astw._workers import WorkerKilled, each
+
+    jobs = ["a", "bad", "b", "wrong", "c", "d", "e"]
+    outcomes = dict(each(dies_on_bad, jobs, workers=2, reported=(ValueError,)))
+    assert sorted(outcomes) == sorted(jobs)
+    assert {job: outcomes[job] for job in "abcde"} == {job: job.upper() for job in "abcde"}
+    assert isinstance(outcomes["wrong"], ValueError) and str(outcomes["wrong"]) == "wrong job"
+    assert isinstance(outcomes["bad"], WorkerKilled) and "fewer --workers" in str(outcomes["bad"])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds the workers in /proc")
+def test_a_folder_run_whose_worker_is_killed_still_partitions_every_recording(tmp_path: Path) -> None:
+    """The OOM killer picks a worker (the largest process): every recording not finished by
+    then failed, the killed one's and its peer's partial files stayed. Now the lost ones run
+    again and the run completes, with nothing partial left."""
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    recordings = 8
+    for i in range(recordings):
+        dat_file(folder / f"r{i}.dat", 400_000, seed=i)
+    arguments = ["partition", str(folder), "-o", str(out), "--kind", "stacked_histogram"]
+    run = cli(*arguments, "--dt-min", "300", "--quiet", "--workers", "2")
+    started = time.monotonic()
+    while not (out.is_dir() and any(out.glob(".*.partial"))) and time.monotonic() - started < 120:
+        time.sleep(0.01)
+    workers = [int(pid) for pid in Path(f"/proc/{run.pid}/task/{run.pid}/children").read_text().split()]
+    os.kill(workers[0], signal.SIGKILL)
+    stdout, stderr = run.communicate(timeout=600)
+    assert run.returncode == 0 and f"{recordings} recordings partitioned" in stdout, stderr
+    assert sorted(p.name for p in out.iterdir()) == sorted(f"r{i}.h5" for i in range(recordings))
+    assert all(readable(out / f"r{i}.h5") > 0 for i in range(recordings))
+
+
 def test_a_dead_runs_lock_is_taken_over_with_its_temporary_files_only(tmp_path: Path) -> None:
     """Taking over the lock of a run that is gone removes the temporary files that run wrote
     for that output, and no file of another output whose name merely begins the same."""

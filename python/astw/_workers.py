@@ -1,7 +1,8 @@
 """Process pools that stop at once: when the main process is interrupted (Ctrl-C, or SIGTERM
 where the command line turns it into one), pending jobs are cancelled and running workers
 terminated, so that a long run stops within a second and its caller can remove the run's
-partial files.
+partial files. Workers stop with the main process, and a worker's death costs the jobs it
+broke one more run, not the whole run's remaining jobs.
 """
 
 from __future__ import annotations
@@ -12,7 +13,11 @@ import multiprocessing
 import os
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import TypeVar
+
+Job = TypeVar("Job")
+Result = TypeVar("Result")
 
 
 def _stop_with(main: multiprocessing.process.BaseProcess) -> None:
@@ -60,3 +65,51 @@ def pool(workers: int, jobs: int) -> Iterator[concurrent.futures.ProcessPoolExec
             process.join(timeout=1)
         raise
     executor.shutdown()
+
+
+class WorkerKilled(RuntimeError):
+    """A job's worker process died under it (the OOM killer, a signal), run alone."""
+
+
+def each(
+    function: Callable[[Job], Result],
+    jobs: list[Job],
+    workers: int,
+    reported: tuple[type[BaseException], ...],
+) -> Iterator[tuple[Job, Result | BaseException]]:
+    """``function(job)`` of every job on a pool of ``workers``, as each finishes: its result,
+    or the exception of a kind in ``reported`` that it raised.
+
+    A worker that dies (killed for want of memory, say) breaks its pool, and every job the
+    pool had not finished is lost with it; those run again on a new pool, for as long as a
+    pool finishes any, then one at a time, each on a pool of its own, so that a job that kills
+    its worker alone is told apart from those beside it (a ``WorkerKilled``).
+
+    >>> sorted(each(abs, [-1, -2, 3], workers=2, reported=(ValueError,)))
+    [(-2, 2), (-1, 1), (3, 3)]
+    """
+    pending, alone = list(jobs), False
+    while pending:
+        lost = []
+        for part in [[job] for job in pending] if alone else [pending]:
+            with pool(1 if alone else workers, len(part)) as executor:
+                futures = {executor.submit(function, job): job for job in part}
+                for future in concurrent.futures.as_completed(futures):
+                    try:
+                        yield futures[future], future.result()
+                    except concurrent.futures.BrokenExecutor:
+                        lost.append(futures[future])
+                    except reported as error:
+                        yield futures[future], error
+        if alone:
+            for job in lost:
+                yield (
+                    job,
+                    WorkerKilled(
+                        "its worker process was killed while working on it alone (by the OOM killer, or a "
+                        "signal): give it more memory, or fewer --workers beside it"
+                    ),
+                )
+            return
+        alone = len(lost) == len(pending)  # no job finished: the one that kills is among them
+        pending = lost

@@ -18,7 +18,6 @@ scene.npy
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import contextlib
 import io
 import itertools
@@ -52,7 +51,7 @@ from ._outputs import (
     written_settings,
 )
 from ._readers import load_npy
-from ._workers import pool
+from ._workers import each
 
 #: Files a folder given to ``partition`` is searched for.
 RECORDING_SUFFIXES = (".raw", ".dat", ".h5", ".hdf5", ".aedat4", ".npy")
@@ -500,18 +499,15 @@ def partition(args: argparse.Namespace) -> str:
             for job in todo:
                 locks.enter_context(locked(Path(job[1])))
             try:
-                with pool(args.workers, len(todo)) as executor:
-                    futures = {executor.submit(_partition_job, job): job[0] for job in todo}
-                    for future in concurrent.futures.as_completed(futures):
-                        try:
-                            done += future.result()[1]
-                        except _REPORTED as error:
-                            name, message = futures[future], str(error)
-                            failed.append(message if name in message else f"{name}: {message}")
-                        bar.update(1)
-            except BaseException:
-                remove_partials(out_dir, token)
-                raise
+                for job, outcome in each(_partition_job, todo, args.workers, _REPORTED):
+                    if isinstance(outcome, BaseException):
+                        name, message = job[0], str(outcome)
+                        failed.append(message if name in message else f"{name}: {message}")
+                    else:
+                        done += outcome[1]
+                    bar.update(1)
+            finally:
+                remove_partials(out_dir, token)  # of workers stopped part-way, if any
         summary = (
             f"{len(todo) - len(failed)} recordings partitioned ({done:,} frames), {skipped} already "
             f"complete with these settings, into {out_dir}" + f"; {unsearched}" * bool(folders)

@@ -54,7 +54,7 @@ from ._outputs import (
     written_settings,
 )
 from ._readers import load_npy
-from ._workers import pool
+from ._workers import each
 
 SPLITS = ("train", "val", "test")
 #: (height, width) of each dataset's sensor.
@@ -585,9 +585,8 @@ def preprocess(
                 )
             else:
                 results.append(outcome)
-    except BaseException:
-        remove_partials(Path(out), token)  # of the workers stopped part-way
-        raise
+    finally:
+        remove_partials(Path(out), token)  # of workers stopped part-way, if any
     return Report(sorted(results, key=lambda r: r["sequence"]), sorted(failures))
 
 
@@ -632,12 +631,4 @@ def _outcomes(jobs: list[Job], workers: int, client: Any) -> Iterator[tuple[Job,
             except _REPORTED as error:
                 yield job, error
         return
-    import concurrent.futures
-
-    with pool(workers, len(jobs)) as executor:
-        running = {executor.submit(process, job): job for job in jobs}
-        for future in concurrent.futures.as_completed(running):
-            try:
-                yield running[future], future.result()
-            except _REPORTED as error:
-                yield running[future], error
+    yield from each(process, jobs, workers, _REPORTED)
