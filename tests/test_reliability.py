@@ -335,21 +335,27 @@ def live_in_group(group: int) -> list[int]:
     return found
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the parent-death signal is Linux's")
+def busy_folder(tmp_path: Path, recordings: int) -> tuple[Path, list[str]]:
+    """``recordings`` DAT recordings of 400,000 events in ``tmp_path / "in"``: the output
+    folder and the arguments of a two-worker partition of them, long enough to catch part-way."""
+    pytest.importorskip("h5py")
+    pytest.importorskip("tqdm")
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    for i in range(recordings):
+        dat_file(folder / f"r{i}.dat", 400_000, seed=i)
+    arguments = ["partition", str(folder), "-o", str(out), "--kind", "stacked_histogram"]
+    return out, arguments + ["--dt-min", "300", "--quiet", "--workers", "2"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds the processes in /proc")
 def test_workers_stop_when_the_main_process_is_killed_outright_and_a_rerun_cleans_up(tmp_path: Path) -> None:
     """SIGKILL (or the OOM killer) gives the main process no chance to stop its workers: they
     went on alone, a whole recording each, writing files that nobody would rename. They now
     stop with it, and the rerun takes over the dead run's locks, removes its temporary files
     and does the rest."""
-    pytest.importorskip("h5py")
-    pytest.importorskip("tqdm")
-    folder, out = tmp_path / "in", tmp_path / "out"
-    folder.mkdir()
     recordings = 16
-    for i in range(recordings):
-        dat_file(folder / f"r{i}.dat", 400_000, seed=i)
-    arguments = ["partition", str(folder), "-o", str(out), "--kind", "stacked_histogram"]
-    arguments += ["--dt-min", "300", "--quiet", "--workers", "2"]
+    out, arguments = busy_folder(tmp_path, recordings)
     run = cli(*arguments, start_new_session=True)
     started = time.monotonic()
     while not (out.is_dir() and any(out.glob("*.h5"))) and time.monotonic() - started < 120:
@@ -445,15 +451,9 @@ def test_a_folder_run_whose_worker_is_killed_still_partitions_every_recording(tm
     """The OOM killer picks a worker (the largest process): every recording not finished by
     then failed, the killed one's and its peer's partial files stayed. Now the lost ones run
     again and the run completes, with nothing partial left."""
-    pytest.importorskip("h5py")
-    pytest.importorskip("tqdm")
-    folder, out = tmp_path / "in", tmp_path / "out"
-    folder.mkdir()
     recordings = 8
-    for i in range(recordings):
-        dat_file(folder / f"r{i}.dat", 400_000, seed=i)
-    arguments = ["partition", str(folder), "-o", str(out), "--kind", "stacked_histogram"]
-    run = cli(*arguments, "--dt-min", "300", "--quiet", "--workers", "2")
+    out, arguments = busy_folder(tmp_path, recordings)
+    run = cli(*arguments)
     started = time.monotonic()
     while not (out.is_dir() and any(out.glob(".*.partial"))) and time.monotonic() - started < 120:
         time.sleep(0.01)
